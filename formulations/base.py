@@ -1,0 +1,190 @@
+"""The formulation interface, its registry and the one-call :func:`solve`.
+
+A formulation turns a :class:`~problems.problem.Problem` into an optimisation problem from the
+shared symbolic description (:class:`problems.symbolic.SymbolicGrid`), compiles it once per grid
+size and solver (cached on the formulation instance), and solves it with new numbers each call.
+To add one, subclass :class:`Formulation`, implement ``_compile`` and ``_solve``, and decorate
+the class with :func:`register`.
+"""
+
+from __future__ import annotations
+
+import time
+from abc import ABC, abstractmethod
+from typing import Any, ClassVar, Mapping
+
+import numpy as np
+
+from problems.errors import UnknownNameError
+from problems.problem import Problem
+
+from .result import Result
+from .solvers import SolverSpec, solver_spec
+
+#: name -> formulation instance
+FORMULATIONS: dict[str, "Formulation"] = {}
+
+
+def register(cls: type["Formulation"]) -> type["Formulation"]:
+    """Class decorator: add an instance of ``cls`` to :data:`FORMULATIONS` under ``cls.name``."""
+    FORMULATIONS[cls.name] = cls()
+    return cls
+
+
+def get_formulation(name: str) -> "Formulation":
+    """The registered formulation ``name``; unknown names list the valid ones."""
+    try:
+        return FORMULATIONS[name]
+    except (KeyError, TypeError):
+        raise UnknownNameError(
+            f"unknown formulation {name!r}: choose one of {', '.join(FORMULATIONS)}"
+        ) from None
+
+
+def solve(problem: Problem, formulation: str = "lp", solver: str | None = None,
+          solver_options: Mapping[str, Any] | None = None, **options: Any) -> Result:
+    """Solve ``problem`` with a registered formulation.
+
+    Parameters
+    ----------
+    problem : Problem
+    formulation : str
+        ``"lp"`` (filtered LP), ``"qp"`` (pseudo-jerk QP), ``"nlp"`` (exact NLP), or any
+        registered name (see :data:`FORMULATIONS`).
+    solver : str, optional
+        A solver the formulation accepts; its default when omitted.
+    solver_options : mapping, optional
+        Extra CasADi options for the solver (merged over jerkplan's defaults).
+    **options
+        Formulation options, e.g. ``objective="normalized"``, ``w_smooth=20``, ``init="paper"``.
+
+    Returns
+    -------
+    Result
+        Never raises for solver failure or infeasibility: see ``Result.status``.
+    """
+    if not isinstance(problem, Problem):
+        raise TypeError(f"problem must be a Problem, got {type(problem).__name__}")
+    return get_formulation(formulation).solve(problem, solver=solver, solver_options=solver_options, **options)
+
+
+class Formulation(ABC):
+    """Base class of a formulation: a name, the solvers it accepts, options, compile + solve."""
+
+    #: Registry name.
+    name: ClassVar[str]
+    #: One-line description (CLI, tables).
+    description: ClassVar[str]
+    #: Problem class the solver sees: "lp", "qp" or "nlp".
+    klass: ClassVar[str]
+    #: Solvers accepted, in order of preference; the first is the default.
+    solvers: ClassVar[tuple[str, ...]]
+    #: Formulation options and their defaults.
+    defaults: ClassVar[dict[str, Any]] = {"objective": "sum_b"}
+
+    def __init__(self) -> None:
+        self._cache: dict[tuple, Any] = {}
+
+    @property
+    def default_solver(self) -> str:
+        return self.solvers[0]
+
+    def spec(self, solver: str | None) -> SolverSpec:
+        """Validate ``solver`` for this formulation and return its adapter."""
+        name = self.default_solver if solver is None else solver
+        if not isinstance(name, str) or name not in self.solvers:
+            raise UnknownNameError(
+                f"formulation {self.name!r} does not accept solver {name!r}: choose one of "
+                f"{', '.join(self.solvers)}"
+            )
+        return solver_spec(name, self.klass)
+
+    def check_options(self, options: Mapping[str, Any]) -> dict[str, Any]:
+        """Options merged over the defaults; unknown names are rejected."""
+        unknown = set(options) - set(self.defaults)
+        if unknown:
+            raise UnknownNameError(
+                f"formulation {self.name!r} has no option {sorted(unknown)[0]!r}: valid options are "
+                f"{', '.join(sorted(self.defaults))}"
+            )
+        merged = {**self.defaults, **options}
+        if merged["objective"] not in ("sum_b", "normalized"):
+            raise UnknownNameError(
+                f"objective {merged['objective']!r} is unknown: choose 'sum_b' (the paper's -sum b) or "
+                f"'normalized' (-sum b / max(v_max, 0.1)^2, the authors' later code)"
+            )
+        return merged
+
+    def compiled(self, n: int, spec: SolverSpec, solver_options: Mapping[str, Any] | None) -> tuple[Any, float]:
+        """The compiled program for grid size ``n`` (cached) and the build time paid now."""
+        key = (n, spec.name, _freeze(solver_options))
+        if key in self._cache:
+            return self._cache[key], 0.0
+        t0 = time.perf_counter()
+        program = self._compile(n, spec, solver_options or {})
+        build = time.perf_counter() - t0
+        self._cache[key] = program
+        return program, build
+
+    def solve(self, problem: Problem, solver: str | None = None,
+              solver_options: Mapping[str, Any] | None = None, **options: Any) -> Result:
+        """Solve ``problem`` (see :func:`formulations.solve`)."""
+        spec = self.spec(solver)
+        opts = self.check_options(options)
+        return self._solve(problem, spec, solver_options, opts)
+
+    @abstractmethod
+    def _compile(self, n: int, spec: SolverSpec, solver_options: Mapping[str, Any]) -> Any:
+        """Build the solver object for ``n`` grid points."""
+
+    @abstractmethod
+    def _solve(self, problem: Problem, spec: SolverSpec, solver_options: Mapping[str, Any] | None,
+               options: dict[str, Any]) -> Result:
+        """Solve one problem."""
+
+
+def _freeze(obj: Any) -> Any:
+    if isinstance(obj, Mapping):
+        return tuple(sorted((k, _freeze(v)) for k, v in obj.items()))
+    if isinstance(obj, (list, tuple)):
+        return tuple(_freeze(v) for v in obj)
+    return obj
+
+
+# ---------------------------------------------------------------------------- shared numerics
+def objective_weights(problem: Problem, objective: str) -> np.ndarray:
+    """Weights ``w`` of ``-sum w_i b_i``: ones, or ``1 / max(v_limit, 0.1)^2`` ("normalized")."""
+    if objective == "normalized":
+        return 1.0 / np.maximum(problem.v_limit, 0.1) ** 2
+    return np.ones(problem.n)
+
+
+def state_bounds(problem: Problem, v_ceiling: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Bounds of ``b`` and ``a``: ``0 <= b <= v_ceiling^2``, ``a_min <= a <= a_max``.
+
+    The initial state is fixed (``b_0 = v0^2``, ``a_0 = a0``) and the last acceleration is 0
+    (the authors' code: the plan ends without acceleration). Returns ``lb_b, ub_b, lb_a, ub_a``.
+    """
+    lb_b = np.zeros(problem.n)
+    ub_b = np.asarray(v_ceiling, dtype=float) ** 2
+    lb_a = problem.a_min.copy()
+    ub_a = problem.a_max.copy()
+    lb_b[0] = ub_b[0] = problem.v0**2
+    lb_a[0] = ub_a[0] = problem.a0
+    lb_a[-1] = ub_a[-1] = 0.0
+    return lb_b, ub_b, lb_a, ub_a
+
+
+def clip_to_bounds(x: np.ndarray, lbx: np.ndarray, ubx: np.ndarray, tol: float = 1e-7) -> np.ndarray:
+    """Project solver round-off (at most ``tol`` outside a bound) back onto the bounds.
+
+    Interior-point solvers stop a hair outside active bounds; a velocity ceiling of 0 then
+    reads as sqrt(1e-9) = 3e-5 m/s. Larger excursions are left alone so that the metrics
+    report them.
+    """
+    x = x.copy()
+    lo = (x < lbx) & (x >= lbx - tol)
+    hi = (x > ubx) & (x <= ubx + tol)
+    x[lo] = lbx[lo]
+    x[hi] = ubx[hi]
+    return x

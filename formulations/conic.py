@@ -1,0 +1,122 @@
+r"""Compile a linear or quadratic program from symbolic expressions into a reusable solver.
+
+Given decision variables ``x``, parameters ``p``, an objective ``f(x; p)`` (at most quadratic in
+``x``) and constraint rows ``g(x; p)`` (linear in ``x``), this builds once:
+
+* a CasADi function ``p -> (H, h, A, g0)`` with ``f = 1/2 x'Hx + h'x + const`` and
+  ``g = A x + g0``, whose sparsity patterns depend on the grid size only;
+* a CasADi ``conic`` solver for those patterns.
+
+Each solve then only evaluates the function and calls the solver with new numbers, which is
+what "compiled once per grid size, reused with new parameters" means here.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Any, Mapping
+
+import casadi as ca
+import numpy as np
+
+from .solvers import SolverSpec, quiet_output
+
+
+@dataclass
+class ConicOutput:
+    """Raw output of one conic solve."""
+
+    x: np.ndarray
+    objective: float
+    success: bool
+    return_status: str
+    iterations: int | None
+    solve_time: float
+    lam_x: np.ndarray
+    lam_a: np.ndarray
+
+
+class ConicProgram:
+    """An LP/QP ``min f(x;p) s.t. lbg <= g(x;p) <= ubg, lbx <= x <= ubx`` compiled for one size.
+
+    Parameters
+    ----------
+    x, p : casadi.SX
+        Decision variables and parameters (column vectors).
+    f : casadi.SX
+        Objective, at most quadratic in ``x``.
+    g : casadi.SX
+        Constraint rows, linear in ``x``.
+    spec : SolverSpec
+        The solver adapter.
+    klass : {"lp", "qp"}
+        Problem class (selects solver options such as qpOASES's ``hessian_type``).
+    options : mapping, optional
+        Extra CasADi options for the solver.
+    """
+
+    def __init__(self, x: ca.SX, p: ca.SX, f: ca.SX, g: ca.SX, spec: SolverSpec, klass: str,
+                 options: Mapping[str, Any] | None = None):
+        t0 = time.perf_counter()
+        zero = ca.DM.zeros(x.shape)
+        H, grad = ca.hessian(f, x)
+        h = ca.substitute(grad, x, zero)
+        A = ca.jacobian(g, x)
+        g0 = ca.substitute(g, x, zero)
+        if ca.depends_on(H, x) or ca.depends_on(A, x):
+            raise ValueError("ConicProgram needs a quadratic objective and linear constraints")
+        self.data = ca.Function("conic_data", [p], [H, h, A, g0])
+        self.n_x, self.n_g = x.shape[0], g.shape[0]
+        self.spec, self.klass = spec, klass
+        with quiet_output(spec.noisy):
+            self.solver = ca.conic("solver", spec.plugin, {"h": H.sparsity(), "a": A.sparsity()},
+                                   spec.build_options(klass, options))
+        self.build_time = time.perf_counter() - t0
+
+    def solve(self, p: np.ndarray, lbg: np.ndarray, ubg: np.ndarray, lbx: np.ndarray, ubx: np.ndarray,
+              x0: np.ndarray | None = None) -> ConicOutput:
+        """Solve for parameter values ``p`` and bounds; never raises on solver failure."""
+        t0 = time.perf_counter()
+        H, h, A, g0 = self.data(p)
+        g0 = np.asarray(g0).ravel()
+        args = dict(h=H, g=h, a=A, lba=lbg - g0, uba=ubg - g0, lbx=lbx, ubx=ubx)
+        if x0 is not None:
+            args["x0"] = x0
+        try:
+            with quiet_output(self.spec.noisy):
+                out = self.solver(**args)
+            stats = self.solver.stats()
+            success = bool(stats.get("success", False))
+            status = str(stats.get("return_status", "unknown"))
+        except RuntimeError as exc:  # a plugin that throws despite error_on_fail
+            out, success, status, stats = None, False, f"solver error: {_first_line(exc)}", {}
+        elapsed = time.perf_counter() - t0
+        if out is None:
+            nan = np.full(self.n_x, np.nan)
+            return ConicOutput(nan, float("nan"), False, status, None, elapsed, nan, np.full(self.n_g, np.nan))
+        return ConicOutput(
+            x=np.asarray(out["x"]).ravel(),
+            objective=float(out["cost"]),
+            success=success,
+            return_status=status,
+            iterations=_iterations(stats),
+            solve_time=elapsed,
+            lam_x=np.asarray(out["lam_x"]).ravel(),
+            lam_a=np.asarray(out["lam_a"]).ravel(),
+        )
+
+
+def _iterations(stats: Mapping[str, Any]) -> int | None:
+    for key in ("iter_count", "n_iter", "iter", "simplex_iteration_count", "ipm_iteration_count"):
+        if key in stats:
+            try:
+                return int(stats[key])
+            except (TypeError, ValueError):
+                pass
+    return None
+
+
+def _first_line(exc: BaseException) -> str:
+    lines = [ln.strip() for ln in str(exc).splitlines() if ln.strip()]
+    return lines[-1] if lines else type(exc).__name__

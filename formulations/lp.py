@@ -1,0 +1,90 @@
+r"""``lp``: the filtered linear program (the paper's eq. 16).
+
+Pipeline: velocity-limit filter (obstacles -> :math:`\hat v_{\max}`), forward/backward jerk
+filter (:math:`\hat v_{\max}` -> :math:`v_f`), then
+
+.. math::
+
+    \min_{b, a} -\sum_i w_i b_i \quad\text{s.t.}\quad
+    b_{i+1} - b_i = 2 a_i \Delta s_i,\quad 0 \le b_i \le v_{f,i}^2,\quad
+    a_{\min,i} \le a_i \le a_{\max,i},\quad
+    j_{\min,i}\Delta s_i \le (a_{i+1} - a_i)\, v_{f,i} \le j_{\max,i}\Delta s_i,
+
+with :math:`b_0 = v_0^2`, :math:`a_0 = a_0`, :math:`a_{N-1} = 0`. Because
+:math:`\sqrt{b_i} \le v_{f,i}`, the exact jerk :math:`(a_{i+1}-a_i)\sqrt{b_i}/\Delta s_i` lies
+between :math:`j_{\min,i}\sqrt{b_i}/v_{f,i}` and :math:`j_{\max,i}\sqrt{b_i}/v_{f,i}`: within the
+limits (eq. 17), so the LP's solution is feasible for the exact problem.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any, Mapping
+
+import casadi as ca
+import numpy as np
+
+from problems.jerk_filter import jerk_filter_problem
+from problems.obstacle_filter import velocity_limit_filter
+from problems.problem import Problem
+from problems.symbolic import SymbolicGrid
+
+from .base import Formulation, clip_to_bounds, objective_weights, register, state_bounds
+from .conic import ConicProgram
+from .result import INFEASIBLE, Result, make_result
+from .solvers import SolverSpec
+from .status import conic_status
+
+
+@register
+class FilteredLP(Formulation):
+    name = "lp"
+    description = "filtered LP (paper eq. 16): obstacle filter + jerk filter + linearised jerk"
+    klass = "lp"
+    solvers = ("highs", "piqp", "clp", "qpoases")
+    defaults = {"objective": "sum_b"}
+
+    def _compile(self, n: int, spec: SolverSpec, solver_options: Mapping[str, Any]) -> ConicProgram:
+        G = SymbolicGrid(n)
+        x = ca.vertcat(G.b, G.a)
+        p = ca.vertcat(G.ds, G.v_ref, G.w)
+        g = ca.vertcat(G.dynamics(), G.jerk_linearized_rows())
+        return ConicProgram(x, p, G.progress(), g, spec, "lp", solver_options)
+
+    def _solve(self, problem: Problem, spec: SolverSpec, solver_options: Mapping[str, Any] | None,
+               options: dict[str, Any]) -> Result:
+        n = problem.n
+        t0 = time.perf_counter()
+        obstacle = velocity_limit_filter(problem)
+        t1 = time.perf_counter()
+        jerk = jerk_filter_problem(problem, obstacle.v_limit)
+        t2 = time.perf_counter()
+        extras: dict[str, Any] = {
+            "obstacle_filter_time_s": t1 - t0,
+            "jerk_filter_time_s": t2 - t1,
+            "filter_time_s": t2 - t0,
+            "obstacle_events": obstacle.events,
+            "jerk_filter": jerk,
+            "objective_kind": options["objective"],
+        }
+        common = dict(v_obstacle=obstacle.v_limit, v_filtered=jerk.v, extras=extras)
+        if not jerk.feasible:
+            nan = np.full(n, np.nan)
+            return make_result(problem, self.name, spec.name, INFEASIBLE, f"jerk filter: {jerk.diagnosis}", nan, nan,
+                               objective=float("nan"), iterations=None, build_time=0.0, solve_time=0.0,
+                               v_ceiling=jerk.v, **common)
+
+        program, build = self.compiled(n, spec, solver_options)
+        v_f = np.asarray(jerk.v)
+        pval = np.concatenate([problem.ds, v_f, objective_weights(problem, options["objective"])])
+        lb_b, ub_b, lb_a, ub_a = state_bounds(problem, v_f)
+        lbx, ubx = np.concatenate([lb_b, lb_a]), np.concatenate([ub_b, ub_a])
+        ds = problem.ds
+        lbg = np.concatenate([np.zeros(n - 1), problem.j_min[:-1] * ds])
+        ubg = np.concatenate([np.zeros(n - 1), problem.j_max[:-1] * ds])
+        out = program.solve(pval, lbg, ubg, lbx, ubx)
+        status, message = conic_status(spec, out)
+        x = clip_to_bounds(out.x, lbx, ubx) if np.all(np.isfinite(out.x)) else out.x
+        return make_result(problem, self.name, spec.name, status, message, x[:n], x[n:],
+                           objective=out.objective, iterations=out.iterations, build_time=build,
+                           solve_time=out.solve_time, v_ceiling=v_f, **common)

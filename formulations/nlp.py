@@ -1,0 +1,122 @@
+r"""``nlp``: the exact non-convex problem (the paper's eq. 5 without the passing-time row).
+
+.. math::
+
+    \min_{b, a, v} -\sum_i w_i b_i \quad\text{s.t.}\quad
+    b_{i+1} - b_i = 2 a_i \Delta s_i,\; v_i^2 = b_i,\; 0 \le v_i \le \hat v_{\max,i},\;
+    a_{\min,i} \le a_i \le a_{\max,i},\;
+    j_{\min,i}\Delta s_i \le (a_{i+1} - a_i)\, v_i \le j_{\max,i}\Delta s_i,
+
+with :math:`b_0 = v_0^2`, :math:`a_0 = a_0`, :math:`a_{N-1} = 0` and the obstacle-filtered
+ceiling. The auxiliary :math:`v = \sqrt{b}` keeps the exact jerk row smooth at :math:`b = 0`
+without changing it anywhere (see :mod:`problems.symbolic`). Solved by Ipopt with exact first
+and second derivatives from CasADi.
+
+Initial guess (option ``init``): ``"lp"`` (default) starts from the filtered LP's solution, a
+feasible point of this problem, so a converged NLP is at least as good as the LP; ``"paper"``
+starts from :math:`b = \hat v_{\max}^2`, :math:`a = 0` as the authors' code does.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any, Mapping
+
+import casadi as ca
+import numpy as np
+
+from problems.errors import UnknownNameError
+from problems.obstacle_filter import velocity_limit_filter
+from problems.problem import Problem
+from problems.symbolic import SymbolicGrid
+
+from .base import FORMULATIONS, Formulation, clip_to_bounds, objective_weights, register, state_bounds
+from .result import Result, make_result
+from .solvers import SolverSpec, quiet_output
+from .status import nlp_status
+
+
+class CompiledNLP:
+    """An ``nlpsol`` built once for ``n`` grid points."""
+
+    def __init__(self, n: int, spec: SolverSpec, solver_options: Mapping[str, Any]):
+        G = SymbolicGrid(n)
+        self.n = n
+        x = ca.vertcat(G.b, G.a, G.v)
+        p = ca.vertcat(G.ds, G.w)
+        g = ca.vertcat(G.dynamics(), G.velocity_link(), G.jerk_exact_rows())
+        with quiet_output(spec.noisy):
+            self.solver = ca.nlpsol("exact_nlp", spec.plugin, {"x": x, "p": p, "f": G.progress(), "g": g},
+                                    spec.build_options("nlp", solver_options))
+
+
+@register
+class ExactNLP(Formulation):
+    name = "nlp"
+    description = "exact non-convex NLP (paper eq. 5): exact jerk (a[i+1]-a[i]) sqrt(b[i]) / ds"
+    klass = "nlp"
+    solvers = ("ipopt",)
+    defaults = {"objective": "sum_b", "init": "lp", "init_solver": None}
+
+    def _compile(self, n: int, spec: SolverSpec, solver_options: Mapping[str, Any]) -> CompiledNLP:
+        return CompiledNLP(n, spec, solver_options)
+
+    def initial_guess(self, problem: Problem, v_ceiling: np.ndarray, options: dict[str, Any]) -> tuple[np.ndarray, dict]:
+        """``x0 = [b, a, v]`` and a record of where it came from."""
+        n = problem.n
+        if options["init"] == "paper":
+            v = np.asarray(v_ceiling, dtype=float).copy()
+            v[0] = problem.v0
+            a = np.zeros(n)
+            a[0] = problem.a0
+            return np.concatenate([v**2, a, v]), {"init": "paper"}
+        if options["init"] != "lp":
+            raise UnknownNameError(f"init {options['init']!r} is unknown: choose 'lp' or 'paper'")
+        lp = FORMULATIONS["lp"].solve(problem, solver=options["init_solver"], objective=options["objective"])
+        info = {"init": "lp", "init_status": lp.status, "init_objective": lp.objective,
+                "init_time_s": lp.total_time, "init_solver": lp.solver}
+        if not lp.solved:  # fall back to the paper's guess, and say so
+            x0, _ = self.initial_guess(problem, v_ceiling, {**options, "init": "paper"})
+            info["init"] = f"paper (the LP was {lp.status}: {lp.message})"
+            return x0, info
+        return np.concatenate([lp.b, lp.a, lp.v]), info
+
+    def _solve(self, problem: Problem, spec: SolverSpec, solver_options: Mapping[str, Any] | None,
+               options: dict[str, Any]) -> Result:
+        n = problem.n
+        t0 = time.perf_counter()
+        obstacle = velocity_limit_filter(problem)
+        t1 = time.perf_counter()
+        v_hat = np.asarray(obstacle.v_limit)
+        x0, init_info = self.initial_guess(problem, v_hat, options)
+        program, build = self.compiled(n, spec, solver_options)
+
+        lb_b, ub_b, lb_a, ub_a = state_bounds(problem, v_hat)
+        lb_v, ub_v = np.sqrt(lb_b), v_hat.copy()
+        ub_v[0] = problem.v0
+        lbx = np.concatenate([lb_b, lb_a, lb_v])
+        ubx = np.concatenate([ub_b, ub_a, ub_v])
+        ds = problem.ds
+        lbg = np.concatenate([np.zeros(n - 1), np.zeros(n), problem.j_min[:-1] * ds])
+        ubg = np.concatenate([np.zeros(n - 1), np.zeros(n), problem.j_max[:-1] * ds])
+        pval = np.concatenate([ds, objective_weights(problem, options["objective"])])
+        t2 = time.perf_counter()
+        try:
+            with quiet_output(spec.noisy):
+                sol = program.solver(x0=x0, p=pval, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+            stats = program.solver.stats()
+            x = np.asarray(sol["x"]).ravel()
+            objective = float(sol["f"])
+        except RuntimeError as exc:
+            stats = {"return_status": f"solver error: {str(exc).strip().splitlines()[-1]}", "success": False}
+            x, objective = np.full(3 * n, np.nan), float("nan")
+        solve_time = time.perf_counter() - t2
+        finite = bool(np.all(np.isfinite(x)))
+        status, message = nlp_status(spec, stats, finite)
+        if finite:
+            x = clip_to_bounds(x, lbx, ubx)
+        extras = {"obstacle_filter_time_s": t1 - t0, "filter_time_s": t1 - t0, "obstacle_events": obstacle.events,
+                  "objective_kind": options["objective"], **init_info}
+        return make_result(problem, self.name, spec.name, status, message, x[:n], x[n:2 * n],
+                           objective=objective, iterations=stats.get("iter_count"), build_time=build,
+                           solve_time=solve_time, v_ceiling=v_hat, v_obstacle=v_hat, extras=extras)

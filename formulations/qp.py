@@ -1,0 +1,75 @@
+r"""``qp``: the pseudo-jerk quadratic program (the paper's eq. 9, after Zhang et al.).
+
+.. math::
+
+    \min_{b, a} -\sum_i w_i b_i + w_{smooth} \sum_i \frac{(a_{i+1} - a_i)^2}{\Delta s_i}
+    \quad\text{s.t.}\quad b_{i+1} - b_i = 2 a_i \Delta s_i,\;
+    0 \le b_i \le \hat v_{\max,i}^2,\; a_{\min,i} \le a_i \le a_{\max,i},
+
+with the obstacle-filtered limit :math:`\hat v_{\max}` as ceiling, :math:`b_0 = v_0^2`,
+:math:`a_0 = a_0`, :math:`a_{N-1} = 0`. There is no jerk constraint: the exact jerk is only
+discouraged through the pseudo-jerk :math:`(a_{i+1}-a_i)/\Delta s_i = j_i / v_i`, which
+under-weights it at high speed and over-weights it near standstill. The penalty is the
+authors' code's :math:`(w_{smooth}/\Delta s)\sum (a_{i+1}-a_i)^2` written for any grid
+(:meth:`problems.symbolic.SymbolicGrid.smoothness`); ``w_smooth`` defaults to the paper's 500.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any, Mapping
+
+import casadi as ca
+import numpy as np
+
+from problems.obstacle_filter import velocity_limit_filter
+from problems.problem import Problem
+from problems.symbolic import SymbolicGrid
+from problems.errors import ProblemError
+
+from .base import Formulation, clip_to_bounds, objective_weights, register, state_bounds
+from .conic import ConicProgram
+from .result import Result, make_result
+from .solvers import SolverSpec
+from .status import conic_status
+
+
+@register
+class PseudoJerkQP(Formulation):
+    name = "qp"
+    description = "pseudo-jerk QP (paper eq. 9): smoothness penalty on da/ds, no jerk constraint"
+    klass = "qp"
+    solvers = ("piqp", "highs", "qpoases", "osqp")
+    defaults = {"objective": "sum_b", "w_smooth": 500.0}
+
+    def _compile(self, n: int, spec: SolverSpec, solver_options: Mapping[str, Any]) -> ConicProgram:
+        G = SymbolicGrid(n)
+        x = ca.vertcat(G.b, G.a)
+        p = ca.vertcat(G.ds, G.w, G.w_smooth)
+        f = G.progress() + G.smoothness()
+        return ConicProgram(x, p, f, G.dynamics(), spec, "qp", solver_options)
+
+    def _solve(self, problem: Problem, spec: SolverSpec, solver_options: Mapping[str, Any] | None,
+               options: dict[str, Any]) -> Result:
+        w_smooth = options["w_smooth"]
+        if isinstance(w_smooth, bool) or not isinstance(w_smooth, (int, float)) or not np.isfinite(w_smooth) \
+                or w_smooth < 0:
+            raise ProblemError("w_smooth", f"must be a finite number >= 0, got {w_smooth!r}")
+        n = problem.n
+        t0 = time.perf_counter()
+        obstacle = velocity_limit_filter(problem)
+        t1 = time.perf_counter()
+        program, build = self.compiled(n, spec, solver_options)
+        pval = np.concatenate([problem.ds, objective_weights(problem, options["objective"]), [float(w_smooth)]])
+        lb_b, ub_b, lb_a, ub_a = state_bounds(problem, obstacle.v_limit)
+        lbx, ubx = np.concatenate([lb_b, lb_a]), np.concatenate([ub_b, ub_a])
+        zeros = np.zeros(n - 1)
+        out = program.solve(pval, zeros, zeros, lbx, ubx)
+        status, message = conic_status(spec, out)
+        x = clip_to_bounds(out.x, lbx, ubx) if np.all(np.isfinite(out.x)) else out.x
+        extras = {"obstacle_filter_time_s": t1 - t0, "filter_time_s": t1 - t0, "w_smooth": float(w_smooth),
+                  "obstacle_events": obstacle.events, "objective_kind": options["objective"]}
+        return make_result(problem, self.name, spec.name, status, message, x[:n], x[n:],
+                           objective=out.objective, iterations=out.iterations, build_time=build,
+                           solve_time=out.solve_time, v_ceiling=obstacle.v_limit, v_obstacle=obstacle.v_limit,
+                           extras=extras)

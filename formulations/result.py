@@ -1,0 +1,116 @@
+"""The result of one solve: profiles, status, timings and exact-constraint metrics."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from evaluation.metrics import Metrics, Profile, measure
+from problems.problem import Problem
+
+SOLVED, INFEASIBLE, FAILED = "solved", "infeasible", "failed"
+
+
+@dataclass(frozen=True, eq=False)
+class Result:
+    """What a formulation returns.
+
+    Attributes
+    ----------
+    problem : Problem
+        The problem that was solved.
+    formulation, solver : str
+        Registry names.
+    status : {"solved", "infeasible", "failed"}
+        ``solved`` only when the solver said so; the profile of any other status must not be
+        trusted (it may be NaN).
+    message : str
+        The solver's own status text, or the reason (e.g. the jerk filter's diagnosis).
+    profile : Profile
+        ``s, b, v, a, jerk, t`` on the grid (see :mod:`evaluation.metrics`).
+    metrics : Metrics
+        Measured on the exact constraints, whatever the formulation.
+    objective : float
+        The formulation's own objective value at the solution.
+    iterations : int or None
+        Solver iterations when the solver reports them.
+    build_time, solve_time : float
+        Seconds spent compiling the formulation in this call (0 when reused) and solving it
+        (data evaluation + solver call); the filters are timed in ``extras``.
+    v_ceiling : ndarray, shape (N,)
+        The speed ceiling the formulation imposed (obstacle-filtered or jerk-filtered limit).
+    v_obstacle : ndarray, shape (N,)
+        The obstacle-filtered speed limit.
+    v_filtered : ndarray or None
+        The jerk-filtered velocity (LP only).
+    extras : dict
+        Formulation-specific information (filter times, initial guess, options, ...).
+    """
+
+    problem: Problem
+    formulation: str
+    solver: str
+    status: str
+    message: str
+    profile: Profile
+    metrics: Metrics
+    objective: float
+    iterations: int | None
+    build_time: float
+    solve_time: float
+    v_ceiling: np.ndarray
+    v_obstacle: np.ndarray
+    v_filtered: np.ndarray | None = None
+    extras: dict[str, Any] = field(default_factory=dict)
+
+    # convenient views of the profile
+    s = property(lambda self: self.profile.s)
+    v = property(lambda self: self.profile.v)
+    a = property(lambda self: self.profile.a)
+    b = property(lambda self: self.profile.b)
+    jerk = property(lambda self: self.profile.jerk)
+    t = property(lambda self: self.profile.t)
+
+    @property
+    def solved(self) -> bool:
+        return self.status == SOLVED
+
+    @property
+    def total_time(self) -> float:
+        """Filters + solve, s (the paper's "computational time"; build excluded)."""
+        return self.solve_time + self.extras.get("filter_time_s", 0.0)
+
+    def summary(self) -> dict[str, Any]:
+        """The metrics.json / metrics.csv record: plain values, ``None`` for inf/NaN."""
+        m = self.metrics.as_dict()
+        gaps = m.pop("min_obstacle_gap_m")
+        out: dict[str, Any] = {
+            "scenario": self.problem.name,
+            "formulation": self.formulation,
+            "solver": self.solver,
+            "status": self.status,
+            "message": self.message,
+            "objective": _num(self.objective),
+            "build_time_s": self.build_time,
+            "solve_time_s": self.solve_time,
+            "filter_time_s": self.extras.get("filter_time_s", 0.0),
+            "iterations": self.iterations,
+        }
+        out.update(m)
+        out["min_obstacle_gap_m"] = gaps
+        return out
+
+
+def _num(x: float) -> float | None:
+    return float(x) if x is not None and math.isfinite(x) else None
+
+
+def make_result(problem: Problem, formulation: str, solver: str, status: str, message: str,
+                b: np.ndarray, a: np.ndarray, **kwargs: Any) -> Result:
+    """Assemble a :class:`Result`, measuring the profile on the exact constraints."""
+    profile, metrics = measure(problem, b, a)
+    return Result(problem=problem, formulation=formulation, solver=solver, status=status, message=message,
+                  profile=profile, metrics=metrics, **kwargs)

@@ -1,0 +1,182 @@
+"""Solver adapters: jerkplan's solver names -> CasADi plugins, with their quirks and defaults.
+
+Each entry says which problem classes the solver accepts, the CasADi plugin behind it, and the
+options that make it quiet, accurate and non-throwing (``error_on_fail = False``: a failure is
+a status on the result, not an exception). Availability is checked with
+:func:`casadi.has_conic` / :func:`casadi.has_nlpsol` at the first use.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+from dataclasses import dataclass, field
+from typing import Any, Mapping
+
+import casadi as ca
+
+from problems.errors import SolverUnavailableError, UnknownNameError
+
+
+@dataclass(frozen=True)
+class SolverSpec:
+    """How to run one solver through CasADi.
+
+    Attributes
+    ----------
+    name : str
+        jerkplan's name for it (CLI ``--solver``).
+    plugin : str
+        The CasADi plugin (``conic`` or ``nlpsol``).
+    interface : str
+        ``"conic"`` (LP/QP) or ``"nlpsol"`` (NLP).
+    classes : frozenset of str
+        Problem classes it accepts: ``"lp"``, ``"qp"``, ``"nlp"``.
+    options : dict
+        Default CasADi options; ``lp_options`` are added for linear programs.
+    """
+
+    name: str
+    plugin: str
+    interface: str
+    classes: frozenset
+    options: Mapping[str, Any] = field(default_factory=dict)
+    lp_options: Mapping[str, Any] = field(default_factory=dict)
+    noisy: bool = False  # prints banners/logs that no option turns off: muted around its calls
+    note: str = ""
+
+    def available(self) -> bool:
+        """Whether the CasADi plugin loads on this machine."""
+        return _has_plugin(self.interface, self.plugin)
+
+    def build_options(self, klass: str, user: Mapping[str, Any] | None = None) -> dict[str, Any]:
+        """Options for a problem of class ``klass``, user options last (they win)."""
+        opts: dict[str, Any] = {"error_on_fail": False}
+        opts.update(_deep_copy(self.options))
+        if klass == "lp":
+            _merge(opts, self.lp_options)
+        if user:
+            _merge(opts, user)
+        return opts
+
+
+def _deep_copy(d: Mapping[str, Any]) -> dict[str, Any]:
+    return {k: (_deep_copy(v) if isinstance(v, Mapping) else v) for k, v in d.items()}
+
+
+def _merge(dst: dict[str, Any], src: Mapping[str, Any]) -> None:
+    for k, v in src.items():
+        if isinstance(v, Mapping) and isinstance(dst.get(k), dict):
+            _merge(dst[k], v)
+        else:
+            dst[k] = _deep_copy(v) if isinstance(v, Mapping) else v
+
+
+_AVAILABLE: dict[tuple[str, str], bool] = {}
+
+
+@contextlib.contextmanager
+def quiet_output(enabled: bool = True):
+    """Mute a solver that prints on its own: CasADi's Python stream and file descriptors 1, 2."""
+    if not enabled:
+        yield
+        return
+    import io
+    import sys
+
+    sys.stdout.flush()
+    sys.stderr.flush()
+    saved = []
+    with open(os.devnull, "w") as null, contextlib.redirect_stdout(io.StringIO()):
+        for fd in (1, 2):
+            try:
+                saved.append((fd, os.dup(fd)))
+                os.dup2(null.fileno(), fd)
+            except OSError:
+                pass
+        try:
+            yield
+        finally:
+            for fd, copy in saved:
+                os.dup2(copy, fd)
+                os.close(copy)
+
+
+def _has_plugin(interface: str, plugin: str) -> bool:
+    key = (interface, plugin)
+    if key not in _AVAILABLE:
+        with quiet_output():
+            _AVAILABLE[key] = bool(ca.has_conic(plugin) if interface == "conic" else ca.has_nlpsol(plugin))
+    return _AVAILABLE[key]
+
+
+_QUIET_IPOPT = {"print_time": False, "ipopt": {"print_level": 0, "sb": "yes"}}
+
+SOLVERS: dict[str, SolverSpec] = {
+    spec.name: spec
+    for spec in (
+        SolverSpec(
+            "highs", "highs", "conic", frozenset({"lp", "qp"}),
+            {"highs": {"output_flag": False, "primal_feasibility_tolerance": 1e-9,
+                       "dual_feasibility_tolerance": 1e-9}},
+            note="HiGHS simplex (LP) / active set (QP), bundled with CasADi",
+        ),
+        SolverSpec(
+            "piqp", "piqp", "conic", frozenset({"lp", "qp"}),
+            {"piqp": {"verbose": False, "eps_abs": 1e-9, "eps_rel": 1e-10}},
+            note="PIQP proximal interior point, bundled with CasADi",
+        ),
+        SolverSpec(
+            "clp", "clp", "conic", frozenset({"lp"}),
+            {}, noisy=True,
+            note="COIN-OR CLP simplex (LP only), bundled with CasADi",
+        ),
+        SolverSpec(
+            "qpoases", "qpoases", "conic", frozenset({"lp", "qp"}),
+            {"printLevel": "none", "sparse": True, "schur": False, "max_schur": 100,
+             "nWSR": 100000, "error_on_fail": False},
+            lp_options={"hessian_type": "zero"}, noisy=True,
+            note="qpOASES online active set (sparse), bundled with CasADi",
+        ),
+        SolverSpec(
+            "osqp", "osqp", "conic", frozenset({"qp"}),
+            {"osqp": {"verbose": False, "eps_abs": 1e-7, "eps_rel": 1e-7, "max_iter": 200000,
+                      "polish": True}, "warm_start_primal": True},
+            note="OSQP first-order ADMM (QP only: it does not converge on the LP)",
+        ),
+        SolverSpec(
+            "ipopt", "ipopt", "nlpsol", frozenset({"nlp"}),
+            {**_QUIET_IPOPT, "ipopt": {**_QUIET_IPOPT["ipopt"], "tol": 1e-10, "constr_viol_tol": 1e-10,
+                                         "max_iter": 3000, "mu_strategy": "adaptive"}},
+            noisy=True,  # warns on stderr about fixed variables at a stop ("overconstrained")
+            note="Ipopt interior point with exact Hessian from CasADi, bundled with CasADi",
+        ),
+    )
+}
+
+
+def solver_spec(name: str, klass: str) -> SolverSpec:
+    """The adapter for solver ``name`` on a problem of class ``klass``.
+
+    Raises
+    ------
+    UnknownNameError
+        Unknown name, or a solver that does not accept ``klass``; the message lists valid ones.
+    SolverUnavailableError
+        The plugin is not installed on this machine.
+    """
+    valid = [n for n, s in SOLVERS.items() if klass in s.classes]
+    spec = SOLVERS.get(name)
+    if spec is None or klass not in spec.classes:
+        what = "unknown solver" if spec is None else f"solver {name!r} does not accept {klass.upper()} problems;"
+        raise UnknownNameError(
+            f"{what} {name!r} for a {klass.upper()}: choose one of {', '.join(valid)}"
+            if spec is None else f"{what} choose one of {', '.join(valid)}"
+        )
+    if not spec.available():
+        raise SolverUnavailableError(
+            f"solver {name!r} needs the CasADi plugin {spec.plugin!r}, which does not load here; "
+            f"reinstall casadi (pip install --force-reinstall casadi) or choose one of "
+            f"{', '.join(n for n in valid if SOLVERS[n].available())}"
+        )
+    return spec

@@ -1,0 +1,47 @@
+"""Map each solver's own status to jerkplan's three: solved, infeasible, failed.
+
+A profile is reported as solved only when the solver itself says so; its own text is kept as
+the message so nothing is hidden.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Mapping
+
+import numpy as np
+
+from .conic import ConicOutput
+from .result import FAILED, INFEASIBLE, SOLVED
+from .solvers import SolverSpec
+
+# Words in a solver's status text that mean "the problem has no feasible point".
+_INFEASIBLE_WORDS = ("infeasible", "infeas")
+# ... except these, which are about the dual (i.e. an unbounded primal) or a local stall.
+_NOT_PRIMAL_INFEASIBLE = ("dual infeasible", "dual_infeasible", "unbounded", "locally_infeasible_point")
+
+
+def classify(success: bool, text: str, finite: bool) -> str:
+    """jerkplan status from a solver's success flag, status text and finiteness of x."""
+    low = text.lower()
+    if success and finite:
+        return SOLVED
+    if any(w in low for w in _INFEASIBLE_WORDS) and not any(w in low for w in _NOT_PRIMAL_INFEASIBLE[:3]):
+        return INFEASIBLE
+    return FAILED
+
+
+def conic_status(spec: SolverSpec, out: ConicOutput) -> tuple[str, str]:
+    """Status and message of a conic solve."""
+    finite = bool(np.all(np.isfinite(out.x)))
+    status = classify(out.success, out.return_status, finite)
+    return status, f"{spec.name}: {out.return_status}"
+
+
+def nlp_status(spec: SolverSpec, stats: Mapping[str, Any], finite: bool) -> tuple[str, str]:
+    """Status and message of an nlpsol solve (Ipopt's return_status strings)."""
+    text = str(stats.get("return_status", "unknown"))
+    success = bool(stats.get("success", False))
+    status = classify(success, text, finite)
+    if text == "Infeasible_Problem_Detected":
+        status = INFEASIBLE
+    return status, f"{spec.name}: {text}"
