@@ -1,0 +1,20 @@
+"""Shared fixtures: built-in scenarios and small hand-made problems."""
+
+import numpy as np
+import pytest
+
+from problems import Problem, builtin_scenarios, load_scenario
+
+BUILTINS = sorted(builtin_scenarios())
+
+
+@pytest.fixture(scope="session")
+def scenarios():
+    return {name: load_scenario(name) for name in BUILTINS}
+
+
+def straight_road(v_max=5.0, length=100.0, ds=0.25, v0=0.5, a0=0.0, **kw):
+    """A long straight road with a constant limit and no obstacle."""
+    n = int(round(length / ds)) + 1
+    return Problem.uniform(ds, n, v_max=v_max, a_min=-1.0, a_max=1.0, j_min=-0.8, j_max=0.8, v0=v0, a0=a0,
+                           name="straight", **kw)
