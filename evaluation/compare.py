@@ -30,7 +30,7 @@ def write_comparison(results: Sequence, out_dir: str | Path, *, title: str | Non
     """Write ``compare.png`` (profiles + s-t panel) and ``metrics.csv`` into ``out_dir``."""
     out = Path(out_dir)
     problem = results[0].problem
-    fig = plot_comparison(results, title=title or f"{problem.name}: {problem.description}"[:110],
+    fig = plot_comparison(results, title=title or f"{problem.name}: {problem.description}",
                           st_panel=bool(problem.obstacles))
     written = save_figure(fig, out / "compare.png")
     written.append(write_csv(metrics_rows(results), out / "metrics.csv", METRIC_COLUMNS))

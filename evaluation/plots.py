@@ -2,10 +2,16 @@
 
 Colours follow the paper's comparison figure: LP blue, QP green, NLP red; the obstacle-filtered
 limit purple and the jerk-filtered limit orange, both dashed; limits black dashed.
+
+Figures made here put one shared legend below the axes (never on top of the data) and a
+wrapped title above them, so long scenario descriptions are not clipped. NaN jerks (undefined at
+a standstill jump) leave gaps; a plan that stops before the end of the path (infinite travel
+time) is drawn in the s-t plane up to the stop and then as a dotted "standing" line.
 """
 
 from __future__ import annotations
 
+import textwrap
 from pathlib import Path
 from typing import Sequence
 
@@ -22,13 +28,23 @@ LABELS = {"lp": "LP (filtered, eq. 16)", "qp": "QP (pseudo-jerk, eq. 9)", "nlp":
 LIMIT_STYLE = dict(color="black", linestyle="--", linewidth=1.0)
 OBSTACLE_STYLE = dict(color="tab:purple", linestyle="--", linewidth=1.3)
 FILTERED_STYLE = dict(color="tab:orange", linestyle="--", linewidth=1.3)
+OBSTACLE_TRACK_STYLE = dict(color="black", linewidth=3.0, alpha=0.7)
+
+#: Characters per line of a wrapped title.
+TITLE_WIDTH = 78
 
 plt.rcParams.update({"figure.dpi": 110, "savefig.dpi": 160, "font.size": 9, "axes.grid": True,
-                     "grid.alpha": 0.3, "legend.fontsize": 8, "legend.framealpha": 0.9})
+                     "grid.alpha": 0.3, "legend.fontsize": 8, "legend.framealpha": 0.9,
+                     "svg.hashsalt": "jerkplan", "pdf.compression": 6})
+
+_EXTRA_COLORS = ("tab:brown", "tab:pink", "tab:olive", "tab:cyan", "tab:gray")
 
 
 def color_of(result) -> str:
-    return COLORS.get(result.formulation, None) or f"C{hash(result.formulation) % 10}"
+    """The formulation's colour; other registered formulations get a stable extra colour."""
+    if result.formulation in COLORS:
+        return COLORS[result.formulation]
+    return _EXTRA_COLORS[sum(map(ord, result.formulation)) % len(_EXTRA_COLORS)]
 
 
 def label_of(result) -> str:
@@ -37,7 +53,42 @@ def label_of(result) -> str:
     return tag if result.solved else f"{tag} - {result.status.upper()}"
 
 
-def plot_profiles(results: Sequence, axes=None, *, title: str | None = None, show_filters: bool = True):
+def wrap_title(title: str | None, width: int = TITLE_WIDTH) -> str | None:
+    """``title`` wrapped to lines of at most ``width`` characters (existing newlines kept)."""
+    if not title:
+        return title
+    return "\n".join(textwrap.fill(part, width) for part in str(title).split("\n"))
+
+
+def unique_handles(axes) -> tuple[list, list]:
+    """Legend handles and labels of ``axes``, each label once, in drawing order."""
+    handles, labels, seen = [], [], set()
+    for ax in np.ravel(axes):
+        for h, lab in zip(*ax.get_legend_handles_labels()):
+            if lab and not lab.startswith("_") and lab not in seen:
+                seen.add(lab)
+                handles.append(h)
+                labels.append(lab)
+    return handles, labels
+
+
+def figure_legend(fig, axes, *, ncol: int = 3):
+    """One legend for the whole figure, below the axes (constrained layout makes room for it)."""
+    handles, labels = unique_handles(axes)
+    if handles:
+        return fig.legend(handles, labels, loc="outside lower center", ncol=min(ncol, len(handles)))
+    return None
+
+
+def finish_figure(fig, axes, title: str | None, *, ncol: int = 3) -> None:
+    """A wrapped title above the axes and one shared legend below them."""
+    if title:
+        fig.suptitle(wrap_title(title), fontsize=10)
+    figure_legend(fig, axes, ncol=ncol)
+
+
+def plot_profiles(results: Sequence, axes=None, *, title: str | None = None, show_filters: bool = True,
+                  legend: str | None = "auto"):
     """Velocity, acceleration and exact jerk against arc length in three rows.
 
     Parameters
@@ -47,17 +98,25 @@ def plot_profiles(results: Sequence, axes=None, *, title: str | None = None, sho
     axes : sequence of 3 Axes, optional
         Where to draw; a new figure otherwise.
     title : str, optional
+        Figure title (wrapped) for a new figure; the top axes' title when ``axes`` are given.
     show_filters : bool
         Draw the obstacle-filtered and jerk-filtered limits (from the results that carry them).
+    legend : {"auto", "figure", "axes", None}
+        ``"figure"``: one legend below the axes; ``"axes"``: in the velocity axes; ``None``:
+        none (the caller assembles it, see :func:`finish_figure`). ``"auto"`` is ``"figure"``
+        for a new figure and ``"axes"`` otherwise.
 
     Returns
     -------
     (Figure, ndarray of Axes)
     """
-    if axes is None:
-        fig, axes = plt.subplots(3, 1, figsize=(7.0, 7.2), sharex=True, constrained_layout=True)
+    new_figure = axes is None
+    if new_figure:
+        fig, axes = plt.subplots(3, 1, figsize=(7.0, 7.6), sharex=True, layout="constrained")
     else:
         fig = axes[0].figure
+    if legend == "auto":
+        legend = "figure" if new_figure else "axes"
     problem = results[0].problem
     s = problem.s
     ax_v, ax_a, ax_j = axes
@@ -74,72 +133,111 @@ def plot_profiles(results: Sequence, axes=None, *, title: str | None = None, sho
         ax_v.plot(s, r.v, **kw)
         ax_a.plot(s, r.a, **kw)
         ax_j.plot(s, r.jerk, **kw)
-    ax_a.plot(s, problem.a_max, label="limits", **LIMIT_STYLE)
+    ax_a.plot(s, problem.a_max, label="limits $a_{\\min}, a_{\\max}, j_{\\min}, j_{\\max}$", **LIMIT_STYLE)
     ax_a.plot(s, problem.a_min, **LIMIT_STYLE)
-    ax_j.plot(s, problem.j_max, label="limits", **LIMIT_STYLE)
+    ax_j.plot(s, problem.j_max, **LIMIT_STYLE)
     ax_j.plot(s, problem.j_min, **LIMIT_STYLE)
     ax_v.set_ylabel("velocity $v$ [m/s]")
     ax_a.set_ylabel("acceleration $a$ [m/s$^2$]")
     ax_j.set_ylabel("exact jerk $\\frac{da}{ds}\\sqrt{b}$ [m/s$^3$]")
     ax_j.set_xlabel("arc length $s$ [m]")
-    ax_v.set_ylim(bottom=0, top=max(1.0, float(np.max(problem.v_limit)) * 1.18))
+    finite_v = [r.v[np.isfinite(r.v)] for r in results]
+    v_top = max([float(np.max(problem.v_limit))] + [float(np.max(v)) for v in finite_v if v.size])
+    ax_v.set_ylim(bottom=0, top=max(1.0, v_top * 1.08))
     amax = max(float(np.max(problem.a_max)), -float(np.min(problem.a_min)))
-    ax_a.set_ylim(-1.35 * amax, 1.35 * amax)
+    finite_a = np.concatenate([r.a[np.isfinite(r.a)] for r in results] + [np.zeros(1)])
+    aspan = max(1.2 * amax, 1.05 * float(np.max(np.abs(finite_a))))
+    ax_a.set_ylim(-aspan, aspan)
     jmax = max(float(np.max(problem.j_max)), -float(np.min(problem.j_min)))
-    finite_j = np.concatenate([r.jerk[np.isfinite(r.jerk)] for r in results] or [np.zeros(1)])
-    jspan = max(1.35 * jmax, 1.1 * float(np.max(np.abs(finite_j))) if finite_j.size else 0.0)
+    finite_j = np.concatenate([r.jerk[np.isfinite(r.jerk)] for r in results] + [np.zeros(1)])
+    jspan = max(1.2 * jmax, 1.05 * float(np.max(np.abs(finite_j))))
     ax_j.set_ylim(-jspan, jspan)
-    ax_v.legend(loc="upper left", ncol=2)
-    ax_a.legend(loc="lower left", ncol=2)
-    ax_j.legend(loc="lower left", ncol=2)
     ax_j.set_xlim(s[0], s[-1])
-    if title:
-        ax_v.set_title(title)
+    for ax in (ax_v, ax_a):
+        ax.tick_params(labelbottom=True)
+    if legend == "figure":
+        finish_figure(fig, axes, title)
+    else:
+        if legend == "axes":
+            handles, labels = unique_handles(axes)
+            ax_v.legend(handles, labels, loc="best", fontsize=7)
+        if title:
+            if new_figure:
+                fig.suptitle(wrap_title(title), fontsize=10)
+            else:
+                ax_v.set_title(wrap_title(title))
     return fig, np.asarray(axes)
 
 
-def plot_st(results: Sequence, ax=None, *, title: str | None = None):
-    """The s-t plane: each profile's trajectory and every obstacle's segment."""
+def plot_st(results: Sequence, ax=None, *, title: str | None = None, legend: str | None = "auto"):
+    """The s-t plane: each profile's trajectory and every obstacle's segment.
+
+    A plan that stops for good (infinite arrival time) is drawn up to the stop, then as a
+    dotted horizontal line at the position where it stands. ``legend``: ``"auto"``/``"axes"``
+    draws one in the axes, ``None`` none.
+    """
     if ax is None:
-        fig, ax = plt.subplots(figsize=(7.0, 3.0), constrained_layout=True)
+        fig, ax = plt.subplots(figsize=(7.0, 3.2), layout="constrained")
     problem = results[0].problem
     t_max = 0.0
+    for o in problem.obstacles:
+        t_max = max(t_max, o.t_out)
+    stalled = []
     for r in results:
         finite = np.isfinite(r.t)
         if r.solved and finite.any():
             ax.plot(r.t[finite], r.s[finite], color=color_of(r), linewidth=1.6, label=label_of(r))
             t_max = max(t_max, float(r.t[finite][-1]))
+            if not finite.all():
+                stalled.append((r, float(r.t[finite][-1]), float(r.s[finite][-1])))
+    t_end = 1.08 * t_max if t_max > 0 else 1.0
+    for r, t_stop, s_stop in stalled:
+        ax.plot([t_stop, t_end], [s_stop, s_stop], color=color_of(r), linewidth=1.2, linestyle=":")
+    if stalled:  # one generic legend entry for all "standing" lines
+        ax.plot([], [], color="gray", linewidth=1.2, linestyle=":", label="standing still (arrival time $\\infty$)")
     for k, o in enumerate(problem.obstacles):
-        ax.plot([o.t_in, o.t_out], [o.s_in, o.s_out], color="black", linewidth=3.0, alpha=0.7,
-                label="obstacle" if k == 0 else None)
-        t_max = max(t_max, o.t_out)
+        ax.plot([o.t_in, o.t_out], [o.s_in, o.s_out], label="obstacle $s_{obs}(t)$" if k == 0 else None,
+                **OBSTACLE_TRACK_STYLE)
     ax.set_xlabel("time $t$ [s]")
     ax.set_ylabel("arc length $s$ [m]")
-    ax.set_xlim(0, t_max * 1.05 if t_max > 0 else 1.0)
-    ax.set_ylim(problem.s[0], problem.s[-1] * 1.02)
-    ax.legend(loc="lower right")
+    ax.set_xlim(0, t_end)
+    ax.set_ylim(problem.s[0], problem.s[-1] + 0.03 * problem.length)
+    if legend in ("auto", "axes"):
+        handles, labels = unique_handles([ax])
+        if handles:
+            ax.legend(handles, labels, loc="lower right", fontsize=7)
     if title:
-        ax.set_title(title)
+        ax.set_title(wrap_title(title))
     return ax.figure, ax
 
 
 def plot_comparison(results: Sequence, *, title: str | None = None, st_panel: bool = False):
-    """:func:`plot_profiles`, plus an s-t panel below when ``st_panel`` (the paper's Fig. 4 + s-t)."""
+    """:func:`plot_profiles`, plus an s-t panel below when ``st_panel`` (the paper's Fig. 4 + s-t).
+
+    One legend below all panels, the title wrapped above them.
+    """
     if not st_panel:
-        return plot_profiles(results, title=title)[0]
-    fig = plt.figure(figsize=(7.0, 9.4), constrained_layout=True)
-    gs = fig.add_gridspec(4, 1, height_ratios=[1, 1, 1, 0.9])
+        return plot_profiles(results, title=title, legend="figure")[0]
+    fig = plt.figure(figsize=(7.0, 10.0), layout="constrained")
+    gs = fig.add_gridspec(4, 1, height_ratios=[1, 1, 1, 0.95])
     ax0 = fig.add_subplot(gs[0])
     axes = [ax0, fig.add_subplot(gs[1], sharex=ax0), fig.add_subplot(gs[2], sharex=ax0)]
-    plot_profiles(results, axes=axes, title=title)
-    plot_st(results, ax=fig.add_subplot(gs[3]))
+    plot_profiles(results, axes=axes, legend=None)
+    _, ax_st = plot_st(results, ax=fig.add_subplot(gs[3]), legend=None)
+    finish_figure(fig, [*axes, ax_st], title)
     return fig
 
 
 def save_figure(fig, path: str | Path, *, pdf: bool = False) -> list[Path]:
-    """Save ``fig`` as PNG at ``path`` (and a PDF beside it); atomic; closes the figure."""
+    """Save ``fig`` as PNG at ``path`` (and a PDF beside it); atomic; closes the figure.
+
+    Metadata that changes between runs (creation date) is left out, so the files are
+    reproducible.
+    """
     path = Path(path)
-    written = [atomic_write(path, lambda tmp: fig.savefig(tmp, format=path.suffix.lstrip(".") or "png"))]
+    fmt = path.suffix.lstrip(".") or "png"
+    meta = {"Software": None} if fmt == "png" else None
+    written = [atomic_write(path, lambda tmp: fig.savefig(tmp, format=fmt, metadata=meta))]
     if pdf:
         pdf_path = path.with_suffix(".pdf")
         written.append(atomic_write(pdf_path, lambda tmp: fig.savefig(tmp, format="pdf",

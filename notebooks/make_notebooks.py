@@ -1,0 +1,219 @@
+"""Write the notebooks of this folder from the cell lists below (without outputs).
+
+Run ``python notebooks/make_notebooks.py`` after editing a cell here; ``make notebooks``
+executes them in place for a reader who wants the outputs.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import nbformat
+from nbformat.v4 import new_code_cell, new_markdown_cell, new_notebook
+
+HERE = Path(__file__).resolve().parent
+
+SETUP = '''\
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path.cwd().parent          # the notebooks run in notebooks/; the repository is one level up
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))  # for the figure scripts in figures/
+
+import matplotlib
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+from IPython.display import Image, Markdown, display
+
+from problems import Obstacle, Problem, load_scenario, velocity_limit_filter, jerk_filter_problem
+from formulations import FORMULATIONS, register, solve
+from evaluation.compare import compare
+from evaluation.plots import plot_comparison, plot_profiles, plot_st
+from evaluation.tables import SUMMARY_COLUMNS, TIMING_COLUMNS, machine_info, markdown, summary_row, timing_table
+
+OUT = Path(tempfile.mkdtemp(prefix="jerkplan-nb-"))  # figure files of this session go here
+%matplotlib inline'''
+
+NB01 = [
+    ("md", "# 01 - Reproducing the paper\n\n"
+           "*Jerk-constrained velocity planning for an autonomous vehicle: linear programming approach* "
+           "solves the jerk-limited speed planning problem on an arc-length grid three ways: the exact "
+           "non-convex NLP (eq. 5), the pseudo-jerk QP (eq. 9) and the filtered LP (eq. 16). This notebook "
+           "walks through the paper with the package: the problem, the two filters, the three formulations, "
+           "the comparison figure and the timing table. Every cell calls the package; no algorithm is "
+           "re-implemented here."),
+    ("code", SETUP),
+    ("md", "## The problem\n\nThe paper's Section IV setup (the authors' *Normal* scenario): N = 300 points, "
+           "ds = 0.1 m, speed zones 3 / 5 / 4 m/s, a in [-1, 1] m/s^2, j in [-0.8, 0.8] m/s^3, v0 = 0.5 m/s, "
+           "and an obstacle cutting in ahead at 2 m/s."),
+    ("code", 'problem = load_scenario("paper")\n'
+             'print(problem.description)\n'
+             'print(f"N = {problem.n}, length = {problem.length:g} m, obstacles: {problem.obstacles}")'),
+    ("md", "## Velocity-limit filter (Section III.A, Fig. 1)\n\nThe obstacle becomes a lower speed limit: "
+           "`v_alpha` from `s_alpha` (gap below `d_alpha`), the obstacle's speed from `s_beta` (gap below "
+           "`d_beta`)."),
+    ("code", 'obstacle_filter = velocity_limit_filter(problem)\n'
+             'event = obstacle_filter.events[0]\n'
+             'print(f"s_alpha = {event.s_alpha:.2f} m at t = {event.t_alpha:.2f} s -> v_alpha = {event.v_alpha:.3f} m/s")\n'
+             'print(f"s_beta  = {event.s_beta:.2f} m at t = {event.t_beta:.2f} s -> v_beta  = {event.v_beta:.3f} m/s")\n'
+             'from figures import fig1_velocity_limit_filter\n'
+             'display(Image(filename=str(fig1_velocity_limit_filter.main(out_dir=OUT)[0])))'),
+    ("md", "## Jerk filter (Section III.B, Figs. 2 and 3)\n\nA forward pass under `a_max`, `j_max` and a "
+           "backward pass under `a_min`, `j_min`; their minimum `v_f` is the LP's ceiling and the reference "
+           "velocity of its linearised jerk constraint."),
+    ("code", 'jf = jerk_filter_problem(problem, obstacle_filter.v_limit)\n'
+             'print("feasible:", jf.feasible, "| max v_f =", round(float(jf.v.max()), 3), "m/s")\n'
+             'from figures import fig2_jerk_filter, fig3_filtered_profile\n'
+             'display(Image(filename=str(fig2_jerk_filter.main(out_dir=OUT)[0])))\n'
+             'display(Image(filename=str(fig3_filtered_profile.main(out_dir=OUT)[0])))'),
+    ("md", "## The three formulations\n\n`solve(problem, name)` with the registry names `nlp`, `qp`, `lp`; "
+           "every result is measured on the *exact* constraints."),
+    ("code", 'for name, f in FORMULATIONS.items():\n'
+             '    print(f"{name:4s} {f.description} (default solver {f.default_solver})")\n'
+             'results = compare(problem, ("nlp", "qp", "lp"))\n'
+             'display(Markdown(markdown([summary_row(r) for r in results], SUMMARY_COLUMNS)))'),
+    ("md", "## The comparison figure (Fig. 4)\n\nThe LP's exact jerk stays within +-0.8 m/s^3 by construction; "
+           "the QP only discourages the pseudo-jerk and is much slower; the NLP (Ipopt, started from the LP) "
+           "is a little faster than the LP."),
+    ("code", 'fig = plot_comparison(results, title="paper scenario: NLP vs QP vs LP", st_panel=True)\n'
+             'plt.show()'),
+    ("md", "## Timing\n\nMedian of repeated solves after a warm-up (CasADi build excluded). `make figures` "
+           "writes the full table (20 runs) to `figures/table_timing.md`; here a short run keeps the notebook "
+           "fast."),
+    ("code", 'rows = timing_table(problem, ("lp", "qp", "nlp"), runs=5, warmup=1)\n'
+             'display(Markdown(markdown(rows, TIMING_COLUMNS)))\n'
+             'info = machine_info()\n'
+             'print({k: info[k] for k in ("platform", "cpu_count", "python", "numpy", "casadi")})'),
+]
+
+NB02 = [
+    ("md", "# 02 - The five public scenarios\n\nThe authors' public code ships five scenarios: *Normal*, "
+           "*Accelerate*, *Stop*, *Wait* and *ZeroMaximum*. Each is solved by the three formulations; a "
+           "travel time of `inf` means the plan stops before the end of the path (a static obstacle "
+           "ahead), drawn dotted in the s-t plane."),
+    ("code", SETUP),
+    ("code", 'from figures._common import PUBLIC_SCENARIOS\n'
+             'problems = {name: load_scenario(name) for name in PUBLIC_SCENARIOS}\n'
+             'for name, p in problems.items():\n'
+             '    print(f"{name:13s} {p.description}")'),
+    ("code", 'results = {name: compare(p, ("nlp", "qp", "lp")) for name, p in problems.items()}\n'
+             'rows = [summary_row(r) for rs in results.values() for r in rs]\n'
+             'display(Markdown(markdown(rows, SUMMARY_COLUMNS)))'),
+    ("md", "## Velocity profiles side by side"),
+    ("code", 'fig, axes = plt.subplots(3, 5, figsize=(18, 8), sharex=True, sharey="row", layout="constrained")\n'
+             'for col, (name, rs) in enumerate(results.items()):\n'
+             '    plot_profiles(rs, axes=axes[:, col], legend=None)\n'
+             '    axes[0, col].set_title(name)\n'
+             'handles, labels = axes[0, 0].get_legend_handles_labels()\n'
+             'fig.legend(handles, labels, loc="outside lower center", ncol=6)\n'
+             'plt.show()'),
+    ("md", "## s-t planes"),
+    ("code", 'fig, axes = plt.subplots(1, 5, figsize=(18, 3.6), layout="constrained")\n'
+             'for ax, (name, rs) in zip(axes, results.items()):\n'
+             '    plot_st(rs, ax=ax, title=name, legend=None)\n'
+             'plt.show()'),
+    ("md", "Observations: in *Stop* and *ZeroMaximum* every formulation ends at a standstill in front of the "
+           "static obstacle. In *Wait* the velocity-limit filter ignores the obstacle (it cuts in behind the "
+           "reference trajectory at the limit); the LP and NLP are indeed ahead of it, but the slower QP is "
+           "not and overlaps it (negative `min_obstacle_gap_m`): the filter's decision is only valid for a "
+           "plan that follows the limit closely."),
+]
+
+NB03 = [
+    ("md", "# 03 - Changing one thing\n\nHow a researcher changes the problem and compares: a new speed zone, "
+           "a curve, a second obstacle, another solver, another `w_smooth`, and a new formulation in the "
+           "registry. `Problem` is immutable; `Problem.replace(...)` returns a validated copy."),
+    ("code", SETUP),
+    ("code", 'base = load_scenario("paper")\n'
+             's = base.s\n'
+             'def table(results):\n'
+             '    display(Markdown(markdown([summary_row(r) for r in results], SUMMARY_COLUMNS)))'),
+    ("md", "## A new speed zone\n\nA 2.5 m/s zone on 21-26 m (e.g. a crossing)."),
+    ("code", 'v_max = np.array(base.v_max)\n'
+             'v_max[(s >= 21.0) & (s < 26.0)] = 2.5\n'
+             'zone = base.replace(v_max=v_max, name="zone", description="paper + a 2.5 m/s zone on 21-26 m")\n'
+             'results = compare(zone)\n'
+             'table(results)\n'
+             'plot_comparison(results, title=zone.description, st_panel=True); plt.show()'),
+    ("md", "## A curve\n\nCurvature `kappa` (1/m) with a lateral-acceleration limit lowers the limit to "
+           "`sqrt(a_lat_max / |kappa|)` (the paper's Section V)."),
+    ("code", 'kappa = 0.25 * np.exp(-((s - 24.0) / 1.5) ** 2)\n'
+             'curve = base.replace(kappa=kappa, a_lat_max=1.0, name="curve",\n'
+             '                     description="paper + a curve at 24 m (kappa up to 0.25 1/m, a_lat <= 1 m/s^2)")\n'
+             'print("lowest limit in the curve:", round(float(curve.v_limit[(s > 20) & (s < 28)].min()), 3), "m/s")\n'
+             'results = compare(curve)\n'
+             'table(results)\n'
+             'plot_comparison(results, title=curve.description, st_panel=True); plt.show()'),
+    ("md", "## A second obstacle\n\nThe velocity-limit filter handles every obstacle (the authors' code "
+           "handles one): the new limit is the minimum over all of them."),
+    ("code", 'second = Obstacle(s_in=24.0, t_in=6.0, t_out=14.0, v=0.5)\n'
+             'two = base.replace(obstacles=base.obstacles + (second,), name="two_obstacles",\n'
+             '                   description="paper + a second, slower obstacle at 24 m from t = 6 s")\n'
+             'for ev in velocity_limit_filter(two).events:\n'
+             '    print(ev.obstacle, "ignored" if ev.ignored else f"s_alpha = {ev.s_alpha}, s_beta = {ev.s_beta}")\n'
+             'results = compare(two)\n'
+             'table(results)\n'
+             'plot_comparison(results, title=two.description, st_panel=True); plt.show()'),
+    ("md", "## Another solver\n\nThe filtered LP with each LP solver bundled with CasADi (same optimum, "
+           "different times)."),
+    ("code", 'from formulations import SOLVERS\n'
+             'rows = []\n'
+             'for name in FORMULATIONS["lp"].solvers:\n'
+             '    if SOLVERS[name].available():\n'
+             '        r = solve(base, "lp", solver=name)\n'
+             '        rows.append(dict(solver=name, status=r.status, objective=r.objective,\n'
+             '                         travel_time_s=r.metrics.travel_time_s, total_ms=1e3 * r.total_time))\n'
+             'display(Markdown(markdown(rows, ["solver", "status", "objective", "travel_time_s", "total_ms"])))'),
+    ("md", "## Another `w_smooth`\n\nThe pseudo-jerk weight of the QP: 500 in the paper, 1.0 and 20 in the "
+           "authors' later code. Smaller weights drive faster but violate the exact jerk limit."),
+    ("code", 'qps = [solve(base, "qp", w_smooth=w) for w in (500.0, 20.0, 1.0)]\n'
+             'rows = [dict(w_smooth=r.extras["w_smooth"], travel_time_s=r.metrics.travel_time_s,\n'
+             '             max_jerk=r.metrics.max_jerk, min_jerk=r.metrics.min_jerk,\n'
+             '             jerk_violation=r.metrics.max_jerk_violation) for r in qps]\n'
+             'display(Markdown(markdown(rows, list(rows[0]))))'),
+    ("md", "## A new formulation in the registry\n\nSubclass a formulation (or `formulations.Formulation` for a "
+           "new one: implement `_compile` and `_solve`) and decorate it with `register`. Here: the filtered "
+           "LP with the authors' later objective `-sum b / max(v_max, 0.1)^2` as its default."),
+    ("code", 'from formulations.lp import FilteredLP\n'
+             '\n'
+             '@register\n'
+             'class NormalizedLP(FilteredLP):\n'
+             '    name = "lp_normalized"\n'
+             '    description = "filtered LP with the objective -sum b / max(v_max, 0.1)^2 (authors\' later code)"\n'
+             '    defaults = {"objective": "normalized"}\n'
+             '\n'
+             'print(list(FORMULATIONS))\n'
+             'results = compare(base, ("lp", "lp_normalized"))\n'
+             'table(results)\n'
+             'plot_comparison(results, title="filtered LP: -sum b vs normalized objective", st_panel=True); plt.show()'),
+]
+
+
+def build(cells) -> nbformat.NotebookNode:
+    nb = new_notebook(cells=[new_markdown_cell(src) if kind == "md" else new_code_cell(src) for kind, src in cells])
+    nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3", "language": "python"}
+    nb.metadata["language_info"] = {"name": "python"}
+    for i, cell in enumerate(nb.cells):  # stable ids: regenerating gives the same files
+        cell["id"] = f"cell-{i:02d}"
+    return nb
+
+
+NOTEBOOKS = {"01_reproduce_paper.ipynb": NB01, "02_scenarios.ipynb": NB02, "03_extend.ipynb": NB03}
+
+
+def main() -> list[Path]:
+    written = []
+    for name, cells in NOTEBOOKS.items():
+        path = HERE / name
+        nbformat.validate(nb := build(cells))
+        path.write_text(nbformat.writes(nb) + "\n", encoding="utf-8")
+        written.append(path)
+    return written
+
+
+if __name__ == "__main__":
+    for p in main():
+        print(f"wrote {p}")

@@ -1,0 +1,81 @@
+"""The figure scripts write non-empty PNG/PDF files and tables with real numbers."""
+
+from __future__ import annotations
+
+import csv
+import math
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+
+def _check_png(path: Path) -> None:
+    assert path.is_file() and path.stat().st_size > 1000, path
+    assert path.read_bytes()[:8] == PNG_SIGNATURE, f"{path} is not a PNG"
+
+
+def test_fig1_writes_png_and_pdf(tmp_path):
+    from figures import fig1_velocity_limit_filter
+
+    written = fig1_velocity_limit_filter.main(out_dir=tmp_path)
+    assert {p.name for p in written} == {"fig1_velocity_limit_filter.png", "fig1_velocity_limit_filter.pdf"}
+    assert all(p.parent == tmp_path for p in written)
+    _check_png(tmp_path / "fig1_velocity_limit_filter.png")
+    assert (tmp_path / "fig1_velocity_limit_filter.pdf").read_bytes()[:5] == b"%PDF-"
+
+
+def test_fig4_writes_compare_paper(tmp_path):
+    from figures import fig4_compare
+
+    names = {p.name for p in fig4_compare.main(out_dir=tmp_path)}
+    assert {"fig4_compare.png", "fig4_compare.pdf", "compare_paper.png"} <= names
+    _check_png(tmp_path / "compare_paper.png")
+    _check_png(tmp_path / "fig4_compare.png")
+
+
+def test_timing_table(tmp_path):
+    from figures import table_timing
+
+    written = table_timing.main(out_dir=tmp_path, runs=3)
+    rows = list(csv.DictReader((tmp_path / "table_timing.csv").open()))
+    assert [r["formulation"] for r in rows] == ["lp", "qp", "nlp"]
+    for r in rows:
+        assert r["status"] == "solved"
+        assert float(r["median_total_ms"]) > 0
+        assert 0 < float(r["filter_share_pct"]) < 100
+        assert int(r["cpu_count"]) >= 1 and r["casadi"]
+    text = (tmp_path / "table_timing.md").read_text()
+    assert "| lp |" in text and "| qp |" in text and "| nlp |" in text
+    assert "casadi:" in text and "cpu_count:" in text
+    assert {p.name for p in written} == {"table_timing.md", "table_timing.csv"}
+
+
+def test_scenario_tables_handle_a_stop(tmp_path):
+    from figures import scenarios
+
+    scenarios.main(out_dir=tmp_path, scenarios=("stop",), runs=1)
+    _check_png(tmp_path / "scenario_stop.png")
+    rows = list(csv.DictReader((tmp_path / "table_scenario_stop.csv").open()))
+    assert {r["formulation"] for r in rows} == {"nlp", "qp", "lp"}
+    for r in rows:
+        assert math.isinf(float(r["travel_time_s"]))  # the plan stops in front of the static obstacle
+        assert float(r["stops_at_s"]) > 0
+        assert float(r["solve_time_ms"]) > 0
+    lp = next(r for r in rows if r["formulation"] == "lp")
+    assert float(lp["max_abs_jerk"]) <= 0.8 + 1e-6
+    assert "inf (stops)" in (tmp_path / "table_scenario_stop.md").read_text()
+
+
+def test_make_all_lists_every_script():
+    from figures import make_all
+
+    for name in make_all.SCRIPTS:
+        module = __import__(f"figures.{name}", fromlist=["main"])
+        assert callable(module.main)
