@@ -60,6 +60,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     sub.add_parser("scenarios", help="list the built-in scenarios")
     sub.add_parser("solvers", help="list formulations and the solvers each accepts, with availability")
+    from . import bench
+    bench.add_parser(sub)
     return p
 
 

@@ -33,6 +33,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import casadi as ca
 import numpy as np
 
 from .problem import Problem
@@ -109,6 +110,85 @@ def _braking_rollout(ds: np.ndarray, v0: float, a0: float, a_min: np.ndarray,
     return out
 
 
+class _CompiledPasses:
+    """Forward + backward pass for ``n`` points as one expanded CasADi SX function.
+
+    The step is exactly :func:`_pass`'s arithmetic (same operations in the same order, IEEE
+    ``fmin``/``fmax``/``pow``), unrolled by ``mapaccum`` and evaluated through a preallocated
+    buffer, so a call costs microseconds instead of a Python loop over N points. Results equal
+    :func:`_pass` bit for bit on the built-in scenarios (tests/test_bench.py checks it).
+    """
+
+    def __init__(self, n: int):
+        m = n - 1
+        v, a = ca.SX.sym("v"), ca.SX.sym("a")
+        h, jm, al, vc = (ca.SX.sym(k) for k in ("h", "jm", "al", "vc"))
+        dt = ca.fmin(h / ca.fmax(v, _V_EPS), (6.0 * h / jm) ** (1.0 / 3.0))
+        j = ca.fmin(jm, (al - a) / dt)
+        vn = v + a * dt + 0.5 * j * dt * dt
+        an = a + j * dt
+        over, under = vn > vc, vn < 0.0
+        vo = ca.if_else(over, vc, ca.if_else(under, 0.0, vn))
+        ao = ca.if_else(over, 0.0, ca.if_else(under, 0.0, an))
+        step = ca.Function("jerk_step", [ca.vertcat(v, a), ca.vertcat(h, jm, al, vc)], [ca.vertcat(vo, ao)])
+        acc = step.mapaccum("jerk_pass", m)
+        # inputs: [v0, a0] and rows ds, j_max[:-1], a_max[1:], v_lim[1:], ds[::-1], -j_min[::-1][:-1], -a_min[::-1][1:]
+        x0 = ca.MX.sym("x0", 2)
+        data = ca.MX.sym("data", 7, m)
+        fw = acc(x0, ca.vertcat(data[0:4, :]))
+        v_fw = ca.horzcat(x0[0], fw[0, :])  # 1 x n
+        rev = list(range(n - 1, -1, -1))
+        v_fw_r = v_fw[0, rev]
+        bw = acc(ca.vertcat(v_fw_r[0, 0], 0.0), ca.vertcat(data[4:7, :], v_fw_r[0, 1:]))
+        f = ca.Function("jerk_passes", [x0, data], [fw, bw]).expand()
+        self.n = n
+        self._x0 = np.zeros(2)
+        self._data = np.zeros((7, m), order="F")
+        self._fw = np.zeros((2, m), order="F")
+        self._bw = np.zeros((2, m), order="F")
+        self._buf, self._eval = f.buffer()
+        self._buf.set_arg(0, memoryview(self._x0))
+        self._buf.set_arg(1, memoryview(self._data.reshape(-1, order="F")))
+        self._buf.set_res(0, memoryview(self._fw.reshape(-1, order="F")))
+        self._buf.set_res(1, memoryview(self._bw.reshape(-1, order="F")))
+        self._fn = f  # keep the function alive with its buffer
+
+    def __call__(self, ds, v_limit, v0, a0, a_min, a_max, j_min, j_max):
+        d = self._data
+        self._x0[0], self._x0[1] = v0, a0
+        d[0] = ds
+        d[1] = j_max[:-1]
+        d[2] = a_max[1:]
+        d[3] = v_limit[1:]
+        d[4] = ds[::-1]
+        d[5] = j_min[:0:-1]
+        d[5] *= -1.0
+        d[6] = a_min[-2::-1]
+        d[6] *= -1.0
+        self._eval()
+        n = self.n
+        v_fw, a_fw = np.empty(n), np.empty(n)
+        v_fw[0], a_fw[0] = v0, a0
+        v_fw[1:], a_fw[1:] = self._fw[0], self._fw[1]
+        v_bw_r, a_bw_r = np.empty(n), np.empty(n)
+        v_bw_r[0], a_bw_r[0] = v_fw[-1], 0.0
+        v_bw_r[1:], a_bw_r[1:] = self._bw[0], self._bw[1]
+        return v_fw, a_fw, v_bw_r[::-1].copy(), -a_bw_r[::-1]
+
+
+_COMPILED: dict[int, _CompiledPasses] = {}
+
+
+def _passes(ds, v_limit, v0, a0, a_min, a_max, j_min, j_max):
+    """Forward and backward passes (compiled once per grid size)."""
+    n = len(v_limit)
+    prog = _COMPILED.get(n)
+    if prog is None:
+        prog = _COMPILED[n] = _CompiledPasses(n)
+    return prog(ds, v_limit, float(v0), float(a0), np.asarray(a_min, dtype=float), np.asarray(a_max, dtype=float),
+                np.asarray(j_min, dtype=float), np.asarray(j_max, dtype=float))
+
+
 def jerk_filter(s: np.ndarray, v_limit: np.ndarray, v0: float, a0: float, a_min: np.ndarray,
                 a_max: np.ndarray, j_min: np.ndarray, j_max: np.ndarray) -> JerkFilterResult:
     """Forward/backward jerk filter of the speed limit ``v_limit`` on the grid ``s``.
@@ -131,10 +211,10 @@ def jerk_filter(s: np.ndarray, v_limit: np.ndarray, v0: float, a0: float, a_min:
     s = np.asarray(s, dtype=float)
     v_limit = np.asarray(v_limit, dtype=float)
     ds = np.diff(s)
-    v_fw, a_fw = _pass(ds, v_limit, v0, a0, a_max, j_max)
-    # Backward: the same pass on the reversed forward profile.
-    v_bw_r, a_bw_r = _pass(ds[::-1], v_fw[::-1], float(v_fw[-1]), 0.0, -a_min[::-1], -j_min[::-1])
-    v_bw, a_bw = v_bw_r[::-1].copy(), -a_bw_r[::-1]
+    # Forward pass, then backward = the same pass on the reversed forward profile
+    # (_pass(ds[::-1], v_fw[::-1], v_fw[-1], 0, -a_min[::-1], -j_min[::-1]) reversed back, with the
+    # accelerations negated), both compiled (see _CompiledPasses).
+    v_fw, a_fw, v_bw, a_bw = _passes(ds, v_limit, v0, a0, a_min, a_max, j_min, j_max)
 
     if v_bw[0] >= v0 - 1e-12:
         v = np.minimum(v_fw, v_bw)

@@ -1,0 +1,501 @@
+"""``jerkplan bench``: every formulation x solver, the paper's baselines, scaling, receding horizon.
+
+Writes ``<out>/results.csv`` (one row per scenario x N x formulation x solver x mode),
+``<out>/report.md`` (machine, versions, tables, ratios to the baselines, speed targets with
+PASS/MISS and the measured figure) and ``figures/bench_scaling.png``.
+
+Timing: each configuration is run once as a warm-up (which also compiles it: ``build_ms``),
+then ``runs`` times; ``median_ms``/``min_ms``/``max_ms`` are over those runs of *filters +
+solve* (:attr:`formulations.Result.total_time`: the filters, the evaluation of the compiled
+problem data and the solver call; not the metric evaluation that ``solve`` also does, which
+is reported apart as ``call_ms``, the wall time of the whole ``solve()`` call).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import platform
+import time
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+COLUMNS = ("scenario", "n", "formulation", "solver", "mode", "median_ms", "min_ms", "max_ms", "runs", "build_ms",
+           "objective", "travel_time_s", "max_jerk_violation", "status", "call_ms", "solver_ms", "note")
+
+NOT_INSTALLED = "not installed"
+
+
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    """Register the ``bench`` sub-command."""
+    b = subparsers.add_parser("bench", help="benchmark formulations x solvers against the paper's baselines")
+    b.add_argument("--quick", action="store_true", help="one scenario, few runs, small scaling (< 1 min)")
+    b.add_argument("--out", type=Path, default=Path("bench"), help="output folder (default: bench/)")
+    b.add_argument("--runs", type=int, default=None, help="timed runs per configuration (default 30; quick 5)")
+    b.add_argument("--figure", type=Path, default=None,
+                   help="scaling figure (default: figures/bench_scaling.png; quick: <out>/bench_scaling.png)")
+    b.add_argument("--no-progress", action="store_true", help="no progress bar")
+    b.set_defaults(handler=_cmd_bench)
+    return b
+
+
+def _cmd_bench(args) -> int:
+    paths = run(quick=args.quick, out=args.out, runs=args.runs, figure=args.figure, progress=not args.no_progress)
+    for p in paths:
+        print(f"wrote {p}")
+    return 0
+
+
+# ----------------------------------------------------------------------------- timing helpers
+def _stats(times: Sequence[float]) -> dict[str, float]:
+    t = np.asarray(times) * 1e3
+    return {"median_ms": float(np.median(t)), "min_ms": float(t.min()), "max_ms": float(t.max()), "runs": len(t)}
+
+
+def _adaptive_runs(first_s: float, runs: int, budget_s: float) -> int:
+    return int(max(1, min(runs, budget_s / max(first_s, 1e-6))))
+
+
+def _time_solve(problem, formulation: str, solver: str | None, runs: int, budget_s: float, **opts) -> dict[str, Any]:
+    from formulations import solve
+
+    t0 = time.perf_counter()
+    r = solve(problem, formulation, solver=solver, **opts)  # warm-up (compiles)
+    first = time.perf_counter() - t0
+    build = r.build_time
+    k = _adaptive_runs(first, runs, budget_s)
+    totals, calls, solver_only = [], [], []
+    for _ in range(k):
+        t0 = time.perf_counter()
+        r = solve(problem, formulation, solver=solver, **opts)
+        calls.append(time.perf_counter() - t0)
+        totals.append(r.total_time)
+        solver_only.append(r.solve_time)
+    m = r.metrics
+    return {**_stats(totals), "build_ms": build * 1e3, "call_ms": float(np.median(calls) * 1e3),
+            "solver_ms": float(np.median(solver_only) * 1e3), "objective": _f(r.objective),
+            "travel_time_s": _f(m.travel_time_s), "max_jerk_violation": _f(m.max_jerk_violation),
+            "status": r.status, "note": "" if r.solved else r.message[:120]}
+
+
+def _f(x) -> float | None:
+    return float(x) if x is not None and math.isfinite(float(x)) else None
+
+
+def _measure_x(problem, x: np.ndarray) -> dict[str, Any]:
+    from evaluation.metrics import measure
+    from formulations.base import clip_to_bounds  # noqa: F401
+
+    n = problem.n
+    if not np.all(np.isfinite(x)):
+        return {"travel_time_s": None, "max_jerk_violation": None}
+    b = np.maximum(x[:n], 0.0)
+    _, m = measure(problem, b, x[n:2 * n])
+    return {"travel_time_s": _f(m.travel_time_s), "max_jerk_violation": _f(m.max_jerk_violation)}
+
+
+def _time_fn(fn: Callable[[], tuple], runs: int, budget_s: float) -> tuple[dict[str, Any], tuple]:
+    """``fn() -> (status, objective, x, filter_s, solve_s, ...)``; times filter_s + solve_s."""
+    t0 = time.perf_counter()
+    out = fn()
+    first = time.perf_counter() - t0
+    k = _adaptive_runs(first, runs, budget_s)
+    totals, solver_only = [], []
+    for _ in range(k):
+        out = fn()
+        totals.append(out[3] + out[4])
+        solver_only.append(out[4])
+    return {**_stats(totals), "solver_ms": float(np.median(solver_only) * 1e3)}, out
+
+
+# ----------------------------------------------------------------------------- problems
+def scaling_problem(n: int, family: str):
+    """Obstacle-free 3/5/4 m/s speed zones in thirds, v0 = 0.5, stop at the end.
+
+    ``family="fixed_road"``: a 30 m road, ``ds = 30 / (n - 1)``; ``"fixed_ds"``: ``ds = 0.1``
+    and the road grows with ``n``.
+    """
+    from problems.problem import Problem
+
+    length = 30.0 if family == "fixed_road" else 0.1 * (n - 1)
+    s = np.linspace(0.0, length, n)
+    v_max = np.where(s < length / 3, 3.0, np.where(s < 2 * length / 3, 5.0, 4.0))
+    return Problem(s=s, v_max=v_max, a_min=-1.0, a_max=1.0, j_min=-0.8, j_max=0.8, v0=0.5, a0=0.0,
+                   v_terminal=0.0, name=f"scaling_{family}")
+
+
+def perturbed(problem):
+    """A receding-horizon re-plan: initial state and limits changed a little."""
+    v0 = min(problem.v0 + 0.05, float(problem.v_limit[0]))
+    return problem.replace(v0=v0, a0=min(problem.a0 + 0.02, float(problem.a_max[0])), v_max=problem.v_max * 0.99,
+                           v_terminal=None if problem.v_terminal is None else problem.v_terminal * 0.99)
+
+
+# ----------------------------------------------------------------------------- the run
+def run(quick: bool = False, out: str | Path = "bench", runs: int | None = None, figure: str | Path | None = None,
+        progress: bool = True, sizes: Sequence[int] | None = None) -> list[Path]:
+    """Run the benchmark; returns the written paths."""
+    from tqdm import tqdm
+
+    from formulations import FORMULATIONS, SOLVERS
+    from problems.jerk_filter import jerk_filter_problem
+    from problems.obstacle_filter import velocity_limit_filter
+    from problems.scenario import builtin_scenarios, load_scenario
+
+    from . import baselines
+    from .report import write_csv
+
+    out = Path(out)
+    runs = runs or (5 if quick else 30)
+    budget = 0.4 if quick else 2.0  # seconds of timed runs per configuration, at most
+    names = ["normal"] if quick else list(builtin_scenarios())
+    sizes = list(sizes or ([100, 300, 1000] if quick else [100, 300, 1000, 3000, 10000]))
+    rows: list[dict[str, Any]] = []
+    has = {m: _importable(m) for m in ("gurobipy", "nlopt", "highspy")}
+
+    tasks: list[tuple[str, Callable[[], None]]] = []
+
+    def add(row):
+        rows.append({k: row.get(k) for k in COLUMNS})
+
+    def base(scenario, n, formulation, solver, mode="cold"):
+        return {"scenario": scenario, "n": n, "formulation": formulation, "solver": solver, "mode": mode}
+
+    for name in names:
+        problem = load_scenario(name)
+        n = problem.n
+
+        def filters_task(problem=problem, name=name, n=n):
+            def fn():
+                t0 = time.perf_counter()
+                o = velocity_limit_filter(problem)
+                t1 = time.perf_counter()
+                jerk_filter_problem(problem, o.v_limit)
+                return ("solved", float("nan"), None, 0.0, time.perf_counter() - t0, t1 - t0)
+            st, o = _time_fn(fn, max(runs, 100), budget)
+            add({**base(name, n, "filters", "obstacle+jerk"), **st, "status": "solved", "build_ms": None})
+        tasks.append((f"{name}: filters", filters_task))
+
+        for fname, form in FORMULATIONS.items():
+            for sname in form.solvers:
+                def t(problem=problem, name=name, n=n, fname=fname, sname=sname):
+                    if not SOLVERS[sname].available():
+                        add({**base(name, n, fname, sname), "status": NOT_INSTALLED})
+                        return
+                    add({**base(name, n, fname, sname), **_time_solve(problem, fname, sname, runs, budget)})
+                tasks.append((f"{name}: {fname} {sname}", t))
+
+        for fname, data_fn in (("lp", baselines.lp_data), ("qp", baselines.qp_data)):
+            def g(problem=problem, name=name, n=n, fname=fname, data_fn=data_fn):
+                if not has["gurobipy"]:
+                    add({**base(name, n, fname, "gurobi"), "status": NOT_INSTALLED})
+                    return
+
+                def fn():
+                    d = data_fn(problem)
+                    t0 = time.perf_counter()
+                    d = data_fn(problem)  # time the assembly apart from the filters
+                    assembly = time.perf_counter() - t0 - d.filter_time
+                    st, obj, x, solver_s = baselines.gurobi_solve(d)
+                    return st, obj, x, d.filter_time, assembly + solver_s
+                st, o = _time_fn(fn, runs, budget)
+                status = o[0] if o[0] in ("solved", "infeasible") else "failed"
+                add({**base(name, n, fname, "gurobi"), **st, "objective": _f(o[1]), **_measure_x(problem, o[2]),
+                     "status": status, "note": "" if status == "solved" else o[0][:120]})
+            tasks.append((f"{name}: {fname} gurobi", g))
+
+        def hs(problem=problem, name=name, n=n):
+            if not has["highspy"]:
+                add({**base(name, n, "lp", "highspy"), "status": NOT_INSTALLED})
+                return
+            lp = baselines.HighsDirectLP()
+            st, o = _time_fn(lambda: lp.solve(problem, warm=False), runs, budget)
+            add({**base(name, n, "lp", "highspy"), **st, "objective": _f(o[1]), **_measure_x(problem, o[2]),
+                 "status": o[0]})
+        tasks.append((f"{name}: lp highspy", hs))
+
+        if name == "normal":
+            def nl(problem=problem, name=name, n=n):
+                if not has["nlopt"]:
+                    add({**base(name, n, "nlp", "nlopt_slsqp"), "status": NOT_INSTALLED})
+                    return
+                if quick:
+                    add({**base(name, n, "nlp", "nlopt_slsqp"), "status": "skipped",
+                         "note": "skipped in --quick (tens of seconds per solve)"})
+                    return
+                slsqp = baselines.NloptSLSQP(n)
+                t0 = time.perf_counter()
+                o = slsqp.solve(problem)
+                wall = time.perf_counter() - t0
+                add({**base(name, n, "nlp", "nlopt_slsqp"), **_stats([o[3] + o[4]]), "call_ms": wall * 1e3,
+                     "solver_ms": o[4] * 1e3, "objective": _f(o[1]), **_measure_x(problem, o[2]), "status": o[0],
+                     "note": f"one run (no warm-up): nlopt result {o[5]['nlopt_result']}, "
+                             f"{o[5]['evaluations']} evaluations"})
+            tasks.append((f"{name}: nlp nlopt_slsqp", nl))
+
+    # receding horizon: re-solve after a small change, cold and warm
+    rh_names = ["normal"] if quick else [n_ for n_ in names if n_ != "paper"]
+    for name in rh_names:
+        problem = load_scenario(name)
+        nxt = perturbed(problem)
+
+        def rh(problem=problem, nxt=nxt, name=name):
+            n = problem.n
+            for fname in FORMULATIONS:
+                form = FORMULATIONS[fname]
+                sname = form.default_solver
+                add({**base(name, n, fname, sname, "cold"), **_time_solve(nxt, fname, sname, runs, budget),
+                     "note": "re-plan after a small change; this solver has no warm start"})
+            if has["highspy"]:
+                lp = baselines.HighsDirectLP()
+                for mode in ("cold", "warm"):
+                    def fn(mode=mode):
+                        lp.solve(problem, warm=mode == "warm")  # the previous plan
+                        return lp.solve(nxt, warm=mode == "warm")
+                    st, o = _time_fn(fn, runs, budget)
+                    add({**base(name, n, "lp", "highspy", mode), **st, "objective": _f(o[1]),
+                         **_measure_x(nxt, o[2]), "status": o[0],
+                         "note": "re-plan after a small change" + (" from the previous basis" if mode == "warm" else "")})
+            else:
+                add({**base(name, n, "lp", "highspy", "warm"), "status": NOT_INSTALLED})
+        tasks.append((f"{name}: receding horizon", rh))
+
+    # scaling, each formulation with its default (fastest at N = 300) solver
+    for family in ("fixed_road", "fixed_ds"):
+        for n in sizes:
+            for fname in FORMULATIONS:
+                def sc(family=family, n=n, fname=fname):
+                    problem = scaling_problem(n, family)
+                    sname = FORMULATIONS[fname].default_solver
+                    add({**base(f"scaling_{family}", n, fname, sname),
+                         **_time_solve(problem, fname, sname, runs, budget)})
+                tasks.append((f"scaling {family} N={n} {fname}", sc))
+
+    bar = tqdm(tasks, desc="bench", unit="case", disable=not progress)
+    for label, task in bar:
+        bar.set_postfix_str(label[:40])
+        task()
+    bar.close()
+
+    out.mkdir(parents=True, exist_ok=True)
+    csv_path = write_csv(rows, out / "results.csv", COLUMNS)
+    fig_path = Path(figure) if figure else (out / "bench_scaling.png" if quick else Path("figures/bench_scaling.png"))
+    exponents = _scaling_figure(rows, fig_path)
+    md_path = _write_report(rows, out / "report.md", exponents, has, quick, runs)
+    return [csv_path, md_path, fig_path]
+
+
+def _importable(module: str) -> bool:
+    import importlib.util
+
+    return importlib.util.find_spec(module) is not None
+
+
+# ----------------------------------------------------------------------------- scaling
+def _fit(ns, ts) -> float:
+    ns, ts = np.asarray(ns, float), np.asarray(ts, float)
+    ok = np.isfinite(ts) & (ts > 0)
+    if ok.sum() < 2:
+        return float("nan")
+    return float(np.polyfit(np.log(ns[ok]), np.log(ts[ok]), 1)[0])
+
+
+def _scaling_figure(rows, path: Path) -> dict[tuple[str, str], float]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from problems.files import atomic_write
+
+    exps: dict[tuple[str, str], float] = {}
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4), sharey=True)
+    for ax, family in zip(axes, ("fixed_road", "fixed_ds")):
+        sc = [r for r in rows if r["scenario"] == f"scaling_{family}"]
+        for fname in dict.fromkeys(r["formulation"] for r in sc):
+            rs = sorted((r for r in sc if r["formulation"] == fname and r["status"] == "solved"), key=lambda r: r["n"])
+            if not rs:
+                continue
+            ns, ts = [r["n"] for r in rs], [r["median_ms"] for r in rs]
+            exps[(family, fname)] = k = _fit(ns, ts)
+            ax.loglog(ns, ts, "o-", label=f"{fname} [{rs[0]['solver']}]: N^{k:.2f}")
+        ax.set_title("fixed 30 m road, ds shrinking" if family == "fixed_road" else "fixed ds = 0.1 m, road growing")
+        ax.set_xlabel("grid points N")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend()
+    axes[0].set_ylabel("filters + solve, median ms")
+    fig.tight_layout()
+    atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=120, format="png"))
+    plt.close(fig)
+    return exps
+
+
+# ----------------------------------------------------------------------------- report
+def _versions(has) -> dict[str, str]:
+    import casadi
+    import numpy
+    import scipy
+
+    v = {"python": platform.python_version(), "casadi": casadi.__version__, "numpy": numpy.__version__,
+         "scipy": scipy.__version__}
+    if has.get("highspy"):
+        import highspy
+
+        h = highspy.Highs
+        try:
+            v["highspy (HiGHS)"] = f"{h().version()}" if hasattr(h, "version") else "installed"
+        except Exception:
+            v["highspy (HiGHS)"] = "installed"
+    try:
+        from importlib.metadata import version
+
+        for pkg in ("highspy", "gurobipy", "nlopt", "jerkplan"):
+            try:
+                v[pkg] = version(pkg)
+            except Exception:
+                v[pkg] = NOT_INSTALLED
+    except ImportError:
+        pass
+    v.pop("highspy (HiGHS)", None)
+    return v
+
+
+def _machine() -> str:
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as fh:
+            for line in fh:
+                if line.startswith("model name"):
+                    cpu = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    return f"{cpu}, {os.cpu_count()} logical cores, {platform.system()} {platform.release()}"
+
+
+def _find(rows, **kw):
+    for r in rows:
+        if all(r.get(k) == v for k, v in kw.items()):
+            return r
+    return None
+
+
+def _best(rows, scenario, formulation, mode="cold", exclude=("gurobi", "nlopt_slsqp")):
+    cands = [r for r in rows if r["scenario"] == scenario and r["formulation"] == formulation and r["mode"] == mode
+             and r["status"] == "solved" and "re-plan" not in (r["note"] or "") and r["solver"] not in exclude and r["median_ms"] is not None
+             and r["n"] == 300]
+    return min(cands, key=lambda r: r["median_ms"]) if cands else None
+
+
+def _targets(rows, exponents) -> list[dict[str, Any]]:
+    sc = "normal"
+    out = []
+
+    def target(name, value, limit, unit="ms", cmp="<=", detail=""):
+        if value is None or not math.isfinite(value):
+            out.append({"target": name, "measured": "not measured", "limit": f"{cmp} {limit:g} {unit}",
+                        "result": "MISS", "detail": detail or "no measurement"})
+            return
+        ok = value <= limit if cmp == "<=" else (value < limit if cmp == "<" else value >= limit)
+        out.append({"target": name, "measured": f"{value:.4g} {unit}", "limit": f"{cmp} {limit:g} {unit}",
+                    "result": "PASS" if ok else "MISS", "detail": detail})
+
+    lp = _best(rows, sc, "lp")
+    target("LP filters + solve (best solver)", lp and lp["median_ms"], 1.0,
+           detail=lp and f"{lp['solver']}" or "")
+    g = _find(rows, scenario=sc, formulation="lp", solver="gurobi", mode="cold")
+    if lp and g and g["status"] == "solved":
+        target("LP / Gurobi on the identical LP", lp["median_ms"] / g["median_ms"], 1 / 3, unit="x",
+               detail=f"{lp['median_ms']:.3g} ms vs Gurobi {g['median_ms']:.3g} ms")
+    else:
+        target("LP / Gurobi on the identical LP", None, 1 / 3, unit="x",
+               detail=f"Gurobi: {g['status'] if g else 'no row'} {g and g.get('note') or ''}")
+    qp = _best(rows, sc, "qp")
+    target("QP filters + solve (best solver)", qp and qp["median_ms"], 1.5, detail=qp and qp["solver"] or "")
+    ip = _find(rows, scenario=sc, formulation="nlp", solver="ipopt", mode="cold")
+    ok_ip = ip and ip["status"] == "solved"
+    target("NLP Ipopt", ok_ip and ip["median_ms"], 30.0)
+    sl = _find(rows, scenario=sc, formulation="nlp", solver="nlopt_slsqp")
+    if ok_ip and sl and sl["median_ms"] is not None:
+        target("NLOPT SLSQP / Ipopt", sl["median_ms"] / ip["median_ms"], 100, unit="x", cmp=">=",
+               detail=f"SLSQP {sl['median_ms']:.4g} ms ({sl['status']}) vs Ipopt {ip['median_ms']:.3g} ms")
+    else:
+        target("NLOPT SLSQP / Ipopt", None, 100, unit="x", cmp=">=",
+               detail=f"SLSQP: {sl['status'] if sl else 'no row'}")
+    fl = [r for r in rows if r["formulation"] == "filters" and r["n"] == 300]
+    worst = max(fl, key=lambda r: r["median_ms"]) if fl else None
+    target("filters (obstacle + jerk), worst scenario", worst and worst["median_ms"], 0.1,
+           detail=worst and f"on {worst['scenario']}" or "")
+    for (family, fname), k in sorted(exponents.items()):
+        target(f"growth exponent {fname}, {family}", k, 1.2, unit="")
+    warm = [r for r in rows if r["mode"] == "warm" and r["formulation"] == "lp" and r["status"] == "solved"]
+    wr = max(warm, key=lambda r: r["median_ms"]) if warm else None
+    target("warm LP re-solve (worst scenario)", wr and wr["median_ms"], 0.3,
+           detail=wr and f"{wr['solver']} on {wr['scenario']}" or "")
+    builds = [r for r in rows if r["n"] == 300 and r["build_ms"] is not None and r["status"] == "solved"
+              and not r["scenario"].startswith("scaling")]  # compiled once: the first scenario pays
+    wb = max(builds, key=lambda r: r["build_ms"]) if builds else None
+    target("first build at N = 300 (worst formulation x solver)", wb and wb["build_ms"] / 1e3, 0.5, unit="s",
+           cmp="<", detail=wb and f"{wb['formulation']} [{wb['solver']}]" or "")
+    return out
+
+
+def _write_report(rows, path: Path, exponents, has, quick: bool, runs: int) -> Path:
+    from problems.files import atomic_write_text
+
+    from .report import markdown_table
+
+    lines = ["# jerkplan benchmark", ""]
+    if quick:
+        lines += ["**Quick run** (`--quick`): one scenario, few runs, N <= 1000; not the full benchmark.", ""]
+    lines += [f"- Machine: {_machine()}", f"- Timed runs per configuration: up to {runs} after one warm-up "
+              "(fewer for slow configurations, within a time budget); medians in ms of filters + solve.", ""]
+    lines += ["## Versions", "", markdown_table([{"package": k, "version": v} for k, v in _versions(has).items()],
+                                                 ["package", "version"]), ""]
+    tg = _targets(rows, exponents)
+    lines += ["## Targets (medians, N = 300, scenario `normal` unless noted)", "",
+              markdown_table(tg, ["target", "measured", "limit", "result", "detail"]), ""]
+    # ratios to the baselines
+    ratio_rows = []
+    for r in rows:
+        if r["n"] != 300 or r["mode"] != "cold" or r["status"] != "solved" or r["median_ms"] is None \
+                or "re-plan" in (r["note"] or ""):
+            continue
+        ref = "gurobi" if r["formulation"] in ("lp", "qp") else ("nlopt_slsqp" if r["formulation"] == "nlp" else None)
+        if not ref or r["solver"] == ref:
+            continue
+        b = _find(rows, scenario=r["scenario"], n=300, formulation=r["formulation"], solver=ref, mode="cold")
+        if b and b["status"] == "solved" and b["median_ms"]:
+            ratio_rows.append({"scenario": r["scenario"], "formulation": r["formulation"], "solver": r["solver"],
+                               "median_ms": r["median_ms"], "baseline": ref, "baseline_ms": b["median_ms"],
+                               "speed-up": b["median_ms"] / r["median_ms"],
+                               "objective rel. diff": _rel(r["objective"], b["objective"])})
+    lines += ["## Ratios to the paper's baselines (same run)", "",
+              markdown_table(ratio_rows, ["scenario", "formulation", "solver", "median_ms", "baseline", "baseline_ms",
+                                          "speed-up", "objective rel. diff"]) if ratio_rows
+              else "No baseline measured (not installed, or failed).\n", ""]
+    cols = ["scenario", "formulation", "solver", "status", "median_ms", "min_ms", "max_ms", "runs", "build_ms",
+            "call_ms", "objective", "travel_time_s", "max_jerk_violation", "note"]
+    main = [r for r in rows if r["n"] == 300 and r["mode"] == "cold" and not r["scenario"].startswith("scaling")
+            and "re-plan" not in (r["note"] or "")]
+    lines += ["## All formulations x solvers at N = 300", "", markdown_table(main, cols), ""]
+    rh = [r for r in rows if "re-plan" in (r["note"] or "") or r["mode"] == "warm"]
+    lines += ["## Receding horizon: re-solve after a small change of v0, a0 and the limits", "",
+              markdown_table(rh, ["scenario", "formulation", "solver", "mode", "status", "median_ms", "min_ms",
+                                  "objective", "note"]), ""]
+    sc = [r for r in rows if r["scenario"].startswith("scaling")]
+    lines += ["## Scaling (figure: `bench_scaling.png`)", "",
+              markdown_table(sc, ["scenario", "n", "formulation", "solver", "status", "median_ms", "runs",
+                                  "build_ms", "max_jerk_violation"]), "",
+              markdown_table([{"family": f, "formulation": k, "exponent": e} for (f, k), e in sorted(exponents.items())],
+                             ["family", "formulation", "exponent"]), ""]
+    return atomic_write_text(path, "\n".join(lines) + "\n")
+
+
+def _rel(a, b) -> float | None:
+    if a is None or b is None:
+        return None
+    return abs(a - b) / max(abs(b), 1e-12)

@@ -1,0 +1,114 @@
+"""The benchmark's quick mode end to end, and the compiled jerk filter against a plain reference."""
+
+from __future__ import annotations
+
+import csv
+import importlib
+
+import numpy as np
+import pytest
+
+from problems.obstacle_filter import velocity_limit_filter
+from problems.scenario import builtin_scenarios, load_scenario
+
+jf = importlib.import_module("problems.jerk_filter")
+
+REQUIRED = ["scenario", "n", "formulation", "solver", "mode", "median_ms", "min_ms", "max_ms", "runs", "build_ms",
+            "objective", "travel_time_s", "max_jerk_violation", "status"]
+
+
+@pytest.fixture(scope="module")
+def quick_rows(tmp_path_factory):
+    from evaluation.bench import run
+
+    out = tmp_path_factory.mktemp("bench")
+    paths = run(quick=True, out=out, runs=1, progress=False, sizes=(100, 300))
+    assert all(p.exists() for p in paths)
+    with open(out / "results.csv", newline="") as fh:
+        reader = csv.DictReader(fh)
+        header = reader.fieldnames
+        rows = list(reader)
+    return header, rows, (out / "report.md").read_text()
+
+
+def test_header_and_statuses(quick_rows):
+    header, rows, report = quick_rows
+    assert header[: len(REQUIRED)] == REQUIRED
+    assert rows
+    allowed = {"solved", "infeasible", "failed", "not installed", "skipped"}
+    assert {r["status"] for r in rows} <= allowed
+    assert {r["mode"] for r in rows} <= {"cold", "warm"}
+    names = {(r["formulation"], r["solver"]) for r in rows}
+    assert ("filters", "obstacle+jerk") in names
+    assert ("lp", "gurobi") in names and ("nlp", "nlopt_slsqp") in names
+    for r in rows:
+        if r["status"] == "solved":
+            assert float(r["median_ms"]) > 0 and float(r["min_ms"]) <= float(r["median_ms"]) <= float(r["max_ms"])
+            assert int(r["runs"]) >= 1
+    assert "PASS" in report or "MISS" in report
+
+
+def test_solvers_agree(quick_rows):
+    _, rows, _ = quick_rows
+    groups: dict[tuple, list[float]] = {}
+    for r in rows:
+        if r["status"] == "solved" and r["objective"] and r["formulation"] != "filters":
+            groups.setdefault((r["scenario"], r["n"], r["formulation"], r["note"].startswith("re-plan")),
+                              []).append(float(r["objective"]))
+    assert groups
+    for key, objs in groups.items():
+        ref = objs[0]
+        for o in objs:
+            assert abs(o - ref) <= 1e-5 * max(1.0, abs(ref)), (key, objs)
+
+
+# ------------------------------------------------------------------ reference jerk filter
+def _pass_reference(ds, v_ceiling, v_start, a_start, a_lim, j_lim):
+    n = len(v_ceiling)
+    v_out, a_out = np.empty(n), np.empty(n)
+    v, a = v_start, a_start
+    v_out[0], a_out[0] = v, a
+    for i in range(n - 1):
+        h, jm = ds[i], j_lim[i]
+        dt = min(h / max(v, 1e-6), (6.0 * h / jm) ** (1.0 / 3.0))
+        j = min(jm, (a_lim[i + 1] - a) / dt)
+        v = v + a * dt + 0.5 * j * dt * dt
+        a = a + j * dt
+        if v > v_ceiling[i + 1]:
+            v, a = v_ceiling[i + 1], 0.0
+        elif v < 0.0:
+            v, a = 0.0, 0.0
+        v_out[i + 1], a_out[i + 1] = v, a
+    return v_out, a_out
+
+
+@pytest.mark.parametrize("name", sorted(builtin_scenarios()))
+def test_compiled_jerk_filter_matches_reference(name):
+    p = load_scenario(name)
+    v_lim = velocity_limit_filter(p).v_limit
+    ds = p.ds
+    v_fw, a_fw = _pass_reference(ds, v_lim, p.v0, p.a0, p.a_max, p.j_max)
+    v_bw_r, a_bw_r = _pass_reference(ds[::-1], v_fw[::-1], float(v_fw[-1]), 0.0, -p.a_min[::-1], -p.j_min[::-1])
+    r = jf.jerk_filter_problem(p, v_lim)
+    np.testing.assert_allclose(r.v_forward, v_fw, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(r.a_forward, a_fw, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(r.v_backward, v_bw_r[::-1], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(r.a_backward, -a_bw_r[::-1], rtol=0, atol=1e-12)
+    if r.feasible:
+        expect = np.minimum(v_fw, v_bw_r[::-1])
+        expect[0] = p.v0
+        np.testing.assert_allclose(r.v, expect, rtol=0, atol=1e-12)
+
+
+def test_compiled_jerk_filter_random_limits():
+    rng = np.random.default_rng(0)
+    for n in (3, 17, 300):
+        s = np.cumsum(rng.uniform(0.05, 0.5, n)) - 0.05
+        v_lim = rng.uniform(0.0, 8.0, n)
+        a_min, a_max = -rng.uniform(0.3, 2, n), rng.uniform(0.3, 2, n)
+        j_min, j_max = -rng.uniform(0.3, 2, n), rng.uniform(0.3, 2, n)
+        v0 = float(v_lim[0]) * 0.5
+        r = jf.jerk_filter(s, v_lim, v0, 0.0, a_min, a_max, j_min, j_max)
+        v_fw, a_fw = _pass_reference(np.diff(s), v_lim, v0, 0.0, a_max, j_max)
+        np.testing.assert_allclose(r.v_forward, v_fw, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(r.a_forward, a_fw, rtol=0, atol=1e-12)
