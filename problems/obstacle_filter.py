@@ -78,10 +78,11 @@ class ObstacleFilterResult:
 
 def reference_times(s: np.ndarray, v: np.ndarray) -> np.ndarray:
     """Times along a speed profile driven exactly at ``v``; isolated zeros are touch-and-go."""
-    t = np.zeros(len(s))
+    s, v = np.asarray(s, dtype=float).tolist(), np.asarray(v, dtype=float).tolist()  # floats: fast loop
+    t = [0.0] * len(s)
     for i in range(len(s) - 1):
         t[i + 1] = t[i] + _segment_time(s[i + 1] - s[i], v[i], v[i + 1])
-    return t
+    return np.array(t)
 
 
 def _segment_time(ds: float, v_here: float, v_next: float) -> float:
@@ -111,43 +112,56 @@ def velocity_limit_filter(problem: Problem) -> ObstacleFilterResult:
         return ObstacleFilterResult(v_road.copy(), reference_times(s, v_road), ())
 
     d_alpha, d_beta = problem.d_alpha, problem.d_beta
-    v_hat = v_road.copy()
-    t = np.zeros(n)
+    # Plain Python floats in the loop: numpy scalar arithmetic is ~10x slower per operation.
+    s_l, v_road_l = s.tolist(), v_road.tolist()
+    v_hat = list(v_road_l)
+    t = [0.0] * n
     state = [dict(relevant=None, s_alpha=None, t_alpha=None, v_alpha=None, s_beta=None, t_beta=None)
              for _ in problem.obstacles]
     stop_at: list[float | None] = [None] * len(problem.obstacles)
     stopped = False
     for i in range(n):
+        s_i = s_l[i]
         if i > 0:
-            t[i] = t[i - 1] + _segment_time(s[i] - s[i - 1], v_hat[i - 1], v_road[i])
+            t[i] = t[i - 1] + _segment_time(s_i - s_l[i - 1], v_hat[i - 1], v_road_l[i])
+        t_i = t[i]
         if stopped:
             v_hat[i] = 0.0
             continue
-        limit = v_road[i]
+        limit = v_road_l[i]
         for k, obs in enumerate(problem.obstacles):
             st = state[k]
-            if st["relevant"] is None and t[i] >= obs.t_in:
+            if st["relevant"] is None and t_i >= obs.t_in:
                 # Decide once, when the obstacle appears: ahead of the ego, or cut in behind it?
-                s_ego_at_tin = np.interp(obs.t_in, t[: i + 1], s[: i + 1]) if i > 0 else s[0]
+                # t_in lies in (t[i-1], t[i]]: interpolate the reference position there.
+                if i == 0:
+                    s_ego_at_tin = s_i
+                elif math.isinf(t_i):
+                    s_ego_at_tin = s_l[i - 1]
+                else:
+                    w = (obs.t_in - t[i - 1]) / (t_i - t[i - 1])
+                    s_ego_at_tin = s_l[i - 1] + w * (s_i - s_l[i - 1])
                 st["relevant"] = bool(s_ego_at_tin <= obs.s_in)
-            if not st["relevant"] or not (obs.t_in <= t[i] <= obs.t_out):
+            if not st["relevant"] or not (obs.t_in <= t_i <= obs.t_out):
                 continue
-            gap = obs.s_in + obs.v * (t[i] - obs.t_in) - s[i]
+            gap = obs.s_in + obs.v * (t_i - obs.t_in) - s_i
             if gap <= d_beta:
                 if st["s_beta"] is None:
-                    st["s_beta"], st["t_beta"] = float(s[i]), float(t[i])
+                    st["s_beta"], st["t_beta"] = s_i, t_i
                 limit = min(limit, obs.v)
                 if obs.v <= 0.0:
-                    stop_at[k] = float(s[i])
+                    stop_at[k] = s_i
             elif gap <= d_alpha:
                 if st["v_alpha"] is None:
-                    st["s_alpha"], st["t_alpha"] = float(s[i]), float(t[i])
-                    st["v_alpha"] = (obs.s_out - s[i]) / (obs.t_out - t[i])
+                    st["s_alpha"], st["t_alpha"] = s_i, t_i
+                    st["v_alpha"] = (obs.s_out - s_i) / (obs.t_out - t_i)
                 limit = min(limit, st["v_alpha"])
         v_hat[i] = limit
         if any(x is not None for x in stop_at):
             stopped = True  # waiting for a static obstacle: the plan ends in a stop
             v_hat[i] = 0.0
+    v_hat = np.array(v_hat)
+    t = np.array(t)
 
     events = tuple(
         ObstacleEvent(
