@@ -9,6 +9,7 @@ the class with :func:`register`.
 
 from __future__ import annotations
 
+import math
 import time
 from abc import ABC, abstractmethod
 from typing import Any, ClassVar, Mapping
@@ -95,7 +96,8 @@ class Formulation(ABC):
         if not isinstance(name, str) or name not in self.solvers:
             raise UnknownNameError(
                 f"formulation {self.name!r} does not accept solver {name!r}: choose one of "
-                f"{', '.join(self.solvers)}"
+                f"{', '.join(self.solvers)} (all bundled with casadi; if one is missing, "
+                f"pip install --force-reinstall casadi; `jerkplan solvers` shows what is installed)"
             )
         return solver_spec(name, self.klass)
 
@@ -188,3 +190,52 @@ def clip_to_bounds(x: np.ndarray, lbx: np.ndarray, ubx: np.ndarray, tol: float =
     x[lo] = lbx[lo]
     x[hi] = ubx[hi]
     return x
+
+
+# ---------------------------------------------------------------------------- feasibility pre-check
+#: Absolute tolerance on ``b`` (m^2/s^2) of the pre-check: the solvers' own feasibility tolerance,
+#: so that it never calls infeasible what a solver accepts (e.g. b_1 = 2 a0 ds = 2e-12 at a stop).
+B_TOL = 1e-9
+
+
+def braking_check(problem: Problem, v_ceiling: np.ndarray, *, jerk: bool = True) -> tuple[bool, str]:
+    r"""A cheap, rigorous infeasibility test shared by the formulations: can the vehicle slow down?
+
+    Rolls out a *lower envelope* of every trajectory of the discrete model from the fixed
+    initial state: :math:`b_1 = v_0^2 + 2 a_0 \Delta s_0` exactly, then
+    :math:`\underline b_{i+1} = \max(0, \underline b_i + 2 \underline a_i \Delta s_i)` and
+    :math:`\underline a_{i+1} = \max(a_{\min,i+1}, \underline a_i + j_{\min,i}\Delta s_i / \underline v_i)`
+    (the jerk term only with ``jerk=True``, and only where :math:`\underline v_i > 0`, since the
+    exact jerk row vanishes at rest). Every feasible trajectory has :math:`b_i \ge \underline b_i`
+    and :math:`a_i \ge \underline a_i` (by induction: a lower speed allows a larger change of
+    acceleration), so :math:`\underline b_i > v_{ceiling,i}^2` proves that no formulation whose
+    ceiling is at least ``v_ceiling`` has a feasible point. The converse does not hold (the
+    test is sufficient, not necessary): a solver's own infeasibility verdict covers the rest.
+
+    Returns ``(feasible, diagnosis)``; the diagnosis names the limit and the place.
+    """
+    s, ds = problem.s, problem.ds
+    ceiling = np.asarray(v_ceiling, dtype=float)
+    n = problem.n
+    b, a = problem.v0**2, problem.a0
+    for i in range(n - 1):
+        b_next = b + 2.0 * a * ds[i]
+        if i == 0 and b_next < -1e-12 * max(1.0, b):
+            return False, (f"a0 = {problem.a0:g} m/s^2 stops v0 = {problem.v0:g} m/s before s = {s[1]:g} m: the model "
+                           f"needs v0^2 + 2 a0 ds >= 0 on the first segment (a0 is held over it)")
+        b_next = max(b_next, 0.0)
+        v = math.sqrt(max(b, 0.0))
+        a_next = problem.a_min[i + 1]
+        if jerk and v > 0.0:
+            a_next = max(a_next, a + problem.j_min[i] * ds[i] / v)
+        if b_next > ceiling[i + 1] ** 2 * (1 + 1e-9) + B_TOL:
+            lo_a, lo_j = float(np.min(problem.a_min[: i + 2])), float(np.min(problem.j_min[: i + 1]))
+            limits = f"a_min = {lo_a:g} m/s^2" + (f", j_min = {lo_j:g} m/s^3" if jerk else "")
+            return False, (f"cannot slow down in time: from v0 = {problem.v0:g} m/s, a0 = {problem.a0:g} m/s^2 the "
+                           f"hardest braking the limits allow ({limits}) is still at {math.sqrt(b_next):.4g} m/s at "
+                           f"s = {s[i + 1]:g} m where the limit is {ceiling[i + 1]:g} m/s")
+        b, a = b_next, a_next
+    if a > 1e-9:
+        return False, (f"cannot bring the acceleration from a0 = {problem.a0:g} m/s^2 down to 0 at the last point "
+                       f"s = {s[-1]:g} m within the jerk limit j_min = {problem.j_min[0]:g} m/s^3")
+    return True, ""

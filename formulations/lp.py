@@ -29,7 +29,7 @@ from problems.obstacle_filter import velocity_limit_filter
 from problems.problem import Problem
 from problems.symbolic import SymbolicGrid
 
-from .base import Formulation, clip_to_bounds, objective_weights, register, state_bounds
+from .base import Formulation, braking_check, clip_to_bounds, objective_weights, register, state_bounds
 from .conic import ConicProgram
 from .result import INFEASIBLE, Result, make_result
 from .solvers import SolverSpec
@@ -84,6 +84,10 @@ class FilteredLP(Formulation):
         ubg = np.concatenate([np.zeros(n - 1), problem.j_max[:-1] * ds])
         out = program.solve(pval, lbg, ubg, lbx, ubx)
         status, message = conic_status(spec, out)
+        if status == INFEASIBLE:  # say why when the shared pre-check can tell
+            feasible, diagnosis = braking_check(problem, v_f, jerk=True)
+            if not feasible:
+                message += f" ({diagnosis})"
         x = clip_to_bounds(out.x, lbx, ubx) if np.all(np.isfinite(out.x)) else out.x
         return make_result(problem, self.name, spec.name, status, message, x[:n], x[n:],
                            objective=out.objective, iterations=out.iterations, build_time=build,

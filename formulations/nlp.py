@@ -30,8 +30,8 @@ from problems.obstacle_filter import velocity_limit_filter
 from problems.problem import Problem
 from problems.symbolic import SymbolicGrid
 
-from .base import FORMULATIONS, Formulation, clip_to_bounds, objective_weights, register, state_bounds
-from .result import Result, make_result
+from .base import FORMULATIONS, Formulation, braking_check, clip_to_bounds, objective_weights, register, state_bounds
+from .result import INFEASIBLE, Result, make_result
 from .solvers import SolverSpec, quiet_output
 from .status import nlp_status
 
@@ -88,12 +88,20 @@ class ExactNLP(Formulation):
         obstacle = velocity_limit_filter(problem)
         t1 = time.perf_counter()
         v_hat = np.asarray(obstacle.v_limit)
+        feasible, diagnosis = braking_check(problem, v_hat, jerk=True)
+        if not feasible:  # proven infeasible: no initial guess, no Ipopt call
+            nan = np.full(n, np.nan)
+            extras = {"obstacle_filter_time_s": t1 - t0, "filter_time_s": t1 - t0,
+                      "obstacle_events": obstacle.events, "objective_kind": options["objective"]}
+            return make_result(problem, self.name, spec.name, INFEASIBLE, f"pre-check: {diagnosis}", nan, nan,
+                               objective=float("nan"), iterations=None, build_time=0.0, solve_time=0.0,
+                               v_ceiling=v_hat, v_obstacle=v_hat, extras=extras)
         x0, init_info = self.initial_guess(problem, v_hat, options)
         program, build = self.compiled(n, spec, solver_options)
 
         lb_b, ub_b, lb_a, ub_a = state_bounds(problem, v_hat)
         lb_v, ub_v = np.sqrt(lb_b), v_hat.copy()
-        ub_v[0] = problem.v0
+        lb_v[0] = ub_v[0] = problem.v0  # not sqrt(v0^2): for a tiny v0 it rounds above v0 (lbx > ubx)
         lbx = np.concatenate([lb_b, lb_a, lb_v])
         ubx = np.concatenate([ub_b, ub_a, ub_v])
         ds = problem.ds

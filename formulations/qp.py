@@ -27,9 +27,9 @@ from problems.problem import Problem
 from problems.symbolic import SymbolicGrid
 from problems.errors import ProblemError
 
-from .base import Formulation, clip_to_bounds, objective_weights, register, state_bounds
+from .base import Formulation, braking_check, clip_to_bounds, objective_weights, register, state_bounds
 from .conic import ConicProgram
-from .result import Result, make_result
+from .result import INFEASIBLE, Result, make_result
 from .solvers import SolverSpec
 from .status import conic_status
 
@@ -59,6 +59,19 @@ class PseudoJerkQP(Formulation):
         t0 = time.perf_counter()
         obstacle = velocity_limit_filter(problem)
         t1 = time.perf_counter()
+        # The QP has no jerk row: it is infeasible exactly when the acceleration limits cannot
+        # slow the vehicle down in time; the exact problem may be infeasible on its jerk alone.
+        feasible, diagnosis = braking_check(problem, obstacle.v_limit, jerk=False)
+        exact_feasible, exact_diagnosis = braking_check(problem, obstacle.v_limit, jerk=True) if feasible \
+            else (False, diagnosis)
+        extras = {"obstacle_filter_time_s": t1 - t0, "filter_time_s": t1 - t0, "w_smooth": float(w_smooth),
+                  "obstacle_events": obstacle.events, "objective_kind": options["objective"],
+                  "exact_feasible": exact_feasible}
+        if not feasible:
+            nan = np.full(n, np.nan)
+            return make_result(problem, self.name, spec.name, INFEASIBLE, f"pre-check: {diagnosis}", nan, nan,
+                               objective=float("nan"), iterations=None, build_time=0.0, solve_time=0.0,
+                               v_ceiling=obstacle.v_limit, v_obstacle=obstacle.v_limit, extras=extras)
         program, build = self.compiled(n, spec, solver_options)
         pval = np.concatenate([problem.ds, objective_weights(problem, options["objective"]), [float(w_smooth)]])
         lb_b, ub_b, lb_a, ub_a = state_bounds(problem, obstacle.v_limit)
@@ -67,8 +80,8 @@ class PseudoJerkQP(Formulation):
         out = program.solve(pval, zeros, zeros, lbx, ubx)
         status, message = conic_status(spec, out)
         x = clip_to_bounds(out.x, lbx, ubx) if np.all(np.isfinite(out.x)) else out.x
-        extras = {"obstacle_filter_time_s": t1 - t0, "filter_time_s": t1 - t0, "w_smooth": float(w_smooth),
-                  "obstacle_events": obstacle.events, "objective_kind": options["objective"]}
+        if not exact_feasible:
+            message += f" (the QP has no jerk constraint; the exact problem is infeasible: {exact_diagnosis})"
         return make_result(problem, self.name, spec.name, status, message, x[:n], x[n:],
                            objective=out.objective, iterations=out.iterations, build_time=build,
                            solve_time=out.solve_time, v_ceiling=obstacle.v_limit, v_obstacle=obstacle.v_limit,

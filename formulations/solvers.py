@@ -123,7 +123,8 @@ SOLVERS: dict[str, SolverSpec] = {
         ),
         SolverSpec(
             "piqp", "piqp", "conic", frozenset({"lp", "qp"}),
-            {"piqp": {"verbose": False, "eps_abs": 1e-9, "eps_rel": 1e-10}},
+            {"piqp": {"verbose": False, "eps_abs": 1e-9, "eps_rel": 1e-10,
+                      "max_iter": 1000}},
             note="PIQP proximal interior point, bundled with CasADi",
         ),
         SolverSpec(

@@ -238,7 +238,7 @@ class Problem:
 
         v_limit = self.v_max.copy()
         if self.kappa is not None and self.a_lat_max is not None:
-            with np.errstate(divide="ignore"):
+            with np.errstate(divide="ignore", over="ignore"):  # kappa = 0 (or tiny): no curve limit
                 v_curve = np.sqrt(self.a_lat_max / np.abs(self.kappa))
             v_limit = np.minimum(v_limit, v_curve)
         if self.v_terminal is not None:

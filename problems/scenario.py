@@ -176,10 +176,13 @@ def problem_from_dict(data: Mapping[str, Any], *, source: str = "scenario") -> P
                 _zone_mask_check(f"path.curvature[{k}]", s, c["s_from"], c["s_to"])
             kappa = piecewise(s, 0.0, [(c["s_from"], c["s_to"], c["kappa"]) for c in path["curvature"]], combine=None)
 
-        obstacles = tuple(
-            Obstacle(s_in=o["s_in"], t_in=o["t_in"], t_out=o["t_out"], v=o.get("v", 0.0))
-            for o in data.get("obstacles", [])
-        )
+        obstacles = []
+        for k, o in enumerate(data.get("obstacles", [])):
+            try:
+                obstacles.append(Obstacle(s_in=o["s_in"], t_in=o["t_in"], t_out=o["t_out"], v=o.get("v", 0.0)))
+            except ProblemError as exc:  # name the obstacle: obstacles[k].field
+                raise ScenarioError(f"obstacles[{k}].{_field_path(exc).split('.', 1)[1]}") from None
+        obstacles = tuple(obstacles)
         flt = data.get("obstacle_filter", {})
         return Problem(
             s=s,

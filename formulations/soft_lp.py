@@ -1,0 +1,157 @@
+r"""``lp_soft``: the filtered LP with L1 slacks on velocity, acceleration and jerk.
+
+The hard LP (:mod:`formulations.lp`) is infeasible when the vehicle cannot slow down in time.
+This variant always returns the *closest* profile instead, as the authors' soft LP (weight
+1000) and Autoware's ``JerkFilteredSmoother`` (``slack_v``, ``slack_a``, ``slack_j``) do:
+
+.. math::
+
+    \min_{b, a, \sigma} -\sum_i w_i b_i + w_v \sum_i \sigma^v_i + w_a \sum_i \sigma^a_i
+    + w_j \sum_i \sigma^j_i \quad\text{s.t.}\quad b_{i+1} - b_i = 2 a_i \Delta s_i,\;
+    0 \le b_i \le v_{c,i}^2 + \sigma^v_i,\;
+    a_{\min,i} - \sigma^a_i \le a_i \le a_{\max,i} + \sigma^a_i,
+
+.. math::
+
+    (j_{\min,i} - \sigma^j_i)\Delta s_i \le (a_{i+1} - a_i)\, v_{f,i}
+    \le (j_{\max,i} + \sigma^j_i)\Delta s_i,\qquad \sigma \ge 0,
+
+with the ceiling :math:`v_c = \min(v_f, \hat v_{\max})` (the jerk-filtered velocity where the
+filter is feasible, the obstacle-filtered limit where its braking rollout exceeds it) and the
+jerk reference :math:`v_f` of the jerk filter. The penalty is exact: where the hard LP is
+feasible, a weight above the objective's (1 per unit of ``b``) keeps every slack at 0, so the
+profile equals the hard LP's. ``b_0``, ``a_0`` and ``a_{N-1} = 0`` stay hard.
+
+The status is that of the solver on the *softened* problem; the violations it needed are in
+``Result.extras`` (``violations``, ``slack_v``/``slack_a``/``slack_j``, ``softened``), in the
+message, and measured on the exact constraints in ``Result.metrics``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Any, Mapping
+
+import casadi as ca
+import numpy as np
+
+from problems.errors import ProblemError
+from problems.jerk_filter import jerk_filter_problem
+from problems.obstacle_filter import velocity_limit_filter
+from problems.problem import Problem
+from problems.symbolic import SymbolicGrid
+
+from .base import B_TOL, Formulation, objective_weights, register
+from .conic import ConicProgram
+from .result import INFEASIBLE, SOLVED, Result, make_result
+from .solvers import SolverSpec
+from .status import conic_status
+
+#: Slack below which a constraint counts as met (solver round-off).
+SLACK_TOL = 1e-7
+
+
+@register
+class SoftLP(Formulation):
+    name = "lp_soft"
+    description = "filtered LP with L1 slacks on v, a, j (authors' soft LP / Autoware): the closest profile"
+    klass = "lp"
+    solvers = ("highs", "piqp", "clp", "qpoases")
+    defaults = {"objective": "sum_b", "w_slack_v": 1000.0, "w_slack_a": 1000.0, "w_slack_j": 1000.0}
+
+    def _compile(self, n: int, spec: SolverSpec, solver_options: Mapping[str, Any]) -> ConicProgram:
+        G = SymbolicGrid(n)
+        sv, sa, sj = ca.SX.sym("sv", n), ca.SX.sym("sa", n), ca.SX.sym("sj", n - 1)
+        wv, wa, wj = ca.SX.sym("wv"), ca.SX.sym("wa"), ca.SX.sym("wj")
+        x = ca.vertcat(G.b, G.a, sv, sa, sj)
+        p = ca.vertcat(G.ds, G.v_ref, G.w, wv, wa, wj)
+        jr = G.jerk_linearized_rows()
+        g = ca.vertcat(
+            G.dynamics(),            # = 0
+            jr - sj * G.ds,          # <= j_max ds
+            jr + sj * G.ds,          # >= j_min ds
+            G.a - sa,                # <= a_max
+            G.a + sa,                # >= a_min
+            G.b - sv,                # <= v_c^2
+        )
+        f = G.progress() + wv * ca.sum1(sv) + wa * ca.sum1(sa) + wj * ca.sum1(sj)
+        return ConicProgram(x, p, f, g, spec, "lp", solver_options)
+
+    def _solve(self, problem: Problem, spec: SolverSpec, solver_options: Mapping[str, Any] | None,
+               options: dict[str, Any]) -> Result:
+        weights = []
+        for key in ("w_slack_v", "w_slack_a", "w_slack_j"):
+            w = options[key]
+            if isinstance(w, bool) or not isinstance(w, (int, float)) or not math.isfinite(w) or w <= 0:
+                raise ProblemError(key, f"must be a finite number > 0, got {w!r}")
+            weights.append(float(w))
+        n = problem.n
+        t0 = time.perf_counter()
+        obstacle = velocity_limit_filter(problem)
+        t1 = time.perf_counter()
+        jerk = jerk_filter_problem(problem, obstacle.v_limit)
+        t2 = time.perf_counter()
+        v_ref = np.asarray(jerk.v, dtype=float)
+        v_c = np.minimum(v_ref, obstacle.v_limit)
+        extras: dict[str, Any] = {
+            "obstacle_filter_time_s": t1 - t0, "jerk_filter_time_s": t2 - t1, "filter_time_s": t2 - t0,
+            "obstacle_events": obstacle.events, "jerk_filter": jerk, "objective_kind": options["objective"],
+            "w_slack": tuple(weights),
+        }
+        common = dict(v_ceiling=v_c, v_obstacle=obstacle.v_limit, v_filtered=jerk.v, extras=extras)
+        ds = problem.ds
+        if problem.v0**2 + 2.0 * problem.a0 * ds[0] < -1e-12:
+            nan = np.full(n, np.nan)
+            return make_result(problem, self.name, spec.name, INFEASIBLE,
+                               f"a0 = {problem.a0:g} m/s^2 stops v0 = {problem.v0:g} m/s within the first segment "
+                               f"(a0 is held over it); no slack can change that", nan, nan,
+                               objective=float("nan"), iterations=None, build_time=0.0, solve_time=0.0, **common)
+
+        program, build = self.compiled(n, spec, solver_options)
+        pval = np.concatenate([ds, v_ref, objective_weights(problem, options["objective"]), weights])
+        inf_n, inf_m = np.full(n, np.inf), np.full(n - 1, np.inf)
+        lb_b, ub_b = np.zeros(n), inf_n.copy()
+        lb_b[0] = ub_b[0] = problem.v0**2
+        lb_a, ub_a = -inf_n.copy(), inf_n.copy()
+        lb_a[0] = ub_a[0] = problem.a0
+        lb_a[-1] = ub_a[-1] = 0.0
+        lbx = np.concatenate([lb_b, lb_a, np.zeros(3 * n - 1)])
+        ubx = np.concatenate([ub_b, ub_a, np.full(3 * n - 1, np.inf)])
+        lbg = np.concatenate([np.zeros(n - 1), -inf_m, problem.j_min[:-1] * ds, -inf_n, problem.a_min, -inf_n])
+        ubg = np.concatenate([np.zeros(n - 1), problem.j_max[:-1] * ds, inf_m, problem.a_max, inf_n, v_c**2])
+        out = program.solve(pval, lbg, ubg, lbx, ubx)
+        status, message = conic_status(spec, out)
+        x = out.x
+        b, a = x[:n].copy(), x[n:2 * n].copy()
+        if np.all(np.isfinite(x)):
+            b = np.maximum(b, 0.0)
+            b[0], a[0], a[-1] = problem.v0**2, problem.a0, 0.0
+        if status == SOLVED:
+            extras.update(_violations(problem, b, a, v_c))
+            message += "; " + extras["violation_summary"]
+        return make_result(problem, self.name, spec.name, status, message, b, a, objective=out.objective,
+                           iterations=out.iterations, build_time=build, solve_time=out.solve_time, **common)
+
+
+def _violations(problem: Problem, b: np.ndarray, a: np.ndarray, v_c: np.ndarray) -> dict[str, Any]:
+    """How far the profile leaves each limit, per point, and a one-line summary."""
+    s, ds = problem.s, problem.ds
+    v = np.sqrt(np.maximum(b, 0.0))
+    slack_v = np.maximum(v - v_c, 0.0)
+    # Judge the speed in b = v^2, where the solver's tolerance lives (b = 1e-10 is 1e-5 m/s).
+    slack_v[b - v_c**2 <= B_TOL * (1.0 + v_c**2)] = 0.0
+    slack_a = np.maximum(np.maximum(a - problem.a_max, problem.a_min - a), 0.0)
+    jerk = np.diff(a) * v[:-1] / ds
+    slack_j = np.maximum(np.maximum(jerk - problem.j_max[:-1], problem.j_min[:-1] - jerk), 0.0)
+    out: dict[str, Any] = {"slack_v": slack_v, "slack_a": slack_a, "slack_j": slack_j}
+    parts, viol = [], {}
+    for key, arr, unit in (("v", slack_v, "m/s"), ("a", slack_a, "m/s^2"), ("j", slack_j, "m/s^3")):
+        k = int(np.argmax(arr))
+        if arr[k] > SLACK_TOL:
+            viol[key] = {"max": float(arr[k]), "s": float(s[k]), "points": int(np.count_nonzero(arr > SLACK_TOL))}
+            parts.append(f"{key} by {arr[k]:.3g} {unit} at s = {s[k]:g} m")
+    out["violations"] = viol
+    out["softened"] = bool(viol)
+    out["violation_summary"] = ("softened: exceeds " + ", ".join(parts)) if parts else "no limit violated"
+    return out

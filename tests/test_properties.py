@@ -1,0 +1,201 @@
+"""Properties over random valid problems (hypothesis).
+
+The number of examples per property comes from ``JERKPLAN_FUZZ_EXAMPLES`` (default 200;
+``make fuzz`` runs 5000). Runs are derandomized, so CI is reproducible; grids are kept small
+(10..60 points) so that every property runs in seconds.
+"""
+
+import math
+import os
+import warnings
+
+import numpy as np
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from formulations import solve
+from formulations.result import FAILED, INFEASIBLE, SOLVED
+from problems.jerk_filter import jerk_filter_problem
+from problems.obstacle_filter import velocity_limit_filter
+from problems.problem import Obstacle, Problem, piecewise
+from problems.scenario import problem_from_dict, problem_to_dict
+
+EXAMPLES = int(os.environ.get("JERKPLAN_FUZZ_EXAMPLES", "200"))
+PROPS = settings(max_examples=EXAMPLES, deadline=None, derandomize=True, print_blob=True,
+                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large, HealthCheck.filter_too_much])
+TOL = 1e-6
+FORMULATIONS = ("lp", "qp", "nlp", "lp_soft")
+
+finite = dict(allow_nan=False, allow_infinity=False, allow_subnormal=False)
+
+
+@st.composite
+def problems(draw, max_points=60):
+    n = draw(st.integers(10, max_points))
+    if draw(st.booleans()):
+        ds = draw(st.floats(0.05, 1.0, **finite))
+        s = np.arange(n) * ds
+    else:
+        steps = draw(st.lists(st.floats(0.05, 1.0, **finite), min_size=n - 1, max_size=n - 1))
+        s = np.concatenate([[0.0], np.cumsum(steps)])
+    length = float(s[-1])
+    base = draw(st.floats(0.5, 10.0, **finite))
+    zones = []
+    for _ in range(draw(st.integers(0, 3))):
+        a = draw(st.floats(0.0, length, **finite))
+        b = draw(st.floats(0.0, length, **finite))
+        lo, hi = min(a, b), max(a, b) + 1e-3
+        # a zone stops (0) or slows down to a physical speed (a limit of 1e-308 m/s makes
+        # times overflow to inf, which is right but warns)
+        value = draw(st.one_of(st.just(0.0), st.floats(1e-3, base, **finite)))
+        zones.append((lo, hi, value))
+    v_max = piecewise(s, base, zones)
+    scalar_limits = draw(st.booleans())
+
+    def limit(lo, hi):
+        if scalar_limits:
+            return draw(st.floats(lo, hi, **finite))
+        return np.asarray(draw(st.lists(st.floats(lo, hi, **finite), min_size=n, max_size=n)))
+
+    a_min, a_max = limit(-3.0, -0.2), limit(0.2, 3.0)
+    j_min, j_max = limit(-3.0, -0.2), limit(0.2, 3.0)
+    kappa, a_lat = None, None
+    if draw(st.booleans()):
+        curves = []
+        for _ in range(draw(st.integers(1, 2))):
+            c0 = draw(st.floats(0.0, length, **finite))
+            curves.append((c0, c0 + draw(st.floats(0.5, 20.0, **finite)), draw(st.floats(-0.5, 0.5, **finite))))
+        kappa = piecewise(s, 0.0, curves, combine=None)
+        a_lat = draw(st.floats(0.3, 3.0, **finite))
+    v_terminal = draw(st.one_of(st.none(), st.just(0.0), st.floats(0.0, 1.0, **finite)))
+    obstacles = []
+    for _ in range(draw(st.integers(0, 2))):
+        t_in = draw(st.floats(0.0, 10.0, **finite))
+        obstacles.append(Obstacle(s_in=draw(st.floats(0.0, length, **finite)), t_in=t_in,
+                                  t_out=t_in + draw(st.floats(0.5, 10.0, **finite)),
+                                  v=draw(st.one_of(st.just(0.0), st.floats(0.0, 5.0, **finite)))))
+    # The initial state must be valid: below the limit at the start, within [a_min, a_max].
+    probe = Problem(s=s, v_max=v_max, a_min=a_min, a_max=a_max, j_min=j_min, j_max=j_max, v0=0.0, kappa=kappa,
+                    a_lat_max=a_lat)
+    v_start = float(probe.v_limit[0])
+    if v_terminal is not None:
+        v_terminal = min(v_terminal, float(probe.v_limit[-1]))
+    v0 = draw(st.floats(0.0, 1.0, **finite)) * v_start
+    a0 = draw(st.one_of(st.just(0.0), st.floats(float(probe.a_min[0]), float(probe.a_max[0]), **finite)))
+    return Problem(s=s, v_max=v_max, a_min=a_min, a_max=a_max, j_min=j_min, j_max=j_max, v0=v0, a0=a0,
+                   v_terminal=v_terminal, kappa=kappa, a_lat_max=a_lat, obstacles=tuple(obstacles),
+                   name="fuzz")
+
+
+def _solve(problem, formulation, **kw):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a RuntimeWarning (sqrt of negative, 0/0) is a bug too
+        return solve(problem, formulation, **kw)
+
+
+@PROPS
+@given(problems())
+def test_every_formulation_solves_or_proves_infeasible(problem):
+    results = {f: _solve(problem, f) for f in FORMULATIONS}
+    for f, r in results.items():
+        allowed = (SOLVED, INFEASIBLE)
+        if f == "nlp" and not results["lp"].solved:
+            # Ipopt is a local method: on a problem whose infeasibility the shared pre-check cannot
+            # prove (e.g. per-point a_min that braking cannot follow under j_max), it may hit its
+            # iteration limit instead of proving infeasibility. That is reported as "failed" with
+            # Ipopt's message, never as solved; where the LP is solved, the NLP must solve (below).
+            allowed = (SOLVED, INFEASIBLE, FAILED)
+        assert r.status in allowed, (f, r.status, r.message)
+        assert r.message and "\n" not in r.message
+        if r.solved:
+            assert np.all(np.isfinite(r.b)) and np.all(np.isfinite(r.a)), f
+    # the soft LP always finds the closest profile, unless the first segment alone is impossible
+    soft = results["lp_soft"]
+    assert soft.solved or problem.v0**2 + 2 * problem.a0 * problem.ds[0] < 0, soft.message
+
+
+@PROPS
+@given(problems())
+def test_lp_solution_satisfies_the_exact_constraints(problem):
+    r = _solve(problem, "lp")
+    if not r.solved:
+        return
+    v, a, b = r.v, r.a, r.b
+    assert np.all(b >= -TOL)
+    assert np.all(v <= problem.v_limit + TOL)
+    assert np.all(a <= problem.a_max + TOL) and np.all(a >= problem.a_min - TOL)
+    jerk = np.diff(a) * v[:-1] / problem.ds
+    assert np.all(jerk <= problem.j_max[:-1] + TOL) and np.all(jerk >= problem.j_min[:-1] - TOL)
+    assert np.max(np.abs(np.diff(b) - 2.0 * a[:-1] * problem.ds)) <= TOL * max(1.0, float(np.max(b)))
+    assert b[0] == problem.v0**2 and a[0] == problem.a0 and a[-1] == 0.0
+    m = r.metrics
+    assert m.max_v_violation <= TOL and m.max_a_violation <= TOL and m.max_jerk_violation <= TOL
+    # The soft LP needs no slack where the hard LP is feasible, and finds the same optimum.
+    soft = _solve(problem, "lp_soft")
+    assert soft.solved and not soft.extras["softened"], soft.message
+    assert soft.objective <= r.objective + 1e-6 * (1 + abs(r.objective))
+
+
+@PROPS
+@given(problems(max_points=40))
+def test_nlp_from_lp_is_at_least_as_good(problem):
+    lp = _solve(problem, "lp")
+    if not lp.solved:
+        return
+    nlp = _solve(problem, "nlp")
+    assert nlp.status in (SOLVED, INFEASIBLE)
+    assert nlp.solved, f"the LP solution is feasible for the NLP, yet: {nlp.message}"
+    assert nlp.objective <= lp.objective + 1e-6 * (1 + abs(lp.objective))
+
+
+@PROPS
+@given(problems())
+def test_filters_respect_their_contract(problem):
+    obstacle = velocity_limit_filter(problem)
+    assert np.all(obstacle.v_limit <= problem.v_limit) and np.all(obstacle.v_limit >= 0)
+    jf = jerk_filter_problem(problem, obstacle.v_limit)
+    for arr in (jf.v, jf.v_forward, jf.v_backward):
+        assert np.all(np.isfinite(arr)) and np.all(arr >= 0)
+    assert np.all(jf.a_forward <= problem.a_max + 1e-9)
+    assert np.all(jf.a_backward >= problem.a_min - 1e-9)
+    # index 0 is the initial state v0, which an obstacle at the start may put above the limit
+    assert np.all(jf.v_forward[1:] <= obstacle.v_limit[1:] + 1e-9)
+    assert np.all(jf.v_backward <= np.maximum(obstacle.v_limit, jf.v_forward) + 1e-9)
+    assert jf.v[0] == problem.v0
+    if jf.feasible:
+        assert jf.diagnosis == ""
+        assert np.all(jf.v <= obstacle.v_limit + 1e-9)  # never above the limit
+        assert np.all(jf.v[1:] <= np.minimum(jf.v_forward, jf.v_backward)[1:] + 1e-12)
+    else:
+        assert "cannot slow down" in jf.diagnosis and "s = " in jf.diagnosis
+
+
+@PROPS
+@given(problems())
+def test_results_are_deterministic(problem):
+    for f in ("lp", "qp", "lp_soft"):
+        r1, r2 = _solve(problem, f), _solve(problem, f)
+        assert r1.status == r2.status and r1.message == r2.message
+        assert np.array_equal(r1.b, r2.b, equal_nan=True) and np.array_equal(r1.a, r2.a, equal_nan=True), f
+
+
+@settings(PROPS, max_examples=max(10, EXAMPLES // 10))
+@given(problems(max_points=30))
+def test_nlp_is_deterministic(problem):
+    r1, r2 = _solve(problem, "nlp"), _solve(problem, "nlp")
+    assert r1.status == r2.status
+    assert np.array_equal(r1.b, r2.b, equal_nan=True) and np.array_equal(r1.a, r2.a, equal_nan=True)
+
+
+@PROPS
+@given(problem=problems())
+def test_toml_round_trip(tmp_path_factory, problem):
+    from problems.scenario import dump_scenario, load_scenario
+
+    assert problem_from_dict(problem_to_dict(problem)) == problem
+    path = tmp_path_factory.mktemp("rt") / "p.toml"
+    assert load_scenario(dump_scenario(problem, path)) == problem
+
+
+def test_examples_setting():
+    assert EXAMPLES >= 1 and math.isfinite(EXAMPLES)
