@@ -70,7 +70,10 @@ class JerkFilterResult:
 
 def _pass(ds: np.ndarray, v_ceiling: np.ndarray, v_start: float, a_start: float,
           a_lim: np.ndarray, j_lim: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """One accelerating pass along ``ds`` (length N-1) under ``v_ceiling`` (length N)."""
+    """One accelerating pass along ``ds`` (length N-1) under ``v_ceiling`` (length N).
+
+    The readable specification of the compiled passes below (tests check them against it).
+    """
     n = len(v_ceiling)
     v_out = np.empty(n)
     a_out = np.empty(n)

@@ -63,23 +63,9 @@ def test_solvers_agree(quick_rows):
 
 
 # ------------------------------------------------------------------ reference jerk filter
-def _pass_reference(ds, v_ceiling, v_start, a_start, a_lim, j_lim):
-    n = len(v_ceiling)
-    v_out, a_out = np.empty(n), np.empty(n)
-    v, a = v_start, a_start
-    v_out[0], a_out[0] = v, a
-    for i in range(n - 1):
-        h, jm = ds[i], j_lim[i]
-        dt = min(h / max(v, 1e-6), (6.0 * h / jm) ** (1.0 / 3.0))
-        j = min(jm, (a_lim[i + 1] - a) / dt)
-        v = v + a * dt + 0.5 * j * dt * dt
-        a = a + j * dt
-        if v > v_ceiling[i + 1]:
-            v, a = v_ceiling[i + 1], 0.0
-        elif v < 0.0:
-            v, a = 0.0, 0.0
-        v_out[i + 1], a_out[i + 1] = v, a
-    return v_out, a_out
+# The plain Python loop kept in problems/jerk_filter.py is the readable specification of
+# the compiled passes: the reference they must match bit for bit.
+_pass_reference = jf._pass
 
 
 @pytest.mark.parametrize("name", sorted(builtin_scenarios()))
