@@ -11,15 +11,16 @@ from __future__ import annotations
 
 import math
 import time
+from dataclasses import replace
 from abc import ABC, abstractmethod
 from typing import Any, ClassVar, Mapping
 
 import numpy as np
 
-from problems.errors import UnknownNameError
+from problems.errors import JerkplanError, UnknownNameError
 from problems.problem import Problem
 
-from .result import Result
+from .result import FAILED, Result
 from .solvers import SolverSpec, solver_spec
 
 #: name -> formulation instance
@@ -88,7 +89,10 @@ class Formulation(ABC):
 
     @property
     def default_solver(self) -> str:
-        return self.solvers[0]
+        """The first accepted solver installed here (the first one if none is)."""
+        from .solvers import SOLVERS
+
+        return next((s for s in self.solvers if SOLVERS[s].available()), self.solvers[0])
 
     def spec(self, solver: str | None) -> SolverSpec:
         """Validate ``solver`` for this formulation and return its adapter."""
@@ -96,8 +100,7 @@ class Formulation(ABC):
         if not isinstance(name, str) or name not in self.solvers:
             raise UnknownNameError(
                 f"formulation {self.name!r} does not accept solver {name!r}: choose one of "
-                f"{', '.join(self.solvers)} (all bundled with casadi; if one is missing, "
-                f"pip install --force-reinstall casadi; `jerkplan solvers` shows what is installed)"
+                f"{', '.join(self.solvers)} (`jerkplan solvers` shows which are installed)"
             )
         return solver_spec(name, self.klass)
 
@@ -130,10 +133,30 @@ class Formulation(ABC):
 
     def solve(self, problem: Problem, solver: str | None = None,
               solver_options: Mapping[str, Any] | None = None, **options: Any) -> Result:
-        """Solve ``problem`` (see :func:`formulations.solve`)."""
+        """Solve ``problem`` (see :func:`formulations.solve`).
+
+        With ``solver=None``, a *failure* of the default solver (iteration limit, numerical
+        trouble; not infeasibility) is retried with the formulation's other installed solvers in
+        order (unless ``solver_options`` are given: they belong to one solver); the result then
+        names the solver that answered and its message says which one failed first
+        (``extras["fallback_from"]``). An explicitly chosen solver is never replaced.
+        """
         spec = self.spec(solver)
         opts = self.check_options(options)
-        return self._solve(problem, spec, solver_options, opts)
+        result = self._solve(problem, spec, solver_options, opts)
+        if solver is not None or solver_options or result.status != FAILED:  # options are per solver
+            return result
+        first = result
+        for name in (s for s in self.solvers if s != spec.name):
+            try:
+                other = self.spec(name)
+            except JerkplanError:  # not installed here
+                continue
+            retry = self._solve(problem, other, solver_options, opts)
+            if retry.status != FAILED:
+                retry.extras["fallback_from"] = first.message
+                return replace(retry, message=f"{retry.message} (after {first.message})")
+        return first
 
     @abstractmethod
     def _compile(self, n: int, spec: SolverSpec, solver_options: Mapping[str, Any]) -> Any:

@@ -34,6 +34,16 @@ from .solvers import SolverSpec
 from .status import conic_status
 
 
+def qp_numbers(problem: Problem, v_hat: np.ndarray, objective: str = "sum_b", w_smooth: float = 500.0):
+    """Parameters and bounds of the pseudo-jerk QP: ``(p, lbx, ubx, lbg, ubg)`` for ``x = [b, a]``
+    and the dynamics rows; shared with the baselines so that every solver sees the identical QP."""
+    n = problem.n
+    pval = np.concatenate([problem.ds, objective_weights(problem, objective), [float(w_smooth)]])
+    lb_b, ub_b, lb_a, ub_a = state_bounds(problem, v_hat)
+    zeros = np.zeros(n - 1)
+    return pval, np.concatenate([lb_b, lb_a]), np.concatenate([ub_b, ub_a]), zeros, zeros
+
+
 @register
 class PseudoJerkQP(Formulation):
     name = "qp"
@@ -73,11 +83,8 @@ class PseudoJerkQP(Formulation):
                                objective=float("nan"), iterations=None, build_time=0.0, solve_time=0.0,
                                v_ceiling=obstacle.v_limit, v_obstacle=obstacle.v_limit, extras=extras)
         program, build = self.compiled(n, spec, solver_options)
-        pval = np.concatenate([problem.ds, objective_weights(problem, options["objective"]), [float(w_smooth)]])
-        lb_b, ub_b, lb_a, ub_a = state_bounds(problem, obstacle.v_limit)
-        lbx, ubx = np.concatenate([lb_b, lb_a]), np.concatenate([ub_b, ub_a])
-        zeros = np.zeros(n - 1)
-        out = program.solve(pval, zeros, zeros, lbx, ubx)
+        pval, lbx, ubx, lbg, ubg = qp_numbers(problem, obstacle.v_limit, options["objective"], w_smooth)
+        out = program.solve(pval, lbg, ubg, lbx, ubx)
         status, message = conic_status(spec, out)
         x = clip_to_bounds(out.x, lbx, ubx) if np.all(np.isfinite(out.x)) else out.x
         if not exact_feasible:

@@ -45,7 +45,7 @@ class Result:
     v_obstacle : ndarray, shape (N,)
         The obstacle-filtered speed limit.
     v_filtered : ndarray or None
-        The jerk-filtered velocity (LP only).
+        The jerk-filtered velocity (LP and soft LP only).
     extras : dict
         Formulation-specific information (filter times, initial guess, options, ...).
     """

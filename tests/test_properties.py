@@ -21,7 +21,7 @@ from problems.problem import Obstacle, Problem, piecewise
 from problems.scenario import problem_from_dict, problem_to_dict
 
 EXAMPLES = int(os.environ.get("JERKPLAN_FUZZ_EXAMPLES", "200"))
-PROPS = settings(max_examples=EXAMPLES, deadline=None, derandomize=True, print_blob=True,
+PROPS = settings(max_examples=EXAMPLES, deadline=None, derandomize=True, database=None, print_blob=True,
                  suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large, HealthCheck.filter_too_much])
 TOL = 1e-6
 FORMULATIONS = ("lp", "qp", "nlp", "lp_soft")

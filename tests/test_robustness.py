@@ -82,7 +82,7 @@ def test_soft_lp_returns_the_closest_profile(make):
 @pytest.mark.parametrize("name", ["paper", "stop", "zero_maximum"])
 def test_soft_lp_equals_hard_lp_when_feasible(name):
     p = load_scenario(name)
-    hard, soft = solve(p, "lp"), solve(p, "lp_soft")
+    hard, soft = solve(p, "lp", solver="highs"), solve(p, "lp_soft", solver="highs")
     assert hard.solved and soft.solved and not soft.extras["softened"]
     assert "no limit violated" in soft.message
     np.testing.assert_allclose(soft.v, hard.v, atol=1e-6)
@@ -112,7 +112,8 @@ def test_qpoases_working_set_limit_is_failed_not_solved(formulation):
 
 
 def test_highs_iteration_limit_is_not_solved():
-    r = solve(load_scenario("paper"), "lp", solver_options={"highs": {"simplex_iteration_limit": 1}})
+    r = solve(load_scenario("paper"), "lp", solver="highs",
+              solver_options={"highs": {"simplex_iteration_limit": 1}})
     assert r.status != SOLVED and r.message.startswith("highs:")
 
 
@@ -120,3 +121,34 @@ def test_piqp_iteration_limit_is_not_solved():
     r = solve(load_scenario("paper"), "qp", solver="piqp", solver_options={"piqp": {"max_iter": 1}})
     assert r.status != SOLVED and "piqp" in r.message
 
+
+
+def test_default_solver_failure_falls_back_and_says_so():
+    """PIQP stalls at its tolerance on this degenerate QP (b fixed at 0 over a long stop zone)."""
+    s = np.array([0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17, 18, 19, 20, 21, 22, 23, 24, 25, 25.5,
+                  26, 26.5, 27, 27.5, 28, 28.5, 29, 29.5, 30, 30.5, 31, 31.5, 31.75, 32, 32.25, 33.25, 33.75, 34.25,
+                  34.5, 34.75, 35, 35.25, 35.5, 35.75, 35.875, 36, 37, 38, 38.125, 38.1875, 38.6875, 39.1875])
+    v_max = np.full(59, 10.0)
+    v_max[0], v_max[8:41] = 7.0, 0.0
+    a_min = np.full(59, -1.0)
+    a_min[5:11], a_min[51:53], a_min[55] = -2.0, -2.0, -3.0
+    p = Problem(s=s, v_max=v_max, a_min=a_min, a_max=1.0, j_min=-1.0, j_max=1.0, v0=7e-6)
+    explicit = solve(p, "qp", solver="piqp")
+    if explicit.status == FAILED:  # the explicit choice is never replaced ...
+        r = solve(p, "qp")  # ... the default is, and the result says so
+        assert r.solved and r.solver != "piqp" and "after piqp:" in r.message
+        assert r.extras["fallback_from"] == explicit.message
+    else:
+        assert explicit.solved
+
+
+def test_nlp_solves_a_start_from_rest():
+    """Found by the properties: v0 = 0 with a low a_max at the second point (the LP solves it)."""
+    s = np.array([0.0, 1.0, 1.5] + [2.5 + i for i in range(18)] + [21.0, 21.5])
+    a_max = np.ones(s.size)
+    a_max[1] = 0.21875
+    p = Problem(s=s, v_max=0.5, a_min=-1.0, a_max=a_max, j_min=-1.0, j_max=1.0, v0=0.0)
+    lp, nlp = solve(p, "lp"), solve(p, "nlp")
+    assert lp.solved
+    assert nlp.solved, nlp.message
+    assert nlp.objective <= lp.objective + 1e-6 * (1 + abs(lp.objective))
