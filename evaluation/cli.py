@@ -45,7 +45,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("solve", help="solve one scenario with one formulation")
     s.add_argument("scenario", help="built-in scenario name or path to a TOML file")
-    s.add_argument("--formulation", "-f", default="lp", help="lp, qp or nlp (default: lp)")
+    s.add_argument("--formulation", "-f", default="lp",
+                   help="lp, qp, nlp, lp_soft or any registered name (default: lp; see `jerkplan solvers`)")
     s.add_argument("--solver", "-s", default=None, help="solver name (default: the formulation's)")
     s.add_argument("--option", "-o", action="append", metavar="KEY=VALUE",
                    help="formulation option, e.g. w_smooth=20, objective=normalized, init=paper")

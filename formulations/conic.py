@@ -72,14 +72,20 @@ class ConicProgram:
         with quiet_output(spec.noisy):
             self.solver = ca.conic("solver", spec.plugin, {"h": H.sparsity(), "a": A.sparsity()},
                                    spec.build_options(klass, options))
+        self._last_p: np.ndarray | None = None
+        self._last_data: tuple | None = None
         self.build_time = time.perf_counter() - t0
 
     def solve(self, p: np.ndarray, lbg: np.ndarray, ubg: np.ndarray, lbx: np.ndarray, ubx: np.ndarray,
               x0: np.ndarray | None = None) -> ConicOutput:
         """Solve for parameter values ``p`` and bounds; never raises on solver failure."""
         t0 = time.perf_counter()
-        H, h, A, g0 = self.data(p)
-        g0 = np.asarray(g0).ravel()
+        if self._last_p is None or not np.array_equal(p, self._last_p):
+            # the matrices depend on the parameters only (grid, weights): re-evaluate on change
+            H, h, A, g0 = self.data(p)
+            self._last_data = (H, h, A, np.asarray(g0).ravel())
+            self._last_p = np.array(p, dtype=float)
+        H, h, A, g0 = self._last_data
         args = dict(h=H, g=h, a=A, lba=lbg - g0, uba=ubg - g0, lbx=lbx, ubx=ubx)
         if x0 is not None:
             args["x0"] = x0

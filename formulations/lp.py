@@ -10,7 +10,16 @@ filter (:math:`\hat v_{\max}` -> :math:`v_f`), then
     a_{\min,i} \le a_i \le a_{\max,i},\quad
     j_{\min,i}\Delta s_i \le (a_{i+1} - a_i)\, v_{f,i} \le j_{\max,i}\Delta s_i,
 
-with :math:`b_0 = v_0^2`, :math:`a_0 = a_0`, :math:`a_{N-1} = 0`. Because
+with :math:`b_0 = v_0^2`, :math:`a_0 = a_0`, :math:`a_{N-1} = 0`.
+
+The jerk rows are posed as bounds on the increments,
+:math:`j_{\min,i}\Delta s_i / v_{f,i} \le a_{i+1} - a_i \le j_{\max,i}\Delta s_i / v_{f,i}` (the same
+set for :math:`v_{f,i} > 0`; no row where :math:`v_{f,i} = 0`, as in eq. 16), so that the constraint
+matrix depends on the grid only and :math:`v_f` enters the bounds: a new solve on the same grid
+changes numbers in vectors, never in the matrix (what lets ``highspy`` re-solve warm). The bounds
+are clipped to the range the acceleration bounds already allow, which keeps them finite.
+
+Because
 :math:`\sqrt{b_i} \le v_{f,i}`, the exact jerk :math:`(a_{i+1}-a_i)\sqrt{b_i}/\Delta s_i` lies
 between :math:`j_{\min,i}\sqrt{b_i}/v_{f,i}` and :math:`j_{\max,i}\sqrt{b_i}/v_{f,i}`: within the
 limits (eq. 17), so the LP's solution is feasible for the exact problem.
@@ -24,6 +33,7 @@ from typing import Any, Mapping
 import casadi as ca
 import numpy as np
 
+from problems.errors import UnknownNameError
 from problems.jerk_filter import jerk_filter_problem
 from problems.obstacle_filter import velocity_limit_filter
 from problems.problem import Problem
@@ -31,9 +41,43 @@ from problems.symbolic import SymbolicGrid
 
 from .base import Formulation, braking_check, clip_to_bounds, objective_weights, register, state_bounds
 from .conic import ConicProgram
+from .highs_direct import HighsDirectProgram
 from .result import INFEASIBLE, Result, make_result
 from .solvers import SolverSpec
 from .status import conic_status
+
+
+def increment_bounds(problem: Problem, v_ref: np.ndarray, lb_a: np.ndarray, ub_a: np.ndarray
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    r"""Bounds of :math:`a_{i+1} - a_i` equivalent to the linearised jerk rows with ``v_ref``.
+
+    :math:`j\,\Delta s_i / v_{ref,i}`, clipped to what the acceleration bounds allow anyway
+    (``ub_a[i+1] - lb_a[i]`` and ``lb_a[i+1] - ub_a[i]``), which also covers ``v_ref = 0``.
+    """
+    ds = problem.ds
+    v = np.asarray(v_ref, dtype=float)[:-1]
+    widest_hi = ub_a[1:] - lb_a[:-1]
+    widest_lo = lb_a[1:] - ub_a[:-1]
+    with np.errstate(divide="ignore"):
+        hi = np.where(v > 0, problem.j_max[:-1] * ds / np.where(v > 0, v, 1.0), np.inf)
+        lo = np.where(v > 0, problem.j_min[:-1] * ds / np.where(v > 0, v, 1.0), -np.inf)
+    return np.maximum(lo, widest_lo), np.minimum(hi, widest_hi)
+
+
+def lp_numbers(problem: Problem, v_f: np.ndarray, objective: str = "sum_b"):
+    """Parameters and bounds of the filtered LP of ``problem`` with the jerk-filtered ``v_f``.
+
+    Returns ``(p, lbx, ubx, lbg, ubg)`` for ``x = [b, a]`` and the rows
+    ``[dynamics (N-1), a_{i+1} - a_i (N-1)]``; shared with the baselines (Gurobi) so that every
+    solver sees the identical LP.
+    """
+    n = problem.n
+    pval = np.concatenate([problem.ds, objective_weights(problem, objective)])
+    lb_b, ub_b, lb_a, ub_a = state_bounds(problem, v_f)
+    lo_da, hi_da = increment_bounds(problem, v_f, lb_a, ub_a)
+    zeros = np.zeros(n - 1)
+    return (pval, np.concatenate([lb_b, lb_a]), np.concatenate([ub_b, ub_a]),
+            np.concatenate([zeros, lo_da]), np.concatenate([zeros, hi_da]))
 
 
 @register
@@ -41,15 +85,16 @@ class FilteredLP(Formulation):
     name = "lp"
     description = "filtered LP (paper eq. 16): obstacle filter + jerk filter + linearised jerk"
     klass = "lp"
-    solvers = ("highs", "piqp", "clp", "qpoases")
-    defaults = {"objective": "sum_b"}
+    solvers = ("highspy", "highs", "piqp", "clp", "qpoases")
+    defaults = {"objective": "sum_b", "warm_start": False}
 
-    def _compile(self, n: int, spec: SolverSpec, solver_options: Mapping[str, Any]) -> ConicProgram:
+    def _compile(self, n: int, spec: SolverSpec, solver_options: Mapping[str, Any]):
         G = SymbolicGrid(n)
         x = ca.vertcat(G.b, G.a)
-        p = ca.vertcat(G.ds, G.v_ref, G.w)
-        g = ca.vertcat(G.dynamics(), G.jerk_linearized_rows())
-        return ConicProgram(x, p, G.progress(), g, spec, "lp", solver_options)
+        p = ca.vertcat(G.ds, G.w)
+        g = ca.vertcat(G.dynamics(), G.da)
+        program = HighsDirectProgram if spec.interface == "python" else ConicProgram
+        return program(x, p, G.progress(), g, spec, "lp", solver_options)
 
     def _solve(self, problem: Problem, spec: SolverSpec, solver_options: Mapping[str, Any] | None,
                options: dict[str, Any]) -> Result:
@@ -76,13 +121,14 @@ class FilteredLP(Formulation):
 
         program, build = self.compiled(n, spec, solver_options)
         v_f = np.asarray(jerk.v)
-        pval = np.concatenate([problem.ds, v_f, objective_weights(problem, options["objective"])])
-        lb_b, ub_b, lb_a, ub_a = state_bounds(problem, v_f)
-        lbx, ubx = np.concatenate([lb_b, lb_a]), np.concatenate([ub_b, ub_a])
-        ds = problem.ds
-        lbg = np.concatenate([np.zeros(n - 1), problem.j_min[:-1] * ds])
-        ubg = np.concatenate([np.zeros(n - 1), problem.j_max[:-1] * ds])
-        out = program.solve(pval, lbg, ubg, lbx, ubx)
+        pval, lbx, ubx, lbg, ubg = lp_numbers(problem, v_f, options["objective"])
+        warm = bool(options.get("warm_start", False))
+        if warm and not isinstance(program, HighsDirectProgram):
+            raise UnknownNameError(f"warm_start needs the solver 'highspy' (got {spec.name!r})")
+        if isinstance(program, HighsDirectProgram):
+            out = program.solve(pval, lbg, ubg, lbx, ubx, warm=warm)
+        else:
+            out = program.solve(pval, lbg, ubg, lbx, ubx)
         status, message = conic_status(spec, out)
         if status == INFEASIBLE:  # say why when the shared pre-check can tell
             feasible, diagnosis = braking_check(problem, v_f, jerk=True)

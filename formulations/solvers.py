@@ -105,8 +105,13 @@ def quiet_output(enabled: bool = True):
 def _has_plugin(interface: str, plugin: str) -> bool:
     key = (interface, plugin)
     if key not in _AVAILABLE:
-        with quiet_output():
-            _AVAILABLE[key] = bool(ca.has_conic(plugin) if interface == "conic" else ca.has_nlpsol(plugin))
+        if interface == "python":  # a solver with its own Python package, not a CasADi plugin
+            import importlib.util
+
+            _AVAILABLE[key] = importlib.util.find_spec(plugin) is not None
+        else:
+            with quiet_output():
+                _AVAILABLE[key] = bool(ca.has_conic(plugin) if interface == "conic" else ca.has_nlpsol(plugin))
     return _AVAILABLE[key]
 
 
@@ -120,6 +125,10 @@ SOLVERS: dict[str, SolverSpec] = {
             {"highs": {"output_flag": False, "primal_feasibility_tolerance": 1e-9,
                        "dual_feasibility_tolerance": 1e-9}},
             note="HiGHS simplex (LP) / active set (QP), bundled with CasADi",
+        ),
+        SolverSpec(
+            "highspy", "highspy", "python", frozenset({"lp"}),
+            {}, note="HiGHS dual simplex through highspy, model kept alive between solves (warm starts)",
         ),
         SolverSpec(
             "piqp", "piqp", "conic", frozenset({"lp", "qp"}),
@@ -148,7 +157,7 @@ SOLVERS: dict[str, SolverSpec] = {
         SolverSpec(
             "ipopt", "ipopt", "nlpsol", frozenset({"nlp"}),
             {**_QUIET_IPOPT, "ipopt": {**_QUIET_IPOPT["ipopt"], "tol": 1e-10, "constr_viol_tol": 1e-10,
-                                         "max_iter": 3000, "mu_strategy": "adaptive"}},
+                                         "max_iter": 3000, "mu_strategy": "adaptive", "mu_oracle": "probing"}},
             noisy=True,  # warns on stderr about fixed variables at a stop ("overconstrained")
             note="Ipopt interior point with exact Hessian from CasADi, bundled with CasADi",
         ),
@@ -176,8 +185,10 @@ def solver_spec(name: str, klass: str) -> SolverSpec:
         )
     if not spec.available():
         raise SolverUnavailableError(
-            f"solver {name!r} needs the CasADi plugin {spec.plugin!r}, which does not load here; "
-            f"reinstall casadi (pip install --force-reinstall casadi) or choose one of "
-            f"{', '.join(n for n in valid if SOLVERS[n].available())}"
+            (f"solver {name!r} needs the Python package {spec.plugin!r}: pip install {spec.plugin}, or choose one of "
+             if spec.interface == "python" else
+             f"solver {name!r} needs the CasADi plugin {spec.plugin!r}, which does not load here; "
+             f"reinstall casadi (pip install --force-reinstall casadi) or choose one of ")
+            + ", ".join(n for n in valid if SOLVERS[n].available())
         )
     return spec

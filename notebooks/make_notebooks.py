@@ -183,7 +183,7 @@ NB03 = [
              'class NormalizedLP(FilteredLP):\n'
              '    name = "lp_normalized"\n'
              '    description = "filtered LP with the objective -sum b / max(v_max, 0.1)^2 (authors\' later code)"\n'
-             '    defaults = {"objective": "normalized"}\n'
+             '    defaults = {**FilteredLP.defaults, "objective": "normalized"}  # keep the other options\n'
              '\n'
              'print(list(FORMULATIONS))\n'
              'results = compare(base, ("lp", "lp_normalized"))\n'
