@@ -1,4 +1,4 @@
-"""The paper's baselines on the *identical* problems, plus a direct HiGHS path with warm start.
+"""The paper's baselines (Gurobi, NLOPT SLSQP) on the *identical* problems.
 
 * :func:`lp_data` / :func:`qp_data` assemble the filtered LP / pseudo-jerk QP exactly as
   :mod:`formulations.lp` / :mod:`formulations.qp` do (same filters, same compiled
@@ -8,8 +8,6 @@
 * :class:`NloptSLSQP`: NLOPT ``LD_SLSQP`` on the exact NLP of :mod:`formulations.nlp` (same
   variables ``[b, a, v]``, rows, bounds and initial guess), with exact gradients and dense
   Jacobians from CasADi, as the authors' code does.
-* :class:`HighsDirectLP`: the filtered LP through ``highspy`` directly, keeping the simplex
-  basis between calls (the receding-horizon warm start).
 
 Optional packages: each entry point raises :class:`ImportError` when its package is missing;
 the benchmark reports such solvers as "not installed".
@@ -25,12 +23,13 @@ import casadi as ca
 import numpy as np
 
 from formulations import FORMULATIONS
-from formulations.base import objective_weights, state_bounds
-from formulations.solvers import solver_spec
+from formulations.lp import lp_numbers
+from formulations.nlp import CompiledNLP, nlp_numbers
+from formulations.qp import qp_numbers
+from formulations.solvers import SOLVERS, solver_spec
 from problems.jerk_filter import jerk_filter_problem
 from problems.obstacle_filter import velocity_limit_filter
 from problems.problem import Problem
-from problems.symbolic import SymbolicGrid
 
 
 @dataclass
@@ -49,8 +48,10 @@ class ConicData:
 
 
 def _program(formulation: str, n: int):
+    """The formulation's compiled program on a CasADi conic solver (its data function is the model)."""
     form = FORMULATIONS[formulation]
-    program, _ = form.compiled(n, solver_spec(form.default_solver, form.klass), None)
+    name = next(s for s in form.solvers if SOLVERS[s].interface == "conic" and SOLVERS[s].available())
+    program, _ = form.compiled(n, solver_spec(name, form.klass), None)
     return program
 
 
@@ -62,32 +63,21 @@ def _csc(m: ca.DM):
 
 def lp_data(problem: Problem, objective: str = "sum_b", sparse: bool = True) -> ConicData:
     """The filtered LP of ``problem`` (filters included, timed in ``filter_time``)."""
-    n = problem.n
     t0 = time.perf_counter()
     obstacle = velocity_limit_filter(problem)
     jerk = jerk_filter_problem(problem, obstacle.v_limit)
     filter_time = time.perf_counter() - t0
-    v_f = np.asarray(jerk.v)
-    pval = np.concatenate([problem.ds, v_f, objective_weights(problem, objective)])
-    lb_b, ub_b, lb_a, ub_a = state_bounds(problem, v_f)
-    ds = problem.ds
-    lbg = np.concatenate([np.zeros(n - 1), problem.j_min[:-1] * ds])
-    ubg = np.concatenate([np.zeros(n - 1), problem.j_max[:-1] * ds])
-    return _assemble(_program("lp", n), pval, lbg, ubg, np.concatenate([lb_b, lb_a]), np.concatenate([ub_b, ub_a]),
-                     filter_time, n, sparse)
+    pval, lbx, ubx, lbg, ubg = lp_numbers(problem, np.asarray(jerk.v), objective)
+    return _assemble(_program("lp", problem.n), pval, lbg, ubg, lbx, ubx, filter_time, problem.n, sparse)
 
 
 def qp_data(problem: Problem, objective: str = "sum_b", w_smooth: float = 500.0, sparse: bool = True) -> ConicData:
     """The pseudo-jerk QP of ``problem`` (obstacle filter included)."""
-    n = problem.n
     t0 = time.perf_counter()
     obstacle = velocity_limit_filter(problem)
     filter_time = time.perf_counter() - t0
-    pval = np.concatenate([problem.ds, objective_weights(problem, objective), [float(w_smooth)]])
-    lb_b, ub_b, lb_a, ub_a = state_bounds(problem, obstacle.v_limit)
-    zeros = np.zeros(n - 1)
-    return _assemble(_program("qp", n), pval, zeros, zeros, np.concatenate([lb_b, lb_a]),
-                     np.concatenate([ub_b, ub_a]), filter_time, n, sparse)
+    pval, lbx, ubx, lbg, ubg = qp_numbers(problem, obstacle.v_limit, objective, w_smooth)
+    return _assemble(_program("qp", problem.n), pval, lbg, ubg, lbx, ubx, filter_time, problem.n, sparse)
 
 
 def _assemble(program, pval, lbg, ubg, lbx, ubx, filter_time, n, sparse) -> ConicData:
@@ -151,62 +141,6 @@ def gurobi_solve(data: ConicData) -> tuple[str, float, np.ndarray, float]:
     return status, float("nan"), np.full(len(data.h), np.nan), elapsed
 
 
-# ------------------------------------------------------------------------------------ HiGHS
-class HighsDirectLP:
-    """The filtered LP for one grid size through ``highspy``; optional simplex warm start.
-
-    ``solve(problem, warm=True)`` re-uses the basis of the previous call (a receding-horizon
-    re-solve after a small change); ``warm=False`` starts from scratch.
-    """
-
-    def __init__(self, presolve: str = "off"):
-        import highspy
-
-        from formulations.solvers import quiet_output
-
-        self._hs = highspy
-        with quiet_output():  # the constructor prints a banner
-            self.h = highspy.Highs()
-        self.h.setOptionValue("output_flag", False)
-        self.h.setOptionValue("presolve", presolve)
-        self.h.setOptionValue("primal_feasibility_tolerance", 1e-9)
-        self.h.setOptionValue("dual_feasibility_tolerance", 1e-9)
-        self.basis = None
-
-    def solve(self, problem: Problem, warm: bool = False) -> tuple[str, float, np.ndarray, float, float]:
-        """``(status, objective, x, filter_s, solve_s)``."""
-        data = lp_data(problem)
-        t0 = time.perf_counter()
-        hs = self._hs
-        lp = hs.HighsLp()
-        lp.num_col_ = len(data.h)
-        lp.num_row_ = data.A.shape[0]
-        lp.col_cost_ = data.h
-        lp.col_lower_ = data.lbx
-        lp.col_upper_ = data.ubx
-        lp.row_lower_ = data.lba
-        lp.row_upper_ = data.uba
-        lp.a_matrix_.format_ = hs.MatrixFormat.kColwise
-        lp.a_matrix_.start_ = data.A.indptr
-        lp.a_matrix_.index_ = data.A.indices
-        lp.a_matrix_.value_ = data.A.data
-        self.h.passModel(lp)
-        if warm and self.basis is not None:
-            self.h.setBasis(self.basis)
-        self.h.run()
-        ok = self.h.getModelStatus() == hs.HighsModelStatus.kOptimal
-        if ok:
-            x = np.asarray(self.h.getSolution().col_value)
-            obj = float(self.h.getInfo().objective_function_value)
-            self.basis = self.h.getBasis()
-        else:
-            x, obj = np.full(len(data.h), np.nan), float("nan")
-        elapsed = time.perf_counter() - t0
-        status = "solved" if ok else ("infeasible" if "nfeasible" in self.h.modelStatusToString(
-            self.h.getModelStatus()) else "failed")
-        return status, obj, x, data.filter_time, elapsed
-
-
 # ------------------------------------------------------------------------------------ NLOPT
 def nlopt_version() -> str:
     import nlopt
@@ -215,25 +149,32 @@ def nlopt_version() -> str:
 
 
 class NloptSLSQP:
-    """NLOPT ``LD_SLSQP`` on the exact NLP of :mod:`formulations.nlp` for ``n`` points."""
+    """NLOPT ``LD_SLSQP`` on the exact NLP of :mod:`formulations.nlp` for ``n`` points.
+
+    The variables, objective, rows and bounds are those of :class:`formulations.nlp.CompiledNLP`
+    and :func:`formulations.nlp.nlp_numbers` (rows with ``lbg == ubg`` are the equalities).
+    """
 
     def __init__(self, n: int):
         import nlopt  # noqa: F401  (fail early when missing)
 
-        G = SymbolicGrid(n)
+        nlp = CompiledNLP(n, SOLVERS["ipopt"], {})
         self.n = n
-        x = ca.vertcat(G.b, G.a, G.v)
-        p = ca.vertcat(G.ds, G.w)
-        f = G.progress()
-        eq = ca.vertcat(G.dynamics(), G.velocity_link())
-        jerk = G.jerk_exact_rows()
+        x, p, f, g = nlp.x, nlp.p, nlp.f, nlp.g
+        m_eq = 2 * n - 1  # dynamics and v^2 = b rows come first, then the jerk rows
+        eq, jerk = g[:m_eq], g[m_eq:]
+        self.n_x = x.shape[0]
         self.f = ca.Function("f", [x, p], [f, ca.gradient(f, x)])
         self.eq = ca.Function("eq", [x, p], [eq, ca.densify(ca.jacobian(eq, x))])
         self.jerk = ca.Function("jerk", [x, p], [jerk, ca.densify(ca.jacobian(jerk, x))])
+        self.m_eq = m_eq
 
     def solve(self, problem: Problem, xtol_rel: float = 1e-5, maxtime: float = 300.0,
               objective: str = "sum_b") -> tuple[str, float, np.ndarray, float, float, dict]:
-        """``(status, objective, x, filter_s, solve_s, info)``; same guess as Ipopt (LP solution)."""
+        """``(status, objective, x, filter_s, solve_s, info)``; same guess as Ipopt (LP solution).
+
+        ``x`` is ``[b, a, v]``.
+        """
         import nlopt
 
         n = problem.n
@@ -243,14 +184,8 @@ class NloptSLSQP:
         v_hat = np.asarray(obstacle.v_limit)
         nlp = FORMULATIONS["nlp"]
         x0, _ = nlp.initial_guess(problem, v_hat, {**nlp.defaults, "objective": objective})
-        lb_b, ub_b, lb_a, ub_a = state_bounds(problem, v_hat)
-        lb_v, ub_v = np.sqrt(lb_b), v_hat.copy()
-        ub_v[0] = problem.v0
-        lbx = np.concatenate([lb_b, lb_a, lb_v])
-        ubx = np.concatenate([ub_b, ub_a, ub_v])
-        ds = problem.ds
-        pval = np.concatenate([ds, objective_weights(problem, objective)])
-        jl, ju = problem.j_min[:-1] * ds, problem.j_max[:-1] * ds
+        pval, lbx, ubx, lbg, ubg = nlp_numbers(problem, v_hat, objective)
+        jl, ju = lbg[self.m_eq:], ubg[self.m_eq:]
 
         def fobj(x, grad):
             fv, gv = self.f(x, pval)
@@ -274,11 +209,11 @@ class NloptSLSQP:
                 grad[:m] = J
                 grad[m:] = -J
 
-        opt = nlopt.opt(nlopt.LD_SLSQP, 3 * n)
+        opt = nlopt.opt(nlopt.LD_SLSQP, self.n_x)
         opt.set_lower_bounds(lbx)
         opt.set_upper_bounds(ubx)
         opt.set_min_objective(fobj)
-        opt.add_equality_mconstraint(feq, np.full(2 * n - 1, 1e-8))
+        opt.add_equality_mconstraint(feq, np.full(self.m_eq, 1e-8))
         opt.add_inequality_mconstraint(fineq, np.full(2 * (n - 1), 1e-8))
         opt.set_xtol_rel(xtol_rel)
         opt.set_maxtime(maxtime)
@@ -289,7 +224,8 @@ class NloptSLSQP:
             status = "solved" if code > 0 and code != nlopt.MAXTIME_REACHED else "failed"
             obj = float(opt.last_optimum_value())
         except Exception as exc:  # nlopt raises RoundoffLimited etc.
-            x, obj, status, code = np.full(3 * n, np.nan), float("nan"), "failed", str(exc)
+            x, obj, status, code = np.full(self.n_x, np.nan), float("nan"), "failed", str(exc)
         solve_time = time.perf_counter() - t1
-        return status, obj, np.asarray(x), filter_time, solve_time, {"nlopt_result": code,
+        x = np.asarray(x)
+        return status, obj, x, filter_time, solve_time, {"nlopt_result": code,
                                                                      "evaluations": opt.get_numevals()}

@@ -87,7 +87,6 @@ def _f(x) -> float | None:
 
 def _measure_x(problem, x: np.ndarray) -> dict[str, Any]:
     from evaluation.metrics import measure
-    from formulations.base import clip_to_bounds  # noqa: F401
 
     n = problem.n
     if not np.all(np.isfinite(x)):
@@ -140,7 +139,7 @@ def run(quick: bool = False, out: str | Path = "bench", runs: int | None = None,
     """Run the benchmark; returns the written paths."""
     from tqdm import tqdm
 
-    from formulations import FORMULATIONS, SOLVERS
+    from formulations import FORMULATIONS, SOLVERS, solve
     from problems.jerk_filter import jerk_filter_problem
     from problems.obstacle_filter import velocity_limit_filter
     from problems.scenario import builtin_scenarios, load_scenario
@@ -207,16 +206,6 @@ def run(quick: bool = False, out: str | Path = "bench", runs: int | None = None,
                      "status": status, "note": "" if status == "solved" else o[0][:120]})
             tasks.append((f"{name}: {fname} gurobi", g))
 
-        def hs(problem=problem, name=name, n=n):
-            if not has["highspy"]:
-                add({**base(name, n, "lp", "highspy"), "status": NOT_INSTALLED})
-                return
-            lp = baselines.HighsDirectLP()
-            st, o = _time_fn(lambda: lp.solve(problem, warm=False), runs, budget)
-            add({**base(name, n, "lp", "highspy"), **st, "objective": _f(o[1]), **_measure_x(problem, o[2]),
-                 "status": o[0]})
-        tasks.append((f"{name}: lp highspy", hs))
-
         if name == "normal":
             def nl(problem=problem, name=name, n=n):
                 if not has["nlopt"]:
@@ -249,12 +238,14 @@ def run(quick: bool = False, out: str | Path = "bench", runs: int | None = None,
                 sname = form.default_solver
                 add({**base(name, n, fname, sname, "cold"), **_time_solve(nxt, fname, sname, runs, budget),
                      "note": "re-plan after a small change; this solver has no warm start"})
-            if has["highspy"]:
-                lp = baselines.HighsDirectLP()
+            if SOLVERS["highspy"].available():
                 for mode in ("cold", "warm"):
                     def fn(mode=mode):
-                        lp.solve(problem, warm=mode == "warm")  # the previous plan
-                        return lp.solve(nxt, warm=mode == "warm")
+                        warm = {"warm_start": True} if mode == "warm" else {}
+                        solve(problem, "lp", solver="highspy", **warm)  # the previous plan
+                        r = solve(nxt, "lp", solver="highspy", **warm)  # the re-plan, timed
+                        return (r.status, r.objective, np.concatenate([r.b, r.a]),
+                                r.extras.get("filter_time_s", 0.0), r.solve_time)
                     st, o = _time_fn(fn, runs, budget)
                     add({**base(name, n, "lp", "highspy", mode), **st, "objective": _f(o[1]),
                          **_measure_x(nxt, o[2]), "status": o[0],

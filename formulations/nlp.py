@@ -36,17 +36,40 @@ from .solvers import SolverSpec, quiet_output
 from .status import nlp_status
 
 
+def nlp_numbers(problem: Problem, v_hat: np.ndarray, objective: str = "sum_b"):
+    """Parameters and bounds of the exact NLP of ``problem`` under the ceiling ``v_hat``.
+
+    Returns ``(p, lbx, ubx, lbg, ubg)`` for the variables ``x = [b, a, v]`` and the rows
+    ``[dynamics (N-1), v^2 - b (N), jerk * ds (N-1)]`` of :class:`CompiledNLP` (equality rows
+    have ``lbg == ubg``); shared with the NLOPT baseline so both solve the identical problem.
+    """
+    n = problem.n
+    lb_b, ub_b, lb_a, ub_a = state_bounds(problem, v_hat)
+    lb_v, ub_v = np.sqrt(lb_b), np.array(v_hat, dtype=float)
+    lb_v[0] = ub_v[0] = problem.v0  # not sqrt(v0^2): for a tiny v0 it rounds above v0 (lbx > ubx)
+    ds = problem.ds
+    lbg = np.concatenate([np.zeros(n - 1), np.zeros(n), problem.j_min[:-1] * ds])
+    ubg = np.concatenate([np.zeros(n - 1), np.zeros(n), problem.j_max[:-1] * ds])
+    pval = np.concatenate([ds, objective_weights(problem, objective)])
+    return (pval, np.concatenate([lb_b, lb_a, lb_v]), np.concatenate([ub_b, ub_a, ub_v]), lbg, ubg)
+
+
 class CompiledNLP:
     """An ``nlpsol`` built once for ``n`` grid points."""
 
     def __init__(self, n: int, spec: SolverSpec, solver_options: Mapping[str, Any]):
         G = SymbolicGrid(n)
         self.n = n
-        x = ca.vertcat(G.b, G.a, G.v)
-        p = ca.vertcat(G.ds, G.w)
-        g = ca.vertcat(G.dynamics(), G.velocity_link(), G.jerk_exact_rows())
+        # b and v = sqrt(b) are both unknowns, tied by v^2 = b. Substituting b = v^2 instead
+        # (2N unknowns) is ~30 % faster but loses regularity at rest: where the dynamics force
+        # v_i = 0 (a start from rest with a0 = 0), the row v_i^2 = 0 has a zero gradient and
+        # Ipopt's step computation fails. With b kept, that row is linear in b.
+        self.x = ca.vertcat(G.b, G.a, G.v)
+        self.p = ca.vertcat(G.ds, G.w)
+        self.f = G.progress()
+        self.g = ca.vertcat(G.dynamics(), G.velocity_link(), G.jerk_exact_rows())
         with quiet_output(spec.noisy):
-            self.solver = ca.nlpsol("exact_nlp", spec.plugin, {"x": x, "p": p, "f": G.progress(), "g": g},
+            self.solver = ca.nlpsol("exact_nlp", spec.plugin, {"x": self.x, "p": self.p, "f": self.f, "g": self.g},
                                     spec.build_options("nlp", solver_options))
 
 
@@ -99,15 +122,7 @@ class ExactNLP(Formulation):
         x0, init_info = self.initial_guess(problem, v_hat, options)
         program, build = self.compiled(n, spec, solver_options)
 
-        lb_b, ub_b, lb_a, ub_a = state_bounds(problem, v_hat)
-        lb_v, ub_v = np.sqrt(lb_b), v_hat.copy()
-        lb_v[0] = ub_v[0] = problem.v0  # not sqrt(v0^2): for a tiny v0 it rounds above v0 (lbx > ubx)
-        lbx = np.concatenate([lb_b, lb_a, lb_v])
-        ubx = np.concatenate([ub_b, ub_a, ub_v])
-        ds = problem.ds
-        lbg = np.concatenate([np.zeros(n - 1), np.zeros(n), problem.j_min[:-1] * ds])
-        ubg = np.concatenate([np.zeros(n - 1), np.zeros(n), problem.j_max[:-1] * ds])
-        pval = np.concatenate([ds, objective_weights(problem, options["objective"])])
+        pval, lbx, ubx, lbg, ubg = nlp_numbers(problem, v_hat, options["objective"])
         t2 = time.perf_counter()
         try:
             with quiet_output(spec.noisy):
