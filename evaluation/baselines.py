@@ -109,11 +109,12 @@ def _gurobi_env():
     return _GRB_ENV
 
 
-def gurobi_solve(data: ConicData) -> tuple[str, float, np.ndarray, float]:
-    """Build a Gurobi model from ``data`` and optimise it: ``(status, objective, x, solver_s)``.
+def gurobi_solve(data: ConicData) -> tuple[str, float, np.ndarray, float, float]:
+    """Build a Gurobi model from ``data`` and optimise it.
 
-    ``solver_s`` is the time of model construction + ``optimize()`` (the caller adds the
-    filters and the matrix assembly).
+    Returns ``(status, objective, x, solver_s, runtime_s)``: ``solver_s`` is model construction
+    + ``optimize()`` (the caller adds the filters and the matrix assembly), ``runtime_s``
+    Gurobi's own ``Runtime`` of ``optimize()`` alone.
     """
     import gurobipy as gp
     from gurobipy import GRB
@@ -133,12 +134,12 @@ def gurobi_solve(data: ConicData) -> tuple[str, float, np.ndarray, float]:
     try:
         m.optimize()
     except gp.GurobiError as exc:  # e.g. the size-limited licence
-        return f"failed: {exc}", float("nan"), np.full(len(data.h), np.nan), time.perf_counter() - t0
+        return f"failed: {exc}", float("nan"), np.full(len(data.h), np.nan), time.perf_counter() - t0, float("nan")
     elapsed = time.perf_counter() - t0
     if m.Status == GRB.OPTIMAL:
-        return "solved", float(m.ObjVal), np.asarray(x.X), elapsed
+        return "solved", float(m.ObjVal), np.asarray(x.X), elapsed, float(m.Runtime)
     status = "infeasible" if m.Status in (GRB.INFEASIBLE, GRB.INF_OR_UNBD) else "failed"
-    return status, float("nan"), np.full(len(data.h), np.nan), elapsed
+    return status, float("nan"), np.full(len(data.h), np.nan), elapsed, float(m.Runtime)
 
 
 # ------------------------------------------------------------------------------------ NLOPT

@@ -198,12 +198,14 @@ def run(quick: bool = False, out: str | Path = "bench", runs: int | None = None,
                     t0 = time.perf_counter()
                     d = data_fn(problem)  # time the assembly apart from the filters
                     assembly = time.perf_counter() - t0 - d.filter_time
-                    st, obj, x, solver_s = baselines.gurobi_solve(d)
-                    return st, obj, x, d.filter_time, assembly + solver_s
+                    st, obj, x, solver_s, runtime_s = baselines.gurobi_solve(d)
+                    return st, obj, x, d.filter_time, assembly + solver_s, runtime_s
                 st, o = _time_fn(fn, runs, budget)
                 status = o[0] if o[0] in ("solved", "infeasible") else "failed"
+                note = (f"median_ms = filters + assembly + gurobipy model build + optimize; optimize() alone "
+                        f"(Gurobi Runtime, last run) {o[5] * 1e3:.3g} ms") if status == "solved" else o[0][:120]
                 add({**base(name, n, fname, "gurobi"), **st, "objective": _f(o[1]), **_measure_x(problem, o[2]),
-                     "status": status, "note": "" if status == "solved" else o[0][:120]})
+                     "status": status, "note": note})
             tasks.append((f"{name}: {fname} gurobi", g))
 
         if name == "normal":
@@ -237,7 +239,7 @@ def run(quick: bool = False, out: str | Path = "bench", runs: int | None = None,
                 form = FORMULATIONS[fname]
                 sname = form.default_solver
                 add({**base(name, n, fname, sname, "cold"), **_time_solve(nxt, fname, sname, runs, budget),
-                     "note": "re-plan after a small change; this solver has no warm start"})
+                     "note": "re-plan after a small change, cold"})
             if SOLVERS["highspy"].available():
                 for mode in ("cold", "warm"):
                     def fn(mode=mode):
@@ -254,13 +256,15 @@ def run(quick: bool = False, out: str | Path = "bench", runs: int | None = None,
                 add({**base(name, n, "lp", "highspy", "warm"), "status": NOT_INSTALLED})
         tasks.append((f"{name}: receding horizon", rh))
 
-    # scaling, each formulation with its default (fastest at N = 300) solver
+    # scaling, each formulation with its best solver: the fastest at N = 300 in this run
+    ref_scenario = names[0] if "paper" not in names else "paper"
     for family in ("fixed_road", "fixed_ds"):
         for n in sizes:
             for fname in FORMULATIONS:
                 def sc(family=family, n=n, fname=fname):
                     problem = scaling_problem(n, family)
-                    sname = FORMULATIONS[fname].default_solver
+                    best = _best(rows, ref_scenario, fname)
+                    sname = best["solver"] if best else FORMULATIONS[fname].default_solver
                     add({**base(f"scaling_{family}", n, fname, sname),
                          **_time_solve(problem, fname, sname, runs, budget)})
                 tasks.append((f"scaling {family} N={n} {fname}", sc))
