@@ -1,0 +1,151 @@
+"""The fast velocity-limit filter is bit-identical to the per-point loop that specifies it."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from problems import Obstacle, Problem, load_scenario
+from problems.obstacle_filter import _reference_filter, reference_times, velocity_limit_filter
+
+from .conftest import BUILTINS
+
+
+def assert_identical(problem):
+    fast, ref = velocity_limit_filter(problem), _reference_filter(problem)
+    assert np.array_equal(fast.v_limit, ref.v_limit), np.flatnonzero(fast.v_limit != ref.v_limit)[:5]
+    assert np.array_equal(fast.t_ref, ref.t_ref), np.flatnonzero(fast.t_ref != ref.t_ref)[:5]
+    assert fast.v_limit.dtype == ref.v_limit.dtype and fast.t_ref.dtype == ref.t_ref.dtype
+    assert fast.v_limit.flags.writeable == ref.v_limit.flags.writeable
+    assert [dataclasses.astuple(e) for e in fast.events] == [dataclasses.astuple(e) for e in ref.events]
+    assert [type(x) for e in fast.events for x in dataclasses.astuple(e)] == \
+        [type(x) for e in ref.events for x in dataclasses.astuple(e)]
+    return fast
+
+
+# ------------------------------------------------------------------------------ random problems
+def _grid(rng):
+    n = int(rng.integers(3, 400))
+    kind = rng.integers(4)
+    if kind == 0:
+        return np.arange(n) * float(rng.choice([0.05, 0.1, 0.25, 0.5, 1.0]))
+    if kind == 1:
+        return np.cumsum(np.concatenate(([0.0], rng.uniform(0.01, 1.0, n - 1))))
+    if kind == 2:  # offset start, a few very short steps
+        steps = rng.choice([0.1, 0.3, 1e-3], n - 1, p=[0.6, 0.3, 0.1])
+        return float(rng.uniform(-20, 20)) + np.cumsum(np.concatenate(([0.0], steps)))
+    return np.arange(n) * 0.1
+
+
+def _road(rng, s):
+    n = s.size
+    v = np.full(n, float(rng.choice([1.0, 2.0, 3.0, 7.0, rng.uniform(0.3, 15.0)])))
+    for _ in range(rng.integers(0, 5)):  # speed zones, some of them 0 (consecutive zeros)
+        a = int(rng.integers(0, n))
+        b = min(n, a + int(rng.integers(1, max(2, n // 4))))
+        v[a:b] = np.minimum(v[a:b], rng.choice([0.0, 0.5, 1.0, 2.0, rng.uniform(0, 10)]))
+    for _ in range(rng.integers(0, 3)):  # isolated zeros (stop lines)
+        v[int(rng.integers(0, n))] = 0.0
+    if rng.random() < 0.2:
+        v = v * rng.uniform(0.8, 1.2, n)
+    return v
+
+
+def _obstacles(rng, s, v_road):
+    t_road = reference_times(s, np.maximum(v_road, 1e-3))
+    t_road = np.where(np.isfinite(t_road), t_road, 1e6)
+    s0, s1, t_end = float(s[0]), float(s[-1]), float(min(t_road[-1], 200.0))
+    out = []
+    for _ in range(rng.integers(0, 4)):
+        kind = rng.integers(6)
+        v = float(rng.choice([0.0, 0.0, 0.5, 1.0, 2.0, float(v_road.max()), rng.uniform(0, 10)]))
+        if kind == 0:  # anywhere ahead, any time
+            s_in, t_in = rng.uniform(s0, s1 + 5), rng.uniform(0, t_end + 1)
+        elif kind == 1:  # there from the start
+            s_in, t_in = rng.uniform(s0, s1), 0.0
+        elif kind == 2:  # appears right at the ego vehicle (on its reference trajectory)
+            i = int(rng.integers(0, s.size))
+            s_in, t_in = float(s[i]), float(t_road[i])
+        elif kind == 3:  # cuts in behind
+            i = int(rng.integers(0, s.size))
+            s_in, t_in = rng.uniform(s0 - 5, float(s[i])), float(t_road[i]) + rng.uniform(0, 3)
+        elif kind == 4:  # within d_alpha / d_beta of the ego at the start
+            s_in, t_in = s0 + rng.uniform(0, 4), 0.0
+        else:  # at a grid point, at a reference time
+            i = int(rng.integers(0, s.size))
+            s_in, t_in = float(s[min(i + int(rng.integers(0, 30)), s.size - 1)]), float(t_road[i])
+        t_out = t_in + float(rng.choice([rng.uniform(0.01, 30), rng.uniform(0.01, 1), 1e3]))
+        out.append(Obstacle(float(s_in), float(t_in), t_out, v))
+    return tuple(out)
+
+
+def random_problem(seed):
+    rng = np.random.default_rng(seed)
+    s = _grid(rng)
+    v_max = _road(rng, s)
+    v0_fraction = float(rng.choice([0.0, 1.0, rng.random()]))
+    d_beta = float(rng.choice([1.0, rng.uniform(0.05, 3.0)]))
+    d_alpha = float(d_beta * rng.choice([1.0, 3.0, rng.uniform(1.0, 5.0)]))
+    kw = {}
+    if rng.random() < 0.3:
+        kw["v_terminal"] = 0.0
+    if rng.random() < 0.2:
+        kw.update(kappa=rng.uniform(-0.2, 0.2, s.size), a_lat_max=2.0)
+    p = Problem(s=s, v_max=v_max, a_min=-1.0, a_max=1.0, j_min=-0.8, j_max=0.8, v0=0.0,
+                obstacles=_obstacles(rng, s, v_max), d_alpha=d_alpha, d_beta=d_beta, **kw)
+    return p.replace(v0=v0_fraction * float(p.v_limit[0]))  # v0 <= v_limit[0]
+
+
+# ------------------------------------------------------------------------------ tests
+@pytest.mark.parametrize("name", BUILTINS)
+def test_builtin_scenarios(name):
+    assert_identical(load_scenario(name))
+
+
+@pytest.mark.parametrize("block", range(10))
+def test_random_problems(block):
+    for seed in range(block * 300, (block + 1) * 300):
+        problem = random_problem(seed)
+        try:
+            assert_identical(problem)
+        except AssertionError as exc:
+            raise AssertionError(f"seed {seed}: {exc}") from None
+
+
+def test_random_problems_hit_every_case():
+    """The random problems exercise stops, alpha/beta phases, ignored obstacles and infinite times."""
+    seen = dict(stop=0, alpha=0, beta=0, ignored=0, inf=0, none=0, several=0)
+    for seed in range(3000):
+        p = random_problem(seed)
+        r = _reference_filter(p)
+        seen["none"] += not p.obstacles
+        seen["several"] += len(p.obstacles) >= 2
+        seen["inf"] += bool(np.isinf(r.t_ref).any())
+        for e in r.events:
+            seen["stop"] += e.stop_at is not None
+            seen["alpha"] += e.s_alpha is not None
+            seen["beta"] += e.s_beta is not None
+            seen["ignored"] += e.ignored
+    assert all(v >= 20 for v in seen.values()), seen
+
+
+def test_paper_scenario_with_several_obstacles():
+    paper = load_scenario("paper")
+    for obstacles in [
+        (Obstacle(8.0, 2.0, 7.0, 2.0), Obstacle(15.0, 1.0, 9.0, 1.0), Obstacle(20.0, 4.0, 12.0, 0.5)),
+        (Obstacle(8.0, 2.0, 7.0, 2.0), Obstacle(18.0, 5.0, 9.0, 1.5), Obstacle(25.0, 0.0, 20.0, 0.0)),
+        (Obstacle(0.0, 0.0, 3.0, 0.0),),  # static, right at the ego at the start
+        (Obstacle(8.0, 2.0, 7.0, 3.0), Obstacle(8.0, 2.0, 7.0, 3.0)),  # follows at the road limit
+    ]:
+        assert_identical(paper.replace(obstacles=obstacles))
+
+
+def test_following_at_exactly_the_gap():
+    # an obstacle at the road speed, starting exactly d_beta / d_alpha ahead: the gap hovers at
+    # the threshold and the class may flip from point to point
+    for ds in (0.1, 0.3, 1 / 3):
+        for v in (1.0, 2.0, 3.0, 0.7):
+            for d in (1.0, 3.0):
+                p = Problem.uniform(ds, 300, v_max=v, a_min=-1.0, a_max=1.0, j_min=-0.8, j_max=0.8, v0=v,
+                                    obstacles=(Obstacle(d, 0.0, 1e3, v),), d_alpha=3.0, d_beta=1.0)
+                assert_identical(p)
