@@ -64,6 +64,22 @@ def increment_bounds(problem: Problem, v_ref: np.ndarray, lb_a: np.ndarray, ub_a
     return np.maximum(lo, widest_lo), np.minimum(hi, widest_hi)
 
 
+def prefilter(problem: Problem):
+    """Both pre-filters of the filtered LP, timed apart: ``(obstacle, jerk, extras)``.
+
+    ``extras`` holds ``obstacle_filter_time_s``, ``jerk_filter_time_s``, ``filter_time_s``, the
+    obstacle events and the jerk-filter result (for ``Result.extras``).
+    """
+    t0 = time.perf_counter()
+    obstacle = velocity_limit_filter(problem)
+    t1 = time.perf_counter()
+    jerk = jerk_filter_problem(problem, obstacle.v_limit)
+    t2 = time.perf_counter()
+    extras: dict[str, Any] = {"obstacle_filter_time_s": t1 - t0, "jerk_filter_time_s": t2 - t1,
+                              "filter_time_s": t2 - t0, "obstacle_events": obstacle.events, "jerk_filter": jerk}
+    return obstacle, jerk, extras
+
+
 def lp_numbers(problem: Problem, v_f: np.ndarray, objective: str = "sum_b"):
     """Parameters and bounds of the filtered LP of ``problem`` with the jerk-filtered ``v_f``.
 
@@ -99,19 +115,8 @@ class FilteredLP(Formulation):
     def _solve(self, problem: Problem, spec: SolverSpec, solver_options: Mapping[str, Any] | None,
                options: dict[str, Any]) -> Result:
         n = problem.n
-        t0 = time.perf_counter()
-        obstacle = velocity_limit_filter(problem)
-        t1 = time.perf_counter()
-        jerk = jerk_filter_problem(problem, obstacle.v_limit)
-        t2 = time.perf_counter()
-        extras: dict[str, Any] = {
-            "obstacle_filter_time_s": t1 - t0,
-            "jerk_filter_time_s": t2 - t1,
-            "filter_time_s": t2 - t0,
-            "obstacle_events": obstacle.events,
-            "jerk_filter": jerk,
-            "objective_kind": options["objective"],
-        }
+        obstacle, jerk, extras = prefilter(problem)
+        extras["objective_kind"] = options["objective"]
         common = dict(v_obstacle=obstacle.v_limit, v_filtered=jerk.v, extras=extras)
         if not jerk.feasible:
             nan = np.full(n, np.nan)

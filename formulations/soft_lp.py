@@ -30,20 +30,18 @@ message, and measured on the exact constraints in ``Result.metrics``.
 from __future__ import annotations
 
 import math
-import time
 from typing import Any, Mapping
 
 import casadi as ca
 import numpy as np
 
 from problems.errors import ProblemError
-from problems.jerk_filter import jerk_filter_problem
-from problems.obstacle_filter import velocity_limit_filter
 from problems.problem import Problem
 from problems.symbolic import SymbolicGrid
 
 from .base import B_TOL, Formulation, objective_weights, register
 from .conic import ConicProgram
+from .lp import prefilter
 from .result import INFEASIBLE, SOLVED, Result, make_result
 from .solvers import SolverSpec
 from .status import conic_status
@@ -87,18 +85,13 @@ class SoftLP(Formulation):
                 raise ProblemError(key, f"must be a finite number > 0, got {w!r}")
             weights.append(float(w))
         n = problem.n
-        t0 = time.perf_counter()
-        obstacle = velocity_limit_filter(problem)
-        t1 = time.perf_counter()
-        jerk = jerk_filter_problem(problem, obstacle.v_limit)
-        t2 = time.perf_counter()
+        obstacle, jerk, extras = prefilter(problem)
         v_ref = np.asarray(jerk.v, dtype=float)
         v_c = np.minimum(v_ref, obstacle.v_limit)
-        extras: dict[str, Any] = {
-            "obstacle_filter_time_s": t1 - t0, "jerk_filter_time_s": t2 - t1, "filter_time_s": t2 - t0,
-            "obstacle_events": obstacle.events, "jerk_filter": jerk, "objective_kind": options["objective"],
+        extras.update({
+            "objective_kind": options["objective"],
             "w_slack": tuple(weights),
-        }
+        })
         common = dict(v_ceiling=v_c, v_obstacle=obstacle.v_limit, v_filtered=jerk.v, extras=extras)
         ds = problem.ds
         if problem.v0**2 + 2.0 * problem.a0 * ds[0] < -1e-12:

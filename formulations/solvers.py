@@ -29,7 +29,8 @@ class SolverSpec:
     plugin : str
         The CasADi plugin (``conic`` or ``nlpsol``).
     interface : str
-        ``"conic"`` (LP/QP) or ``"nlpsol"`` (NLP).
+        ``"conic"`` (a CasADi LP/QP plugin), ``"nlpsol"`` (a CasADi NLP plugin) or ``"python"``
+        (a solver with its own Python package, e.g. highspy; ``plugin`` is the package name).
     classes : frozenset of str
         Problem classes it accepts: ``"lp"``, ``"qp"``, ``"nlp"``.
     options : dict
