@@ -85,6 +85,9 @@ class Metrics:
     standstill_accel_jumps: int
     stalled_at_s: float | None
     min_obstacle_gap_m: tuple[float, ...] = field(default_factory=tuple)
+    #: Time spent moving: the sum of the finite segment times (equals the travel time unless
+    #: the vehicle waits at rest somewhere, where the model cannot say for how long).
+    moving_time_s: float = math.nan
 
     def as_dict(self) -> dict[str, Any]:
         """Plain-Python values (``inf``/``NaN`` become ``None``) for JSON and CSV."""
@@ -130,6 +133,12 @@ def obstacle_gap(profile: Profile, obstacle: Obstacle) -> float:
     return float(gap.min())
 
 
+def _moving_time(problem: Problem, p: Profile) -> float:
+    vsum = p.v[:-1] + p.v[1:]
+    moving = vsum > 2 * V_REST  # the same test as the segment times of profile_from
+    return float(np.sum(2.0 * problem.ds[moving] / vsum[moving]))
+
+
 def measure(problem: Problem, b: np.ndarray, a: np.ndarray) -> tuple[Profile, Metrics]:
     """Profile and exact-constraint metrics of ``(b, a)`` on ``problem``.
 
@@ -169,5 +178,6 @@ def measure(problem: Problem, b: np.ndarray, a: np.ndarray) -> tuple[Profile, Me
         standstill_accel_jumps=jumps,
         stalled_at_s=stalled,
         min_obstacle_gap_m=gaps,
+        moving_time_s=_moving_time(problem, p),
     )
     return p, m

@@ -190,3 +190,19 @@ def test_waiting_for_a_static_obstacle_is_an_infinite_time(scenarios):
     assert math.isinf(r.metrics.travel_time_s)
     assert r.metrics.stalled_at_s < scenarios["stop"].obstacles[0].s_in
     assert r.metrics.min_obstacle_gap_m[0] > 0
+
+
+def test_moving_time_excludes_only_the_wait(scenarios):
+    paper = solve(scenarios["paper"], "lp").metrics
+    assert paper.moving_time_s == pytest.approx(paper.travel_time_s, rel=1e-12)
+    r = solve(scenarios["zero_maximum"], "lp")
+    m = r.metrics
+    assert math.isinf(m.travel_time_s) and m.stalled_at_s == 15.0
+    k = int(np.flatnonzero(r.s == 15.0)[0])
+    assert r.v[k] == 0.0 and r.v[k + 1] == 0.0  # it rests over [s_150, s_151]
+    vsum = r.v[:-1] + r.v[1:]
+    rest = vsum == 0  # the stop line, and the final wait for the static obstacle at 18 m
+    assert rest[k] and not rest[k + 1]
+    seg = np.where(rest, 0.0, 2 * np.diff(r.s) / np.where(rest, 1.0, vsum))
+    assert m.moving_time_s == pytest.approx(np.sum(seg), rel=1e-12)
+    assert 10.0 < m.moving_time_s < 20.0
