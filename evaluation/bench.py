@@ -88,11 +88,14 @@ def _f(x) -> float | None:
 def _measure_x(problem, x: np.ndarray) -> dict[str, Any]:
     from evaluation.metrics import measure
 
+    from formulations.lp import accel_of_b
+
     n = problem.n
     if not np.all(np.isfinite(x)):
         return {"travel_time_s": None, "max_jerk_violation": None}
     b = np.maximum(x[:n], 0.0)
-    _, m = measure(problem, b, x[n:2 * n])
+    a = accel_of_b(problem, b) if len(x) == n else x[n:2 * n]  # the LP's unknown is b alone
+    _, m = measure(problem, b, a)
     return {"travel_time_s": _f(m.travel_time_s), "max_jerk_violation": _f(m.max_jerk_violation)}
 
 

@@ -12,7 +12,10 @@ filter (:math:`\hat v_{\max}` -> :math:`v_f`), then
 
 with :math:`b_0 = v_0^2`, :math:`a_0 = a_0`, :math:`a_{N-1} = 0`.
 
-The jerk rows are posed as bounds on the increments,
+The dynamics are solved for the acceleration, :math:`a_i = (b_{i+1} - b_i)/(2\Delta s_i)`
+(:meth:`problems.symbolic.SymbolicGrid.accel_of_b`), so ``b`` is the only unknown: N columns and
+2(N-1) rows of first and second differences, about half the simplex iterations of the
+``[b, a]`` form with the same feasible set. The jerk rows are posed as bounds on the increments,
 :math:`j_{\min,i}\Delta s_i / v_{f,i} \le a_{i+1} - a_i \le j_{\max,i}\Delta s_i / v_{f,i}` (the same
 set for :math:`v_{f,i} > 0`; no row where :math:`v_{f,i} = 0`, as in eq. 16), so that the constraint
 matrix depends on the grid only and :math:`v_f` enters the bounds: a new solve on the same grid
@@ -83,17 +86,21 @@ def prefilter(problem: Problem):
 def lp_numbers(problem: Problem, v_f: np.ndarray, objective: str = "sum_b"):
     """Parameters and bounds of the filtered LP of ``problem`` with the jerk-filtered ``v_f``.
 
-    Returns ``(p, lbx, ubx, lbg, ubg)`` for ``x = [b, a]`` and the rows
-    ``[dynamics (N-1), a_{i+1} - a_i (N-1)]``; shared with the baselines (Gurobi) so that every
-    solver sees the identical LP.
+    Returns ``(p, lbx, ubx, lbg, ubg)`` for the unknown ``x = b`` and the rows
+    ``[a_i (N-1), a_{i+1} - a_i (N-1)]`` with ``a`` from :meth:`SymbolicGrid.accel_of_b`
+    (``a_0`` fixed by equal bounds); shared with the baselines (Gurobi) so that every solver
+    sees the identical LP.
     """
-    n = problem.n
     pval = np.concatenate([problem.ds, objective_weights(problem, objective)])
     lb_b, ub_b, lb_a, ub_a = state_bounds(problem, v_f)
     lo_da, hi_da = increment_bounds(problem, v_f, lb_a, ub_a)
-    zeros = np.zeros(n - 1)
-    return (pval, np.concatenate([lb_b, lb_a]), np.concatenate([ub_b, ub_a]),
-            np.concatenate([zeros, lo_da]), np.concatenate([zeros, hi_da]))
+    return pval, lb_b, ub_b, np.concatenate([lb_a[:-1], lo_da]), np.concatenate([ub_a[:-1], hi_da])
+
+
+def accel_of_b(problem: Problem, b: np.ndarray) -> np.ndarray:
+    """Numeric twin of :meth:`SymbolicGrid.accel_of_b`: ``a`` from ``b`` through the dynamics."""
+    b = np.asarray(b, dtype=float)
+    return np.concatenate([np.diff(b) / (2.0 * problem.ds), [0.0]])
 
 
 @register
@@ -106,11 +113,11 @@ class FilteredLP(Formulation):
 
     def _compile(self, n: int, spec: SolverSpec, solver_options: Mapping[str, Any]):
         G = SymbolicGrid(n)
-        x = ca.vertcat(G.b, G.a)
+        a = G.accel_of_b()  # the dynamics solved for a: b is the only unknown
         p = ca.vertcat(G.ds, G.w)
-        g = ca.vertcat(G.dynamics(), G.da)
+        g = ca.vertcat(a[:-1], a[1:] - a[:-1])
         program = HighsDirectProgram if spec.interface == "python" else ConicProgram
-        return program(x, p, G.progress(), g, spec, "lp", solver_options)
+        return program(G.b, p, G.progress(), g, spec, "lp", solver_options)
 
     def _solve(self, problem: Problem, spec: SolverSpec, solver_options: Mapping[str, Any] | None,
                options: dict[str, Any]) -> Result:
@@ -139,7 +146,9 @@ class FilteredLP(Formulation):
             feasible, diagnosis = braking_check(problem, v_f, jerk=True)
             if not feasible:
                 message += f" ({diagnosis})"
-        x = clip_to_bounds(out.x, lbx, ubx) if np.all(np.isfinite(out.x)) else out.x
-        return make_result(problem, self.name, spec.name, status, message, x[:n], x[n:],
+        b = clip_to_bounds(out.x, lbx, ubx) if np.all(np.isfinite(out.x)) else out.x
+        a = accel_of_b(problem, b)
+        a[0] = problem.a0  # given, not decided: its row holds to the solver's tolerance
+        return make_result(problem, self.name, spec.name, status, message, b, a,
                            objective=out.objective, iterations=out.iterations, build_time=build,
                            solve_time=out.solve_time, v_ceiling=v_f, **common)

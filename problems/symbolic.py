@@ -58,6 +58,15 @@ class SymbolicGrid:
         """:math:`b_{i+1} - b_i - 2 a_i \\Delta s_i` (= 0), shape (N-1,): :math:`db/ds = 2a`."""
         return self.b[1:] - self.b[:-1] - 2 * self.a[:-1] * self.ds
 
+    def accel_of_b(self) -> ca.SX:
+        r"""Acceleration implied by ``b`` through the dynamics, shape (N,).
+
+        :math:`a_i = (b_{i+1} - b_i) / (2 \Delta s_i)` for :math:`i < N-1` and :math:`a_{N-1} = 0`
+        (the plan ends without acceleration): substituting it for ``a`` eliminates the
+        dynamics rows and half of the unknowns.
+        """
+        return ca.vertcat((self.b[1:] - self.b[:-1]) / (2 * self.ds), 0)
+
     def velocity_link(self) -> ca.SX:
         """:math:`v_i^2 - b_i` (= 0), shape (N,)."""
         return self.v**2 - self.b
