@@ -18,9 +18,11 @@ This variant always returns the *closest* profile instead, as the authors' soft 
 
 with the ceiling :math:`v_c = \min(v_f, \hat v_{\max})` (the jerk-filtered velocity where the
 filter is feasible, the obstacle-filtered limit where its braking rollout exceeds it) and the
-jerk reference :math:`v_f` of the jerk filter. The penalty is exact: where the hard LP is
-feasible, a weight above the objective's (1 per unit of ``b``) keeps every slack at 0, so the
-profile equals the hard LP's. ``b_0``, ``a_0`` and ``a_{N-1} = 0`` stay hard.
+jerk reference :math:`v_f` of the jerk filter. An L1 penalty is exact once its weight exceeds
+the multipliers of the rows it softens: then, where the hard LP is feasible, every slack stays
+at 0 and the profile is the hard LP's (checked on the built-in scenarios with the default
+1000; a smaller weight can trade a violation for progress, see ``test_soft_weights_trade_off``).
+``b_0``, ``a_0`` and ``a_{N-1} = 0`` stay hard.
 
 The status is that of the solver on the *softened* problem; the violations it needed are in
 ``Result.extras`` (``violations``, ``slack_v``/``slack_a``/``slack_j``, ``softened``), in the
