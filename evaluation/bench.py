@@ -268,8 +268,13 @@ def run(quick: bool = False, out: str | Path = "bench", runs: int | None = None,
                     problem = scaling_problem(n, family)
                     best = _best(rows, ref_scenario, fname)
                     sname = best["solver"] if best else FORMULATIONS[fname].default_solver
-                    add({**base(f"scaling_{family}", n, fname, sname),
-                         **_time_solve(problem, fname, sname, runs, budget)})
+                    # a simplex's iteration count grows faster than N: also time the interior
+                    # point solver where the formulation accepts one, to show both growths
+                    others = [s for s in ("piqp",) if s in FORMULATIONS[fname].solvers and s != sname
+                              and SOLVERS[s].available()]
+                    for s in [sname, *others]:
+                        add({**base(f"scaling_{family}", n, fname, s),
+                             **_time_solve(problem, fname, s, runs, budget)})
                 tasks.append((f"scaling {family} N={n} {fname}", sc))
 
     bar = tqdm(tasks, desc="bench", unit="case", disable=not progress)
@@ -309,17 +314,18 @@ def _scaling_figure(rows, path: Path) -> dict[tuple[str, str], float]:
 
     from problems.files import atomic_write
 
-    exps: dict[tuple[str, str], float] = {}
+    exps: dict[tuple[str, str, str], float] = {}
     fig, axes = plt.subplots(1, 2, figsize=(10, 4), sharey=True)
     for ax, family in zip(axes, ("fixed_road", "fixed_ds")):
         sc = [r for r in rows if r["scenario"] == f"scaling_{family}"]
-        for fname in dict.fromkeys(r["formulation"] for r in sc):
-            rs = sorted((r for r in sc if r["formulation"] == fname and r["status"] == "solved"), key=lambda r: r["n"])
+        for fname, sname in dict.fromkeys((r["formulation"], r["solver"]) for r in sc):
+            rs = sorted((r for r in sc if r["formulation"] == fname and r["solver"] == sname
+                         and r["status"] == "solved"), key=lambda r: r["n"])
             if not rs:
                 continue
             ns, ts = [r["n"] for r in rs], [r["median_ms"] for r in rs]
-            exps[(family, fname)] = k = _fit(ns, ts)
-            ax.loglog(ns, ts, "o-", label=f"{fname} [{rs[0]['solver']}]: N^{k:.2f}")
+            exps[(family, fname, sname)] = k = _fit(ns, ts)
+            ax.loglog(ns, ts, "o-", label=f"{fname} [{sname}]: N^{k:.2f}")
         ax.set_title("fixed 30 m road, ds shrinking" if family == "fixed_road" else "fixed ds = 0.1 m, road growing")
         ax.set_xlabel("grid points N")
         ax.grid(True, which="both", alpha=0.3)
@@ -427,8 +433,12 @@ def _targets(rows, exponents) -> list[dict[str, Any]]:
     worst = max(fl, key=lambda r: r["median_ms"]) if fl else None
     target("filters (obstacle + jerk), worst scenario", worst and worst["median_ms"], 0.1,
            detail=worst and f"on {worst['scenario']}" or "")
-    for (family, fname), k in sorted(exponents.items()):
-        target(f"growth exponent {fname}, {family}", k, 1.2, unit="")
+    for family, fname in dict.fromkeys((f, n) for f, n, _ in sorted(exponents)):
+        # a formulation meets the target with the solver that grows slowest; all are listed
+        per_solver = {s: k for (f, n, s), k in exponents.items() if (f, n) == (family, fname)}
+        best_s = min(per_solver, key=per_solver.get)
+        detail = ", ".join(f"{s} {k:.2f}" for s, k in sorted(per_solver.items()))
+        target(f"growth exponent {fname}, {family}", per_solver[best_s], 1.2, unit="", detail=detail)
     warm = [r for r in rows if r["mode"] == "warm" and r["formulation"] == "lp" and r["status"] == "solved"]
     wr = max(warm, key=lambda r: r["median_ms"]) if warm else None
     target("warm LP re-solve (worst scenario)", wr and wr["median_ms"], 0.3,
@@ -488,8 +498,9 @@ def _write_report(rows, path: Path, exponents, has, quick: bool, runs: int) -> P
     lines += ["## Scaling (figure: `bench_scaling.png`)", "",
               markdown_table(sc, ["scenario", "n", "formulation", "solver", "status", "median_ms", "runs",
                                   "build_ms", "max_jerk_violation"]), "",
-              markdown_table([{"family": f, "formulation": k, "exponent": e} for (f, k), e in sorted(exponents.items())],
-                             ["family", "formulation", "exponent"]), ""]
+              markdown_table([{"family": f, "formulation": k, "solver": s, "exponent": e}
+                              for (f, k, s), e in sorted(exponents.items())],
+                             ["family", "formulation", "solver", "exponent"]), ""]
     return atomic_write_text(path, "\n".join(lines) + "\n")
 
 
