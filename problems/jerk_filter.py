@@ -125,28 +125,32 @@ class _CompiledPasses:
     def __init__(self, n: int):
         m = n - 1
         v, a = ca.SX.sym("v"), ca.SX.sym("a")
-        h, jm, al, vc = (ca.SX.sym(k) for k in ("h", "jm", "al", "vc"))
-        dt = ca.fmin(h / ca.fmax(v, _V_EPS), (6.0 * h / jm) ** (1.0 / 3.0))
+        h, jm, al, vc, rest = (ca.SX.sym(k) for k in ("h", "jm", "al", "vc", "rest"))
+        # rest = (6 h / jm)^(1/3), the time to cover h from rest, computed outside with numpy
+        # (the same C pow, so the same bits) instead of once per step in the virtual machine
+        dt = ca.fmin(h / ca.fmax(v, _V_EPS), rest)
         j = ca.fmin(jm, (al - a) / dt)
         vn = v + a * dt + 0.5 * j * dt * dt
         an = a + j * dt
         over, under = vn > vc, vn < 0.0
         vo = ca.if_else(over, vc, ca.if_else(under, 0.0, vn))
         ao = ca.if_else(over, 0.0, ca.if_else(under, 0.0, an))
-        step = ca.Function("jerk_step", [ca.vertcat(v, a), ca.vertcat(h, jm, al, vc)], [ca.vertcat(vo, ao)])
+        step = ca.Function("jerk_step", [ca.vertcat(v, a), ca.vertcat(h, jm, al, vc, rest)],
+                           [ca.vertcat(vo, ao)])
         acc = step.mapaccum("jerk_pass", m)
-        # inputs: [v0, a0] and rows ds, j_max[:-1], a_max[1:], v_lim[1:], ds[::-1], -j_min[::-1][:-1], -a_min[::-1][1:]
+        # inputs: [v0, a0] and rows ds, j_max[:-1], a_max[1:], v_lim[1:], rest_fw,
+        #         ds[::-1], -j_min[::-1][:-1], -a_min[::-1][1:], rest_bw
         x0 = ca.MX.sym("x0", 2)
-        data = ca.MX.sym("data", 7, m)
-        fw = acc(x0, ca.vertcat(data[0:4, :]))
+        data = ca.MX.sym("data", 9, m)
+        fw = acc(x0, ca.vertcat(data[0:4, :], data[4, :]))
         v_fw = ca.horzcat(x0[0], fw[0, :])  # 1 x n
         rev = list(range(n - 1, -1, -1))
         v_fw_r = v_fw[0, rev]
-        bw = acc(ca.vertcat(v_fw_r[0, 0], 0.0), ca.vertcat(data[4:7, :], v_fw_r[0, 1:]))
+        bw = acc(ca.vertcat(v_fw_r[0, 0], 0.0), ca.vertcat(data[5:8, :], v_fw_r[0, 1:], data[8, :]))
         f = ca.Function("jerk_passes", [x0, data], [fw, bw]).expand()
         self.n = n
         self._x0 = np.zeros(2)
-        self._data = np.zeros((7, m), order="F")
+        self._data = np.zeros((9, m), order="F")
         self._fw = np.zeros((2, m), order="F")
         self._bw = np.zeros((2, m), order="F")
         self._buf, self._eval = f.buffer()
@@ -163,11 +167,13 @@ class _CompiledPasses:
         d[1] = j_max[:-1]
         d[2] = a_max[1:]
         d[3] = v_limit[1:]
-        d[4] = ds[::-1]
-        d[5] = j_min[:0:-1]
-        d[5] *= -1.0
-        d[6] = a_min[-2::-1]
+        d[4] = np.power(6.0 * d[0] / d[1], 1.0 / 3.0)
+        d[5] = ds[::-1]
+        d[6] = j_min[:0:-1]
         d[6] *= -1.0
+        d[7] = a_min[-2::-1]
+        d[7] *= -1.0
+        d[8] = np.power(6.0 * d[5] / d[6], 1.0 / 3.0)
         self._eval()
         n = self.n
         v_fw, a_fw = np.empty(n), np.empty(n)
