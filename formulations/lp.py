@@ -37,7 +37,7 @@ import casadi as ca
 import numpy as np
 
 from problems.errors import UnknownNameError
-from problems.jerk_filter import jerk_filter_problem
+from problems.jerk_filter import ensure_compiled, jerk_filter_problem
 from problems.obstacle_filter import velocity_limit_filter
 from problems.problem import Problem
 from problems.symbolic import SymbolicGrid
@@ -71,15 +71,18 @@ def prefilter(problem: Problem):
     """Both pre-filters of the filtered LP, timed apart: ``(obstacle, jerk, extras)``.
 
     ``extras`` holds ``obstacle_filter_time_s``, ``jerk_filter_time_s``, ``filter_time_s``, the
-    obstacle events and the jerk-filter result (for ``Result.extras``).
+    obstacle events, the jerk-filter result and ``filter_build_time_s`` (the jerk filter's
+    one-off compilation for this grid size, which callers add to their build time).
     """
+    compile_s = ensure_compiled(problem.n)  # a one-off per grid size: build time, not filter time
     t0 = time.perf_counter()
     obstacle = velocity_limit_filter(problem)
     t1 = time.perf_counter()
     jerk = jerk_filter_problem(problem, obstacle.v_limit)
     t2 = time.perf_counter()
     extras: dict[str, Any] = {"obstacle_filter_time_s": t1 - t0, "jerk_filter_time_s": t2 - t1,
-                              "filter_time_s": t2 - t0, "obstacle_events": obstacle.events, "jerk_filter": jerk}
+                              "filter_time_s": t2 - t0, "obstacle_events": obstacle.events, "jerk_filter": jerk,
+                              "filter_build_time_s": compile_s}
     return obstacle, jerk, extras
 
 
@@ -132,6 +135,7 @@ class FilteredLP(Formulation):
                                v_ceiling=jerk.v, **common)
 
         program, build = self.compiled(n, spec, solver_options)
+        build += extras["filter_build_time_s"]
         v_f = np.asarray(jerk.v)
         pval, lbx, ubx, lbg, ubg = lp_numbers(problem, v_f, options["objective"])
         warm = bool(options.get("warm_start", False))

@@ -104,6 +104,7 @@ class SoftLP(Formulation):
                                objective=float("nan"), iterations=None, build_time=0.0, solve_time=0.0, **common)
 
         program, build = self.compiled(n, spec, solver_options)
+        build += extras["filter_build_time_s"]
         pval = np.concatenate([ds, v_ref, objective_weights(problem, options["objective"]), weights])
         inf_n, inf_m = np.full(n, np.inf), np.full(n - 1, np.inf)
         lb_b, ub_b = np.zeros(n), inf_n.copy()

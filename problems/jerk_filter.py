@@ -31,6 +31,7 @@ exceeds the speed limit, so no downstream formulation mistakes it for a valid ce
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 
 import casadi as ca
@@ -188,12 +189,23 @@ class _CompiledPasses:
 _COMPILED: dict[int, _CompiledPasses] = {}
 
 
+def ensure_compiled(n: int) -> float:
+    """Compile the passes for ``n`` points if needed; the seconds it took (0 when cached).
+
+    Lets callers count the one-off compilation as build time, apart from the filter's run time.
+    """
+    if n in _COMPILED:
+        return 0.0
+    t0 = time.perf_counter()
+    _COMPILED[n] = _CompiledPasses(n)
+    return time.perf_counter() - t0
+
+
 def _passes(ds, v_limit, v0, a0, a_min, a_max, j_min, j_max):
     """Forward and backward passes (compiled once per grid size)."""
     n = len(v_limit)
-    prog = _COMPILED.get(n)
-    if prog is None:
-        prog = _COMPILED[n] = _CompiledPasses(n)
+    ensure_compiled(n)
+    prog = _COMPILED[n]
     return prog(ds, v_limit, float(v0), float(a0), np.asarray(a_min, dtype=float), np.asarray(a_max, dtype=float),
                 np.asarray(j_min, dtype=float), np.asarray(j_max, dtype=float))
 
