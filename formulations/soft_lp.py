@@ -135,8 +135,10 @@ def _violations(problem: Problem, b: np.ndarray, a: np.ndarray, v_c: np.ndarray)
     s, ds = problem.s, problem.ds
     v = np.sqrt(np.maximum(b, 0.0))
     slack_v = np.maximum(v - v_c, 0.0)
-    # Judge the speed in b = v^2, where the solver's tolerance lives (b = 1e-10 is 1e-5 m/s).
-    slack_v[b - v_c**2 <= B_TOL * (1.0 + v_c**2)] = 0.0
+    # Judge the speed in b = v^2, where the solver's tolerance lives (b = 1e-10 is 1e-5 m/s);
+    # a row tolerance on a_i (b_{i+1} - b_i = 2 a_i ds) reaches b magnified by 2 ds.
+    tol_b = B_TOL * max(1.0, 2.0 * float(np.max(ds))) * (1.0 + v_c**2)
+    slack_v[b - v_c**2 <= tol_b] = 0.0
     slack_a = np.maximum(np.maximum(a - problem.a_max, problem.a_min - a), 0.0)
     jerk = np.diff(a) * v[:-1] / ds
     slack_j = np.maximum(np.maximum(jerk - problem.j_max[:-1], problem.j_min[:-1] - jerk), 0.0)

@@ -115,6 +115,9 @@ _LEAP = 8
 def velocity_limit_filter(problem: Problem) -> ObstacleFilterResult:
     """Lower the speed limit of ``problem`` so that the vehicle keeps clear of its obstacles.
 
+    The limit at the first point is never put below ``v0``: the vehicle is already there at
+    that speed (an obstacle within ``d_beta`` of the start can only act from the next point).
+
     Parameters
     ----------
     problem : Problem
@@ -125,6 +128,21 @@ def velocity_limit_filter(problem: Problem) -> ObstacleFilterResult:
     -------
     ObstacleFilterResult
         Bit-identical to :func:`_reference_filter`, the specification.
+    """
+    return _keep_initial_speed(problem, _fast_filter(problem))
+
+
+def _keep_initial_speed(problem: Problem, result: ObstacleFilterResult) -> ObstacleFilterResult:
+    if result.v_limit[0] >= problem.v0:
+        return result
+    v = np.array(result.v_limit, dtype=float)
+    v[0] = problem.v0
+    v.setflags(write=False)
+    return ObstacleFilterResult(v, result.t_ref, result.events)
+
+
+def _fast_filter(problem: Problem) -> ObstacleFilterResult:
+    """The fast path of :func:`velocity_limit_filter`, bit-identical to :func:`_reference_loop`.
 
     Notes
     -----
@@ -421,6 +439,11 @@ def velocity_limit_filter(problem: Problem) -> ObstacleFilterResult:
 
 
 def _reference_filter(problem: Problem) -> ObstacleFilterResult:
+    """:func:`_reference_loop` with the same first-point rule as :func:`velocity_limit_filter`."""
+    return _keep_initial_speed(problem, _reference_loop(problem))
+
+
+def _reference_loop(problem: Problem) -> ObstacleFilterResult:
     """The specification of :func:`velocity_limit_filter`: a plain loop over the points.
 
     Kept as the readable definition (and the test oracle); :func:`velocity_limit_filter`
