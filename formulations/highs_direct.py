@@ -54,7 +54,11 @@ class HighsDirectProgram:
         self._hp = highspy
         with quiet_output():
             self.highs = highspy.Highs()
+        # Dantzig pricing (edge weight strategy 0): on these banded LPs ~7 % fewer dual simplex
+        # iterations and cheaper ones than the default dual steepest edge, ~30 % less time;
+        # presolve only costs here (measured on the built-in scenarios).
         opts = {"output_flag": False, "presolve": "off", "solver": "simplex",
+                "simplex_dual_edge_weight_strategy": 0,
                 "primal_feasibility_tolerance": 1e-9, "dual_feasibility_tolerance": 1e-9}
         opts.update(dict(options or {}))
         for key, value in opts.items():
