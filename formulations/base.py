@@ -243,7 +243,7 @@ def braking_check(problem: Problem, v_ceiling: np.ndarray, *, jerk: bool = True)
     b, a = problem.v0**2, problem.a0
     for i in range(n - 1):
         b_next = b + 2.0 * a * ds[i]
-        if i == 0 and b_next < -1e-12 * max(1.0, b):
+        if i == 0 and b_next < -B_TOL * max(1.0, b):  # the solvers accept b_1 = -1e-12
             return False, (f"a0 = {problem.a0:g} m/s^2 stops v0 = {problem.v0:g} m/s before s = {s[1]:g} m: the model "
                            f"needs v0^2 + 2 a0 ds >= 0 on the first segment (a0 is held over it)")
         b_next = max(b_next, 0.0)

@@ -20,8 +20,10 @@ with the ceiling :math:`v_c = \min(v_f, \hat v_{\max})` (the jerk-filtered veloc
 filter is feasible, the obstacle-filtered limit where its braking rollout exceeds it) and the
 jerk reference :math:`v_f` of the jerk filter. An L1 penalty is exact once its weight exceeds
 the multipliers of the rows it softens: then, where the hard LP is feasible, every slack stays
-at 0 and the profile is the hard LP's (checked on the built-in scenarios with the default
-1000; a smaller weight can trade a violation for progress, see ``test_soft_weights_trade_off``).
+at 0 and the profile is the hard LP's. The speed slack lives in ``b = v^2``, where a point with
+a zero limit has a large multiplier: the authors' 1000 let the solver buy 0.017 m/s over a zero
+limit for progress (found by the property tests), so ``w_slack_v`` defaults to Autoware's 1e5;
+``w_slack_a`` and ``w_slack_j`` keep the authors' 1000 (see ``test_soft_weights_trade_off``).
 ``b_0``, ``a_0`` and ``a_{N-1} = 0`` stay hard.
 
 The status is that of the solver on the *softened* problem; the violations it needed are in
@@ -58,7 +60,7 @@ class SoftLP(Formulation):
     description = "filtered LP with L1 slacks on v, a, j (authors' soft LP / Autoware): the closest profile"
     klass = "lp"
     solvers = ("highs", "piqp", "clp", "qpoases")
-    defaults = {"objective": "sum_b", "w_slack_v": 1000.0, "w_slack_a": 1000.0, "w_slack_j": 1000.0}
+    defaults = {"objective": "sum_b", "w_slack_v": 1e5, "w_slack_a": 1000.0, "w_slack_j": 1000.0}
 
     def _compile(self, n: int, spec: SolverSpec, solver_options: Mapping[str, Any]) -> ConicProgram:
         G = SymbolicGrid(n)
@@ -96,7 +98,7 @@ class SoftLP(Formulation):
         })
         common = dict(v_ceiling=v_c, v_obstacle=obstacle.v_limit, v_filtered=jerk.v, extras=extras)
         ds = problem.ds
-        if problem.v0**2 + 2.0 * problem.a0 * ds[0] < -1e-12:
+        if problem.v0**2 + 2.0 * problem.a0 * ds[0] < -B_TOL:  # same test as braking_check
             nan = np.full(n, np.nan)
             return make_result(problem, self.name, spec.name, INFEASIBLE,
                                f"a0 = {problem.a0:g} m/s^2 stops v0 = {problem.v0:g} m/s within the first segment "

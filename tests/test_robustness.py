@@ -85,8 +85,10 @@ def test_soft_lp_equals_hard_lp_when_feasible(name):
     hard, soft = solve(p, "lp", solver="highs"), solve(p, "lp_soft", solver="highs")
     assert hard.solved and soft.solved and not soft.extras["softened"]
     assert "no limit violated" in soft.message
-    np.testing.assert_allclose(soft.v, hard.v, atol=1e-6)
+    # the same optimum; not necessarily the same vertex (the LP's optimal face is not a point,
+    # and the soft LP is posed in [b, a, slacks], the hard one in b alone)
     assert soft.objective == pytest.approx(hard.objective, rel=1e-9, abs=1e-9)
+    assert soft.metrics.max_v_violation <= 1e-6 and soft.metrics.max_jerk_violation <= 1e-6
 
 
 def test_soft_weights_trade_off():
