@@ -221,6 +221,17 @@ def clip_to_bounds(x: np.ndarray, lbx: np.ndarray, ubx: np.ndarray, tol: float =
 B_TOL = 1e-9
 
 
+def b_tolerance(problem: Problem) -> float:
+    """The feasibility tolerance of the solvers expressed on ``b`` (m^2/s^2).
+
+    A solver meets each row to about :data:`B_TOL`; the acceleration rows reach ``b`` through
+    ``b_{i+1} - b_i = 2 a_i ds_i``, magnified by ``2 ds``. Every tolerance-level judgement on
+    ``b`` (pre-check, soft-LP slacks, the NLP's v ceiling) uses this one number, so that they
+    agree with the solvers and with each other.
+    """
+    return B_TOL * (1.0 + 2.0 * float(np.max(problem.ds)))
+
+
 def braking_check(problem: Problem, v_ceiling: np.ndarray, *, jerk: bool = True) -> tuple[bool, str]:
     r"""A cheap, rigorous infeasibility test shared by the formulations: can the vehicle slow down?
 
@@ -238,12 +249,13 @@ def braking_check(problem: Problem, v_ceiling: np.ndarray, *, jerk: bool = True)
     Returns ``(feasible, diagnosis)``; the diagnosis names the limit and the place.
     """
     s, ds = problem.s, problem.ds
+    tol_b = b_tolerance(problem)
     ceiling = np.asarray(v_ceiling, dtype=float)
     n = problem.n
     b, a = problem.v0**2, problem.a0
     for i in range(n - 1):
         b_next = b + 2.0 * a * ds[i]
-        if i == 0 and b_next < -B_TOL * max(1.0, b):  # the solvers accept b_1 = -1e-12
+        if i == 0 and b_next < -tol_b * max(1.0, b):  # the solvers accept b_1 = -1e-12
             return False, (f"a0 = {problem.a0:g} m/s^2 stops v0 = {problem.v0:g} m/s before s = {s[1]:g} m: the model "
                            f"needs v0^2 + 2 a0 ds >= 0 on the first segment (a0 is held over it)")
         b_next = max(b_next, 0.0)
@@ -251,7 +263,7 @@ def braking_check(problem: Problem, v_ceiling: np.ndarray, *, jerk: bool = True)
         a_next = problem.a_min[i + 1]
         if jerk and v > 0.0:
             a_next = max(a_next, a + problem.j_min[i] * ds[i] / v)
-        if b_next > ceiling[i + 1] ** 2 * (1 + 1e-9) + B_TOL:
+        if b_next > ceiling[i + 1] ** 2 * (1 + 1e-9) + tol_b:
             lo_a, lo_j = float(np.min(problem.a_min[: i + 2])), float(np.min(problem.j_min[: i + 1]))
             limits = f"a_min = {lo_a:g} m/s^2" + (f", j_min = {lo_j:g} m/s^3" if jerk else "")
             return False, (f"cannot slow down in time: from v0 = {problem.v0:g} m/s, a0 = {problem.a0:g} m/s^2 the "

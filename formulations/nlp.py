@@ -30,7 +30,7 @@ from problems.obstacle_filter import velocity_limit_filter
 from problems.problem import Problem
 from problems.symbolic import SymbolicGrid
 
-from .base import B_TOL, FORMULATIONS, Formulation, braking_check, clip_to_bounds, objective_weights, register, state_bounds
+from .base import FORMULATIONS, Formulation, b_tolerance, braking_check, clip_to_bounds, objective_weights, register, state_bounds
 from .result import INFEASIBLE, Result, make_result
 from .solvers import SolverSpec, quiet_output
 from .status import nlp_status
@@ -45,9 +45,9 @@ def nlp_numbers(problem: Problem, v_hat: np.ndarray, objective: str = "sum_b"):
     """
     n = problem.n
     lb_b, ub_b, lb_a, ub_a = state_bounds(problem, v_hat)
-    # v's ceiling carries b's tolerance: b <= v_hat^2 is met to B_TOL (as every solver does), so
+    # v's ceiling carries b's tolerance: b <= v_hat^2 is met to b_tolerance (as every solver does), so
     # v = sqrt(b) may exceed v_hat by sqrt(B_TOL) at v_hat = 0; the profile is rebuilt from b.
-    lb_v, ub_v = np.sqrt(lb_b), np.sqrt(np.asarray(v_hat, dtype=float) ** 2 + B_TOL)
+    lb_v, ub_v = np.sqrt(lb_b), np.sqrt(np.asarray(v_hat, dtype=float) ** 2 + b_tolerance(problem))
     lb_v[0] = ub_v[0] = problem.v0  # not sqrt(v0^2): for a tiny v0 it rounds above v0 (lbx > ubx)
     ds = problem.ds
     lbg = np.concatenate([np.zeros(n - 1), np.zeros(n), problem.j_min[:-1] * ds])

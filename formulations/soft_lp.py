@@ -43,7 +43,7 @@ from problems.errors import ProblemError
 from problems.problem import Problem
 from problems.symbolic import SymbolicGrid
 
-from .base import B_TOL, Formulation, objective_weights, register
+from .base import Formulation, b_tolerance, objective_weights, register
 from .conic import ConicProgram
 from .lp import prefilter
 from .result import INFEASIBLE, SOLVED, Result, make_result
@@ -98,7 +98,7 @@ class SoftLP(Formulation):
         })
         common = dict(v_ceiling=v_c, v_obstacle=obstacle.v_limit, v_filtered=jerk.v, extras=extras)
         ds = problem.ds
-        if problem.v0**2 + 2.0 * problem.a0 * ds[0] < -B_TOL:  # same test as braking_check
+        if problem.v0**2 + 2.0 * problem.a0 * ds[0] < -b_tolerance(problem):  # as braking_check
             nan = np.full(n, np.nan)
             return make_result(problem, self.name, spec.name, INFEASIBLE,
                                f"a0 = {problem.a0:g} m/s^2 stops v0 = {problem.v0:g} m/s within the first segment "
@@ -137,9 +137,8 @@ def _violations(problem: Problem, b: np.ndarray, a: np.ndarray, v_c: np.ndarray)
     s, ds = problem.s, problem.ds
     v = np.sqrt(np.maximum(b, 0.0))
     slack_v = np.maximum(v - v_c, 0.0)
-    # Judge the speed in b = v^2, where the solver's tolerance lives (b = 1e-10 is 1e-5 m/s);
-    # a row tolerance on a_i (b_{i+1} - b_i = 2 a_i ds) reaches b magnified by 2 ds.
-    tol_b = B_TOL * max(1.0, 2.0 * float(np.max(ds))) * (1.0 + v_c**2)
+    # Judge the speed in b = v^2, where the solver's tolerance lives (b = 1e-10 is 1e-5 m/s).
+    tol_b = b_tolerance(problem) * (1.0 + v_c**2)
     slack_v[b - v_c**2 <= tol_b] = 0.0
     slack_a = np.maximum(np.maximum(a - problem.a_max, problem.a_min - a), 0.0)
     jerk = np.diff(a) * v[:-1] / ds
