@@ -447,17 +447,7 @@ def _reference_loop(problem: Problem) -> ObstacleFilterResult:
     """The specification of :func:`velocity_limit_filter`: a plain loop over the points.
 
     Kept as the readable definition (and the test oracle); :func:`velocity_limit_filter`
-    returns exactly the same arrays and events, only faster.
-
-    Parameters
-    ----------
-    problem : Problem
-        Uses ``s``, ``v_limit`` (road limit with curvature and terminal velocity), the
-        obstacles, ``d_alpha`` and ``d_beta``.
-
-    Returns
-    -------
-    ObstacleFilterResult
+    returns exactly the same arrays and events, only faster. Inputs and output as there.
     """
     s, v_road = problem.s, problem.v_limit
     n = len(s)
