@@ -23,6 +23,17 @@ ROOT = FIGURES_DIR.parent
 PUBLIC_SCENARIOS = ("normal", "accelerate", "stop", "wait", "zero_maximum")
 
 
+def filtered(scenario: str):
+    """``(problem, v_hat, jerk)``: a built-in scenario through both pre-filters of the LP."""
+    from problems.jerk_filter import jerk_filter_problem
+    from problems.obstacle_filter import velocity_limit_filter
+    from problems.scenario import load_scenario
+
+    problem = load_scenario(scenario)
+    v_hat = velocity_limit_filter(problem).v_limit
+    return problem, v_hat, jerk_filter_problem(problem, v_hat)
+
+
 def out_path(out_dir: str | Path | None, name: str) -> Path:
     """``out_dir / name`` (``out_dir`` created; the figures folder when ``None``)."""
     folder = Path(FIGURES_DIR if out_dir is None else out_dir)

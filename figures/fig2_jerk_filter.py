@@ -14,20 +14,15 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from evaluation.plots import LIMIT_STYLE, OBSTACLE_STYLE, figure_legend
-from problems.jerk_filter import jerk_filter_problem
-from problems.obstacle_filter import velocity_limit_filter
-from problems.scenario import load_scenario
 
-from ._common import run, save
+from ._common import filtered, run, save
 
 SCENARIO = "paper"
 
 
 def main(out_dir: str | Path | None = None) -> list[Path]:
-    problem = load_scenario(SCENARIO)
+    problem, v_hat, jf = filtered(SCENARIO)
     s = problem.s
-    v_hat = velocity_limit_filter(problem).v_limit
-    jf = jerk_filter_problem(problem, v_hat)
     fig, axes = plt.subplots(2, 2, figsize=(10.0, 5.6), sharex=True, sharey="row", layout="constrained")
     passes = (("forward pass (from $v_0, a_0$; $a_{\\max}, j_{\\max}$)", jf.v_forward, jf.a_forward, "tab:blue"),
               ("backward pass (from the end; $a_{\\min}, j_{\\min}$)", jf.v_backward, jf.a_backward, "tab:red"))

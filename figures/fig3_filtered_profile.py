@@ -13,20 +13,15 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from evaluation.plots import FILTERED_STYLE, LIMIT_STYLE, OBSTACLE_STYLE, figure_legend
-from problems.jerk_filter import jerk_filter_problem
-from problems.obstacle_filter import velocity_limit_filter
-from problems.scenario import load_scenario
 
-from ._common import run, save
+from ._common import filtered, run, save
 
 SCENARIO = "paper"
 
 
 def main(out_dir: str | Path | None = None) -> list[Path]:
-    problem = load_scenario(SCENARIO)
+    problem, v_hat, jf = filtered(SCENARIO)
     s = problem.s
-    v_hat = velocity_limit_filter(problem).v_limit
-    jf = jerk_filter_problem(problem, v_hat)
     fig, ax = plt.subplots(figsize=(7.5, 4.0), layout="constrained")
     ax.plot(s, problem.v_limit, label="original limit $v_{\\max}$", **LIMIT_STYLE)
     ax.plot(s, v_hat, label="obstacle-filtered limit $\\hat v_{\\max}$", **{**OBSTACLE_STYLE, "linewidth": 1.6})
