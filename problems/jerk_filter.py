@@ -186,26 +186,72 @@ class _CompiledPasses:
         return v_fw, a_fw, v_bw_r[::-1].copy(), -a_bw_r[::-1]
 
 
-_COMPILED: dict[int, _CompiledPasses] = {}
+class _NativePasses:
+    """The same two passes through the C kernel of :mod:`problems.jerk_kernel` (same bits).
+
+    Inputs and outputs go through one preallocated block whose row addresses are taken once
+    (taking a numpy array's address costs about 1 us, the whole kernel a few).
+    """
+
+    _ROWS = ("ds", "v_lim", "a_min", "a_max", "j_min", "j_max", "rest_fw", "rest_bw", "v_fw", "a_fw", "v_bw", "a_bw")
+
+    def __init__(self, n: int, kernel):
+        self.n = n
+        self._kernel = kernel
+        self._block = np.zeros((len(self._ROWS), n))
+        base, stride = self._block.ctypes.data, self._block.strides[0]
+        self._ptr = [base + k * stride for k in range(len(self._ROWS))]
+        self._rest_of = b""  # bytes of (ds, j_min, j_max) the cube roots were computed for
+
+    def __call__(self, ds, v_limit, v0, a0, a_min, a_max, j_min, j_max):
+        blk, n = self._block, self.n
+        blk[0, :-1] = ds
+        blk[1] = v_limit
+        blk[2] = a_min
+        blk[3] = a_max
+        blk[4] = j_min
+        blk[5] = j_max
+        key = blk[[0, 4, 5]].tobytes()
+        if key != self._rest_of:  # they depend on the grid and the jerk limits only
+            np.power(6.0 * blk[0, :-1] / blk[5, :-1], 1.0 / 3.0, out=blk[6, :-1])
+            np.power(6.0 * blk[0, :-1] / -blk[4, 1:], 1.0 / 3.0, out=blk[7, :-1])
+            self._rest_of = key
+        p = self._ptr
+        self._kernel(n, p[0], p[1], v0, a0, p[2], p[3], p[4], p[5], p[6], p[7], p[8], p[9], p[10], p[11])
+        return blk[8].copy(), blk[9].copy(), blk[10].copy(), blk[11].copy()
+
+
+_COMPILED: dict[tuple[int, bool], "_CompiledPasses | _NativePasses"] = {}
+
+
+def _program(n: int) -> "tuple[_CompiledPasses | _NativePasses, bool]":
+    """The passes for ``n`` points, and whether they were built just now."""
+    from . import jerk_kernel
+
+    kernel = jerk_kernel.load()  # compiles the C source the first time on this machine
+    key = (n, kernel is not None)
+    prog = _COMPILED.get(key)
+    if prog is not None:
+        return prog, False
+    prog = _COMPILED[key] = _CompiledPasses(n) if kernel is None else _NativePasses(n, kernel)
+    return prog, True
 
 
 def ensure_compiled(n: int) -> float:
     """Compile the passes for ``n`` points if needed; the seconds it took (0 when cached).
 
-    Lets callers count the one-off compilation as build time, apart from the filter's run time.
+    The C kernel (:mod:`problems.jerk_kernel`) when a C compiler is available, else the CasADi
+    function. Lets callers count the one-off compilation as build time, apart from the filter's
+    run time.
     """
-    if n in _COMPILED:
-        return 0.0
     t0 = time.perf_counter()
-    _COMPILED[n] = _CompiledPasses(n)
-    return time.perf_counter() - t0
+    _, built = _program(n)
+    return time.perf_counter() - t0 if built else 0.0
 
 
 def _passes(ds, v_limit, v0, a0, a_min, a_max, j_min, j_max):
     """Forward and backward passes (compiled once per grid size)."""
-    n = len(v_limit)
-    ensure_compiled(n)
-    prog = _COMPILED[n]
+    prog, _ = _program(len(v_limit))
     return prog(ds, v_limit, float(v0), float(a0), np.asarray(a_min, dtype=float), np.asarray(a_max, dtype=float),
                 np.asarray(j_min, dtype=float), np.asarray(j_max, dtype=float))
 

@@ -164,10 +164,11 @@ def _fast_filter(problem: Problem) -> ObstacleFilterResult:
     # seg_road[j]: the time of segment j at the road limit (the loop's _segment_time)
     if no_zero:
         seg_road = ds / v_here
-    else:
-        with np.errstate(divide="ignore"):
-            v_next = v_road[1:]
-            seg_road = np.where(v_here > 0, ds / v_here, np.where(v_next > 0, 2.0 * ds / v_next, math.inf))
+    else:  # divisions only where they are defined (np.errstate would cost more than the rest)
+        v_next = v_road[1:]
+        seg_road = np.full(n - 1, math.inf)
+        np.divide(2.0 * ds, v_next, out=seg_road, where=v_next > 0)
+        np.divide(ds, v_here, out=seg_road, where=v_here > 0)
     t = np.empty(n)
     t[0] = 0.0
     obstacles = problem.obstacles
@@ -421,9 +422,10 @@ def _fast_filter(problem: Problem) -> ObstacleFilterResult:
 
     if stopped and p < n - 1:  # waiting for a static obstacle: the plan ends in a stop
         v_hat[p:] = 0.0
-        with np.errstate(divide="ignore"):
-            v_next = v_road[p + 1:]
-            t[p + 1:] = np.where(v_next > 0, 2.0 * ds[p:] / v_next, inf)  # _segment_time(ds, 0, v_next)
+        v_next = v_road[p + 1:]
+        seg = np.full(n - 1 - p, inf)
+        np.divide(2.0 * ds[p:], v_next, out=seg, where=v_next > 0)  # _segment_time(ds, 0, v_next)
+        t[p + 1:] = seg
         tail = t[p:]
         np.add.accumulate(tail, out=tail)
 

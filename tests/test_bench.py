@@ -98,3 +98,4 @@ def test_compiled_jerk_filter_random_limits():
         v_fw, a_fw = _pass_reference(np.diff(s), v_lim, v0, 0.0, a_max, j_max)
         np.testing.assert_allclose(r.v_forward, v_fw, rtol=0, atol=1e-12)
         np.testing.assert_allclose(r.a_forward, a_fw, rtol=0, atol=1e-12)
+

@@ -1,0 +1,52 @@
+/* The jerk filter's two passes in C: exactly problems.jerk_filter._pass, step for step.
+ *
+ * Same IEEE operations in the same order as the Python specification (compiled without
+ * -ffast-math and with -ffp-contract=off, so no fused multiply-add changes a bit); the cube
+ * roots `rest` are computed by the caller with numpy, as in the CasADi version.
+ *
+ * All arrays have n points, except ds, rest_fw and rest_bw (n - 1 segments):
+ *   rest_fw[i] = (6 ds[i] / j_max[i])^(1/3),  rest_bw[i] = (6 ds[i] / -j_min[i+1])^(1/3).
+ * The backward pass runs from the end towards the start under the forward profile, with
+ * |a_min| and |j_min|, and is written back in the forward direction (accelerations negated),
+ * as jerk_filter does with the reversed arrays.
+ */
+#include <math.h>
+
+#define STEP(h, jm, al, vc, rest)                          \
+    do {                                                   \
+        double dt = fmin((h) / fmax(v, 1e-6), (rest));     \
+        double j = fmin((jm), ((al) - a) / dt);            \
+        v = v + a * dt + 0.5 * j * dt * dt;                \
+        a = a + j * dt;                                    \
+        if (v > (vc)) {                                    \
+            v = (vc);                                      \
+            a = 0.0;                                       \
+        } else if (v < 0.0) {                              \
+            v = 0.0;                                       \
+            a = 0.0;                                       \
+        }                                                  \
+    } while (0)
+
+void jerk_passes(long n, const double *ds, const double *v_lim, double v0, double a0,
+                 const double *a_min, const double *a_max, const double *j_min, const double *j_max,
+                 const double *rest_fw, const double *rest_bw,
+                 double *v_fw, double *a_fw, double *v_bw, double *a_bw)
+{
+    double v = v0, a = a0;
+    v_fw[0] = v;
+    a_fw[0] = a;
+    for (long i = 0; i < n - 1; ++i) {
+        STEP(ds[i], j_max[i], a_max[i + 1], v_lim[i + 1], rest_fw[i]);
+        v_fw[i + 1] = v;
+        a_fw[i + 1] = a;
+    }
+    v = v_fw[n - 1];
+    a = 0.0;
+    v_bw[n - 1] = v;
+    a_bw[n - 1] = -a;
+    for (long i = n - 2; i >= 0; --i) {
+        STEP(ds[i], -j_min[i + 1], -a_min[i], v_fw[i], rest_bw[i]);
+        v_bw[i] = v;
+        a_bw[i] = -a;
+    }
+}

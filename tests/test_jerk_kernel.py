@@ -1,0 +1,86 @@
+"""The jerk filter's C kernel: the same bits as the Python specification and the CasADi passes,
+a fallback to CasADi without a compiler, and a compile-once cache."""
+
+from __future__ import annotations
+
+import importlib
+
+import numpy as np
+import pytest
+
+from problems import jerk_kernel
+from problems.errors import SolverUnavailableError, UnknownNameError
+from problems.obstacle_filter import velocity_limit_filter
+from problems.scenario import builtin_scenarios, load_scenario
+
+jf = importlib.import_module("problems.jerk_filter")
+_pass_reference = jf._pass  # the readable specification
+
+
+def _both_backends(monkeypatch, call):
+    out = {}
+    for backend in ("c", "casadi"):
+        monkeypatch.setenv("JERKPLAN_JERK_KERNEL", backend)
+        out[backend] = call()
+    return out
+
+
+@pytest.mark.skipif(jerk_kernel._compiler() is None, reason="no C compiler on this machine")
+@pytest.mark.parametrize("name", sorted(builtin_scenarios()))
+def test_c_kernel_and_casadi_passes_give_the_same_bits(name, monkeypatch):
+    p = load_scenario(name)
+    v_lim = velocity_limit_filter(p).v_limit
+    out = _both_backends(monkeypatch, lambda: jf.jerk_filter_problem(p, v_lim))
+    for field in ("v", "v_forward", "a_forward", "v_backward", "a_backward"):
+        np.testing.assert_array_equal(getattr(out["c"], field), getattr(out["casadi"], field), err_msg=field)
+    v_fw, a_fw = _pass_reference(p.ds, v_lim, p.v0, p.a0, p.a_max, p.j_max)
+    np.testing.assert_array_equal(out["c"].v_forward, v_fw)
+    np.testing.assert_array_equal(out["c"].a_forward, a_fw)
+
+
+@pytest.mark.skipif(jerk_kernel._compiler() is None, reason="no C compiler on this machine")
+def test_c_kernel_random_limits_and_repeated_grids(monkeypatch):
+    """Random limits, and the cube roots the kernel keeps between calls on the same grid."""
+    rng = np.random.default_rng(1)
+    for n in (2, 3, 40, 300):
+        s = np.cumsum(rng.uniform(0.05, 0.5, n))
+        for _ in range(3):  # same grid: new speed and acceleration limits, then new jerk limits
+            v_lim = rng.uniform(0.0, 8.0, n)
+            a_min, a_max = -rng.uniform(0.3, 2, n), rng.uniform(0.3, 2, n)
+            j_min, j_max = -rng.uniform(0.3, 2, n), rng.uniform(0.3, 2, n)
+            v0 = float(v_lim[0]) * 0.5
+            out = _both_backends(monkeypatch, lambda: jf.jerk_filter(s, v_lim, v0, 0.1, a_min, a_max, j_min, j_max))
+            v_fw, a_fw = _pass_reference(np.diff(s), v_lim, v0, 0.1, a_max, j_max)
+            np.testing.assert_array_equal(out["c"].v_forward, v_fw, err_msg=f"n={n}")
+            np.testing.assert_array_equal(out["c"].a_forward, a_fw, err_msg=f"n={n}")
+            for field in ("v", "v_backward", "a_backward"):
+                np.testing.assert_array_equal(getattr(out["c"], field), getattr(out["casadi"], field),
+                                              err_msg=f"n={n} {field}")
+
+
+def test_without_a_compiler_the_filter_runs_on_casadi(monkeypatch, tmp_path):
+    monkeypatch.setattr(jerk_kernel, "_loaded", {})
+    monkeypatch.setenv("JERKPLAN_CACHE", str(tmp_path))
+    monkeypatch.setenv("CC", "/nonexistent/cc")
+    monkeypatch.setenv("JERKPLAN_JERK_KERNEL", "auto")
+    assert jerk_kernel.load() is None
+    assert not any(tmp_path.iterdir())  # no half-built library left behind
+    p = load_scenario("normal")
+    r = jf.jerk_filter_problem(p)
+    v_fw, _ = _pass_reference(p.ds, p.v_limit, p.v0, p.a0, p.a_max, p.j_max)
+    np.testing.assert_array_equal(r.v_forward, v_fw)
+    monkeypatch.setenv("JERKPLAN_JERK_KERNEL", "c")  # asked for explicitly: a clear error
+    with pytest.raises(SolverUnavailableError, match="C jerk kernel could not be compiled"):
+        jerk_kernel.load()
+    monkeypatch.setenv("JERKPLAN_JERK_KERNEL", "fortran")
+    with pytest.raises(UnknownNameError, match="JERKPLAN_JERK_KERNEL='fortran'"):
+        jerk_kernel.load()
+
+
+@pytest.mark.skipif(jerk_kernel._compiler() is None, reason="no C compiler on this machine")
+def test_kernel_is_compiled_once_into_the_cache(monkeypatch, tmp_path):
+    monkeypatch.setattr(jerk_kernel, "_loaded", {})
+    monkeypatch.setenv("JERKPLAN_CACHE", str(tmp_path))
+    monkeypatch.setenv("JERKPLAN_JERK_KERNEL", "auto")
+    assert jerk_kernel.load() is not None
+    assert [f.name for f in tmp_path.iterdir()] == [jerk_kernel.library_path().name]
