@@ -24,7 +24,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 COLUMNS = ("scenario", "n", "formulation", "solver", "mode", "median_ms", "min_ms", "max_ms", "runs", "build_ms",
-           "objective", "travel_time_s", "max_jerk_violation", "status", "call_ms", "solver_ms", "note")
+           "objective", "travel_time_s", "max_jerk_violation", "status", "call_ms", "solver_ms", "iterations", "note")
 
 NOT_INSTALLED = "not installed"
 
@@ -78,7 +78,7 @@ def _time_solve(problem, formulation: str, solver: str | None, runs: int, budget
     return {**_stats(totals), "build_ms": build * 1e3, "call_ms": float(np.median(calls) * 1e3),
             "solver_ms": float(np.median(solver_only) * 1e3), "objective": _f(r.objective),
             "travel_time_s": _f(m.travel_time_s), "max_jerk_violation": _f(m.max_jerk_violation),
-            "status": r.status, "note": "" if r.solved else r.message[:120]}
+            "status": r.status, "iterations": r.iterations, "note": "" if r.solved else r.message[:120]}
 
 
 def _f(x) -> float | None:
@@ -250,10 +250,10 @@ def run(quick: bool = False, out: str | Path = "bench", runs: int | None = None,
                         solve(problem, "lp", solver="highspy", **warm)  # the previous plan
                         r = solve(nxt, "lp", solver="highspy", **warm)  # the re-plan, timed
                         return (r.status, r.objective, np.concatenate([r.b, r.a]),
-                                r.extras.get("filter_time_s", 0.0), r.solve_time)
+                                r.extras.get("filter_time_s", 0.0), r.solve_time, r.iterations)
                     st, o = _time_fn(fn, runs, budget)
                     add({**base(name, n, "lp", "highspy", mode), **st, "objective": _f(o[1]),
-                         **_measure_x(nxt, o[2]), "status": o[0],
+                         **_measure_x(nxt, o[2]), "status": o[0], "iterations": o[5],
                          "note": "re-plan after a small change" + (" from the previous basis" if mode == "warm" else "")})
             else:
                 add({**base(name, n, "lp", "highspy", "warm"), "status": NOT_INSTALLED})
@@ -277,6 +277,9 @@ def run(quick: bool = False, out: str | Path = "bench", runs: int | None = None,
                              **_time_solve(problem, fname, s, runs, budget)})
                 tasks.append((f"scaling {family} N={n} {fname}", sc))
 
+    breakdown: list[dict[str, Any]] = []
+    tasks.append(("where the time goes", lambda: breakdown.extend(time_breakdown(runs))))
+
     bar = tqdm(tasks, desc="bench", unit="case", disable=not progress)
     for label, task in bar:
         bar.set_postfix_str(label[:40])
@@ -287,8 +290,72 @@ def run(quick: bool = False, out: str | Path = "bench", runs: int | None = None,
     csv_path = write_csv(rows, out / "results.csv", COLUMNS)
     fig_path = Path(figure) if figure else (out / "bench_scaling.png" if quick else Path("figures/bench_scaling.png"))
     exponents = _scaling_figure(rows, fig_path)
-    md_path = _write_report(rows, out / "report.md", exponents, has, quick, runs)
+    md_path = _write_report(rows, out / "report.md", exponents, has, quick, runs, breakdown)
     return [csv_path, md_path, fig_path]
+
+
+def time_breakdown(runs: int = 30, scenario: str = "normal") -> list[dict[str, Any]]:
+    """The parts of the LP's and the NLP's time on ``scenario``, each timed on its own.
+
+    LP (highspy): the two filters, the assembly of the LP's numbers, the HiGHS call from the
+    slack basis (with its simplex iterations) and the same call re-solved from its own optimal
+    basis (0 iterations: what any HiGHS call costs); their difference over the iterations is
+    the cost of one iteration. NLP (Ipopt): the LP start, the Ipopt call, its iterations and
+    the share of CasADi's function evaluations in it (Ipopt's own linear algebra is the rest).
+    """
+    from formulations import FORMULATIONS, SOLVERS, solve
+    from formulations.lp import lp_numbers, prefilter
+    from problems.scenario import load_scenario
+
+    problem = load_scenario(scenario)
+    med = lambda xs: float(np.median(xs) * 1e3)  # noqa: E731
+    out: list[dict[str, Any]] = []
+
+    def part(formulation, name, ms, note=""):
+        out.append({"formulation": formulation, "part": name, "median_ms": ms, "note": note})
+
+    if SOLVERS["highspy"].available():
+        lp = FORMULATIONS["lp"]
+        program, _ = lp.compiled(problem.n, lp.spec("highspy"), None)
+        obst, jerk, asm, cold, floor, iters = [], [], [], [], [], []
+        for _ in range(runs + 1):
+            _, jf, ex = prefilter(problem)
+            obst.append(ex["obstacle_filter_time_s"])
+            jerk.append(ex["jerk_filter_time_s"])
+            t0 = time.perf_counter()
+            pval, lbx, ubx, lbg, ubg = lp_numbers(problem, np.asarray(jf.v))
+            asm.append(time.perf_counter() - t0)
+            o = program.solve(pval, lbg, ubg, lbx, ubx)
+            cold.append(o.solve_time)
+            iters.append(o.iterations)
+            o0 = program.solve(pval, lbg, ubg, lbx, ubx, warm=True)  # from its own optimal basis
+            floor.append(o0.solve_time)
+        k = int(np.median(iters))
+        part("lp", "obstacle filter", med(obst))
+        part("lp", "jerk filter", med(jerk))
+        part("lp", "assembly (lp_numbers)", med(asm), "bounds and parameters of the LP")
+        part("lp", "HiGHS, from the slack basis", med(cold), f"{k} dual simplex iterations")
+        part("lp", "HiGHS, from its optimal basis", med(floor),
+             "0 iterations: the fixed cost of a HiGHS call (bounds in, factorisation, solution out)")
+        if k:
+            part("lp", "one simplex iteration", (med(cold) - med(floor)) / k, "(slack basis - optimal basis) / iterations")
+    if SOLVERS["ipopt"].available():
+        nlp = FORMULATIONS["nlp"]
+        program, _ = nlp.compiled(problem.n, nlp.spec("ipopt"), None)
+        init, call, iters, evals = [], [], [], []
+        for _ in range(max(3, runs // 3)):
+            r = solve(problem, "nlp")
+            st = program.solver.stats()
+            init.append(r.extras.get("init_time_s", 0.0))
+            call.append(r.solve_time)
+            iters.append(r.iterations or 0)
+            evals.append(sum(v for k_, v in st.items() if k_.startswith("t_wall_nlp_")))
+        k = int(np.median(iters))
+        part("nlp", "LP start (filters + LP)", med(init))
+        part("nlp", "Ipopt call", med(call), f"{k} iterations, {med(call) / max(k, 1):.3g} ms each")
+        part("nlp", "of which CasADi function evaluations", med(evals),
+             "objective, constraints, their derivatives and the Hessian; the rest is Ipopt (MUMPS)")
+    return out
 
 
 def _importable(module: str) -> bool:
@@ -451,7 +518,8 @@ def _targets(rows, exponents) -> list[dict[str, Any]]:
     return out
 
 
-def _write_report(rows, path: Path, exponents, has, quick: bool, runs: int) -> Path:
+def _write_report(rows, path: Path, exponents, has, quick: bool, runs: int,
+                  breakdown: Sequence[dict[str, Any]] = ()) -> Path:
     from problems.files import atomic_write_text
 
     from .report import markdown_table
@@ -466,6 +534,9 @@ def _write_report(rows, path: Path, exponents, has, quick: bool, runs: int) -> P
     tg = _targets(rows, exponents)
     lines += ["## Targets (medians, N = 300, scenario `normal` unless noted)", "",
               markdown_table(tg, ["target", "measured", "limit", "result", "detail"]), ""]
+    if breakdown:
+        lines += ["## Where the time goes (scenario `normal`, N = 300, medians of this run)", "",
+                  markdown_table(list(breakdown), ["formulation", "part", "median_ms", "note"]), ""]
     # ratios to the baselines
     ratio_rows = []
     for r in rows:
@@ -493,11 +564,11 @@ def _write_report(rows, path: Path, exponents, has, quick: bool, runs: int) -> P
     rh = [r for r in rows if "re-plan" in (r["note"] or "") or r["mode"] == "warm"]
     lines += ["## Receding horizon: re-solve after a small change of v0, a0 and the limits", "",
               markdown_table(rh, ["scenario", "formulation", "solver", "mode", "status", "median_ms", "min_ms",
-                                  "objective", "note"]), ""]
+                                  "iterations", "objective", "note"]), ""]
     sc = [r for r in rows if r["scenario"].startswith("scaling")]
     lines += ["## Scaling (figure: `bench_scaling.png`)", "",
               markdown_table(sc, ["scenario", "n", "formulation", "solver", "status", "median_ms", "runs",
-                                  "build_ms", "max_jerk_violation"]), "",
+                                  "iterations", "build_ms", "max_jerk_violation"]), "",
               markdown_table([{"family": f, "formulation": k, "solver": s, "exponent": e}
                               for (f, k, s), e in sorted(exponents.items())],
                              ["family", "formulation", "solver", "exponent"]), ""]

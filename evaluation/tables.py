@@ -52,9 +52,8 @@ def time_solves(problem: Problem, formulation: str, *, runs: int = 20, warmup: i
                 solver: str | None = None, **options: Any) -> dict[str, Any]:
     """Median timing of ``runs`` repeated solves after ``warmup`` untimed ones (build excluded).
 
-    ``total`` is the pre-filters plus the solver call (:attr:`Result.total_time`); for the NLP
-    started from the LP's solution (``init="lp"``) the LP's own total time is added, since it
-    is part of getting the NLP's answer.
+    ``total`` is the pre-filters plus the solver call (:attr:`Result.total_time`, which for the
+    NLP started from the LP's solution includes the LP's own total time).
     """
     if runs < 1:
         raise ValueError(f"runs must be >= 1, got {runs}")
@@ -68,8 +67,8 @@ def time_solves(problem: Problem, formulation: str, *, runs: int = 20, warmup: i
     totals, filters, solver_times = [], [], []
     for _ in range(runs):
         result = solve(problem, formulation, solver=solver, **options)
-        init = float(result.extras.get("init_time_s", 0.0)) if result.extras.get("init") == "lp" else 0.0
-        totals.append(result.total_time + init)
+        init = float(result.extras.get("init_time_s", 0.0))
+        totals.append(result.total_time)
         filters.append(float(result.extras.get("filter_time_s", 0.0)))
         solver_times.append(result.solve_time + init)
     med_total = statistics.median(totals)

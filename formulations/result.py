@@ -80,8 +80,12 @@ class Result:
 
     @property
     def total_time(self) -> float:
-        """Filters + solve, s (the paper's "computational time"; build excluded)."""
-        return self.solve_time + self.extras.get("filter_time_s", 0.0)
+        """Filters + solve, s (the paper's "computational time"; build excluded).
+
+        Includes the solve of an initial guess by another formulation (the NLP's LP start,
+        ``extras["init_time_s"]``): it is part of getting this answer.
+        """
+        return self.solve_time + self.extras.get("filter_time_s", 0.0) + self.extras.get("init_time_s", 0.0)
 
     def summary(self) -> dict[str, Any]:
         """The metrics.json / metrics.csv record: plain values, ``None`` for inf/NaN."""

@@ -99,3 +99,29 @@ def test_compiled_jerk_filter_random_limits():
         np.testing.assert_allclose(r.v_forward, v_fw, rtol=0, atol=1e-12)
         np.testing.assert_allclose(r.a_forward, a_fw, rtol=0, atol=1e-12)
 
+
+
+def test_time_breakdown_parts_add_up():
+    """The report's breakdown: a HiGHS call from its own optimal basis takes 0 iterations and
+    costs less than the cold call; the NLP's function evaluations are a part of its Ipopt call."""
+    from evaluation.bench import time_breakdown
+    from formulations import FORMULATIONS
+    from formulations.lp import lp_numbers, prefilter
+
+    parts = {(r["formulation"], r["part"]): r for r in time_breakdown(runs=2)}
+    cold = parts[("lp", "HiGHS, from the slack basis")]
+    floor = parts[("lp", "HiGHS, from its optimal basis")]
+    assert floor["median_ms"] < cold["median_ms"]
+    assert int(cold["note"].split()[0]) > 100  # the normal scenario needs ~250 dual simplex iterations
+    assert 0 < parts[("lp", "one simplex iteration")]["median_ms"] < 0.1
+    call = parts[("nlp", "Ipopt call")]["median_ms"]
+    assert 0 < parts[("nlp", "of which CasADi function evaluations")]["median_ms"] < call
+
+    p = load_scenario("normal")
+    lp = FORMULATIONS["lp"]
+    program, _ = lp.compiled(p.n, lp.spec("highspy"), None)
+    _, jf_, _ = prefilter(p)
+    pval, lbx, ubx, lbg, ubg = lp_numbers(p, np.asarray(jf_.v))
+    first = program.solve(pval, lbg, ubg, lbx, ubx)
+    again = program.solve(pval, lbg, ubg, lbx, ubx, warm=True)
+    assert again.iterations == 0 and np.array_equal(first.x, again.x)
