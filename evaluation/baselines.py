@@ -6,7 +6,7 @@
   so every solver sees the same matrices.
 * :func:`gurobi_solve`: Gurobi (``gurobipy``) on those matrices.
 * :class:`NloptSLSQP`: NLOPT ``LD_SLSQP`` on the exact NLP of :mod:`formulations.nlp` (same
-  variables ``[b, a, v]``, rows, bounds and initial guess), with exact gradients and dense
+  variables ``[v, a]``, rows, bounds and initial guess), with exact gradients and dense
   Jacobians from CasADi, as the authors' code does.
 
 Optional packages: each entry point raises :class:`ImportError` when its package is missing;
@@ -162,7 +162,7 @@ class NloptSLSQP:
         nlp = CompiledNLP(n, SOLVERS["ipopt"], {})
         self.n = n
         x, p, f, g = nlp.x, nlp.p, nlp.f, nlp.g
-        m_eq = 2 * n - 1  # dynamics and v^2 = b rows come first, then the jerk rows
+        m_eq = n - 2  # the dynamics rows come first, then the jerk rows (see nlp_numbers)
         eq, jerk = g[:m_eq], g[m_eq:]
         self.n_x = x.shape[0]
         self.f = ca.Function("f", [x, p], [f, ca.gradient(f, x)])
@@ -174,7 +174,7 @@ class NloptSLSQP:
               objective: str = "sum_b") -> tuple[str, float, np.ndarray, float, float, dict]:
         """``(status, objective, x, filter_s, solve_s, info)``; same guess as Ipopt (LP solution).
 
-        ``x`` is ``[b, a, v]``.
+        ``x`` is ``[b, a, v]``, ``b = v^2`` rebuilt from the solver's ``[v, a]``.
         """
         import nlopt
 
@@ -228,5 +228,6 @@ class NloptSLSQP:
             x, obj, status, code = np.full(self.n_x, np.nan), float("nan"), "failed", str(exc)
         solve_time = time.perf_counter() - t1
         x = np.asarray(x)
+        x = np.concatenate([x[:n] ** 2, x[n:], x[:n]])
         return status, obj, x, filter_time, solve_time, {"nlopt_result": code,
                                                                      "evaluations": opt.get_numevals()}

@@ -12,6 +12,15 @@ ceiling. The auxiliary :math:`v = \sqrt{b}` keeps the exact jerk row smooth at :
 without changing it anywhere (see :mod:`problems.symbolic`). Solved by Ipopt with exact first
 and second derivatives from CasADi.
 
+Ipopt sees ``b = v^2`` substituted: unknowns ``x = [v, a]`` (2N instead of 3N, no ``v^2 = b``
+rows), the same problem with a KKT system of about 5N instead of 7N rows. Measured on scenario
+"normal", N = 300: 22 instead of 30 iterations, Ipopt call 35.0 -> 20.7 ms. The first dynamics
+row, ``v_1^2 = v_0^2 + 2 a_0 \Delta s_0``, holds fixed numbers only and is replaced by fixing
+``v_1`` through its bounds: as a row it has a zero gradient at a start from rest
+(``v_0 = a_0 = 0`` gives ``v_1^2 = 0``), which breaks Ipopt's step computation (why an earlier
+substitution was reverted). Every other dynamics row has the gradient ``-2\Delta s_i`` in its free
+``a_i`` (``a_{\min} < 0 < a_{\max}``), so the rows stay independent at rest.
+
 Initial guess (option ``init``): ``"lp"`` (default) starts from the filtered LP's solution, a
 feasible point of this problem, so a converged NLP is at least as good as the LP; ``"paper"``
 starts from :math:`b = \hat v_{\max}^2`, :math:`a = 0` as the authors' code does.
@@ -19,6 +28,7 @@ starts from :math:`b = \hat v_{\max}^2`, :math:`a = 0` as the authors' code does
 
 from __future__ import annotations
 
+import math
 import time
 from typing import Any, Mapping
 
@@ -30,7 +40,7 @@ from problems.obstacle_filter import velocity_limit_filter
 from problems.problem import Problem
 from problems.symbolic import SymbolicGrid
 
-from .base import FORMULATIONS, Formulation, b_tolerance, braking_check, clip_to_bounds, objective_weights, register, state_bounds
+from .base import FORMULATIONS, Formulation, braking_check, clip_to_bounds, objective_weights, register, state_bounds
 from .result import INFEASIBLE, Result, make_result
 from .solvers import SolverSpec, quiet_output
 from .status import nlp_status
@@ -39,21 +49,24 @@ from .status import nlp_status
 def nlp_numbers(problem: Problem, v_hat: np.ndarray, objective: str = "sum_b"):
     """Parameters and bounds of the exact NLP of ``problem`` under the ceiling ``v_hat``.
 
-    Returns ``(p, lbx, ubx, lbg, ubg)`` for the variables ``x = [b, a, v]`` and the rows
-    ``[dynamics (N-1), v^2 - b (N), jerk * ds (N-1)]`` of :class:`CompiledNLP` (equality rows
-    have ``lbg == ubg``); shared with the NLOPT baseline so both solve the identical problem.
+    Returns ``(p, lbx, ubx, lbg, ubg)`` for the variables ``x = [v, a]`` and the rows
+    ``[dynamics 1..N-2 (N-2), jerk * ds (N-1)]`` of :class:`CompiledNLP` (equality rows have
+    ``lbg == ubg``); shared with the NLOPT baseline so both solve the identical problem.
     """
     n = problem.n
     lb_b, ub_b, lb_a, ub_a = state_bounds(problem, v_hat)
-    # v's ceiling carries b's tolerance: b <= v_hat^2 is met to b_tolerance (as every solver does), so
-    # v = sqrt(b) may exceed v_hat by sqrt(B_TOL) at v_hat = 0; the profile is rebuilt from b.
-    lb_v, ub_v = np.sqrt(lb_b), np.sqrt(np.asarray(v_hat, dtype=float) ** 2 + b_tolerance(problem))
+    # b = v^2 exactly, so v <= v_hat is b's ceiling itself (no tolerance needed on v).
+    lb_v, ub_v = np.sqrt(lb_b), np.asarray(v_hat, dtype=float).copy()
     lb_v[0] = ub_v[0] = problem.v0  # not sqrt(v0^2): for a tiny v0 it rounds above v0 (lbx > ubx)
+    # v_1 follows from the fixed initial state (the dynamics row 0, dropped: see the module doc).
+    # The pre-check lets b_1 miss [0, v_hat_1^2] by b_tolerance; clip it into the ceiling.
+    b1 = problem.v0**2 + 2.0 * problem.a0 * problem.ds[0]
+    lb_v[1] = ub_v[1] = math.sqrt(min(max(b1, 0.0), ub_v[1] ** 2))
     ds = problem.ds
-    lbg = np.concatenate([np.zeros(n - 1), np.zeros(n), problem.j_min[:-1] * ds])
-    ubg = np.concatenate([np.zeros(n - 1), np.zeros(n), problem.j_max[:-1] * ds])
+    lbg = np.concatenate([np.zeros(n - 2), problem.j_min[:-1] * ds])
+    ubg = np.concatenate([np.zeros(n - 2), problem.j_max[:-1] * ds])
     pval = np.concatenate([ds, objective_weights(problem, objective)])
-    return (pval, np.concatenate([lb_b, lb_a, lb_v]), np.concatenate([ub_b, ub_a, ub_v]), lbg, ubg)
+    return (pval, np.concatenate([lb_v, lb_a]), np.concatenate([ub_v, ub_a]), lbg, ubg)
 
 
 class CompiledNLP:
@@ -62,14 +75,14 @@ class CompiledNLP:
     def __init__(self, n: int, spec: SolverSpec, solver_options: Mapping[str, Any]):
         G = SymbolicGrid(n)
         self.n = n
-        # b and v = sqrt(b) are both unknowns, tied by v^2 = b. Substituting b = v^2 instead
-        # (2N unknowns) is ~30 % faster but loses regularity at rest: where the dynamics force
-        # v_i = 0 (a start from rest with a0 = 0), the row v_i^2 = 0 has a zero gradient and
-        # Ipopt's step computation fails. With b kept, that row is linear in b.
-        self.x = ca.vertcat(G.b, G.a, G.v)
+        # b = v^2 substituted (see the module doc): unknowns [v, a], the dynamics
+        # v_{i+1}^2 - v_i^2 = 2 a_i ds_i for i >= 1 (row 0 is fixed by v_1's bounds) and the exact
+        # jerk rows; the objective -sum w b becomes -sum w v^2.
+        self.x = ca.vertcat(G.v, G.a)
         self.p = ca.vertcat(G.ds, G.w)
-        self.f = G.progress()
-        self.g = ca.vertcat(G.dynamics(), G.velocity_link(), G.jerk_exact_rows())
+        self.f = G.in_velocity(G.progress())
+        dynamics = G.in_velocity(G.dynamics())[1:]
+        self.g = ca.vertcat(dynamics, G.jerk_exact_rows())
         with quiet_output(spec.noisy):
             self.solver = ca.nlpsol("exact_nlp", spec.plugin, {"x": self.x, "p": self.p, "f": self.f, "g": self.g},
                                     spec.build_options("nlp", solver_options))
@@ -87,14 +100,14 @@ class ExactNLP(Formulation):
         return CompiledNLP(n, spec, solver_options)
 
     def initial_guess(self, problem: Problem, v_ceiling: np.ndarray, options: dict[str, Any]) -> tuple[np.ndarray, dict]:
-        """``x0 = [b, a, v]`` and a record of where it came from."""
+        """``x0 = [v, a]`` and a record of where it came from."""
         n = problem.n
         if options["init"] == "paper":
             v = np.asarray(v_ceiling, dtype=float).copy()
             v[0] = problem.v0
             a = np.zeros(n)
             a[0] = problem.a0
-            return np.concatenate([v**2, a, v]), {"init": "paper"}
+            return np.concatenate([v, a]), {"init": "paper"}
         if options["init"] != "lp":
             raise UnknownNameError(f"init {options['init']!r} is unknown: choose 'lp' or 'paper'")
         lp = FORMULATIONS["lp"].solve(problem, solver=options["init_solver"], objective=options["objective"])
@@ -104,7 +117,7 @@ class ExactNLP(Formulation):
             x0, _ = self.initial_guess(problem, v_ceiling, {**options, "init": "paper"})
             info["init"] = f"paper (the LP was {lp.status}: {lp.message})"
             return x0, info
-        return np.concatenate([lp.b, lp.a, lp.v]), info
+        return np.concatenate([lp.v, lp.a]), info
 
     def _solve(self, problem: Problem, spec: SolverSpec, solver_options: Mapping[str, Any] | None,
                options: dict[str, Any]) -> Result:
@@ -134,7 +147,7 @@ class ExactNLP(Formulation):
             objective = float(sol["f"])
         except RuntimeError as exc:
             stats = {"return_status": f"solver error: {str(exc).strip().splitlines()[-1]}", "success": False}
-            x, objective = np.full(3 * n, np.nan), float("nan")
+            x, objective = np.full(2 * n, np.nan), float("nan")
         solve_time = time.perf_counter() - t2
         finite = bool(np.all(np.isfinite(x)))
         status, message = nlp_status(spec, stats, finite)
@@ -142,6 +155,9 @@ class ExactNLP(Formulation):
             x = clip_to_bounds(x, lbx, ubx)
         extras = {"obstacle_filter_time_s": t1 - t0, "filter_time_s": t1 - t0, "obstacle_events": obstacle.events,
                   "objective_kind": options["objective"], **init_info}
-        return make_result(problem, self.name, spec.name, status, message, x[:n], x[n:2 * n],
+        b = x[:n] ** 2  # the profile is rebuilt from b, as for the other formulations
+        if finite:
+            b[0] = problem.v0**2  # bit-exact (v0**2 can differ from sqrt(v0**2)**2 in the last bit)
+        return make_result(problem, self.name, spec.name, status, message, b, x[n:],
                            objective=objective, iterations=stats.get("iter_count"), build_time=build,
                            solve_time=solve_time, v_ceiling=v_hat, v_obstacle=v_hat, extras=extras)

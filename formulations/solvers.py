@@ -158,7 +158,13 @@ SOLVERS: dict[str, SolverSpec] = {
         SolverSpec(
             "ipopt", "ipopt", "nlpsol", frozenset({"nlp"}),
             {**_QUIET_IPOPT, "ipopt": {**_QUIET_IPOPT["ipopt"], "tol": 1e-10, "constr_viol_tol": 1e-10,
-                                         "max_iter": 3000, "mu_strategy": "adaptive", "mu_oracle": "probing"}},
+                                         "max_iter": 3000, "mu_strategy": "adaptive", "mu_oracle": "probing",
+                                         # Ipopt's default (1) spends an extra MUMPS back-solve and residual
+                                         # on every linear solve; with 0 it refines only when the residual
+                                         # check asks for it. Same iterations and optima (six scenarios, and
+                                         # within 1e-12 on ~3700 random problems); nlp on "normal", N = 300:
+                                         # Ipopt call 20.7 -> 18.5 ms (35.0 -> 29.9 ms on the [b, a, v] form).
+                                         "min_refinement_steps": 0}},
             noisy=True,  # warns on stderr about fixed variables at a stop ("overconstrained")
             note="Ipopt interior point with exact Hessian from CasADi, bundled with CasADi",
         ),

@@ -4,11 +4,11 @@ CasADi expressions over an N-point arc-length grid. Decision variables:
 
 * :math:`b \in \mathbb{R}^N`, :math:`b_i = v_i^2` (squared velocity);
 * :math:`a \in \mathbb{R}^N`, acceleration;
-* :math:`v \in \mathbb{R}^N`, velocity, tied to ``b`` by :math:`v_i^2 = b_i`, :math:`v_i \ge 0`
-  (used by the exact formulation only: it writes the exact jerk
-  :math:`(a_{i+1}-a_i)\sqrt{b_i}/\Delta s_i` as the smooth bilinear term
-  :math:`(a_{i+1}-a_i) v_i / \Delta s_i`, which is the same constraint wherever :math:`b > 0`
-  and stays differentiable at :math:`b = 0`, where :math:`\sqrt{b}` is not).
+* :math:`v \in \mathbb{R}^N`, velocity, :math:`v_i = \sqrt{b_i} \ge 0` (the exact
+  formulation's unknown, with :math:`b = v^2` substituted by :meth:`SymbolicGrid.in_velocity`:
+  it writes the exact jerk :math:`(a_{i+1}-a_i)\sqrt{b_i}/\Delta s_i` as the smooth bilinear
+  term :math:`(a_{i+1}-a_i) v_i / \Delta s_i`, which stays differentiable at :math:`b = 0`,
+  where :math:`\sqrt{b}` is not).
 
 Parameters (numbers given at solve time, so that a compiled formulation is reused):
 
@@ -66,6 +66,13 @@ class SymbolicGrid:
         dynamics rows and half of the unknowns.
         """
         return ca.vertcat((self.b[1:] - self.b[:-1]) / (2 * self.ds), 0)
+
+    def in_velocity(self, expr: ca.SX) -> ca.SX:
+        """``expr`` with :math:`b = v^2` substituted: the same expression over ``v`` and ``a``.
+
+        The exact NLP's unknowns are ``v`` and ``a``; ``b`` is eliminated this way.
+        """
+        return ca.substitute(expr, self.b, self.v**2)
 
     def velocity_link(self) -> ca.SX:
         """:math:`v_i^2 - b_i` (= 0), shape (N,)."""
