@@ -29,6 +29,7 @@ acceleration from rest) instead of :math:`\Delta s / 0`.
 
 from __future__ import annotations
 
+import contextlib
 import math
 from dataclasses import dataclass
 
@@ -110,6 +111,9 @@ _STREAK = 3
 _SCALAR_RUN = 32
 # A clear obstacle's bound is moved on by the cheap distance argument while it gains this much.
 _LEAP = 8
+# Below this limit (m/s) a segment time ds / c may overflow to inf.
+_TINY_SPEED = 1e-250
+_SILENT = contextlib.nullcontext()
 
 
 def velocity_limit_filter(problem: Problem) -> ObstacleFilterResult:
@@ -160,21 +164,28 @@ def _fast_filter(problem: Problem) -> ObstacleFilterResult:
     n = len(s)
     ds = s[1:] - s[:-1]
     v_here = v_road[:-1]
-    no_zero = bool(v_here.min() > 0.0)
-    # seg_road[j]: the time of segment j at the road limit (the loop's _segment_time)
+    v_low = v_here.min()
+    no_zero = bool(v_low > 0.0)
     if no_zero:
-        seg_road = ds / v_here
-    else:  # divisions only where they are defined (np.errstate would cost more than the rest)
-        v_next = v_road[1:]
-        seg_road = np.full(n - 1, math.inf)
-        np.divide(2.0 * ds, v_next, out=seg_road, where=v_next > 0)
-        np.divide(ds, v_here, out=seg_road, where=v_here > 0)
+        road_tiny = bool(v_low < _TINY_SPEED)
+    else:  # some limit in (0, _TINY_SPEED): more such values than zeros
+        road_tiny = np.count_nonzero(v_road < _TINY_SPEED) > n - np.count_nonzero(v_road)
+    # seg_road[j]: the time of segment j at the road limit (the loop's _segment_time)
+    with np.errstate(over="ignore") if road_tiny else _SILENT:
+        if no_zero:
+            seg_road = ds / v_here
+        else:  # divisions only where they are defined (np.errstate would cost more than the rest)
+            v_next = v_road[1:]
+            seg_road = np.full(n - 1, math.inf)
+            np.divide(2.0 * ds, v_next, out=seg_road, where=v_next > 0)
+            np.divide(ds, v_here, out=seg_road, where=v_here > 0)
     t = np.empty(n)
     t[0] = 0.0
     obstacles = problem.obstacles
     if not obstacles:
         t[1:] = seg_road
-        np.add.accumulate(t, out=t)  # sequential sums: t[i+1] = t[i] + seg[i], as the loop
+        with np.errstate(over="ignore") if road_tiny else _SILENT:
+            np.add.accumulate(t, out=t)  # sequential sums: t[i+1] = t[i] + seg[i], as the loop
         return ObstacleFilterResult(v_road.copy(), t, ())
 
     d_alpha, d_beta = problem.d_alpha, problem.d_beta
@@ -369,20 +380,23 @@ def _fast_filter(problem: Problem) -> ObstacleFilterResult:
                 stopped = c < 0.0
                 break
             # the rest of the path driven at v_hat = min(v_road, c): times are the loop's sums
-            if c == inf:
-                if road_from > p:
-                    v_hat[p + 1:] = v_road[p + 1:]
-                    road_from = p
-                t[p + 1:] = seg_road[p:]
-            else:
-                np.minimum(v_road[p + 1:], c, out=v_hat[p + 1:])
-                road_from = n
-                if no_zero:
-                    np.divide(ds[p:], v_hat[p:-1], out=t[p + 1:])
+            # a speed of ~1e-300 m/s: segment times overflow to inf, as the loop's floats do
+            # silently (np.errstate only then: it costs microseconds)
+            with np.errstate(over="ignore") if road_tiny or c < _TINY_SPEED else _SILENT:
+                if c == inf:
+                    if road_from > p:
+                        v_hat[p + 1:] = v_road[p + 1:]
+                        road_from = p
+                    t[p + 1:] = seg_road[p:]
                 else:
-                    t[p + 1:] = np.where(v_here[p:] > c, ds[p:] / c, seg_road[p:])  # v_hat: c or v_road
-            tail = t[p:]
-            np.add.accumulate(tail, out=tail)  # sequential: t[i+1] = t[i] + seg[i], as the loop
+                    np.minimum(v_road[p + 1:], c, out=v_hat[p + 1:])
+                    road_from = n
+                    if no_zero:
+                        np.divide(ds[p:], v_hat[p:-1], out=t[p + 1:])
+                    else:
+                        t[p + 1:] = np.where(v_here[p:] > c, ds[p:] / c, seg_road[p:])  # v_hat: c or v_road
+                tail = t[p:]
+                np.add.accumulate(tail, out=tail)  # sequential: t[i+1] = t[i] + seg[i], as the loop
             c_cand = c
         for k in changed:
             first_change(k, p + 1)
@@ -424,10 +438,11 @@ def _fast_filter(problem: Problem) -> ObstacleFilterResult:
         v_hat[p:] = 0.0
         v_next = v_road[p + 1:]
         seg = np.full(n - 1 - p, inf)
-        np.divide(2.0 * ds[p:], v_next, out=seg, where=v_next > 0)  # _segment_time(ds, 0, v_next)
-        t[p + 1:] = seg
-        tail = t[p:]
-        np.add.accumulate(tail, out=tail)
+        with np.errstate(over="ignore") if road_tiny else _SILENT:
+            np.divide(2.0 * ds[p:], v_next, out=seg, where=v_next > 0)  # _segment_time(ds, 0, v_next)
+            t[p + 1:] = seg
+            tail = t[p:]
+            np.add.accumulate(tail, out=tail)
 
     events = tuple([
         ObstacleEvent(  # positional (faster): obstacle, ignored, s/t/v_alpha, s/t/v_beta, stop_at

@@ -149,3 +149,20 @@ def test_following_at_exactly_the_gap():
                 p = Problem.uniform(ds, 300, v_max=v, a_min=-1.0, a_max=1.0, j_min=-0.8, j_max=0.8, v0=v,
                                     obstacles=(Obstacle(d, 0.0, 1e3, v),), d_alpha=3.0, d_beta=1.0)
                 assert_identical(p)
+
+
+@pytest.mark.parametrize("speed", [5e-324, 2.2e-308, 1e-300, 1e-249])
+def test_crawling_speeds_overflow_to_inf_silently(speed):
+    """A speed of ~1e-300 m/s makes segment times overflow to inf: the loop's floats do it
+    silently, and so does the fast path (no RuntimeWarning, which the properties treat as an error)."""
+    import warnings
+
+    p = load_scenario("paper")
+    slow_obstacle = p.replace(obstacles=tuple(dataclasses.replace(o, v=speed) for o in p.obstacles))
+    v_max = np.array(p.v_max, dtype=float)
+    v_max[100:120] = speed
+    slow_road = p.replace(v_max=v_max)
+    for q in (slow_obstacle, slow_road):
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            assert_identical(q)
