@@ -268,10 +268,11 @@ def run(quick: bool = False, out: str | Path = "bench", runs: int | None = None,
                     problem = scaling_problem(n, family)
                     best = _best(rows, ref_scenario, fname)
                     sname = best["solver"] if best else FORMULATIONS[fname].default_solver
-                    # a simplex's iteration count grows faster than N: also time the interior
-                    # point solver where the formulation accepts one, to show both growths
-                    others = [s for s in ("piqp",) if s in FORMULATIONS[fname].solvers and s != sname
-                              and SOLVERS[s].available()]
+                    # a simplex's iteration count grows faster than N: also time the default
+                    # solver and PIQP's interior point where the formulation accepts them
+                    default = FORMULATIONS[fname].default_solver
+                    others = [s for s in dict.fromkeys((default, "piqp")) if s in FORMULATIONS[fname].solvers
+                              and s != sname and SOLVERS[s].available()]
                     for s in [sname, *others]:
                         add({**base(f"scaling_{family}", n, fname, s),
                              **_time_solve(problem, fname, s, runs, budget)})
@@ -386,12 +387,18 @@ def _scaling_figure(rows, path: Path) -> dict[tuple[str, str], float]:
     for ax, family in zip(axes, ("fixed_road", "fixed_ds")):
         sc = [r for r in rows if r["scenario"] == f"scaling_{family}"]
         for fname, sname in dict.fromkeys((r["formulation"], r["solver"]) for r in sc):
-            rs = sorted((r for r in sc if r["formulation"] == fname and r["solver"] == sname
-                         and r["status"] == "solved"), key=lambda r: r["n"])
+            series = [r for r in sc if r["formulation"] == fname and r["solver"] == sname]
+            rs = sorted((r for r in series if r["status"] == "solved"), key=lambda r: r["n"])
             if not rs:
                 continue
             ns, ts = [r["n"] for r in rs], [r["median_ms"] for r in rs]
-            exps[(family, fname, sname)] = k = _fit(ns, ts)
+            k = _fit(ns, ts)
+            failed = sorted(r["n"] for r in series if r["status"] != "solved")
+            if failed:  # an exponent over the sizes it solved only would flatter it: not a result
+                ax.loglog(ns, ts, "o--", alpha=0.6, label=f"{fname} [{sname}]: failed at N = "
+                                                            f"{', '.join(map(str, failed))}")
+                continue
+            exps[(family, fname, sname)] = k
             ax.loglog(ns, ts, "o-", label=f"{fname} [{sname}]: N^{k:.2f}")
         ax.set_title("fixed 30 m road, ds shrinking" if family == "fixed_road" else "fixed ds = 0.1 m, road growing")
         ax.set_xlabel("grid points N")

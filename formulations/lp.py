@@ -43,6 +43,7 @@ from problems.problem import Problem
 from problems.symbolic import SymbolicGrid
 
 from .base import Formulation, braking_check, clip_to_bounds, objective_weights, register, state_bounds
+from .banded_ipm import BandedIPMProgram
 from .conic import ConicProgram
 from .highs_direct import HighsDirectProgram
 from .result import INFEASIBLE, Result, make_result
@@ -111,7 +112,7 @@ class FilteredLP(Formulation):
     name = "lp"
     description = "filtered LP (paper eq. 16): obstacle filter + jerk filter + linearised jerk"
     klass = "lp"
-    solvers = ("highspy", "highs", "piqp", "clp", "qpoases")
+    solvers = ("highspy", "banded_ipm", "highs", "piqp", "clp", "qpoases")
     defaults = {"objective": "sum_b", "warm_start": False}
 
     def _compile(self, n: int, spec: SolverSpec, solver_options: Mapping[str, Any]):
@@ -119,7 +120,7 @@ class FilteredLP(Formulation):
         a = G.accel_of_b()  # the dynamics solved for a: b is the only unknown
         p = ca.vertcat(G.ds, G.w)
         g = ca.vertcat(a[:-1], a[1:] - a[:-1])
-        program = HighsDirectProgram if spec.interface == "python" else ConicProgram
+        program = {"python": HighsDirectProgram, "native": BandedIPMProgram}.get(spec.interface, ConicProgram)
         return program(G.b, p, G.progress(), g, spec, "lp", solver_options)
 
     def _solve(self, problem: Problem, spec: SolverSpec, solver_options: Mapping[str, Any] | None,

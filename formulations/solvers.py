@@ -29,8 +29,9 @@ class SolverSpec:
     plugin : str
         The CasADi plugin (``conic`` or ``nlpsol``).
     interface : str
-        ``"conic"`` (a CasADi LP/QP plugin), ``"nlpsol"`` (a CasADi NLP plugin) or ``"python"``
-        (a solver with its own Python package, e.g. highspy; ``plugin`` is the package name).
+        ``"conic"`` (a CasADi LP/QP plugin), ``"nlpsol"`` (a CasADi NLP plugin), ``"python"``
+        (a solver with its own Python package, e.g. highspy; ``plugin`` is the package name) or
+        ``"native"`` (jerkplan's own C solver, compiled on first use).
     classes : frozenset of str
         Problem classes it accepts: ``"lp"``, ``"qp"``, ``"nlp"``.
     options : dict
@@ -110,6 +111,10 @@ def _has_plugin(interface: str, plugin: str) -> bool:
             import importlib.util
 
             _AVAILABLE[key] = importlib.util.find_spec(plugin) is not None
+        elif interface == "native":  # jerkplan's own C code: available where it compiles
+            from . import banded_ipm
+
+            _AVAILABLE[key] = banded_ipm.available()
         else:
             with quiet_output():
                 _AVAILABLE[key] = bool(ca.has_conic(plugin) if interface == "conic" else ca.has_nlpsol(plugin))
@@ -130,6 +135,10 @@ SOLVERS: dict[str, SolverSpec] = {
         SolverSpec(
             "highspy", "highspy", "python", frozenset({"lp"}),
             {}, note="HiGHS dual simplex through highspy, model kept alive between solves (warm starts)",
+        ),
+        SolverSpec(
+            "banded_ipm", "banded_ipm", "native", frozenset({"lp"}),
+            {}, note="jerkplan's Mehrotra interior point on the LP's banded rows (C, compiled once here)",
         ),
         SolverSpec(
             "piqp", "piqp", "conic", frozenset({"lp", "qp"}),
@@ -191,11 +200,12 @@ def solver_spec(name: str, klass: str) -> SolverSpec:
             if spec is None else f"{what} choose one of {', '.join(valid)}"
         )
     if not spec.available():
-        raise SolverUnavailableError(
-            (f"solver {name!r} needs the Python package {spec.plugin!r}: pip install {spec.plugin}, or choose one of "
-             if spec.interface == "python" else
-             f"solver {name!r} needs the CasADi plugin {spec.plugin!r}, which does not load here; "
-             f"reinstall casadi (pip install --force-reinstall casadi) or choose one of ")
-            + ", ".join(n for n in valid if SOLVERS[n].available())
-        )
+        need = {
+            "python": f"solver {name!r} needs the Python package {spec.plugin!r}: pip install {spec.plugin}, or choose "
+                      f"one of ",
+            "native": f"solver {name!r} is compiled on first use and needs a C compiler (cc, or $CC), which was not "
+                      f"found or failed; install one or choose one of ",
+        }.get(spec.interface, f"solver {name!r} needs the CasADi plugin {spec.plugin!r}, which does not load here; "
+                              f"reinstall casadi (pip install --force-reinstall casadi) or choose one of ")
+        raise SolverUnavailableError(need + ", ".join(n for n in valid if SOLVERS[n].available()))
     return spec

@@ -137,6 +137,27 @@ def test_lp_solution_satisfies_the_exact_constraints(problem):
 
 
 @PROPS
+@given(problems())
+def test_banded_ipm_finds_the_simplex_optimum(problem):
+    """jerkplan's interior point agrees with HiGHS's simplex wherever the LP is feasible, and
+    its profile meets the exact constraints; it never calls an infeasible LP solved."""
+    from formulations import SOLVERS
+
+    if not SOLVERS["banded_ipm"].available():
+        return
+    ref = _solve(problem, "lp", solver="highspy")
+    r = _solve(problem, "lp", solver="banded_ipm")
+    if not ref.solved:
+        assert not r.solved, r.message
+        return
+    assert r.solved, r.message
+    assert abs(r.objective - ref.objective) <= 1e-8 * (1 + abs(ref.objective)), (r.objective, ref.objective)
+    m = r.metrics
+    assert m.max_v_violation <= TOL and m.max_a_violation <= TOL and m.max_jerk_violation <= TOL
+    assert r.b[0] == problem.v0**2 and r.a[0] == problem.a0 and r.a[-1] == 0.0
+
+
+@PROPS
 @given(problems(max_points=40))
 def test_nlp_from_lp_is_at_least_as_good(problem):
     lp = _solve(problem, "lp")

@@ -1,0 +1,201 @@
+"""``banded_ipm``: an interior-point method for LPs whose rows touch three consecutive columns.
+
+The filtered LP in ``b`` alone (:mod:`formulations.lp`) has rows of first and second differences
+of ``b``, so the normal equations of an interior-point method, :math:`(\\Sigma_x + M^T \\Sigma_s M)
+\\Delta x = r`, are pentadiagonal: a banded Cholesky factorisation per iteration, O(N) work,
+instead of a general sparse LU. ``banded_ipm.c`` implements Mehrotra's predictor-corrector on
+exactly that structure (compiled once per machine, :mod:`problems.native`); this module feeds it
+the LP compiled from the symbolic description, like the other adapters.
+
+What it does not do: equality rows with more than one free column (an equality row whose other
+columns are fixed fixes its last column and is dropped, which covers the LP's ``a_0`` row), and
+it does not prove infeasibility: when the iterations diverge or hit the limit the status says
+so (``failed``), and ``solve(..., solver=None)`` moves on to the next solver, whose verdict is
+final. The answer is an interior point of the optimal face, not a vertex: where the LP's
+optimum is not unique its profile differs from a simplex's by ~1e-3 m/s at the same objective.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import time
+from pathlib import Path
+from typing import Any, Mapping
+
+import casadi as ca
+import numpy as np
+
+from problems import native
+from problems.errors import UnknownNameError
+
+from .conic import ConicOutput
+from .solvers import SolverSpec
+
+_SOURCE = Path(__file__).with_name("banded_ipm.c")
+_LIB: list = []
+_NO_DUALS = np.empty(0)
+
+
+def library():
+    """The compiled C solver, or ``None`` (no C compiler here)."""
+    if not _LIB:
+        lib = native.load_library(_SOURCE)
+        if lib is not None:
+            p, lg = ctypes.c_void_p, ctypes.c_long
+            d = ctypes.c_double
+            lib.banded_lp_ipm.argtypes = [lg, lg, p, p, p, p, p, p, p, p, lg, d, d, p, p, p, p, p]
+            lib.banded_lp_ipm.restype = lg
+            lib.banded_lp_ipm_work.argtypes = lib.banded_lp_ipm_flags.argtypes = [lg, lg]
+            lib.banded_lp_ipm_work.restype = lib.banded_lp_ipm_flags.restype = lg
+        _LIB.append(lib)
+    return _LIB[0]
+
+
+def available() -> bool:
+    """Whether the C solver compiles and loads on this machine."""
+    return library() is not None
+
+
+class BandedIPMProgram:
+    """An LP ``min h'x s.t. lbg <= A x + g0 <= ubg, lbx <= x <= ubx`` with banded rows.
+
+    Parameters are those of :class:`~formulations.conic.ConicProgram`; ``A`` must have the
+    nonzeros of each row within three consecutive columns (checked here, once).
+    Options: ``tol`` (rows and bounds, relative to the bounds' size; default 1e-10), ``gap_tol``
+    (the relative optimality gap a dual bound must certify; default 1e-8, as MOSEK's and
+    Gurobi's barrier defaults) and ``max_iter`` (default 200).
+    """
+
+    def __init__(self, x: ca.SX, p: ca.SX, f: ca.SX, g: ca.SX, spec: SolverSpec, klass: str,
+                 options: Mapping[str, Any] | None = None):
+        t0 = time.perf_counter()
+        opts = {"tol": 1e-10, "gap_tol": 1e-8, "max_iter": 200}
+        for key, value in dict(options or {}).items():
+            if key not in opts:
+                raise UnknownNameError(f"banded_ipm option {key!r} is unknown: valid options are "
+                                       f"{', '.join(sorted(opts))}")
+            opts[key] = value
+        self.tol, self.gap_tol, self.max_iter = float(opts["tol"]), float(opts["gap_tol"]), int(opts["max_iter"])
+        grad = ca.gradient(f, x)
+        A = ca.jacobian(g, x)
+        if ca.depends_on(grad, x) or ca.depends_on(A, x):
+            raise ValueError("banded_ipm solves linear programs only")
+        zero = ca.DM.zeros(x.shape)
+        self.data = ca.Function("lp_data", [p], [ca.substitute(grad, x, zero), A, ca.substitute(g, x, zero)])
+        sp = A.sparsity()
+        self.n_x, self.n_g = x.shape[0], g.shape[0]
+        rows, cols = np.asarray(sp.get_triplet()[0]), np.asarray(sp.get_triplet()[1])
+        self._nz_rows, self._nz_cols = rows, cols
+        first = np.full(self.n_g, self.n_x, dtype=np.int64)
+        np.minimum.at(first, rows, cols)
+        last = np.full(self.n_g, -1, dtype=np.int64)
+        np.maximum.at(last, rows, cols)
+        if np.any(last - first > 2):
+            raise ValueError("banded_ipm needs rows whose nonzeros lie within three consecutive columns")
+        first[last < 0] = 0  # empty rows
+        self._first = first
+        self._offset = cols - first[rows]  # 0, 1 or 2: the slot of each nonzero in its row
+        self._p: np.ndarray | None = None
+        self.spec, self.klass = spec, klass
+        self.build_time = time.perf_counter() - t0
+
+    def _evaluate(self, p: np.ndarray) -> None:
+        cost, A, g0 = self.data(p)
+        self._cost = np.asarray(cost, dtype=float).ravel()
+        self._g0 = np.asarray(g0, dtype=float).ravel()
+        coef = np.zeros((self.n_g, 3))
+        coef[self._nz_rows, self._offset] = _triplet_values(A)
+        self._coef = coef
+        self._p = np.array(p, dtype=float)
+
+    def solve(self, p: np.ndarray, lbg: np.ndarray, ubg: np.ndarray, lbx: np.ndarray, ubx: np.ndarray,
+              x0: np.ndarray | None = None, warm: bool = False) -> ConicOutput:
+        """Solve for parameters ``p`` and bounds (``x0``, ``warm``: ignored, an IPM starts inside)."""
+        t0 = time.perf_counter()
+        if self._p is None or not np.array_equal(p, self._p):
+            self._evaluate(p)
+        lbx = np.array(lbx, dtype=float)
+        ubx = np.array(ubx, dtype=float)
+        # a column whose bounds are 1e-12 apart is fixed (at its upper bound): a barrier on so
+        # narrow a box makes its multipliers explode (b in [0, v_terminal^2] with v_terminal = 1e-10)
+        narrow = (ubx - lbx <= 1e-12 * (1.0 + np.abs(ubx))) & (ubx > lbx)
+        lbx[narrow] = ubx[narrow]
+        lr = np.asarray(lbg, dtype=float) - self._g0
+        ur = np.asarray(ubg, dtype=float) - self._g0
+        keep, why = self._eliminate_equalities(lr, ur, lbx, ubx)
+        if why:
+            return self._output(np.full(self.n_x, np.nan), why, None, t0)
+        lib = library()
+        n, m = self.n_x, int(keep.size)
+        ws = self._workspace(keep)  # the rows kept are the same from call to call: reused
+        ws["lr"][:] = lr[keep]
+        ws["ur"][:] = ur[keep]
+        ws["lx"][:] = lbx
+        ws["ux"][:] = ubx
+        a = ws["addr"]
+        it = lib.banded_lp_ipm(n, m, a["start"], a["coef"], a["cost"], a["r0"], a["lr"], a["ur"], a["lx"], a["ux"],
+                               self.max_iter, self.tol, self.gap_tol, a["x"], a["y"], a["cert"], a["work"],
+                               a["flags"])
+        x = ws["x"].copy()
+        if it >= 0:
+            gap = float(ws["cert"][0]) / (1.0 + abs(float(self._cost @ x)))
+            return self._output(x, f"optimal (certified relative gap {gap:.1e})", it, t0,
+                                objective=float(self._cost @ x))
+        cert = float(ws["cert"][0]) / (1.0 + abs(float(self._cost @ x))) if np.all(np.isfinite(x)) else float("inf")
+        why = "iteration limit reached" if it == -1 else "no usable Newton direction left"
+        text = (f"{why}; the best dual bound certifies a relative gap of {cert:.1e} (gap_tol {self.gap_tol:g})"
+                if np.isfinite(cert) else f"{why} and no dual bound (no proof either way: another solver can tell)")
+        return self._output(np.full(n, np.nan), text, None, t0)
+
+    def _workspace(self, keep: np.ndarray) -> dict:
+        """Arrays handed to the C solver for the rows ``keep``, and their addresses (taking an
+        address costs ~1 us, the whole solve a few hundred)."""
+        key = (keep.tobytes(), id(self._coef))
+        ws = getattr(self, "_ws", None)
+        if ws is not None and ws["key"] == key:
+            return ws
+        lib = library()
+        n, m = self.n_x, int(keep.size)
+        ws = {"key": key, "start": np.ascontiguousarray(self._first[keep], dtype=np.int64),
+              "coef": np.ascontiguousarray(self._coef[keep]), "cost": np.ascontiguousarray(self._cost),
+              "r0": np.zeros(m), "lr": np.zeros(m), "ur": np.zeros(m), "lx": np.zeros(n), "ux": np.zeros(n),
+              "x": np.zeros(n), "y": np.zeros(m), "cert": np.zeros(1), "work": np.zeros(lib.banded_lp_ipm_work(n, m)),
+              "flags": np.zeros(lib.banded_lp_ipm_flags(n, m), dtype=np.uint8)}
+        ws["addr"] = {k: v.ctypes.data for k, v in ws.items() if isinstance(v, np.ndarray)}
+        self._ws = ws
+        return ws
+
+    def _eliminate_equalities(self, lr, ur, lbx, ubx) -> tuple[np.ndarray, str]:
+        """Fix the last free column of each equality row whose other columns are fixed (in
+        ``lbx``/``ubx``, in place) and drop the row; the remaining rows' indices, or a reason."""
+        eq = np.flatnonzero(lr == ur)
+        keep = np.ones(self.n_g, dtype=bool)
+        for k in eq:  # few: the LP has one (a_0)
+            j0 = self._first[k]
+            cols = [j0 + o for o in range(3) if self._coef[k, o] != 0.0]
+            free = [j for j in cols if lbx[j] != ubx[j]]
+            if len(free) > 1:
+                return keep, "equality rows with several free columns are not supported"
+            fixed_part = sum(self._coef[k, j - j0] * lbx[j] for j in cols if j not in free)
+            keep[k] = False
+            if not free:
+                if abs(fixed_part - lr[k]) > 1e-9 * (1.0 + abs(lr[k])):
+                    return keep, "infeasible: an equality row on fixed columns does not hold"
+                continue
+            j = free[0]
+            value = (lr[k] - fixed_part) / self._coef[k, j - j0]
+            if not lbx[j] - 1e-9 * (1 + abs(lbx[j])) <= value <= ubx[j] + 1e-9 * (1 + abs(ubx[j])):
+                return keep, "infeasible: the initial state puts the next point outside its bounds"
+            lbx[j] = ubx[j] = min(max(value, lbx[j]), ubx[j])
+        return np.flatnonzero(keep), ""
+
+    def _output(self, x, text, iterations, t0, objective=float("nan")) -> ConicOutput:
+        ok = text.startswith("optimal")
+        return ConicOutput(x=x, objective=objective if ok else float("nan"), success=ok, return_status=text,
+                           iterations=iterations, solve_time=time.perf_counter() - t0,
+                           lam_x=_NO_DUALS, lam_a=_NO_DUALS)
+
+
+def _triplet_values(A) -> np.ndarray:
+    """Nonzeros of a CasADi matrix in the order of ``sparsity().get_triplet()`` (column-major)."""
+    return np.asarray(ca.DM(A).nonzeros(), dtype=float)
