@@ -59,6 +59,17 @@ def _adaptive_runs(first_s: float, runs: int, budget_s: float) -> int:
     return int(max(1, min(runs, budget_s / max(first_s, 1e-6))))
 
 
+def _warm_up(fn: Callable[[], Any], first_s: float) -> None:
+    """More untimed calls of a fast configuration: the first timed runs of a sub-millisecond
+    call are otherwise ~40 % slower (cold caches and branch predictors, CPU clock ramping up)."""
+    if first_s < 0.01:
+        t_end = time.perf_counter() + 0.05
+        for _ in range(50):
+            fn()
+            if time.perf_counter() > t_end:
+                break
+
+
 def _time_solve(problem, formulation: str, solver: str | None, runs: int, budget_s: float, **opts) -> dict[str, Any]:
     from formulations import solve
 
@@ -66,6 +77,9 @@ def _time_solve(problem, formulation: str, solver: str | None, runs: int, budget
     r = solve(problem, formulation, solver=solver, **opts)  # warm-up (compiles)
     first = time.perf_counter() - t0
     build = r.build_time
+    t0 = time.perf_counter()
+    solve(problem, formulation, solver=solver, **opts)
+    _warm_up(lambda: solve(problem, formulation, solver=solver, **opts), time.perf_counter() - t0)
     k = _adaptive_runs(first, runs, budget_s)
     totals, calls, solver_only = [], [], []
     for _ in range(k):
@@ -104,6 +118,7 @@ def _time_fn(fn: Callable[[], tuple], runs: int, budget_s: float) -> tuple[dict[
     t0 = time.perf_counter()
     out = fn()
     first = time.perf_counter() - t0
+    _warm_up(fn, first)
     k = _adaptive_runs(first, runs, budget_s)
     totals, solver_only = [], []
     for _ in range(k):
@@ -230,6 +245,11 @@ def run(quick: bool = False, out: str | Path = "bench", runs: int | None = None,
                              f"{o[5]['evaluations']} evaluations"})
             tasks.append((f"{name}: nlp nlopt_slsqp", nl))
 
+    # measured next to the N = 300 rows it explains (after the big scaling runs the same
+    # calls are slower, so not at the end)
+    breakdown: list[dict[str, Any]] = []
+    tasks.append(("where the time goes", lambda: breakdown.extend(time_breakdown(runs))))
+
     # receding horizon: re-solve after a small change, cold and warm
     rh_names = ["normal"] if quick else [n_ for n_ in names if n_ != "paper"]
     for name in rh_names:
@@ -277,9 +297,6 @@ def run(quick: bool = False, out: str | Path = "bench", runs: int | None = None,
                         add({**base(f"scaling_{family}", n, fname, s),
                              **_time_solve(problem, fname, s, runs, budget)})
                 tasks.append((f"scaling {family} N={n} {fname}", sc))
-
-    breakdown: list[dict[str, Any]] = []
-    tasks.append(("where the time goes", lambda: breakdown.extend(time_breakdown(runs))))
 
     bar = tqdm(tasks, desc="bench", unit="case", disable=not progress)
     for label, task in bar:

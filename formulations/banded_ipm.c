@@ -242,7 +242,11 @@ long banded_lp_ipm(long n, long m, const long *start, const double *coef, const 
         /* two candidates for y: the iterate, and w_l - w_u from the rows' bound multipliers
          * (they differ by the dual residual of s); either gives a valid bound */
         double dual = -HUGE_VAL;
-        for (int cand = 0; cand < 2; ++cand) {
+        /* (only near convergence: far from it the bound is useless and costs a product) */
+        const int near = res_p <= 1e-6 * scale_b && mu * (double)npairs <= 1e-3 * (1.0 + fabs(pobj));
+        for (int cand = 0; cand < 2 * near; ++cand) {
+            if (cand == 1 && pobj - (dual > best_dual ? dual : best_dual) <= gap_tol * (1.0 + fabs(pobj)))
+                break; /* the first candidate proves it already */
             const double *yy = y;
             if (cand == 1) {
                 for (long k = 0; k < m; ++k) tmp[k] = wl[k] - wu[k];

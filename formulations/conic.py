@@ -117,9 +117,10 @@ def _iterations(stats: Mapping[str, Any]) -> int | None:
     for key in ("iter_count", "n_iter", "iter", "simplex_iteration_count", "ipm_iteration_count"):
         if key in stats:
             try:
-                return int(stats[key])
+                k = int(stats[key])
             except (TypeError, ValueError):
-                pass
+                continue
+            return k if k >= 0 else None  # -1: the plugin does not report it (PIQP)
     return None
 
 
