@@ -62,7 +62,7 @@ def increment_bounds(problem: Problem, v_ref: np.ndarray, lb_a: np.ndarray, ub_a
     v = np.asarray(v_ref, dtype=float)[:-1]
     widest_hi = ub_a[1:] - lb_a[:-1]
     widest_lo = lb_a[1:] - ub_a[:-1]
-    with np.errstate(divide="ignore"):
+    with np.errstate(divide="ignore", over="ignore"):  # v_ref = 1e-309: inf, clipped below
         hi = np.where(v > 0, problem.j_max[:-1] * ds / np.where(v > 0, v, 1.0), np.inf)
         lo = np.where(v > 0, problem.j_min[:-1] * ds / np.where(v > 0, v, 1.0), -np.inf)
     return np.maximum(lo, widest_lo), np.minimum(hi, widest_hi)

@@ -22,8 +22,12 @@ jerk reference :math:`v_f` of the jerk filter. An L1 penalty is exact once its w
 the multipliers of the rows it softens: then, where the hard LP is feasible, every slack stays
 at 0 and the profile is the hard LP's. The speed slack lives in ``b = v^2``, where a point with
 a zero limit has a large multiplier: the authors' 1000 let the solver buy 0.017 m/s over a zero
-limit for progress (found by the property tests), so ``w_slack_v`` defaults to Autoware's 1e5;
-``w_slack_a`` and ``w_slack_j`` keep the authors' 1000 (see ``test_soft_weights_trade_off``).
+limit for progress (found by the property tests), so ``w_slack_v`` defaults to Autoware's 1e5.
+``w_slack_a`` and ``w_slack_j`` default to 1e5 too: with the authors' 1000, a single point with
+a low ``a_max`` inside a jerk-limited ramp (a bottleneck whose multiplier is ~1000: every later
+point gains from it) was bought over by 0.02 m/s^2 for 0.16 of progress on a feasible problem
+(found by 2000-example property runs). Smaller weights trade limits for progress on purpose
+(see ``test_soft_weights_trade_off``).
 ``b_0``, ``a_0`` and ``a_{N-1} = 0`` stay hard.
 
 The status is that of the solver on the *softened* problem; the violations it needed are in
@@ -60,7 +64,7 @@ class SoftLP(Formulation):
     description = "filtered LP with L1 slacks on v, a, j (authors' soft LP / Autoware): the closest profile"
     klass = "lp"
     solvers = ("highs", "piqp", "clp", "qpoases")
-    defaults = {"objective": "sum_b", "w_slack_v": 1e5, "w_slack_a": 1000.0, "w_slack_j": 1000.0}
+    defaults = {"objective": "sum_b", "w_slack_v": 1e5, "w_slack_a": 1e5, "w_slack_j": 1e5}
 
     def _compile(self, n: int, spec: SolverSpec, solver_options: Mapping[str, Any]) -> ConicProgram:
         G = SymbolicGrid(n)
