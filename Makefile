@@ -21,6 +21,11 @@ install: $(STAMP)
 test: $(STAMP)
 	$(BIN)/python -m pytest -n 2 -q
 
+# Timings are of single-threaded solves: numpy's BLAS worker threads only spin on the other
+# core and slow the timed thread down.
+figures bench: export OPENBLAS_NUM_THREADS := 1
+figures bench: export OMP_NUM_THREADS := 1
+
 figures: $(STAMP)
 	$(BIN)/python -m figures.make_all
 
