@@ -45,7 +45,11 @@ def test_timing_table(tmp_path):
 
     written = table_timing.main(out_dir=tmp_path, runs=3)
     rows = list(csv.DictReader((tmp_path / "table_timing.csv").open()))
-    assert [r["formulation"] for r in rows] == ["lp", "qp", "nlp"]
+    from formulations import SOLVERS
+
+    lp_solvers = ["highspy", "banded_ipm"] if SOLVERS["banded_ipm"].available() else ["highspy"]
+    assert [(r["formulation"], r["solver"]) for r in rows] == \
+        [("lp", s) for s in lp_solvers] + [("qp", "piqp"), ("nlp", "ipopt")]
     for r in rows:
         assert r["status"] == "solved"
         assert float(r["median_total_ms"]) > 0
