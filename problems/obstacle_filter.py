@@ -30,11 +30,14 @@ acceleration from rest) instead of :math:`\Delta s / 0`.
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import math
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
+from . import native
 from .problem import Obstacle, Problem
 
 
@@ -116,6 +119,24 @@ _TINY_SPEED = 1e-250
 _SILENT = contextlib.nullcontext()
 
 
+_KERNEL_SOURCE = Path(__file__).with_name("obstacle_kernel.c")
+_KERNEL: list = []
+
+
+def _kernel():
+    """The C loop (``obstacle_kernel.c``, :mod:`problems.native`), or ``None`` without a compiler."""
+    if not _KERNEL:
+        lib = native.load_library(_KERNEL_SOURCE)
+        fn = None
+        if lib is not None:
+            fn = lib.obstacle_filter
+            p, d = ctypes.c_void_p, ctypes.c_double
+            fn.argtypes = [ctypes.c_long, p, p, ctypes.c_long, p, p, p, p, p, d, d, p, p, p, p]
+            fn.restype = None
+        _KERNEL.append(fn)
+    return _KERNEL[0]
+
+
 def velocity_limit_filter(problem: Problem) -> ObstacleFilterResult:
     """Lower the speed limit of ``problem`` so that the vehicle keeps clear of its obstacles.
 
@@ -131,9 +152,38 @@ def velocity_limit_filter(problem: Problem) -> ObstacleFilterResult:
     Returns
     -------
     ObstacleFilterResult
-        Bit-identical to :func:`_reference_filter`, the specification.
+        Bit-identical to :func:`_reference_filter`, the specification: computed by its loop
+        written in C where a C compiler is available (``obstacle_kernel.c``), else by the
+        vectorised numpy path :func:`_fast_filter`.
     """
-    return _keep_initial_speed(problem, _fast_filter(problem))
+    kernel = _kernel()
+    return _keep_initial_speed(problem, _native_filter(problem, kernel) if kernel else _fast_filter(problem))
+
+
+def _native_filter(problem: Problem, kernel) -> ObstacleFilterResult:
+    """:func:`_reference_loop` run by the C kernel (the same operations in the same order)."""
+    s, v_road = problem.s, problem.v_limit
+    n, obstacles = len(s), problem.obstacles
+    m = len(obstacles)
+    data = np.array([[o.s_in, o.t_in, o.t_out, o.s_out, o.v] for o in obstacles], dtype=float).T.copy() \
+        if m else np.zeros((5, 1))
+    v_hat, t = np.empty(n), np.empty(n)
+    relevant = np.empty(max(m, 1), dtype=f"i{ctypes.sizeof(ctypes.c_long)}")  # C long
+    ev = np.empty((max(m, 1), 6))
+    s_c, v_c = np.ascontiguousarray(s, dtype=float), np.ascontiguousarray(v_road, dtype=float)
+    base, row = data.ctypes.data, data.strides[0]
+    kernel(n, s_c.ctypes.data, v_c.ctypes.data, m, base, base + row, base + 2 * row, base + 3 * row,
+           base + 4 * row, float(problem.d_alpha), float(problem.d_beta), v_hat.ctypes.data, t.ctypes.data,
+           relevant.ctypes.data, ev.ctypes.data)
+    rows, rel = ev.tolist(), relevant.tolist()  # Python floats and ints, as the loop's
+    events = tuple([
+        ObstacleEvent(obs, rel[k] != 1, *[None if x != x else x for x in rows[k][:5]],
+                      obs.v if rows[k][3] == rows[k][3] else None, None if rows[k][5] != rows[k][5] else rows[k][5])
+        for k, obs in enumerate(obstacles)
+    ])
+    if m:  # as the loop: without obstacles it returns a writeable copy of the road limit
+        v_hat.setflags(write=False)
+    return ObstacleFilterResult(v_hat, t, events)
 
 
 def _keep_initial_speed(problem: Problem, result: ObstacleFilterResult) -> ObstacleFilterResult:

@@ -6,13 +6,22 @@ import numpy as np
 import pytest
 
 from problems import Obstacle, Problem, load_scenario
-from problems.obstacle_filter import _reference_filter, reference_times, velocity_limit_filter
+from problems.obstacle_filter import (_fast_filter, _keep_initial_speed, _reference_filter, reference_times,
+                                     velocity_limit_filter)
 
 from .conftest import BUILTINS
 
 
 def assert_identical(problem):
-    fast, ref = velocity_limit_filter(problem), _reference_filter(problem)
+    """Both implementations (the C loop where it compiles, and the vectorised numpy path used
+    without a compiler) against the Python loop that specifies them."""
+    ref = _reference_filter(problem)
+    numpy_path = _keep_initial_speed(problem, _fast_filter(problem))
+    _assert_same(numpy_path, ref)
+    return _assert_same(velocity_limit_filter(problem), ref)
+
+
+def _assert_same(fast, ref):
     assert np.array_equal(fast.v_limit, ref.v_limit), np.flatnonzero(fast.v_limit != ref.v_limit)[:5]
     assert np.array_equal(fast.t_ref, ref.t_ref), np.flatnonzero(fast.t_ref != ref.t_ref)[:5]
     assert fast.v_limit.dtype == ref.v_limit.dtype and fast.t_ref.dtype == ref.t_ref.dtype
