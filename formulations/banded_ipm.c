@@ -1,10 +1,12 @@
-/* A primal-dual interior-point method (Mehrotra predictor-corrector) for linear programs
+/* A primal-dual interior-point method (Mehrotra predictor-corrector) for linear programs and
+ * convex quadratic programs
  *
- *     min c'x   s.t.   lr <= M x + r0 <= ur,   lx <= x <= ux,
+ *     min c'x + x'Hx / 2   s.t.   lr <= M x + r0 <= ur,   lx <= x <= ux,
  *
  * whose rows each touch at most three consecutive columns (row k: columns start[k] ..
  * start[k] + 2, coefficients coef[3k .. 3k+2]). The filtered LP in b alone is of this form
- * (first and second differences of b), so the normal equations (Sx + M' Ss M) dx = r are
+ * (first and second differences of b), and H, when given, is pentadiagonal too (the QP's
+ * pseudo-jerk penalty in b), so the normal equations (H + Sx + M' Ss M) dx = r are
  * pentadiagonal and each iteration is a banded Cholesky factorisation: O(n) work.
  *
  * Row activities s are variables tied by M x + r0 - s = 0 (allowed to be violated until
@@ -58,16 +60,16 @@ static void mul_t(const Rows *R, const double *v, double *out)
     }
 }
 
-/* Banded Cholesky of N = diag(sx) + M' diag(ss) M, stored as d (diagonal), e1 (j, j-1), e2 (j, j-2),
+/* Banded Cholesky of N = H + diag(sx) + M' diag(ss) M, stored as d (diagonal), e1 (j, j-1), e2 (j, j-2),
  * overwritten by the factor L (d: its diagonal). Fixed columns become identity rows. */
 static void factor(const Rows *R, const double *sx, const double *ss, const unsigned char *fixed,
-                   double *d, double *e1, double *e2)
+                   const double *h0, const double *h1, const double *h2, double *d, double *e1, double *e2)
 {
     const long n = R->n;
-    for (long j = 0; j < n; ++j) {
-        d[j] = sx[j];
-        e1[j] = 0.0;
-        e2[j] = 0.0;
+    for (long j = 0; j < n; ++j) { /* H + Sx, then + M' Ss M */
+        d[j] = sx[j] + h0[j];
+        e1[j] = h1[j];
+        e2[j] = h2[j];
     }
     for (long k = 0; k < R->m; ++k) {
         const long j = R->start[k];
@@ -136,7 +138,21 @@ static double max_step(long len, const double *v, const double *dv, const unsign
     return a;
 }
 
-long banded_lp_ipm(long n, long m, const long *start, const double *coef, const double *c, const double *r0,
+/* grad = c + H x for the banded symmetric H (h0 diagonal, h1[j] = H[j][j-1], h2[j] = H[j][j-2]) */
+static void hess_mul(long n, const double *h0, const double *h1, const double *h2, const double *x, double *out)
+{
+    for (long j = 0; j < n; ++j) {
+        double v = h0[j] * x[j];
+        if (j >= 1) v += h1[j] * x[j - 1];
+        if (j >= 2) v += h2[j] * x[j - 2];
+        if (j + 1 < n) v += h1[j + 1] * x[j + 1];
+        if (j + 2 < n) v += h2[j + 2] * x[j + 2];
+        out[j] = v;
+    }
+}
+
+long banded_lp_ipm(long n, long m, const long *start, const double *coef, const double *c,
+                   const double *h0, const double *h1, const double *h2, const double *r0,
                    const double *lr, const double *ur, const double *lx, const double *ux,
                    long max_iter, double tol, double gap_tol, double *x, double *y, double *cert_out,
                    double *work, unsigned char *flags)
@@ -149,7 +165,7 @@ long banded_lp_ipm(long n, long m, const long *start, const double *coef, const 
     double *ax = dwu + m, *axd = ax + m, *rdx = axd + m, *rds = rdx + n, *rp = rds + m;
     double *sx = rp + m, *ss = sx + n, *rhs = ss + m, *tmp = rhs + n, *d = tmp + m, *e1 = d + n, *e2 = e1 + n;
     double *dxa = e2 + n, *dsa = dxa + n, *dzla = dsa + m, *dzua = dzla + n, *dwla = dzua + n, *dwua = dwla + m;
-    double *rhos = dwua + m, *rhox = rhos + m, *iss = rhox + n, *mty = iss + m;
+    double *rhos = dwua + m, *rhox = rhos + m, *iss = rhox + n, *mty = iss + m, *grad = mty + n;
     unsigned char *hxl = flags, *hxu = hxl + n, *fixed = hxu + n, *hsl = fixed + n, *hsu = hsl + m;
 
     long npairs = 0;
@@ -216,9 +232,14 @@ long banded_lp_ipm(long n, long m, const long *start, const double *coef, const 
         mu /= (double)npairs;
         mul(&R, x, ax);
         mul_t(&R, y, mty);
-        double res_p = 0.0, res_d = 0.0, pobj = 0.0;
+        double res_p = 0.0, res_d = 0.0, pobj = 0.0, gx = 0.0, quad = 0.0;
+        hess_mul(n, h0, h1, h2, x, grad);
         for (long j = 0; j < n; ++j) {
-            rdx[j] = fixed[j] ? 0.0 : c[j] - mty[j] - zl[j] + zu[j];
+            quad += 0.5 * grad[j] * x[j];
+            pobj += 0.5 * grad[j] * x[j]; /* + c'x below: c'x + x'Hx / 2 */
+            grad[j] += c[j];
+            gx += grad[j] * x[j];
+            rdx[j] = fixed[j] ? 0.0 : grad[j] - mty[j] - zl[j] + zu[j];
             if (fabs(rdx[j]) > res_d) res_d = fabs(rdx[j]);
             pobj += c[j] * x[j];
         }
@@ -261,22 +282,29 @@ long banded_lp_ipm(long n, long m, const long *start, const double *coef, const 
                 else if (yy[k] < 0.0) dv += hsu[k] ? yy[k] * ur[k] : -HUGE_VAL;
             }
             for (long j = 0; j < n && isfinite(dv); ++j) {
-                const double u = c[j] - my[j];
+                const double u = grad[j] - my[j];
                 if (fixed[j]) dv += u * lx[j];
                 else if (u > 0.0) dv += hxl[j] ? u * lx[j] : -HUGE_VAL;
                 else if (u < 0.0) dv += hxu[j] ? u * ux[j] : -HUGE_VAL;
             }
             if (dv > dual) dual = dv;
         }
+        /* convexity: f* >= f(x) + min over the feasible set of grad'(x* - x), and the LP bound
+         * with cost grad bounds that minimum from below (for an LP, grad = c and this is D) */
+        if (isfinite(dual)) dual += pobj - gx;
         if (dual > best_dual) best_dual = dual; /* a bound from any iteration stays valid */
         const double cert = pobj - best_dual;
         cert_out[0] = cert;
 #ifdef IPM_DEBUG
         fprintf(stderr, "   cert %.3e rel %.3e\n", cert, cert / (1.0 + fabs(pobj)));
 #endif
-        if (res_p <= tol * scale_b && cert <= gap_tol * (1.0 + fabs(pobj)))
+        /* the gap relative to the size of the objective's parts (a QP's progress and penalty
+         * terms can nearly cancel: relative to their sum it would ask for more digits than
+         * either term has) */
+        const double size = 1.0 + fabs(pobj - quad) + fabs(quad);
+        if (res_p <= tol * scale_b && cert <= gap_tol * size)
             return it - 1;
-        last_ok = res_p <= 10.0 * tol * scale_b && cert <= gap_tol * (1.0 + fabs(pobj));
+        last_ok = res_p <= 10.0 * tol * scale_b && cert <= gap_tol * size;
 
         /* the barrier weights and the factorisation, shared by both directions */
         /* from here on the slacks are used through their reciprocals: divisions are the
@@ -292,7 +320,7 @@ long banded_lp_ipm(long n, long m, const long *start, const double *coef, const 
             ss[k] = (hsl[k] ? wl[k] * sl[k] : 0.0) + (hsu[k] ? wu[k] * su[k] : 0.0) + 1e-14;
             iss[k] = 1.0 / ss[k];
         }
-        factor(&R, sx, ss, fixed, d, e1, e2);
+        factor(&R, sx, ss, fixed, h0, h1, h2, d, e1, e2);
 
         double sigma_mu = 0.0;
         for (int pass = 0; pass < 2; ++pass) {
@@ -400,5 +428,5 @@ long banded_lp_ipm(long n, long m, const long *start, const double *coef, const 
 }
 
 /* The number of doubles and flag bytes banded_lp_ipm needs as work space. */
-long banded_lp_ipm_work(long n, long m) { return 18 * n + 20 * m; }
+long banded_lp_ipm_work(long n, long m) { return 19 * n + 20 * m; }
 long banded_lp_ipm_flags(long n, long m) { return 3 * n + 2 * m; }

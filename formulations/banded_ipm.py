@@ -1,10 +1,11 @@
-"""``banded_ipm``: an interior-point method for LPs whose rows touch three consecutive columns.
+"""``banded_ipm``: an interior-point method for LPs and convex QPs with banded structure.
 
 The filtered LP in ``b`` alone (:mod:`formulations.lp`) has rows of first and second differences
 of ``b``, so the normal equations of an interior-point method, :math:`(\\Sigma_x + M^T \\Sigma_s M)
 \\Delta x = r`, are pentadiagonal: a banded Cholesky factorisation per iteration, O(N) work,
-instead of a general sparse LU. ``banded_ipm.c`` implements Mehrotra's predictor-corrector on
-exactly that structure (compiled once per machine, :mod:`problems.native`); this module feeds it
+instead of a general sparse LU; the QP's pseudo-jerk penalty in ``b`` is pentadiagonal too and
+only adds to that matrix. ``banded_ipm.c`` implements Mehrotra's predictor-corrector on exactly
+that structure (compiled once per machine, :mod:`problems.native`); this module feeds it
 the LP compiled from the symbolic description, like the other adapters.
 
 What it does not do: equality rows with more than one free column (an equality row whose other
@@ -43,7 +44,7 @@ def library():
         if lib is not None:
             p, lg = ctypes.c_void_p, ctypes.c_long
             d = ctypes.c_double
-            lib.banded_lp_ipm.argtypes = [lg, lg, p, p, p, p, p, p, p, p, lg, d, d, p, p, p, p, p]
+            lib.banded_lp_ipm.argtypes = [lg, lg, p, p, p, p, p, p, p, p, p, p, p, lg, d, d, p, p, p, p, p]
             lib.banded_lp_ipm.restype = lg
             lib.banded_lp_ipm_work.argtypes = lib.banded_lp_ipm_flags.argtypes = [lg, lg]
             lib.banded_lp_ipm_work.restype = lib.banded_lp_ipm_flags.restype = lg
@@ -57,10 +58,11 @@ def available() -> bool:
 
 
 class BandedIPMProgram:
-    """An LP ``min h'x s.t. lbg <= A x + g0 <= ubg, lbx <= x <= ubx`` with banded rows.
+    """``min c'x + x'Hx/2 s.t. lbg <= A x + g0 <= ubg, lbx <= x <= ubx`` with banded A and H.
 
     Parameters are those of :class:`~formulations.conic.ConicProgram`; ``A`` must have the
-    nonzeros of each row within three consecutive columns (checked here, once).
+    nonzeros of each row within three consecutive columns and the Hessian of ``f`` (constant,
+    positive semidefinite) within two diagonals of the main one (checked here, once).
     Options: ``tol`` (rows and bounds, relative to the bounds' size; default 1e-10), ``gap_tol``
     (the relative optimality gap a dual bound must certify; default 1e-8, as MOSEK's and
     Gurobi's barrier defaults) and ``max_iter`` (default 200).
@@ -76,12 +78,17 @@ class BandedIPMProgram:
                                        f"{', '.join(sorted(opts))}")
             opts[key] = value
         self.tol, self.gap_tol, self.max_iter = float(opts["tol"]), float(opts["gap_tol"]), int(opts["max_iter"])
-        grad = ca.gradient(f, x)
+        H = ca.hessian(f, x)[0]
         A = ca.jacobian(g, x)
-        if ca.depends_on(grad, x) or ca.depends_on(A, x):
-            raise ValueError("banded_ipm solves linear programs only")
+        if ca.depends_on(H, x) or ca.depends_on(A, x):
+            raise ValueError("banded_ipm solves linear and convex quadratic programs only")
+        hr, hc = (np.asarray(v, dtype=np.int64) for v in H.sparsity().get_triplet())
+        if np.any(np.abs(hr - hc) > 2):
+            raise ValueError("banded_ipm needs a Hessian within two diagonals of the main one")
+        self._h_rows, self._h_cols = hr, hc
         zero = ca.DM.zeros(x.shape)
-        self.data = ca.Function("lp_data", [p], [ca.substitute(grad, x, zero), A, ca.substitute(g, x, zero)])
+        grad0 = ca.substitute(ca.gradient(f, x), x, zero)
+        self.data = ca.Function("lp_data", [p], [grad0, A, ca.substitute(g, x, zero), H])
         sp = A.sparsity()
         self.n_x, self.n_g = x.shape[0], g.shape[0]
         rows, cols = np.asarray(sp.get_triplet()[0]), np.asarray(sp.get_triplet()[1])
@@ -100,8 +107,14 @@ class BandedIPMProgram:
         self.build_time = time.perf_counter() - t0
 
     def _evaluate(self, p: np.ndarray) -> None:
-        cost, A, g0 = self.data(p)
+        cost, A, g0, H = self.data(p)
         self._cost = np.asarray(cost, dtype=float).ravel()
+        # H's bands: h[0] diagonal, h[1][j] = H[j, j-1], h[2][j] = H[j, j-2] (lower triangle)
+        h = np.zeros((3, self.n_x))
+        lower = self._h_rows >= self._h_cols
+        vals = np.asarray(ca.DM(H).nonzeros(), dtype=float)
+        h[(self._h_rows - self._h_cols)[lower], self._h_rows[lower]] = vals[lower]
+        self._hess = h
         self._g0 = np.asarray(g0, dtype=float).ravel()
         coef = np.zeros((self.n_g, 3))
         coef[self._nz_rows, self._offset] = _triplet_values(A)
@@ -133,19 +146,27 @@ class BandedIPMProgram:
         ws["lx"][:] = lbx
         ws["ux"][:] = ubx
         a = ws["addr"]
-        it = lib.banded_lp_ipm(n, m, a["start"], a["coef"], a["cost"], a["r0"], a["lr"], a["ur"], a["lx"], a["ux"],
+        it = lib.banded_lp_ipm(n, m, a["start"], a["coef"], a["cost"], a["h0"], a["h1"], a["h2"], a["r0"], a["lr"],
+                               a["ur"], a["lx"], a["ux"],
                                self.max_iter, self.tol, self.gap_tol, a["x"], a["y"], a["cert"], a["work"],
                                a["flags"])
         x = ws["x"].copy()
+        objective = self._objective(x)
+        size = 1.0 + abs(float(self._cost @ x)) + abs(objective - float(self._cost @ x))  # as in the C code
         if it >= 0:
-            gap = float(ws["cert"][0]) / (1.0 + abs(float(self._cost @ x)))
-            return self._output(x, f"optimal (certified relative gap {gap:.1e})", it, t0,
-                                objective=float(self._cost @ x))
-        cert = float(ws["cert"][0]) / (1.0 + abs(float(self._cost @ x))) if np.all(np.isfinite(x)) else float("inf")
+            gap = float(ws["cert"][0]) / size
+            return self._output(x, f"optimal (certified relative gap {gap:.1e})", it, t0, objective=objective)
+        cert = float(ws["cert"][0]) / size if np.all(np.isfinite(x)) else float("inf")
         why = "iteration limit reached" if it == -1 else "no usable Newton direction left"
         text = (f"{why}; the best dual bound certifies a relative gap of {cert:.1e} (gap_tol {self.gap_tol:g})"
                 if np.isfinite(cert) else f"{why} and no dual bound (no proof either way: another solver can tell)")
         return self._output(np.full(n, np.nan), text, None, t0)
+
+    def _objective(self, x: np.ndarray) -> float:
+        """c'x + x'Hx / 2 with the banded H."""
+        h = self._hess
+        quad = float(h[0] @ (x * x)) + 2.0 * float(h[1, 1:] @ (x[1:] * x[:-1])) + 2.0 * float(h[2, 2:] @ (x[2:] * x[:-2]))
+        return float(self._cost @ x) + 0.5 * quad
 
     def _workspace(self, keep: np.ndarray) -> dict:
         """Arrays handed to the C solver for the rows ``keep``, and their addresses (taking an
@@ -158,6 +179,7 @@ class BandedIPMProgram:
         n, m = self.n_x, int(keep.size)
         ws = {"key": key, "start": np.ascontiguousarray(self._first[keep], dtype=np.int64),
               "coef": np.ascontiguousarray(self._coef[keep]), "cost": np.ascontiguousarray(self._cost),
+              "h0": self._hess[0].copy(), "h1": self._hess[1].copy(), "h2": self._hess[2].copy(),
               "r0": np.zeros(m), "lr": np.zeros(m), "ur": np.zeros(m), "lx": np.zeros(n), "ux": np.zeros(n),
               "x": np.zeros(n), "y": np.zeros(m), "cert": np.zeros(1), "work": np.zeros(lib.banded_lp_ipm_work(n, m)),
               "flags": np.zeros(lib.banded_lp_ipm_flags(n, m), dtype=np.uint8)}

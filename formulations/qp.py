@@ -27,8 +27,10 @@ from problems.problem import Problem
 from problems.symbolic import SymbolicGrid
 from problems.errors import ProblemError
 
+from .banded_ipm import BandedIPMProgram
 from .base import Formulation, braking_check, clip_to_bounds, objective_weights, register, state_bounds
 from .conic import ConicProgram
+from .lp import accel_of_b
 from .result import INFEASIBLE, Result, make_result
 from .solvers import SolverSpec
 from .status import conic_status
@@ -49,15 +51,19 @@ class PseudoJerkQP(Formulation):
     name = "qp"
     description = "pseudo-jerk QP (paper eq. 9): smoothness penalty on da/ds, no jerk constraint"
     klass = "qp"
-    solvers = ("piqp", "highs", "qpoases", "osqp")
+    solvers = ("piqp", "banded_ipm", "highs", "qpoases", "osqp")
     defaults = {"objective": "sum_b", "w_smooth": 500.0}
 
-    def _compile(self, n: int, spec: SolverSpec, solver_options: Mapping[str, Any]) -> ConicProgram:
+    def _compile(self, n: int, spec: SolverSpec, solver_options: Mapping[str, Any]):
         G = SymbolicGrid(n)
-        x = ca.vertcat(G.b, G.a)
         p = ca.vertcat(G.ds, G.w, G.w_smooth)
         f = G.progress() + G.smoothness()
-        return ConicProgram(x, p, f, G.dynamics(), spec, "qp", solver_options)
+        if spec.interface == "native":
+            # banded_ipm: the same QP in b alone (a from the dynamics, as the LP), whose
+            # pseudo-jerk penalty is then pentadiagonal in b and its rows the a_i bounds
+            a = G.accel_of_b()
+            return BandedIPMProgram(G.b, p, ca.substitute(f, G.a, a), a[:-1], spec, "qp", solver_options)
+        return ConicProgram(ca.vertcat(G.b, G.a), p, f, G.dynamics(), spec, "qp", solver_options)
 
     def _solve(self, problem: Problem, spec: SolverSpec, solver_options: Mapping[str, Any] | None,
                options: dict[str, Any]) -> Result:
@@ -84,9 +90,15 @@ class PseudoJerkQP(Formulation):
                                v_ceiling=obstacle.v_limit, v_obstacle=obstacle.v_limit, extras=extras)
         program, build = self.compiled(n, spec, solver_options)
         pval, lbx, ubx, lbg, ubg = qp_numbers(problem, obstacle.v_limit, options["objective"], w_smooth)
+        if isinstance(program, BandedIPMProgram):  # unknown b, rows a_0 .. a_{N-2}
+            lbg, ubg, lbx, ubx = lbx[n:2 * n - 1], ubx[n:2 * n - 1], lbx[:n], ubx[:n]
         out = program.solve(pval, lbg, ubg, lbx, ubx)
         status, message = conic_status(spec, out)
         x = clip_to_bounds(out.x, lbx, ubx) if np.all(np.isfinite(out.x)) else out.x
+        if isinstance(program, BandedIPMProgram):
+            a = accel_of_b(problem, x)
+            a[0] = problem.a0  # given, not decided: its row holds to the solver's tolerance
+            x = np.concatenate([x, a])
         if not exact_feasible:
             message += f" (the QP has no jerk constraint; the exact problem is infeasible: {exact_diagnosis})"
         return make_result(problem, self.name, spec.name, status, message, x[:n], x[n:],

@@ -137,8 +137,8 @@ SOLVERS: dict[str, SolverSpec] = {
             {}, note="HiGHS dual simplex through highspy, model kept alive between solves (warm starts)",
         ),
         SolverSpec(
-            "banded_ipm", "banded_ipm", "native", frozenset({"lp"}),
-            {}, note="jerkplan's Mehrotra interior point on the LP's banded rows (C, compiled once here)",
+            "banded_ipm", "banded_ipm", "native", frozenset({"lp", "qp"}),
+            {}, note="jerkplan's Mehrotra interior point on the LP's and QP's banded structure (C, compiled once here)",
         ),
         SolverSpec(
             "piqp", "piqp", "conic", frozenset({"lp", "qp"}),

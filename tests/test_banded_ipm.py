@@ -85,3 +85,25 @@ def test_without_a_compiler_it_is_unavailable_with_a_clear_message(monkeypatch):
     monkeypatch.setitem(solvers._AVAILABLE, ("native", "banded_ipm"), False)
     with pytest.raises(SolverUnavailableError, match="needs a C compiler"):
         solve(load_scenario("normal"), "lp", solver="banded_ipm")
+
+
+@pytest.mark.parametrize("name", sorted(builtin_scenarios()))
+def test_pseudo_jerk_qp_same_optimum_as_piqp(name):
+    """The QP in b alone (penalty pentadiagonal in b): PIQP's optimum, a unique profile."""
+    p = load_scenario(name)
+    ref = solve(p, "qp", solver="piqp")
+    r = solve(p, "qp", solver="banded_ipm")
+    assert r.solved, r.message
+    np.testing.assert_allclose(r.objective, ref.objective, rtol=1e-8, err_msg=name)
+    # the penalty makes the optimum unique: the profiles agree too (to the solvers' tolerances)
+    np.testing.assert_allclose(r.v, ref.v, atol=1e-5, err_msg=name)
+    m = r.metrics
+    assert m.max_v_violation <= 1e-9 and m.max_a_violation <= 1e-9, name
+    assert r.b[0] == p.v0**2 and r.a[0] == p.a0 and r.a[-1] == 0.0
+
+
+def test_hessian_must_be_banded():
+    G = SymbolicGrid(6)
+    f = G.progress() + (G.b[0] - G.b[5]) ** 2  # couples columns five apart
+    with pytest.raises(ValueError, match="two diagonals"):
+        BandedIPMProgram(G.b, G.w, f, G.b[1:] - G.b[:-1], SOLVERS["banded_ipm"], "qp")

@@ -158,6 +158,31 @@ def test_banded_ipm_finds_the_simplex_optimum(problem):
 
 
 @PROPS
+@given(problems())
+def test_banded_ipm_qp_finds_piqps_optimum(problem):
+    """The pseudo-jerk QP through banded_ipm: PIQP's optimum whenever it says solved. On about
+    one random QP in 1000 its dual bound stalls just above gap_tol (rounding in the normal
+    equations); it then says failed, with the gap it could certify, and never a wrong answer."""
+    from formulations import SOLVERS
+
+    if not SOLVERS["banded_ipm"].available():
+        return
+    ref = _solve(problem, "qp", solver="piqp")
+    r = _solve(problem, "qp", solver="banded_ipm")
+    if r.status == INFEASIBLE or ref.status == INFEASIBLE:  # the shared pre-check decides both
+        assert r.status == ref.status, (r.message, ref.message)
+        return
+    if not ref.solved:  # PIQP stalls on some degenerate QPs (why solve() falls back)
+        return
+    if not r.solved:
+        assert r.status == FAILED and "certifies a relative gap of" in r.message, r.message
+        return
+    assert abs(r.objective - ref.objective) <= 1e-7 * (1 + abs(ref.objective)), (r.objective, ref.objective)
+    m = r.metrics
+    assert m.max_v_violation <= TOL and m.max_a_violation <= TOL
+
+
+@PROPS
 @given(problems(max_points=40))
 def test_nlp_from_lp_is_at_least_as_good(problem):
     lp = _solve(problem, "lp")
