@@ -1,7 +1,7 @@
 """Table: the paper's timing result, measured on this machine.
 
 LP total (obstacle filter + jerk filter + LP solve) with the share spent in the pre-filters
-(with the default solver and with ``banded_ipm``), QP and NLP; the median of ``RUNS`` repeated solves after a warm-up (the one-off CasADi build is
+(with the default solver and with ``banded_ipm``), QP (likewise) and NLP; the median of ``RUNS`` repeated solves after a warm-up (the one-off CasADi build is
 excluded and reported separately). The NLP starts from the LP's solution (its default), whose
 time is included in its total. Machine and versions are written beside the table.
 """
@@ -27,8 +27,9 @@ MACHINE_COLUMNS = ("platform", "cpu_count", "python", "numpy", "casadi")
 def main(out_dir: str | Path | None = None, runs: int = RUNS) -> list[Path]:
     problem = load_scenario(SCENARIO)
     rows = timing_table(problem, ("lp", "qp", "nlp"), runs=runs, warmup=WARMUP)
-    if SOLVERS["banded_ipm"].available():  # jerkplan's structure-exploiting LP solver, beside the default
+    if SOLVERS["banded_ipm"].available():  # jerkplan's structure-exploiting solver, beside the defaults
         rows.insert(1, time_solves(problem, "lp", runs=runs, warmup=WARMUP, solver="banded_ipm"))
+        rows.insert(3, time_solves(problem, "qp", runs=runs, warmup=WARMUP, solver="banded_ipm"))
     env = machine_info()
     for row in rows:
         row.update({k: env[k] for k in MACHINE_COLUMNS})

@@ -47,9 +47,9 @@ def test_timing_table(tmp_path):
     rows = list(csv.DictReader((tmp_path / "table_timing.csv").open()))
     from formulations import SOLVERS
 
-    lp_solvers = ["highspy", "banded_ipm"] if SOLVERS["banded_ipm"].available() else ["highspy"]
+    extra = ["banded_ipm"] if SOLVERS["banded_ipm"].available() else []
     assert [(r["formulation"], r["solver"]) for r in rows] == \
-        [("lp", s) for s in lp_solvers] + [("qp", "piqp"), ("nlp", "ipopt")]
+        [("lp", s) for s in ["highspy", *extra]] + [("qp", s) for s in ["piqp", *extra]] + [("nlp", "ipopt")]
     for r in rows:
         assert r["status"] == "solved"
         assert float(r["median_total_ms"]) > 0
