@@ -17,16 +17,22 @@ pytestmark = pytest.mark.skipif(not SOLVERS["banded_ipm"].available(), reason="n
 
 
 @pytest.mark.parametrize("name", sorted(builtin_scenarios()))
-def test_same_optimum_as_the_simplex(name):
+@pytest.mark.parametrize("formulation, reference", [("lp", "highspy"), ("qp", "piqp")])
+def test_same_optimum_as_an_established_solver(formulation, reference, name):
+    """The LP against HiGHS's simplex; the QP (in b alone, penalty pentadiagonal in b) against PIQP."""
     p = load_scenario(name)
-    ref = solve(p, "lp", solver="highspy")
-    r = solve(p, "lp", solver="banded_ipm")
+    ref = solve(p, formulation, solver=reference)
+    r = solve(p, formulation, solver="banded_ipm")
     assert r.solved, r.message
     assert "certified relative gap" in r.message
-    # certified to gap_tol = 1e-8; it lands ~1e-10 from HiGHS's optimum
+    # certified to gap_tol = 1e-8; it lands ~1e-10 (LP) and ~2e-9 (QP) from the reference
     np.testing.assert_allclose(r.objective, ref.objective, rtol=1e-8, err_msg=name)
     m = r.metrics
-    assert m.max_v_violation <= 1e-9 and m.max_a_violation <= 1e-9 and m.max_jerk_violation <= 1e-9, name
+    assert m.max_v_violation <= 1e-9 and m.max_a_violation <= 1e-9, name
+    if formulation == "lp":  # the LP's linearised jerk bounds the exact jerk
+        assert m.max_jerk_violation <= 1e-9, name
+    else:  # the penalty makes the QP's optimum unique: the profiles agree to the solvers' tolerances
+        np.testing.assert_allclose(r.v, ref.v, atol=1e-5, err_msg=name)
     assert r.b[0] == p.v0**2 and r.a[0] == p.a0 and r.a[-1] == 0.0
 
 
@@ -85,21 +91,6 @@ def test_without_a_compiler_it_is_unavailable_with_a_clear_message(monkeypatch):
     monkeypatch.setitem(solvers._AVAILABLE, ("native", "banded_ipm"), False)
     with pytest.raises(SolverUnavailableError, match="needs a C compiler"):
         solve(load_scenario("normal"), "lp", solver="banded_ipm")
-
-
-@pytest.mark.parametrize("name", sorted(builtin_scenarios()))
-def test_pseudo_jerk_qp_same_optimum_as_piqp(name):
-    """The QP in b alone (penalty pentadiagonal in b): PIQP's optimum, a unique profile."""
-    p = load_scenario(name)
-    ref = solve(p, "qp", solver="piqp")
-    r = solve(p, "qp", solver="banded_ipm")
-    assert r.solved, r.message
-    np.testing.assert_allclose(r.objective, ref.objective, rtol=1e-8, err_msg=name)
-    # the penalty makes the optimum unique: the profiles agree too (to the solvers' tolerances)
-    np.testing.assert_allclose(r.v, ref.v, atol=1e-5, err_msg=name)
-    m = r.metrics
-    assert m.max_v_violation <= 1e-9 and m.max_a_violation <= 1e-9, name
-    assert r.b[0] == p.v0**2 and r.a[0] == p.a0 and r.a[-1] == 0.0
 
 
 def test_hessian_must_be_banded():
