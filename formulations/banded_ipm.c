@@ -1,7 +1,7 @@
 /* A primal-dual interior-point method (Mehrotra predictor-corrector) for linear programs and
  * convex quadratic programs
  *
- *     min c'x + x'Hx / 2   s.t.   lr <= M x + r0 <= ur,   lx <= x <= ux,
+ *     min c'x + x'Hx / 2   s.t.   lr <= M x <= ur,   lx <= x <= ux,
  *
  * whose rows each touch at most three consecutive columns (row k: columns start[k] ..
  * start[k] + 2, coefficients coef[3k .. 3k+2]). The filtered LP in b alone is of this form
@@ -9,7 +9,7 @@
  * pseudo-jerk penalty in b), so the normal equations (H + Sx + M' Ss M) dx = r are
  * pentadiagonal and each iteration is a banded Cholesky factorisation: O(n) work.
  *
- * Row activities s are variables tied by M x + r0 - s = 0 (allowed to be violated until
+ * Row activities s are variables tied by M x - s = 0 (allowed to be violated until
  * convergence: an infeasible-start method), so x and s only need to be strictly inside their
  * bounds. Infinite bounds are given as +-HUGE_VAL; columns with lx == ux are fixed (no barrier,
  * dx = 0); rows with lr == ur are not supported (the caller eliminates them).
@@ -19,7 +19,8 @@
  * Returns the iteration count (>= 0) on convergence, -1 when the iteration limit is reached,
  * -2 when the iterates diverge or no direction is left (infeasible or unbounded problems, or
  * a gap the rounding errors do not let the dual bound close). On return x holds the last
- * iterate, y the row multipliers and cert_out[0] the certified gap c'x - D.
+ * iterate, y the row multipliers and cert_out[0..2] the certified gap c'x + x'Hx/2 - D, the size
+ * of the objective's terms it is relative to, and the objective itself (of the last point judged).
  */
 #include <math.h>
 #include <stdio.h>
@@ -152,7 +153,7 @@ static void hess_mul(long n, const double *h0, const double *h1, const double *h
 }
 
 long banded_lp_ipm(long n, long m, const long *start, const double *coef, const double *c,
-                   const double *h0, const double *h1, const double *h2, const double *r0,
+                   const double *h0, const double *h1, const double *h2,
                    const double *lr, const double *ur, const double *lx, const double *ux,
                    long max_iter, double tol, double gap_tol, double *x, double *y, double *cert_out,
                    double *work, unsigned char *flags)
@@ -185,12 +186,12 @@ long banded_lp_ipm(long n, long m, const long *start, const double *coef, const 
         hsl[k] = isfinite(lr[k]);
         hsu[k] = isfinite(ur[k]);
         npairs += hsl[k] + hsu[k];
-        if (hsl[k] && fabs(lr[k] - r0[k]) > scale_b) scale_b = fabs(lr[k] - r0[k]);
-        if (hsu[k] && fabs(ur[k] - r0[k]) > scale_b) scale_b = fabs(ur[k] - r0[k]);
+        if (hsl[k] && fabs(lr[k]) > scale_b) scale_b = fabs(lr[k]);
+        if (hsu[k] && fabs(ur[k]) > scale_b) scale_b = fabs(ur[k]);
     }
     if (npairs == 0) npairs = 1;
 
-    /* start: x in the middle of its bounds (or 1 from a finite one), s = M x + r0 pushed inside */
+    /* start: x in the middle of its bounds (or 1 from a finite one), s = M x pushed inside */
     for (long j = 0; j < n; ++j) {
         if (fixed[j]) x[j] = lx[j];
         else if (hxl[j] && hxu[j]) x[j] = 0.5 * (lx[j] + ux[j]);
@@ -200,7 +201,7 @@ long banded_lp_ipm(long n, long m, const long *start, const double *coef, const 
     }
     mul(&R, x, ax);
     for (long k = 0; k < m; ++k) {
-        double v = ax[k] + r0[k];
+        double v = ax[k];
         if (hsl[k] && hsu[k]) {
             double lo = lr[k] + 0.25 * (ur[k] - lr[k]), hi = ur[k] - 0.25 * (ur[k] - lr[k]);
             v = v < lo ? lo : (v > hi ? hi : v);
@@ -245,7 +246,7 @@ long banded_lp_ipm(long n, long m, const long *start, const double *coef, const 
         }
         for (long k = 0; k < m; ++k) {
             rds[k] = y[k] - wl[k] + wu[k];
-            rp[k] = ax[k] + r0[k] - s[k];
+            rp[k] = ax[k] - s[k];
             if (fabs(rds[k]) > res_d) res_d = fabs(rds[k]);
             if (fabs(rp[k]) > res_p) res_p = fabs(rp[k]);
         }
@@ -254,8 +255,8 @@ long banded_lp_ipm(long n, long m, const long *start, const double *coef, const 
 #endif
         if (!isfinite(mu) || !isfinite(res_p) || !isfinite(res_d) || mu > 1e30) return -2;
         /* Converged when a dual bound proves it. For any row multipliers y, relaxing
-         * M x + r0 = s gives the lower bound
-         *     D(y) = sum_j min(u_j lx_j, u_j ux_j) + sum_k min(y_k lr_k, y_k ur_k) - y'r0,
+         * M x = s gives the lower bound
+         *     D(y) = sum_j min(u_j lx_j, u_j ux_j) + sum_k min(y_k lr_k, y_k ur_k),
          * u = c - M'y, minimised over the boxes (weak duality; -inf where a needed bound is
          * infinite). So c'x - D(y) <= tol (1 + |c'x|) with x feasible to tol is a certificate of
          * optimality that does not trust the dual residual, which rounding leaves at 1e-9 ..
@@ -277,7 +278,6 @@ long banded_lp_ipm(long n, long m, const long *start, const double *coef, const 
             const double *my = cand ? rhs : mty;
             double dv = 0.0;
             for (long k = 0; k < m && isfinite(dv); ++k) {
-                dv -= yy[k] * r0[k];
                 if (yy[k] > 0.0) dv += hsl[k] ? yy[k] * lr[k] : -HUGE_VAL;
                 else if (yy[k] < 0.0) dv += hsu[k] ? yy[k] * ur[k] : -HUGE_VAL;
             }
@@ -302,6 +302,8 @@ long banded_lp_ipm(long n, long m, const long *start, const double *coef, const 
          * terms can nearly cancel: relative to their sum it would ask for more digits than
          * either term has) */
         const double size = 1.0 + fabs(pobj - quad) + fabs(quad);
+        cert_out[1] = size;
+        cert_out[2] = pobj;
         if (res_p <= tol * scale_b && cert <= gap_tol * size)
             return it - 1;
         last_ok = res_p <= 10.0 * tol * scale_b && cert <= gap_tol * size;

@@ -35,6 +35,7 @@ from .solvers import SolverSpec
 _SOURCE = Path(__file__).with_name("banded_ipm.c")
 _LIB: list = []
 _NO_DUALS = np.empty(0)
+_C_LONG = f"i{ctypes.sizeof(ctypes.c_long)}"  # the C code's row starts are longs
 
 
 def library():
@@ -44,7 +45,7 @@ def library():
         if lib is not None:
             p, lg = ctypes.c_void_p, ctypes.c_long
             d = ctypes.c_double
-            lib.banded_lp_ipm.argtypes = [lg, lg, p, p, p, p, p, p, p, p, p, p, p, lg, d, d, p, p, p, p, p]
+            lib.banded_lp_ipm.argtypes = [lg, lg, p, p, p, p, p, p, p, p, p, p, lg, d, d, p, p, p, p, p]
             lib.banded_lp_ipm.restype = lg
             lib.banded_lp_ipm_work.argtypes = lib.banded_lp_ipm_flags.argtypes = [lg, lg]
             lib.banded_lp_ipm_work.restype = lib.banded_lp_ipm_flags.restype = lg
@@ -146,27 +147,18 @@ class BandedIPMProgram:
         ws["lx"][:] = lbx
         ws["ux"][:] = ubx
         a = ws["addr"]
-        it = lib.banded_lp_ipm(n, m, a["start"], a["coef"], a["cost"], a["h0"], a["h1"], a["h2"], a["r0"], a["lr"],
-                               a["ur"], a["lx"], a["ux"],
-                               self.max_iter, self.tol, self.gap_tol, a["x"], a["y"], a["cert"], a["work"],
-                               a["flags"])
+        it = lib.banded_lp_ipm(n, m, a["start"], a["coef"], a["cost"], a["h0"], a["h1"], a["h2"], a["lr"], a["ur"],
+                               a["lx"], a["ux"], self.max_iter, self.tol, self.gap_tol, a["x"], a["y"], a["cert"],
+                               a["work"], a["flags"])
         x = ws["x"].copy()
-        objective = self._objective(x)
-        size = 1.0 + abs(float(self._cost @ x)) + abs(objective - float(self._cost @ x))  # as in the C code
+        cert, size, objective = ws["cert"].tolist()  # the solver's own figures for its last point judged
         if it >= 0:
-            gap = float(ws["cert"][0]) / size
-            return self._output(x, f"optimal (certified relative gap {gap:.1e})", it, t0, objective=objective)
-        cert = float(ws["cert"][0]) / size if np.all(np.isfinite(x)) else float("inf")
+            return self._output(x, f"optimal (certified relative gap {cert / size:.1e})", it, t0, objective=objective)
+        cert = cert / size if np.all(np.isfinite(x)) else float("inf")
         why = "iteration limit reached" if it == -1 else "no usable Newton direction left"
         text = (f"{why}; the best dual bound certifies a relative gap of {cert:.1e} (gap_tol {self.gap_tol:g})"
                 if np.isfinite(cert) else f"{why} and no dual bound (no proof either way: another solver can tell)")
         return self._output(np.full(n, np.nan), text, None, t0)
-
-    def _objective(self, x: np.ndarray) -> float:
-        """c'x + x'Hx / 2 with the banded H."""
-        h = self._hess
-        quad = float(h[0] @ (x * x)) + 2.0 * float(h[1, 1:] @ (x[1:] * x[:-1])) + 2.0 * float(h[2, 2:] @ (x[2:] * x[:-2]))
-        return float(self._cost @ x) + 0.5 * quad
 
     def _workspace(self, keep: np.ndarray) -> dict:
         """Arrays handed to the C solver for the rows ``keep``, and their addresses (taking an
@@ -177,11 +169,11 @@ class BandedIPMProgram:
             return ws
         lib = library()
         n, m = self.n_x, int(keep.size)
-        ws = {"key": key, "start": np.ascontiguousarray(self._first[keep], dtype=np.int64),
+        ws = {"key": key, "start": np.ascontiguousarray(self._first[keep], dtype=_C_LONG),
               "coef": np.ascontiguousarray(self._coef[keep]), "cost": np.ascontiguousarray(self._cost),
               "h0": self._hess[0].copy(), "h1": self._hess[1].copy(), "h2": self._hess[2].copy(),
-              "r0": np.zeros(m), "lr": np.zeros(m), "ur": np.zeros(m), "lx": np.zeros(n), "ux": np.zeros(n),
-              "x": np.zeros(n), "y": np.zeros(m), "cert": np.zeros(1), "work": np.zeros(lib.banded_lp_ipm_work(n, m)),
+              "lr": np.zeros(m), "ur": np.zeros(m), "lx": np.zeros(n), "ux": np.zeros(n),
+              "x": np.zeros(n), "y": np.zeros(m), "cert": np.zeros(3), "work": np.zeros(lib.banded_lp_ipm_work(n, m)),
               "flags": np.zeros(lib.banded_lp_ipm_flags(n, m), dtype=np.uint8)}
         ws["addr"] = {k: v.ctypes.data for k, v in ws.items() if isinstance(v, np.ndarray)}
         self._ws = ws
