@@ -38,10 +38,6 @@ def library_path() -> Path:
     return native.library_path(_SOURCE)
 
 
-def _compiler():
-    return native.compiler()
-
-
 def load():
     """The kernel's ``jerk_passes`` C function, or ``None`` (see the module docstring)."""
     choice = os.environ.get("JERKPLAN_JERK_KERNEL", "auto")

@@ -175,11 +175,14 @@ def _native_filter(problem: Problem, kernel) -> ObstacleFilterResult:
     kernel(n, s_c.ctypes.data, v_c.ctypes.data, m, base, base + row, base + 2 * row, base + 3 * row,
            base + 4 * row, float(problem.d_alpha), float(problem.d_beta), v_hat.ctypes.data, t.ctypes.data,
            relevant.ctypes.data, ev.ctypes.data)
-    rows, rel = ev.tolist(), relevant.tolist()  # Python floats and ints, as the loop's
+    rel = relevant.tolist()
+    # Python floats, and None where the kernel wrote NaN (the loop's "not reached"); the fields
+    # are s_alpha, t_alpha, v_alpha, s_beta, t_beta, then v_beta (the obstacle's speed once
+    # within d_beta) and stop_at
+    fields = [[None if x != x else x for x in row] for row in ev.tolist()]
     events = tuple([
-        ObstacleEvent(obs, rel[k] != 1, *[None if x != x else x for x in rows[k][:5]],
-                      obs.v if rows[k][3] == rows[k][3] else None, None if rows[k][5] != rows[k][5] else rows[k][5])
-        for k, obs in enumerate(obstacles)
+        ObstacleEvent(obs, rel[k] != 1, *f[:5], obs.v if f[3] is not None else None, f[5])
+        for k, (obs, f) in enumerate(zip(obstacles, fields))
     ])
     if m:  # as the loop: without obstacles it returns a writeable copy of the road limit
         v_hat.setflags(write=False)

@@ -8,7 +8,7 @@ import importlib
 import numpy as np
 import pytest
 
-from problems import jerk_kernel
+from problems import jerk_kernel, native
 from problems.errors import SolverUnavailableError, UnknownNameError
 from problems.obstacle_filter import velocity_limit_filter
 from problems.scenario import builtin_scenarios, load_scenario
@@ -25,7 +25,7 @@ def _both_backends(monkeypatch, call):
     return out
 
 
-@pytest.mark.skipif(jerk_kernel._compiler() is None, reason="no C compiler on this machine")
+@pytest.mark.skipif(native.compiler() is None, reason="no C compiler on this machine")
 @pytest.mark.parametrize("name", sorted(builtin_scenarios()))
 def test_c_kernel_and_casadi_passes_give_the_same_bits(name, monkeypatch):
     p = load_scenario(name)
@@ -38,7 +38,7 @@ def test_c_kernel_and_casadi_passes_give_the_same_bits(name, monkeypatch):
     np.testing.assert_array_equal(out["c"].a_forward, a_fw)
 
 
-@pytest.mark.skipif(jerk_kernel._compiler() is None, reason="no C compiler on this machine")
+@pytest.mark.skipif(native.compiler() is None, reason="no C compiler on this machine")
 def test_c_kernel_random_limits_and_repeated_grids(monkeypatch):
     """Random limits, and the cube roots the kernel keeps between calls on the same grid."""
     rng = np.random.default_rng(1)
@@ -77,7 +77,7 @@ def test_without_a_compiler_the_filter_runs_on_casadi(monkeypatch, tmp_path):
         jerk_kernel.load()
 
 
-@pytest.mark.skipif(jerk_kernel._compiler() is None, reason="no C compiler on this machine")
+@pytest.mark.skipif(native.compiler() is None, reason="no C compiler on this machine")
 def test_kernel_is_compiled_once_into_the_cache(monkeypatch, tmp_path):
     monkeypatch.setattr(jerk_kernel, "_loaded", {})
     monkeypatch.setenv("JERKPLAN_CACHE", str(tmp_path))
