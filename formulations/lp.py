@@ -44,6 +44,7 @@ from problems.symbolic import SymbolicGrid
 
 from .base import Formulation, braking_check, clip_to_bounds, objective_weights, register, state_bounds
 from .banded_ipm import BandedIPMProgram
+from .banded_simplex import BandedSimplexProgram
 from .conic import ConicProgram
 from .highs_direct import HighsDirectProgram
 from .result import INFEASIBLE, Result, make_result
@@ -107,12 +108,18 @@ def accel_of_b(problem: Problem, b: np.ndarray) -> np.ndarray:
     return np.concatenate([np.diff(b) / (2.0 * problem.ds), [0.0]])
 
 
+# the LP's own adapters (by plugin name; the rest go through CasADi's conic interface), and
+# those that keep a basis between solves for ``warm_start``
+_PROGRAMS = {"highspy": HighsDirectProgram, "banded_ipm": BandedIPMProgram, "banded_simplex": BandedSimplexProgram}
+_WARM = (HighsDirectProgram, BandedSimplexProgram)
+
+
 @register
 class FilteredLP(Formulation):
     name = "lp"
     description = "filtered LP (paper eq. 16): obstacle filter + jerk filter + linearised jerk"
     klass = "lp"
-    solvers = ("highspy", "banded_ipm", "highs", "piqp", "clp", "qpoases")
+    solvers = ("highspy", "banded_ipm", "banded_simplex", "highs", "piqp", "clp", "qpoases")
     defaults = {"objective": "sum_b", "warm_start": False}
 
     def _compile(self, n: int, spec: SolverSpec, solver_options: Mapping[str, Any]):
@@ -120,7 +127,7 @@ class FilteredLP(Formulation):
         a = G.accel_of_b()  # the dynamics solved for a: b is the only unknown
         p = ca.vertcat(G.ds, G.w)
         g = ca.vertcat(a[:-1], a[1:] - a[:-1])
-        program = {"python": HighsDirectProgram, "native": BandedIPMProgram}.get(spec.interface, ConicProgram)
+        program = _PROGRAMS.get(spec.plugin, ConicProgram)
         return program(G.b, p, G.progress(), g, spec, "lp", solver_options)
 
     def _solve(self, problem: Problem, spec: SolverSpec, solver_options: Mapping[str, Any] | None,
@@ -140,9 +147,9 @@ class FilteredLP(Formulation):
         v_f = np.asarray(jerk.v)
         pval, lbx, ubx, lbg, ubg = lp_numbers(problem, v_f, options["objective"])
         warm = bool(options.get("warm_start", False))
-        if warm and not isinstance(program, HighsDirectProgram):
-            raise UnknownNameError(f"warm_start needs the solver 'highspy' (got {spec.name!r})")
-        if isinstance(program, HighsDirectProgram):
+        if warm and not isinstance(program, _WARM):
+            raise UnknownNameError(f"warm_start needs the solver 'banded_simplex' or 'highspy' (got {spec.name!r})")
+        if isinstance(program, _WARM):
             out = program.solve(pval, lbg, ubg, lbx, ubx, warm=warm)
         else:
             out = program.solve(pval, lbg, ubg, lbx, ubx)

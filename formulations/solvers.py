@@ -111,10 +111,10 @@ def _has_plugin(interface: str, plugin: str) -> bool:
             import importlib.util
 
             _AVAILABLE[key] = importlib.util.find_spec(plugin) is not None
-        elif interface == "native":  # jerkplan's own C code: available where it compiles
-            from . import banded_ipm
+        elif interface == "native":  # jerkplan's own C code (module formulations.<plugin>): where it compiles
+            import importlib
 
-            _AVAILABLE[key] = banded_ipm.available()
+            _AVAILABLE[key] = importlib.import_module(f"{__package__}.{plugin}").available()
         else:
             with quiet_output():
                 _AVAILABLE[key] = bool(ca.has_conic(plugin) if interface == "conic" else ca.has_nlpsol(plugin))
@@ -139,6 +139,10 @@ SOLVERS: dict[str, SolverSpec] = {
         SolverSpec(
             "banded_ipm", "banded_ipm", "native", frozenset({"lp", "qp"}),
             {}, note="jerkplan's Mehrotra interior point on the LP's and QP's banded structure (C, compiled once here)",
+        ),
+        SolverSpec(
+            "banded_simplex", "banded_simplex", "native", frozenset({"lp"}),
+            {}, note="jerkplan's dual simplex on the LP's banded bases (C); re-solves warm from its last basis",
         ),
         SolverSpec(
             "piqp", "piqp", "conic", frozenset({"lp", "qp"}),

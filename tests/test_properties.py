@@ -158,6 +158,37 @@ def test_banded_ipm_finds_the_simplex_optimum(problem):
 
 
 @PROPS
+@given(problems(), st.floats(-0.3, 0.3, **finite), st.floats(0.9, 1.05, **finite))
+def test_banded_simplex_finds_the_simplex_optimum_cold_and_warm(problem, dv0, scale):
+    """jerkplan's dual simplex agrees with HiGHS wherever the LP is feasible, calls no infeasible
+    LP solved, and a warm re-plan from its last basis (v0 and the limits changed) finds the
+    optimum a cold solve finds."""
+    from formulations import SOLVERS
+
+    if not SOLVERS["banded_simplex"].available():
+        return
+    ref = _solve(problem, "lp", solver="highspy")
+    r = _solve(problem, "lp", solver="banded_simplex", warm_start=True)
+    if not ref.solved:
+        assert not r.solved, r.message
+    else:
+        assert r.solved, r.message
+        assert abs(r.objective - ref.objective) <= 1e-9 * (1 + abs(ref.objective)), (r.objective, ref.objective)
+        m = r.metrics
+        assert m.max_v_violation <= TOL and m.max_a_violation <= TOL and m.max_jerk_violation <= TOL
+        assert r.b[0] == problem.v0**2 and r.a[0] == problem.a0 and r.a[-1] == 0.0
+    limits = problem.replace(v0=0.0, v_max=problem.v_max * scale, v_terminal=None)
+    nxt = limits.replace(v0=min(max(problem.v0 + dv0, 0.0), float(limits.v_limit[0])),
+                         v_terminal=None if problem.v_terminal is None else problem.v_terminal * min(scale, 1.0))
+    cold = _solve(nxt, "lp", solver="highspy")
+    warm = _solve(nxt, "lp", solver="banded_simplex", warm_start=True)
+    assert warm.solved == cold.solved, (warm.message, cold.message)
+    if cold.solved:
+        assert abs(warm.objective - cold.objective) <= 1e-9 * (1 + abs(cold.objective)), (warm.objective, cold.objective)
+        assert warm.metrics.max_jerk_violation <= TOL
+
+
+@PROPS
 @given(problems())
 def test_banded_ipm_qp_finds_piqps_optimum(problem):
     """The pseudo-jerk QP through banded_ipm: PIQP's optimum whenever it says solved. On about

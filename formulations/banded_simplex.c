@@ -1,0 +1,441 @@
+/* A dual simplex method (active-set form) for linear programs
+ *
+ *     min c'x   s.t.   lr <= M x <= ur,   lx <= x <= ux,
+ *
+ * whose rows each touch at most three consecutive columns (row k: columns start[k] ..
+ * start[k] + 2, coefficients coef[3k .. 3k+2]), as the filtered LP in b alone.
+ *
+ * Constraints are numbered q = 0 .. n-1 for the bounds of x_q and q = n + k for row k. A basis
+ * is a set W of n constraints held with equality, each at its lower side (L, multiplier
+ * lambda >= 0), its upper side (U, lambda <= 0) or fixed (E, lr == ur or lx == ux: free sign),
+ * whose rows a_q form a nonsingular matrix B. Then x = B^-1 beta (beta the bounds held) and
+ * c = B' lambda. The dual simplex keeps lambda of the right signs (dual feasible) and moves one
+ * violated constraint into W per iteration, the one that first drives a multiplier to zero
+ * leaving (Harris's two-pass ratio test), until x violates nothing: then x is optimal.
+ *
+ * Why it is fast here: sorted by their first nonzero column f, the rows of a nonsingular B
+ * satisfy r - 2 <= f(W[r]) <= r (Hall's condition: k rows within k - 1 columns are dependent),
+ * so B is banded with two diagonals on each side and its LU factorisation with partial
+ * pivoting (LAPACK's dgbtrf scheme) costs O(n). Every iteration refactorises B from scratch
+ * (no update to drift) and solves three banded systems: O(n + m) per iteration.
+ *
+ * Why it exists: a receding-horizon planner re-solves the LP after a small change of the
+ * initial state and limits. The cost and the matrix do not change, so the previous optimal
+ * basis stays dual feasible and only a few dual simplex iterations restore primal feasibility.
+ * A cold start uses the basis of the bounds (each x_j at the bound its cost pushes it to).
+ *
+ * Optimal means: every constraint holds to tol (absolute, as HiGHS's primal feasibility
+ * tolerance) and the Lagrangian dual bound
+ * of the multipliers (clamped to their signs; rounding residuals charged over the box of x)
+ * certifies c'x within gap_tol (1 + |c'x|) of the optimum.
+ *
+ * Returns the iteration count (>= 0) when optimal, -1 at the iteration limit, -2 when the
+ * problem is infeasible (no multiplier bounds the dual ray of a violated constraint: a Farkas
+ * certificate), -3 on a (numerically) singular basis, -5 when no cold start exists (a cost
+ * pushes a column towards an infinite bound), -6 when the gap cannot be certified.
+ * basis[0 .. n-1] and side[0 .. n+m-1] are the starting basis on entry (basis[0] < 0: cold)
+ * and the final basis on return; flags[0] is set to 1 when a warm start was used.
+ * cert_out[0..2]: certified gap, its scale 1 + |c'x|, c'x.
+ */
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#define SIDE_L 1
+#define SIDE_U -1
+#define SIDE_E 2
+
+/* Every constraint q as a window of three coefficients w[3q..3q+2] on the columns f[q] ..
+ * f[q] + 2 starting at its first nonzero (zeros past column n-1: arrays are padded), with its
+ * bounds lo[q], hi[q]. Vectors over columns have n + PAD entries, the padding zero. */
+#define PAD 4
+
+typedef struct {
+    long n, m, nc;
+    const long *f;
+    const double *w, *lo, *hi;
+} LP;
+
+typedef struct {
+    long n;
+    double *U;    /* (n + PAD) x 7: row r holds columns r-2 .. r+4 at index c - r + 2 */
+    double *L;    /* (n + PAD) x 2: multipliers of step j for rows j+1, j+2 */
+    double *inv;  /* 1 / U's diagonal */
+    long *piv;    /* row swapped with j at step j */
+} Factor;
+
+/* LU of B (rows of the constraints W[r], sorted by first column) with partial pivoting, in
+ * O(n); 0 on success, -3 when B is singular. Rows n .. n+PAD-1 are identity rows (padding). */
+static int factorise(const LP *P, const long *W, Factor *F)
+{
+    const long n = F->n;
+    double *U = F->U;
+    memset(U, 0, sizeof(double) * 7 * (size_t)(n + PAD));
+    memset(F->L, 0, sizeof(double) * 2 * (size_t)(n + PAD));
+    for (long r = n; r < n + PAD; ++r) U[7 * r + 2] = 1.0;
+    double big = 0.0;
+    for (long r = 0; r < n; ++r) {
+        const long q = W[r], idx = P->f[q] - r + 2;
+        if (idx < 0 || idx > 2) return -3; /* outside the band: B is singular (Hall) */
+        const double *w = P->w + 3 * q;
+        double *u = U + 7 * r + idx;
+        u[0] = w[0];
+        u[1] = w[1];
+        u[2] = w[2];
+        const double a = fabs(w[0]) > fabs(w[1]) ? fabs(w[0]) : fabs(w[1]);
+        if (a > big) big = a;
+        if (fabs(w[2]) > big) big = fabs(w[2]);
+    }
+    for (long j = 0; j < n; ++j) {
+        double *uj = U + 7 * j;
+        double *u1 = uj + 7, *u2 = uj + 14; /* rows j+1, j+2: column j at index 1 and 0 */
+        long p = j;
+        double best = fabs(uj[2]);
+        if (fabs(u1[1]) > best) {
+            best = fabs(u1[1]);
+            p = j + 1;
+        }
+        if (fabs(u2[0]) > best) {
+            best = fabs(u2[0]);
+            p = j + 2;
+        }
+        if (!(best > 1e-14 * big)) return -3;
+        F->piv[j] = p;
+        if (p != j) { /* columns j .. j+4 of rows j and p */
+            double *up = U + 7 * p + (j - p + 2);
+            for (int c = 0; c < 5; ++c) {
+                const double t = uj[2 + c];
+                uj[2 + c] = up[c];
+                up[c] = t;
+            }
+        }
+        const double inv = 1.0 / uj[2];
+        F->inv[j] = inv;
+        const double l1 = u1[1] * inv, l2 = u2[0] * inv;
+        F->L[2 * j] = l1;
+        F->L[2 * j + 1] = l2;
+        u1[1] = 0.0;
+        u2[0] = 0.0;
+        if (l1 != 0.0)
+            for (int c = 1; c < 5; ++c) u1[1 + c] -= l1 * uj[2 + c];
+        if (l2 != 0.0)
+            for (int c = 1; c < 5; ++c) u2[c] -= l2 * uj[2 + c];
+    }
+    return 0;
+}
+
+/* B x = rhs, in place (v has n + PAD entries, the padding zero) */
+static void solve(const Factor *F, double *v)
+{
+    const long n = F->n;
+    for (long j = 0; j < n; ++j) {
+        const long p = F->piv[j];
+        const double t = v[p];
+        v[p] = v[j];
+        v[j] = t;
+        v[j + 1] -= F->L[2 * j] * t;
+        v[j + 2] -= F->L[2 * j + 1] * t;
+    }
+    for (long j = n - 1; j >= 0; --j) {
+        const double *u = F->U + 7 * j + 3;
+        /* v[j+1], just computed, enters last: the chain from row to row is one multiply-subtract */
+        v[j] = (v[j] - u[3] * v[j + 4] - u[2] * v[j + 3] - u[1] * v[j + 2] - u[0] * v[j + 1]) * F->inv[j];
+    }
+}
+
+/* B' y = rhs, in place (v has n + PAD entries, the padding zero on entry and on return) */
+static void solve_t(const Factor *F, double *v)
+{
+    const long n = F->n;
+    for (long j = 0; j < n; ++j) { /* U' w = rhs, by columns of U' */
+        const double *u = F->U + 7 * j + 3;
+        const double t = v[j] * F->inv[j];
+        v[j] = t;
+        v[j + 1] -= u[0] * t;
+        v[j + 2] -= u[1] * t;
+        v[j + 3] -= u[2] * t;
+        v[j + 4] -= u[3] * t;
+    }
+    for (long j = n; j < n + PAD; ++j) v[j] = 0.0; /* U's padding columns are zero: rounding only */
+    for (long j = n - 1; j >= 0; --j) { /* L', then the row swaps, backwards */
+        const double t = v[j] - F->L[2 * j + 1] * v[j + 2] - F->L[2 * j] * v[j + 1];
+        const long p = F->piv[j];
+        v[j] = v[p];
+        v[p] = t;
+    }
+}
+
+/* the sort key of constraint q: its first column, then its number */
+static long key_of(const LP *P, long q) { return P->f[q] * P->nc + q; }
+
+/* sort W (and y alongside, if given) by key: insertion sort, W is nearly sorted */
+static void sort_basis(const LP *P, long *W, long *key)
+{
+    const long n = P->n;
+    for (long r = 0; r < n; ++r) key[r] = key_of(P, W[r]);
+    for (long r = 1; r < n; ++r) {
+        const long w = W[r], k = key[r];
+        long i = r - 1;
+        while (i >= 0 && key[i] > k) {
+            W[i + 1] = W[i];
+            key[i + 1] = key[i];
+            --i;
+        }
+        W[i + 1] = w;
+        key[i + 1] = k;
+    }
+}
+
+static double activity(const LP *P, long q, const double *x)
+{
+    const double *w = P->w + 3 * q, *v = x + P->f[q];
+    return w[0] * v[0] + w[1] * v[1] + w[2] * v[2];
+}
+
+long banded_dual_simplex_work(long n, long m) { return 15 * (n + PAD) + 8 * (n + m) + 16; }
+long banded_dual_simplex_iwork(long n, long m) { return 3 * (n + PAD) + (n + m) + 16; }
+
+long banded_dual_simplex(long n, long m, const long *start, const double *coef, const double *cost,
+                         const double *lr, const double *ur, const double *lx, const double *ux, long max_iter,
+                         double tol, double gap_tol, long *basis, signed char *side, double *x_out, double *lam,
+                         double *cert_out, double *work, long *iwork, long *flags)
+{
+    const long nc = n + m, np = n + PAD;
+    Factor F = {n, work, work + 7 * np, work + 9 * np, iwork};
+    double *x = work + 10 * np, *rho = work + 11 * np;
+    double *wv = work + 12 * np, *lo = wv + 3 * nc, *hi = lo + nc, *nrm = hi + nc;
+    double *lo_t = nrm + nc, *hi_t = lo_t + nc;
+    double *beta = hi_t + nc, *y = beta + n, *res = y + n + PAD; /* res: n + PAD */
+    long *W = iwork + np, *key = iwork + 2 * np, *fc = iwork + 3 * np;
+    cert_out[0] = cert_out[1] = cert_out[2] = NAN;
+    flags[0] = 0;
+
+    /* every constraint as a window from its first nonzero column */
+    for (long q = 0; q < nc; ++q) {
+        double *w = wv + 3 * q;
+        if (q < n) {
+            fc[q] = q;
+            w[0] = 1.0;
+            w[1] = w[2] = 0.0;
+            lo[q] = lx[q];
+            hi[q] = ux[q];
+        } else {
+            const long k = q - n;
+            const double *c = coef + 3 * k;
+            const int o = c[0] != 0.0 ? 0 : c[1] != 0.0 ? 1 : c[2] != 0.0 ? 2 : 0;
+            fc[q] = start[k] + o;
+            for (int t = 0; t < 3; ++t) w[t] = t + o < 3 ? c[t + o] : 0.0;
+            lo[q] = lr[k];
+            hi[q] = ur[k];
+        }
+        nrm[q] = sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2]);
+        if (nrm[q] == 0.0) nrm[q] = 1.0; /* an empty row: never violated by x */
+    }
+    const LP P = {n, m, nc, fc, wv, lo, hi};
+    for (long q = 0; q < nc; ++q) { /* the thresholds of a violation */
+        lo_t[q] = lo[q] - tol;
+        hi_t[q] = hi[q] + tol;
+    }
+    double cmax = 0.0;
+    for (long j = 0; j < n; ++j)
+        if (fabs(cost[j]) > cmax) cmax = fabs(cost[j]);
+    const double dtol = 1e-9 * (1.0 + cmax); /* multipliers this far on the wrong side count as zero */
+    memset(x, 0, sizeof(double) * (size_t)np);
+    memset(rho, 0, sizeof(double) * (size_t)np);
+    memset(y, 0, sizeof(double) * (size_t)np);
+
+    /* the warm start: the given basis, its sides adapted to the new bounds, if dual feasible */
+    int warm = basis[0] >= 0;
+    if (warm) {
+        for (long r = 0; r < n && warm; ++r) {
+            const long q = basis[r];
+            if (q < 0 || q >= nc || side[q] == 0) warm = 0;
+        }
+        long count = 0;
+        for (long q = 0; q < nc; ++q) count += side[q] != 0;
+        if (count != n) warm = 0;
+    }
+    if (warm) {
+        memcpy(W, basis, sizeof(long) * (size_t)n);
+        sort_basis(&P, W, key);
+        if (factorise(&P, W, &F) != 0) warm = 0;
+    }
+    if (warm) {
+        memcpy(y, cost, sizeof(double) * (size_t)n);
+        solve_t(&F, y);
+        for (long r = 0; r < n && warm; ++r) {
+            const long q = W[r];
+            if (lo[q] == hi[q]) side[q] = SIDE_E;
+            else if (side[q] == SIDE_E) side[q] = y[r] >= 0.0 ? SIDE_L : SIDE_U;
+            if ((side[q] == SIDE_L && !isfinite(lo[q])) || (side[q] == SIDE_U && !isfinite(hi[q]))) warm = 0;
+            if ((side[q] == SIDE_L && y[r] < -dtol) || (side[q] == SIDE_U && y[r] > dtol)) warm = 0;
+        }
+    }
+    if (!warm) { /* cold: every column at the bound its cost pushes it to */
+        memset(side, 0, sizeof(signed char) * (size_t)nc);
+        for (long j = 0; j < n; ++j) {
+            W[j] = j;
+            if (lx[j] == ux[j]) side[j] = SIDE_E;
+            else if (cost[j] < 0.0 || (cost[j] == 0.0 && isfinite(ux[j]))) side[j] = SIDE_U;
+            else side[j] = SIDE_L;
+            if ((side[j] == SIDE_U && !isfinite(ux[j])) || (side[j] == SIDE_L && !isfinite(lx[j]))) return -5;
+            y[j] = cost[j]; /* B = I */
+        }
+        for (long j = 0; j < n; ++j) key[j] = key_of(&P, j);
+        if (factorise(&P, W, &F) != 0) return -3;
+    }
+    flags[0] = warm;
+    for (long r = 0; r < n; ++r) key[r] = key_of(&P, W[r]);
+
+    long it = 0;
+    for (;; ++it) {
+        /* the primal point of the basis */
+        for (long r = 0; r < n; ++r) {
+            const long q = W[r];
+            beta[r] = side[q] == SIDE_U ? hi[q] : lo[q];
+        }
+        memcpy(x, beta, sizeof(double) * (size_t)n);
+        memset(x + n, 0, sizeof(double) * PAD);
+        solve(&F, x);
+
+        /* pricing: the most violated constraint outside the basis, per unit of its row's norm */
+        long enter = -1;
+        int s = 0;
+        double worst = 0.0;
+        for (long q = 0; q < nc; ++q) {
+            const double act = q < n ? x[q] : activity(&P, q, x);
+            if (act < lo_t[q] || act > hi_t[q]) { /* violated beyond tol (never true inside the basis) */
+                if (side[q] != 0) continue;
+                const int sq = act < lo_t[q] ? SIDE_L : SIDE_U;
+                const double v = sq == SIDE_L ? lo[q] - act : act - hi[q];
+                if (v > worst * nrm[q]) {
+                    worst = v / nrm[q];
+                    enter = q;
+                    s = sq;
+                }
+            }
+        }
+        if (enter < 0) break; /* primal feasible: optimal */
+        if (it >= max_iter) {
+            it = -1;
+            goto out;
+        }
+
+        /* the dual ray of the entering constraint: a_q = B' rho */
+        memset(rho, 0, sizeof(double) * (size_t)np);
+        {
+            const double *w = wv + 3 * enter;
+            const long f = fc[enter];
+            rho[f] = w[0];
+            rho[f + 1] = w[1];
+            rho[f + 2] = w[2];
+        }
+        solve_t(&F, rho);
+        /* ratio test (Harris): lambda_r(t) = lambda_r - t s rho_r keeps its sign for t <= t_r */
+        double rmax = 0.0;
+        for (long r = 0; r < n; ++r)
+            if (fabs(rho[r]) > rmax) rmax = fabs(rho[r]);
+        const double ptol = 1e-9 * (rmax > 1.0 ? rmax : 1.0);
+        double tmax = INFINITY;
+        for (long r = 0; r < n; ++r) {
+            const int sd = side[W[r]];
+            if (sd == SIDE_E) continue;
+            const double alpha = sd == SIDE_L ? s * rho[r] : -s * rho[r];
+            if (alpha > ptol) {
+                const double d = sd == SIDE_L ? y[r] : -y[r];
+                const double t = (d + dtol) / alpha;
+                if (t < tmax) tmax = t;
+            }
+        }
+        if (!isfinite(tmax)) {
+            it = -2; /* nothing bounds the ray: the dual is unbounded, the primal infeasible */
+            goto out;
+        }
+        long leave = -1;
+        double best = 0.0, step = 0.0;
+        for (long r = 0; r < n; ++r) {
+            const int sd = side[W[r]];
+            if (sd == SIDE_E) continue;
+            const double alpha = sd == SIDE_L ? s * rho[r] : -s * rho[r];
+            if (alpha > ptol) {
+                const double d = sd == SIDE_L ? y[r] : -y[r];
+                const double t = (d > 0.0 ? d : 0.0) / alpha;
+                if (t <= tmax && alpha > best) {
+                    best = alpha;
+                    leave = r;
+                    step = t;
+                }
+            }
+        }
+        /* the multipliers move along the ray; the entering one is t s */
+        for (long r = 0; r < n; ++r) y[r] -= step * s * rho[r];
+        /* the basis change: W[leave] out, the entering constraint in, sorted in place */
+        side[W[leave]] = 0;
+        side[enter] = (signed char)s;
+        {
+            long r = leave;
+            const long ke = key_of(&P, enter);
+            while (r > 0 && key[r - 1] > ke) {
+                W[r] = W[r - 1];
+                key[r] = key[r - 1];
+                y[r] = y[r - 1];
+                --r;
+            }
+            while (r < n - 1 && key[r + 1] < ke) {
+                W[r] = W[r + 1];
+                key[r] = key[r + 1];
+                y[r] = y[r + 1];
+                ++r;
+            }
+            W[r] = enter;
+            key[r] = ke;
+            y[r] = step * s;
+        }
+        if (factorise(&P, W, &F) != 0) {
+            it = -3;
+            goto out;
+        }
+    }
+
+    /* certificate: D = sum lambda^ beta + min over the box of (c - B' lambda^)' x, lambda^ the
+     * multipliers (solved afresh: the updates drift) clamped to their signs: any such lambda
+     * bounds the optimum from below */
+    {
+        memcpy(y, cost, sizeof(double) * (size_t)n);
+        memset(y + n, 0, sizeof(double) * PAD);
+        solve_t(&F, y);
+        memcpy(res, cost, sizeof(double) * (size_t)n);
+        memset(res + n, 0, sizeof(double) * PAD);
+        double dual = 0.0;
+        for (long r = 0; r < n; ++r) {
+            const long q = W[r];
+            double l = y[r];
+            if (side[q] == SIDE_L && l < 0.0) l = 0.0;
+            if (side[q] == SIDE_U && l > 0.0) l = 0.0;
+            dual += l * beta[r];
+            const double *w = wv + 3 * q;
+            double *rr = res + fc[q];
+            rr[0] -= l * w[0];
+            rr[1] -= l * w[1];
+            rr[2] -= l * w[2];
+        }
+        double pobj = 0.0;
+        for (long j = 0; j < n; ++j) {
+            pobj += cost[j] * x[j];
+            if (res[j] > 0.0) dual += isfinite(lx[j]) ? res[j] * lx[j] : -INFINITY;
+            else if (res[j] < 0.0) dual += isfinite(ux[j]) ? res[j] * ux[j] : -INFINITY;
+        }
+        const double gap = pobj - dual;
+        cert_out[0] = gap > 0.0 ? gap : 0.0;
+        cert_out[1] = 1.0 + fabs(pobj);
+        cert_out[2] = pobj;
+        if (!(gap <= gap_tol * cert_out[1])) it = -6;
+    }
+
+out:
+    memcpy(basis, W, sizeof(long) * (size_t)n);
+    memcpy(x_out, x, sizeof(double) * (size_t)n);
+    memset(lam, 0, sizeof(double) * (size_t)nc);
+    for (long r = 0; r < n; ++r) lam[W[r]] = y[r];
+    return it;
+}

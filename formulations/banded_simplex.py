@@ -1,0 +1,169 @@
+"""``banded_simplex``: a dual simplex for banded LPs that re-solves warm from its last basis.
+
+A receding-horizon planner re-solves the filtered LP every cycle after a small change of the
+initial state and the limits. Neither the cost nor the matrix changes (:mod:`formulations.lp`
+puts every number that changes into the bounds), so the previous optimal basis stays dual
+feasible and a dual simplex needs only the few pivots that restore primal feasibility. HiGHS
+does the same from its kept basis, but a call costs ~0.3 ms before its first pivot; this
+solver's basis matrix is banded (its rows sorted by first column: two diagonals each side, see
+``banded_simplex.c``), so a factorisation costs O(N) and a whole pivot a few microseconds.
+
+``solve(..., warm=True)`` starts from the basis of the previous optimal solve (if any, and if
+it is still nonsingular and dual feasible for the new numbers: otherwise cold); ``warm=False`` always starts cold,
+from the bounds (each ``x_j`` at the bound its cost pushes it to), so that the same input gives
+the same vertex bit for bit. Optimal is declared only with a Lagrangian dual bound that
+certifies the objective within ``gap_tol`` (as :mod:`formulations.banded_ipm`).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import time
+from pathlib import Path
+from typing import Any, Mapping
+
+import casadi as ca
+import numpy as np
+
+from problems import native
+from problems.errors import UnknownNameError
+
+from .conic import ConicOutput
+from .solvers import SolverSpec
+
+_SOURCE = Path(__file__).with_name("banded_simplex.c")
+_LIB: list = []
+_NO_DUALS = np.empty(0)
+_C_LONG = f"i{ctypes.sizeof(ctypes.c_long)}"
+
+_FAILURES = {
+    -1: "iteration limit reached",
+    -2: "infeasible (a violated row whose dual ray no multiplier limits: a Farkas certificate)",
+    -3: "the basis became numerically singular",
+    -5: "no cold start: a cost pushes a column towards an infinite bound",
+    -6: "the dual bound does not certify the gap",
+}
+
+
+def library():
+    """The compiled C solver, or ``None`` (no C compiler here)."""
+    if not _LIB:
+        lib = native.load_library(_SOURCE)
+        if lib is not None:
+            p, lg, d = ctypes.c_void_p, ctypes.c_long, ctypes.c_double
+            lib.banded_dual_simplex.argtypes = [lg, lg, p, p, p, p, p, p, p, lg, d, d, p, p, p, p, p, p, p, p]
+            lib.banded_dual_simplex.restype = lg
+            lib.banded_dual_simplex_work.argtypes = lib.banded_dual_simplex_iwork.argtypes = [lg, lg]
+            lib.banded_dual_simplex_work.restype = lib.banded_dual_simplex_iwork.restype = lg
+        _LIB.append(lib)
+    return _LIB[0]
+
+
+def available() -> bool:
+    """Whether the C solver compiles and loads on this machine."""
+    return library() is not None
+
+
+class BandedSimplexProgram:
+    """``min c'x s.t. lbg <= A x + g0 <= ubg, lbx <= x <= ubx`` with each row of ``A`` within
+    three consecutive columns, kept with its last optimal basis.
+
+    Parameters are those of :class:`~formulations.conic.ConicProgram` (``f`` linear). Options:
+    ``tol`` (constraint violation allowed, absolute; default 1e-9, as the HiGHS settings of
+    :mod:`formulations.highs_direct`, so that both call the same problems infeasible), ``gap_tol`` (default 1e-8) and
+    ``max_iter`` (pivots; default ``10 N + 100``).
+    """
+
+    def __init__(self, x: ca.SX, p: ca.SX, f: ca.SX, g: ca.SX, spec: SolverSpec, klass: str,
+                 options: Mapping[str, Any] | None = None):
+        t0 = time.perf_counter()
+        n = x.shape[0]
+        opts = {"tol": 1e-9, "gap_tol": 1e-8, "max_iter": 10 * n + 100}
+        for key, value in dict(options or {}).items():
+            if key not in opts:
+                raise UnknownNameError(f"banded_simplex option {key!r} is unknown: valid options are "
+                                       f"{', '.join(sorted(opts))}")
+            opts[key] = value
+        self.tol, self.gap_tol, self.max_iter = float(opts["tol"]), float(opts["gap_tol"]), int(opts["max_iter"])
+        grad = ca.gradient(f, x)
+        A = ca.jacobian(g, x)
+        if ca.depends_on(grad, x) or ca.depends_on(A, x):
+            raise ValueError("banded_simplex solves linear programs only")
+        zero = ca.DM.zeros(x.shape)
+        self.data = ca.Function("lp_data", [p], [ca.substitute(grad, x, zero), A, ca.substitute(g, x, zero)])
+        self.n_x, self.n_g = n, g.shape[0]
+        rows, cols = (np.asarray(v, dtype=np.int64) for v in A.sparsity().get_triplet())
+        first = np.full(self.n_g, n, dtype=np.int64)
+        np.minimum.at(first, rows, cols)
+        last = np.full(self.n_g, -1, dtype=np.int64)
+        np.maximum.at(last, rows, cols)
+        if np.any(last - first > 2):
+            raise ValueError("banded_simplex needs rows whose nonzeros lie within three consecutive columns")
+        first[last < 0] = 0
+        self._rows, self._slot = rows, cols - first[rows]
+        self._start = np.ascontiguousarray(np.minimum(first, max(n - 3, 0)), dtype=_C_LONG)
+        self._slot = cols - self._start[rows]  # windows start at most at n-3: they stay inside
+        self._p: np.ndarray | None = None
+        self._basis: np.ndarray | None = None  # the last optimal basis, for warm starts
+        self.spec, self.klass = spec, klass
+        self.build_time = time.perf_counter() - t0
+
+    def _evaluate(self, p: np.ndarray) -> None:
+        cost, A, g0 = self.data(p)
+        lib = library()
+        n, m = self.n_x, self.n_g
+        coef = np.zeros((m, 3))
+        coef[self._rows, self._slot] = np.asarray(ca.DM(A).nonzeros(), dtype=float)
+        # the kept basis stays: the C code starts from it only if it is still nonsingular and
+        # dual feasible for the new numbers (a new grid or cost often leaves it so), else cold
+        new_cost = np.ascontiguousarray(np.asarray(cost, dtype=float).ravel())
+        self._g0 = np.asarray(g0, dtype=float).ravel()
+        ws = {"coef": np.ascontiguousarray(coef), "cost": new_cost, "lr": np.zeros(m), "ur": np.zeros(m),
+              "lx": np.zeros(n), "ux": np.zeros(n), "x": np.zeros(n), "lam": np.zeros(n + m),
+              "cert": np.zeros(3), "work": np.zeros(lib.banded_dual_simplex_work(n, m)),
+              "iwork": np.zeros(lib.banded_dual_simplex_iwork(n, m), dtype=_C_LONG),
+              "basis": np.full(n, -1, dtype=_C_LONG), "side": np.zeros(n + m, dtype=np.int8),
+              "flags": np.zeros(2, dtype=_C_LONG), "start": self._start}
+        ws["addr"] = {k: v.ctypes.data for k, v in ws.items() if isinstance(v, np.ndarray)}
+        self._ws = ws
+        self._p = np.array(p, dtype=float)
+
+    def solve(self, p: np.ndarray, lbg: np.ndarray, ubg: np.ndarray, lbx: np.ndarray, ubx: np.ndarray,
+              x0: np.ndarray | None = None, warm: bool = False) -> ConicOutput:
+        """Solve for parameters ``p`` and bounds; cold unless ``warm`` (module docstring)."""
+        t0 = time.perf_counter()
+        if self._p is None or not np.array_equal(p, self._p):
+            self._evaluate(p)
+        ws = self._ws
+        np.subtract(lbg, self._g0, out=ws["lr"])
+        np.subtract(ubg, self._g0, out=ws["ur"])
+        ws["lx"][:] = lbx
+        ws["ux"][:] = ubx
+        if warm and self._basis is not None:
+            ws["basis"][:] = self._basis
+            ws["side"][:] = self._side
+        else:
+            ws["basis"][0] = -1
+        a = ws["addr"]
+        it = library().banded_dual_simplex(
+            self.n_x, self.n_g, a["start"], a["coef"], a["cost"], a["lr"], a["ur"], a["lx"], a["ux"],
+            self.max_iter, self.tol, self.gap_tol, a["basis"], a["side"], a["x"], a["lam"], a["cert"],
+            a["work"], a["iwork"], a["flags"])
+        gap, size, objective = ws["cert"].tolist()
+        self.warm_started = bool(ws["flags"][0])
+        if it >= 0:
+            self._basis, self._side = ws["basis"].copy(), ws["side"].copy()
+            start = "warm" if self.warm_started else "cold"
+            return self._output(ws["x"].copy(), f"optimal (certified relative gap {gap / size:.1e}, {start} start)",
+                                it, t0, objective)
+        self._basis = None
+        text = _FAILURES.get(it, f"error {it}")
+        if it == -6:
+            text += f": relative gap {gap / size:.1e} > gap_tol {self.gap_tol:g}"
+        return self._output(np.full(self.n_x, np.nan), text, None, t0)
+
+    def _output(self, x, text, iterations, t0, objective=float("nan")) -> ConicOutput:
+        ok = text.startswith("optimal")
+        return ConicOutput(x=x, objective=objective if ok else float("nan"), success=ok, return_status=text,
+                           iterations=iterations, solve_time=time.perf_counter() - t0,
+                           lam_x=_NO_DUALS, lam_a=_NO_DUALS)

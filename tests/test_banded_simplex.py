@@ -1,0 +1,150 @@
+"""jerkplan's banded dual simplex (``solver="banded_simplex"``): cold against HiGHS, warm re-solves
+against cold ones, and its failure modes."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from formulations import FORMULATIONS, SOLVERS, solve
+from problems.errors import SolverUnavailableError, UnknownNameError
+from problems.problem import Problem
+from problems.scenario import builtin_scenarios, load_scenario
+
+pytestmark = pytest.mark.skipif(not SOLVERS["banded_simplex"].available(), reason="no C compiler on this machine")
+
+
+def _replan(problem):
+    from evaluation.bench import perturbed
+
+    return perturbed(problem)
+
+
+@pytest.mark.parametrize("name", sorted(builtin_scenarios()))
+def test_cold_solve_finds_highs_optimum(name):
+    p = load_scenario(name)
+    ref = solve(p, "lp", solver="highspy")
+    r = solve(p, "lp", solver="banded_simplex")
+    assert r.solved, r.message
+    assert "cold start" in r.message and "certified relative gap" in r.message
+    # both are vertices certified optimal to ~1e-14: the objectives agree to rounding
+    np.testing.assert_allclose(r.objective, ref.objective, rtol=1e-10, err_msg=name)
+    m = r.metrics
+    assert m.max_v_violation <= 1e-9 and m.max_a_violation <= 1e-9 and m.max_jerk_violation <= 1e-9, name
+    assert r.b[0] == p.v0**2 and r.a[0] == p.a0 and r.a[-1] == 0.0
+
+
+@pytest.mark.parametrize("name", sorted(set(builtin_scenarios()) - {"paper"}))
+def test_warm_replan_equals_a_cold_solve_in_few_pivots(name):
+    """A receding-horizon re-plan (v0 + 0.05, a0 + 0.02, limits x 0.99) from the previous basis:
+    the cold optimum, in a tenth of the cold pivots or fewer."""
+    p = load_scenario(name)
+    nxt = _replan(p)
+    cold = solve(nxt, "lp", solver="banded_simplex")
+    solve(p, "lp", solver="banded_simplex", warm_start=True)
+    warm = solve(nxt, "lp", solver="banded_simplex", warm_start=True)
+    assert warm.solved and "warm start" in warm.message, warm.message
+    np.testing.assert_allclose(warm.objective, cold.objective, rtol=1e-10, err_msg=name)
+    assert warm.iterations <= max(cold.iterations // 10, 25), (warm.iterations, cold.iterations)
+    assert warm.metrics.max_jerk_violation <= 1e-9
+    again = solve(nxt, "lp", solver="banded_simplex", warm_start=True)  # from its own optimum
+    assert again.iterations == 0 and np.array_equal(again.b, warm.b)
+
+
+def test_a_basis_that_is_no_longer_dual_feasible_is_not_used():
+    """Warm starts check the kept basis against the new numbers: with the cost reversed
+    (minimise progress) the old optimum's multipliers have the wrong signs, so it starts cold
+    and still finds the optimum (here b = 0 wherever the dynamics allow: HiGHS's objective)."""
+    from formulations.lp import lp_numbers, prefilter
+
+    p = load_scenario("normal")
+    lp = FORMULATIONS["lp"]
+    program, _ = lp.compiled(p.n, lp.spec("banded_simplex"), None)
+    ref_program, _ = lp.compiled(p.n, lp.spec("highspy"), None)
+    _, jf, _ = prefilter(p)
+    pval, lbx, ubx, lbg, ubg = lp_numbers(p, np.asarray(jf.v))
+    assert program.solve(pval, lbg, ubg, lbx, ubx).success
+    reverse = pval.copy()
+    reverse[p.n:] *= -1.0  # the weights w of -sum w b
+    out = program.solve(reverse, lbg, ubg, lbx, ubx, warm=True)
+    assert out.success and "cold start" in out.return_status, out.return_status
+    ref = ref_program.solve(reverse, lbg, ubg, lbx, ubx)
+    np.testing.assert_allclose(out.objective, ref.objective, rtol=1e-10)
+    # a slightly different grid keeps the basis usable: warm, and the cold optimum
+    q = p.replace(s=p.s * 1.01)
+    solve(p, "lp", solver="banded_simplex", warm_start=True)
+    warm = solve(q, "lp", solver="banded_simplex", warm_start=True)
+    cold = solve(q, "lp", solver="banded_simplex")
+    assert warm.solved and cold.solved
+    np.testing.assert_allclose(warm.objective, cold.objective, rtol=1e-10)
+
+
+def test_cruise_at_the_limit_is_the_analytic_optimum():
+    """Start at the limit with a = 0 under a constant limit and no stop: b = v_max^2 exactly
+    (the cold basis, every b at its upper bound, is already optimal)."""
+    s = np.linspace(0.0, 20.0, 81)
+    p = Problem(s=s, v_max=4.0, a_min=-1.0, a_max=1.0, j_min=-1.0, j_max=1.0, v0=4.0, a0=0.0)
+    r = solve(p, "lp", solver="banded_simplex")
+    assert r.solved and r.iterations == 0, r.message
+    np.testing.assert_array_equal(r.b, 16.0)
+
+
+def test_fine_grids_up_to_a_thousand_points():
+    from evaluation.bench import scaling_problem
+
+    for family in ("fixed_road", "fixed_ds"):
+        p = scaling_problem(1000, family)
+        ref = solve(p, "lp", solver="highspy")
+        r = solve(p, "lp", solver="banded_simplex")
+        assert r.solved, (family, r.message)
+        np.testing.assert_allclose(r.objective, ref.objective, rtol=1e-10, err_msg=family)
+
+
+def test_an_infeasible_lp_is_reported_infeasible():
+    """a0 = 0.9 at the limit v0 = 1 leaves the speed limit at the next point: no dual bound."""
+    s = np.linspace(0.0, 10.0, 41)
+    p = Problem(s=s, v_max=1.0, a_min=-1.0, a_max=1.0, j_min=-1.0, j_max=1.0, v0=1.0, a0=0.9)
+    assert solve(p, "lp", solver="highspy").status == "infeasible"
+    r = solve(p, "lp", solver="banded_simplex")
+    assert r.status == "infeasible", r.message
+
+
+def test_iteration_limit_and_uncertifiable_gap_are_failures():
+    p = load_scenario("normal")
+    r = solve(p, "lp", solver="banded_simplex", solver_options={"max_iter": 10})
+    assert r.status == "failed" and "iteration limit" in r.message and np.all(np.isnan(r.b))
+    r = solve(p, "lp", solver="banded_simplex", solver_options={"gap_tol": 0.0, "tol": 1e-9})
+    # a certified gap of exactly 0 is possible only without rounding: either way never a wrong 'solved'
+    assert r.status in ("solved", "failed"), r.message
+
+
+def test_options_are_checked_and_warm_start_needs_a_basis_keeping_solver():
+    p = load_scenario("normal")
+    with pytest.raises(UnknownNameError, match="gap_tol"):
+        solve(p, "lp", solver="banded_simplex", solver_options={"tolerance": 1.0})
+    with pytest.raises(UnknownNameError, match="banded_simplex"):
+        solve(p, "lp", solver="banded_ipm", warm_start=True)
+
+
+def test_without_a_compiler_it_is_unavailable_with_a_clear_message(monkeypatch):
+    from formulations import solvers
+
+    monkeypatch.setitem(solvers._AVAILABLE, ("native", "banded_simplex"), False)
+    with pytest.raises(SolverUnavailableError, match="needs a C compiler"):
+        solve(load_scenario("normal"), "lp", solver="banded_simplex")
+
+
+def test_the_program_keeps_its_basis_between_calls():
+    """The adapter itself: the same bounds again from the kept basis take 0 pivots and give the
+    same vertex bit for bit; a cold call gives it too."""
+    from formulations.lp import lp_numbers, prefilter
+
+    p = load_scenario("normal")
+    lp = FORMULATIONS["lp"]
+    program, _ = lp.compiled(p.n, lp.spec("banded_simplex"), None)
+    _, jf, _ = prefilter(p)
+    pval, lbx, ubx, lbg, ubg = lp_numbers(p, np.asarray(jf.v))
+    first = program.solve(pval, lbg, ubg, lbx, ubx)
+    again = program.solve(pval, lbg, ubg, lbx, ubx, warm=True)
+    cold = program.solve(pval, lbg, ubg, lbx, ubx)
+    assert again.iterations == 0 and np.array_equal(first.x, again.x) and np.array_equal(first.x, cold.x)
