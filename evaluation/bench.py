@@ -151,6 +151,10 @@ def perturbed(problem):
                            v_terminal=None if problem.v_terminal is None else problem.v_terminal * 0.99)
 
 
+#: LP solvers that keep their basis between solves (``warm_start=True``), timed on re-plans
+WARM_SOLVERS = ("banded_simplex", "highspy")
+
+
 # ----------------------------------------------------------------------------- the run
 def run(quick: bool = False, out: str | Path = "bench", runs: int | None = None, figure: str | Path | None = None,
         progress: bool = True, sizes: Sequence[int] | None = None) -> list[Path]:
@@ -263,20 +267,21 @@ def run(quick: bool = False, out: str | Path = "bench", runs: int | None = None,
                 sname = form.default_solver
                 add({**base(name, n, fname, sname, "cold"), **_time_solve(nxt, fname, sname, runs, budget),
                      "note": "re-plan after a small change, cold"})
-            if SOLVERS["highspy"].available():
+            for sname in WARM_SOLVERS:  # the solvers that keep a basis between solves
+                if not SOLVERS[sname].available():
+                    add({**base(name, n, "lp", sname, "warm"), "status": NOT_INSTALLED})
+                    continue
                 for mode in ("cold", "warm"):
-                    def fn(mode=mode):
+                    def fn(mode=mode, sname=sname):
                         warm = {"warm_start": True} if mode == "warm" else {}
-                        solve(problem, "lp", solver="highspy", **warm)  # the previous plan
-                        r = solve(nxt, "lp", solver="highspy", **warm)  # the re-plan, timed
+                        solve(problem, "lp", solver=sname, **warm)  # the previous plan
+                        r = solve(nxt, "lp", solver=sname, **warm)  # the re-plan, timed
                         return (r.status, r.objective, np.concatenate([r.b, r.a]),
                                 r.extras.get("filter_time_s", 0.0), r.solve_time, r.iterations)
                     st, o = _time_fn(fn, runs, budget)
-                    add({**base(name, n, "lp", "highspy", mode), **st, "objective": _f(o[1]),
+                    add({**base(name, n, "lp", sname, mode), **st, "objective": _f(o[1]),
                          **_measure_x(nxt, o[2]), "status": o[0], "iterations": o[5],
                          "note": "re-plan after a small change" + (" from the previous basis" if mode == "warm" else "")})
-            else:
-                add({**base(name, n, "lp", "highspy", "warm"), "status": NOT_INSTALLED})
         tasks.append((f"{name}: receding horizon", rh))
 
     # scaling, each formulation with its best solver: the fastest at N = 300 in this run
@@ -530,10 +535,16 @@ def _targets(rows, exponents) -> list[dict[str, Any]]:
         best_s = min(per_solver, key=per_solver.get)
         detail = ", ".join(f"{s} {k:.2f}" for s, k in sorted(per_solver.items()))
         target(f"growth exponent {fname}, {family}", per_solver[best_s], 1.2, unit="", detail=detail)
-    warm = [r for r in rows if r["mode"] == "warm" and r["formulation"] == "lp" and r["status"] == "solved"]
-    wr = max(warm, key=lambda r: r["median_ms"]) if warm else None
+    # per warm-starting solver its worst scenario; the target is met with the best solver
+    worst_warm: dict[str, dict] = {}
+    for r in rows:
+        if r["mode"] == "warm" and r["formulation"] == "lp" and r["status"] == "solved":
+            if r["solver"] not in worst_warm or r["median_ms"] > worst_warm[r["solver"]]["median_ms"]:
+                worst_warm[r["solver"]] = r
+    wr = min(worst_warm.values(), key=lambda r: r["median_ms"]) if worst_warm else None
+    others = ", ".join(f"{s} {r['median_ms']:.3g} ms on {r['scenario']}" for s, r in sorted(worst_warm.items()))
     target("warm LP re-solve (worst scenario)", wr and wr["median_ms"], 0.3,
-           detail=wr and f"{wr['solver']} on {wr['scenario']}" or "")
+           detail=wr and f"{wr['solver']} on {wr['scenario']} (worst per solver: {others})" or "")
     builds = [r for r in rows if r["n"] == 300 and r["build_ms"] is not None and r["status"] == "solved"
               and not r["scenario"].startswith("scaling")]  # compiled once: the first scenario pays
     wb = max(builds, key=lambda r: r["build_ms"]) if builds else None
