@@ -16,8 +16,14 @@
  * Why it is fast here: sorted by their first nonzero column f, the rows of a nonsingular B
  * satisfy r - 2 <= f(W[r]) <= r (Hall's condition: k rows within k - 1 columns are dependent),
  * so B is banded with two diagonals on each side and its LU factorisation with partial
- * pivoting (LAPACK's dgbtrf scheme) costs O(n). Every iteration refactorises B from scratch
- * (no update to drift) and solves three banded systems: O(n + m) per iteration.
+ * pivoting (LAPACK's dgbtrf scheme) costs O(n). And it is sparse in a useful way: where the
+ * plan runs at a limit, B's rows are bounds and the factors decouple, so B^-1 e_r and
+ * B^-T a_q have short supports (~35 of 300 entries on the built-in scenarios). An iteration
+ * therefore solves only over those supports (the sweeps stop where the values are exactly 0),
+ * updates x and the row activities there, and refactorises from just before the changed
+ * rows until the elimination's state is again the old one (exact comparison of snapshots).
+ * x and the activities are recomputed from scratch every REFRESH iterations and before
+ * optimality is declared, so update rounding never decides the answer.
  *
  * Why it exists: a receding-horizon planner re-solves the LP after a small change of the
  * initial state and limits. The cost and the matrix do not change, so the previous optimal
@@ -25,9 +31,9 @@
  * A cold start uses the basis of the bounds (each x_j at the bound its cost pushes it to).
  *
  * Optimal means: every constraint holds to tol (absolute, as HiGHS's primal feasibility
- * tolerance) and the Lagrangian dual bound
- * of the multipliers (clamped to their signs; rounding residuals charged over the box of x)
- * certifies c'x within gap_tol (1 + |c'x|) of the optimum.
+ * tolerance) and the Lagrangian dual bound of the multipliers (clamped to their signs;
+ * rounding residuals charged over the box of x) certifies c'x within gap_tol (1 + |c'x|) of
+ * the optimum.
  *
  * Returns the iteration count (>= 0) when optimal, -1 at the iteration limit, -2 when the
  * problem is infeasible (no multiplier bounds the dual ray of a violated constraint: a Farkas
@@ -44,6 +50,7 @@
 #define SIDE_L 1
 #define SIDE_U -1
 #define SIDE_E 2
+#define REFRESH 50 /* iterations between recomputations of x and the activities */
 
 /* Every constraint q as a window of three coefficients w[3q..3q+2] on the columns f[q] ..
  * f[q] + 2 starting at its first nonzero (zeros past column n-1: arrays are padded), with its
@@ -54,6 +61,7 @@ typedef struct {
     long n, m, nc;
     const long *f;
     const double *w, *lo, *hi;
+    double big; /* the largest coefficient: the scale of a negligible pivot */
 } LP;
 
 typedef struct {
@@ -61,34 +69,62 @@ typedef struct {
     double *U;    /* (n + PAD) x 7: row r holds columns r-2 .. r+4 at index c - r + 2 */
     double *L;    /* (n + PAD) x 2: multipliers of step j for rows j+1, j+2 */
     double *inv;  /* 1 / U's diagonal */
+    double *S;    /* n x 8: rows j and j+1 (columns j .. j+3) at the start of step j */
+    double *ring; /* 3 x 7: the last replaced final rows of U, by position mod 3 */
     long *piv;    /* row swapped with j at step j */
 } Factor;
 
-/* LU of B (rows of the constraints W[r], sorted by first column) with partial pivoting, in
- * O(n); 0 on success, -3 when B is singular. Rows n .. n+PAD-1 are identity rows (padding). */
-static int factorise(const LP *P, const long *W, Factor *F)
+/* U's row r := the row of constraint W[r] (identity rows past n); the old row into the ring */
+static int load_row(const LP *P, const long *W, Factor *F, long r)
+{
+    double *u = F->U + 7 * r;
+    memcpy(F->ring + 7 * (r % 3), u, 7 * sizeof(double));
+    memset(u, 0, 7 * sizeof(double));
+    if (r >= F->n) {
+        u[2] = 1.0;
+        return 0;
+    }
+    const long q = W[r], idx = P->f[q] - r + 2;
+    if (idx < 0 || idx > 2) return -3; /* outside the band: B is singular (Hall) */
+    const double *w = P->w + 3 * q;
+    u[idx] = w[0];
+    u[idx + 1] = w[1];
+    u[idx + 2] = w[2];
+    return 0;
+}
+
+/* LU of B (rows of the constraints W[r], sorted by first column) with partial pivoting, from
+ * step j0 on: the steps before j0 and the snapshot S[j0] are those of rows W[0 .. j0+1],
+ * unchanged since the last factorisation. From step `same_from` on, W's later rows are also
+ * unchanged, so once the state of rows j, j+1 equals the old snapshot the old factors hold for
+ * the rest. 0 on success, -3 when B is singular. */
+static int factorise(const LP *P, const long *W, Factor *F, long j0, long same_from)
 {
     const long n = F->n;
     double *U = F->U;
-    memset(U, 0, sizeof(double) * 7 * (size_t)(n + PAD));
-    memset(F->L, 0, sizeof(double) * 2 * (size_t)(n + PAD));
-    for (long r = n; r < n + PAD; ++r) U[7 * r + 2] = 1.0;
-    double big = 0.0;
-    for (long r = 0; r < n; ++r) {
-        const long q = W[r], idx = P->f[q] - r + 2;
-        if (idx < 0 || idx > 2) return -3; /* outside the band: B is singular (Hall) */
-        const double *w = P->w + 3 * q;
-        double *u = U + 7 * r + idx;
-        u[0] = w[0];
-        u[1] = w[1];
-        u[2] = w[2];
-        const double a = fabs(w[0]) > fabs(w[1]) ? fabs(w[0]) : fabs(w[1]);
-        if (a > big) big = a;
-        if (fabs(w[2]) > big) big = fabs(w[2]);
+    if (j0 == 0) {
+        if (load_row(P, W, F, 0) || load_row(P, W, F, 1)) return -3;
+    } else { /* rows j0, j0+1 as they were at the start of step j0 */
+        for (long r = j0; r <= j0 + 1; ++r) {
+            memcpy(F->ring + 7 * (r % 3), U + 7 * r, 7 * sizeof(double));
+            memset(U + 7 * r, 0, 7 * sizeof(double));
+        }
+        memcpy(U + 7 * j0 + 2, F->S + 8 * j0, 4 * sizeof(double));
+        memcpy(U + 7 * (j0 + 1) + 1, F->S + 8 * j0 + 4, 4 * sizeof(double));
     }
-    for (long j = 0; j < n; ++j) {
+    for (long j = j0; j < n; ++j) {
         double *uj = U + 7 * j;
         double *u1 = uj + 7, *u2 = uj + 14; /* rows j+1, j+2: column j at index 1 and 0 */
+        double *s = F->S + 8 * j;
+        if (j >= same_from && memcmp(s, uj + 2, 4 * sizeof(double)) == 0 &&
+            memcmp(s + 4, u1 + 1, 4 * sizeof(double)) == 0) { /* the old elimination from here on */
+            memcpy(uj, F->ring + 7 * (j % 3), 7 * sizeof(double));
+            memcpy(u1, F->ring + 7 * ((j + 1) % 3), 7 * sizeof(double));
+            return 0;
+        }
+        memcpy(s, uj + 2, 4 * sizeof(double));
+        memcpy(s + 4, u1 + 1, 4 * sizeof(double));
+        if (load_row(P, W, F, j + 2)) return -3;
         long p = j;
         double best = fabs(uj[2]);
         if (fabs(u1[1]) > best) {
@@ -99,7 +135,7 @@ static int factorise(const LP *P, const long *W, Factor *F)
             best = fabs(u2[0]);
             p = j + 2;
         }
-        if (!(best > 1e-14 * big)) return -3;
+        if (!(best > 1e-14 * P->big)) return -3;
         F->piv[j] = p;
         if (p != j) { /* columns j .. j+4 of rows j and p */
             double *up = U + 7 * p + (j - p + 2);
@@ -124,51 +160,83 @@ static int factorise(const LP *P, const long *W, Factor *F)
     return 0;
 }
 
-/* B x = rhs, in place (v has n + PAD entries, the padding zero) */
-static void solve(const Factor *F, double *v)
+/* B v = rhs in place, rhs zero outside [lo, hi]; returns the support of the result in
+ * [*lo, *hi] (v exactly zero outside it). v has n + PAD entries, the padding zero. */
+static void solve(const Factor *F, double *v, long *lo, long *hi)
 {
     const long n = F->n;
-    for (long j = 0; j < n; ++j) {
+    long top = *hi;
+    for (long j = *lo > 2 ? *lo - 2 : 0; j <= top && j < n; ++j) { /* L, from two rows up: swaps */
         const long p = F->piv[j];
         const double t = v[p];
         v[p] = v[j];
         v[j] = t;
-        v[j + 1] -= F->L[2 * j] * t;
-        v[j + 2] -= F->L[2 * j + 1] * t;
+        if (p > top && v[p] != 0.0) top = p; /* a swap can carry a value below the support */
+        if (t != 0.0) {
+            const double l1 = F->L[2 * j], l2 = F->L[2 * j + 1];
+            v[j + 1] -= l1 * t;
+            v[j + 2] -= l2 * t;
+            if (l2 != 0.0 && j + 2 > top) top = j + 2;
+            else if (l1 != 0.0 && j + 1 > top) top = j + 1;
+        }
     }
-    for (long j = n - 1; j >= 0; --j) {
+    if (top > n - 1) top = n - 1;
+    long low = top, zeros = 0;
+    for (long j = top; j >= 0; --j) { /* U: stops after four exact zeros below the rhs */
         const double *u = F->U + 7 * j + 3;
         /* v[j+1], just computed, enters last: the chain from row to row is one multiply-subtract */
-        v[j] = (v[j] - u[3] * v[j + 4] - u[2] * v[j + 3] - u[1] * v[j + 2] - u[0] * v[j + 1]) * F->inv[j];
+        const double t = (v[j] - u[3] * v[j + 4] - u[2] * v[j + 3] - u[1] * v[j + 2] - u[0] * v[j + 1]) * F->inv[j];
+        v[j] = t;
+        if (t != 0.0) {
+            low = j;
+            zeros = 0;
+        } else if (j < *lo - 2 && ++zeros == 4) break;
     }
+    *lo = low;
+    *hi = top;
 }
 
-/* B' y = rhs, in place (v has n + PAD entries, the padding zero on entry and on return) */
-static void solve_t(const Factor *F, double *v)
+/* B' v = rhs in place, rhs zero outside [lo, hi]; the support of the result in [*lo, *hi] */
+static void solve_t(const Factor *F, double *v, long *lo, long *hi)
 {
     const long n = F->n;
-    for (long j = 0; j < n; ++j) { /* U' w = rhs, by columns of U' */
-        const double *u = F->U + 7 * j + 3;
+    long top = *hi;
+    for (long j = *lo; j <= top && j < n; ++j) { /* U' w = rhs, by columns of U' */
         const double t = v[j] * F->inv[j];
         v[j] = t;
-        v[j + 1] -= u[0] * t;
-        v[j + 2] -= u[1] * t;
-        v[j + 3] -= u[2] * t;
-        v[j + 4] -= u[3] * t;
+        if (t != 0.0) {
+            const double *u = F->U + 7 * j + 3;
+            v[j + 1] -= u[0] * t;
+            v[j + 2] -= u[1] * t;
+            v[j + 3] -= u[2] * t;
+            v[j + 4] -= u[3] * t;
+            for (int c = 4; c >= 1; --c)
+                if (u[c - 1] != 0.0) {
+                    if (j + c > top) top = j + c;
+                    break;
+                }
+        }
     }
+    if (top > n - 1) top = n - 1;
     for (long j = n; j < n + PAD; ++j) v[j] = 0.0; /* U's padding columns are zero: rounding only */
-    for (long j = n - 1; j >= 0; --j) { /* L', then the row swaps, backwards */
+    long low = top, high = top;
+    for (long j = top; j >= 0; --j) { /* L', then the row swaps, backwards */
+        if (j < *lo && v[j] == 0.0 && v[j + 1] == 0.0 && v[j + 2] == 0.0) break; /* zero from here down */
         const double t = v[j] - F->L[2 * j + 1] * v[j + 2] - F->L[2 * j] * v[j + 1];
         const long p = F->piv[j];
         v[j] = v[p];
         v[p] = t;
+        if (p > high && t != 0.0) high = p; /* a swap can carry a value past the support */
+        low = j;
     }
+    *lo = low;
+    *hi = high;
 }
 
 /* the sort key of constraint q: its first column, then its number */
 static long key_of(const LP *P, long q) { return P->f[q] * P->nc + q; }
 
-/* sort W (and y alongside, if given) by key: insertion sort, W is nearly sorted */
+/* sort W by key: insertion sort, W is nearly sorted */
 static void sort_basis(const LP *P, long *W, long *key)
 {
     const long n = P->n;
@@ -192,8 +260,34 @@ static double activity(const LP *P, long q, const double *x)
     return w[0] * v[0] + w[1] * v[1] + w[2] * v[2];
 }
 
-long banded_dual_simplex_work(long n, long m) { return 15 * (n + PAD) + 8 * (n + m) + 16; }
-long banded_dual_simplex_iwork(long n, long m) { return 3 * (n + PAD) + (n + m) + 16; }
+/* x = B^-1 beta and every constraint's activity, from scratch */
+static void primal(const LP *P, const long *W, const signed char *side, const Factor *F, double *beta, double *x,
+                   double *act)
+{
+    const long n = P->n;
+    for (long r = 0; r < n; ++r) {
+        const long q = W[r];
+        beta[r] = side[q] == SIDE_U ? P->hi[q] : P->lo[q];
+    }
+    memcpy(x, beta, sizeof(double) * (size_t)n);
+    memset(x + n, 0, sizeof(double) * PAD);
+    long lo = 0, hi = n - 1;
+    solve(F, x, &lo, &hi);
+    for (long q = 0; q < P->nc; ++q) act[q] = activity(P, q, x);
+}
+
+/* the multipliers c = B' y, from scratch */
+static void multipliers(const Factor *F, const double *cost, double *y)
+{
+    const long n = F->n;
+    memcpy(y, cost, sizeof(double) * (size_t)n);
+    memset(y + n, 0, sizeof(double) * PAD);
+    long lo = 0, hi = n - 1;
+    solve_t(F, y, &lo, &hi);
+}
+
+long banded_dual_simplex_work(long n, long m) { return 26 * (n + PAD) + 9 * (n + m) + 64; }
+long banded_dual_simplex_iwork(long n, long m) { return 3 * (n + PAD) + 2 * (n + m) + n + 16; }
 
 long banded_dual_simplex(long n, long m, const long *start, const double *coef, const double *cost,
                          const double *lr, const double *ur, const double *lx, const double *ux, long max_iter,
@@ -201,16 +295,18 @@ long banded_dual_simplex(long n, long m, const long *start, const double *coef, 
                          double *cert_out, double *work, long *iwork, long *flags)
 {
     const long nc = n + m, np = n + PAD;
-    Factor F = {n, work, work + 7 * np, work + 9 * np, iwork};
-    double *x = work + 10 * np, *rho = work + 11 * np;
-    double *wv = work + 12 * np, *lo = wv + 3 * nc, *hi = lo + nc, *nrm = hi + nc;
-    double *lo_t = nrm + nc, *hi_t = lo_t + nc;
-    double *beta = hi_t + nc, *y = beta + n, *res = y + n + PAD; /* res: n + PAD */
-    long *W = iwork + np, *key = iwork + 2 * np, *fc = iwork + 3 * np;
+    double *x = work, *rho = x + np, *d = rho + np, *y = d + np, *res = y + np, *beta = res + np;
+    double *wv = beta + np, *lo = wv + 3 * nc, *hi = lo + nc, *nrm = hi + nc, *lo_t = nrm + nc, *hi_t = lo_t + nc;
+    double *act = hi_t + nc;
+    Factor F = {n, act + nc, act + nc + 7 * np, act + nc + 9 * np, act + nc + 10 * np, act + nc + 18 * np, iwork};
+    long *W = iwork + np, *key = iwork + 2 * np, *fc = iwork + 3 * np, *byf = fc + nc, *fptr = byf + nc;
     cert_out[0] = cert_out[1] = cert_out[2] = NAN;
     flags[0] = 0;
+    memset(work, 0, sizeof(double) * 6 * (size_t)np); /* x, rho, d, y, res, beta: padding zero */
+    memset(F.U, 0, sizeof(double) * 7 * (size_t)np);
 
     /* every constraint as a window from its first nonzero column */
+    double big = 0.0;
     for (long q = 0; q < nc; ++q) {
         double *w = wv + 3 * q;
         if (q < n) {
@@ -230,19 +326,24 @@ long banded_dual_simplex(long n, long m, const long *start, const double *coef, 
         }
         nrm[q] = sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2]);
         if (nrm[q] == 0.0) nrm[q] = 1.0; /* an empty row: never violated by x */
-    }
-    const LP P = {n, m, nc, fc, wv, lo, hi};
-    for (long q = 0; q < nc; ++q) { /* the thresholds of a violation */
-        lo_t[q] = lo[q] - tol;
+        for (int t = 0; t < 3; ++t)
+            if (fabs(w[t]) > big) big = fabs(w[t]);
+        lo_t[q] = lo[q] - tol; /* the thresholds of a violation */
         hi_t[q] = hi[q] + tol;
     }
+    /* the constraints by first column (counting sort): those touching columns lo .. hi are
+     * byf[fptr[lo-2] .. fptr[hi+1]) */
+    memset(fptr, 0, sizeof(long) * (size_t)(n + 1));
+    for (long q = 0; q < nc; ++q) ++fptr[fc[q] + 1];
+    for (long j = 0; j < n; ++j) fptr[j + 1] += fptr[j];
+    for (long q = 0; q < nc; ++q) byf[fptr[fc[q]]++] = q;
+    for (long j = n; j > 0; --j) fptr[j] = fptr[j - 1];
+    fptr[0] = 0;
+    const LP P = {n, m, nc, fc, wv, lo, hi, big > 0.0 ? big : 1.0};
     double cmax = 0.0;
     for (long j = 0; j < n; ++j)
         if (fabs(cost[j]) > cmax) cmax = fabs(cost[j]);
     const double dtol = 1e-9 * (1.0 + cmax); /* multipliers this far on the wrong side count as zero */
-    memset(x, 0, sizeof(double) * (size_t)np);
-    memset(rho, 0, sizeof(double) * (size_t)np);
-    memset(y, 0, sizeof(double) * (size_t)np);
 
     /* the warm start: the given basis, its sides adapted to the new bounds, if dual feasible */
     int warm = basis[0] >= 0;
@@ -258,11 +359,10 @@ long banded_dual_simplex(long n, long m, const long *start, const double *coef, 
     if (warm) {
         memcpy(W, basis, sizeof(long) * (size_t)n);
         sort_basis(&P, W, key);
-        if (factorise(&P, W, &F) != 0) warm = 0;
+        if (factorise(&P, W, &F, 0, n + 1) != 0) warm = 0;
     }
     if (warm) {
-        memcpy(y, cost, sizeof(double) * (size_t)n);
-        solve_t(&F, y);
+        multipliers(&F, cost, y);
         for (long r = 0; r < n && warm; ++r) {
             const long q = W[r];
             if (lo[q] == hi[q]) side[q] = SIDE_E;
@@ -281,33 +381,24 @@ long banded_dual_simplex(long n, long m, const long *start, const double *coef, 
             if ((side[j] == SIDE_U && !isfinite(ux[j])) || (side[j] == SIDE_L && !isfinite(lx[j]))) return -5;
             y[j] = cost[j]; /* B = I */
         }
-        for (long j = 0; j < n; ++j) key[j] = key_of(&P, j);
-        if (factorise(&P, W, &F) != 0) return -3;
+        if (factorise(&P, W, &F, 0, n + 1) != 0) return -3;
     }
     flags[0] = warm;
     for (long r = 0; r < n; ++r) key[r] = key_of(&P, W[r]);
+    primal(&P, W, side, &F, beta, x, act);
 
-    long it = 0;
-    for (;; ++it) {
-        /* the primal point of the basis */
-        for (long r = 0; r < n; ++r) {
-            const long q = W[r];
-            beta[r] = side[q] == SIDE_U ? hi[q] : lo[q];
-        }
-        memcpy(x, beta, sizeof(double) * (size_t)n);
-        memset(x + n, 0, sizeof(double) * PAD);
-        solve(&F, x);
-
+    long it = 0, stale = 0; /* stale: iterations since x and the activities were recomputed */
+    for (;;) {
         /* pricing: the most violated constraint outside the basis, per unit of its row's norm */
         long enter = -1;
         int s = 0;
         double worst = 0.0;
         for (long q = 0; q < nc; ++q) {
-            const double act = q < n ? x[q] : activity(&P, q, x);
-            if (act < lo_t[q] || act > hi_t[q]) { /* violated beyond tol (never true inside the basis) */
+            const double a = act[q];
+            if (a < lo_t[q] || a > hi_t[q]) { /* violated beyond tol (never true inside the basis) */
                 if (side[q] != 0) continue;
-                const int sq = act < lo_t[q] ? SIDE_L : SIDE_U;
-                const double v = sq == SIDE_L ? lo[q] - act : act - hi[q];
+                const int sq = a < lo_t[q] ? SIDE_L : SIDE_U;
+                const double v = sq == SIDE_L ? lo[q] - a : a - hi[q];
                 if (v > worst * nrm[q]) {
                     worst = v / nrm[q];
                     enter = q;
@@ -315,35 +406,39 @@ long banded_dual_simplex(long n, long m, const long *start, const double *coef, 
                 }
             }
         }
-        if (enter < 0) break; /* primal feasible: optimal */
+        if (enter < 0 || stale >= REFRESH) {
+            if (stale == 0) break; /* primal feasible, judged on a fresh x: optimal */
+            primal(&P, W, side, &F, beta, x, act);
+            stale = 0;
+            continue;
+        }
         if (it >= max_iter) {
             it = -1;
             goto out;
         }
 
         /* the dual ray of the entering constraint: a_q = B' rho */
-        memset(rho, 0, sizeof(double) * (size_t)np);
+        long rlo = fc[enter], rhi = fc[enter] + 2;
         {
             const double *w = wv + 3 * enter;
-            const long f = fc[enter];
-            rho[f] = w[0];
-            rho[f + 1] = w[1];
-            rho[f + 2] = w[2];
+            rho[rlo] = w[0];
+            rho[rlo + 1] = w[1];
+            rho[rlo + 2] = w[2];
         }
-        solve_t(&F, rho);
+        solve_t(&F, rho, &rlo, &rhi);
         /* ratio test (Harris): lambda_r(t) = lambda_r - t s rho_r keeps its sign for t <= t_r */
         double rmax = 0.0;
-        for (long r = 0; r < n; ++r)
+        for (long r = rlo; r <= rhi; ++r)
             if (fabs(rho[r]) > rmax) rmax = fabs(rho[r]);
         const double ptol = 1e-9 * (rmax > 1.0 ? rmax : 1.0);
         double tmax = INFINITY;
-        for (long r = 0; r < n; ++r) {
+        for (long r = rlo; r <= rhi; ++r) {
             const int sd = side[W[r]];
             if (sd == SIDE_E) continue;
             const double alpha = sd == SIDE_L ? s * rho[r] : -s * rho[r];
             if (alpha > ptol) {
-                const double d = sd == SIDE_L ? y[r] : -y[r];
-                const double t = (d + dtol) / alpha;
+                const double dd = sd == SIDE_L ? y[r] : -y[r];
+                const double t = (dd + dtol) / alpha;
                 if (t < tmax) tmax = t;
             }
         }
@@ -353,13 +448,13 @@ long banded_dual_simplex(long n, long m, const long *start, const double *coef, 
         }
         long leave = -1;
         double best = 0.0, step = 0.0;
-        for (long r = 0; r < n; ++r) {
+        for (long r = rlo; r <= rhi; ++r) {
             const int sd = side[W[r]];
             if (sd == SIDE_E) continue;
             const double alpha = sd == SIDE_L ? s * rho[r] : -s * rho[r];
             if (alpha > ptol) {
-                const double d = sd == SIDE_L ? y[r] : -y[r];
-                const double t = (d > 0.0 ? d : 0.0) / alpha;
+                const double dd = sd == SIDE_L ? y[r] : -y[r];
+                const double t = (dd > 0.0 ? dd : 0.0) / alpha;
                 if (t <= tmax && alpha > best) {
                     best = alpha;
                     leave = r;
@@ -367,13 +462,30 @@ long banded_dual_simplex(long n, long m, const long *start, const double *coef, 
                 }
             }
         }
+
+        /* the primal step: x + theta B^-1 e_leave keeps the other rows of W and meets the
+         * entering constraint's bound (a_q' B^-1 e_leave = rho[leave]) */
+        long dlo = leave, dhi = leave;
+        d[leave] = 1.0;
+        solve(&F, d, &dlo, &dhi);
+        const double theta = ((s == SIDE_L ? lo[enter] : hi[enter]) - act[enter]) / rho[leave];
+        for (long j = dlo; j <= dhi; ++j) x[j] += theta * d[j];
+        for (long i = fptr[dlo > 2 ? dlo - 2 : 0]; i < fptr[dhi + 1]; ++i) {
+            const long q = byf[i];
+            act[q] += theta * activity(&P, q, d);
+        }
+        for (long j = dlo; j <= dhi; ++j) d[j] = 0.0;
         /* the multipliers move along the ray; the entering one is t s */
-        for (long r = 0; r < n; ++r) y[r] -= step * s * rho[r];
+        for (long r = rlo; r <= rhi; ++r) {
+            y[r] -= step * s * rho[r];
+            rho[r] = 0.0;
+        }
+
         /* the basis change: W[leave] out, the entering constraint in, sorted in place */
         side[W[leave]] = 0;
         side[enter] = (signed char)s;
+        long r = leave;
         {
-            long r = leave;
             const long ke = key_of(&P, enter);
             while (r > 0 && key[r - 1] > ke) {
                 W[r] = W[r - 1];
@@ -391,19 +503,20 @@ long banded_dual_simplex(long n, long m, const long *start, const double *coef, 
             key[r] = ke;
             y[r] = step * s;
         }
-        if (factorise(&P, W, &F) != 0) {
+        const long first = r < leave ? r : leave, last = r < leave ? leave : r;
+        if (factorise(&P, W, &F, first >= 2 ? first - 2 : 0, last - 1) != 0) {
             it = -3;
             goto out;
         }
+        ++it;
+        ++stale;
     }
 
     /* certificate: D = sum lambda^ beta + min over the box of (c - B' lambda^)' x, lambda^ the
      * multipliers (solved afresh: the updates drift) clamped to their signs: any such lambda
      * bounds the optimum from below */
     {
-        memcpy(y, cost, sizeof(double) * (size_t)n);
-        memset(y + n, 0, sizeof(double) * PAD);
-        solve_t(&F, y);
+        multipliers(&F, cost, y);
         memcpy(res, cost, sizeof(double) * (size_t)n);
         memset(res + n, 0, sizeof(double) * PAD);
         double dual = 0.0;
