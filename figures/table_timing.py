@@ -1,8 +1,9 @@
 """Table: the paper's timing result, measured on this machine.
 
 LP total (obstacle filter + jerk filter + LP solve) with the share spent in the pre-filters
-(with the default solver and with ``banded_ipm``), QP (likewise) and NLP; the median of ``RUNS`` repeated solves after a warm-up (the one-off CasADi build is
-excluded and reported separately). The NLP starts from the LP's solution (its default), whose
+(with the default solver, jerkplan's ``banded_simplex``, beside HiGHS's simplex and
+``banded_ipm``), QP (PIQP and ``banded_ipm``) and NLP; the median of ``RUNS`` repeated solves
+after a warm-up (the one-off CasADi build is excluded and reported separately). The NLP starts from the LP's solution (its default), whose
 time is included in its total. Machine and versions are written beside the table.
 """
 
@@ -27,9 +28,16 @@ MACHINE_COLUMNS = ("platform", "cpu_count", "python", "numpy", "casadi")
 def main(out_dir: str | Path | None = None, runs: int = RUNS) -> list[Path]:
     problem = load_scenario(SCENARIO)
     rows = timing_table(problem, ("lp", "qp", "nlp"), runs=runs, warmup=WARMUP)
-    if SOLVERS["banded_ipm"].available():  # jerkplan's structure-exploiting solver, beside the defaults
-        rows.insert(1, time_solves(problem, "lp", runs=runs, warmup=WARMUP, solver="banded_ipm"))
-        rows.insert(3, time_solves(problem, "qp", runs=runs, warmup=WARMUP, solver="banded_ipm"))
+    # beside the defaults: the other LP solvers of interest (HiGHS's simplex, the established
+    # reference; jerkplan's interior point) and banded_ipm for the QP, where installed
+    lp_rows = [r for r in rows if r["formulation"] == "lp"]
+    for sname in ("highspy", "banded_ipm"):
+        if SOLVERS[sname].available() and all(r["solver"] != sname for r in lp_rows):
+            lp_rows.append(time_solves(problem, "lp", runs=runs, warmup=WARMUP, solver=sname))
+    qp_rows = [r for r in rows if r["formulation"] == "qp"]
+    if SOLVERS["banded_ipm"].available() and all(r["solver"] != "banded_ipm" for r in qp_rows):
+        qp_rows.append(time_solves(problem, "qp", runs=runs, warmup=WARMUP, solver="banded_ipm"))
+    rows = lp_rows + qp_rows + [r for r in rows if r["formulation"] == "nlp"]
     env = machine_info()
     for row in rows:
         row.update({k: env[k] for k in MACHINE_COLUMNS})

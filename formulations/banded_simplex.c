@@ -543,6 +543,12 @@ long banded_dual_simplex(long n, long m, const long *start, const double *coef, 
         cert_out[1] = 1.0 + fabs(pobj);
         cert_out[2] = pobj;
         if (!(gap <= gap_tol * cert_out[1])) it = -6;
+        /* a vertex coordinate that rounding left a hair inside its bound goes onto it: b = 1e-17
+         * next to a stop would read as v = 3e-9 m/s (its rows move by ~1e-13, far within tol) */
+        for (long j = 0; j < n; ++j) {
+            if (fabs(x[j] - lx[j]) <= 1e-13 * (1.0 + fabs(lx[j]))) x[j] = lx[j];
+            else if (fabs(x[j] - ux[j]) <= 1e-13 * (1.0 + fabs(ux[j]))) x[j] = ux[j];
+        }
     }
 
 out:

@@ -119,7 +119,7 @@ class FilteredLP(Formulation):
     name = "lp"
     description = "filtered LP (paper eq. 16): obstacle filter + jerk filter + linearised jerk"
     klass = "lp"
-    solvers = ("highspy", "banded_ipm", "banded_simplex", "highs", "piqp", "clp", "qpoases")
+    solvers = ("banded_simplex", "highspy", "banded_ipm", "highs", "piqp", "clp", "qpoases")
     defaults = {"objective": "sum_b", "warm_start": False}
 
     def _compile(self, n: int, spec: SolverSpec, solver_options: Mapping[str, Any]):

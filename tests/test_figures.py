@@ -47,9 +47,11 @@ def test_timing_table(tmp_path):
     rows = list(csv.DictReader((tmp_path / "table_timing.csv").open()))
     from formulations import SOLVERS
 
-    extra = ["banded_ipm"] if SOLVERS["banded_ipm"].available() else []
+    native = SOLVERS["banded_ipm"].available()  # jerkplan's C solvers compile here (or none does)
+    lp = ["banded_simplex", "highspy", "banded_ipm"] if native else ["highspy"]
+    qp = ["piqp", "banded_ipm"] if native else ["piqp"]
     assert [(r["formulation"], r["solver"]) for r in rows] == \
-        [("lp", s) for s in ["highspy", *extra]] + [("qp", s) for s in ["piqp", *extra]] + [("nlp", "ipopt")]
+        [("lp", s) for s in lp] + [("qp", s) for s in qp] + [("nlp", "ipopt")]
     for r in rows:
         assert r["status"] == "solved"
         assert float(r["median_total_ms"]) > 0
