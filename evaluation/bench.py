@@ -323,7 +323,7 @@ def time_breakdown(runs: int = 30, scenario: str = "normal") -> list[dict[str, A
     LP (highspy): the two filters, the assembly of the LP's numbers, the HiGHS call from the
     slack basis (with its simplex iterations) and the same call re-solved from its own optimal
     basis (0 iterations: what any HiGHS call costs); their difference over the iterations is
-    the cost of one iteration. NLP (Ipopt): the LP start, the Ipopt call, its iterations and
+    the cost of one iteration; the same three for ``banded_simplex``. NLP (Ipopt): the LP start, the Ipopt call, its iterations and
     the share of CasADi's function evaluations in it (Ipopt's own linear algebra is the rest).
     """
     from formulations import FORMULATIONS, SOLVERS, solve
@@ -362,6 +362,24 @@ def time_breakdown(runs: int = 30, scenario: str = "normal") -> list[dict[str, A
              "0 iterations: the fixed cost of a HiGHS call (bounds in, factorisation, solution out)")
         if k:
             part("lp", "one simplex iteration", (med(cold) - med(floor)) / k, "(slack basis - optimal basis) / iterations")
+    if SOLVERS["banded_simplex"].available():  # the same parts for jerkplan's dual simplex
+        lp = FORMULATIONS["lp"]
+        program, _ = lp.compiled(problem.n, lp.spec("banded_simplex"), None)
+        _, jf, _ = prefilter(problem)
+        pval, lbx, ubx, lbg, ubg = lp_numbers(problem, np.asarray(jf.v))
+        cold, floor, iters = [], [], []
+        for _ in range(runs + 1):
+            o = program.solve(pval, lbg, ubg, lbx, ubx)
+            cold.append(o.solve_time)
+            iters.append(o.iterations)
+            floor.append(program.solve(pval, lbg, ubg, lbx, ubx, warm=True).solve_time)
+        k = int(np.median(iters))
+        part("lp", "banded_simplex, from the bounds' basis", med(cold), f"{k} dual simplex iterations")
+        part("lp", "banded_simplex, from its optimal basis", med(floor),
+             "0 iterations: the fixed cost of a call (bounds in, one factorisation, certificate, solution out)")
+        if k:
+            part("lp", "one banded_simplex iteration", (med(cold) - med(floor)) / k,
+                 "(bounds' basis - optimal basis) / iterations")
     if SOLVERS["ipopt"].available():
         nlp = FORMULATIONS["nlp"]
         program, _ = nlp.compiled(problem.n, nlp.spec("ipopt"), None)

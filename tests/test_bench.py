@@ -114,6 +114,10 @@ def test_time_breakdown_parts_add_up():
     assert floor["median_ms"] < cold["median_ms"]
     assert int(cold["note"].split()[0]) > 100  # the normal scenario needs ~250 dual simplex iterations
     assert 0 < parts[("lp", "one simplex iteration")]["median_ms"] < 0.1
+    if ("lp", "banded_simplex, from its optimal basis") in parts:  # compiled here
+        spx_floor = parts[("lp", "banded_simplex, from its optimal basis")]["median_ms"]
+        assert spx_floor < parts[("lp", "banded_simplex, from the bounds' basis")]["median_ms"]
+        assert int(parts[("lp", "banded_simplex, from the bounds' basis")]["note"].split()[0]) > 100
     call = parts[("nlp", "Ipopt call")]["median_ms"]
     assert 0 < parts[("nlp", "of which CasADi function evaluations")]["median_ms"] < call
 
