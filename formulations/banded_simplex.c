@@ -36,9 +36,11 @@
  * the optimum.
  *
  * Returns the iteration count (>= 0) when optimal, -1 at the iteration limit, -2 when the
- * problem is infeasible (no multiplier bounds the dual ray of a violated constraint: a Farkas
- * certificate), -3 on a (numerically) singular basis, -5 when no cold start exists (a cost
- * pushes a column towards an infinite bound), -6 when the gap cannot be certified.
+ * problem is infeasible (no multiplier bounds the dual ray of a violated constraint, and the
+ * ray's Farkas certificate checks out in interval sums), -3 on a (numerically) singular basis
+ * or a ray that does not prove infeasibility, -5 when no cold start exists (a cost
+ * pushes a column towards an infinite bound), -6 when the gap cannot be certified, -7 when a
+ * ray that the ratio test found unbounded does not prove infeasibility in interval sums.
  * basis[0 .. n-1] and side[0 .. n+m-1] are the starting basis on entry (basis[0] < 0: cold)
  * and the final basis on return; flags[0] is set to 1 when a warm start was used.
  * cert_out[0..2]: certified gap, its scale 1 + |c'x|, c'x.
@@ -286,6 +288,49 @@ static void multipliers(const Factor *F, const double *cost, double *y)
     solve_t(F, y, &lo, &hi);
 }
 
+/* Does rho (a_q = B' rho, the ray of the violated constraint q entering at side s) prove
+ * infeasibility? For every x in the box, a_q'x = sum_r rho_r a_{W[r]}'x + (a_q - B' rho)'x, and
+ * each a_{W[r]}'x lies within that constraint's bounds: if the range of the right side over
+ * those bounds misses q's bounds (widened by tol), no x meets all of them. This checks the
+ * ratio test's verdict with interval sums instead of trusting its pivot tolerance. */
+static int farkas(const LP *P, const long *W, const Factor *F, const double *rho, long rlo, long rhi, long q,
+                  int s, const double *lx, const double *ux, double *res, double tol)
+{
+    double lo_sum = 0.0, hi_sum = 0.0;
+    const long f = P->f[q];
+    long c0 = f, c1 = f + 2;
+    for (long r = rlo; r <= rhi; ++r) {
+        const double p = rho[r];
+        if (p == 0.0) continue;
+        const long k = W[r];
+        const double a = p * P->lo[k], b = p * P->hi[k];
+        lo_sum += a < b ? a : b;
+        hi_sum += a < b ? b : a;
+        if (P->f[k] < c0) c0 = P->f[k];
+        if (P->f[k] + 2 > c1) c1 = P->f[k] + 2;
+    }
+    if (!isfinite(lo_sum) || !isfinite(hi_sum)) return 0;
+    /* the residual a_q - B' rho over the columns involved, charged at the box's extremes */
+    if (c1 > F->n - 1) c1 = F->n - 1;
+    for (long j = c0; j <= c1; ++j) res[j] = 0.0;
+    for (int t = 0; t < 3; ++t)
+        if (f + t <= c1) res[f + t] += P->w[3 * q + t];
+    for (long r = rlo; r <= rhi; ++r) {
+        if (rho[r] == 0.0) continue;
+        const long k = W[r];
+        for (int t = 0; t < 3; ++t)
+            if (P->f[k] + t <= c1) res[P->f[k] + t] -= rho[r] * P->w[3 * k + t];
+    }
+    double slack = 0.0;
+    for (long j = c0; j <= c1; ++j) {
+        const double xm = fabs(lx[j]) > fabs(ux[j]) ? fabs(lx[j]) : fabs(ux[j]);
+        slack += fabs(res[j]) * xm;
+        res[j] = 0.0;
+    }
+    if (!isfinite(slack)) return 0;
+    return s == SIDE_L ? hi_sum + slack < P->lo[q] - tol : lo_sum - slack > P->hi[q] + tol;
+}
+
 long banded_dual_simplex_work(long n, long m) { return 26 * (n + PAD) + 9 * (n + m) + 64; }
 long banded_dual_simplex_iwork(long n, long m) { return 3 * (n + PAD) + 2 * (n + m) + n + 16; }
 
@@ -442,8 +487,8 @@ long banded_dual_simplex(long n, long m, const long *start, const double *coef, 
                 if (t < tmax) tmax = t;
             }
         }
-        if (!isfinite(tmax)) {
-            it = -2; /* nothing bounds the ray: the dual is unbounded, the primal infeasible */
+        if (!isfinite(tmax)) { /* nothing bounds the ray: the dual is unbounded, the primal infeasible */
+            it = farkas(&P, W, &F, rho, rlo, rhi, enter, s, lx, ux, res, tol) ? -2 : -7;
             goto out;
         }
         long leave = -1;

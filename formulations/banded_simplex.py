@@ -42,6 +42,7 @@ _FAILURES = {
     -3: "the basis became numerically singular",
     -5: "no cold start: a cost pushes a column towards an infinite bound",
     -6: "the dual bound does not certify the gap",
+    -7: "a dual ray that rounding keeps from proving infeasibility (no verdict: another solver can tell)",
 }
 
 
