@@ -235,6 +235,16 @@ static void solve_t(const Factor *F, double *v, long *lo, long *hi)
     *hi = high;
 }
 
+/* Does the basic constraint at side sd limit the ray (entering side s, rho_r)? Its multiplier
+ * keeps its sign while dd - t alpha >= 0: alpha the rate, dd the multiplier's distance from 0 */
+static int binding(int sd, int s, double rho_r, double y_r, double ptol, double *alpha, double *dd)
+{
+    if (sd == SIDE_E) return 0;
+    *alpha = sd == SIDE_L ? s * rho_r : -s * rho_r;
+    *dd = sd == SIDE_L ? y_r : -y_r;
+    return *alpha > ptol;
+}
+
 /* the sort key of constraint q: its first column, then its number */
 static long key_of(const LP *P, long q) { return P->f[q] * P->nc + q; }
 
@@ -476,35 +486,23 @@ long banded_dual_simplex(long n, long m, const long *start, const double *coef, 
         for (long r = rlo; r <= rhi; ++r)
             if (fabs(rho[r]) > rmax) rmax = fabs(rho[r]);
         const double ptol = 1e-9 * (rmax > 1.0 ? rmax : 1.0);
-        double tmax = INFINITY;
-        for (long r = rlo; r <= rhi; ++r) {
-            const int sd = side[W[r]];
-            if (sd == SIDE_E) continue;
-            const double alpha = sd == SIDE_L ? s * rho[r] : -s * rho[r];
-            if (alpha > ptol) {
-                const double dd = sd == SIDE_L ? y[r] : -y[r];
-                const double t = (dd + dtol) / alpha;
-                if (t < tmax) tmax = t;
-            }
-        }
+        double tmax = INFINITY, alpha, dd;
+        for (long r = rlo; r <= rhi; ++r)
+            if (binding(side[W[r]], s, rho[r], y[r], ptol, &alpha, &dd) && (dd + dtol) / alpha < tmax)
+                tmax = (dd + dtol) / alpha; /* pass 1: the step the relaxed signs allow */
         if (!isfinite(tmax)) { /* nothing bounds the ray: the dual is unbounded, the primal infeasible */
             it = farkas(&P, W, &F, rho, rlo, rhi, enter, s, lx, ux, res, tol) ? -2 : -7;
             goto out;
         }
         long leave = -1;
         double best = 0.0, step = 0.0;
-        for (long r = rlo; r <= rhi; ++r) {
-            const int sd = side[W[r]];
-            if (sd == SIDE_E) continue;
-            const double alpha = sd == SIDE_L ? s * rho[r] : -s * rho[r];
-            if (alpha > ptol) {
-                const double dd = sd == SIDE_L ? y[r] : -y[r];
-                const double t = (dd > 0.0 ? dd : 0.0) / alpha;
-                if (t <= tmax && alpha > best) {
-                    best = alpha;
-                    leave = r;
-                    step = t;
-                }
+        for (long r = rlo; r <= rhi; ++r) { /* pass 2: within it, the largest pivot */
+            if (!binding(side[W[r]], s, rho[r], y[r], ptol, &alpha, &dd)) continue;
+            const double t = (dd > 0.0 ? dd : 0.0) / alpha;
+            if (t <= tmax && alpha > best) {
+                best = alpha;
+                leave = r;
+                step = t;
             }
         }
 

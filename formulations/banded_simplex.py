@@ -151,10 +151,9 @@ class BandedSimplexProgram:
             self.max_iter, self.tol, self.gap_tol, a["basis"], a["side"], a["x"], a["lam"], a["cert"],
             a["work"], a["iwork"], a["flags"])
         gap, size, objective = ws["cert"].tolist()
-        self.warm_started = bool(ws["flags"][0])
         if it >= 0:
             self._basis, self._side = ws["basis"].copy(), ws["side"].copy()
-            start = "warm" if self.warm_started else "cold"
+            start = "warm" if ws["flags"][0] else "cold"
             return self._output(ws["x"].copy(), f"optimal (certified relative gap {gap / size:.1e}, {start} start)",
                                 it, t0, objective)
         self._basis = None
