@@ -423,7 +423,12 @@ long banded_dual_simplex(long n, long m, const long *start, const double *coef, 
             if (lo[q] == hi[q]) side[q] = SIDE_E;
             else if (side[q] == SIDE_E) side[q] = y[r] >= 0.0 ? SIDE_L : SIDE_U;
             if ((side[q] == SIDE_L && !isfinite(lo[q])) || (side[q] == SIDE_U && !isfinite(hi[q]))) warm = 0;
-            if ((side[q] == SIDE_L && y[r] < -dtol) || (side[q] == SIDE_U && y[r] > dtol)) warm = 0;
+            /* a multiplier of the wrong sign: hold the constraint at its other bound instead (the
+             * dual simplex then repairs the primal side), as a dual simplex puts each boxed
+             * nonbasic variable at the bound its reduced cost asks for */
+            if (side[q] == SIDE_L && y[r] < -dtol) side[q] = isfinite(hi[q]) ? SIDE_U : 0;
+            else if (side[q] == SIDE_U && y[r] > dtol) side[q] = isfinite(lo[q]) ? SIDE_L : 0;
+            if (side[q] == 0) warm = 0;
         }
     }
     if (!warm) { /* cold: every column at the bound its cost pushes it to */
@@ -586,11 +591,16 @@ long banded_dual_simplex(long n, long m, const long *start, const double *coef, 
         cert_out[1] = 1.0 + fabs(pobj);
         cert_out[2] = pobj;
         if (!(gap <= gap_tol * cert_out[1])) it = -6;
-        /* a vertex coordinate that rounding left a hair inside its bound goes onto it: b = 1e-17
-         * next to a stop would read as v = 3e-9 m/s (its rows move by ~1e-13, far within tol) */
+        /* a vertex coordinate that rounding left a hair inside its bound goes onto it: b = 2e-13
+         * at a start from rest would read as v = 4e-7 m/s (the rounding of the solve scales with
+         * the largest coordinate; the rows move by ~1e-12, far within tol) */
+        double xmax = 0.0;
+        for (long j = 0; j < n; ++j)
+            if (fabs(x[j]) > xmax) xmax = fabs(x[j]);
+        const double snap = 1e-12 * (1.0 + xmax);
         for (long j = 0; j < n; ++j) {
-            if (fabs(x[j] - lx[j]) <= 1e-13 * (1.0 + fabs(lx[j]))) x[j] = lx[j];
-            else if (fabs(x[j] - ux[j]) <= 1e-13 * (1.0 + fabs(ux[j]))) x[j] = ux[j];
+            if (fabs(x[j] - lx[j]) <= snap) x[j] = lx[j];
+            else if (fabs(x[j] - ux[j]) <= snap) x[j] = ux[j];
         }
     }
 

@@ -51,10 +51,11 @@ def test_warm_replan_equals_a_cold_solve_in_few_pivots(name):
     assert again.iterations == 0 and np.array_equal(again.b, warm.b)
 
 
-def test_a_basis_that_is_no_longer_dual_feasible_is_not_used():
-    """Warm starts check the kept basis against the new numbers: with the cost reversed
-    (minimise progress) the old optimum's multipliers have the wrong signs, so it starts cold
-    and still finds the optimum (here b = 0 wherever the dynamics allow: HiGHS's objective)."""
+def test_a_kept_basis_with_wrong_signed_multipliers_is_repaired_or_refused():
+    """Warm starts check the kept basis against the new numbers. With the cost reversed
+    (minimise progress) the old optimum's multipliers have the wrong signs: each such constraint
+    is held at its other bound instead (all are boxed), and the dual simplex goes on from there
+    to HiGHS's optimum. A kept basis that is not a basis (a constraint twice) starts cold."""
     from formulations.lp import lp_numbers, prefilter
 
     p = load_scenario("normal")
@@ -67,9 +68,12 @@ def test_a_basis_that_is_no_longer_dual_feasible_is_not_used():
     reverse = pval.copy()
     reverse[p.n:] *= -1.0  # the weights w of -sum w b
     out = program.solve(reverse, lbg, ubg, lbx, ubx, warm=True)
-    assert out.success and "cold start" in out.return_status, out.return_status
+    assert out.success and "warm start" in out.return_status, out.return_status
     ref = ref_program.solve(reverse, lbg, ubg, lbx, ubx)
     np.testing.assert_allclose(out.objective, ref.objective, rtol=1e-10)
+    program._basis[1] = program._basis[0]  # not n distinct constraints any more
+    out = program.solve(pval, lbg, ubg, lbx, ubx, warm=True)
+    assert out.success and "cold start" in out.return_status, out.return_status
     # a slightly different grid keeps the basis usable: warm, and the cold optimum
     q = p.replace(s=p.s * 1.01)
     solve(p, "lp", solver="banded_simplex", warm_start=True)
