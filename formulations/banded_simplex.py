@@ -32,7 +32,6 @@ from .conic import ConicOutput
 from .solvers import SolverSpec
 
 _SOURCE = Path(__file__).with_name("banded_simplex.c")
-_LIB: list = []
 _NO_DUALS = np.empty(0)
 _C_LONG = f"i{ctypes.sizeof(ctypes.c_long)}"
 
@@ -46,18 +45,17 @@ _FAILURES = {
 }
 
 
+_P, _L, _D = ctypes.c_void_p, ctypes.c_long, ctypes.c_double
+_SIGNATURES = {
+    "banded_dual_simplex": ([_L, _L, _P, _P, _P, _P, _P, _P, _P, _L, _D, _D, _P, _P, _P, _P, _P, _P, _P, _P], _L),
+    "banded_dual_simplex_work": ([_L, _L], _L),
+    "banded_dual_simplex_iwork": ([_L, _L], _L),
+}
+
+
 def library():
-    """The compiled C solver, or ``None`` (no C compiler here)."""
-    if not _LIB:
-        lib = native.load_library(_SOURCE)
-        if lib is not None:
-            p, lg, d = ctypes.c_void_p, ctypes.c_long, ctypes.c_double
-            lib.banded_dual_simplex.argtypes = [lg, lg, p, p, p, p, p, p, p, lg, d, d, p, p, p, p, p, p, p, p]
-            lib.banded_dual_simplex.restype = lg
-            lib.banded_dual_simplex_work.argtypes = lib.banded_dual_simplex_iwork.argtypes = [lg, lg]
-            lib.banded_dual_simplex_work.restype = lib.banded_dual_simplex_iwork.restype = lg
-        _LIB.append(lib)
-    return _LIB[0]
+    """The compiled C solver's functions by name, or ``None`` (no C compiler here)."""
+    return native.functions(_SOURCE, _SIGNATURES)
 
 
 def available() -> bool:
@@ -121,8 +119,8 @@ class BandedSimplexProgram:
         self._g0 = np.asarray(g0, dtype=float).ravel()
         ws = {"coef": np.ascontiguousarray(coef), "cost": new_cost, "lr": np.zeros(m), "ur": np.zeros(m),
               "lx": np.zeros(n), "ux": np.zeros(n), "x": np.zeros(n), "lam": np.zeros(n + m),
-              "cert": np.zeros(3), "work": np.zeros(lib.banded_dual_simplex_work(n, m)),
-              "iwork": np.zeros(lib.banded_dual_simplex_iwork(n, m), dtype=_C_LONG),
+              "cert": np.zeros(3), "work": np.zeros(lib["banded_dual_simplex_work"](n, m)),
+              "iwork": np.zeros(lib["banded_dual_simplex_iwork"](n, m), dtype=_C_LONG),
               "basis": np.full(n, -1, dtype=_C_LONG), "side": np.zeros(n + m, dtype=np.int8),
               "flags": np.zeros(2, dtype=_C_LONG), "start": self._start}
         ws["addr"] = {k: v.ctypes.data for k, v in ws.items() if isinstance(v, np.ndarray)}
@@ -146,7 +144,7 @@ class BandedSimplexProgram:
         else:
             ws["basis"][0] = -1
         a = ws["addr"]
-        it = library().banded_dual_simplex(
+        it = library()["banded_dual_simplex"](
             self.n_x, self.n_g, a["start"], a["coef"], a["cost"], a["lr"], a["ur"], a["lx"], a["ux"],
             self.max_iter, self.tol, self.gap_tol, a["basis"], a["side"], a["x"], a["lam"], a["cert"],
             a["work"], a["iwork"], a["flags"])

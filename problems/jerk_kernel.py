@@ -47,15 +47,13 @@ def load():
     return fn
 
 
+_P, _D = ctypes.c_void_p, ctypes.c_double
+_SIGNATURE = {"jerk_passes": ([ctypes.c_long, _P, _P, _D, _D, _P, _P, _P, _P, _P, _P, _P, _P, _P, _P], None)}
+
+
 def _load():
-    lib = native.load_library(_SOURCE)
-    fn = None
-    if lib is not None:
-        fn = lib.jerk_passes
-        p, d = ctypes.c_void_p, ctypes.c_double
-        fn.argtypes = [ctypes.c_long, p, p, d, d, p, p, p, p, p, p, p, p, p, p]
-        fn.restype = None
-    if fn is None and backend() == "c":
+    fns = native.functions(_SOURCE, _SIGNATURE)
+    if fns is None and backend() == "c":
         raise SolverUnavailableError("JERKPLAN_JERK_KERNEL=c but the C jerk kernel could not be compiled "
                                      "(no C compiler found, or it failed)")
-    return fn
+    return None if fns is None else fns["jerk_passes"]

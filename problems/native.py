@@ -1,6 +1,7 @@
 """Small C sources of jerkplan, compiled once per machine and loaded with :mod:`ctypes`.
 
-:func:`load_library` compiles a source file with the system C compiler (``$CC``, else Python's
+:func:`functions` returns the named C functions of a source with their signatures set (once
+per process); :func:`load_library` compiles a source file with the system C compiler (``$CC``, else Python's
 own ``CC``, else ``cc``) into a per-user cache (``$JERKPLAN_CACHE``, else
 ``$XDG_CACHE_HOME/jerkplan`` or ``~/.cache/jerkplan``), keyed by a hash of the source, the flags
 and the platform, and returns the loaded library, or ``None`` when there is no compiler or the
@@ -76,3 +77,24 @@ def load_library(source: Path) -> ctypes.CDLL | None:
     except OSError:  # unreadable cache, a library for another platform, ...
         pass
     return None
+
+
+_FUNCTIONS: dict[tuple[Path, tuple], dict | None] = {}
+
+
+def functions(source: Path, signatures: dict[str, tuple[list, object]]) -> dict | None:
+    """The functions of ``source`` named in ``signatures`` (``name: (argtypes, restype)``) with
+    their ctypes signatures set, or ``None`` when the library cannot be built or loaded. One
+    load per source and process."""
+    key = (Path(source), tuple(signatures))
+    if key not in _FUNCTIONS:
+        lib = load_library(Path(source))
+        found = None
+        if lib is not None:
+            found = {}
+            for name, (argtypes, restype) in signatures.items():
+                fn = getattr(lib, name)
+                fn.argtypes, fn.restype = argtypes, restype
+                found[name] = fn
+        _FUNCTIONS[key] = found
+    return _FUNCTIONS[key]

@@ -120,21 +120,14 @@ _SILENT = contextlib.nullcontext()
 
 
 _KERNEL_SOURCE = Path(__file__).with_name("obstacle_kernel.c")
-_KERNEL: list = []
+_P, _D, _L = ctypes.c_void_p, ctypes.c_double, ctypes.c_long
+_KERNEL_SIGNATURE = {"obstacle_filter": ([_L, _P, _P, _L, _P, _P, _P, _P, _P, _D, _D, _P, _P, _P, _P], None)}
 
 
 def _kernel():
     """The C loop (``obstacle_kernel.c``, :mod:`problems.native`), or ``None`` without a compiler."""
-    if not _KERNEL:
-        lib = native.load_library(_KERNEL_SOURCE)
-        fn = None
-        if lib is not None:
-            fn = lib.obstacle_filter
-            p, d = ctypes.c_void_p, ctypes.c_double
-            fn.argtypes = [ctypes.c_long, p, p, ctypes.c_long, p, p, p, p, p, d, d, p, p, p, p]
-            fn.restype = None
-        _KERNEL.append(fn)
-    return _KERNEL[0]
+    fns = native.functions(_KERNEL_SOURCE, _KERNEL_SIGNATURE)
+    return None if fns is None else fns["obstacle_filter"]
 
 
 def velocity_limit_filter(problem: Problem) -> ObstacleFilterResult:

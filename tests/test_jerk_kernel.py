@@ -60,6 +60,7 @@ def test_c_kernel_random_limits_and_repeated_grids(monkeypatch):
 
 def test_without_a_compiler_the_filter_runs_on_casadi(monkeypatch, tmp_path):
     monkeypatch.setattr(jerk_kernel, "_loaded", {})
+    monkeypatch.setattr(native, "_FUNCTIONS", {})  # load again: the cache directory is new
     monkeypatch.setenv("JERKPLAN_CACHE", str(tmp_path))
     monkeypatch.setenv("CC", "/nonexistent/cc")
     monkeypatch.setenv("JERKPLAN_JERK_KERNEL", "auto")
@@ -80,6 +81,7 @@ def test_without_a_compiler_the_filter_runs_on_casadi(monkeypatch, tmp_path):
 @pytest.mark.skipif(native.compiler() is None, reason="no C compiler on this machine")
 def test_kernel_is_compiled_once_into_the_cache(monkeypatch, tmp_path):
     monkeypatch.setattr(jerk_kernel, "_loaded", {})
+    monkeypatch.setattr(native, "_FUNCTIONS", {})  # load again: the cache directory is new
     monkeypatch.setenv("JERKPLAN_CACHE", str(tmp_path))
     monkeypatch.setenv("JERKPLAN_JERK_KERNEL", "auto")
     assert jerk_kernel.load() is not None
