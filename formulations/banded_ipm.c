@@ -1,26 +1,35 @@
 /* A primal-dual interior-point method (Mehrotra predictor-corrector) for linear programs and
  * convex quadratic programs
  *
- *     min c'x + x'Hx / 2   s.t.   lr <= M x <= ur,   lx <= x <= ux,
+ *     min c'x + x'Hx / 2 + sum_k ws_k dist((M x)_k, [lr_k, ur_k])   s.t.   lx <= x <= ux,
  *
  * whose rows each touch at most three consecutive columns (row k: columns start[k] ..
- * start[k] + 2, coefficients coef[3k .. 3k+2]). The filtered LP in b alone is of this form
- * (first and second differences of b), and H, when given, is pentadiagonal too (the QP's
- * pseudo-jerk penalty in b), so the normal equations (H + Sx + M' Ss M) dx = r are
- * pentadiagonal and each iteration is a banded Cholesky factorisation: O(n) work.
+ * start[k] + 2, coefficients coef[3k .. 3k+2]). Rows with ws_k = 0 (or ws == NULL) are hard,
+ * lr_k <= (M x)_k <= ur_k; rows with ws_k > 0 are soft: their violation costs ws_k per unit (an
+ * L1 penalty: lp_soft's elastic rows). The filtered LP in b alone is of this form (first and
+ * second differences of b), and H, when given, is pentadiagonal too (the QP's pseudo-jerk
+ * penalty in b), so the normal equations (H + Sx + M' Ss M) dx = r are pentadiagonal and each
+ * iteration is a banded Cholesky factorisation: O(n) work.
  *
  * Row activities s are variables tied by M x - s = 0 (allowed to be violated until
  * convergence: an infeasible-start method), so x and s only need to be strictly inside their
- * bounds. Infinite bounds are given as +-HUGE_VAL; columns with lx == ux are fixed (no barrier,
- * dx = 0); rows with lr == ur are not supported (the caller eliminates them).
+ * bounds. A soft row has two slack columns of its own, M x - s - p + q = 0 with p, q >= 0 at
+ * cost ws_k (p where ur_k is finite, q where lr_k is finite); they touch that one row only, so
+ * eliminating them per iteration just puts them in series with s in that row's barrier weight,
+ * 1 / Ss_k = 1 / Ss_s + p / z_p + q / z_q, and the band is that of the hard problem. Infinite
+ * bounds are given as +-HUGE_VAL; columns with lx == ux are fixed (no barrier, dx = 0); rows
+ * with lr == ur are not supported (the caller eliminates them).
  *
- * Converged means: rows and bounds hold to tol (relative to the size of the bounds) and a dual
- * bound certifies c'x within gap_tol (relative to 1 + |c'x|) of the optimum; see the loop.
- * Returns the iteration count (>= 0) on convergence, -1 when the iteration limit is reached,
- * -2 when the iterates diverge or no direction is left (infeasible or unbounded problems, or
- * a gap the rounding errors do not let the dual bound close). On return x holds the last
- * iterate, y the row multipliers and cert_out[0..2] the certified gap c'x + x'Hx/2 - D, the size
- * of the objective's terms it is relative to, and the objective itself (of the last point judged).
+ * Converged means: the hard rows and bounds hold to tol (relative to the size of the bounds)
+ * and a dual bound certifies the objective (with the soft rows' penalty at x itself, free
+ * below the rounding of a row's value: 8 ulps of its terms) within
+ * gap_tol (relative to 1 + |objective|) of the optimum; see the loop. Returns the iteration
+ * count (>= 0) on convergence, -1 when the iteration limit is reached, -2 when the iterates
+ * diverge or no direction is left (infeasible or unbounded problems, or a gap the rounding
+ * errors do not let the dual bound close). On return x holds the last iterate, y the row
+ * multipliers and cert_out[0..2] the certified gap (objective - D), the size of the
+ * objective's terms it is relative to, and the objective itself (of the last point judged).
+ * loose: start the soft rows' slacks at 1 instead of 1 / ws_k (rows expected to be violated).
  */
 #include <math.h>
 #include <stdio.h>
@@ -28,6 +37,24 @@
 #include <string.h>
 
 #define ETA 0.995 /* fraction of the step to the boundary */
+
+/* Near the optimum the normal equations are solved in extended precision where the C compiler
+ * has it (x87's 64-bit mantissa): there the barrier weights of active rows reach ~1e12 and the
+ * rows are second differences of b with coefficients ~v / ds^2, so the step of the row
+ * multipliers, dy = Ss (-rp - M dx), magnifies the rounding of dx in double precision into a
+ * dual residual (~1e-6 at N = 3000 on a 30 m road) that keeps the dual bound from closing the
+ * gap; 11 more bits push that wall to N = 10 000 .. 12 000 there (and take the LP's N = 3000
+ * and 10 000 from "failed" to certified). It costs ~30 % per iteration, so it is switched on only once
+ * the dual residual stalls near the optimum. Elsewhere (long double == double, or a slow
+ * software quad) this is plain double. */
+#include <float.h>
+#if LDBL_MANT_DIG == 64
+typedef long double real;
+#define SQRT sqrtl
+#else
+typedef double real;
+#define SQRT sqrt
+#endif
 
 typedef struct {
     long n, m;
@@ -42,6 +69,19 @@ static void mul(const Rows *R, const double *v, double *out)
         const long j = R->start[k];
         const double *c = R->coef + 3 * k;
         double acc = c[0] * v[j];
+        if (c[1] != 0.0) acc += c[1] * v[j + 1];
+        if (c[2] != 0.0) acc += c[2] * v[j + 2];
+        out[k] = acc;
+    }
+}
+
+/* out = M v for a vector in the solve's precision */
+static void mul_r(const Rows *R, const real *v, real *out)
+{
+    for (long k = 0; k < R->m; ++k) {
+        const long j = R->start[k];
+        const double *c = R->coef + 3 * k;
+        real acc = c[0] * v[j];
         if (c[1] != 0.0) acc += c[1] * v[j + 1];
         if (c[2] != 0.0) acc += c[2] * v[j + 2];
         out[k] = acc;
@@ -64,6 +104,76 @@ static void mul_t(const Rows *R, const double *v, double *out)
 /* Banded Cholesky of N = H + diag(sx) + M' diag(ss) M, stored as d (diagonal), e1 (j, j-1), e2 (j, j-2),
  * overwritten by the factor L (d: its diagonal). Fixed columns become identity rows. */
 static void factor(const Rows *R, const double *sx, const double *ss, const unsigned char *fixed,
+                   const double *h0, const double *h1, const double *h2, real *d, real *e1, real *e2)
+{
+    const long n = R->n;
+    for (long j = 0; j < n; ++j) { /* H + Sx, then + M' Ss M */
+        d[j] = sx[j] + h0[j];
+        e1[j] = h1[j];
+        e2[j] = h2[j];
+    }
+    for (long k = 0; k < R->m; ++k) {
+        const long j = R->start[k];
+        const double *c = R->coef + 3 * k;
+        const real w = ss[k];
+        d[j] += w * c[0] * c[0];
+        if (c[1] != 0.0) {
+            d[j + 1] += w * c[1] * c[1];
+            e1[j + 1] += w * c[1] * c[0];
+        }
+        if (c[2] != 0.0) {
+            d[j + 2] += w * c[2] * c[2];
+            e1[j + 2] += w * c[2] * c[1];
+            e2[j + 2] += w * c[2] * c[0];
+        }
+    }
+    for (long j = 0; j < n; ++j)
+        if (fixed[j]) {
+            d[j] = 1.0;
+            e1[j] = 0.0;
+            e2[j] = 0.0;
+            if (j + 1 < n) e1[j + 1] = 0.0;
+            if (j + 2 < n) e2[j + 2] = 0.0;
+        }
+    real dmax = 0.0;
+    for (long j = 0; j < n; ++j)
+        if (d[j] > dmax) dmax = d[j];
+    const real tiny = 1e-30 * (dmax > 1.0 ? dmax : 1.0);
+    /* d becomes the inverse of L's diagonal: one division per column, the rest multiplies */
+    for (long j = 0; j < n; ++j) {
+        real l2 = 0.0, l1 = 0.0;
+        if (j >= 2) l2 = e2[j] * d[j - 2];
+        if (j >= 1) l1 = (e1[j] - (j >= 2 ? l2 * e1[j - 1] : 0.0)) * d[j - 1];
+        real piv = d[j] - l1 * l1 - l2 * l2;
+        /* a tiny pivot (a direction with no curvature left): skip it, as LP interior-point
+         * codes do, instead of dividing by almost nothing */
+        d[j] = piv > tiny ? 1.0 / SQRT(piv) : 1e-64;
+        e1[j] = l1;
+        e2[j] = l2;
+    }
+}
+
+/* Solve L L' x = r in place (d holds the inverse of L's diagonal). */
+static void back(long n, const real *d, const real *e1, const real *e2, real *r)
+{
+    for (long j = 0; j < n; ++j) {
+        real v = r[j];
+        if (j >= 1) v -= e1[j] * r[j - 1];
+        if (j >= 2) v -= e2[j] * r[j - 2];
+        r[j] = v * d[j];
+    }
+    for (long j = n - 1; j >= 0; --j) {
+        real v = r[j];
+        if (j + 1 < n) v -= e1[j + 1] * r[j + 1];
+        if (j + 2 < n) v -= e2[j + 2] * r[j + 2];
+        r[j] = v * d[j];
+    }
+}
+
+/* (the same two in double precision, for the iterations far from the optimum) */
+/* Banded Cholesky of N = H + diag(sx) + M' diag(ss) M, stored as d (diagonal), e1 (j, j-1), e2 (j, j-2),
+ * overwritten by the factor L (d: its diagonal). Fixed columns become identity rows. */
+static void factor_d(const Rows *R, const double *sx, const double *ss, const unsigned char *fixed,
                    const double *h0, const double *h1, const double *h2, double *d, double *e1, double *e2)
 {
     const long n = R->n;
@@ -114,7 +224,7 @@ static void factor(const Rows *R, const double *sx, const double *ss, const unsi
 }
 
 /* Solve L L' x = r in place (d holds the inverse of L's diagonal). */
-static void back(long n, const double *d, const double *e1, const double *e2, double *r)
+static void back_d(long n, const double *d, const double *e1, const double *e2, double *r)
 {
     for (long j = 0; j < n; ++j) {
         double v = r[j];
@@ -152,44 +262,106 @@ static void hess_mul(long n, const double *h0, const double *h1, const double *h
     }
 }
 
+/* min of u x + w dist(a x, [lo, hi]) over lx <= x <= ux (a != 0; -HUGE_VAL if unbounded): the
+ * Lagrangian term of a column together with the one soft row on it that is kept, not relaxed.
+ * Convex and piecewise linear, so the minimum is at a box end or a kink, unless a slope towards
+ * an infinite end of the box descends. */
+static double soft_column_min(double u, double lx, double ux, double a, double lo, double hi, double w)
+{
+    const double aa = fabs(a);
+    /* slopes towards +inf and -inf in x: the penalty grows where the row's bound on that side is finite */
+    const int up_finite = a > 0.0 ? isfinite(hi) : isfinite(lo), down_finite = a > 0.0 ? isfinite(lo) : isfinite(hi);
+    if (!isfinite(ux) && u + (up_finite ? w * aa : 0.0) < 0.0) return -HUGE_VAL;
+    if (!isfinite(lx) && u - (down_finite ? w * aa : 0.0) > 0.0) return -HUGE_VAL;
+    double cand[4];
+    int nc = 0;
+    if (isfinite(lx)) cand[nc++] = lx;
+    if (isfinite(ux)) cand[nc++] = ux;
+    if (isfinite(lo)) cand[nc++] = lo / a;
+    if (isfinite(hi)) cand[nc++] = hi / a;
+    if (nc == 0) return u == 0.0 ? 0.0 : -HUGE_VAL;
+    double best = HUGE_VAL;
+    for (int i = 0; i < nc; ++i) {
+        double v = cand[i];
+        v = v < lx ? lx : (v > ux ? ux : v);
+        const double r = a * v;
+        const double dist = r < lo ? lo - r : (r > hi ? r - hi : 0.0);
+        const double f = u * v + w * dist;
+        if (f < best) best = f;
+    }
+    return best;
+}
+
 long banded_lp_ipm(long n, long m, const long *start, const double *coef, const double *c,
-                   const double *h0, const double *h1, const double *h2,
+                   const double *h0, const double *h1, const double *h2, const double *wsoft, long loose,
                    const double *lr, const double *ur, const double *lx, const double *ux,
                    long max_iter, double tol, double gap_tol, double *x, double *y, double *cert_out,
                    double *work, unsigned char *flags)
 {
     Rows R = {n, m, start, coef};
-    /* work layout (doubles): see the offsets below; flags: 5 masks */
+    /* work layout (doubles): see the offsets below (banded_lp_ipm_work counts them); flags: 8 masks */
     double *s = work, *zl = s + m, *zu = zl + n, *wl = zu + n, *wu = wl + m;
     double *xl = wu + m, *xu = xl + n, *sl = xu + n, *su = sl + m; /* slacks to the bounds */
     double *dx = su + m, *ds = dx + n, *dy = ds + m, *dzl = dy + m, *dzu = dzl + n, *dwl = dzu + n, *dwu = dwl + m;
     double *ax = dwu + m, *axd = ax + m, *rdx = axd + m, *rds = rdx + n, *rp = rds + m;
-    double *sx = rp + m, *ss = sx + n, *rhs = ss + m, *tmp = rhs + n, *d = tmp + m, *e1 = d + n, *e2 = e1 + n;
-    double *dxa = e2 + n, *dsa = dxa + n, *dzla = dsa + m, *dzua = dzla + n, *dwla = dzua + n, *dwua = dwla + m;
+    double *sx = rp + m, *ss = sx + n, *rhs = ss + m, *tmp = rhs + n;
+    double *dxa = tmp + m, *dsa = dxa + n, *dzla = dsa + m, *dzua = dzla + n, *dwla = dzua + n, *dwua = dwla + m;
     double *rhos = dwua + m, *rhox = rhos + m, *iss = rhox + n, *mty = iss + m, *grad = mty + n;
+    /* the soft rows' slack columns p (over ur), q (under lr), their multipliers and steps */
+    double *p = grad + n, *q = p + m, *zp = q + m, *zq = zp + m, *dp = zq + m, *dq = dp + m;
+    double *dzp = dq + m, *dzq = dzp + m, *dpa = dzq + m, *dqa = dpa + m, *dzpa = dqa + m, *dzqa = dzpa + m;
+    double *rdp = dzqa + m, *rdq = rdp + m, *rhop = rdq + m, *rhoq = rhop + m, *rhoe = rhoq + m;
+    double *absorb = rhoe + m; /* absorb[j]: the soft row kept on column j, or -1 */
+    double *fd = absorb + n, *fe1 = fd + n, *fe2 = fe1 + n; /* the factor in double */
+    double *ip = fe2 + n, *iq = ip + m, *cpz = iq + m, *cqz = cpz + m; /* 1/p, 1/q, p/zp, q/zq */
     unsigned char *hxl = flags, *hxu = hxl + n, *fixed = hxu + n, *hsl = fixed + n, *hsu = hsl + m;
+    unsigned char *hp = hsu + m, *hq = hp + m, *kept = hq + m;
+
+    /* the extended-precision solve's arrays: L (d, e1, e2), the right-hand side and M dx
+     * (allocated when it is switched on) */
+    real *rbuf = NULL, *d = NULL, *e1 = NULL, *e2 = NULL, *rr = NULL, *axr = NULL;
+    long ret = -1;
 
     long npairs = 0;
-    int last_ok = 0;
+    int last_ok = 0, ext = 0; /* ext: the normal equations in extended precision from here on */
+    double res_d_prev = HUGE_VAL;
     double best_dual = -HUGE_VAL;
-    double scale_c = 1.0, scale_b = 1.0;
+    double scale_b = 1.0;
     for (long j = 0; j < n; ++j) {
         fixed[j] = (lx[j] == ux[j]);
         hxl[j] = !fixed[j] && isfinite(lx[j]);
         hxu[j] = !fixed[j] && isfinite(ux[j]);
         npairs += hxl[j] + hxu[j];
-        if (fabs(c[j]) > scale_c) scale_c = fabs(c[j]);
         if (isfinite(lx[j]) && fabs(lx[j]) > scale_b) scale_b = fabs(lx[j]);
         if (isfinite(ux[j]) && fabs(ux[j]) > scale_b) scale_b = fabs(ux[j]);
+        absorb[j] = -1.0;
     }
     for (long k = 0; k < m; ++k) {
+        const int soft = wsoft != NULL && wsoft[k] > 0.0;
         hsl[k] = isfinite(lr[k]);
         hsu[k] = isfinite(ur[k]);
-        npairs += hsl[k] + hsu[k];
+        hp[k] = soft && hsu[k];
+        hq[k] = soft && hsl[k];
+        npairs += hsl[k] + hsu[k] + hp[k] + hq[k];
         if (hsl[k] && fabs(lr[k]) > scale_b) scale_b = fabs(lr[k]);
         if (hsu[k] && fabs(ur[k]) > scale_b) scale_b = fabs(ur[k]);
+        /* a soft row on one column (a soft bound, as lp_soft's b_i <= v_c^2) is kept in the dual
+         * bound with its column: relaxed, its multiplier would have to make the column's
+         * reduced cost >= 0 exactly, since the column has no upper bound of its own */
+        kept[k] = 0;
+        const double *ck = coef + 3 * k;
+        const int nnz = (ck[0] != 0.0) + (ck[1] != 0.0) + (ck[2] != 0.0);
+        if (soft && nnz == 1) {
+            const long j = start[k] + (ck[0] != 0.0 ? 0 : (ck[1] != 0.0 ? 1 : 2));
+            if (absorb[j] < 0.0) {
+                absorb[j] = (double)k; /* exact: k < 2^53 */
+                kept[k] = 1;
+            }
+        }
     }
     if (npairs == 0) npairs = 1;
+    long nsoft = 0; /* no soft rows: their loops are skipped (the hard LP's and QP's cost stays as it was) */
+    for (long k = 0; k < m; ++k) nsoft += hp[k] || hq[k];
 
     /* start: x in the middle of its bounds (or 1 from a finite one), s = M x pushed inside */
     for (long j = 0; j < n; ++j) {
@@ -211,6 +383,17 @@ long banded_lp_ipm(long n, long m, const long *start, const double *coef, const 
         y[k] = 0.0;
         wl[k] = hsl[k] ? 1.0 : 0.0;
         wu[k] = hsu[k] ? 1.0 : 0.0;
+        /* a soft row's slacks: multipliers at the weight (y = 0 is dual feasible for them);
+         * the slacks at 1 / weight (a row expected to hold: it starts as a hard row would, and
+         * the path to an optimum with p = q = 0 is short) or at 1 (``loose``: rows expected to
+         * be violated, whose multipliers must travel to -+weight; from 1 / weight that takes
+         * 30-40 iterations instead of ~12) */
+        rdp[k] = rdq[k] = dp[k] = dq[k] = dzp[k] = dzq[k] = dpa[k] = dqa[k] = dzpa[k] = dzqa[k] = 0.0;
+        ip[k] = iq[k] = cpz[k] = cqz[k] = 0.0; /* (hard rows keep these at 0) */
+        p[k] = hp[k] ? (loose ? 1.0 : 1.0 / wsoft[k]) : 0.0;
+        q[k] = hq[k] ? (loose ? 1.0 : 1.0 / wsoft[k]) : 0.0;
+        zp[k] = hp[k] ? wsoft[k] : 0.0;
+        zq[k] = hq[k] ? wsoft[k] : 0.0;
     }
     for (long j = 0; j < n; ++j) {
         zl[j] = hxl[j] ? 1.0 : 0.0;
@@ -230,10 +413,11 @@ long banded_lp_ipm(long n, long m, const long *start, const double *coef, const 
             su[k] = hsu[k] ? ur[k] - s[k] : 1.0;
             mu += (hsl[k] ? sl[k] * wl[k] : 0.0) + (hsu[k] ? su[k] * wu[k] : 0.0);
         }
+        for (long k = 0; k < m && nsoft; ++k) mu += p[k] * zp[k] + q[k] * zq[k]; /* 0 for hard rows */
         mu /= (double)npairs;
         mul(&R, x, ax);
         mul_t(&R, y, mty);
-        double res_p = 0.0, res_d = 0.0, pobj = 0.0, gx = 0.0, quad = 0.0;
+        double res_p = 0.0, res_d = 0.0, pobj = 0.0, gx = 0.0, quad = 0.0, pen = 0.0;
         hess_mul(n, h0, h1, h2, x, grad);
         for (long j = 0; j < n; ++j) {
             quad += 0.5 * grad[j] * x[j];
@@ -248,50 +432,97 @@ long banded_lp_ipm(long n, long m, const long *start, const double *coef, const 
             rds[k] = y[k] - wl[k] + wu[k];
             rp[k] = ax[k] - s[k];
             if (fabs(rds[k]) > res_d) res_d = fabs(rds[k]);
-            if (fabs(rp[k]) > res_p) res_p = fabs(rp[k]);
+            if (!(nsoft && (hp[k] || hq[k])) && fabs(rp[k]) > res_p) res_p = fabs(rp[k]); /* hard rows must hold */
         }
+        for (long k = 0; k < m && nsoft; ++k) {
+            if (!(hp[k] || hq[k])) continue;
+            rdp[k] = hp[k] ? wsoft[k] + y[k] - zp[k] : 0.0;
+            rdq[k] = hq[k] ? wsoft[k] - y[k] - zq[k] : 0.0;
+            rp[k] += q[k] - p[k];
+            if (fabs(rdp[k]) > res_d) res_d = fabs(rdp[k]);
+            if (fabs(rdq[k]) > res_d) res_d = fabs(rdq[k]);
+            /* a soft row's penalty is that of x itself (not of the slack iterates, which may
+             * exceed it): an upper bound on the objective for any x meeting the hard part. A
+             * violation within the rounding of the row's value (8 ulps of its terms) costs
+             * nothing: on fine grids that rounding moves a jerk row (terms ~v b / ds^2 ~ 1e7) by
+             * ~1e-9, which at weight 1e5 would otherwise add noise of ~1e-4 per row to the
+             * objective and keep the bound from certifying it (N = 10 000 on a 30 m road) */
+            const double r = ax[k];
+            const double viol = hq[k] && r < lr[k] ? lr[k] - r : (hp[k] && r > ur[k] ? r - ur[k] : 0.0);
+            const long j = start[k];
+            const double *ck = coef + 3 * k;
+            double terms = fabs(ck[0] * x[j]);
+            if (ck[1] != 0.0) terms += fabs(ck[1] * x[j + 1]);
+            if (ck[2] != 0.0) terms += fabs(ck[2] * x[j + 2]);
+            if (viol > 8.0 * DBL_EPSILON * terms) pen += wsoft[k] * viol;
+        }
+        const double pobj_lin = pobj; /* the smooth part c'x + x'Hx/2 */
+        pobj += pen;
 #ifdef IPM_DEBUG
         fprintf(stderr, "it %ld mu %.3e res_p %.3e res_d %.3e pobj %.9e\n", it, mu, res_p, res_d, pobj);
 #endif
-        if (!isfinite(mu) || !isfinite(res_p) || !isfinite(res_d) || mu > 1e30) return -2;
+        if (!isfinite(mu) || !isfinite(res_p) || !isfinite(res_d) || mu > 1e30) {
+            ret = -2;
+            goto done;
+        }
         /* Converged when a dual bound proves it. For any row multipliers y, relaxing
-         * M x = s gives the lower bound
+         * M x = s + p - q gives the lower bound
          *     D(y) = sum_j min(u_j lx_j, u_j ux_j) + sum_k min(y_k lr_k, y_k ur_k),
          * u = c - M'y, minimised over the boxes (weak duality; -inf where a needed bound is
-         * infinite). So c'x - D(y) <= tol (1 + |c'x|) with x feasible to tol is a certificate of
-         * optimality that does not trust the dual residual, which rounding leaves at 1e-9 ..
-         * 1e-4 of the multipliers' size on fine grids once the barrier weights reach ~1e12. */
+         * infinite), finite in the slacks p, q of a soft row as long as -ws_k <= y_k <= ws_k
+         * (their cost is ws_k + y_k and ws_k - y_k), so y is clipped to the range where each
+         * row's term is finite (any y gives a valid bound). A soft row on a single column is
+         * not relaxed but minimised with its column (soft_column_min). So c'x - D(y) <= tol
+         * (1 + |c'x|) with x feasible to tol is a certificate of optimality that does not trust
+         * the dual residual, which rounding leaves at 1e-9 .. 1e-4 of the multipliers' size on
+         * fine grids once the barrier weights reach ~1e12. */
         /* two candidates for y: the iterate, and w_l - w_u from the rows' bound multipliers
          * (they differ by the dual residual of s); either gives a valid bound */
         double dual = -HUGE_VAL;
         /* (only near convergence: far from it the bound is useless and costs a product) */
         const int near = res_p <= 1e-6 * scale_b && mu * (double)npairs <= 1e-3 * (1.0 + fabs(pobj));
+        if (near && res_d > 0.5 * res_d_prev && !ext) { /* the dual residual stalls: rounding */
+            rbuf = malloc(sizeof(real) * (size_t)(4 * n + m + 1));
+            if (rbuf != NULL) {
+                ext = 1;
+                d = rbuf, e1 = d + n, e2 = e1 + n, rr = e2 + n, axr = rr + n;
+            }
+        }
+        res_d_prev = res_d;
         for (int cand = 0; cand < 2 * near; ++cand) {
             if (cand == 1 && pobj - (dual > best_dual ? dual : best_dual) <= gap_tol * (1.0 + fabs(pobj)))
                 break; /* the first candidate proves it already */
-            const double *yy = y;
-            if (cand == 1) {
-                for (long k = 0; k < m; ++k) tmp[k] = wl[k] - wu[k];
-                mul_t(&R, tmp, rhs);
-                yy = tmp;
-            }
-            const double *my = cand ? rhs : mty;
             double dv = 0.0;
-            for (long k = 0; k < m && isfinite(dv); ++k) {
-                if (yy[k] > 0.0) dv += hsl[k] ? yy[k] * lr[k] : -HUGE_VAL;
-                else if (yy[k] < 0.0) dv += hsu[k] ? yy[k] * ur[k] : -HUGE_VAL;
+            int moved = cand; /* the candidate differs from the iterate y: M'y is recomputed */
+            for (long k = 0; k < m; ++k) {
+                const double v0 = cand ? wl[k] - wu[k] : y[k];
+                const double lo = hsu[k] ? (hp[k] ? -wsoft[k] : -HUGE_VAL) : 0.0;
+                const double hi = hsl[k] ? (hq[k] ? wsoft[k] : HUGE_VAL) : 0.0;
+                const double v = kept[k] ? 0.0 : (v0 < lo ? lo : (v0 > hi ? hi : v0));
+                moved |= v != v0;
+                tmp[k] = v;
+                if (v > 0.0) dv += v * lr[k];
+                else if (v < 0.0) dv += v * ur[k];
             }
+            if (moved) mul_t(&R, tmp, rhs);
+            const double *my = moved ? rhs : mty;
             for (long j = 0; j < n && isfinite(dv); ++j) {
                 const double u = grad[j] - my[j];
-                if (fixed[j]) dv += u * lx[j];
+                if (absorb[j] >= 0.0) {
+                    const long k = (long)absorb[j];
+                    const double *ck = coef + 3 * k;
+                    const double a = ck[j - start[k]];
+                    dv += soft_column_min(u, lx[j], ux[j], a, lr[k], ur[k], wsoft[k]);
+                } else if (fixed[j]) dv += u * lx[j];
                 else if (u > 0.0) dv += hxl[j] ? u * lx[j] : -HUGE_VAL;
                 else if (u < 0.0) dv += hxu[j] ? u * ux[j] : -HUGE_VAL;
             }
             if (dv > dual) dual = dv;
         }
-        /* convexity: f* >= f(x) + min over the feasible set of grad'(x* - x), and the LP bound
-         * with cost grad bounds that minimum from below (for an LP, grad = c and this is D) */
-        if (isfinite(dual)) dual += pobj - gx;
+        /* convexity: f* >= f(x) + min over the feasible set of grad'(x* - x) + penalty(x*), and
+         * the LP bound with cost grad bounds that minimum from below (for an LP, grad = c and
+         * this is D) */
+        if (isfinite(dual)) dual += pobj_lin - gx;
         if (dual > best_dual) best_dual = dual; /* a bound from any iteration stays valid */
         const double cert = pobj - best_dual;
         cert_out[0] = cert;
@@ -304,8 +535,10 @@ long banded_lp_ipm(long n, long m, const long *start, const double *coef, const 
         const double size = 1.0 + fabs(pobj - quad) + fabs(quad);
         cert_out[1] = size;
         cert_out[2] = pobj;
-        if (res_p <= tol * scale_b && cert <= gap_tol * size)
-            return it - 1;
+        if (res_p <= tol * scale_b && cert <= gap_tol * size) {
+            ret = it - 1;
+            goto done;
+        }
         last_ok = res_p <= 10.0 * tol * scale_b && cert <= gap_tol * size;
 
         /* the barrier weights and the factorisation, shared by both directions */
@@ -319,10 +552,19 @@ long banded_lp_ipm(long n, long m, const long *start, const double *coef, const 
         for (long k = 0; k < m; ++k) {
             sl[k] = 1.0 / sl[k];
             su[k] = 1.0 / su[k];
-            ss[k] = (hsl[k] ? wl[k] * sl[k] : 0.0) + (hsu[k] ? wu[k] * su[k] : 0.0) + 1e-14;
-            iss[k] = 1.0 / ss[k];
+            const double ssr = (hsl[k] ? wl[k] * sl[k] : 0.0) + (hsu[k] ? wu[k] * su[k] : 0.0) + 1e-14;
+            iss[k] = 1.0 / ssr;
+            /* a soft row: s, p and q in series (M x = s + p - q), so their compliances add */
+            if (nsoft && (hp[k] || hq[k])) {
+                ip[k] = hp[k] ? 1.0 / p[k] : 0.0;
+                iq[k] = hq[k] ? 1.0 / q[k] : 0.0;
+                cpz[k] = hp[k] ? p[k] / zp[k] : 0.0;
+                cqz[k] = hq[k] ? q[k] / zq[k] : 0.0;
+                ss[k] = 1.0 / (iss[k] + cpz[k] + cqz[k]);
+            } else ss[k] = ssr;
         }
-        factor(&R, sx, ss, fixed, h0, h1, h2, d, e1, e2);
+        if (ext) factor(&R, sx, ss, fixed, h0, h1, h2, d, e1, e2);
+        else factor_d(&R, sx, ss, fixed, h0, h1, h2, fd, fe1, fe2);
 
         double sigma_mu = 0.0;
         for (int pass = 0; pass < 2; ++pass) {
@@ -344,18 +586,56 @@ long banded_lp_ipm(long n, long m, const long *start, const double *coef, const 
                 rhos[k] = rds[k] + ql - qu;
                 dwl[k] = ql;
                 dwu[k] = qu;
+                if (!nsoft) continue;
+                rhoe[k] = rhos[k];
+                if (hp[k] || hq[k]) {
+                    /* p, q: Dp dp + dy = -rho_p, Dq dq - dy = -rho_q (D = mult / slack); with
+                     * Ss ds + dy = -rho_s and M dx - ds - dp + dq = -rp this leaves
+                     * dy = ss (-rp - M dx) - rhoe, ss = 1 / (1/Ss + 1/Dp + 1/Dq) */
+                    double g = rhos[k] * iss[k];
+                    if (hp[k]) {
+                        const double qp = zp[k] + (pass ? dpa[k] * dzpa[k] - sigma_mu : 0.0) * ip[k];
+                        rhop[k] = rdp[k] + qp;
+                        dzp[k] = qp;
+                        g += rhop[k] * cpz[k];
+                    }
+                    if (hq[k]) {
+                        const double qq = zq[k] + (pass ? dqa[k] * dzqa[k] - sigma_mu : 0.0) * iq[k];
+                        rhoq[k] = rdq[k] + qq;
+                        dzq[k] = qq;
+                        g -= rhoq[k] * cqz[k];
+                    }
+                    rhoe[k] = ss[k] * g;
+                }
             }
             /* (Sx + M' Ss M) dx = -rho_x - M'(Ss rp + rho_s) */
-            for (long k = 0; k < m; ++k) tmp[k] = ss[k] * rp[k] + rhos[k];
+            const double *rho_row = nsoft ? rhoe : rhos; /* rhoe = rhos in hard rows */
+            for (long k = 0; k < m; ++k) tmp[k] = ss[k] * rp[k] + rho_row[k];
             mul_t(&R, tmp, rhs);
             for (long j = 0; j < n; ++j) rhs[j] = fixed[j] ? 0.0 : -rhox[j] - rhs[j];
-            back(n, d, e1, e2, rhs);
-            memcpy(dx, rhs, sizeof(double) * (size_t)n);
-            /* dy = Ss (-rp - M dx) - rho_s,  ds = (-rho_s - dy) / Ss */
-            mul(&R, dx, axd);
-            for (long k = 0; k < m; ++k) {
-                dy[k] = ss[k] * (-rp[k] - axd[k]) - rhos[k];
-                ds[k] = (-rhos[k] - dy[k]) * iss[k];
+            if (ext) {
+                for (long j = 0; j < n; ++j) rr[j] = rhs[j];
+                back(n, d, e1, e2, rr);
+                for (long j = 0; j < n; ++j) dx[j] = (double)rr[j];
+                mul_r(&R, rr, axr); /* M dx before dx is rounded to double */
+                for (long k = 0; k < m; ++k) dy[k] = (double)((real)ss[k] * (-rp[k] - axr[k]) - rho_row[k]);
+            } else {
+                back_d(n, fd, fe1, fe2, rhs);
+                memcpy(dx, rhs, sizeof(double) * (size_t)n);
+                mul(&R, dx, axd);
+                for (long k = 0; k < m; ++k) dy[k] = ss[k] * (-rp[k] - axd[k]) - rho_row[k];
+            }
+            /* dy = Ss (-rp - M dx) - rho_s (above),  ds = (-rho_s - dy) / Ss */
+            for (long k = 0; k < m; ++k) ds[k] = (-rhos[k] - dy[k]) * iss[k];
+            for (long k = 0; k < m && nsoft; ++k) {
+                if (hp[k]) {
+                    dp[k] = -(rhop[k] + dy[k]) * cpz[k];
+                    dzp[k] = -dzp[k] - zp[k] * dp[k] * ip[k];
+                }
+                if (hq[k]) {
+                    dq[k] = (dy[k] - rhoq[k]) * cqz[k];
+                    dzq[k] = -dzq[k] - zq[k] * dq[k] * iq[k];
+                }
             }
             /* multiplier steps from the complementarity rows: dz = (-rc - z dx) / slack */
             for (long j = 0; j < n; ++j) {
@@ -376,6 +656,12 @@ long banded_lp_ipm(long n, long m, const long *start, const double *coef, const 
                 if (hsl[k] && ds[k] * sl[k] * ap < -1.0) ap = -1.0 / (ds[k] * sl[k]);
                 if (hsu[k] && ds[k] * su[k] * ap > 1.0) ap = 1.0 / (ds[k] * su[k]);
             }
+            if (nsoft) {
+                ap = max_step(m, p, dp, hp, ap);
+                ap = max_step(m, q, dq, hq, ap);
+                ad = max_step(m, zp, dzp, hp, ad);
+                ad = max_step(m, zq, dzq, hq, ad);
+            }
             ad = max_step(n, zl, dzl, hxl, ad);
             ad = max_step(n, zu, dzu, hxu, ad);
             ad = max_step(m, wl, dwl, hsl, ad);
@@ -391,6 +677,10 @@ long banded_lp_ipm(long n, long m, const long *start, const double *coef, const 
                     if (hsl[k]) mu_aff += (s[k] - lr[k] + ap * ds[k]) * (wl[k] + ad * dwl[k]);
                     if (hsu[k]) mu_aff += (ur[k] - s[k] - ap * ds[k]) * (wu[k] + ad * dwu[k]);
                 }
+                for (long k = 0; k < m && nsoft; ++k) {
+                    if (hp[k]) mu_aff += (p[k] + ap * dp[k]) * (zp[k] + ad * dzp[k]);
+                    if (hq[k]) mu_aff += (q[k] + ap * dq[k]) * (zq[k] + ad * dzq[k]);
+                }
                 mu_aff /= (double)npairs;
                 double ratio = mu > 0.0 ? mu_aff / mu : 0.0;
                 sigma_mu = ratio * ratio * ratio * mu;
@@ -400,15 +690,23 @@ long banded_lp_ipm(long n, long m, const long *start, const double *coef, const 
                 memcpy(dzua, dzu, sizeof(double) * (size_t)n);
                 memcpy(dwla, dwl, sizeof(double) * (size_t)m);
                 memcpy(dwua, dwu, sizeof(double) * (size_t)m);
+                if (nsoft) {
+                    memcpy(dpa, dp, sizeof(double) * (size_t)m);
+                    memcpy(dqa, dq, sizeof(double) * (size_t)m);
+                    memcpy(dzpa, dzp, sizeof(double) * (size_t)m);
+                    memcpy(dzqa, dzq, sizeof(double) * (size_t)m);
+                }
                 continue;
             }
             double check = ap + ad;
             for (long j = 0; j < n; ++j) check += dx[j];
             for (long k = 0; k < m; ++k) check += ds[k] + dy[k];
+            for (long k = 0; k < m && nsoft; ++k) check += dp[k] + dq[k];
             if (!isfinite(check) || !(ap > 0.0)) {
                 /* no usable direction left (the barrier weights overflow): stop at the current
                  * point, and say converged only if it nearly meets the criteria */
-                return last_ok ? it - 1 : -2;
+                ret = last_ok ? it - 1 : -2;
+                goto done;
             }
             /* corrector: take the step, staying a little inside the boundary */
             ap = ap * ETA < 1.0 ? ap * ETA : 1.0;
@@ -424,11 +722,19 @@ long banded_lp_ipm(long n, long m, const long *start, const double *coef, const 
                 wl[k] += ad * dwl[k];
                 wu[k] += ad * dwu[k];
             }
+            for (long k = 0; k < m && nsoft; ++k) {
+                p[k] += ap * dp[k];
+                q[k] += ap * dq[k];
+                zp[k] += ad * dzp[k];
+                zq[k] += ad * dzq[k];
+            }
         }
     }
-    return -1;
+done:
+    free(rbuf);
+    return ret;
 }
 
 /* The number of doubles and flag bytes banded_lp_ipm needs as work space. */
-long banded_lp_ipm_work(long n, long m) { return 19 * n + 20 * m; }
-long banded_lp_ipm_flags(long n, long m) { return 3 * n + 2 * m; }
+long banded_lp_ipm_work(long n, long m) { return 20 * n + 41 * m; }
+long banded_lp_ipm_flags(long n, long m) { return 3 * n + 5 * m; }

@@ -8,6 +8,20 @@ only adds to that matrix. ``banded_ipm.c`` implements Mehrotra's predictor-corre
 that structure (compiled once per machine, :mod:`problems.native`); this module feeds it
 the LP compiled from the symbolic description, like the other adapters.
 
+Rows may be *soft* (``soft``: a weight :math:`w_k > 0` per row, 0 = hard): the row then costs
+:math:`w_k\\,\\mathrm{dist}((Mx)_k, [l_k, u_k])` instead of constraining ``x``, i.e. it has its own
+slack columns, :math:`(Mx)_k = s_k + p_k - q_k`, :math:`l_k \\le s_k \\le u_k`, :math:`p_k, q_k \\ge 0`
+at cost :math:`w_k`. They appear in row k alone, so eliminating them per iteration only changes
+that row's weight in the normal equations (:math:`1/\\Sigma_k = 1/\\Sigma_s + p/z_p + q/z_q`): the
+soft LP (:mod:`formulations.soft_lp`) in ``b`` alone keeps the LP's band and its O(N) iterations.
+The dual bound extends to them: :math:`-w_k \\le y_k \\le w_k` keeps their Lagrangian terms
+finite (y is clipped there), and a soft row on one column (a soft bound) is minimised with its
+column instead of being relaxed. The objective is that of ``x`` itself, a row's violation below
+the rounding of its value (8 ulps of its terms) being free, as in a simplex's tolerances. Near
+the optimum, once the dual residual stalls, the normal equations are solved in extended
+precision (x87 ``long double``, where the compiler has it): that is what certifies the 30 m road
+with N = 3000 .. 10 000 points (the wall is now between 10 000 and 12 000).
+
 What it does not do: equality rows with more than one free column (an equality row whose other
 columns are fixed fixes its last column and is dropped, which covers the LP's ``a_0`` row), and
 it does not prove infeasibility: when the iterations diverge or hit the limit the status says
@@ -45,7 +59,7 @@ def library():
         if lib is not None:
             p, lg = ctypes.c_void_p, ctypes.c_long
             d = ctypes.c_double
-            lib.banded_lp_ipm.argtypes = [lg, lg, p, p, p, p, p, p, p, p, p, p, lg, d, d, p, p, p, p, p]
+            lib.banded_lp_ipm.argtypes = [lg, lg, p, p, p, p, p, p, p, lg, p, p, p, p, lg, d, d, p, p, p, p, p]
             lib.banded_lp_ipm.restype = lg
             lib.banded_lp_ipm_work.argtypes = lib.banded_lp_ipm_flags.argtypes = [lg, lg]
             lib.banded_lp_ipm_work.restype = lib.banded_lp_ipm_flags.restype = lg
@@ -67,10 +81,15 @@ class BandedIPMProgram:
     Options: ``tol`` (rows and bounds, relative to the bounds' size; default 1e-10), ``gap_tol``
     (the relative optimality gap a dual bound must certify; default 1e-8, as MOSEK's and
     Gurobi's barrier defaults) and ``max_iter`` (default 200).
+
+    ``soft`` (optional, an expression in ``p`` with one entry per row of ``g``) makes rows
+    soft: row k with :math:`w_k > 0` adds :math:`w_k\\,\\mathrm{dist}(g_k, [lbg_k, ubg_k])` to the
+    objective instead of constraining ``x`` (an L1 penalty; ``w_k = 0``: a hard row). Soft rows
+    on fixed columns only are constants: dropped, their penalty added to the objective.
     """
 
     def __init__(self, x: ca.SX, p: ca.SX, f: ca.SX, g: ca.SX, spec: SolverSpec, klass: str,
-                 options: Mapping[str, Any] | None = None):
+                 options: Mapping[str, Any] | None = None, soft: ca.SX | None = None):
         t0 = time.perf_counter()
         opts = {"tol": 1e-10, "gap_tol": 1e-8, "max_iter": 200}
         for key, value in dict(options or {}).items():
@@ -89,7 +108,11 @@ class BandedIPMProgram:
         self._h_rows, self._h_cols = hr, hc
         zero = ca.DM.zeros(x.shape)
         grad0 = ca.substitute(ca.gradient(f, x), x, zero)
-        self.data = ca.Function("lp_data", [p], [grad0, A, ca.substitute(g, x, zero), H])
+        if soft is None:
+            soft = ca.DM.zeros(g.shape[0])
+        if soft.shape[0] != g.shape[0] or ca.depends_on(ca.SX(soft), x):
+            raise ValueError("banded_ipm's soft row weights are one per row and may depend on the parameters only")
+        self.data = ca.Function("lp_data", [p], [grad0, A, ca.substitute(g, x, zero), H, soft])
         sp = A.sparsity()
         self.n_x, self.n_g = x.shape[0], g.shape[0]
         rows, cols = np.asarray(sp.get_triplet()[0]), np.asarray(sp.get_triplet()[1])
@@ -104,11 +127,13 @@ class BandedIPMProgram:
         self._first = first
         self._offset = cols - first[rows]  # 0, 1 or 2: the slot of each nonzero in its row
         self._p: np.ndarray | None = None
+        self._generation = 0  # counts the evaluations of the data (the workspace copies the latest)
         self.spec, self.klass = spec, klass
         self.build_time = time.perf_counter() - t0
 
     def _evaluate(self, p: np.ndarray) -> None:
-        cost, A, g0, H = self.data(p)
+        cost, A, g0, H, soft = self.data(p)
+        self._soft = np.asarray(soft, dtype=float).ravel()
         self._cost = np.asarray(cost, dtype=float).ravel()
         # H's bands: h[0] diagonal, h[1][j] = H[j, j-1], h[2][j] = H[j, j-2] (lower triangle)
         h = np.zeros((3, self.n_x))
@@ -121,10 +146,16 @@ class BandedIPMProgram:
         coef[self._nz_rows, self._offset] = _triplet_values(A)
         self._coef = coef
         self._p = np.array(p, dtype=float)
+        self._generation += 1  # (not id(self._coef): a freed array's id comes back)
 
     def solve(self, p: np.ndarray, lbg: np.ndarray, ubg: np.ndarray, lbx: np.ndarray, ubx: np.ndarray,
-              x0: np.ndarray | None = None, warm: bool = False) -> ConicOutput:
-        """Solve for parameters ``p`` and bounds (``x0``, ``warm``: ignored, an IPM starts inside)."""
+              x0: np.ndarray | None = None, warm: bool = False, loose: bool = False) -> ConicOutput:
+        """Solve for parameters ``p`` and bounds (``x0``, ``warm``: ignored, an IPM starts inside).
+
+        ``loose``: the soft rows are expected to be violated (lp_soft where the jerk filter
+        found the hard problem infeasible): their slacks start at 1 instead of 1 / weight. A
+        hint for the starting point only: the answer and its certificate do not depend on it.
+        """
         t0 = time.perf_counter()
         if self._p is None or not np.array_equal(p, self._p):
             self._evaluate(p)
@@ -132,26 +163,29 @@ class BandedIPMProgram:
         ubx = np.array(ubx, dtype=float)
         # a column whose bounds are 1e-12 apart is fixed (at its upper bound): a barrier on so
         # narrow a box makes its multipliers explode (b in [0, v_terminal^2] with v_terminal = 1e-10)
-        narrow = (ubx - lbx <= 1e-12 * (1.0 + np.abs(ubx))) & (ubx > lbx)
+        narrow = (ubx - lbx <= 1e-12 * (1.0 + np.abs(ubx))) & (ubx > lbx) & np.isfinite(ubx)
         lbx[narrow] = ubx[narrow]
         lr = np.asarray(lbg, dtype=float) - self._g0
         ur = np.asarray(ubg, dtype=float) - self._g0
         keep, why = self._eliminate_equalities(lr, ur, lbx, ubx)
         if why:
             return self._output(np.full(self.n_x, np.nan), why, None, t0)
+        keep, offset = self._drop_constant_soft_rows(keep, lr, ur, lbx, ubx)
         lib = library()
         n, m = self.n_x, int(keep.size)
         ws = self._workspace(keep)  # the rows kept are the same from call to call: reused
+        ws["soft"][:] = self._soft[keep]
         ws["lr"][:] = lr[keep]
         ws["ur"][:] = ur[keep]
         ws["lx"][:] = lbx
         ws["ux"][:] = ubx
         a = ws["addr"]
-        it = lib.banded_lp_ipm(n, m, a["start"], a["coef"], a["cost"], a["h0"], a["h1"], a["h2"], a["lr"], a["ur"],
-                               a["lx"], a["ux"], self.max_iter, self.tol, self.gap_tol, a["x"], a["y"], a["cert"],
-                               a["work"], a["flags"])
+        it = lib.banded_lp_ipm(n, m, a["start"], a["coef"], a["cost"], a["h0"], a["h1"], a["h2"], a["soft"],
+                               int(bool(loose)), a["lr"], a["ur"], a["lx"], a["ux"], self.max_iter, self.tol,
+                               self.gap_tol, a["x"], a["y"], a["cert"], a["work"], a["flags"])
         x = ws["x"].copy()
         cert, size, objective = ws["cert"].tolist()  # the solver's own figures for its last point judged
+        objective += offset
         if it >= 0:
             return self._output(x, f"optimal (certified relative gap {cert / size:.1e})", it, t0, objective=objective)
         cert = cert / size if np.all(np.isfinite(x)) else float("inf")
@@ -162,20 +196,27 @@ class BandedIPMProgram:
 
     def _workspace(self, keep: np.ndarray) -> dict:
         """Arrays handed to the C solver for the rows ``keep``, and their addresses (taking an
-        address costs ~1 us, the whole solve a few hundred)."""
-        key = (keep.tobytes(), id(self._coef))
+        address costs ~1 us, the whole solve a few hundred). New parameters with the same rows
+        kept (lp_soft's jerk rows carry v_ref in the matrix) are copied into the same arrays."""
+        key = keep.tobytes()
         ws = getattr(self, "_ws", None)
         if ws is not None and ws["key"] == key:
+            if ws["generation"] != self._generation:
+                ws["coef"][:] = self._coef[keep]
+                ws["cost"][:] = self._cost
+                ws["h0"][:], ws["h1"][:], ws["h2"][:] = self._hess
+                ws["generation"] = self._generation
             return ws
         lib = library()
         n, m = self.n_x, int(keep.size)
         ws = {"key": key, "start": np.ascontiguousarray(self._first[keep], dtype=_C_LONG),
               "coef": np.ascontiguousarray(self._coef[keep]), "cost": np.ascontiguousarray(self._cost),
               "h0": self._hess[0].copy(), "h1": self._hess[1].copy(), "h2": self._hess[2].copy(),
-              "lr": np.zeros(m), "ur": np.zeros(m), "lx": np.zeros(n), "ux": np.zeros(n),
+              "soft": np.zeros(m), "lr": np.zeros(m), "ur": np.zeros(m), "lx": np.zeros(n), "ux": np.zeros(n),
               "x": np.zeros(n), "y": np.zeros(m), "cert": np.zeros(3), "work": np.zeros(lib.banded_lp_ipm_work(n, m)),
               "flags": np.zeros(lib.banded_lp_ipm_flags(n, m), dtype=np.uint8)}
         ws["addr"] = {k: v.ctypes.data for k, v in ws.items() if isinstance(v, np.ndarray)}
+        ws["generation"] = self._generation
         self._ws = ws
         return ws
 
@@ -184,6 +225,8 @@ class BandedIPMProgram:
         ``lbx``/``ubx``, in place) and drop the row; the remaining rows' indices, or a reason."""
         eq = np.flatnonzero(lr == ur)
         keep = np.ones(self.n_g, dtype=bool)
+        if np.any(self._soft[eq] > 0):
+            return keep, "soft equality rows are not supported"
         for k in eq:  # few: the LP has one (a_0)
             j0 = self._first[k]
             cols = [j0 + o for o in range(3) if self._coef[k, o] != 0.0]
@@ -202,6 +245,25 @@ class BandedIPMProgram:
                 return keep, "infeasible: the initial state puts the next point outside its bounds"
             lbx[j] = ubx[j] = min(max(value, lbx[j]), ubx[j])
         return np.flatnonzero(keep), ""
+
+    def _drop_constant_soft_rows(self, keep, lr, ur, lbx, ubx) -> tuple[np.ndarray, float]:
+        """Drop the soft rows of ``keep`` whose columns are all fixed (lp_soft's rows at b_0 and
+        the fixed a_0, a_{N-1}): their penalty is a constant, returned to add to the objective."""
+        soft = keep[self._soft[keep] > 0]
+        if soft.size == 0:
+            return keep, 0.0
+        cols = np.minimum(self._first[soft, None] + np.arange(3), self.n_x - 1)  # (slots past the end: coef 0)
+        free = (self._coef[soft] != 0.0) & (lbx[cols] != ubx[cols])
+        const = soft[~free.any(axis=1)]
+        if const.size == 0:
+            return keep, 0.0
+        c = self._coef[const]
+        at = lbx[np.minimum(self._first[const, None] + np.arange(3), self.n_x - 1)]
+        value = (c * np.where(c != 0.0, at, 0.0)).sum(axis=1)  # fixed columns: lbx = ubx
+        with np.errstate(invalid="ignore"):  # -inf/+inf bounds: no violation on that side
+            dist = np.maximum(np.maximum(lr[const] - value, value - ur[const]), 0.0)
+        offset = float(np.dot(self._soft[const], dist))
+        return np.setdiff1d(keep, const, assume_unique=True), offset
 
     def _output(self, x, text, iterations, t0, objective=float("nan")) -> ConicOutput:
         ok = text.startswith("optimal")

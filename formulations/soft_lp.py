@@ -30,6 +30,24 @@ point gains from it) was bought over by 0.02 m/s^2 for 0.16 of progress on a fea
 (see ``test_soft_weights_trade_off``).
 ``b_0``, ``a_0`` and ``a_{N-1} = 0`` stay hard.
 
+With ``solver="banded_ipm"`` the same LP is posed in ``b`` alone, as the hard LP is
+(:mod:`formulations.lp`): :math:`a_i = (b_{i+1} - b_i)/(2\Delta s_i)` (:math:`a_{N-1} = 0`), and every
+softened limit is one *soft row* of :class:`~formulations.banded_ipm.BandedIPMProgram` whose
+violation costs its weight,
+
+.. math::
+
+    \min_b -\sum_i w_i b_i + w_v \sum_i (b_i - v_{c,i}^2)_+
+    + w_a \sum_i \mathrm{dist}(a_i, [a_{\min,i}, a_{\max,i}])
+    + w_j \sum_i \mathrm{dist}\Big(\frac{(a_{i+1} - a_i)\, v_{f,i}}{\Delta s_i}, [j_{\min,i}, j_{\max,i}]\Big)
+    \quad\text{s.t.}\quad b \ge 0,\; b_0 = v_0^2,\; a_0 = a_0,
+
+which is the problem above with the slacks minimised out (at the optimum each slack is the
+violation of its row; the jerk rows divided by :math:`\Delta s_i > 0`, which leaves the slack's
+scale alone). Each row touches at most three consecutive ``b``, so the interior point's normal
+equations stay pentadiagonal: O(N) per iteration instead of a general sparse factorisation.
+The rows at ``b_0`` (and ``b_1``, fixed by ``a_0``) are constants and enter the objective as such.
+
 The status is that of the solver on the *softened* problem; the violations it needed are in
 ``Result.extras`` (``violations``, ``slack_v``/``slack_a``/``slack_j``, ``softened``), in the
 message, and measured on the exact constraints in ``Result.metrics``.
@@ -49,7 +67,8 @@ from problems.symbolic import SymbolicGrid
 
 from .base import Formulation, b_tolerance, objective_weights, register
 from .conic import ConicProgram
-from .lp import prefilter
+from .banded_ipm import BandedIPMProgram
+from .lp import accel_of_b, prefilter
 from .result import INFEASIBLE, SOLVED, Result, make_result
 from .solvers import SolverSpec
 from .status import conic_status
@@ -63,10 +82,14 @@ class SoftLP(Formulation):
     name = "lp_soft"
     description = "filtered LP with L1 slacks on v, a, j (authors' soft LP / Autoware): the closest profile"
     klass = "lp"
-    solvers = ("highs", "piqp", "clp", "qpoases")
+    # banded_ipm first: 1.4-1.9 ms at N = 300 on the built-ins (HiGHS 6-10 ms, PIQP 5-6.5 ms), the same
+    # optimum to ~1e-9 (certified 1e-8) and O(N) per iteration; without a C compiler HiGHS is the default
+    solvers = ("banded_ipm", "highs", "piqp", "clp", "qpoases")
     defaults = {"objective": "sum_b", "w_slack_v": 1e5, "w_slack_a": 1e5, "w_slack_j": 1e5}
 
-    def _compile(self, n: int, spec: SolverSpec, solver_options: Mapping[str, Any]) -> ConicProgram:
+    def _compile(self, n: int, spec: SolverSpec, solver_options: Mapping[str, Any]):
+        if spec.interface == "native":
+            return self._compile_banded(n, spec, solver_options)
         G = SymbolicGrid(n)
         sv, sa, sj = ca.SX.sym("sv", n), ca.SX.sym("sa", n), ca.SX.sym("sj", n - 1)
         wv, wa, wj = ca.SX.sym("wv"), ca.SX.sym("wa"), ca.SX.sym("wj")
@@ -83,6 +106,22 @@ class SoftLP(Formulation):
         )
         f = G.progress() + wv * ca.sum1(sv) + wa * ca.sum1(sa) + wj * ca.sum1(sj)
         return ConicProgram(x, p, f, g, spec, "lp", solver_options)
+
+    @staticmethod
+    def _compile_banded(n: int, spec: SolverSpec, solver_options: Mapping[str, Any]) -> BandedIPMProgram:
+        """The b-only form with soft rows (module docstring); rows in the order of :func:`_banded_bounds`."""
+        G = SymbolicGrid(n)
+        wv, wa, wj = ca.SX.sym("wv"), ca.SX.sym("wa"), ca.SX.sym("wj")
+        p = ca.vertcat(G.ds, G.v_ref, G.w, wv, wa, wj)
+        a = G.accel_of_b()  # a_{N-1} = 0: its soft row is a constant
+        g = ca.vertcat(
+            a[0],                                            # = a0, hard (fixes b_1)
+            a,                                               # in [a_min, a_max], soft
+            (a[1:] - a[:-1]) * G.v_ref[:-1] / G.ds,          # in [j_min, j_max], soft
+            G.b,                                             # <= v_c^2, soft (b >= 0 is a bound)
+        )
+        soft = ca.vertcat(0, ca.repmat(wa, n, 1), ca.repmat(wj, n - 1, 1), ca.repmat(wv, n, 1))
+        return BandedIPMProgram(G.b, p, G.progress(), g, spec, "lp", solver_options, soft=soft)
 
     def _solve(self, problem: Problem, spec: SolverSpec, solver_options: Mapping[str, Any] | None,
                options: dict[str, Any]) -> Result:
@@ -112,28 +151,51 @@ class SoftLP(Formulation):
         program, build = self.compiled(n, spec, solver_options)
         build += extras["filter_build_time_s"]
         pval = np.concatenate([ds, v_ref, objective_weights(problem, options["objective"]), weights])
-        inf_n, inf_m = np.full(n, np.inf), np.full(n - 1, np.inf)
-        lb_b, ub_b = np.zeros(n), inf_n.copy()
-        lb_b[0] = ub_b[0] = problem.v0**2
-        lb_a, ub_a = -inf_n.copy(), inf_n.copy()
-        lb_a[0] = ub_a[0] = problem.a0
-        lb_a[-1] = ub_a[-1] = 0.0
-        lbx = np.concatenate([lb_b, lb_a, np.zeros(3 * n - 1)])
-        ubx = np.concatenate([ub_b, ub_a, np.full(3 * n - 1, np.inf)])
-        lbg = np.concatenate([np.zeros(n - 1), -inf_m, problem.j_min[:-1] * ds, -inf_n, problem.a_min, -inf_n])
-        ubg = np.concatenate([np.zeros(n - 1), problem.j_max[:-1] * ds, inf_m, problem.a_max, inf_n, v_c**2])
-        out = program.solve(pval, lbg, ubg, lbx, ubx)
+        if isinstance(program, BandedIPMProgram):
+            # where the jerk filter found no feasible profile, slacks will be needed: start them loose
+            out = program.solve(pval, *_banded_bounds(problem, v_c), loose=not jerk.feasible)
+            b = out.x.copy()
+            a = np.full(n, np.nan)
+        else:
+            out = program.solve(pval, *_conic_bounds(problem, v_c))
+            b, a = out.x[:n].copy(), out.x[n:2 * n].copy()
         status, message = conic_status(spec, out)
-        x = out.x
-        b, a = x[:n].copy(), x[n:2 * n].copy()
-        if np.all(np.isfinite(x)):
+        if np.all(np.isfinite(out.x)):
             b = np.maximum(b, 0.0)
+            if isinstance(program, BandedIPMProgram):  # a from b through the dynamics, as in the hard LP
+                a = accel_of_b(problem, b)
             b[0], a[0], a[-1] = problem.v0**2, problem.a0, 0.0
         if status == SOLVED:
             extras.update(_violations(problem, b, a, v_c))
             message += "; " + extras["violation_summary"]
         return make_result(problem, self.name, spec.name, status, message, b, a, objective=out.objective,
                            iterations=out.iterations, build_time=build, solve_time=out.solve_time, **common)
+
+
+def _conic_bounds(problem: Problem, v_c: np.ndarray):
+    """``lbg, ubg, lbx, ubx`` of the ``[b, a, sv, sa, sj]`` form (``_compile``)."""
+    n, ds = problem.n, problem.ds
+    inf_n, inf_m = np.full(n, np.inf), np.full(n - 1, np.inf)
+    lb_b, ub_b = np.zeros(n), inf_n.copy()
+    lb_b[0] = ub_b[0] = problem.v0**2
+    lb_a, ub_a = -inf_n.copy(), inf_n.copy()
+    lb_a[0] = ub_a[0] = problem.a0
+    lb_a[-1] = ub_a[-1] = 0.0
+    lbx = np.concatenate([lb_b, lb_a, np.zeros(3 * n - 1)])
+    ubx = np.concatenate([ub_b, ub_a, np.full(3 * n - 1, np.inf)])
+    lbg = np.concatenate([np.zeros(n - 1), -inf_m, problem.j_min[:-1] * ds, -inf_n, problem.a_min, -inf_n])
+    ubg = np.concatenate([np.zeros(n - 1), problem.j_max[:-1] * ds, inf_m, problem.a_max, inf_n, v_c**2])
+    return lbg, ubg, lbx, ubx
+
+
+def _banded_bounds(problem: Problem, v_c: np.ndarray):
+    """``lbg, ubg, lbx, ubx`` of the b-only form (rows ``[a_0, a, jerk, b]``, see ``_compile_banded``)."""
+    n = problem.n
+    lbx, ubx = np.zeros(n), np.full(n, np.inf)
+    lbx[0] = ubx[0] = problem.v0**2
+    lbg = np.concatenate([[problem.a0], problem.a_min, problem.j_min[:-1], np.full(n, -np.inf)])
+    ubg = np.concatenate([[problem.a0], problem.a_max, problem.j_max[:-1], v_c**2])
+    return lbg, ubg, lbx, ubx
 
 
 def _violations(problem: Problem, b: np.ndarray, a: np.ndarray, v_c: np.ndarray) -> dict[str, Any]:

@@ -98,3 +98,105 @@ def test_hessian_must_be_banded():
     f = G.progress() + (G.b[0] - G.b[5]) ** 2  # couples columns five apart
     with pytest.raises(ValueError, match="two diagonals"):
         BandedIPMProgram(G.b, G.w, f, G.b[1:] - G.b[:-1], SOLVERS["banded_ipm"], "qp")
+
+
+# ------------------------------------------------------------------ the soft LP (soft rows)
+def _softened_cases():
+    from tests.test_robustness import jerk_only_stop, short_stop, zero_limit_ahead
+
+    return {f.__name__: f for f in (short_stop, zero_limit_ahead, jerk_only_stop)}
+
+
+@pytest.mark.parametrize("name", sorted(builtin_scenarios()) + sorted(_softened_cases()))
+def test_soft_lp_same_optimum_as_highs(name):
+    """lp_soft in b alone with soft rows against HiGHS on the [b, a, slacks] form: the same
+    objective, the same slack verdict; where limits are broken (the last three, infeasible for
+    the hard LP) the optimum is unique and the profiles and violations agree too."""
+    p = load_scenario(name) if name in builtin_scenarios() else _softened_cases()[name]()
+    ref = solve(p, "lp_soft", solver="highs")
+    r = solve(p, "lp_soft", solver="banded_ipm")
+    assert r.solved and ref.solved, (r.message, ref.message)
+    assert "certified relative gap" in r.message
+    # certified to gap_tol = 1e-8 of the objective's size; it lands 5e-11 .. 5e-9 from HiGHS
+    assert abs(r.objective - ref.objective) <= 1e-8 * (1 + abs(ref.objective)), (r.objective, ref.objective)
+    assert r.extras["softened"] == ref.extras["softened"], (r.message, ref.message)
+    assert r.extras["violations"].keys() == ref.extras["violations"].keys()
+    if ref.extras["softened"]:
+        np.testing.assert_allclose(r.v, ref.v, atol=1e-6, err_msg=name)
+        for key, viol in ref.extras["violations"].items():
+            assert r.extras["violations"][key]["max"] == pytest.approx(viol["max"], rel=1e-6, abs=1e-7), key
+    else:  # (an interior point ends a hair above a zero ceiling: b = 1e-13 reads as 4e-7 m/s)
+        m = r.metrics
+        assert m.max_v_violation <= 1e-6 and m.max_a_violation <= 1e-9 and m.max_jerk_violation <= 1e-9, name
+    assert r.b[0] == p.v0**2 and r.a[0] == p.a0 and r.a[-1] == 0.0
+    assert r.metrics.max_dynamics_residual < 1e-9
+
+
+def test_soft_lp_is_the_default_and_cruises_at_the_limit():
+    """Start at the limit with a = 0 under a constant limit: b = v_max^2 everywhere, no slack."""
+    s = np.linspace(0.0, 20.0, 81)
+    p = Problem(s=s, v_max=4.0, a_min=-1.0, a_max=1.0, j_min=-1.0, j_max=1.0, v0=4.0, a0=0.0)
+    r = solve(p, "lp_soft")
+    assert r.solver == "banded_ipm" and r.solved and not r.extras["softened"], r.message
+    np.testing.assert_allclose(r.b, 16.0, atol=1e-8)
+    assert r.objective == pytest.approx(-81 * 16.0, rel=1e-8)
+
+
+def test_soft_lp_weights_trade_off_as_with_highs():
+    """Cheap slacks are bought (the same trade-off as HiGHS's, to the same objective)."""
+    p = _softened_cases()["short_stop"]()
+    for weights in ({"w_slack_v": 1.0, "w_slack_a": 1e5, "w_slack_j": 1e5},
+                    {"w_slack_v": 1e5, "w_slack_a": 1.0, "w_slack_j": 1.0}):
+        r = solve(p, "lp_soft", solver="banded_ipm", **weights)
+        ref = solve(p, "lp_soft", solver="highs", **weights)
+        assert r.solved, r.message
+        assert abs(r.objective - ref.objective) <= 1e-8 * (1 + abs(ref.objective)), weights
+
+
+def test_soft_lp_first_segment_stop_is_infeasible():
+    p = Problem.uniform(1.0, 10, v_max=5.0, v0=0.5, a0=-0.5, a_min=-1.0, a_max=1.0, j_min=-0.8, j_max=0.8)
+    assert solve(p, "lp_soft", solver="banded_ipm").status == "infeasible"
+
+
+def test_soft_lp_start_hint_does_not_change_the_answer():
+    """``loose`` (slacks start at 1, not 1 / weight) only moves the starting point."""
+    from formulations import FORMULATIONS
+    from formulations.base import objective_weights
+    from formulations.lp import prefilter
+    from formulations.soft_lp import _banded_bounds
+
+    for p in (load_scenario("stop"), _softened_cases()["zero_limit_ahead"]()):
+        obstacle, jerk, _ = prefilter(p)
+        v_c = np.minimum(jerk.v, obstacle.v_limit)
+        program, _ = FORMULATIONS["lp_soft"].compiled(p.n, SOLVERS["banded_ipm"], None)
+        pval = np.concatenate([p.ds, jerk.v, objective_weights(p, "sum_b"), [1e5, 1e5, 1e5]])
+        tight, loose = (program.solve(pval, *_banded_bounds(p, v_c), loose=flag) for flag in (False, True))
+        assert tight.success and loose.success, (tight.return_status, loose.return_status)
+        assert abs(tight.objective - loose.objective) <= 2e-8 * (1 + abs(tight.objective))
+
+
+@pytest.mark.parametrize("family", ["fixed_road", "fixed_ds"])
+def test_soft_lp_and_lp_certify_on_fine_grids(family):
+    """N = 3000 against HiGHS; N = 10 000 certified (extended precision near the optimum: in
+    double the dual bound stalled at ~1e-7 on the 30 m road), the soft LP equal to the hard LP,
+    which needs no slack here."""
+    from evaluation.bench import scaling_problem
+
+    p = scaling_problem(3000, family)
+    ref = solve(p, "lp_soft", solver="highs")
+    r = solve(p, "lp_soft", solver="banded_ipm")
+    assert r.solved, r.message
+    assert abs(r.objective - ref.objective) <= 1e-8 * (1 + abs(ref.objective))
+    hard = solve(p, "lp", solver="banded_ipm")
+    assert hard.solved, hard.message
+    assert abs(hard.objective - ref.objective) <= 1e-8 * (1 + abs(ref.objective))
+    p = scaling_problem(10_000, family)
+    r, hard = solve(p, "lp_soft", solver="banded_ipm"), solve(p, "lp", solver="banded_ipm")
+    assert r.solved and hard.solved and not r.extras["softened"], (r.message, hard.message)
+    assert abs(r.objective - hard.objective) <= 2e-8 * (1 + abs(hard.objective))
+
+
+def test_soft_rows_must_have_one_weight_per_row():
+    G = SymbolicGrid(5)
+    with pytest.raises(ValueError, match="one per row"):
+        BandedIPMProgram(G.b, G.w, G.progress(), G.b[1:] - G.b[:-1], SOLVERS["banded_ipm"], "lp", soft=G.w)

@@ -213,6 +213,50 @@ def test_banded_ipm_qp_finds_piqps_optimum(problem):
     assert m.max_v_violation <= TOL and m.max_a_violation <= TOL
 
 
+def _soft_objective(problem, r):
+    """lp_soft's objective at the profile of ``r``: -sum b plus the weighted violations."""
+    wv, wa, wj = r.extras["w_slack"]
+    b, a, ds = r.b, r.a, problem.ds
+    dist = lambda x, lo, hi: np.maximum(np.maximum(lo - x, x - hi), 0.0)  # noqa: E731
+    jerk = np.diff(a) * r.v_filtered[:-1] / ds
+    return float(-b.sum() + wv * np.maximum(b - r.v_ceiling**2, 0.0).sum()
+                 + wa * dist(a, problem.a_min, problem.a_max).sum()
+                 + wj * dist(jerk, problem.j_min[:-1], problem.j_max[:-1]).sum())
+
+
+@PROPS
+@given(problems())
+def test_banded_ipm_soft_lp_finds_highs_optimum(problem):
+    """The soft LP through banded_ipm (b alone, soft rows): solved exactly when HiGHS solves it
+    (always, unless the first segment alone is impossible), with HiGHS's objective and slack
+    verdict; never a wrong "solved"."""
+    from formulations import SOLVERS
+
+    if not SOLVERS["banded_ipm"].available():
+        return
+    ref = _solve(problem, "lp_soft", solver="highs")
+    r = _solve(problem, "lp_soft", solver="banded_ipm")
+    assert r.solved == ref.solved, (r.message, ref.message)
+    if not ref.solved:
+        assert r.status == ref.status == INFEASIBLE, (r.message, ref.message)
+        return
+    assert "certified relative gap" in r.message
+    # banded_ipm's objective is that of its own profile (hard rows to 1e-10), certified within
+    # gap_tol = 1e-8 of the optimum. HiGHS's is not exact at the slack weights (1e5): a slack at
+    # -1e-10 (its feasibility tolerance; v_terminal = 1e-5) reported 1e-5 below what its
+    # profile achieves, and a profile off the dynamics by 9e-14 (b_1 = 0 against v0 = 3e-7)
+    # dodged a 9e-9 penalty. So HiGHS's objective bounds it from below, and from above the
+    # objective of HiGHS's profile plus what mending its dynamics residual could cost
+    tol = 1e-8 * (1 + abs(ref.objective)) + 1e-10  # (+ the rounding of the certificate's sums)
+    w_sum, ds_min = sum(ref.extras["w_slack"]), min(1.0, float(problem.ds.min()))
+    mend = w_sum * problem.n * ref.metrics.max_dynamics_residual / ds_min
+    assert ref.objective - tol <= r.objective <= _soft_objective(problem, ref) + mend + tol, \
+        (r.objective, ref.objective)
+    assert r.extras["softened"] == ref.extras["softened"], (r.message, ref.message)
+    assert r.b[0] == problem.v0**2 and r.a[0] == problem.a0 and r.a[-1] == 0.0
+    assert r.metrics.max_dynamics_residual <= TOL * max(1.0, float(np.max(r.b)))
+
+
 @PROPS
 @given(problems(max_points=40))
 def test_nlp_from_lp_is_at_least_as_good(problem):
