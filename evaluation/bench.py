@@ -153,6 +153,8 @@ def perturbed(problem):
 
 #: LP solvers that keep their basis between solves (``warm_start=True``), timed on re-plans
 WARM_SOLVERS = ("banded_simplex", "highspy")
+#: jerkplan's own structure-exploiting solvers, timed on the scaling families too
+NATIVE_SOLVERS = ("banded_simplex", "banded_ipm")
 
 
 # ----------------------------------------------------------------------------- the run
@@ -293,11 +295,12 @@ def run(quick: bool = False, out: str | Path = "bench", runs: int | None = None,
                     problem = scaling_problem(n, family)
                     best = _best(rows, ref_scenario, fname)
                     sname = best["solver"] if best else FORMULATIONS[fname].default_solver
-                    # a simplex's iteration count grows faster than N: also time the default
-                    # solver and PIQP's interior point where the formulation accepts them
+                    # a simplex's pivots grow like N on a fixed road, an interior point's
+                    # iterations barely: also time the default solver, PIQP's interior point and
+                    # jerkplan's banded solvers where the formulation accepts them
                     default = FORMULATIONS[fname].default_solver
-                    others = [s for s in dict.fromkeys((default, "piqp")) if s in FORMULATIONS[fname].solvers
-                              and s != sname and SOLVERS[s].available()]
+                    others = [s for s in dict.fromkeys((default, "piqp", *NATIVE_SOLVERS))
+                              if s in FORMULATIONS[fname].solvers and s != sname and SOLVERS[s].available()]
                     for s in [sname, *others]:
                         add({**base(f"scaling_{family}", n, fname, s),
                              **_time_solve(problem, fname, s, runs, budget)})
