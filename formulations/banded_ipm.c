@@ -102,143 +102,78 @@ static void mul_t(const Rows *R, const double *v, double *out)
 }
 
 /* Banded Cholesky of N = H + diag(sx) + M' diag(ss) M, stored as d (diagonal), e1 (j, j-1), e2 (j, j-2),
- * overwritten by the factor L (d: its diagonal). Fixed columns become identity rows. */
-static void factor(const Rows *R, const double *sx, const double *ss, const unsigned char *fixed,
-                   const double *h0, const double *h1, const double *h2, real *d, real *e1, real *e2)
-{
-    const long n = R->n;
-    for (long j = 0; j < n; ++j) { /* H + Sx, then + M' Ss M */
-        d[j] = sx[j] + h0[j];
-        e1[j] = h1[j];
-        e2[j] = h2[j];
-    }
-    for (long k = 0; k < R->m; ++k) {
-        const long j = R->start[k];
-        const double *c = R->coef + 3 * k;
-        const real w = ss[k];
-        d[j] += w * c[0] * c[0];
-        if (c[1] != 0.0) {
-            d[j + 1] += w * c[1] * c[1];
-            e1[j + 1] += w * c[1] * c[0];
-        }
-        if (c[2] != 0.0) {
-            d[j + 2] += w * c[2] * c[2];
-            e1[j + 2] += w * c[2] * c[1];
-            e2[j + 2] += w * c[2] * c[0];
-        }
-    }
-    for (long j = 0; j < n; ++j)
-        if (fixed[j]) {
-            d[j] = 1.0;
-            e1[j] = 0.0;
-            e2[j] = 0.0;
-            if (j + 1 < n) e1[j + 1] = 0.0;
-            if (j + 2 < n) e2[j + 2] = 0.0;
-        }
-    real dmax = 0.0;
-    for (long j = 0; j < n; ++j)
-        if (d[j] > dmax) dmax = d[j];
-    const real tiny = 1e-30 * (dmax > 1.0 ? dmax : 1.0);
-    /* d becomes the inverse of L's diagonal: one division per column, the rest multiplies */
-    for (long j = 0; j < n; ++j) {
-        real l2 = 0.0, l1 = 0.0;
-        if (j >= 2) l2 = e2[j] * d[j - 2];
-        if (j >= 1) l1 = (e1[j] - (j >= 2 ? l2 * e1[j - 1] : 0.0)) * d[j - 1];
-        real piv = d[j] - l1 * l1 - l2 * l2;
-        /* a tiny pivot (a direction with no curvature left): skip it, as LP interior-point
-         * codes do, instead of dividing by almost nothing */
-        d[j] = piv > tiny ? 1.0 / SQRT(piv) : 1e-64;
-        e1[j] = l1;
-        e2[j] = l2;
-    }
-}
+ * overwritten by the factor L (d: its diagonal). Fixed columns become identity rows. And the solve
+ * L L' x = r. Both in the precision T: extended near the optimum, double far from it (one body). */
+#define BANDED_CHOLESKY(FACTOR, BACK, T, SQRT_T)                                                   \
+static void FACTOR(const Rows *R, const double *sx, const double *ss, const unsigned char *fixed,  \
+                   const double *h0, const double *h1, const double *h2, T *d, T *e1, T *e2)       \
+{                                                                                                  \
+    const long n = R->n;                                                                           \
+    for (long j = 0; j < n; ++j) { /* H + Sx, then + M' Ss M */                                    \
+        d[j] = sx[j] + h0[j];                                                                      \
+        e1[j] = h1[j];                                                                             \
+        e2[j] = h2[j];                                                                             \
+    }                                                                                              \
+    for (long k = 0; k < R->m; ++k) {                                                              \
+        const long j = R->start[k];                                                                \
+        const double *c = R->coef + 3 * k;                                                         \
+        const T w = ss[k];                                                                         \
+        d[j] += w * c[0] * c[0];                                                                   \
+        if (c[1] != 0.0) {                                                                         \
+            d[j + 1] += w * c[1] * c[1];                                                           \
+            e1[j + 1] += w * c[1] * c[0];                                                          \
+        }                                                                                          \
+        if (c[2] != 0.0) {                                                                         \
+            d[j + 2] += w * c[2] * c[2];                                                           \
+            e1[j + 2] += w * c[2] * c[1];                                                          \
+            e2[j + 2] += w * c[2] * c[0];                                                          \
+        }                                                                                          \
+    }                                                                                              \
+    for (long j = 0; j < n; ++j)                                                                   \
+        if (fixed[j]) {                                                                            \
+            d[j] = 1.0;                                                                            \
+            e1[j] = 0.0;                                                                           \
+            e2[j] = 0.0;                                                                           \
+            if (j + 1 < n) e1[j + 1] = 0.0;                                                        \
+            if (j + 2 < n) e2[j + 2] = 0.0;                                                        \
+        }                                                                                          \
+    T dmax = 0.0;                                                                                  \
+    for (long j = 0; j < n; ++j)                                                                   \
+        if (d[j] > dmax) dmax = d[j];                                                              \
+    const T tiny = 1e-30 * (dmax > 1.0 ? dmax : 1.0);                                              \
+    /* d becomes the inverse of L's diagonal: one division per column, the rest multiplies */      \
+    for (long j = 0; j < n; ++j) {                                                                 \
+        T l2 = 0.0, l1 = 0.0;                                                                      \
+        if (j >= 2) l2 = e2[j] * d[j - 2];                                                         \
+        if (j >= 1) l1 = (e1[j] - (j >= 2 ? l2 * e1[j - 1] : 0.0)) * d[j - 1];                     \
+        T piv = d[j] - l1 * l1 - l2 * l2;                                                          \
+        /* a tiny pivot (a direction with no curvature left): skip it, as LP interior-point        \
+         * codes do, instead of dividing by almost nothing */                                      \
+        d[j] = piv > tiny ? 1.0 / SQRT_T(piv) : 1e-64;                                             \
+        e1[j] = l1;                                                                                \
+        e2[j] = l2;                                                                                \
+    }                                                                                              \
+}                                                                                                  \
+                                                                                                   \
+/* Solve L L' x = r in place (d holds the inverse of L's diagonal). */                             \
+static void BACK(long n, const T *d, const T *e1, const T *e2, T *r)                               \
+{                                                                                                  \
+    for (long j = 0; j < n; ++j) {                                                                 \
+        T v = r[j];                                                                                \
+        if (j >= 1) v -= e1[j] * r[j - 1];                                                         \
+        if (j >= 2) v -= e2[j] * r[j - 2];                                                         \
+        r[j] = v * d[j];                                                                           \
+    }                                                                                              \
+    for (long j = n - 1; j >= 0; --j) {                                                            \
+        T v = r[j];                                                                                \
+        if (j + 1 < n) v -= e1[j + 1] * r[j + 1];                                                  \
+        if (j + 2 < n) v -= e2[j + 2] * r[j + 2];                                                  \
+        r[j] = v * d[j];                                                                           \
+    }                                                                                              \
+}                                                                                                 
 
-/* Solve L L' x = r in place (d holds the inverse of L's diagonal). */
-static void back(long n, const real *d, const real *e1, const real *e2, real *r)
-{
-    for (long j = 0; j < n; ++j) {
-        real v = r[j];
-        if (j >= 1) v -= e1[j] * r[j - 1];
-        if (j >= 2) v -= e2[j] * r[j - 2];
-        r[j] = v * d[j];
-    }
-    for (long j = n - 1; j >= 0; --j) {
-        real v = r[j];
-        if (j + 1 < n) v -= e1[j + 1] * r[j + 1];
-        if (j + 2 < n) v -= e2[j + 2] * r[j + 2];
-        r[j] = v * d[j];
-    }
-}
-
-/* (the same two in double precision, for the iterations far from the optimum) */
-/* Banded Cholesky of N = H + diag(sx) + M' diag(ss) M, stored as d (diagonal), e1 (j, j-1), e2 (j, j-2),
- * overwritten by the factor L (d: its diagonal). Fixed columns become identity rows. */
-static void factor_d(const Rows *R, const double *sx, const double *ss, const unsigned char *fixed,
-                   const double *h0, const double *h1, const double *h2, double *d, double *e1, double *e2)
-{
-    const long n = R->n;
-    for (long j = 0; j < n; ++j) { /* H + Sx, then + M' Ss M */
-        d[j] = sx[j] + h0[j];
-        e1[j] = h1[j];
-        e2[j] = h2[j];
-    }
-    for (long k = 0; k < R->m; ++k) {
-        const long j = R->start[k];
-        const double *c = R->coef + 3 * k;
-        const double w = ss[k];
-        d[j] += w * c[0] * c[0];
-        if (c[1] != 0.0) {
-            d[j + 1] += w * c[1] * c[1];
-            e1[j + 1] += w * c[1] * c[0];
-        }
-        if (c[2] != 0.0) {
-            d[j + 2] += w * c[2] * c[2];
-            e1[j + 2] += w * c[2] * c[1];
-            e2[j + 2] += w * c[2] * c[0];
-        }
-    }
-    for (long j = 0; j < n; ++j)
-        if (fixed[j]) {
-            d[j] = 1.0;
-            e1[j] = 0.0;
-            e2[j] = 0.0;
-            if (j + 1 < n) e1[j + 1] = 0.0;
-            if (j + 2 < n) e2[j + 2] = 0.0;
-        }
-    double dmax = 0.0;
-    for (long j = 0; j < n; ++j)
-        if (d[j] > dmax) dmax = d[j];
-    const double tiny = 1e-30 * (dmax > 1.0 ? dmax : 1.0);
-    /* d becomes the inverse of L's diagonal: one division per column, the rest multiplies */
-    for (long j = 0; j < n; ++j) {
-        double l2 = 0.0, l1 = 0.0;
-        if (j >= 2) l2 = e2[j] * d[j - 2];
-        if (j >= 1) l1 = (e1[j] - (j >= 2 ? l2 * e1[j - 1] : 0.0)) * d[j - 1];
-        double piv = d[j] - l1 * l1 - l2 * l2;
-        /* a tiny pivot (a direction with no curvature left): skip it, as LP interior-point
-         * codes do, instead of dividing by almost nothing */
-        d[j] = piv > tiny ? 1.0 / sqrt(piv) : 1e-64;
-        e1[j] = l1;
-        e2[j] = l2;
-    }
-}
-
-/* Solve L L' x = r in place (d holds the inverse of L's diagonal). */
-static void back_d(long n, const double *d, const double *e1, const double *e2, double *r)
-{
-    for (long j = 0; j < n; ++j) {
-        double v = r[j];
-        if (j >= 1) v -= e1[j] * r[j - 1];
-        if (j >= 2) v -= e2[j] * r[j - 2];
-        r[j] = v * d[j];
-    }
-    for (long j = n - 1; j >= 0; --j) {
-        double v = r[j];
-        if (j + 1 < n) v -= e1[j + 1] * r[j + 1];
-        if (j + 2 < n) v -= e2[j + 2] * r[j + 2];
-        r[j] = v * d[j];
-    }
-}
+BANDED_CHOLESKY(factor, back, real, SQRT)
+BANDED_CHOLESKY(factor_d, back_d, double, sqrt)
 
 /* Largest step in [0, 1] keeping v + a dv >= 0 where mask, for the entries of v. */
 static double max_step(long len, const double *v, const double *dv, const unsigned char *mask, double a)

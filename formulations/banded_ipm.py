@@ -47,24 +47,21 @@ from .conic import ConicOutput
 from .solvers import SolverSpec
 
 _SOURCE = Path(__file__).with_name("banded_ipm.c")
-_LIB: list = []
 _NO_DUALS = np.empty(0)
 _C_LONG = f"i{ctypes.sizeof(ctypes.c_long)}"  # the C code's row starts are longs
 
 
+_P, _L, _D = ctypes.c_void_p, ctypes.c_long, ctypes.c_double
+_SIGNATURES = {
+    "banded_lp_ipm": ([_L, _L, _P, _P, _P, _P, _P, _P, _P, _L, _P, _P, _P, _P, _L, _D, _D, _P, _P, _P, _P, _P], _L),
+    "banded_lp_ipm_work": ([_L, _L], _L),
+    "banded_lp_ipm_flags": ([_L, _L], _L),
+}
+
+
 def library():
-    """The compiled C solver, or ``None`` (no C compiler here)."""
-    if not _LIB:
-        lib = native.load_library(_SOURCE)
-        if lib is not None:
-            p, lg = ctypes.c_void_p, ctypes.c_long
-            d = ctypes.c_double
-            lib.banded_lp_ipm.argtypes = [lg, lg, p, p, p, p, p, p, p, lg, p, p, p, p, lg, d, d, p, p, p, p, p]
-            lib.banded_lp_ipm.restype = lg
-            lib.banded_lp_ipm_work.argtypes = lib.banded_lp_ipm_flags.argtypes = [lg, lg]
-            lib.banded_lp_ipm_work.restype = lib.banded_lp_ipm_flags.restype = lg
-        _LIB.append(lib)
-    return _LIB[0]
+    """The compiled C solver's functions by name, or ``None`` (no C compiler here)."""
+    return native.functions(_SOURCE, _SIGNATURES)
 
 
 def available() -> bool:
@@ -180,7 +177,7 @@ class BandedIPMProgram:
         ws["lx"][:] = lbx
         ws["ux"][:] = ubx
         a = ws["addr"]
-        it = lib.banded_lp_ipm(n, m, a["start"], a["coef"], a["cost"], a["h0"], a["h1"], a["h2"], a["soft"],
+        it = lib["banded_lp_ipm"](n, m, a["start"], a["coef"], a["cost"], a["h0"], a["h1"], a["h2"], a["soft"],
                                int(bool(loose)), a["lr"], a["ur"], a["lx"], a["ux"], self.max_iter, self.tol,
                                self.gap_tol, a["x"], a["y"], a["cert"], a["work"], a["flags"])
         x = ws["x"].copy()
@@ -213,8 +210,8 @@ class BandedIPMProgram:
               "coef": np.ascontiguousarray(self._coef[keep]), "cost": np.ascontiguousarray(self._cost),
               "h0": self._hess[0].copy(), "h1": self._hess[1].copy(), "h2": self._hess[2].copy(),
               "soft": np.zeros(m), "lr": np.zeros(m), "ur": np.zeros(m), "lx": np.zeros(n), "ux": np.zeros(n),
-              "x": np.zeros(n), "y": np.zeros(m), "cert": np.zeros(3), "work": np.zeros(lib.banded_lp_ipm_work(n, m)),
-              "flags": np.zeros(lib.banded_lp_ipm_flags(n, m), dtype=np.uint8)}
+              "x": np.zeros(n), "y": np.zeros(m), "cert": np.zeros(3), "work": np.zeros(lib["banded_lp_ipm_work"](n, m)),
+              "flags": np.zeros(lib["banded_lp_ipm_flags"](n, m), dtype=np.uint8)}
         ws["addr"] = {k: v.ctypes.data for k, v in ws.items() if isinstance(v, np.ndarray)}
         ws["generation"] = self._generation
         self._ws = ws
