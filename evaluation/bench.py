@@ -426,7 +426,10 @@ def _scaling_figure(rows, path: Path) -> dict[tuple[str, str], float]:
     from problems.files import atomic_write
 
     exps: dict[tuple[str, str, str], float] = {}
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4), sharey=True)
+    fig, axes = plt.subplots(1, 2, figsize=(11, 5.6), sharey=True)
+    # one colour per formulation x solver in both panels
+    pairs = list(dict.fromkeys((r["formulation"], r["solver"]) for r in rows if r["scenario"].startswith("scaling_")))
+    colour = {pair: plt.cm.tab10(i % 10) for i, pair in enumerate(pairs)}
     for ax, family in zip(axes, ("fixed_road", "fixed_ds")):
         sc = [r for r in rows if r["scenario"] == f"scaling_{family}"]
         for fname, sname in dict.fromkeys((r["formulation"], r["solver"]) for r in sc):
@@ -438,15 +441,15 @@ def _scaling_figure(rows, path: Path) -> dict[tuple[str, str], float]:
             k = _fit(ns, ts)
             failed = sorted(r["n"] for r in series if r["status"] != "solved")
             if failed:  # an exponent over the sizes it solved only would flatter it: not a result
-                ax.loglog(ns, ts, "o--", alpha=0.6, label=f"{fname} [{sname}]: failed at N = "
-                                                            f"{', '.join(map(str, failed))}")
+                ax.loglog(ns, ts, "o--", alpha=0.6, color=colour[(fname, sname)],
+                          label=f"{fname} [{sname}]: failed at N = {', '.join(map(str, failed))}")
                 continue
             exps[(family, fname, sname)] = k
-            ax.loglog(ns, ts, "o-", label=f"{fname} [{sname}]: N^{k:.2f}")
+            ax.loglog(ns, ts, "o-", color=colour[(fname, sname)], label=f"{fname} [{sname}]: N^{k:.2f}")
         ax.set_title("fixed 30 m road, ds shrinking" if family == "fixed_road" else "fixed ds = 0.1 m, road growing")
         ax.set_xlabel("grid points N")
         ax.grid(True, which="both", alpha=0.3)
-        ax.legend()
+        ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=2, fontsize=8, frameon=False)
     axes[0].set_ylabel("filters + solve, median ms")
     fig.tight_layout()
     atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=120, format="png"))
