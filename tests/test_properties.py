@@ -130,10 +130,18 @@ def test_lp_solution_satisfies_the_exact_constraints(problem):
     assert b[0] == problem.v0**2 and a[0] == problem.a0 and a[-1] == 0.0
     m = r.metrics
     assert m.max_v_violation <= TOL and m.max_a_violation <= TOL and m.max_jerk_violation <= TOL
-    # The soft LP needs no slack where the hard LP is feasible, and finds the same optimum.
+    # The soft LP needs no slack where the hard LP is feasible, and finds a profile at least as
+    # good as the hard LP's in its own objective. That objective charges what the hard LP's
+    # tolerance lets pass: v0 = 5e-6 forces b_1 = 2.5e-11 under a zero ceiling, which the hard
+    # LP clips to 0 and the soft LP charges 1e5 * 2.5e-11 (found by a 5000-example run); so the
+    # comparison is at the hard profile with b_1 as the dynamics fix it.
     soft = _solve(problem, "lp_soft")
     assert soft.solved and not soft.extras["softened"], soft.message
-    assert soft.objective <= r.objective + 1e-6 * (1 + abs(r.objective))
+    b_h = r.b.copy()
+    b_h[1] = problem.v0**2 + 2.0 * problem.a0 * problem.ds[0]
+    a_h = np.concatenate([np.diff(b_h) / (2.0 * problem.ds), [0.0]])
+    hard_in_soft = _soft_objective(problem, soft, b_h, a_h)
+    assert soft.objective <= hard_in_soft + 1e-6 * (1 + abs(r.objective)), (soft.objective, hard_in_soft)
 
 
 @PROPS
@@ -213,10 +221,11 @@ def test_banded_ipm_qp_finds_piqps_optimum(problem):
     assert m.max_v_violation <= TOL and m.max_a_violation <= TOL
 
 
-def _soft_objective(problem, r):
-    """lp_soft's objective at the profile of ``r``: -sum b plus the weighted violations."""
+def _soft_objective(problem, r, b=None, a=None):
+    """lp_soft's objective (that of its result ``r``: weights, ceilings) at the profile of ``r``,
+    or at ``b, a``: -sum b plus the weighted violations."""
     wv, wa, wj = r.extras["w_slack"]
-    b, a, ds = r.b, r.a, problem.ds
+    b, a, ds = (r.b, r.a, problem.ds) if b is None else (b, a, problem.ds)
     dist = lambda x, lo, hi: np.maximum(np.maximum(lo - x, x - hi), 0.0)  # noqa: E731
     jerk = np.diff(a) * r.v_filtered[:-1] / ds
     return float(-b.sum() + wv * np.maximum(b - r.v_ceiling**2, 0.0).sum()
