@@ -95,6 +95,45 @@ def _time_solve(problem, formulation: str, solver: str | None, runs: int, budget
             "status": r.status, "iterations": r.iterations, "note": "" if r.solved else r.message[:120]}
 
 
+def _time_interleaved(problems: dict[int, Any], formulation: str, solver: str, runs: int, budget_s: float,
+                      rounds: int = 5) -> dict[int, dict[str, Any]]:
+    """:func:`_time_solve` for one formulation x solver over several grid sizes, interleaved:
+    the timed runs of every size are spread over ``rounds`` rounds that each visit all sizes,
+    so that the machine's speed drifting over the minutes of a run (30-50 % on this VM) moves
+    every size alike instead of bending the growth exponent fitted across them."""
+    from formulations import solve
+
+    plan, last = {}, {}
+    for n, problem in problems.items():  # warm-up (compiles), then the runs each size can afford
+        r = solve(problem, formulation, solver=solver)
+        build = r.build_time
+        t0 = time.perf_counter()
+        solve(problem, formulation, solver=solver)
+        first = time.perf_counter() - t0
+        _warm_up(lambda: solve(problem, formulation, solver=solver), first)
+        plan[n] = {"k": _adaptive_runs(first, runs, budget_s), "build": build, "totals": [], "calls": [], "solver": []}
+    for rnd in range(rounds):
+        for n, problem in problems.items():
+            p_ = plan[n]
+            todo = p_["k"] * (rnd + 1) // rounds - len(p_["totals"])  # this round's share of the runs
+            for _ in range(max(todo, 0)):  # k >= 1: the last round brings every size to its k
+                t0 = time.perf_counter()
+                r = solve(problem, formulation, solver=solver)
+                p_["calls"].append(time.perf_counter() - t0)
+                p_["totals"].append(r.total_time)
+                p_["solver"].append(r.solve_time)
+                last[n] = r
+    out = {}
+    for n, p_ in plan.items():
+        r = last[n]
+        m = r.metrics
+        out[n] = {**_stats(p_["totals"]), "build_ms": p_["build"] * 1e3, "call_ms": float(np.median(p_["calls"]) * 1e3),
+                  "solver_ms": float(np.median(p_["solver"]) * 1e3), "objective": _f(r.objective),
+                  "travel_time_s": _f(m.travel_time_s), "max_jerk_violation": _f(m.max_jerk_violation),
+                  "status": r.status, "iterations": r.iterations, "note": "" if r.solved else r.message[:120]}
+    return out
+
+
 def _f(x) -> float | None:
     return float(x) if x is not None and math.isfinite(float(x)) else None
 
@@ -289,22 +328,22 @@ def run(quick: bool = False, out: str | Path = "bench", runs: int | None = None,
     # scaling, each formulation with its best solver: the fastest at N = 300 in this run
     ref_scenario = names[0] if "paper" not in names else "paper"
     for family in ("fixed_road", "fixed_ds"):
-        for n in sizes:
-            for fname in FORMULATIONS:
-                def sc(family=family, n=n, fname=fname):
-                    problem = scaling_problem(n, family)
-                    best = _best(rows, ref_scenario, fname)
-                    sname = best["solver"] if best else FORMULATIONS[fname].default_solver
-                    # a simplex's pivots grow like N on a fixed road, an interior point's
-                    # iterations barely: also time the default solver, PIQP's interior point and
-                    # jerkplan's banded solvers where the formulation accepts them
-                    default = FORMULATIONS[fname].default_solver
-                    others = [s for s in dict.fromkeys((default, "piqp", *NATIVE_SOLVERS))
-                              if s in FORMULATIONS[fname].solvers and s != sname and SOLVERS[s].available()]
-                    for s in [sname, *others]:
-                        add({**base(f"scaling_{family}", n, fname, s),
-                             **_time_solve(problem, fname, s, runs, budget)})
-                tasks.append((f"scaling {family} N={n} {fname}", sc))
+        for fname in FORMULATIONS:
+            def sc(family=family, fname=fname):
+                problems = {n: scaling_problem(n, family) for n in sizes}
+                best = _best(rows, ref_scenario, fname)
+                sname = best["solver"] if best else FORMULATIONS[fname].default_solver
+                # a simplex's pivots grow like N on a fixed road, an interior point's
+                # iterations barely: also time the default solver, PIQP's interior point and
+                # jerkplan's banded solvers where the formulation accepts them
+                default = FORMULATIONS[fname].default_solver
+                others = [s for s in dict.fromkeys((default, "piqp", *NATIVE_SOLVERS))
+                          if s in FORMULATIONS[fname].solvers and s != sname and SOLVERS[s].available()]
+                for s in [sname, *others]:
+                    timed = _time_interleaved(problems, fname, s, runs, budget)
+                    for n in sizes:
+                        add({**base(f"scaling_{family}", n, fname, s), **timed[n]})
+            tasks.append((f"scaling {family} {fname}", sc))
 
     bar = tqdm(tasks, desc="bench", unit="case", disable=not progress)
     for label, task in bar:
