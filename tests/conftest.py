@@ -18,3 +18,16 @@ def straight_road(v_max=5.0, length=100.0, ds=0.25, v0=0.5, a0=0.0, **kw):
     n = int(round(length / ds)) + 1
     return Problem.uniform(ds, n, v_max=v_max, a_min=-1.0, a_max=1.0, j_min=-0.8, j_max=0.8, v0=v0, a0=a0,
                            name="straight", **kw)
+
+
+def lp_program(problem, solver):
+    """The filtered LP of ``problem`` compiled for ``solver`` and its numbers: ``(program, (p, lbg,
+    ubg, lbx, ubx))``, for tests that call a solver adapter directly."""
+    from formulations import FORMULATIONS
+    from formulations.lp import lp_numbers, prefilter
+
+    lp = FORMULATIONS["lp"]
+    program, _ = lp.compiled(problem.n, lp.spec(solver), None)
+    _, jf, _ = prefilter(problem)
+    pval, lbx, ubx, lbg, ubg = lp_numbers(problem, np.asarray(jf.v))
+    return program, (pval, lbg, ubg, lbx, ubx)

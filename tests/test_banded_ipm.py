@@ -48,17 +48,6 @@ def test_cruise_at_the_limit_is_the_analytic_optimum():
     np.testing.assert_allclose(r.a, 0.0, atol=5e-8)
 
 
-def test_fine_grids_up_to_a_thousand_points():
-    from evaluation.bench import scaling_problem
-
-    for family in ("fixed_road", "fixed_ds"):
-        p = scaling_problem(1000, family)
-        ref = solve(p, "lp", solver="highspy")
-        r = solve(p, "lp", solver="banded_ipm")
-        assert r.solved, (family, r.message)
-        np.testing.assert_allclose(r.objective, ref.objective, rtol=1e-8, err_msg=family)
-
-
 def test_an_uncertifiable_gap_is_a_failure_not_a_solution():
     """With a gap tolerance below what rounding lets the dual bound reach, the answer is
     'failed' with the certified gap in the message, never 'solved'."""

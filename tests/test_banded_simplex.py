@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from formulations import FORMULATIONS, SOLVERS, solve
+from formulations import SOLVERS, solve
 from problems.errors import SolverUnavailableError, UnknownNameError
 from problems.problem import Problem
 from problems.scenario import builtin_scenarios, load_scenario
@@ -56,14 +56,11 @@ def test_a_kept_basis_with_wrong_signed_multipliers_is_repaired_or_refused():
     (minimise progress) the old optimum's multipliers have the wrong signs: each such constraint
     is held at its other bound instead (all are boxed), and the dual simplex goes on from there
     to HiGHS's optimum. A kept basis that is not a basis (a constraint twice) starts cold."""
-    from formulations.lp import lp_numbers, prefilter
+    from tests.conftest import lp_program
 
     p = load_scenario("normal")
-    lp = FORMULATIONS["lp"]
-    program, _ = lp.compiled(p.n, lp.spec("banded_simplex"), None)
-    ref_program, _ = lp.compiled(p.n, lp.spec("highspy"), None)
-    _, jf, _ = prefilter(p)
-    pval, lbx, ubx, lbg, ubg = lp_numbers(p, np.asarray(jf.v))
+    program, (pval, lbg, ubg, lbx, ubx) = lp_program(p, "banded_simplex")
+    ref_program, _ = lp_program(p, "highspy")
     assert program.solve(pval, lbg, ubg, lbx, ubx).success
     reverse = pval.copy()
     reverse[p.n:] *= -1.0  # the weights w of -sum w b
@@ -91,17 +88,6 @@ def test_cruise_at_the_limit_is_the_analytic_optimum():
     r = solve(p, "lp", solver="banded_simplex")
     assert r.solved and r.iterations == 0, r.message
     np.testing.assert_array_equal(r.b, 16.0)
-
-
-def test_fine_grids_up_to_a_thousand_points():
-    from evaluation.bench import scaling_problem
-
-    for family in ("fixed_road", "fixed_ds"):
-        p = scaling_problem(1000, family)
-        ref = solve(p, "lp", solver="highspy")
-        r = solve(p, "lp", solver="banded_simplex")
-        assert r.solved, (family, r.message)
-        np.testing.assert_allclose(r.objective, ref.objective, rtol=1e-10, err_msg=family)
 
 
 def test_an_infeasible_lp_is_reported_infeasible():
@@ -138,17 +124,14 @@ def test_without_a_compiler_it_is_unavailable_with_a_clear_message(monkeypatch):
         solve(load_scenario("normal"), "lp", solver="banded_simplex")
 
 
-def test_the_program_keeps_its_basis_between_calls():
-    """The adapter itself: the same bounds again from the kept basis take 0 pivots and give the
-    same vertex bit for bit; a cold call gives it too."""
-    from formulations.lp import lp_numbers, prefilter
+@pytest.mark.parametrize("solver", ["banded_simplex", "highspy"])
+def test_the_program_keeps_its_basis_between_calls(solver):
+    """The adapters themselves: the same bounds again from the kept basis take 0 pivots and give
+    the same vertex bit for bit; a cold call gives it too."""
+    from tests.conftest import lp_program
 
-    p = load_scenario("normal")
-    lp = FORMULATIONS["lp"]
-    program, _ = lp.compiled(p.n, lp.spec("banded_simplex"), None)
-    _, jf, _ = prefilter(p)
-    pval, lbx, ubx, lbg, ubg = lp_numbers(p, np.asarray(jf.v))
-    first = program.solve(pval, lbg, ubg, lbx, ubx)
-    again = program.solve(pval, lbg, ubg, lbx, ubx, warm=True)
-    cold = program.solve(pval, lbg, ubg, lbx, ubx)
+    program, numbers = lp_program(load_scenario("normal"), solver)
+    first = program.solve(*numbers)
+    again = program.solve(*numbers, warm=True)
+    cold = program.solve(*numbers)
     assert again.iterations == 0 and np.array_equal(first.x, again.x) and np.array_equal(first.x, cold.x)

@@ -105,8 +105,6 @@ def test_time_breakdown_parts_add_up():
     """The report's breakdown: a HiGHS call from its own optimal basis takes 0 iterations and
     costs less than the cold call; the NLP's function evaluations are a part of its Ipopt call."""
     from evaluation.bench import time_breakdown
-    from formulations import FORMULATIONS
-    from formulations.lp import lp_numbers, prefilter
 
     parts = {(r["formulation"], r["part"]): r for r in time_breakdown(runs=2)}
     cold = parts[("lp", "HiGHS, from the slack basis")]
@@ -121,11 +119,3 @@ def test_time_breakdown_parts_add_up():
     call = parts[("nlp", "Ipopt call")]["median_ms"]
     assert 0 < parts[("nlp", "of which CasADi function evaluations")]["median_ms"] < call
 
-    p = load_scenario("normal")
-    lp = FORMULATIONS["lp"]
-    program, _ = lp.compiled(p.n, lp.spec("highspy"), None)
-    _, jf_, _ = prefilter(p)
-    pval, lbx, ubx, lbg, ubg = lp_numbers(p, np.asarray(jf_.v))
-    first = program.solve(pval, lbg, ubg, lbx, ubx)
-    again = program.solve(pval, lbg, ubg, lbx, ubx, warm=True)
-    assert again.iterations == 0 and np.array_equal(first.x, again.x)

@@ -6,8 +6,7 @@ import numpy as np
 import pytest
 
 from formulations import FORMULATIONS, SOLVERS, solve
-from formulations.solvers import SOLVERS as _S
-from problems import Obstacle, Problem, UnknownNameError
+from problems import UnknownNameError
 
 from .conftest import BUILTINS, straight_road
 

@@ -154,3 +154,21 @@ def test_nlp_solves_a_start_from_rest():
     assert lp.solved
     assert nlp.solved, nlp.message
     assert nlp.objective <= lp.objective + 1e-6 * (1 + abs(lp.objective))
+
+
+@pytest.mark.parametrize("family", ["fixed_road", "fixed_ds"])
+@pytest.mark.parametrize("solver, rtol", [("banded_simplex", 1e-10), ("banded_ipm", 1e-8)])
+def test_jerkplans_lp_solvers_on_a_thousand_points(solver, rtol, family):
+    """jerkplan's own LP solvers at N = 1000 on both scaling families, against HiGHS: a vertex
+    certified to rounding (the simplex), an interior point certified to gap_tol = 1e-8."""
+    from evaluation.bench import scaling_problem
+    from formulations import SOLVERS
+
+    if not SOLVERS[solver].available():
+        pytest.skip("no C compiler on this machine")
+    p = scaling_problem(1000, family)
+    ref = solve(p, "lp", solver="highspy")
+    r = solve(p, "lp", solver=solver)
+    assert r.solved, r.message
+    np.testing.assert_allclose(r.objective, ref.objective, rtol=rtol, err_msg=f"{solver} {family}")
+    assert r.metrics.max_jerk_violation <= 1e-9
