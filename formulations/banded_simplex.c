@@ -400,7 +400,8 @@ long banded_dual_simplex(long n, long m, const long *start, const double *coef, 
         if (fabs(cost[j]) > cmax) cmax = fabs(cost[j]);
     const double dtol = 1e-9 * (1.0 + cmax); /* multipliers this far on the wrong side count as zero */
 
-    /* the warm start: the given basis, its sides adapted to the new bounds, if dual feasible */
+    /* the warm start: the given basis, if nonsingular, its sides adapted to the new bounds and to
+     * the signs of its multipliers (a wrong sign: the other bound of that boxed constraint) */
     int warm = basis[0] >= 0;
     if (warm) {
         for (long r = 0; r < n && warm; ++r) {

@@ -6,13 +6,16 @@ puts every number that changes into the bounds), so the previous optimal basis s
 feasible and a dual simplex needs only the few pivots that restore primal feasibility. HiGHS
 does the same from its kept basis, but a call costs ~0.3 ms before its first pivot; this
 solver's basis matrix is banded (its rows sorted by first column: two diagonals each side, see
-``banded_simplex.c``), so a factorisation costs O(N) and a whole pivot a few microseconds.
+``banded_simplex.c``), so a factorisation costs O(N), and its pivots work only where B^-1 is
+nonzero: ~1.7 us per pivot at N = 300, 0.035 ms for a call that needs none.
 
-``solve(..., warm=True)`` starts from the basis of the previous optimal solve (if any, and if
-it is still nonsingular and dual feasible for the new numbers: otherwise cold); ``warm=False`` always starts cold,
-from the bounds (each ``x_j`` at the bound its cost pushes it to), so that the same input gives
-the same vertex bit for bit. Optimal is declared only with a Lagrangian dual bound that
-certifies the objective within ``gap_tol`` (as :mod:`formulations.banded_ipm`).
+``solve(..., warm=True)`` starts from the basis of the previous optimal solve, if there is one
+and it is still nonsingular for the new numbers; constraints whose multipliers have the wrong
+sign for them are held at their other bound (every constraint is boxed), which the dual simplex
+then repairs. ``warm=False`` always starts cold, from the bounds (each ``x_j`` at the bound its
+cost pushes it to), so that the same input gives the same vertex bit for bit. Optimal is
+declared only with a Lagrangian dual bound that certifies the objective within ``gap_tol`` (as
+:mod:`formulations.banded_ipm`), infeasible only with a dual ray that passes a Farkas check.
 """
 
 from __future__ import annotations
@@ -35,7 +38,7 @@ _SOURCE = Path(__file__).with_name("banded_simplex.c")
 _NO_DUALS = np.empty(0)
 _C_LONG = f"i{ctypes.sizeof(ctypes.c_long)}"
 
-_FAILURES = {
+_FAILURES = {  # the C function's return codes below 0
     -1: "iteration limit reached",
     -2: "infeasible (a violated row whose dual ray no multiplier limits: a Farkas certificate)",
     -3: "the basis became numerically singular",
@@ -43,7 +46,6 @@ _FAILURES = {
     -6: "the dual bound does not certify the gap",
     -7: "a dual ray that rounding keeps from proving infeasibility (no verdict: another solver can tell)",
 }
-
 
 _P, _L, _D = ctypes.c_void_p, ctypes.c_long, ctypes.c_double
 _SIGNATURES = {
