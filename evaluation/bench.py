@@ -365,8 +365,9 @@ def time_breakdown(runs: int = 30, scenario: str = "normal") -> list[dict[str, A
     LP (highspy): the two filters, the assembly of the LP's numbers, the HiGHS call from the
     slack basis (with its simplex iterations) and the same call re-solved from its own optimal
     basis (0 iterations: what any HiGHS call costs); their difference over the iterations is
-    the cost of one iteration; the same three for ``banded_simplex``. NLP (Ipopt): the LP start, the Ipopt call, its iterations and
-    the share of CasADi's function evaluations in it (Ipopt's own linear algebra is the rest).
+    the cost of one iteration; the same three for ``banded_simplex``. NLP (Ipopt): the LP start,
+    the Ipopt call, its iterations and the share of CasADi's function evaluations in it (Ipopt's
+    own linear algebra is the rest).
     """
     from formulations import FORMULATIONS, SOLVERS, solve
     from formulations.lp import lp_numbers, prefilter
@@ -379,34 +380,11 @@ def time_breakdown(runs: int = 30, scenario: str = "normal") -> list[dict[str, A
     def part(formulation, name, ms, note=""):
         out.append({"formulation": formulation, "part": name, "median_ms": ms, "note": note})
 
-    if SOLVERS["highspy"].available():
+    def simplex(sname, label, start, floor_note):
+        """A simplex from its cold basis, the same call from its own optimal basis (0 iterations:
+        its fixed cost) and their difference per iteration."""
         lp = FORMULATIONS["lp"]
-        program, _ = lp.compiled(problem.n, lp.spec("highspy"), None)
-        obst, jerk, asm, cold, floor, iters = [], [], [], [], [], []
-        for _ in range(runs + 1):
-            _, jf, ex = prefilter(problem)
-            obst.append(ex["obstacle_filter_time_s"])
-            jerk.append(ex["jerk_filter_time_s"])
-            t0 = time.perf_counter()
-            pval, lbx, ubx, lbg, ubg = lp_numbers(problem, np.asarray(jf.v))
-            asm.append(time.perf_counter() - t0)
-            o = program.solve(pval, lbg, ubg, lbx, ubx)
-            cold.append(o.solve_time)
-            iters.append(o.iterations)
-            o0 = program.solve(pval, lbg, ubg, lbx, ubx, warm=True)  # from its own optimal basis
-            floor.append(o0.solve_time)
-        k = int(np.median(iters))
-        part("lp", "obstacle filter", med(obst))
-        part("lp", "jerk filter", med(jerk))
-        part("lp", "assembly (lp_numbers)", med(asm), "bounds and parameters of the LP")
-        part("lp", "HiGHS, from the slack basis", med(cold), f"{k} dual simplex iterations")
-        part("lp", "HiGHS, from its optimal basis", med(floor),
-             "0 iterations: the fixed cost of a HiGHS call (bounds in, factorisation, solution out)")
-        if k:
-            part("lp", "one simplex iteration", (med(cold) - med(floor)) / k, "(slack basis - optimal basis) / iterations")
-    if SOLVERS["banded_simplex"].available():  # the same parts for jerkplan's dual simplex
-        lp = FORMULATIONS["lp"]
-        program, _ = lp.compiled(problem.n, lp.spec("banded_simplex"), None)
+        program, _ = lp.compiled(problem.n, lp.spec(sname), None)
         _, jf, _ = prefilter(problem)
         pval, lbx, ubx, lbg, ubg = lp_numbers(problem, np.asarray(jf.v))
         cold, floor, iters = [], [], []
@@ -416,12 +394,32 @@ def time_breakdown(runs: int = 30, scenario: str = "normal") -> list[dict[str, A
             iters.append(o.iterations)
             floor.append(program.solve(pval, lbg, ubg, lbx, ubx, warm=True).solve_time)
         k = int(np.median(iters))
-        part("lp", "banded_simplex, from the bounds' basis", med(cold), f"{k} dual simplex iterations")
-        part("lp", "banded_simplex, from its optimal basis", med(floor),
-             "0 iterations: the fixed cost of a call (bounds in, one factorisation, certificate, solution out)")
+        part("lp", f"{label}, from {start}", med(cold), f"{k} dual simplex iterations")
+        part("lp", f"{label}, from its optimal basis", med(floor), floor_note)
+        return k, med(cold), med(floor)
+
+    if SOLVERS["highspy"].available():
+        obst, jerk, asm = [], [], []
+        for _ in range(runs + 1):
+            _, jf, ex = prefilter(problem)
+            obst.append(ex["obstacle_filter_time_s"])
+            jerk.append(ex["jerk_filter_time_s"])
+            t0 = time.perf_counter()
+            lp_numbers(problem, np.asarray(jf.v))
+            asm.append(time.perf_counter() - t0)
+        part("lp", "obstacle filter", med(obst))
+        part("lp", "jerk filter", med(jerk))
+        part("lp", "assembly (lp_numbers)", med(asm), "bounds and parameters of the LP")
+        k, cold, floor = simplex("highspy", "HiGHS", "the slack basis",
+                                 "0 iterations: the fixed cost of a HiGHS call (bounds in, factorisation, solution out)")
         if k:
-            part("lp", "one banded_simplex iteration", (med(cold) - med(floor)) / k,
-                 "(bounds' basis - optimal basis) / iterations")
+            part("lp", "one simplex iteration", (cold - floor) / k, "(slack basis - optimal basis) / iterations")
+    if SOLVERS["banded_simplex"].available():  # the same parts for jerkplan's dual simplex
+        k, cold, floor = simplex("banded_simplex", "banded_simplex", "the bounds' basis",
+                                 "0 iterations: the fixed cost of a call (bounds in, one factorisation, certificate, "
+                                 "solution out)")
+        if k:
+            part("lp", "one banded_simplex iteration", (cold - floor) / k, "(bounds' basis - optimal basis) / iterations")
     if SOLVERS["ipopt"].available():
         nlp = FORMULATIONS["nlp"]
         program, _ = nlp.compiled(problem.n, nlp.spec("ipopt"), None)
