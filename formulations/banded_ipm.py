@@ -69,6 +69,33 @@ def available() -> bool:
     return library() is not None
 
 
+def solver_options(solver: str, tol: float, max_iter: int, options: Mapping[str, Any] | None):
+    """``(tol, gap_tol, max_iter)`` of one of jerkplan's banded solvers: its defaults (``gap_tol``
+    1e-8 for both) updated by ``options``; an unknown key is a one-line error naming it."""
+    opts = {"tol": tol, "gap_tol": 1e-8, "max_iter": max_iter}
+    for key, value in dict(options or {}).items():
+        if key not in opts:
+            raise UnknownNameError(f"{solver} option {key!r} is unknown: valid options are {', '.join(sorted(opts))}")
+        opts[key] = value
+    return float(opts["tol"]), float(opts["gap_tol"]), int(opts["max_iter"])
+
+
+def row_windows(A: ca.SX, solver: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The nonzeros of the constraint Jacobian ``A`` (``rows, cols``, CasADi's triplet order) and
+    each row's first column (0 for an empty row), after checking that every row's nonzeros lie
+    within three consecutive columns: the banded form both banded solvers take."""
+    n_g, n_x = A.shape
+    rows, cols = (np.asarray(v, dtype=np.int64) for v in A.sparsity().get_triplet())
+    first = np.full(n_g, n_x, dtype=np.int64)
+    np.minimum.at(first, rows, cols)
+    last = np.full(n_g, -1, dtype=np.int64)
+    np.maximum.at(last, rows, cols)
+    if np.any(last - first > 2):
+        raise ValueError(f"{solver} needs rows whose nonzeros lie within three consecutive columns")
+    first[last < 0] = 0  # empty rows
+    return rows, cols, first
+
+
 class BandedIPMProgram:
     """``min c'x + x'Hx/2 s.t. lbg <= A x + g0 <= ubg, lbx <= x <= ubx`` with banded A and H.
 
@@ -88,13 +115,7 @@ class BandedIPMProgram:
     def __init__(self, x: ca.SX, p: ca.SX, f: ca.SX, g: ca.SX, spec: SolverSpec, klass: str,
                  options: Mapping[str, Any] | None = None, soft: ca.SX | None = None):
         t0 = time.perf_counter()
-        opts = {"tol": 1e-10, "gap_tol": 1e-8, "max_iter": 200}
-        for key, value in dict(options or {}).items():
-            if key not in opts:
-                raise UnknownNameError(f"banded_ipm option {key!r} is unknown: valid options are "
-                                       f"{', '.join(sorted(opts))}")
-            opts[key] = value
-        self.tol, self.gap_tol, self.max_iter = float(opts["tol"]), float(opts["gap_tol"]), int(opts["max_iter"])
+        self.tol, self.gap_tol, self.max_iter = solver_options("banded_ipm", 1e-10, 200, options)
         H = ca.hessian(f, x)[0]
         A = ca.jacobian(g, x)
         if ca.depends_on(H, x) or ca.depends_on(A, x):
@@ -110,18 +131,9 @@ class BandedIPMProgram:
         if soft.shape[0] != g.shape[0] or ca.depends_on(ca.SX(soft), x):
             raise ValueError("banded_ipm's soft row weights are one per row and may depend on the parameters only")
         self.data = ca.Function("lp_data", [p], [grad0, A, ca.substitute(g, x, zero), H, soft])
-        sp = A.sparsity()
         self.n_x, self.n_g = x.shape[0], g.shape[0]
-        rows, cols = np.asarray(sp.get_triplet()[0]), np.asarray(sp.get_triplet()[1])
-        self._nz_rows, self._nz_cols = rows, cols
-        first = np.full(self.n_g, self.n_x, dtype=np.int64)
-        np.minimum.at(first, rows, cols)
-        last = np.full(self.n_g, -1, dtype=np.int64)
-        np.maximum.at(last, rows, cols)
-        if np.any(last - first > 2):
-            raise ValueError("banded_ipm needs rows whose nonzeros lie within three consecutive columns")
-        first[last < 0] = 0  # empty rows
-        self._first = first
+        rows, cols, first = row_windows(A, "banded_ipm")
+        self._nz_rows, self._first = rows, first
         self._offset = cols - first[rows]  # 0, 1 or 2: the slot of each nonzero in its row
         self._p: np.ndarray | None = None
         self._generation = 0  # counts the evaluations of the data (the workspace copies the latest)

@@ -29,8 +29,8 @@ import casadi as ca
 import numpy as np
 
 from problems import native
-from problems.errors import UnknownNameError
 
+from .banded_ipm import row_windows, solver_options
 from .conic import ConicOutput
 from .solvers import SolverSpec
 
@@ -79,13 +79,7 @@ class BandedSimplexProgram:
                  options: Mapping[str, Any] | None = None):
         t0 = time.perf_counter()
         n = x.shape[0]
-        opts = {"tol": 1e-9, "gap_tol": 1e-8, "max_iter": 10 * n + 100}
-        for key, value in dict(options or {}).items():
-            if key not in opts:
-                raise UnknownNameError(f"banded_simplex option {key!r} is unknown: valid options are "
-                                       f"{', '.join(sorted(opts))}")
-            opts[key] = value
-        self.tol, self.gap_tol, self.max_iter = float(opts["tol"]), float(opts["gap_tol"]), int(opts["max_iter"])
+        self.tol, self.gap_tol, self.max_iter = solver_options("banded_simplex", 1e-9, 10 * n + 100, options)
         grad = ca.gradient(f, x)
         A = ca.jacobian(g, x)
         if ca.depends_on(grad, x) or ca.depends_on(A, x):
@@ -93,17 +87,9 @@ class BandedSimplexProgram:
         zero = ca.DM.zeros(x.shape)
         self.data = ca.Function("lp_data", [p], [ca.substitute(grad, x, zero), A, ca.substitute(g, x, zero)])
         self.n_x, self.n_g = n, g.shape[0]
-        rows, cols = (np.asarray(v, dtype=np.int64) for v in A.sparsity().get_triplet())
-        first = np.full(self.n_g, n, dtype=np.int64)
-        np.minimum.at(first, rows, cols)
-        last = np.full(self.n_g, -1, dtype=np.int64)
-        np.maximum.at(last, rows, cols)
-        if np.any(last - first > 2):
-            raise ValueError("banded_simplex needs rows whose nonzeros lie within three consecutive columns")
-        first[last < 0] = 0
-        self._rows, self._slot = rows, cols - first[rows]
+        rows, cols, first = row_windows(A, "banded_simplex")
         self._start = np.ascontiguousarray(np.minimum(first, max(n - 3, 0)), dtype=_C_LONG)
-        self._slot = cols - self._start[rows]  # windows start at most at n-3: they stay inside
+        self._rows, self._slot = rows, cols - self._start[rows]  # windows start at most at n-3: inside
         self._p: np.ndarray | None = None
         self._basis: np.ndarray | None = None  # the last optimal basis, for warm starts
         self.spec, self.klass = spec, klass
@@ -115,11 +101,10 @@ class BandedSimplexProgram:
         n, m = self.n_x, self.n_g
         coef = np.zeros((m, 3))
         coef[self._rows, self._slot] = np.asarray(ca.DM(A).nonzeros(), dtype=float)
-        # the kept basis stays: the C code starts from it only if it is still nonsingular and
-        # dual feasible for the new numbers (a new grid or cost often leaves it so), else cold
-        new_cost = np.ascontiguousarray(np.asarray(cost, dtype=float).ravel())
+        # the kept basis stays: the C code starts from it if it is still nonsingular for the new
+        # numbers (a new grid or cost often leaves it so), flipping wrong-signed sides, else cold
         self._g0 = np.asarray(g0, dtype=float).ravel()
-        ws = {"coef": np.ascontiguousarray(coef), "cost": new_cost, "lr": np.zeros(m), "ur": np.zeros(m),
+        ws = {"coef": np.ascontiguousarray(coef), "cost": np.ascontiguousarray(np.asarray(cost, dtype=float).ravel()), "lr": np.zeros(m), "ur": np.zeros(m),
               "lx": np.zeros(n), "ux": np.zeros(n), "x": np.zeros(n), "lam": np.zeros(n + m),
               "cert": np.zeros(3), "work": np.zeros(lib["banded_dual_simplex_work"](n, m)),
               "iwork": np.zeros(lib["banded_dual_simplex_iwork"](n, m), dtype=_C_LONG),
