@@ -62,31 +62,21 @@ typedef struct {
     const double *coef;
 } Rows;
 
-/* out = M v */
-static void mul(const Rows *R, const double *v, double *out)
-{
-    for (long k = 0; k < R->m; ++k) {
-        const long j = R->start[k];
-        const double *c = R->coef + 3 * k;
-        double acc = c[0] * v[j];
-        if (c[1] != 0.0) acc += c[1] * v[j + 1];
-        if (c[2] != 0.0) acc += c[2] * v[j + 2];
-        out[k] = acc;
+/* out = M v, for vectors in the precision T: double (mul) and the solve's (mul_r) */
+#define ROW_PRODUCT(NAME, T)                                   \
+    static void NAME(const Rows *R, const T *v, T *out)        \
+    {                                                          \
+        for (long k = 0; k < R->m; ++k) {                      \
+            const long j = R->start[k];                        \
+            const double *c = R->coef + 3 * k;                 \
+            T acc = c[0] * v[j];                               \
+            if (c[1] != 0.0) acc += c[1] * v[j + 1];           \
+            if (c[2] != 0.0) acc += c[2] * v[j + 2];           \
+            out[k] = acc;                                      \
+        }                                                      \
     }
-}
-
-/* out = M v for a vector in the solve's precision */
-static void mul_r(const Rows *R, const real *v, real *out)
-{
-    for (long k = 0; k < R->m; ++k) {
-        const long j = R->start[k];
-        const double *c = R->coef + 3 * k;
-        real acc = c[0] * v[j];
-        if (c[1] != 0.0) acc += c[1] * v[j + 1];
-        if (c[2] != 0.0) acc += c[2] * v[j + 2];
-        out[k] = acc;
-    }
-}
+ROW_PRODUCT(mul, double)
+ROW_PRODUCT(mul_r, real)
 
 /* out = M' v */
 static void mul_t(const Rows *R, const double *v, double *out)
