@@ -88,8 +88,13 @@ def _time_solve(problem, formulation: str, solver: str | None, runs: int, budget
         calls.append(time.perf_counter() - t0)
         totals.append(r.total_time)
         solver_only.append(r.solve_time)
+    return _timed_row(totals, calls, solver_only, build, r)
+
+
+def _timed_row(totals, calls, solver_only, build_s: float, r) -> dict[str, Any]:
+    """A results row from the timed runs of one configuration and its last result ``r``."""
     m = r.metrics
-    return {**_stats(totals), "build_ms": build * 1e3, "call_ms": float(np.median(calls) * 1e3),
+    return {**_stats(totals), "build_ms": build_s * 1e3, "call_ms": float(np.median(calls) * 1e3),
             "solver_ms": float(np.median(solver_only) * 1e3), "objective": _f(r.objective),
             "travel_time_s": _f(m.travel_time_s), "max_jerk_violation": _f(m.max_jerk_violation),
             "status": r.status, "iterations": r.iterations, "note": "" if r.solved else r.message[:120]}
@@ -123,15 +128,7 @@ def _time_interleaved(problems: dict[int, Any], formulation: str, solver: str, r
                 p_["totals"].append(r.total_time)
                 p_["solver"].append(r.solve_time)
                 last[n] = r
-    out = {}
-    for n, p_ in plan.items():
-        r = last[n]
-        m = r.metrics
-        out[n] = {**_stats(p_["totals"]), "build_ms": p_["build"] * 1e3, "call_ms": float(np.median(p_["calls"]) * 1e3),
-                  "solver_ms": float(np.median(p_["solver"]) * 1e3), "objective": _f(r.objective),
-                  "travel_time_s": _f(m.travel_time_s), "max_jerk_violation": _f(m.max_jerk_violation),
-                  "status": r.status, "iterations": r.iterations, "note": "" if r.solved else r.message[:120]}
-    return out
+    return {n: _timed_row(p_["totals"], p_["calls"], p_["solver"], p_["build"], last[n]) for n, p_ in plan.items()}
 
 
 def _f(x) -> float | None:
