@@ -346,7 +346,7 @@ long banded_dual_simplex_iwork(long n, long m) { return 3 * (n + PAD) + 2 * (n +
 
 long banded_dual_simplex(long n, long m, const long *start, const double *coef, const double *cost,
                          const double *lr, const double *ur, const double *lx, const double *ux, long max_iter,
-                         double tol, double gap_tol, long *basis, signed char *side, double *x_out, double *lam,
+                         double tol, double gap_tol, long *basis, signed char *side, double *x_out,
                          double *cert_out, double *work, long *iwork, long *flags)
 {
     const long nc = n + m, np = n + PAD;
@@ -608,7 +608,5 @@ long banded_dual_simplex(long n, long m, const long *start, const double *coef, 
 out:
     memcpy(basis, W, sizeof(long) * (size_t)n);
     memcpy(x_out, x, sizeof(double) * (size_t)n);
-    memset(lam, 0, sizeof(double) * (size_t)nc);
-    for (long r = 0; r < n; ++r) lam[W[r]] = y[r];
     return it;
 }

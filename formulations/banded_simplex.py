@@ -49,7 +49,7 @@ _FAILURES = {  # the C function's return codes below 0
 
 _P, _L, _D = ctypes.c_void_p, ctypes.c_long, ctypes.c_double
 _SIGNATURES = {
-    "banded_dual_simplex": ([_L, _L, _P, _P, _P, _P, _P, _P, _P, _L, _D, _D, _P, _P, _P, _P, _P, _P, _P, _P], _L),
+    "banded_dual_simplex": ([_L, _L, _P, _P, _P, _P, _P, _P, _P, _L, _D, _D, _P, _P, _P, _P, _P, _P, _P], _L),
     "banded_dual_simplex_work": ([_L, _L], _L),
     "banded_dual_simplex_iwork": ([_L, _L], _L),
 }
@@ -105,7 +105,7 @@ class BandedSimplexProgram:
         # numbers (a new grid or cost often leaves it so), flipping wrong-signed sides, else cold
         self._g0 = np.asarray(g0, dtype=float).ravel()
         ws = {"coef": np.ascontiguousarray(coef), "cost": np.ascontiguousarray(np.asarray(cost, dtype=float).ravel()), "lr": np.zeros(m), "ur": np.zeros(m),
-              "lx": np.zeros(n), "ux": np.zeros(n), "x": np.zeros(n), "lam": np.zeros(n + m),
+              "lx": np.zeros(n), "ux": np.zeros(n), "x": np.zeros(n),
               "cert": np.zeros(3), "work": np.zeros(lib["banded_dual_simplex_work"](n, m)),
               "iwork": np.zeros(lib["banded_dual_simplex_iwork"](n, m), dtype=_C_LONG),
               "basis": np.full(n, -1, dtype=_C_LONG), "side": np.zeros(n + m, dtype=np.int8),
@@ -133,7 +133,7 @@ class BandedSimplexProgram:
         a = ws["addr"]
         it = library()["banded_dual_simplex"](
             self.n_x, self.n_g, a["start"], a["coef"], a["cost"], a["lr"], a["ur"], a["lx"], a["ux"],
-            self.max_iter, self.tol, self.gap_tol, a["basis"], a["side"], a["x"], a["lam"], a["cert"],
+            self.max_iter, self.tol, self.gap_tol, a["basis"], a["side"], a["x"], a["cert"],
             a["work"], a["iwork"], a["flags"])
         gap, size, objective = ws["cert"].tolist()
         if it >= 0:
