@@ -18,10 +18,19 @@ from typing import Any, ClassVar, Mapping
 import numpy as np
 
 from problems.errors import JerkplanError, UnknownNameError
+from problems.obstacle_filter import (OBSTACLE_MODELS, ObstacleFilterResult, earliest_times, plan_times,
+                                      velocity_limit_along, velocity_limit_filter)
 from problems.problem import Problem
 
-from .result import FAILED, Result
+from .result import FAILED, SOLVED, UNSAFE, Result
 from .solvers import SolverSpec, solver_spec
+
+#: Options every formulation takes, with their defaults (a formulation's ``defaults`` add to them).
+COMMON_DEFAULTS: dict[str, Any] = {"obstacle_model": "safe", "a_end": "zero"}
+#: Terminal-acceleration conditions: ``a_{N-1} = 0`` (the authors' code) or free.
+A_END = ("zero", "free")
+#: Most filter-and-solve passes of the safe obstacle model before it gives up (status unsafe).
+MAX_OBSTACLE_PASSES = 8
 
 #: name -> formulation instance
 FORMULATIONS: dict[str, "Formulation"] = {}
@@ -58,12 +67,16 @@ def solve(problem: Problem, formulation: str = "lp", solver: str | None = None,
     solver_options : mapping, optional
         Extra CasADi options for the solver (merged over jerkplan's defaults).
     **options
-        Formulation options, e.g. ``objective="normalized"``, ``w_smooth=20``, ``init="paper"``.
+        Formulation options, e.g. ``objective="normalized"``, ``w_smooth=20``, ``init="paper"``;
+        every formulation takes ``obstacle_model`` (``"safe"``, the default, ``"paper"`` or
+        ``"authors"``, see :meth:`Formulation.solve`) and ``a_end`` (``"zero"``: the last
+        acceleration is 0, the default; ``"free"``).
 
     Returns
     -------
     Result
-        Never raises for solver failure or infeasibility: see ``Result.status``.
+        Never raises for solver failure or infeasibility: see ``Result.status``. A plan that
+        runs into an obstacle is never ``solved``: its status is ``unsafe``.
     """
     if not isinstance(problem, Problem):
         raise TypeError(f"problem must be a Problem, got {type(problem).__name__}")
@@ -81,8 +94,11 @@ class Formulation(ABC):
     klass: ClassVar[str]
     #: Solvers accepted, in order of preference; the first is the default.
     solvers: ClassVar[tuple[str, ...]]
-    #: Formulation options and their defaults.
+    #: Formulation options and their defaults (:data:`COMMON_DEFAULTS` are added to them).
     defaults: ClassVar[dict[str, Any]] = {"objective": "sum_b"}
+    #: Whether the formulation keeps clear of obstacles through the velocity-limit filter's
+    #: ceiling (``_solve`` then receives it); ``False`` for one that poses them itself.
+    uses_obstacle_filter: ClassVar[bool] = True
 
     def __init__(self) -> None:
         self._cache: dict[tuple, Any] = {}
@@ -106,13 +122,20 @@ class Formulation(ABC):
 
     def check_options(self, options: Mapping[str, Any]) -> dict[str, Any]:
         """Options merged over the defaults; unknown names are rejected."""
-        unknown = set(options) - set(self.defaults)
+        defaults = {**COMMON_DEFAULTS, **self.defaults}
+        unknown = set(options) - set(defaults)
         if unknown:
             raise UnknownNameError(
                 f"formulation {self.name!r} has no option {sorted(unknown)[0]!r}: valid options are "
-                f"{', '.join(sorted(self.defaults))}"
+                f"{', '.join(sorted(defaults))}"
             )
-        merged = {**self.defaults, **options}
+        merged = {**defaults, **options}
+        if merged["obstacle_model"] not in OBSTACLE_MODELS:
+            raise UnknownNameError(
+                f"obstacle_model {merged['obstacle_model']!r} is unknown: choose one of {', '.join(OBSTACLE_MODELS)}"
+            )
+        if merged["a_end"] not in A_END:
+            raise UnknownNameError(f"a_end {merged['a_end']!r} is unknown: choose 'zero' or 'free'")
         if merged["objective"] not in ("sum_b", "normalized"):
             raise UnknownNameError(
                 f"objective {merged['objective']!r} is unknown: choose 'sum_b' (the paper's -sum b) or "
@@ -120,13 +143,15 @@ class Formulation(ABC):
             )
         return merged
 
-    def compiled(self, n: int, spec: SolverSpec, solver_options: Mapping[str, Any] | None) -> tuple[Any, float]:
-        """The compiled program for grid size ``n`` (cached) and the build time paid now."""
-        key = (n, spec.name, _freeze(solver_options))
+    def compiled(self, n: int, spec: SolverSpec, solver_options: Mapping[str, Any] | None,
+                 a_end: str = "zero") -> tuple[Any, float]:
+        """The compiled program for grid size ``n`` and terminal condition ``a_end`` (cached) and
+        the build time paid now."""
+        key = (n, spec.name, _freeze(solver_options), a_end)
         if key in self._cache:
             return self._cache[key], 0.0
         t0 = time.perf_counter()
-        program = self._compile(n, spec, solver_options or {})
+        program = self._compile(n, spec, solver_options or {}, a_end)
         build = time.perf_counter() - t0
         self._cache[key] = program
         return program, build
@@ -135,15 +160,47 @@ class Formulation(ABC):
               solver_options: Mapping[str, Any] | None = None, **options: Any) -> Result:
         """Solve ``problem`` (see :func:`formulations.solve`).
 
+        Obstacles reach a formulation as a speed ceiling from the velocity-limit filter; how
+        that ceiling is made is the option ``obstacle_model``:
+
+        * ``"safe"`` (default): the filter's rule is first evaluated along the earliest arrival
+          times any jerk-limited plan can have (:func:`problems.obstacle_filter.earliest_times`),
+          and the problem solved under that ceiling. While the solved plan runs into an
+          obstacle, the rule is evaluated again along *the plan's own* arrival times and the
+          ceiling lowered to the minimum of both (monotonically), and the problem solved again,
+          at most :data:`MAX_OBSTACLE_PASSES` times. ``extras["obstacle_passes"]`` counts them;
+          solve and filter times are their sums.
+        * ``"paper"``: Algorithm 1 as the paper writes it, one pass, reference times along the
+          lowered limit (:func:`problems.obstacle_filter.velocity_limit_filter`).
+        * ``"authors"``: the authors' public code's filter, one pass.
+
+        Whatever the model, the returned plan is judged against the obstacles themselves
+        (:func:`evaluation.metrics.clearance`): one that overlaps an obstacle that entered ahead
+        of it has the status ``unsafe`` (profile kept), with the obstacle, time and overlap in
+        the message.
+
         With ``solver=None``, a *failure* of the default solver (iteration limit, numerical
         trouble; not infeasibility) is retried with the formulation's other installed solvers in
         order (unless ``solver_options`` are given: they belong to one solver); the result then
         names the solver that answered and its message says which one failed first
         (``extras["fallback_from"]``). An explicitly chosen solver is never replaced.
         """
+        return self._run(problem, solver, solver_options, options, None)
+
+    def solve_with_limit(self, problem: Problem, limit: ObstacleFilterResult, solver: str | None = None,
+                         solver_options: Mapping[str, Any] | None = None, **options: Any) -> Result:
+        """Solve ``problem`` under a given obstacle-filtered limit, in one pass (no obstacle
+        model; the plan is still judged against the obstacles). For formulations that start
+        from another's solution (the NLP's LP start) and for experiments with own limits."""
+        if not isinstance(limit, ObstacleFilterResult) or np.shape(limit.v_limit) != (problem.n,):
+            raise JerkplanError(f"limit must be an ObstacleFilterResult with a v_limit of shape ({problem.n},)")
+        return self._run(problem, solver, solver_options, options, limit)
+
+    def _run(self, problem: Problem, solver: str | None, solver_options: Mapping[str, Any] | None,
+             options: Mapping[str, Any], limit: ObstacleFilterResult | None) -> Result:
         spec = self.spec(solver)
         opts = self.check_options(options)
-        result = self._solve(problem, spec, solver_options, opts)
+        result = self._solve_safely(problem, spec, solver_options, opts, limit)
         if solver is not None or solver_options or result.status != FAILED:  # options are per solver
             return result
         first = result
@@ -152,20 +209,82 @@ class Formulation(ABC):
                 other = self.spec(name)
             except JerkplanError:  # not installed here
                 continue
-            retry = self._solve(problem, other, solver_options, opts)
+            retry = self._solve_safely(problem, other, solver_options, opts, limit)
             if retry.status != FAILED:
                 retry.extras["fallback_from"] = first.message
                 return replace(retry, message=f"{retry.message} (after {first.message})")
         return first
 
+    def _solve_safely(self, problem: Problem, spec: SolverSpec, solver_options: Mapping[str, Any] | None,
+                      opts: dict[str, Any], limit: ObstacleFilterResult | None) -> Result:
+        """One solver: the obstacle model's passes (see :meth:`solve`), then the safety verdict."""
+        if not self.uses_obstacle_filter:
+            return _judge(self._solve(problem, spec, solver_options, opts, None))
+        model = opts["obstacle_model"] if limit is None else "given"
+        t0 = time.perf_counter()
+        if limit is None:
+            limit = obstacle_limit(problem, model)
+        obstacle_time = time.perf_counter() - t0
+        result = self._solve(problem, spec, solver_options, opts, limit)
+        solve_time, build_time, filter_time, passes = result.solve_time, result.build_time, 0.0, 1
+        filter_time += result.extras.get("filter_time_s", 0.0)
+        while model == "safe" and result.status == SOLVED and not result.metrics.safe \
+                and passes < MAX_OBSTACLE_PASSES:
+            t0 = time.perf_counter()
+            lowered = velocity_limit_along(problem, result.t, ceiling=limit.v_limit)
+            obstacle_time += time.perf_counter() - t0
+            if np.array_equal(lowered.v_limit, limit.v_limit):
+                break  # the plan's own times lower nothing more: no safe plan from this model
+            limit = lowered
+            result = self._solve(problem, spec, solver_options, opts, limit)
+            passes += 1
+            solve_time += result.solve_time
+            build_time += result.build_time
+            filter_time += result.extras.get("filter_time_s", 0.0)
+        extras = result.extras
+        extras["obstacle_model"] = model
+        extras["obstacle_passes"] = passes
+        extras["obstacle_events"] = limit.events
+        extras["obstacle_filter_time_s"] = obstacle_time
+        extras["filter_time_s"] = filter_time + obstacle_time
+        result = replace(result, solve_time=solve_time, build_time=build_time)
+        return _judge(result, passes if model == "safe" else None)
+
     @abstractmethod
-    def _compile(self, n: int, spec: SolverSpec, solver_options: Mapping[str, Any]) -> Any:
-        """Build the solver object for ``n`` grid points."""
+    def _compile(self, n: int, spec: SolverSpec, solver_options: Mapping[str, Any], a_end: str) -> Any:
+        """Build the solver object for ``n`` grid points and the terminal condition ``a_end``."""
 
     @abstractmethod
     def _solve(self, problem: Problem, spec: SolverSpec, solver_options: Mapping[str, Any] | None,
-               options: dict[str, Any]) -> Result:
-        """Solve one problem."""
+               options: dict[str, Any], obstacle: ObstacleFilterResult | None) -> Result:
+        """Solve one problem under the obstacle-filtered limit ``obstacle.v_limit``.
+
+        ``extras["filter_time_s"]`` holds the formulation's own filters' time (the jerk
+        filter's); the obstacle filter is timed by the caller."""
+
+
+def obstacle_limit(problem: Problem, model: str = "safe") -> ObstacleFilterResult:
+    """The first obstacle-filtered limit of an obstacle model (see :meth:`Formulation.solve`)."""
+    if model == "paper":
+        return velocity_limit_filter(problem)
+    if model == "authors":
+        from problems.obstacle_authors import authors_velocity_limit_filter
+
+        return authors_velocity_limit_filter(problem)
+    if not problem.obstacles:
+        return ObstacleFilterResult(problem.v_limit, plan_times(problem.s, problem.v_limit), ())
+    return velocity_limit_along(problem, earliest_times(problem))
+
+
+def _judge(result: Result, passes: int | None = None) -> Result:
+    """The safety verdict: a plan that overlaps an obstacle ahead of it is ``unsafe``, never solved."""
+    if result.status != SOLVED or result.metrics.safe:
+        return result
+    c = result.metrics.first_unsafe
+    why = c.describe(result.problem.obstacles[c.index])
+    if passes is not None:
+        why += f" (no safe plan after {passes} obstacle pass{'es' if passes > 1 else ''})"
+    return replace(result, status=UNSAFE, message=f"{why}; {result.message}")
 
 
 def _freeze(obj: Any) -> Any:
@@ -184,11 +303,13 @@ def objective_weights(problem: Problem, objective: str) -> np.ndarray:
     return np.ones(problem.n)
 
 
-def state_bounds(problem: Problem, v_ceiling: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def state_bounds(problem: Problem, v_ceiling: np.ndarray, a_end: str = "zero"
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Bounds of ``b`` and ``a``: ``0 <= b <= v_ceiling^2``, ``a_min <= a <= a_max``.
 
-    The initial state is fixed (``b_0 = v0^2``, ``a_0 = a0``) and the last acceleration is 0
-    (the authors' code: the plan ends without acceleration). Returns ``lb_b, ub_b, lb_a, ub_a``.
+    The initial state is fixed (``b_0 = v0^2``, ``a_0 = a0``) and, with ``a_end="zero"``, the
+    last acceleration is 0 (the authors' code: the plan ends without acceleration); a moving
+    horizon needs ``a_end="free"``. Returns ``lb_b, ub_b, lb_a, ub_a``.
     """
     lb_b = np.zeros(problem.n)
     ub_b = np.asarray(v_ceiling, dtype=float) ** 2
@@ -196,7 +317,8 @@ def state_bounds(problem: Problem, v_ceiling: np.ndarray) -> tuple[np.ndarray, n
     ub_a = problem.a_max.copy()
     lb_b[0] = ub_b[0] = problem.v0**2
     lb_a[0] = ub_a[0] = problem.a0
-    lb_a[-1] = ub_a[-1] = 0.0
+    if a_end == "zero":
+        lb_a[-1] = ub_a[-1] = 0.0
     return lb_b, ub_b, lb_a, ub_a
 
 

@@ -41,11 +41,12 @@ import numpy as np
 
 from problems.errors import UnknownNameError
 from problems.jerk_filter import ensure_compiled, jerk_filter_problem
-from problems.obstacle_filter import velocity_limit_filter
+from problems.obstacle_filter import ObstacleFilterResult
 from problems.problem import Problem
 from problems.symbolic import SymbolicGrid
 
-from .base import Formulation, braking_check, clip_to_bounds, objective_weights, register, state_bounds
+from .base import (Formulation, braking_check, clip_to_bounds, obstacle_limit, objective_weights, register,
+                   state_bounds)
 from .banded_ipm import BandedIPMProgram
 from .banded_simplex import BandedSimplexProgram
 from .conic import ConicProgram
@@ -73,16 +74,20 @@ def pseudo_jerk_bounds(problem: Problem, v_ref: np.ndarray, lb_a: np.ndarray, ub
     return np.maximum(lo, widest_lo), np.minimum(hi, widest_hi)
 
 
-def prefilter(problem: Problem):
+def prefilter(problem: Problem, obstacle: ObstacleFilterResult | None = None, obstacle_model: str = "safe"):
     """Both pre-filters of the filtered LP, timed apart: ``(obstacle, jerk, extras)``.
 
-    ``extras`` holds ``obstacle_filter_time_s``, ``jerk_filter_time_s``, ``filter_time_s``, the
-    obstacle events, the jerk-filter result and ``filter_build_time_s`` (the jerk filter's
-    one-off compilation for this grid size, which callers add to their build time).
+    ``obstacle`` is the obstacle-filtered limit to use (default: the first pass of
+    ``obstacle_model``, :func:`formulations.base.obstacle_limit`). ``extras`` holds
+    ``obstacle_filter_time_s`` (0 when ``obstacle`` is given), ``jerk_filter_time_s``,
+    ``filter_time_s``, the obstacle events, the jerk-filter result and
+    ``filter_build_time_s`` (the jerk filter's one-off compilation for this grid size, which
+    callers add to their build time).
     """
     compile_s = ensure_compiled(problem.n)  # a one-off per grid size: build time, not filter time
     t0 = time.perf_counter()
-    obstacle = velocity_limit_filter(problem)
+    if obstacle is None:
+        obstacle = obstacle_limit(problem, obstacle_model)
     t1 = time.perf_counter()
     jerk = jerk_filter_problem(problem, obstacle.v_limit)
     t2 = time.perf_counter()
@@ -92,24 +97,35 @@ def prefilter(problem: Problem):
     return obstacle, jerk, extras
 
 
-def lp_numbers(problem: Problem, v_f: np.ndarray, objective: str = "sum_b"):
+def lp_numbers(problem: Problem, v_f: np.ndarray, objective: str = "sum_b", a_end: str = "zero"):
     """Parameters and bounds of the filtered LP of ``problem`` with the jerk-filtered ``v_f``.
 
     Returns ``(p, lbx, ubx, lbg, ubg)`` for the unknown ``x = b`` and the rows
     ``[a_i (N-1), (a_{i+1} - a_i) / ds_i (N-1)]`` with ``a`` from :meth:`SymbolicGrid.accel_of_b`
-    (``a_0`` fixed by equal bounds); shared with the baselines (Gurobi) so that every solver
-    sees the identical LP.
+    (``a_0`` fixed by equal bounds, ``a_{N-1} = 0`` in the rows); shared with the baselines
+    (Gurobi) so that every solver sees the identical LP. With ``a_end="free"`` the last jerk row
+    gets the bounds its ``a_{N-2}`` row already implies (so it binds nothing), and the last
+    acceleration is chosen afterwards (:func:`accel_of_b`).
     """
     pval = np.concatenate([problem.ds, objective_weights(problem, objective)])
     lb_b, ub_b, lb_a, ub_a = state_bounds(problem, v_f)
     lo_pj, hi_pj = pseudo_jerk_bounds(problem, v_f, lb_a, ub_a)
+    if a_end == "free":  # the row is (0 - a_{N-2}) / ds: within these bounds for every feasible a_{N-2}
+        lo_pj[-1], hi_pj[-1] = -ub_a[-2] / problem.ds[-1], -lb_a[-2] / problem.ds[-1]
     return pval, lb_b, ub_b, np.concatenate([lb_a[:-1], lo_pj]), np.concatenate([ub_a[:-1], hi_pj])
 
 
-def accel_of_b(problem: Problem, b: np.ndarray) -> np.ndarray:
-    """Numeric twin of :meth:`SymbolicGrid.accel_of_b`: ``a`` from ``b`` through the dynamics."""
+def accel_of_b(problem: Problem, b: np.ndarray, a_end: str = "zero") -> np.ndarray:
+    """Numeric twin of :meth:`SymbolicGrid.accel_of_b`: ``a`` from ``b`` through the dynamics.
+
+    ``a_{N-1}`` is 0 (``a_end="zero"``) or, free, the last segment's acceleration within the
+    last point's limits (no jerk over the last segment where the limits allow it).
+    """
     b = np.asarray(b, dtype=float)
-    return np.concatenate([np.diff(b) / (2.0 * problem.ds), [0.0]])
+    a = np.concatenate([np.diff(b) / (2.0 * problem.ds), [0.0]])
+    if a_end == "free":
+        a[-1] = min(max(a[-2], problem.a_min[-1]), problem.a_max[-1])
+    return a
 
 
 # the LP's own adapters (by plugin name; the rest go through CasADi's conic interface), and
@@ -126,7 +142,7 @@ class FilteredLP(Formulation):
     solvers = ("banded_simplex", "highspy", "banded_ipm", "highs", "piqp", "clp", "qpoases")
     defaults = {"objective": "sum_b", "warm_start": False}
 
-    def _compile(self, n: int, spec: SolverSpec, solver_options: Mapping[str, Any]):
+    def _compile(self, n: int, spec: SolverSpec, solver_options: Mapping[str, Any], a_end: str):
         G = SymbolicGrid(n)
         a = G.accel_of_b()  # the dynamics solved for a: b is the only unknown
         p = ca.vertcat(G.ds, G.w)
@@ -135,9 +151,9 @@ class FilteredLP(Formulation):
         return program(G.b, p, G.progress(), g, spec, "lp", solver_options)
 
     def _solve(self, problem: Problem, spec: SolverSpec, solver_options: Mapping[str, Any] | None,
-               options: dict[str, Any]) -> Result:
+               options: dict[str, Any], obstacle: ObstacleFilterResult) -> Result:
         n = problem.n
-        obstacle, jerk, extras = prefilter(problem)
+        obstacle, jerk, extras = prefilter(problem, obstacle)
         extras["objective_kind"] = options["objective"]
         common = dict(v_obstacle=obstacle.v_limit, v_filtered=jerk.v, extras=extras)
         if not jerk.feasible:
@@ -146,10 +162,10 @@ class FilteredLP(Formulation):
                                objective=float("nan"), iterations=None, build_time=0.0, solve_time=0.0,
                                v_ceiling=jerk.v, **common)
 
-        program, build = self.compiled(n, spec, solver_options)
+        program, build = self.compiled(n, spec, solver_options)  # a_end is in the bounds only
         build += extras["filter_build_time_s"]
         v_f = np.asarray(jerk.v)
-        pval, lbx, ubx, lbg, ubg = lp_numbers(problem, v_f, options["objective"])
+        pval, lbx, ubx, lbg, ubg = lp_numbers(problem, v_f, options["objective"], options["a_end"])
         warm = bool(options.get("warm_start", False))
         if warm and not isinstance(program, _WARM):
             raise UnknownNameError(f"warm_start needs the solver 'banded_simplex' or 'highspy' (got {spec.name!r})")
@@ -163,7 +179,7 @@ class FilteredLP(Formulation):
             if not feasible:
                 message += f" ({diagnosis})"
         b = clip_to_bounds(out.x, lbx, ubx) if np.all(np.isfinite(out.x)) else out.x
-        a = accel_of_b(problem, b)
+        a = accel_of_b(problem, b, options["a_end"])
         a[0] = problem.a0  # given, not decided: its row holds to the solver's tolerance
         return make_result(problem, self.name, spec.name, status, message, b, a,
                            objective=out.objective, iterations=out.iterations, build_time=build,

@@ -36,7 +36,7 @@ import casadi as ca
 import numpy as np
 
 from problems.errors import UnknownNameError
-from problems.obstacle_filter import velocity_limit_filter
+from problems.obstacle_filter import ObstacleFilterResult
 from problems.problem import Problem
 from problems.symbolic import SymbolicGrid
 
@@ -46,7 +46,7 @@ from .solvers import SolverSpec, quiet_output
 from .status import nlp_status
 
 
-def nlp_numbers(problem: Problem, v_hat: np.ndarray, objective: str = "sum_b"):
+def nlp_numbers(problem: Problem, v_hat: np.ndarray, objective: str = "sum_b", a_end: str = "zero"):
     """Parameters and bounds of the exact NLP of ``problem`` under the ceiling ``v_hat``.
 
     Returns ``(p, lbx, ubx, lbg, ubg)`` for the variables ``x = [v, a]`` and the rows
@@ -54,7 +54,7 @@ def nlp_numbers(problem: Problem, v_hat: np.ndarray, objective: str = "sum_b"):
     ``lbg == ubg``); shared with the NLOPT baseline so both solve the identical problem.
     """
     n = problem.n
-    lb_b, ub_b, lb_a, ub_a = state_bounds(problem, v_hat)
+    lb_b, ub_b, lb_a, ub_a = state_bounds(problem, v_hat, a_end)
     # b = v^2 exactly, so v <= v_hat is b's ceiling itself (no tolerance needed on v).
     lb_v, ub_v = np.sqrt(lb_b), np.asarray(v_hat, dtype=float).copy()
     lb_v[0] = ub_v[0] = problem.v0  # not sqrt(v0^2): for a tiny v0 it rounds above v0 (lbx > ubx)
@@ -96,11 +96,16 @@ class ExactNLP(Formulation):
     solvers = ("ipopt",)
     defaults = {"objective": "sum_b", "init": "lp", "init_solver": None}
 
-    def _compile(self, n: int, spec: SolverSpec, solver_options: Mapping[str, Any]) -> CompiledNLP:
+    def _compile(self, n: int, spec: SolverSpec, solver_options: Mapping[str, Any], a_end: str) -> CompiledNLP:
         return CompiledNLP(n, spec, solver_options)
 
-    def initial_guess(self, problem: Problem, v_ceiling: np.ndarray, options: dict[str, Any]) -> tuple[np.ndarray, dict]:
-        """``x0 = [v, a]`` and a record of where it came from."""
+    def initial_guess(self, problem: Problem, v_ceiling: np.ndarray, options: dict[str, Any],
+                      obstacle: ObstacleFilterResult | None = None) -> tuple[np.ndarray, dict]:
+        """``x0 = [v, a]`` and a record of where it came from.
+
+        The LP start is solved under the same obstacle-filtered limit ``obstacle`` as the NLP
+        (its ceiling ``v_f`` is then below the NLP's, so its solution is feasible for the NLP).
+        """
         n = problem.n
         if options["init"] == "paper":
             v = np.asarray(v_ceiling, dtype=float).copy()
@@ -110,34 +115,34 @@ class ExactNLP(Formulation):
             return np.concatenate([v, a]), {"init": "paper"}
         if options["init"] != "lp":
             raise UnknownNameError(f"init {options['init']!r} is unknown: choose 'lp' or 'paper'")
-        lp = FORMULATIONS["lp"].solve(problem, solver=options["init_solver"], objective=options["objective"])
+        lp_options = dict(objective=options["objective"], a_end=options["a_end"])
+        if obstacle is None:
+            lp = FORMULATIONS["lp"].solve(problem, solver=options["init_solver"], **lp_options)
+        else:
+            lp = FORMULATIONS["lp"].solve_with_limit(problem, obstacle, solver=options["init_solver"], **lp_options)
         info = {"init": "lp", "init_status": lp.status, "init_objective": lp.objective,
                 "init_time_s": lp.total_time, "init_solver": lp.solver}
-        if not lp.solved:  # fall back to the paper's guess, and say so
+        if lp.status not in ("solved", "unsafe"):  # fall back to the paper's guess, and say so
             x0, _ = self.initial_guess(problem, v_ceiling, {**options, "init": "paper"})
             info["init"] = f"paper (the LP was {lp.status}: {lp.message})"
             return x0, info
         return np.concatenate([lp.v, lp.a]), info
 
     def _solve(self, problem: Problem, spec: SolverSpec, solver_options: Mapping[str, Any] | None,
-               options: dict[str, Any]) -> Result:
+               options: dict[str, Any], obstacle: ObstacleFilterResult) -> Result:
         n = problem.n
-        t0 = time.perf_counter()
-        obstacle = velocity_limit_filter(problem)
-        t1 = time.perf_counter()
         v_hat = np.asarray(obstacle.v_limit)
         feasible, diagnosis = braking_check(problem, v_hat, jerk=True)
         if not feasible:  # proven infeasible: no initial guess, no Ipopt call
             nan = np.full(n, np.nan)
-            extras = {"obstacle_filter_time_s": t1 - t0, "filter_time_s": t1 - t0,
-                      "obstacle_events": obstacle.events, "objective_kind": options["objective"]}
+            extras = {"filter_time_s": 0.0, "objective_kind": options["objective"]}
             return make_result(problem, self.name, spec.name, INFEASIBLE, f"pre-check: {diagnosis}", nan, nan,
                                objective=float("nan"), iterations=None, build_time=0.0, solve_time=0.0,
                                v_ceiling=v_hat, v_obstacle=v_hat, extras=extras)
-        x0, init_info = self.initial_guess(problem, v_hat, options)
-        program, build = self.compiled(n, spec, solver_options)
+        x0, init_info = self.initial_guess(problem, v_hat, options, obstacle)
+        program, build = self.compiled(n, spec, solver_options)  # a_end is in the bounds only
 
-        pval, lbx, ubx, lbg, ubg = nlp_numbers(problem, v_hat, options["objective"])
+        pval, lbx, ubx, lbg, ubg = nlp_numbers(problem, v_hat, options["objective"], options["a_end"])
         t2 = time.perf_counter()
         try:
             with quiet_output(spec.noisy):
@@ -153,8 +158,7 @@ class ExactNLP(Formulation):
         status, message = nlp_status(spec, stats, finite)
         if finite:
             x = clip_to_bounds(x, lbx, ubx)
-        extras = {"obstacle_filter_time_s": t1 - t0, "filter_time_s": t1 - t0, "obstacle_events": obstacle.events,
-                  "objective_kind": options["objective"], **init_info}
+        extras = {"filter_time_s": 0.0, "objective_kind": options["objective"], **init_info}
         b = x[:n] ** 2  # the profile is rebuilt from b, as for the other formulations
         if finite:
             b[0] = problem.v0**2  # bit-exact (v0**2 can differ from sqrt(v0**2)**2 in the last bit)

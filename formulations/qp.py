@@ -22,7 +22,7 @@ from typing import Any, Mapping
 import casadi as ca
 import numpy as np
 
-from problems.obstacle_filter import velocity_limit_filter
+from problems.obstacle_filter import ObstacleFilterResult
 from problems.problem import Problem
 from problems.symbolic import SymbolicGrid
 from problems.errors import ProblemError
@@ -36,12 +36,13 @@ from .solvers import SolverSpec
 from .status import conic_status
 
 
-def qp_numbers(problem: Problem, v_hat: np.ndarray, objective: str = "sum_b", w_smooth: float = 500.0):
+def qp_numbers(problem: Problem, v_hat: np.ndarray, objective: str = "sum_b", w_smooth: float = 500.0,
+               a_end: str = "zero"):
     """Parameters and bounds of the pseudo-jerk QP: ``(p, lbx, ubx, lbg, ubg)`` for ``x = [b, a]``
     and the dynamics rows; shared with the baselines so that every solver sees the identical QP."""
     n = problem.n
     pval = np.concatenate([problem.ds, objective_weights(problem, objective), [float(w_smooth)]])
-    lb_b, ub_b, lb_a, ub_a = state_bounds(problem, v_hat)
+    lb_b, ub_b, lb_a, ub_a = state_bounds(problem, v_hat, a_end)
     zeros = np.zeros(n - 1)
     return pval, np.concatenate([lb_b, lb_a]), np.concatenate([ub_b, ub_a]), zeros, zeros
 
@@ -54,33 +55,33 @@ class PseudoJerkQP(Formulation):
     solvers = ("piqp", "banded_ipm", "highs", "qpoases", "osqp")
     defaults = {"objective": "sum_b", "w_smooth": 500.0}
 
-    def _compile(self, n: int, spec: SolverSpec, solver_options: Mapping[str, Any]):
+    def _compile(self, n: int, spec: SolverSpec, solver_options: Mapping[str, Any], a_end: str):
         G = SymbolicGrid(n)
         p = ca.vertcat(G.ds, G.w, G.w_smooth)
         f = G.progress() + G.smoothness()
         if spec.interface == "native":
             # banded_ipm: the same QP in b alone (a from the dynamics, as the LP), whose
-            # pseudo-jerk penalty is then pentadiagonal in b and its rows the a_i bounds
+            # pseudo-jerk penalty is then pentadiagonal in b and its rows the a_i bounds; a
+            # free last acceleration is best set equal to the one before (no last penalty term)
             a = G.accel_of_b()
+            if a_end == "free":
+                a = ca.vertcat(a[:-1], a[-2])
             return BandedIPMProgram(G.b, p, ca.substitute(f, G.a, a), a[:-1], spec, "qp", solver_options)
         return ConicProgram(ca.vertcat(G.b, G.a), p, f, G.dynamics(), spec, "qp", solver_options)
 
     def _solve(self, problem: Problem, spec: SolverSpec, solver_options: Mapping[str, Any] | None,
-               options: dict[str, Any]) -> Result:
+               options: dict[str, Any], obstacle: ObstacleFilterResult) -> Result:
         w_smooth = options["w_smooth"]
         if isinstance(w_smooth, bool) or not isinstance(w_smooth, (int, float)) or not np.isfinite(w_smooth) \
                 or w_smooth < 0:
             raise ProblemError("w_smooth", f"must be a finite number >= 0, got {w_smooth!r}")
         n = problem.n
-        t0 = time.perf_counter()
-        obstacle = velocity_limit_filter(problem)
-        t1 = time.perf_counter()
         # The QP has no jerk row: it is infeasible exactly when the acceleration limits cannot
         # slow the vehicle down in time; the exact problem may be infeasible on its jerk alone.
         feasible, diagnosis = braking_check(problem, obstacle.v_limit, jerk=False)
         exact_feasible, exact_diagnosis = braking_check(problem, obstacle.v_limit, jerk=True) if feasible \
             else (False, diagnosis)
-        extras = {"obstacle_filter_time_s": t1 - t0, "filter_time_s": t1 - t0, "w_smooth": float(w_smooth),
+        extras = {"filter_time_s": 0.0, "w_smooth": float(w_smooth),
                   "obstacle_events": obstacle.events, "objective_kind": options["objective"],
                   "exact_feasible": exact_feasible}
         if not feasible:
@@ -88,8 +89,9 @@ class PseudoJerkQP(Formulation):
             return make_result(problem, self.name, spec.name, INFEASIBLE, f"pre-check: {diagnosis}", nan, nan,
                                objective=float("nan"), iterations=None, build_time=0.0, solve_time=0.0,
                                v_ceiling=obstacle.v_limit, v_obstacle=obstacle.v_limit, extras=extras)
-        program, build = self.compiled(n, spec, solver_options)
-        pval, lbx, ubx, lbg, ubg = qp_numbers(problem, obstacle.v_limit, options["objective"], w_smooth)
+        a_end = options["a_end"]
+        program, build = self.compiled(n, spec, solver_options, a_end if spec.interface == "native" else "zero")
+        pval, lbx, ubx, lbg, ubg = qp_numbers(problem, obstacle.v_limit, options["objective"], w_smooth, a_end)
         if isinstance(program, BandedIPMProgram):  # unknown b, rows a_0 .. a_{N-2}
             lbg, ubg, lbx, ubx = lbx[n:2 * n - 1], ubx[n:2 * n - 1], lbx[:n], ubx[:n]
         out = program.solve(pval, lbg, ubg, lbx, ubx)
@@ -97,6 +99,8 @@ class PseudoJerkQP(Formulation):
         x = clip_to_bounds(out.x, lbx, ubx) if np.all(np.isfinite(out.x)) else out.x
         if isinstance(program, BandedIPMProgram):
             a = accel_of_b(problem, x)
+            if a_end == "free":
+                a[-1] = a[-2]  # as compiled
             a[0] = problem.a0  # given, not decided: its row holds to the solver's tolerance
             x = np.concatenate([x, a])
         if not exact_feasible:

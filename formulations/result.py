@@ -12,6 +12,8 @@ from evaluation.metrics import Metrics, Profile, measure
 from problems.problem import Problem
 
 SOLVED, INFEASIBLE, FAILED = "solved", "infeasible", "failed"
+#: A plan the solver solved that runs into an obstacle (see :func:`evaluation.metrics.clearance`).
+UNSAFE = "unsafe"
 
 
 @dataclass(frozen=True, eq=False)
@@ -24,9 +26,12 @@ class Result:
         The problem that was solved.
     formulation, solver : str
         Registry names.
-    status : {"solved", "infeasible", "failed"}
-        ``solved`` only when the solver said so; the profile of any other status must not be
-        trusted (it may be NaN).
+    status : {"solved", "infeasible", "failed", "unsafe"}
+        ``solved`` only when the solver said so and the plan keeps clear of every obstacle
+        that enters ahead of it; ``unsafe`` when the solver solved it but the plan overlaps an
+        obstacle (the profile is kept, to be plotted; the message names the obstacle, time
+        and overlap); the profile of ``infeasible`` or ``failed`` must not be trusted (it
+        may be NaN).
     message : str
         The solver's own status text, or the reason (e.g. the jerk filter's diagnosis).
     profile : Profile

@@ -62,6 +62,7 @@ import casadi as ca
 import numpy as np
 
 from problems.errors import ProblemError
+from problems.obstacle_filter import ObstacleFilterResult
 from problems.problem import Problem
 from problems.symbolic import SymbolicGrid
 
@@ -87,9 +88,9 @@ class SoftLP(Formulation):
     solvers = ("banded_ipm", "highs", "piqp", "clp", "qpoases")
     defaults = {"objective": "sum_b", "w_slack_v": 1e5, "w_slack_a": 1e5, "w_slack_j": 1e5}
 
-    def _compile(self, n: int, spec: SolverSpec, solver_options: Mapping[str, Any]):
+    def _compile(self, n: int, spec: SolverSpec, solver_options: Mapping[str, Any], a_end: str):
         if spec.interface == "native":
-            return self._compile_banded(n, spec, solver_options)
+            return self._compile_banded(n, spec, solver_options, a_end)
         G = SymbolicGrid(n)
         sv, sa, sj = ca.SX.sym("sv", n), ca.SX.sym("sa", n), ca.SX.sym("sj", n - 1)
         wv, wa, wj = ca.SX.sym("wv"), ca.SX.sym("wa"), ca.SX.sym("wj")
@@ -108,12 +109,15 @@ class SoftLP(Formulation):
         return ConicProgram(x, p, f, g, spec, "lp", solver_options)
 
     @staticmethod
-    def _compile_banded(n: int, spec: SolverSpec, solver_options: Mapping[str, Any]) -> BandedIPMProgram:
+    def _compile_banded(n: int, spec: SolverSpec, solver_options: Mapping[str, Any],
+                        a_end: str = "zero") -> BandedIPMProgram:
         """The b-only form with soft rows (module docstring); rows in the order of :func:`_banded_bounds`."""
         G = SymbolicGrid(n)
         wv, wa, wj = ca.SX.sym("wv"), ca.SX.sym("wa"), ca.SX.sym("wj")
         p = ca.vertcat(G.ds, G.v_ref, G.w, wv, wa, wj)
         a = G.accel_of_b()  # a_{N-1} = 0: its soft row is a constant
+        if a_end == "free":  # a_{N-1} = a_{N-2}: no jerk over the last segment
+            a = ca.vertcat(a[:-1], a[-2])
         g = ca.vertcat(
             a[0],                                            # = a0, hard (fixes b_1)
             a,                                               # in [a_min, a_max], soft
@@ -124,7 +128,7 @@ class SoftLP(Formulation):
         return BandedIPMProgram(G.b, p, G.progress(), g, spec, "lp", solver_options, soft=soft)
 
     def _solve(self, problem: Problem, spec: SolverSpec, solver_options: Mapping[str, Any] | None,
-               options: dict[str, Any]) -> Result:
+               options: dict[str, Any], obstacle: ObstacleFilterResult) -> Result:
         weights = []
         for key in ("w_slack_v", "w_slack_a", "w_slack_j"):
             w = options[key]
@@ -132,7 +136,7 @@ class SoftLP(Formulation):
                 raise ProblemError(key, f"must be a finite number > 0, got {w!r}")
             weights.append(float(w))
         n = problem.n
-        obstacle, jerk, extras = prefilter(problem)
+        obstacle, jerk, extras = prefilter(problem, obstacle)
         v_ref = np.asarray(jerk.v, dtype=float)
         v_c = np.minimum(v_ref, obstacle.v_limit)
         extras.update({
@@ -148,7 +152,8 @@ class SoftLP(Formulation):
                                f"(a0 is held over it); no slack can change that", nan, nan,
                                objective=float("nan"), iterations=None, build_time=0.0, solve_time=0.0, **common)
 
-        program, build = self.compiled(n, spec, solver_options)
+        a_end = options["a_end"]
+        program, build = self.compiled(n, spec, solver_options, a_end if spec.interface == "native" else "zero")
         build += extras["filter_build_time_s"]
         pval = np.concatenate([ds, v_ref, objective_weights(problem, options["objective"]), weights])
         if isinstance(program, BandedIPMProgram):
@@ -157,14 +162,18 @@ class SoftLP(Formulation):
             b = out.x.copy()
             a = np.full(n, np.nan)
         else:
-            out = program.solve(pval, *_conic_bounds(problem, v_c))
+            out = program.solve(pval, *_conic_bounds(problem, v_c, a_end))
             b, a = out.x[:n].copy(), out.x[n:2 * n].copy()
         status, message = conic_status(spec, out)
         if np.all(np.isfinite(out.x)):
             b = np.maximum(b, 0.0)
             if isinstance(program, BandedIPMProgram):  # a from b through the dynamics, as in the hard LP
                 a = accel_of_b(problem, b)
-            b[0], a[0], a[-1] = problem.v0**2, problem.a0, 0.0
+                if a_end == "free":
+                    a[-1] = a[-2]  # as compiled
+            b[0], a[0] = problem.v0**2, problem.a0
+            if a_end == "zero":
+                a[-1] = 0.0
         if status == SOLVED:
             extras.update(_violations(problem, b, a, v_c))
             message += "; " + extras["violation_summary"]
@@ -172,7 +181,7 @@ class SoftLP(Formulation):
                            iterations=out.iterations, build_time=build, solve_time=out.solve_time, **common)
 
 
-def _conic_bounds(problem: Problem, v_c: np.ndarray):
+def _conic_bounds(problem: Problem, v_c: np.ndarray, a_end: str = "zero"):
     """``lbg, ubg, lbx, ubx`` of the ``[b, a, sv, sa, sj]`` form (``_compile``)."""
     n, ds = problem.n, problem.ds
     inf_n, inf_m = np.full(n, np.inf), np.full(n - 1, np.inf)
@@ -180,7 +189,8 @@ def _conic_bounds(problem: Problem, v_c: np.ndarray):
     lb_b[0] = ub_b[0] = problem.v0**2
     lb_a, ub_a = -inf_n.copy(), inf_n.copy()
     lb_a[0] = ub_a[0] = problem.a0
-    lb_a[-1] = ub_a[-1] = 0.0
+    if a_end == "zero":
+        lb_a[-1] = ub_a[-1] = 0.0
     lbx = np.concatenate([lb_b, lb_a, np.zeros(3 * n - 1)])
     ubx = np.concatenate([ub_b, ub_a, np.full(3 * n - 1, np.inf)])
     lbg = np.concatenate([np.zeros(n - 1), -inf_m, problem.j_min[:-1] * ds, -inf_n, problem.a_min, -inf_n])

@@ -583,3 +583,107 @@ def _reference_loop(problem: Problem) -> ObstacleFilterResult:
     )
     v_hat.setflags(write=False)
     return ObstacleFilterResult(v_hat, t, events)
+
+
+# ---------------------------------------------------------------------------- the safe model
+#: The obstacle models a formulation can use (option ``obstacle_model``); the first is the default.
+OBSTACLE_MODELS = ("safe", "paper", "authors")
+#: Overlap (m) below which a gap still counts as kept, and an obstacle entering this close
+#: behind the vehicle still counts as ahead: round-off of summed segment times, nothing physical.
+GAP_TOL = 1e-9
+
+
+def plan_times(s: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Arrival times of a profile with the exact segment time ``2 ds / (v_i + v_{i+1})``
+    (constant acceleration over a segment); ``inf`` from the first segment at rest on."""
+    ds = np.diff(np.asarray(s, dtype=float))
+    v = np.asarray(v, dtype=float)
+    vsum = v[:-1] + v[1:]
+    with np.errstate(divide="ignore"):
+        seg = np.where(vsum > 0, 2.0 * ds / np.where(vsum > 0, vsum, 1.0), np.inf)
+    return np.concatenate([[0.0], np.cumsum(seg)])
+
+
+def earliest_times(problem: Problem) -> np.ndarray:
+    """Arrival times of the fastest plan the limits allow, the safe model's first reference.
+
+    The jerk filter's forward pass from ``(v0, a0)`` under the road limit accelerates as hard
+    as ``a_max`` and ``j_max`` let it, so no jerk-limited plan is faster at any point (for a
+    plan without jerk limit, such as the QP's, it is a good guess, no bound: the safe model's
+    verification covers it). Its exact segment times give each point's earliest arrival.
+    """
+    from .jerk_filter import jerk_filter_problem  # the jerk filter imports nothing from here
+
+    v = np.minimum(jerk_filter_problem(problem, problem.v_limit).v_forward, problem.v_limit)
+    return plan_times(problem.s, v)
+
+
+def velocity_limit_along(problem: Problem, t_ref: np.ndarray, ceiling: np.ndarray | None = None
+                         ) -> ObstacleFilterResult:
+    r"""The velocity-limit filter's rule evaluated along given arrival times ``t_ref``.
+
+    The rule is Algorithm 1's: for an obstacle that is ahead of the reference when it enters
+    (:math:`s_{ref}(t_{in}) \le s_{in}`, position interpolated between points), the gap
+    :math:`g_i = s_{obs}(t_i) - s_i` at every point inside its window
+    :math:`t_{in} \le t_i \le t_{out}` lowers the limit to :math:`v_{obs}` where
+    :math:`g_i \le d_\beta` (to 0 from there to the end of the path for a static obstacle) and
+    to :math:`v_\alpha = (s_{out} - s_\alpha)/(t_{out} - t_\alpha)` where
+    :math:`d_\beta < g_i \le d_\alpha`, with :math:`(s_\alpha, t_\alpha)` the first such point.
+    Unlike Algorithm 1, whose times are those of driving at the lowered limit itself, the
+    times here are given (the earliest arrivals of :func:`earliest_times`, or the solved
+    plan's own), so every point is independent of the others and no loop is needed.
+
+    Parameters
+    ----------
+    problem : Problem
+    t_ref : ndarray, shape (N,)
+        Non-decreasing reference arrival times (``inf`` once the reference rests for good).
+    ceiling : ndarray, shape (N,), optional
+        A limit to lower further (default: the road limit ``problem.v_limit``): the result is
+        at most ``ceiling`` everywhere, so repeated calls lower the limit monotonically.
+
+    Returns
+    -------
+    ObstacleFilterResult
+        The lowered limit (never below ``v0`` at the first point), ``t_ref`` and one event per
+        obstacle.
+    """
+    s = problem.s
+    t = np.asarray(t_ref, dtype=float)
+    v_hat = np.array(problem.v_limit if ceiling is None else ceiling, dtype=float)
+    finite = np.isfinite(t)
+    tf, sf = t[finite], s[finite]
+    events = []
+    for obs in problem.obstacles:
+        # where the reference is when the obstacle enters: interpolated, or its last finite
+        # point once it rests for good; gone if it left the path before t_in
+        if obs.t_in > tf[-1] and finite.all():
+            events.append(ObstacleEvent(obs, True))
+            continue
+        s_at_tin = float(np.interp(obs.t_in, tf, sf))
+        if s_at_tin > obs.s_in + GAP_TOL:  # the verdict's rule (evaluation.metrics.clearance)
+            events.append(ObstacleEvent(obs, True))
+            continue
+        window = finite & (t >= obs.t_in) & (t <= obs.t_out)
+        gap = np.where(window, obs.s_in + obs.v * (np.where(window, t, obs.t_in) - obs.t_in) - s, np.inf)
+        beta = np.flatnonzero(gap <= problem.d_beta)
+        alpha = np.flatnonzero((gap > problem.d_beta) & (gap <= problem.d_alpha))
+        ev: dict = {}
+        if alpha.size:
+            i = int(alpha[0])
+            # at t_out itself the obstacle is leaving: no speed is needed to reach s_out
+            v_alpha = (obs.s_out - s[i]) / (obs.t_out - t[i]) if t[i] < obs.t_out else math.inf
+            v_hat[alpha] = np.minimum(v_hat[alpha], v_alpha)
+            ev.update(s_alpha=float(s[i]), t_alpha=float(t[i]), v_alpha=float(v_alpha))
+        if beta.size:
+            i = int(beta[0])
+            ev.update(s_beta=float(s[i]), t_beta=float(t[i]), v_beta=obs.v)
+            if obs.v <= 0.0:
+                v_hat[i:] = 0.0  # wait behind a static obstacle: the plan ends in a stop
+                ev["stop_at"] = float(s[i])
+            else:
+                v_hat[beta] = np.minimum(v_hat[beta], obs.v)
+        events.append(ObstacleEvent(obs, False, **ev))
+    v_hat[0] = max(v_hat[0], problem.v0)  # the vehicle is already there at that speed
+    v_hat.setflags(write=False)
+    return ObstacleFilterResult(v_hat, t, tuple(events))

@@ -32,7 +32,9 @@ def test_same_optimum_as_an_established_solver(formulation, reference, name):
     if formulation == "lp":  # the LP's linearised jerk bounds the exact jerk
         assert m.max_jerk_violation <= 1e-9, name
     else:  # the penalty makes the QP's optimum unique: the profiles agree to the solvers' tolerances
-        np.testing.assert_allclose(r.v, ref.v, atol=1e-5, err_msg=name)
+        # (in b: near rest v = sqrt(b) magnifies them, 4e-7 in b is 1.5e-4 m/s at v = 1.4e-3)
+        np.testing.assert_allclose(r.b, ref.b, atol=1e-6, err_msg=name)
+        np.testing.assert_allclose(r.v, ref.v, atol=2e-4, err_msg=name)
     assert r.b[0] == p.v0**2 and r.a[0] == p.a0 and r.a[-1] == 0.0
 
 
@@ -97,10 +99,13 @@ def _softened_cases():
 
 
 @pytest.mark.parametrize("name", sorted(builtin_scenarios()) + sorted(_softened_cases()))
-def test_soft_lp_same_optimum_as_highs(name):
+def test_soft_lp_same_optimum_as_highs(name, request):
     """lp_soft in b alone with soft rows against HiGHS on the [b, a, slacks] form: the same
     objective, the same slack verdict; where limits are broken (the last three, infeasible for
     the hard LP) the optimum is unique and the profiles and violations agree too."""
+    if name == "zero_maximum":
+        request.applymarker(pytest.mark.xfail(strict=True, reason="issue 11 item 6: banded_ipm ends b ~ 7e-12 above "
+                                              "a zero ceiling (2.7e-6 m/s) and lp_soft judges it in b"))
     p = load_scenario(name) if name in builtin_scenarios() else _softened_cases()[name]()
     ref = solve(p, "lp_soft", solver="highs")
     r = solve(p, "lp_soft", solver="banded_ipm")

@@ -45,7 +45,9 @@ def test_warm_replan_equals_a_cold_solve_in_few_pivots(name):
     warm = solve(nxt, "lp", solver="banded_simplex", warm_start=True)
     assert warm.solved and "warm start" in warm.message, warm.message
     np.testing.assert_allclose(warm.objective, cold.objective, rtol=1e-10, err_msg=name)
-    assert warm.iterations <= max(cold.iterations // 10, 25), (warm.iterations, cold.iterations)
+    # the safe obstacle model's ceiling moves with the initial state (its reference is the
+    # forward pass from (v0, a0)), so a re-plan changes more bounds than the road limit alone
+    assert warm.iterations <= max(cold.iterations // 5, 25), (warm.iterations, cold.iterations)
     assert warm.metrics.max_jerk_violation <= 1e-9
     again = solve(nxt, "lp", solver="banded_simplex", warm_start=True)  # from its own optimum
     assert again.iterations == 0 and np.array_equal(again.b, warm.b)

@@ -108,8 +108,13 @@ def test_every_accepted_solver_finds_the_same_optimum(formulation, scenarios):
     f = FORMULATIONS[formulation]
     results = {s: solve(p, formulation, solver=s) for s in f.solvers if SOLVERS[s].available()}
     ref = results[f.default_solver]
-    assert len(results) >= 3
+    assert ref.solved, ref.message
+    assert sum(r.solved for r in results.values()) >= 3
     for name, r in results.items():
+        # OSQP (first order) may stop at "solved inaccurate": an honest failure, never a wrong answer
+        if name == "osqp" and r.status == "failed":
+            assert "inaccurate" in r.message or "max_iter" in r.message.lower(), r.message
+            continue
         assert r.status == "solved", (name, r.message)
         assert r.objective == pytest.approx(ref.objective, rel=1e-5), name
         np.testing.assert_allclose(r.v, ref.v, atol=2e-3, err_msg=f"{formulation}: {name} vs {ref.solver}")

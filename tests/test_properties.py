@@ -14,7 +14,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from formulations import solve
-from formulations.result import FAILED, INFEASIBLE, SOLVED
+from formulations.result import FAILED, INFEASIBLE, SOLVED, UNSAFE
 from problems.jerk_filter import jerk_filter_problem
 from problems.obstacle_filter import velocity_limit_filter
 from problems.problem import Obstacle, Problem, piecewise
@@ -105,13 +105,35 @@ def test_every_formulation_solves_or_proves_infeasible(problem):
             # iteration limit instead of proving infeasibility. That is reported as "failed" with
             # Ipopt's message, never as solved; where the LP is solved, the NLP must solve (below).
             allowed = (SOLVED, INFEASIBLE, FAILED)
+        if f == "lp_soft":  # the closest profile, when no safe one exists, may overlap an obstacle
+            allowed = (SOLVED, INFEASIBLE, UNSAFE)
         assert r.status in allowed, (f, r.status, r.message)
         assert r.message and "\n" not in r.message
         if r.solved:
             assert np.all(np.isfinite(r.b)) and np.all(np.isfinite(r.a)), f
+            # the safety verdict: no solved plan overlaps an obstacle that entered ahead of it
+            assert r.metrics.safe, (f, r.metrics.clearances)
+            assert all(c.min_gap_m >= -1e-9 for c in r.metrics.clearances if c.ahead), f
     # the soft LP always finds the closest profile, unless the first segment alone is impossible
     soft = results["lp_soft"]
-    assert soft.solved or problem.v0**2 + 2 * problem.a0 * problem.ds[0] < 0, soft.message
+    assert soft.status in (SOLVED, UNSAFE) or problem.v0**2 + 2 * problem.a0 * problem.ds[0] < 0, soft.message
+    if soft.status == UNSAFE:  # only where the hard problem has no safe plan
+        assert results["lp"].status == INFEASIBLE, results["lp"].message
+
+
+@PROPS
+@given(problems())
+def test_no_obstacle_model_reports_an_overlap_as_solved(problem):
+    """Whatever ceiling the obstacles give (the paper's Algorithm 1 too), a plan that runs into
+    an obstacle ahead of it is 'unsafe', with the overlap in the message, never 'solved'."""
+    for f in ("lp", "qp"):
+        r = _solve(problem, f, obstacle_model="paper")
+        assert r.status in (SOLVED, INFEASIBLE, UNSAFE), (f, r.status, r.message)
+        if r.status in (SOLVED, UNSAFE):
+            assert r.metrics.safe == (r.status == SOLVED), (f, r.metrics.clearances)
+        if r.status == UNSAFE:
+            c = r.metrics.first_unsafe
+            assert c.min_gap_m < -1e-9 and f"overlap {-c.min_gap_m:.3g} m" in r.message, r.message
 
 
 @PROPS
@@ -245,8 +267,9 @@ def test_banded_ipm_soft_lp_finds_highs_optimum(problem):
         return
     ref = _solve(problem, "lp_soft", solver="highs")
     r = _solve(problem, "lp_soft", solver="banded_ipm")
-    assert r.solved == ref.solved, (r.message, ref.message)
-    if not ref.solved:
+    # both solve (an overlap with an obstacle that no safe plan avoids is 'unsafe', profile kept)
+    assert (r.status in (SOLVED, UNSAFE)) == (ref.status in (SOLVED, UNSAFE)), (r.message, ref.message)
+    if ref.status not in (SOLVED, UNSAFE):
         assert r.status == ref.status == INFEASIBLE, (r.message, ref.message)
         return
     assert "certified relative gap" in r.message
