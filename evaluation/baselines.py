@@ -28,7 +28,7 @@ from formulations.nlp import CompiledNLP, nlp_numbers
 from formulations.qp import qp_numbers
 from formulations.solvers import SOLVERS, solver_spec
 from problems.jerk_filter import jerk_filter_problem
-from problems.obstacle_filter import velocity_limit_filter
+from formulations.base import obstacle_limit
 from problems.problem import Problem
 
 
@@ -62,9 +62,10 @@ def _csc(m: ca.DM):
 
 
 def lp_data(problem: Problem, objective: str = "sum_b", sparse: bool = True) -> ConicData:
-    """The filtered LP of ``problem`` (filters included, timed in ``filter_time``)."""
+    """The filtered LP of ``problem`` (filters included, timed in ``filter_time``), under the first
+    obstacle-filtered limit of the default (safe) obstacle model, as jerkplan's LP starts."""
     t0 = time.perf_counter()
-    obstacle = velocity_limit_filter(problem)
+    obstacle = obstacle_limit(problem)
     jerk = jerk_filter_problem(problem, obstacle.v_limit)
     filter_time = time.perf_counter() - t0
     pval, lbx, ubx, lbg, ubg = lp_numbers(problem, np.asarray(jerk.v), objective)
@@ -72,9 +73,9 @@ def lp_data(problem: Problem, objective: str = "sum_b", sparse: bool = True) -> 
 
 
 def qp_data(problem: Problem, objective: str = "sum_b", w_smooth: float = 500.0, sparse: bool = True) -> ConicData:
-    """The pseudo-jerk QP of ``problem`` (obstacle filter included)."""
+    """The pseudo-jerk QP of ``problem`` (obstacle filter included, as in :func:`lp_data`)."""
     t0 = time.perf_counter()
-    obstacle = velocity_limit_filter(problem)
+    obstacle = obstacle_limit(problem)
     filter_time = time.perf_counter() - t0
     pval, lbx, ubx, lbg, ubg = qp_numbers(problem, obstacle.v_limit, objective, w_smooth)
     return _assemble(_program("qp", problem.n), pval, lbg, ubg, lbx, ubx, filter_time, problem.n, sparse)
@@ -180,11 +181,11 @@ class NloptSLSQP:
 
         n = problem.n
         t0 = time.perf_counter()
-        obstacle = velocity_limit_filter(problem)
+        obstacle = obstacle_limit(problem)
         filter_time = time.perf_counter() - t0
         v_hat = np.asarray(obstacle.v_limit)
         nlp = FORMULATIONS["nlp"]
-        x0, _ = nlp.initial_guess(problem, v_hat, {**nlp.defaults, "objective": objective})
+        x0, _ = nlp.initial_guess(problem, v_hat, nlp.check_options({"objective": objective}), obstacle)
         pval, lbx, ubx, lbg, ubg = nlp_numbers(problem, v_hat, objective)
         jl, ju = lbg[self.m_eq:], ubg[self.m_eq:]
 

@@ -201,7 +201,7 @@ def run(quick: bool = False, out: str | Path = "bench", runs: int | None = None,
 
     from formulations import FORMULATIONS, SOLVERS, solve
     from problems.jerk_filter import jerk_filter_problem
-    from problems.obstacle_filter import velocity_limit_filter
+    from formulations.base import obstacle_limit
     from problems.scenario import builtin_scenarios, load_scenario
 
     from . import baselines
@@ -230,7 +230,7 @@ def run(quick: bool = False, out: str | Path = "bench", runs: int | None = None,
         def filters_task(problem=problem, name=name, n=n):
             def fn():
                 t0 = time.perf_counter()
-                o = velocity_limit_filter(problem)
+                o = obstacle_limit(problem)  # the default (safe) model's first pass
                 t1 = time.perf_counter()
                 jerk_filter_problem(problem, o.v_limit)
                 return ("solved", float("nan"), None, 0.0, time.perf_counter() - t0, t1 - t0)

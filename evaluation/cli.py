@@ -1,7 +1,8 @@
 """The ``jerkplan`` command line.
 
 Exit status: 0 solved, 1 a solver did not solve (infeasible / failed), 2 bad input (one line on
-stderr, never a traceback).
+stderr, never a traceback), 3 the plan runs into an obstacle (status ``unsafe``; the line says
+which obstacle, when and by how much).
 """
 
 from __future__ import annotations
@@ -77,12 +78,13 @@ def _cmd_solve(args) -> int:
     m = result.metrics
     travel = "inf (stops before the end of the path)" if m.travel_time_s == float("inf") else f"{m.travel_time_s:.3f} s"
     print(f"{problem.name}: {result.formulation} [{result.solver}] {result.status} - {result.message}")
-    if result.solved:
+    if result.status in ("solved", "unsafe"):
         print(f"  objective {result.objective:.6g}, travel time {travel}, exact jerk in "
               f"[{m.min_jerk:.4g}, {m.max_jerk:.4g}] m/s^3, violations v {m.max_v_violation:.2g} "
               f"a {m.max_a_violation:.2g} j {m.max_jerk_violation:.2g}")
         print(f"  build {result.build_time * 1e3:.1f} ms, filters {result.extras.get('filter_time_s', 0) * 1e3:.2f} ms, "
               f"solve {result.solve_time * 1e3:.2f} ms")
+        print(f"  {_safety_line(result)}")
     if args.out:
         write_profile(result, args.out)
     if args.metrics:
@@ -92,7 +94,30 @@ def _cmd_solve(args) -> int:
 
         save_figure(plot_comparison([result], title=f"{problem.name}: {result.formulation} [{result.solver}]",
                                     st_panel=bool(problem.obstacles)), args.plot)
-    return 0 if result.solved else 1
+    return _exit_code([result])
+
+
+def _safety_line(result) -> str:
+    """One line: the smallest gap to the obstacles ahead, or which one the plan runs into."""
+    m, problem = result.metrics, result.problem
+    if not problem.obstacles:
+        return "obstacles: none"
+    bad = m.first_unsafe
+    if bad is not None:
+        return f"UNSAFE: {bad.describe(problem.obstacles[bad.index])}"
+    ahead = [c for c in m.clearances if c.ahead and c.min_gap_m != float("inf")]
+    if not ahead:
+        return f"safe: none of the {len(problem.obstacles)} obstacle(s) is ahead of the plan while it is on the path"
+    c = min(ahead, key=lambda c: c.min_gap_m)
+    return (f"safe: smallest gap {c.min_gap_m:.3f} m to obstacle {c.index} at t = {c.t_min_gap_s:.2f} s "
+            f"({c.margin_to_d_beta_m:+.3f} m against d_beta = {problem.d_beta:g} m)")
+
+
+def _exit_code(results) -> int:
+    """3 if any plan is unsafe, else 1 if any did not solve, else 0."""
+    if any(r.status == "unsafe" for r in results):
+        return 3
+    return 0 if all(r.solved for r in results) else 1
 
 
 def _cmd_compare(args) -> int:
@@ -108,8 +133,8 @@ def _cmd_compare(args) -> int:
     for r in results:
         m = r.metrics
         print(f"  {r.formulation:4s} [{r.solver}] {r.status}: travel time {m.travel_time_s:.3f} s, "
-              f"objective {r.objective:.6g}, jerk [{m.min_jerk:.3g}, {m.max_jerk:.3g}]")
-    return 0 if all(r.solved for r in results) else 1
+              f"objective {r.objective:.6g}, jerk [{m.min_jerk:.3g}, {m.max_jerk:.3g}]; {_safety_line(r)}")
+    return _exit_code(results)
 
 
 def _cmd_scenarios(args) -> int:

@@ -183,13 +183,15 @@ def plot_st(results: Sequence, ax=None, *, title: str | None = None, legend: str
     for o in problem.obstacles:
         t_max = max(t_max, o.t_out)
     stalled = []
+    overlaps = []
     for r in results:
         finite = np.isfinite(r.t)
-        if r.solved and finite.any():
+        if r.status in ("solved", "unsafe") and finite.any():
             ax.plot(r.t[finite], r.s[finite], color=color_of(r), linewidth=1.6, label=label_of(r))
             t_max = max(t_max, float(r.t[finite][-1]))
             if not finite.all():
                 stalled.append((r, float(r.t[finite][-1]), float(r.s[finite][-1])))
+            overlaps += [(r, c) for c in r.metrics.clearances if not c.safe and np.isfinite(c.t_min_gap_s)]
     t_end = 1.08 * t_max if t_max > 0 else 1.0
     for r, t_stop, s_stop in stalled:
         ax.plot([t_stop, t_end], [s_stop, s_stop], color=color_of(r), linewidth=1.2, linestyle=":")
@@ -198,6 +200,11 @@ def plot_st(results: Sequence, ax=None, *, title: str | None = None, legend: str
     for k, o in enumerate(problem.obstacles):
         ax.plot([o.t_in, o.t_out], [o.s_in, o.s_out], label="obstacle $s_{obs}(t)$" if k == 0 else None,
                 **OBSTACLE_TRACK_STYLE)
+    for k, (r, c) in enumerate(overlaps):  # the safety verdict: where a plan is deepest into an obstacle
+        ax.plot([c.t_min_gap_s] * 2, [c.s_ego_m, c.s_ego_m + c.min_gap_m], color=color_of(r), linewidth=1.0,
+                linestyle="--")  # from the vehicle down to the obstacle: the overlap
+        ax.plot([c.t_min_gap_s], [c.s_ego_m], marker="X", markersize=9, color=color_of(r), markeredgecolor="black",
+                linestyle="none", label="collision (largest overlap)" if k == 0 else None)
     ax.set_xlabel("time $t$ [s]")
     ax.set_ylabel("arc length $s$ [m]")
     ax.set_xlim(0, t_end)

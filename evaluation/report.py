@@ -55,7 +55,7 @@ def write_metrics_json(result, path: str | Path) -> Path:
 
 #: Columns of metrics.csv, in order.
 METRIC_COLUMNS = (
-    "scenario", "formulation", "solver", "status", "objective", "travel_time_s", "moving_time_s", "max_v_violation",
+    "scenario", "formulation", "solver", "status", "safe", "objective", "travel_time_s", "moving_time_s", "max_v_violation",
     "max_a_violation", "max_jerk_violation", "max_dynamics_residual", "max_jerk", "min_jerk", "max_abs_a",
     "min_obstacle_gap_m", "standstill_accel_jumps", "stalled_at_s", "build_time_s", "filter_time_s",
     "solve_time_s", "iterations", "message",

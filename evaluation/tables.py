@@ -25,7 +25,7 @@ TIMING_COLUMNS = ("formulation", "solver", "status", "runs", "median_total_ms", 
 PAPER_MS = {"lp": 5.10, "qp": 7.21, "nlp": 3463.0}
 
 #: Columns of the scenario summary, in order.
-SUMMARY_COLUMNS = ("scenario", "formulation", "solver", "status", "travel_time_s", "stops_at_s", "objective",
+SUMMARY_COLUMNS = ("scenario", "formulation", "solver", "status", "safe", "travel_time_s", "stops_at_s", "objective",
                    "max_abs_jerk", "min_jerk", "max_jerk", "max_jerk_violation", "max_abs_a", "min_obstacle_gap_m",
                    "solve_time_ms")
 
@@ -111,8 +111,10 @@ def summary_row(result, solve_time_s: float | None = None) -> dict[str, Any]:
         "formulation": result.formulation,
         "solver": result.solver,
         "status": result.status,
+        # the exact safety verdict against the obstacles (None where there is no profile)
+        "safe": ("yes" if m.safe else "NO") if result.status in ("solved", "unsafe") else None,
         # inf: the plan stops before the end of the path (stops_at_s says where)
-        "travel_time_s": float(travel) if result.solved and not math.isnan(travel) else None,
+        "travel_time_s": float(travel) if result.status in ("solved", "unsafe") and not math.isnan(travel) else None,
         "stops_at_s": m.stalled_at_s,
         "objective": num(result.objective),
         "max_abs_jerk": max(abs(m.max_jerk), abs(m.min_jerk)) if jerk_ok else None,

@@ -24,13 +24,14 @@ PUBLIC_SCENARIOS = ("normal", "accelerate", "stop", "wait", "zero_maximum")
 
 
 def filtered(scenario: str):
-    """``(problem, v_hat, jerk)``: a built-in scenario through both pre-filters of the LP."""
+    """``(problem, v_hat, jerk)``: a built-in scenario through both pre-filters of the LP (the
+    default, safe obstacle model's first pass)."""
+    from formulations.base import obstacle_limit
     from problems.jerk_filter import jerk_filter_problem
-    from problems.obstacle_filter import velocity_limit_filter
     from problems.scenario import load_scenario
 
     problem = load_scenario(scenario)
-    v_hat = velocity_limit_filter(problem).v_limit
+    v_hat = obstacle_limit(problem).v_limit
     return problem, v_hat, jerk_filter_problem(problem, v_hat)
 
 
