@@ -365,8 +365,8 @@ def authors_velocity_limit_filter(problem: Problem) -> ObstacleFilterResult:
     --------
     >>> from problems import load_scenario
     >>> r = authors_velocity_limit_filter(load_scenario("normal"))
-    >>> round(r.events[0].v_alpha, 4), float(r.v_limit[60]), float(r.v_limit[150])
-    (2.4375, 2.4375, 2.0)
+    >>> [round(float(x), 6) for x in (r.events[0].v_alpha, r.v_limit[60], r.v_limit[150], r.t_ref[-1])]
+    [2.4375, 2.4375, 2.0, 10.076026]
     """
     s_arr = problem.s
     v_road, k = _road_limit(problem.v_limit)
