@@ -75,7 +75,14 @@ its loops):
 * :math:`v_\alpha` is clipped at 0 and is :math:`\infty` when :math:`t_\alpha \ge t_{out}`
   (their division would give a negative speed).
 * The region test ("lies within R") is the geometric one their Boost.Geometry call intends:
-  every point of the segment in the closed region and some point in its interior.
+  every point of the segment in the closed region and some point in its interior. Measured
+  against ``boost::geometry::within`` (Boost 1.74) on their polygon, built as their code builds
+  it, for 3000 random segments per scenario: the same answer on every one for ``normal``,
+  ``accelerate``, ``stop`` and ``wait``. Where the road limit is 0 before the last point
+  (``zero_maximum``) their reference ends in a wait along the top edge, the polygon gets a
+  zero-width spike, and Boost's answer is no longer the geometric one (about a quarter of the
+  segments differ, both ways); there this variant keeps the geometric test. On their
+  ``zero_maximum`` obstacle both give the same result (it does not act).
 """
 
 from __future__ import annotations
