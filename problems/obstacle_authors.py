@@ -59,9 +59,9 @@ The steps, for one obstacle (:math:`s_{in}, t_{in}, t_{out}, v`, :math:`s_{out} 
 Checked against their filter itself (their ``max_velocity_filter.cpp`` and ``obstacle.cpp``
 compiled outside this repository with a small test driver, single obstacles, the road limit
 ending in 0 as in all their scenarios): the same limit and times, to the last bit, on the six
-built-ins, and to 1e-9 on 3000 random problems (piecewise-constant limits, some with a zero
+built-ins, and to 1e-9 on 3500 random problems (piecewise-constant limits, some with a zero
 inside, moving and static obstacles, every class) wherever their output is defined; on about
-8 % of them their stage loops run past the end of their arrays (crash or garbage).
+9 % of them their stage loops run past the end of their arrays (crash or garbage).
 
 What is decided here where their code has none (it handles one obstacle and does not guard
 its loops):
