@@ -245,6 +245,7 @@ class Formulation(ABC):
         extras["obstacle_model"] = model
         extras["obstacle_passes"] = passes
         extras["obstacle_events"] = limit.events
+        extras["obstacle_limit"] = limit  # the final ceiling: solve_with_limit() reuses it
         extras["obstacle_filter_time_s"] = obstacle_time
         extras["filter_time_s"] = filter_time + obstacle_time
         result = replace(result, solve_time=solve_time, build_time=build_time)

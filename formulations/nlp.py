@@ -41,7 +41,7 @@ from problems.problem import Problem
 from problems.symbolic import SymbolicGrid
 
 from .base import FORMULATIONS, Formulation, braking_check, clip_to_bounds, objective_weights, register, state_bounds
-from .result import INFEASIBLE, Result, make_result
+from .result import INFEASIBLE, SOLVED, Result, make_result
 from .solvers import SolverSpec, quiet_output
 from .status import nlp_status
 
@@ -144,18 +144,26 @@ class ExactNLP(Formulation):
 
         pval, lbx, ubx, lbg, ubg = nlp_numbers(problem, v_hat, options["objective"], options["a_end"])
         t2 = time.perf_counter()
-        try:
-            with quiet_output(spec.noisy):
-                sol = program.solver(x0=x0, p=pval, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
-            stats = program.solver.stats()
-            x = np.asarray(sol["x"]).ravel()
-            objective = float(sol["f"])
-        except RuntimeError as exc:
-            stats = {"return_status": f"solver error: {str(exc).strip().splitlines()[-1]}", "success": False}
-            x, objective = np.full(2 * n, np.nan), float("nan")
+        status, message, x, objective, stats = _ipopt_call(program, spec, x0, pval, lbx, ubx, lbg, ubg, n)
+        init_objective = init_info.get("init_objective")
+        if status == SOLVED and spec.plugin == "ipopt" and init_info.get("init") == "lp" \
+                and objective > init_objective + 1e-9 * (1.0 + abs(init_objective)):
+            # Ipopt pushes the start 1e-2 into the interior (bound_push, bound_frac) and can then
+            # end at a local optimum worse than the feasible LP start (1 in ~1000 random problems,
+            # e.g. -179.5 against the LP's -192.0). From the start kept at its bounds it finds
+            # a better one (-195.2 there); the better of the two is returned.
+            retry_options = {**(solver_options or {}), "ipopt": {**dict((solver_options or {}).get("ipopt", {})),
+                                                                 "bound_push": 1e-8, "bound_frac": 1e-8}}
+            program2, build2 = self.compiled(n, spec, retry_options)
+            build += build2
+            again = _ipopt_call(program2, spec, x0, pval, lbx, ubx, lbg, ubg, n)
+            if again[0] == SOLVED and again[3] < objective:
+                first = objective
+                status, message, x, objective, stats = again
+                message += (f" (re-solved with bound_push = bound_frac = 1e-8: the first point, {first:.6g}, "
+                            f"was worse than the LP start, {init_objective:.6g})")
         solve_time = time.perf_counter() - t2
         finite = bool(np.all(np.isfinite(x)))
-        status, message = nlp_status(spec, stats, finite)
         if finite:
             x = clip_to_bounds(x, lbx, ubx)
         extras = {"filter_time_s": 0.0, "objective_kind": options["objective"], **init_info}
@@ -165,3 +173,18 @@ class ExactNLP(Formulation):
         return make_result(problem, self.name, spec.name, status, message, b, x[n:],
                            objective=objective, iterations=stats.get("iter_count"), build_time=build,
                            solve_time=solve_time, v_ceiling=v_hat, v_obstacle=v_hat, extras=extras)
+
+
+def _ipopt_call(program, spec: SolverSpec, x0, pval, lbx, ubx, lbg, ubg, n: int):
+    """One nlpsol call: ``(status, message, x, objective, stats)``; a solver exception is a status."""
+    try:
+        with quiet_output(spec.noisy):
+            sol = program.solver(x0=x0, p=pval, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+        stats = program.solver.stats()
+        x = np.asarray(sol["x"]).ravel()
+        objective = float(sol["f"])
+    except RuntimeError as exc:
+        stats = {"return_status": f"solver error: {str(exc).strip().splitlines()[-1]}", "success": False}
+        x, objective = np.full(2 * n, np.nan), float("nan")
+    status, message = nlp_status(spec, stats, bool(np.all(np.isfinite(x))))
+    return status, message, x, objective, stats

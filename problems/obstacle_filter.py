@@ -624,8 +624,9 @@ def velocity_limit_along(problem: Problem, t_ref: np.ndarray, ceiling: np.ndarra
 
     The rule is Algorithm 1's: for an obstacle that is ahead of the reference when it enters
     (:math:`s_{ref}(t_{in}) \le s_{in}`, position interpolated between points), the gap
-    :math:`g_i = s_{obs}(t_i) - s_i` at every point inside its window
-    :math:`t_{in} \le t_i \le t_{out}` lowers the limit to :math:`v_{obs}` where
+    :math:`g_i = s_{obs}(\max(t_i, t_{in})) - s_i` at every point reached before it leaves,
+    :math:`t_i \le t_{out}` (before :math:`t_{in}` it is taken as standing at :math:`s_{in}`:
+    the vehicle will be behind it when it appears), lowers the limit to :math:`v_{obs}` where
     :math:`g_i \le d_\beta` (to 0 from there to the end of the path for a static obstacle) and
     to :math:`v_\alpha = (s_{out} - s_\alpha)/(t_{out} - t_\alpha)` where
     :math:`d_\beta < g_i \le d_\alpha`, with :math:`(s_\alpha, t_\alpha)` the first such point.
@@ -664,8 +665,12 @@ def velocity_limit_along(problem: Problem, t_ref: np.ndarray, ceiling: np.ndarra
         if s_at_tin > obs.s_in + GAP_TOL:  # the verdict's rule (evaluation.metrics.clearance)
             events.append(ObstacleEvent(obs, True))
             continue
-        window = finite & (t >= obs.t_in) & (t <= obs.t_out)
-        gap = np.where(window, obs.s_in + obs.v * (np.where(window, t, obs.t_in) - obs.t_in) - s, np.inf)
+        # Ahead of the reference when it enters, so the vehicle is behind s_in at t_in: before
+        # then the obstacle is taken as standing at s_in (as the authors' code does), so that a
+        # plan close to s_in when it appears slows down before, not only after, t_in.
+        window = finite & (t <= obs.t_out)
+        t_w = np.where(window, np.maximum(t, obs.t_in), obs.t_in)
+        gap = np.where(window, obs.s_in + obs.v * (t_w - obs.t_in) - s, np.inf)
         beta = np.flatnonzero(gap <= problem.d_beta)
         alpha = np.flatnonzero((gap > problem.d_beta) & (gap <= problem.d_alpha))
         ev: dict = {}

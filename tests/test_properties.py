@@ -292,12 +292,18 @@ def test_banded_ipm_soft_lp_finds_highs_optimum(problem):
 @PROPS
 @given(problems(max_points=40))
 def test_nlp_from_lp_is_at_least_as_good(problem):
+    """Under the same obstacle-filtered limit (the LP's final one: each formulation's safe
+    passes may end at different ceilings), the LP's plan is feasible for the NLP."""
+    from formulations import FORMULATIONS as REGISTRY
+
     lp = _solve(problem, "lp")
     if not lp.solved:
         return
-    nlp = _solve(problem, "nlp")
-    assert nlp.status in (SOLVED, INFEASIBLE)
-    assert nlp.solved, f"the LP solution is feasible for the NLP, yet: {nlp.message}"
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        nlp = REGISTRY["nlp"].solve_with_limit(problem, lp.extras["obstacle_limit"])
+    # (one pass under a given ceiling: a faster plan than the LP's may meet an obstacle, 'unsafe')
+    assert nlp.status in (SOLVED, UNSAFE), f"the LP solution is feasible for the NLP, yet: {nlp.message}"
     assert nlp.objective <= lp.objective + 1e-6 * (1 + abs(lp.objective))
 
 
