@@ -492,10 +492,18 @@ long banded_dual_simplex(long n, long m, const long *start, const double *coef, 
         for (long r = rlo; r <= rhi; ++r)
             if (fabs(rho[r]) > rmax) rmax = fabs(rho[r]);
         const double ptol = 1e-9 * (rmax > 1.0 ? rmax : 1.0);
+        /* Pass 1 relaxes each sign by dtol from max(dd, -dtol): a multiplier that rounding has
+         * already pushed beyond -dtol allows a step of 0 (as one at -dtol), never a negative
+         * one. Unclamped, such a row made tmax < 0, pass 2 found no row with t <= tmax, and
+         * leave = -1 indexed d[-1], x[-1] and W[-1] (issue 11). Clamped, the row r that attains
+         * a finite tmax has t_r = max(dd_r, 0) / alpha_r <= tmax (fl(max(dd, -dtol) + dtol) >= 0
+         * and >= dd) and alpha_r > ptol > 0 = best, so pass 2 always finds a leaving row. */
         double tmax = INFINITY, alpha, dd;
         for (long r = rlo; r <= rhi; ++r)
-            if (binding(side[W[r]], s, rho[r], y[r], ptol, &alpha, &dd) && (dd + dtol) / alpha < tmax)
-                tmax = (dd + dtol) / alpha; /* pass 1: the step the relaxed signs allow */
+            if (binding(side[W[r]], s, rho[r], y[r], ptol, &alpha, &dd)) {
+                const double t = ((dd > -dtol ? dd : -dtol) + dtol) / alpha;
+                if (t < tmax) tmax = t; /* pass 1: the step the relaxed signs allow */
+            }
         if (!isfinite(tmax)) { /* nothing bounds the ray: the dual is unbounded, the primal infeasible */
             it = farkas(&P, W, &F, rho, rlo, rhi, enter, s, lx, ux, res, tol) ? -2 : -7;
             goto out;
@@ -510,6 +518,10 @@ long banded_dual_simplex(long n, long m, const long *start, const double *coef, 
                 leave = r;
                 step = t;
             }
+        }
+        if (leave < rlo || leave > rhi) { /* unreachable (above); a guard, not a pivot */
+            it = -3;
+            goto out;
         }
 
         /* the primal step: x + theta B^-1 e_leave keeps the other rows of W and meets the

@@ -3,6 +3,11 @@ against cold ones, and its failure modes."""
 
 from __future__ import annotations
 
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -135,3 +140,34 @@ def test_the_program_keeps_its_basis_between_calls(solver):
     again = program.solve(*numbers, warm=True)
     cold = program.solve(*numbers)
     assert again.iterations == 0 and np.array_equal(first.x, again.x) and np.array_equal(first.x, cold.x)
+
+
+# issue 11: on this grid (1 mm segments between 1 m ones, tight j_max) a multiplier drifted
+# beyond the ratio test's tolerance, no row could leave, and leave = -1 indexed d[-1], x[-1]
+# and W[-1]: glibc aborted with "double free or corruption" (exit 134) a few solves later.
+_HEAP_REPRODUCER = textwrap.dedent("""
+    from problems import Problem
+    from formulations import solve
+    from tests.conftest import lp_program
+    p = Problem(s=[0, 1, 1.001, 2.003, 3.003, 5.006, 5.007, 9.008, 9.009], v_max=3, a_min=-3, a_max=3,
+                j_min=-3, j_max=0.1, v0=1.5, a0=3, v_terminal=0)
+    program, numbers = lp_program(p, "banded_simplex")
+    for _ in range(200):  # the adapter itself: no pre-check decides before the C code runs
+        out = program.solve(*numbers)
+    print(out.return_status)
+    for _ in range(200):
+        r = solve(p, "lp")
+    print(r.status)
+""")
+
+
+def test_no_leaving_row_no_longer_corrupts_the_heap():
+    """The reproducer of issue 11 in a fresh interpreter (a crash must not take pytest with it):
+    exit 0, and the simplex's own verdict is the Farkas-checked infeasibility HiGHS finds too."""
+    root = Path(__file__).resolve().parents[1]
+    done = subprocess.run([sys.executable, "-c", _HEAP_REPRODUCER], cwd=root, capture_output=True, text=True,
+                          timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
+    simplex, lp = done.stdout.split("\n")[:2]
+    assert simplex.startswith("infeasible") and "Farkas" in simplex, simplex
+    assert lp == "infeasible"
