@@ -24,9 +24,10 @@
  * and a dual bound certifies the objective (with the soft rows' penalty at x itself, free
  * below the rounding of a row's value: 8 ulps of its terms) within
  * gap_tol (relative to 1 + |objective|) of the optimum; see the loop. Returns the iteration
- * count (>= 0) on convergence, -1 when the iteration limit is reached, -2 when the iterates
- * diverge or no direction is left (infeasible or unbounded problems, or a gap the rounding
- * errors do not let the dual bound close). On return x holds the last iterate, y the row
+ * count (>= 0) on convergence, else a status code of jerkplan_native.h: JP_ITERATION_LIMIT,
+ * JP_NO_DIRECTION when the iterates diverge or no direction is left (infeasible or unbounded
+ * problems, or a gap the rounding errors do not let the dual bound close), JP_INVALID_INPUT
+ * for a row outside the columns. On return x holds the last iterate, y the row
  * multipliers and cert_out[0..2] the certified gap (objective - D), the size of the
  * objective's terms it is relative to, and the objective itself (of the last point judged).
  * loose: start the soft rows' slacks at 1 instead of 1 / ws_k (rows expected to be violated).
@@ -35,6 +36,8 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+
+#include "jerkplan_native.h"
 
 #define ETA 0.995 /* fraction of the step to the boundary */
 
@@ -223,6 +226,8 @@ long banded_lp_ipm(long n, long m, const long *start, const double *coef, const 
                    long max_iter, double tol, double gap_tol, double *x, double *y, double *cert_out,
                    double *work, unsigned char *flags)
 {
+    cert_out[0] = cert_out[1] = cert_out[2] = NAN;
+    if (!jp_rows_valid(n, m, start, coef)) return JP_INVALID_INPUT;
     Rows R = {n, m, start, coef};
     /* work layout (doubles): see the offsets below (banded_lp_ipm_work counts them); flags: 8 masks */
     double *s = work, *zl = s + m, *zu = zl + n, *wl = zu + n, *wu = wl + m;
@@ -245,7 +250,7 @@ long banded_lp_ipm(long n, long m, const long *start, const double *coef, const 
     /* the extended-precision solve's arrays: L (d, e1, e2), the right-hand side and M dx
      * (allocated when it is switched on) */
     real *rbuf = NULL, *d = NULL, *e1 = NULL, *e2 = NULL, *rr = NULL, *axr = NULL;
-    long ret = -1;
+    long ret = JP_ITERATION_LIMIT;
 
     long npairs = 0;
     int last_ok = 0, ext = 0; /* ext: the normal equations in extended precision from here on */
@@ -387,7 +392,7 @@ long banded_lp_ipm(long n, long m, const long *start, const double *coef, const 
         fprintf(stderr, "it %ld mu %.3e res_p %.3e res_d %.3e pobj %.9e\n", it, mu, res_p, res_d, pobj);
 #endif
         if (!isfinite(mu) || !isfinite(res_p) || !isfinite(res_d) || mu > 1e30) {
-            ret = -2;
+            ret = JP_NO_DIRECTION;
             goto done;
         }
         /* Converged when a dual bound proves it. For any row multipliers y, relaxing
@@ -630,7 +635,7 @@ long banded_lp_ipm(long n, long m, const long *start, const double *coef, const 
             if (!isfinite(check) || !(ap > 0.0)) {
                 /* no usable direction left (the barrier weights overflow): stop at the current
                  * point, and say converged only if it nearly meets the criteria */
-                ret = last_ok ? it - 1 : -2;
+                ret = last_ok ? it - 1 : JP_NO_DIRECTION;
                 goto done;
             }
             /* corrector: take the step, staying a little inside the boundary */
@@ -663,3 +668,30 @@ done:
 /* The number of doubles and flag bytes banded_lp_ipm needs as work space. */
 long banded_lp_ipm_work(long n, long m) { return 20 * n + 41 * m; }
 long banded_lp_ipm_flags(long n, long m) { return 3 * n + 5 * m; }
+
+/* ---- test entry point (jerkplan_native.h): the banded Cholesky alone ---- */
+long jp_ipm_normal_solve(long n, long m, const long *start, const double *coef, const double *sx,
+                         const double *ss, const unsigned char *fixed, const double *h0, const double *h1,
+                         const double *h2, double *r, long extended)
+{
+    if (!jp_rows_valid(n, m, start, coef)) return JP_INVALID_INPUT;
+    const Rows R = {n, m, start, coef};
+    if (extended) {
+        real *buf = malloc(sizeof(real) * 4 * (size_t)n);
+        if (buf == NULL) return JP_NO_DIRECTION;
+        real *d = buf, *e1 = d + n, *e2 = e1 + n, *rr = e2 + n;
+        factor(&R, sx, ss, fixed, h0, h1, h2, d, e1, e2);
+        for (long j = 0; j < n; ++j) rr[j] = r[j];
+        back(n, d, e1, e2, rr);
+        for (long j = 0; j < n; ++j) r[j] = (double)rr[j];
+        free(buf);
+    } else {
+        double *buf = malloc(sizeof(double) * 3 * (size_t)n);
+        if (buf == NULL) return JP_NO_DIRECTION;
+        double *d = buf, *e1 = d + n, *e2 = e1 + n;
+        factor_d(&R, sx, ss, fixed, h0, h1, h2, d, e1, e2);
+        back_d(n, d, e1, e2, r);
+        free(buf);
+    }
+    return 0;
+}

@@ -34,34 +34,31 @@ from __future__ import annotations
 
 import ctypes
 import time
-from pathlib import Path
 from typing import Any, Mapping
 
 import casadi as ca
 import numpy as np
 
-from problems import native
+from problems import native, native_api
 from problems.errors import UnknownNameError
 
 from .conic import ConicOutput
 from .solvers import SolverSpec
 
-_SOURCE = Path(__file__).with_name("banded_ipm.c")
 _NO_DUALS = np.empty(0)
 _C_LONG = f"i{ctypes.sizeof(ctypes.c_long)}"  # the C code's row starts are longs
 
-
-_P, _L, _D = ctypes.c_void_p, ctypes.c_long, ctypes.c_double
-_SIGNATURES = {
-    "banded_lp_ipm": ([_L, _L, _P, _P, _P, _P, _P, _P, _P, _L, _P, _P, _P, _P, _L, _D, _D, _P, _P, _P, _P, _P], _L),
-    "banded_lp_ipm_work": ([_L, _L], _L),
-    "banded_lp_ipm_flags": ([_L, _L], _L),
+_FAILURES = {  # the C function's status codes (jerkplan_native.h, mirrored in problems.native_api)
+    native_api.ITERATION_LIMIT: "iteration limit reached",
+    native_api.NO_DIRECTION: "no usable Newton direction left",
+    native_api.INVALID_INPUT: "invalid input: a row outside the columns",
 }
 
 
 def library():
-    """The compiled C solver's functions by name, or ``None`` (no C compiler here)."""
-    return native.functions(_SOURCE, _SIGNATURES)
+    """The compiled C solver's functions by name (:mod:`problems.native`), or ``None`` (no C
+    compiler here, and no library built at install time)."""
+    return native.functions("banded_ipm")
 
 
 def available() -> bool:
@@ -198,7 +195,7 @@ class BandedIPMProgram:
         if it >= 0:
             return self._output(x, f"optimal (certified relative gap {cert / size:.1e})", it, t0, objective=objective)
         cert = cert / size if np.all(np.isfinite(x)) else float("inf")
-        why = "iteration limit reached" if it == -1 else "no usable Newton direction left"
+        why = _FAILURES.get(it, f"error {it}")
         text = (f"{why}; the best dual bound certifies a relative gap of {cert:.1e} (gap_tol {self.gap_tol:g})"
                 if np.isfinite(cert) else f"{why} and no dual bound (no proof either way: another solver can tell)")
         return self._output(np.full(n, np.nan), text, None, t0)

@@ -35,12 +35,13 @@
  * rounding residuals charged over the box of x) certifies c'x within gap_tol (1 + |c'x|) of
  * the optimum.
  *
- * Returns the iteration count (>= 0) when optimal, -1 at the iteration limit, -2 when the
- * problem is infeasible (no multiplier bounds the dual ray of a violated constraint, and the
- * ray's Farkas certificate checks out in interval sums), -3 on a (numerically) singular basis
- * or a ray that does not prove infeasibility, -5 when no cold start exists (a cost
- * pushes a column towards an infinite bound), -6 when the gap cannot be certified, -7 when a
- * ray that the ratio test found unbounded does not prove infeasibility in interval sums.
+ * Returns the iteration count (>= 0) when optimal, else a status code of jerkplan_native.h:
+ * JP_ITERATION_LIMIT, JP_INFEASIBLE (no multiplier bounds the dual ray of a violated
+ * constraint, and the ray's Farkas certificate checks out in interval sums), JP_SINGULAR (a
+ * numerically singular basis), JP_INVALID_INPUT (a row outside the columns), JP_NO_COLD_START
+ * (a cost pushes a column towards an infinite bound), JP_GAP_NOT_CERTIFIED, or
+ * JP_RAY_NOT_PROVEN (a ray that the ratio test found unbounded does not prove infeasibility in
+ * interval sums).
  * basis[0 .. n-1] and side[0 .. n+m-1] are the starting basis on entry (basis[0] < 0: cold)
  * and the final basis on return; flags[0] is set to 1 when a warm start was used.
  * cert_out[0..2]: certified gap, its scale 1 + |c'x|, c'x.
@@ -49,9 +50,11 @@
 #include <stdlib.h>
 #include <string.h>
 
-#define SIDE_L 1
-#define SIDE_U -1
-#define SIDE_E 2
+#include "jerkplan_native.h"
+
+#define SIDE_L JP_SIDE_L
+#define SIDE_U JP_SIDE_U
+#define SIDE_E JP_SIDE_E
 #define REFRESH 50 /* iterations between recomputations of x and the activities */
 
 /* Every constraint q as a window of three coefficients w[3q..3q+2] on the columns f[q] ..
@@ -76,6 +79,36 @@ typedef struct {
     long *piv;    /* row swapped with j at step j */
 } Factor;
 
+/* The work arrays, laid out by layout() from the dimensions alone: the size queries and the
+ * solver take the same pointers, so the two cannot disagree. */
+typedef struct {
+    double *x, *rho, *d, *y, *res, *beta; /* over columns: n + PAD each, the padding zero */
+    double *wv;                           /* 3 (n + m): the constraints' windows */
+    double *lo, *hi, *nrm, *lo_t, *hi_t, *act; /* n + m each: bounds, norms, thresholds, activities */
+    long *W, *key, *fc, *byf, *fptr;      /* basis, sort keys, first columns, by first column */
+    Factor F;
+} Work;
+
+/* Points w's arrays into work and iwork (either may be NULL: then only counts) and returns the
+ * number of doubles (*nd) and longs (*ni) they take. */
+static void layout(const jp_dims *dims, double *work, long *iwork, Work *w, long *nd, long *ni)
+{
+    const long n = dims->n, np = n + PAD, nc = n + dims->m;
+    long od = 0, oi = 0;
+#define TAKE_D(field, len) (w->field = work != NULL ? work + od : NULL, od += (len))
+#define TAKE_L(field, len) (w->field = iwork != NULL ? iwork + oi : NULL, oi += (len))
+    TAKE_D(x, np), TAKE_D(rho, np), TAKE_D(d, np), TAKE_D(y, np), TAKE_D(res, np), TAKE_D(beta, np);
+    TAKE_D(wv, 3 * nc);
+    TAKE_D(lo, nc), TAKE_D(hi, nc), TAKE_D(nrm, nc), TAKE_D(lo_t, nc), TAKE_D(hi_t, nc), TAKE_D(act, nc);
+    TAKE_D(F.U, 7 * np), TAKE_D(F.L, 2 * np), TAKE_D(F.inv, np), TAKE_D(F.S, 8 * np), TAKE_D(F.ring, 21);
+    TAKE_L(F.piv, np), TAKE_L(W, np), TAKE_L(key, np), TAKE_L(fc, nc), TAKE_L(byf, nc), TAKE_L(fptr, n + 1);
+#undef TAKE_D
+#undef TAKE_L
+    w->F.n = n;
+    *nd = od;
+    *ni = oi;
+}
+
 /* U's row r := the row of constraint W[r] (identity rows past n); the old row into the ring */
 static int load_row(const LP *P, const long *W, Factor *F, long r)
 {
@@ -87,7 +120,7 @@ static int load_row(const LP *P, const long *W, Factor *F, long r)
         return 0;
     }
     const long q = W[r], idx = P->f[q] - r + 2;
-    if (idx < 0 || idx > 2) return -3; /* outside the band: B is singular (Hall) */
+    if (idx < 0 || idx > 2) return JP_SINGULAR; /* outside the band: B is singular (Hall) */
     const double *w = P->w + 3 * q;
     u[idx] = w[0];
     u[idx + 1] = w[1];
@@ -105,7 +138,7 @@ static int factorise(const LP *P, const long *W, Factor *F, long j0, long same_f
     const long n = F->n;
     double *U = F->U;
     if (j0 == 0) {
-        if (load_row(P, W, F, 0) || load_row(P, W, F, 1)) return -3;
+        if (load_row(P, W, F, 0) || load_row(P, W, F, 1)) return JP_SINGULAR;
     } else { /* rows j0, j0+1 as they were at the start of step j0 */
         for (long r = j0; r <= j0 + 1; ++r) {
             memcpy(F->ring + 7 * (r % 3), U + 7 * r, 7 * sizeof(double));
@@ -126,7 +159,7 @@ static int factorise(const LP *P, const long *W, Factor *F, long j0, long same_f
         }
         memcpy(s, uj + 2, 4 * sizeof(double));
         memcpy(s + 4, u1 + 1, 4 * sizeof(double));
-        if (load_row(P, W, F, j + 2)) return -3;
+        if (load_row(P, W, F, j + 2)) return JP_SINGULAR;
         long p = j;
         double best = fabs(uj[2]);
         if (fabs(u1[1]) > best) {
@@ -137,7 +170,7 @@ static int factorise(const LP *P, const long *W, Factor *F, long j0, long same_f
             best = fabs(u2[0]);
             p = j + 2;
         }
-        if (!(best > 1e-14 * P->big)) return -3;
+        if (!(best > 1e-14 * P->big)) return JP_SINGULAR;
         F->piv[j] = p;
         if (p != j) { /* columns j .. j+4 of rows j and p */
             double *up = U + 7 * p + (j - p + 2);
@@ -341,60 +374,135 @@ static int farkas(const LP *P, const long *W, const Factor *F, const double *rho
     return s == SIDE_L ? hi_sum + slack < P->lo[q] - tol : lo_sum - slack > P->hi[q] + tol;
 }
 
-long banded_dual_simplex_work(long n, long m) { return 26 * (n + PAD) + 9 * (n + m) + 64; }
-long banded_dual_simplex_iwork(long n, long m) { return 3 * (n + PAD) + 2 * (n + m) + n + 16; }
+/* Every constraint q as a window from its first nonzero column (bounds q < n, rows q - n),
+ * with its bounds, its norm and its violation thresholds, and the constraints grouped by first
+ * column (counting sort): those touching columns lo .. hi are byf[fptr[lo-2] .. fptr[hi+1]).
+ * Needs rows inside the columns (jp_rows_valid): then every window starts at fc[q] <= n - 1.
+ * Bounds given as NULL are 0 (the factorisation's tests need none). */
+static LP setup(const jp_dims *dims, const long *start, const double *coef, const double *lr, const double *ur,
+                const double *lx, const double *ux, double tol, Work *w)
+{
+    const long n = dims->n, m = dims->m, nc = n + m;
+    double big = 0.0;
+    for (long q = 0; q < nc; ++q) {
+        double *wq = w->wv + 3 * q;
+        if (q < n) {
+            w->fc[q] = q;
+            wq[0] = 1.0;
+            wq[1] = wq[2] = 0.0;
+            w->lo[q] = lx != NULL ? lx[q] : 0.0;
+            w->hi[q] = ux != NULL ? ux[q] : 0.0;
+        } else {
+            const long k = q - n;
+            const double *c = coef + 3 * k;
+            const int o = c[0] != 0.0 ? 0 : c[1] != 0.0 ? 1 : c[2] != 0.0 ? 2 : 0;
+            w->fc[q] = start[k] + o;
+            for (int t = 0; t < 3; ++t) wq[t] = t + o < 3 ? c[t + o] : 0.0;
+            w->lo[q] = lr != NULL ? lr[k] : 0.0;
+            w->hi[q] = ur != NULL ? ur[k] : 0.0;
+        }
+        w->nrm[q] = sqrt(wq[0] * wq[0] + wq[1] * wq[1] + wq[2] * wq[2]);
+        if (w->nrm[q] == 0.0) w->nrm[q] = 1.0; /* an empty row: never violated by x */
+        for (int t = 0; t < 3; ++t)
+            if (fabs(wq[t]) > big) big = fabs(wq[t]);
+        w->lo_t[q] = w->lo[q] - tol; /* the thresholds of a violation */
+        w->hi_t[q] = w->hi[q] + tol;
+    }
+    long *fptr = w->fptr;
+    memset(fptr, 0, sizeof(long) * (size_t)(n + 1));
+    for (long q = 0; q < nc; ++q) ++fptr[w->fc[q] + 1];
+    for (long j = 0; j < n; ++j) fptr[j + 1] += fptr[j];
+    for (long q = 0; q < nc; ++q) w->byf[fptr[w->fc[q]]++] = q;
+    for (long j = n; j > 0; --j) fptr[j] = fptr[j - 1];
+    fptr[0] = 0;
+    const LP P = {n, m, nc, w->fc, w->wv, w->lo, w->hi, big > 0.0 ? big : 1.0};
+    return P;
+}
+
+/* Clears what must start at zero: the column vectors (their padding is read) and U. */
+static void clear(const jp_dims *dims, Work *w)
+{
+    const long np = dims->n + PAD;
+    memset(w->x, 0, sizeof(double) * 6 * (size_t)np); /* x, rho, d, y, res, beta: adjacent */
+    memset(w->F.U, 0, sizeof(double) * 7 * (size_t)np);
+}
+
+/* The ratio test (Harris's two passes) for the constraint entering at side s with dual ray rho
+ * over the basic rows rlo .. rhi: the row whose multiplier y reaches zero first leaves. Returns
+ * it, or -1 when no multiplier bounds the ray (the dual is unbounded); *step: the dual step.
+ *
+ * Pass 1 relaxes each sign by dtol from max(dd, -dtol): a multiplier that rounding has already
+ * pushed beyond -dtol allows a step of 0 (as one at -dtol), never a negative one. Unclamped,
+ * such a row made tmax < 0, pass 2 found no row with t <= tmax, and leave = -1 indexed d[-1],
+ * x[-1] and W[-1] (issue 11). Clamped, the row r that attains a finite tmax has t_r =
+ * max(dd_r, 0) / alpha_r <= tmax (fl(max(dd, -dtol) + dtol) >= 0 and >= dd) and alpha_r >
+ * ptol > 0 = best, so pass 2 always finds a leaving row in rlo .. rhi. */
+static long ratio_test(const long *W, const signed char *side, const double *rho, const double *y, long rlo,
+                       long rhi, int s, double dtol, double *step)
+{
+    double rmax = 0.0;
+    for (long r = rlo; r <= rhi; ++r)
+        if (fabs(rho[r]) > rmax) rmax = fabs(rho[r]);
+    const double ptol = 1e-9 * (rmax > 1.0 ? rmax : 1.0);
+    double tmax = INFINITY, alpha, dd;
+    for (long r = rlo; r <= rhi; ++r)
+        if (binding(side[W[r]], s, rho[r], y[r], ptol, &alpha, &dd)) {
+            const double t = ((dd > -dtol ? dd : -dtol) + dtol) / alpha;
+            if (t < tmax) tmax = t; /* pass 1: the step the relaxed signs allow */
+        }
+    *step = 0.0;
+    if (!isfinite(tmax)) return -1;
+    long leave = -1;
+    double best = 0.0;
+    for (long r = rlo; r <= rhi; ++r) { /* pass 2: within it, the largest pivot */
+        if (!binding(side[W[r]], s, rho[r], y[r], ptol, &alpha, &dd)) continue;
+        const double t = (dd > 0.0 ? dd : 0.0) / alpha;
+        if (t <= tmax && alpha > best) {
+            best = alpha;
+            leave = r;
+            *step = t;
+        }
+    }
+    return leave;
+}
+
+long banded_dual_simplex_work(long n, long m)
+{
+    const jp_dims dims = {n, m};
+    Work w;
+    long nd, ni;
+    layout(&dims, NULL, NULL, &w, &nd, &ni);
+    return nd;
+}
+
+long banded_dual_simplex_iwork(long n, long m)
+{
+    const jp_dims dims = {n, m};
+    Work w;
+    long nd, ni;
+    layout(&dims, NULL, NULL, &w, &nd, &ni);
+    return ni;
+}
 
 long banded_dual_simplex(long n, long m, const long *start, const double *coef, const double *cost,
                          const double *lr, const double *ur, const double *lx, const double *ux, long max_iter,
                          double tol, double gap_tol, long *basis, signed char *side, double *x_out,
                          double *cert_out, double *work, long *iwork, long *flags)
 {
-    const long nc = n + m, np = n + PAD;
-    double *x = work, *rho = x + np, *d = rho + np, *y = d + np, *res = y + np, *beta = res + np;
-    double *wv = beta + np, *lo = wv + 3 * nc, *hi = lo + nc, *nrm = hi + nc, *lo_t = nrm + nc, *hi_t = lo_t + nc;
-    double *act = hi_t + nc;
-    Factor F = {n, act + nc, act + nc + 7 * np, act + nc + 9 * np, act + nc + 10 * np, act + nc + 18 * np, iwork};
-    long *W = iwork + np, *key = iwork + 2 * np, *fc = iwork + 3 * np, *byf = fc + nc, *fptr = byf + nc;
     cert_out[0] = cert_out[1] = cert_out[2] = NAN;
     flags[0] = 0;
-    memset(work, 0, sizeof(double) * 6 * (size_t)np); /* x, rho, d, y, res, beta: padding zero */
-    memset(F.U, 0, sizeof(double) * 7 * (size_t)np);
-
-    /* every constraint as a window from its first nonzero column */
-    double big = 0.0;
-    for (long q = 0; q < nc; ++q) {
-        double *w = wv + 3 * q;
-        if (q < n) {
-            fc[q] = q;
-            w[0] = 1.0;
-            w[1] = w[2] = 0.0;
-            lo[q] = lx[q];
-            hi[q] = ux[q];
-        } else {
-            const long k = q - n;
-            const double *c = coef + 3 * k;
-            const int o = c[0] != 0.0 ? 0 : c[1] != 0.0 ? 1 : c[2] != 0.0 ? 2 : 0;
-            fc[q] = start[k] + o;
-            for (int t = 0; t < 3; ++t) w[t] = t + o < 3 ? c[t + o] : 0.0;
-            lo[q] = lr[k];
-            hi[q] = ur[k];
-        }
-        nrm[q] = sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2]);
-        if (nrm[q] == 0.0) nrm[q] = 1.0; /* an empty row: never violated by x */
-        for (int t = 0; t < 3; ++t)
-            if (fabs(w[t]) > big) big = fabs(w[t]);
-        lo_t[q] = lo[q] - tol; /* the thresholds of a violation */
-        hi_t[q] = hi[q] + tol;
-    }
-    /* the constraints by first column (counting sort): those touching columns lo .. hi are
-     * byf[fptr[lo-2] .. fptr[hi+1]) */
-    memset(fptr, 0, sizeof(long) * (size_t)(n + 1));
-    for (long q = 0; q < nc; ++q) ++fptr[fc[q] + 1];
-    for (long j = 0; j < n; ++j) fptr[j + 1] += fptr[j];
-    for (long q = 0; q < nc; ++q) byf[fptr[fc[q]]++] = q;
-    for (long j = n; j > 0; --j) fptr[j] = fptr[j - 1];
-    fptr[0] = 0;
-    const LP P = {n, m, nc, fc, wv, lo, hi, big > 0.0 ? big : 1.0};
+    if (!jp_rows_valid(n, m, start, coef)) return JP_INVALID_INPUT;
+    const jp_dims dims = {n, m};
+    const long nc = n + m;
+    Work ws;
+    long nd, ni;
+    layout(&dims, work, iwork, &ws, &nd, &ni);
+    double *x = ws.x, *rho = ws.rho, *d = ws.d, *y = ws.y, *res = ws.res, *beta = ws.beta;
+    double *wv = ws.wv, *lo = ws.lo, *hi = ws.hi, *nrm = ws.nrm, *lo_t = ws.lo_t, *hi_t = ws.hi_t, *act = ws.act;
+    long *W = ws.W, *key = ws.key, *fc = ws.fc, *byf = ws.byf, *fptr = ws.fptr;
+    Factor F = ws.F;
+    clear(&dims, &ws);
+    const LP P = setup(&dims, start, coef, lr, ur, lx, ux, tol, &ws);
     double cmax = 0.0;
     for (long j = 0; j < n; ++j)
         if (fabs(cost[j]) > cmax) cmax = fabs(cost[j]);
@@ -415,7 +523,9 @@ long banded_dual_simplex(long n, long m, const long *start, const double *coef, 
     if (warm) {
         memcpy(W, basis, sizeof(long) * (size_t)n);
         sort_basis(&P, W, key);
-        if (factorise(&P, W, &F, 0, n + 1) != 0) warm = 0;
+        for (long r = 1; r < n && warm; ++r) /* sorted: a constraint given twice is adjacent */
+            if (W[r] == W[r - 1]) warm = 0;
+        if (warm && factorise(&P, W, &F, 0, n + 1) != 0) warm = 0;
     }
     if (warm) {
         multipliers(&F, cost, y);
@@ -439,10 +549,11 @@ long banded_dual_simplex(long n, long m, const long *start, const double *coef, 
             if (lx[j] == ux[j]) side[j] = SIDE_E;
             else if (cost[j] < 0.0 || (cost[j] == 0.0 && isfinite(ux[j]))) side[j] = SIDE_U;
             else side[j] = SIDE_L;
-            if ((side[j] == SIDE_U && !isfinite(ux[j])) || (side[j] == SIDE_L && !isfinite(lx[j]))) return -5;
+            if ((side[j] == SIDE_U && !isfinite(ux[j])) || (side[j] == SIDE_L && !isfinite(lx[j])))
+                return JP_NO_COLD_START;
             y[j] = cost[j]; /* B = I */
         }
-        if (factorise(&P, W, &F, 0, n + 1) != 0) return -3;
+        if (factorise(&P, W, &F, 0, n + 1) != 0) return JP_SINGULAR;
     }
     flags[0] = warm;
     for (long r = 0; r < n; ++r) key[r] = key_of(&P, W[r]);
@@ -474,7 +585,7 @@ long banded_dual_simplex(long n, long m, const long *start, const double *coef, 
             continue;
         }
         if (it >= max_iter) {
-            it = -1;
+            it = JP_ITERATION_LIMIT;
             goto out;
         }
 
@@ -488,39 +599,14 @@ long banded_dual_simplex(long n, long m, const long *start, const double *coef, 
         }
         solve_t(&F, rho, &rlo, &rhi);
         /* ratio test (Harris): lambda_r(t) = lambda_r - t s rho_r keeps its sign for t <= t_r */
-        double rmax = 0.0;
-        for (long r = rlo; r <= rhi; ++r)
-            if (fabs(rho[r]) > rmax) rmax = fabs(rho[r]);
-        const double ptol = 1e-9 * (rmax > 1.0 ? rmax : 1.0);
-        /* Pass 1 relaxes each sign by dtol from max(dd, -dtol): a multiplier that rounding has
-         * already pushed beyond -dtol allows a step of 0 (as one at -dtol), never a negative
-         * one. Unclamped, such a row made tmax < 0, pass 2 found no row with t <= tmax, and
-         * leave = -1 indexed d[-1], x[-1] and W[-1] (issue 11). Clamped, the row r that attains
-         * a finite tmax has t_r = max(dd_r, 0) / alpha_r <= tmax (fl(max(dd, -dtol) + dtol) >= 0
-         * and >= dd) and alpha_r > ptol > 0 = best, so pass 2 always finds a leaving row. */
-        double tmax = INFINITY, alpha, dd;
-        for (long r = rlo; r <= rhi; ++r)
-            if (binding(side[W[r]], s, rho[r], y[r], ptol, &alpha, &dd)) {
-                const double t = ((dd > -dtol ? dd : -dtol) + dtol) / alpha;
-                if (t < tmax) tmax = t; /* pass 1: the step the relaxed signs allow */
-            }
-        if (!isfinite(tmax)) { /* nothing bounds the ray: the dual is unbounded, the primal infeasible */
-            it = farkas(&P, W, &F, rho, rlo, rhi, enter, s, lx, ux, res, tol) ? -2 : -7;
+        double step;
+        const long leave = ratio_test(W, side, rho, y, rlo, rhi, s, dtol, &step);
+        if (leave == -1) { /* nothing bounds the ray: the dual is unbounded, the primal infeasible */
+            it = farkas(&P, W, &F, rho, rlo, rhi, enter, s, lx, ux, res, tol) ? JP_INFEASIBLE : JP_RAY_NOT_PROVEN;
             goto out;
         }
-        long leave = -1;
-        double best = 0.0, step = 0.0;
-        for (long r = rlo; r <= rhi; ++r) { /* pass 2: within it, the largest pivot */
-            if (!binding(side[W[r]], s, rho[r], y[r], ptol, &alpha, &dd)) continue;
-            const double t = (dd > 0.0 ? dd : 0.0) / alpha;
-            if (t <= tmax && alpha > best) {
-                best = alpha;
-                leave = r;
-                step = t;
-            }
-        }
-        if (leave < rlo || leave > rhi) { /* unreachable (above); a guard, not a pivot */
-            it = -3;
+        if (leave < rlo || leave > rhi) { /* unreachable (ratio_test); a guard, not a pivot */
+            it = JP_SINGULAR;
             goto out;
         }
 
@@ -566,7 +652,7 @@ long banded_dual_simplex(long n, long m, const long *start, const double *coef, 
         }
         const long first = r < leave ? r : leave, last = r < leave ? leave : r;
         if (factorise(&P, W, &F, first >= 2 ? first - 2 : 0, last - 1) != 0) {
-            it = -3;
+            it = JP_SINGULAR;
             goto out;
         }
         ++it;
@@ -603,7 +689,7 @@ long banded_dual_simplex(long n, long m, const long *start, const double *coef, 
         cert_out[0] = gap > 0.0 ? gap : 0.0;
         cert_out[1] = 1.0 + fabs(pobj);
         cert_out[2] = pobj;
-        if (!(gap <= gap_tol * cert_out[1])) it = -6;
+        if (!(gap <= gap_tol * cert_out[1])) it = JP_GAP_NOT_CERTIFIED;
         /* a vertex coordinate that rounding left a hair inside its bound goes onto it: b = 2e-13
          * at a start from rest would read as v = 4e-7 m/s (the rounding of the solve scales with
          * the largest coordinate; the rows move by ~1e-12, far within tol) */
@@ -621,4 +707,76 @@ out:
     memcpy(basis, W, sizeof(long) * (size_t)n);
     memcpy(x_out, x, sizeof(double) * (size_t)n);
     return it;
+}
+
+/* ---- test entry points (jerkplan_native.h): the routines above, one at a time ---- */
+
+long jp_simplex_ratio_test(long rlo, long rhi, const long *W, const signed char *side, const double *rho,
+                           const double *y, long s, double dtol, double *step)
+{
+    return ratio_test(W, side, rho, y, rlo, rhi, (int)s, dtol, step);
+}
+
+/* B of the constraints W1, factorised from scratch; then, if W2 is given, B of W2
+ * refactorised as a basis change does: from two steps before the first sorted position where
+ * W1 and W2 differ, the old factors trusted again from the step before the last. Then B v = rhs
+ * (rhs zero outside vlo .. vhi) and B' w = rhs (zero outside wlo .. whi), in place (n + 4
+ * entries each, the padding zero); vlo > vhi or wlo > whi skips that solve. */
+long jp_simplex_factor_solve(long n, long m, const long *start, const double *coef, const long *W1,
+                             const long *W2, double *v, long vlo, long vhi, double *w, long wlo, long whi,
+                             double *work, long *iwork)
+{
+    if (!jp_rows_valid(n, m, start, coef)) return JP_INVALID_INPUT;
+    for (long r = 0; r < n; ++r)
+        if (W1[r] < 0 || W1[r] >= n + m || (W2 != NULL && (W2[r] < 0 || W2[r] >= n + m))) return JP_INVALID_INPUT;
+    const jp_dims dims = {n, m};
+    Work ws;
+    long nd, ni;
+    layout(&dims, work, iwork, &ws, &nd, &ni);
+    clear(&dims, &ws);
+    const LP P = setup(&dims, start, coef, NULL, NULL, NULL, NULL, 0.0, &ws);
+    long *sorted = ws.byf; /* (free here: the row groups are not used) */
+    memcpy(ws.W, W1, sizeof(long) * (size_t)n);
+    sort_basis(&P, ws.W, ws.key);
+    if (factorise(&P, ws.W, &ws.F, 0, n + 1) != 0) return JP_SINGULAR;
+    if (W2 != NULL) {
+        memcpy(sorted, W2, sizeof(long) * (size_t)n);
+        sort_basis(&P, sorted, ws.key);
+        long first = -1, last = -1;
+        for (long r = 0; r < n; ++r)
+            if (sorted[r] != ws.W[r]) {
+                if (first < 0) first = r;
+                last = r;
+            }
+        memcpy(ws.W, sorted, sizeof(long) * (size_t)n);
+        if (first >= 0 && factorise(&P, ws.W, &ws.F, first >= 2 ? first - 2 : 0, last - 1) != 0) return JP_SINGULAR;
+    }
+    if (vlo >= 0 && vlo <= vhi && vhi < n) solve(&ws.F, v, &vlo, &vhi);
+    if (wlo >= 0 && wlo <= whi && whi < n) solve_t(&ws.F, w, &wlo, &whi);
+    return 0;
+}
+
+/* Does the ray of constraint q entering at side s (rho = B^-T a_q for the basis W) prove the
+ * LP infeasible (1) or not (0)? */
+long jp_simplex_farkas(long n, long m, const long *start, const double *coef, const double *lr, const double *ur,
+                       const double *lx, const double *ux, const long *W, long q, long s, double tol,
+                       double *work, long *iwork)
+{
+    if (!jp_rows_valid(n, m, start, coef) || q < 0 || q >= n + m || (s != SIDE_L && s != SIDE_U))
+        return JP_INVALID_INPUT;
+    const jp_dims dims = {n, m};
+    Work ws;
+    long nd, ni;
+    layout(&dims, work, iwork, &ws, &nd, &ni);
+    clear(&dims, &ws);
+    const LP P = setup(&dims, start, coef, lr, ur, lx, ux, tol, &ws);
+    for (long r = 0; r < n; ++r)
+        if (W[r] < 0 || W[r] >= n + m) return JP_INVALID_INPUT;
+    memcpy(ws.W, W, sizeof(long) * (size_t)n);
+    sort_basis(&P, ws.W, ws.key);
+    if (factorise(&P, ws.W, &ws.F, 0, n + 1) != 0) return JP_SINGULAR;
+    long rlo = ws.fc[q], rhi = ws.fc[q] + 2;
+    for (int t = 0; t < 3; ++t) ws.rho[rlo + t] = ws.wv[3 * q + t];
+    solve_t(&ws.F, ws.rho, &rlo, &rhi);
+    return farkas(&P, ws.W, &ws.F, ws.rho, rlo, rhi, q, (int)s, lx, ux, ws.res, tol);
 }

@@ -22,42 +22,35 @@ from __future__ import annotations
 
 import ctypes
 import time
-from pathlib import Path
 from typing import Any, Mapping
 
 import casadi as ca
 import numpy as np
 
-from problems import native
+from problems import native, native_api
 
 from .banded_ipm import row_windows, solver_options
 from .conic import ConicOutput
 from .solvers import SolverSpec
 
-_SOURCE = Path(__file__).with_name("banded_simplex.c")
 _NO_DUALS = np.empty(0)
 _C_LONG = f"i{ctypes.sizeof(ctypes.c_long)}"
 
-_FAILURES = {  # the C function's return codes below 0
-    -1: "iteration limit reached",
-    -2: "infeasible (a violated row whose dual ray no multiplier limits: a Farkas certificate)",
-    -3: "the basis became numerically singular",
-    -5: "no cold start: a cost pushes a column towards an infinite bound",
-    -6: "the dual bound does not certify the gap",
-    -7: "a dual ray that rounding keeps from proving infeasibility (no verdict: another solver can tell)",
-}
-
-_P, _L, _D = ctypes.c_void_p, ctypes.c_long, ctypes.c_double
-_SIGNATURES = {
-    "banded_dual_simplex": ([_L, _L, _P, _P, _P, _P, _P, _P, _P, _L, _D, _D, _P, _P, _P, _P, _P, _P, _P], _L),
-    "banded_dual_simplex_work": ([_L, _L], _L),
-    "banded_dual_simplex_iwork": ([_L, _L], _L),
+_FAILURES = {  # the C function's status codes (jerkplan_native.h, mirrored in problems.native_api)
+    native_api.ITERATION_LIMIT: "iteration limit reached",
+    native_api.INFEASIBLE: "infeasible (a violated row whose dual ray no multiplier limits: a Farkas certificate)",
+    native_api.SINGULAR: "the basis became numerically singular",
+    native_api.INVALID_INPUT: "invalid input: a row outside the columns",
+    native_api.NO_COLD_START: "no cold start: a cost pushes a column towards an infinite bound",
+    native_api.GAP_NOT_CERTIFIED: "the dual bound does not certify the gap",
+    native_api.RAY_NOT_PROVEN: "a dual ray that rounding keeps from proving infeasibility (no verdict: another solver can tell)",
 }
 
 
 def library():
-    """The compiled C solver's functions by name, or ``None`` (no C compiler here)."""
-    return native.functions(_SOURCE, _SIGNATURES)
+    """The compiled C solver's functions by name (:mod:`problems.native`), or ``None`` (no C
+    compiler here, and no library built at install time)."""
+    return native.functions("banded_simplex")
 
 
 def available() -> bool:
@@ -143,7 +136,7 @@ class BandedSimplexProgram:
                                 it, t0, objective)
         self._basis = None
         text = _FAILURES.get(it, f"error {it}")
-        if it == -6:
+        if it == native_api.GAP_NOT_CERTIFIED:
             text += f": relative gap {gap / size:.1e} > gap_tol {self.gap_tol:g}"
         return self._output(np.full(self.n_x, np.nan), text, None, t0)
 

@@ -12,6 +12,8 @@
  */
 #include <math.h>
 
+#include "jerkplan_native.h"
+
 #define STEP(h, jm, al, vc, rest)                          \
     do {                                                   \
         double dt = fmin((h) / fmax(v, 1e-6), (rest));     \

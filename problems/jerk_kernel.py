@@ -1,19 +1,18 @@
-"""The jerk filter's passes as a small C kernel, compiled once per machine and cached.
+"""The jerk filter's passes as a small C kernel, built at install time (or once per machine).
 
 The CasADi virtual machine evaluates the compiled passes of :mod:`problems.jerk_filter` in about
 40 us at N = 300 (two passes of ~38 scalar instructions per point); the same loop in C takes a
 few microseconds. ``jerk_kernel.c`` holds it, written operation for operation like the Python
 specification ``jerk_filter._pass`` (tests check bit-identity against it).
 
-:func:`load` compiles it through :mod:`problems.native` (system C compiler, per-user cache) and
-returns its ``jerk_passes`` function, or ``None`` when there is no compiler, the compilation
-fails, or ``JERKPLAN_JERK_KERNEL=casadi`` asks for the CasADi path: the filter then runs on the
-CasADi virtual machine, with the same results.
+:func:`load` loads it through :mod:`problems.native` (built at install time, or at run time into
+a verified per-user cache) and returns its ``jerk_passes`` function, or ``None`` when it can
+neither be loaded nor built (no C compiler), or ``JERKPLAN_JERK_KERNEL=casadi`` asks for the
+CasADi path: the filter then runs on the CasADi virtual machine, with the same results.
 """
 
 from __future__ import annotations
 
-import ctypes
 import os
 from pathlib import Path
 
@@ -47,13 +46,9 @@ def load():
     return fn
 
 
-_P, _D = ctypes.c_void_p, ctypes.c_double
-_SIGNATURE = {"jerk_passes": ([ctypes.c_long, _P, _P, _D, _D, _P, _P, _P, _P, _P, _P, _P, _P, _P, _P], None)}
-
-
 def _load():
-    fns = native.functions(_SOURCE, _SIGNATURE)
+    fns = native.functions("jerk_kernel")
     if fns is None and backend() == "c":
-        raise SolverUnavailableError("JERKPLAN_JERK_KERNEL=c but the C jerk kernel could not be compiled "
-                                     "(no C compiler found, or it failed)")
+        raise SolverUnavailableError("JERKPLAN_JERK_KERNEL=c but the C jerk kernel could not be compiled or loaded: "
+                                     + native.ORIGIN.get("jerk_kernel", "unknown reason").splitlines()[0])
     return None if fns is None else fns["jerk_passes"]

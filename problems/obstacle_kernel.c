@@ -9,6 +9,8 @@
  */
 #include <math.h>
 
+#include "jerkplan_native.h"
+
 static double segment_time(double ds, double v_here, double v_next)
 {
     if (v_here > 0) return ds / v_here;

@@ -62,6 +62,7 @@ def test_without_a_compiler_the_filter_runs_on_casadi(monkeypatch, tmp_path):
     monkeypatch.setattr(jerk_kernel, "_loaded", {})
     monkeypatch.setattr(native, "_FUNCTIONS", {})  # load again: the cache directory is new
     monkeypatch.setenv("JERKPLAN_CACHE", str(tmp_path))
+    monkeypatch.setenv("JERKPLAN_NATIVE", "runtime")  # as if nothing had been built at install time
     monkeypatch.setenv("CC", "/nonexistent/cc")
     monkeypatch.setenv("JERKPLAN_JERK_KERNEL", "auto")
     assert jerk_kernel.load() is None
@@ -71,7 +72,7 @@ def test_without_a_compiler_the_filter_runs_on_casadi(monkeypatch, tmp_path):
     v_fw, _ = _pass_reference(p.ds, p.v_limit, p.v0, p.a0, p.a_max, p.j_max)
     np.testing.assert_array_equal(r.v_forward, v_fw)
     monkeypatch.setenv("JERKPLAN_JERK_KERNEL", "c")  # asked for explicitly: a clear error
-    with pytest.raises(SolverUnavailableError, match="C jerk kernel could not be compiled"):
+    with pytest.raises(SolverUnavailableError, match="C jerk kernel could not be compiled or loaded: .*no C compiler"):
         jerk_kernel.load()
     monkeypatch.setenv("JERKPLAN_JERK_KERNEL", "fortran")
     with pytest.raises(UnknownNameError, match="JERKPLAN_JERK_KERNEL='fortran'"):
@@ -80,9 +81,12 @@ def test_without_a_compiler_the_filter_runs_on_casadi(monkeypatch, tmp_path):
 
 @pytest.mark.skipif(native.compiler() is None, reason="no C compiler on this machine")
 def test_kernel_is_compiled_once_into_the_cache(monkeypatch, tmp_path):
+    """Without the install-time library, the run-time fallback: one library and its checksum."""
     monkeypatch.setattr(jerk_kernel, "_loaded", {})
     monkeypatch.setattr(native, "_FUNCTIONS", {})  # load again: the cache directory is new
     monkeypatch.setenv("JERKPLAN_CACHE", str(tmp_path))
+    monkeypatch.setenv("JERKPLAN_NATIVE", "runtime")
     monkeypatch.setenv("JERKPLAN_JERK_KERNEL", "auto")
     assert jerk_kernel.load() is not None
-    assert [f.name for f in tmp_path.iterdir()] == [jerk_kernel.library_path().name]
+    name = jerk_kernel.library_path().name
+    assert sorted(f.name for f in tmp_path.iterdir()) == [name, name + ".sha256"]
