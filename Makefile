@@ -5,11 +5,16 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 export MPLBACKEND := Agg
 
-.PHONY: all install test figures notebooks bench fuzz clean
+# jerkplan's C code, built by the install step (setup.py) into problems/_native/
+NATIVE_SRC   := problems/jerk_kernel.c problems/obstacle_kernel.c formulations/banded_simplex.c \
+                formulations/banded_ipm.c problems/jerkplan_native.h
+NATIVE_STAMP := problems/_native/.built
+
+.PHONY: all install native test figures notebooks bench fuzz clean
 
 all: test
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml setup.py
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[test]'
@@ -18,7 +23,15 @@ $(STAMP): pyproject.toml
 
 install: $(STAMP)
 
-test: $(STAMP)
+# After a C source or the header changed: rebuild what the install step built (only the stale
+# libraries; fails if a C compiler exists and does not build them; nothing without a compiler)
+$(NATIVE_STAMP): $(STAMP) $(NATIVE_SRC)
+	$(BIN)/python -c 'import sys; from problems import native; sys.exit(native.main(["build"]))'
+	mkdir -p $(@D) && touch $@
+
+native: $(NATIVE_STAMP)
+
+test: $(STAMP) $(NATIVE_STAMP)
 	$(BIN)/python -m pytest -n 2 -q
 
 # Timings are of single-threaded solves: numpy's BLAS worker threads only spin on the other
@@ -39,4 +52,4 @@ fuzz: $(STAMP)
 	JERKPLAN_FUZZ_EXAMPLES=5000 $(BIN)/python -m pytest -q tests/test_properties.py
 
 clean:
-	rm -rf $(VENV) .pytest_cache .hypothesis
+	rm -rf $(VENV) .pytest_cache .hypothesis problems/_native

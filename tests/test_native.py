@@ -107,6 +107,17 @@ def test_every_native_library_builds_and_loads():
     assert not missing, missing
 
 
+@NO_COMPILER
+def test_the_install_step_built_current_libraries():
+    """``pip install -e .`` (``make install``) built every library into ``problems/_native`` and
+    they are current for today's sources, so nothing is compiled at run time."""
+    if native.mode() != "auto" or native.extra_flags():
+        pytest.skip("JERKPLAN_NATIVE or JERKPLAN_NATIVE_CFLAGS ask for run-time builds")
+    for name in NAMES:
+        why = native.verify(native.installed_path(name), name, native.build_key(name))
+        assert not why, f"{name}: installed library {why}: run `make native` (or make install)"
+
+
 def _as_installed(reference, directory: Path) -> Path:
     """The pristine cache copied into ``directory`` under the install step's names (the same
     build, keyed without extra flags)."""
