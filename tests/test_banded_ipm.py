@@ -8,12 +8,15 @@ import pytest
 
 from formulations import SOLVERS, solve
 from formulations.banded_ipm import BandedIPMProgram
+from problems import native
 from problems.errors import SolverUnavailableError, UnknownNameError
 from problems.problem import Problem
 from problems.scenario import builtin_scenarios, load_scenario
 from problems.symbolic import SymbolicGrid
 
-pytestmark = pytest.mark.skipif(not SOLVERS["banded_ipm"].available(), reason="no C compiler on this machine")
+# skipped only where nothing can build it: with a C compiler, a build or load failure fails here
+pytestmark = pytest.mark.skipif(not SOLVERS["banded_ipm"].available() and native.compiler() is None,
+                                reason="no C compiler on this machine")
 
 
 @pytest.mark.parametrize("name", sorted(builtin_scenarios()))

@@ -12,11 +12,14 @@ import numpy as np
 import pytest
 
 from formulations import SOLVERS, solve
+from problems import native
 from problems.errors import SolverUnavailableError, UnknownNameError
 from problems.problem import Problem
 from problems.scenario import builtin_scenarios, load_scenario
 
-pytestmark = pytest.mark.skipif(not SOLVERS["banded_simplex"].available(), reason="no C compiler on this machine")
+# skipped only where nothing can build it: with a C compiler, a build or load failure fails here
+pytestmark = pytest.mark.skipif(not SOLVERS["banded_simplex"].available() and native.compiler() is None,
+                                reason="no C compiler on this machine")
 
 
 def _replan(problem):

@@ -14,6 +14,9 @@ from problems.obstacle_filter import velocity_limit_filter
 from problems.scenario import builtin_scenarios, load_scenario
 
 jf = importlib.import_module("problems.jerk_filter")
+# skipped only where nothing can build the kernel (with a compiler, a failure fails here)
+NO_KERNEL = pytest.mark.skipif(native.functions("jerk_kernel") is None and native.compiler() is None,
+                               reason="no C compiler on this machine")
 _pass_reference = jf._pass  # the readable specification
 
 
@@ -25,7 +28,7 @@ def _both_backends(monkeypatch, call):
     return out
 
 
-@pytest.mark.skipif(native.compiler() is None, reason="no C compiler on this machine")
+@NO_KERNEL
 @pytest.mark.parametrize("name", sorted(builtin_scenarios()))
 def test_c_kernel_and_casadi_passes_give_the_same_bits(name, monkeypatch):
     p = load_scenario(name)
@@ -38,7 +41,7 @@ def test_c_kernel_and_casadi_passes_give_the_same_bits(name, monkeypatch):
     np.testing.assert_array_equal(out["c"].a_forward, a_fw)
 
 
-@pytest.mark.skipif(native.compiler() is None, reason="no C compiler on this machine")
+@NO_KERNEL
 def test_c_kernel_random_limits_and_repeated_grids(monkeypatch):
     """Random limits, and the cube roots the kernel keeps between calls on the same grid."""
     rng = np.random.default_rng(1)

@@ -10,11 +10,13 @@ import os
 import warnings
 
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from formulations import solve
+from formulations import SOLVERS, solve
 from formulations.result import FAILED, INFEASIBLE, SOLVED
+from problems import native
 from problems.jerk_filter import jerk_filter_problem
 from problems.obstacle_filter import velocity_limit_filter
 from problems.problem import Obstacle, Problem, piecewise
@@ -25,6 +27,10 @@ PROPS = settings(max_examples=EXAMPLES, deadline=None, derandomize=True, databas
                  suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large, HealthCheck.filter_too_much])
 TOL = 1e-6
 FORMULATIONS = ("lp", "qp", "nlp", "lp_soft")
+# jerkplan's C solvers are skipped only where nothing can build them; a build or load failure
+# on a machine with a compiler fails the tests that need them (and tests/test_native.py)
+NATIVE = pytest.mark.skipif(not (SOLVERS["banded_simplex"].available() and SOLVERS["banded_ipm"].available())
+                            and native.compiler() is None, reason="no C compiler on this machine")
 
 finite = dict(allow_nan=False, allow_infinity=False, allow_subnormal=False)
 
@@ -144,15 +150,12 @@ def test_lp_solution_satisfies_the_exact_constraints(problem):
     assert soft.objective <= hard_in_soft + 1e-6 * (1 + abs(r.objective)), (soft.objective, hard_in_soft)
 
 
+@NATIVE
 @PROPS
 @given(problems())
 def test_banded_ipm_finds_the_simplex_optimum(problem):
     """jerkplan's interior point agrees with HiGHS's simplex wherever the LP is feasible, and
     its profile meets the exact constraints; it never calls an infeasible LP solved."""
-    from formulations import SOLVERS
-
-    if not SOLVERS["banded_ipm"].available():
-        return
     ref = _solve(problem, "lp", solver="highspy")
     r = _solve(problem, "lp", solver="banded_ipm")
     if not ref.solved:
@@ -165,16 +168,13 @@ def test_banded_ipm_finds_the_simplex_optimum(problem):
     assert r.b[0] == problem.v0**2 and r.a[0] == problem.a0 and r.a[-1] == 0.0
 
 
+@NATIVE
 @PROPS
 @given(problems(), st.floats(-0.3, 0.3, **finite), st.floats(0.9, 1.05, **finite))
 def test_banded_simplex_finds_the_simplex_optimum_cold_and_warm(problem, dv0, scale):
     """jerkplan's dual simplex agrees with HiGHS wherever the LP is feasible, calls no infeasible
     LP solved, and a warm re-plan from its last basis (v0 and the limits changed) finds the
     optimum a cold solve finds."""
-    from formulations import SOLVERS
-
-    if not SOLVERS["banded_simplex"].available():
-        return
     ref = _solve(problem, "lp", solver="highspy")
     r = _solve(problem, "lp", solver="banded_simplex", warm_start=True)
     if not ref.solved:  # infeasible: and its dual ray's Farkas certificate checks out
@@ -196,16 +196,13 @@ def test_banded_simplex_finds_the_simplex_optimum_cold_and_warm(problem, dv0, sc
         assert warm.metrics.max_jerk_violation <= TOL
 
 
+@NATIVE
 @PROPS
 @given(problems())
 def test_banded_ipm_qp_finds_piqps_optimum(problem):
     """The pseudo-jerk QP through banded_ipm: PIQP's optimum whenever it says solved. On about
     one random QP in 1000 its dual bound stalls just above gap_tol (rounding in the normal
     equations); it then says failed, with the gap it could certify, and never a wrong answer."""
-    from formulations import SOLVERS
-
-    if not SOLVERS["banded_ipm"].available():
-        return
     ref = _solve(problem, "qp", solver="piqp")
     r = _solve(problem, "qp", solver="banded_ipm")
     if r.status == INFEASIBLE or ref.status == INFEASIBLE:  # the shared pre-check decides both
@@ -233,16 +230,13 @@ def _soft_objective(problem, r, b=None, a=None):
                  + wj * dist(jerk, problem.j_min[:-1], problem.j_max[:-1]).sum())
 
 
+@NATIVE
 @PROPS
 @given(problems())
 def test_banded_ipm_soft_lp_finds_highs_optimum(problem):
     """The soft LP through banded_ipm (b alone, soft rows): solved exactly when HiGHS solves it
     (always, unless the first segment alone is impossible), with HiGHS's objective and slack
     verdict; never a wrong "solved"."""
-    from formulations import SOLVERS
-
-    if not SOLVERS["banded_ipm"].available():
-        return
     ref = _solve(problem, "lp_soft", solver="highs")
     r = _solve(problem, "lp_soft", solver="banded_ipm")
     assert r.solved == ref.solved, (r.message, ref.message)

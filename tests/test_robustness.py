@@ -164,7 +164,9 @@ def test_jerkplans_lp_solvers_on_a_thousand_points(solver, rtol, family):
     from evaluation.bench import scaling_problem
     from formulations import SOLVERS
 
-    if not SOLVERS[solver].available():
+    from problems import native
+
+    if not SOLVERS[solver].available() and native.compiler() is None:  # (with one: a failure below)
         pytest.skip("no C compiler on this machine")
     p = scaling_problem(1000, family)
     ref = solve(p, "lp", solver="highspy")
