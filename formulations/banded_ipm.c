@@ -31,6 +31,11 @@
  * multipliers and cert_out[0..2] the certified gap (objective - D), the size of the
  * objective's terms it is relative to, and the objective itself (of the last point judged).
  * loose: start the soft rows' slacks at 1 instead of 1 / ws_k (rows expected to be violated).
+ *
+ * Layout: layout() points every array of the workspace (struct Ipm) into work and flags from
+ * the dimensions alone; an iteration is measure() (residuals, objective), lagrangian_bound()
+ * (the certificate), weights_and_factor() (barrier weights, banded Cholesky), then for the
+ * predictor and the corrector direction() and step_lengths(), and take_step().
  */
 #include <math.h>
 #include <stdio.h>
@@ -220,42 +225,80 @@ static double soft_column_min(double u, double lx, double ux, double a, double l
     return best;
 }
 
-long banded_lp_ipm(long n, long m, const long *start, const double *coef, const double *c,
-                   const double *h0, const double *h1, const double *h2, const double *wsoft, long loose,
-                   const double *lr, const double *ur, const double *lx, const double *ux,
-                   long max_iter, double tol, double gap_tol, double *x, double *y, double *cert_out,
-                   double *work, unsigned char *flags)
-{
-    cert_out[0] = cert_out[1] = cert_out[2] = NAN;
-    if (!jp_rows_valid(n, m, start, coef)) return JP_INVALID_INPUT;
-    Rows R = {n, m, start, coef};
-    /* work layout (doubles): see the offsets below (banded_lp_ipm_work counts them); flags: 8 masks */
-    double *s = work, *zl = s + m, *zu = zl + n, *wl = zu + n, *wu = wl + m;
-    double *xl = wu + m, *xu = xl + n, *sl = xu + n, *su = sl + m; /* slacks to the bounds */
-    double *dx = su + m, *ds = dx + n, *dy = ds + m, *dzl = dy + m, *dzu = dzl + n, *dwl = dzu + n, *dwu = dwl + m;
-    double *ax = dwu + m, *axd = ax + m, *rdx = axd + m, *rds = rdx + n, *rp = rds + m;
-    double *sx = rp + m, *ss = sx + n, *rhs = ss + m, *tmp = rhs + n;
-    double *dxa = tmp + m, *dsa = dxa + n, *dzla = dsa + m, *dzua = dzla + n, *dwla = dzua + n, *dwua = dwla + m;
-    double *rhos = dwua + m, *rhox = rhos + m, *iss = rhox + n, *mty = iss + m, *grad = mty + n;
-    /* the soft rows' slack columns p (over ur), q (under lr), their multipliers and steps */
-    double *p = grad + n, *q = p + m, *zp = q + m, *zq = zp + m, *dp = zq + m, *dq = dp + m;
-    double *dzp = dq + m, *dzq = dzp + m, *dpa = dzq + m, *dqa = dpa + m, *dzpa = dqa + m, *dzqa = dzpa + m;
-    double *rdp = dzqa + m, *rdq = rdp + m, *rhop = rdq + m, *rhoq = rhop + m, *rhoe = rhoq + m;
-    double *absorb = rhoe + m; /* absorb[j]: the soft row kept on column j, or -1 */
-    double *fd = absorb + n, *fe1 = fd + n, *fe2 = fe1 + n; /* the factor in double */
-    double *ip = fe2 + n, *iq = ip + m, *cpz = iq + m, *cqz = cpz + m; /* 1/p, 1/q, p/zp, q/zq */
-    unsigned char *hxl = flags, *hxu = hxl + n, *fixed = hxu + n, *hsl = fixed + n, *hsu = hsl + m;
-    unsigned char *hp = hsu + m, *hq = hp + m, *kept = hq + m;
+/* The problem as the caller gave it (read only). */
+typedef struct {
+    Rows R;
+    const double *c, *h0, *h1, *h2, *wsoft, *lr, *ur, *lx, *ux;
+} Qp;
 
+/* Everything the iterations keep besides x and y, laid out by layout() from the dimensions
+ * alone (the size queries and the solver share it, so they cannot disagree). */
+typedef struct {
+    double *s, *zl, *zu, *wl, *wu;               /* row activities; multipliers of the bounds */
+    double *xl, *xu, *sl, *su;                   /* slacks to the bounds, then their reciprocals */
+    double *dx, *ds, *dy, *dzl, *dzu, *dwl, *dwu; /* the Newton step */
+    double *ax, *axd, *rdx, *rds, *rp;           /* M x and M dx; dual and primal residuals */
+    double *sx, *ss, *rhs, *tmp;                 /* barrier weights, right-hand side, scratch */
+    double *dxa, *dsa, *dzla, *dzua, *dwla, *dwua; /* the predictor's step */
+    double *rhos, *rhox, *iss, *mty, *grad;      /* reduced residuals, 1 / Ss, M'y, c + Hx */
+    /* the soft rows' slack columns p (over ur), q (under lr), their multipliers and steps */
+    double *p, *q, *zp, *zq, *dp, *dq, *dzp, *dzq, *dpa, *dqa, *dzpa, *dzqa;
+    double *rdp, *rdq, *rhop, *rhoq, *rhoe;
+    double *absorb;                              /* absorb[j]: the soft row kept on column j, or -1 */
+    double *fd, *fe1, *fe2;                      /* the factor in double */
+    double *ip, *iq, *cpz, *cqz;                 /* 1/p, 1/q, p/zp, q/zq */
+    unsigned char *hxl, *hxu, *fixed, *hsl, *hsu, *hp, *hq, *kept; /* which bounds exist, ... */
     /* the extended-precision solve's arrays: L (d, e1, e2), the right-hand side and M dx
      * (allocated when it is switched on) */
-    real *rbuf = NULL, *d = NULL, *e1 = NULL, *e2 = NULL, *rr = NULL, *axr = NULL;
-    long ret = JP_ITERATION_LIMIT;
+    real *rbuf, *d, *e1, *e2, *rr, *axr;
+    int ext;                                     /* the normal equations in extended precision */
+    long npairs, nsoft;                          /* complementarity pairs; soft rows */
+    double scale_b;                              /* the size of the bounds */
+} Ipm;
 
+/* Points w's arrays into work and flags (either may be NULL: then only counts) and returns the
+ * number of doubles (*nd) and flag bytes (*nf) they take. */
+static void layout(const jp_dims *dims, double *work, unsigned char *flags, Ipm *w, long *nd, long *nf)
+{
+    const long n = dims->n, m = dims->m;
+    long od = 0, of = 0;
+#define TAKE_D(field, len) (w->field = work != NULL ? work + od : NULL, od += (len))
+#define TAKE_F(field, len) (w->field = flags != NULL ? flags + of : NULL, of += (len))
+    TAKE_D(s, m), TAKE_D(zl, n), TAKE_D(zu, n), TAKE_D(wl, m), TAKE_D(wu, m);
+    TAKE_D(xl, n), TAKE_D(xu, n), TAKE_D(sl, m), TAKE_D(su, m);
+    TAKE_D(dx, n), TAKE_D(ds, m), TAKE_D(dy, m), TAKE_D(dzl, n), TAKE_D(dzu, n), TAKE_D(dwl, m), TAKE_D(dwu, m);
+    TAKE_D(ax, m), TAKE_D(axd, m), TAKE_D(rdx, n), TAKE_D(rds, m), TAKE_D(rp, m);
+    TAKE_D(sx, n), TAKE_D(ss, m), TAKE_D(rhs, n), TAKE_D(tmp, m);
+    TAKE_D(dxa, n), TAKE_D(dsa, m), TAKE_D(dzla, n), TAKE_D(dzua, n), TAKE_D(dwla, m), TAKE_D(dwua, m);
+    TAKE_D(rhos, m), TAKE_D(rhox, n), TAKE_D(iss, m), TAKE_D(mty, n), TAKE_D(grad, n);
+    TAKE_D(p, m), TAKE_D(q, m), TAKE_D(zp, m), TAKE_D(zq, m), TAKE_D(dp, m), TAKE_D(dq, m);
+    TAKE_D(dzp, m), TAKE_D(dzq, m), TAKE_D(dpa, m), TAKE_D(dqa, m), TAKE_D(dzpa, m), TAKE_D(dzqa, m);
+    TAKE_D(rdp, m), TAKE_D(rdq, m), TAKE_D(rhop, m), TAKE_D(rhoq, m), TAKE_D(rhoe, m);
+    TAKE_D(absorb, n), TAKE_D(fd, n), TAKE_D(fe1, n), TAKE_D(fe2, n);
+    TAKE_D(ip, m), TAKE_D(iq, m), TAKE_D(cpz, m), TAKE_D(cqz, m);
+    TAKE_F(hxl, n), TAKE_F(hxu, n), TAKE_F(fixed, n), TAKE_F(hsl, m), TAKE_F(hsu, m);
+    TAKE_F(hp, m), TAKE_F(hq, m), TAKE_F(kept, m);
+#undef TAKE_D
+#undef TAKE_F
+    w->rbuf = w->d = w->e1 = w->e2 = w->rr = w->axr = NULL;
+    w->ext = 0;
+    w->npairs = w->nsoft = 0;
+    w->scale_b = 1.0;
+    *nd = od;
+    *nf = of;
+}
+
+/* Which bounds exist (fixed columns have none), the complementarity pairs, the size of the
+ * bounds, the soft rows, and the soft rows on a single column kept in the dual bound. */
+static void classify(const Qp *P, Ipm *w)
+{
+    const long n = P->R.n, m = P->R.m;
+    const long *start = P->R.start;
+    const double *coef = P->R.coef, *wsoft = P->wsoft, *lr = P->lr, *ur = P->ur, *lx = P->lx, *ux = P->ux;
+    unsigned char *hxl = w->hxl, *hxu = w->hxu, *fixed = w->fixed, *hsl = w->hsl, *hsu = w->hsu;
+    unsigned char *hp = w->hp, *hq = w->hq, *kept = w->kept;
+    double *absorb = w->absorb;
     long npairs = 0;
-    int last_ok = 0, ext = 0; /* ext: the normal equations in extended precision from here on */
-    double res_d_prev = HUGE_VAL;
-    double best_dual = -HUGE_VAL;
     double scale_b = 1.0;
     for (long j = 0; j < n; ++j) {
         fixed[j] = (lx[j] == ux[j]);
@@ -292,8 +335,19 @@ long banded_lp_ipm(long n, long m, const long *start, const double *coef, const 
     if (npairs == 0) npairs = 1;
     long nsoft = 0; /* no soft rows: their loops are skipped (the hard LP's and QP's cost stays as it was) */
     for (long k = 0; k < m; ++k) nsoft += hp[k] || hq[k];
+    w->npairs = npairs;
+    w->nsoft = nsoft;
+    w->scale_b = scale_b;
+}
 
-    /* start: x in the middle of its bounds (or 1 from a finite one), s = M x pushed inside */
+/* The starting point: x in the middle of its bounds (or 1 from a finite one), s = M x pushed
+ * inside, y = 0, the bounds' multipliers at 1. */
+static void start_point(const Qp *P, Ipm *w, double *x, double *y, long loose)
+{
+    const long n = P->R.n, m = P->R.m;
+    const double *wsoft = P->wsoft, *lr = P->lr, *ur = P->ur, *lx = P->lx, *ux = P->ux;
+    const unsigned char *hxl = w->hxl, *hxu = w->hxu, *fixed = w->fixed, *hsl = w->hsl, *hsu = w->hsu;
+    const unsigned char *hp = w->hp, *hq = w->hq;
     for (long j = 0; j < n; ++j) {
         if (fixed[j]) x[j] = lx[j];
         else if (hxl[j] && hxu[j]) x[j] = 0.5 * (lx[j] + ux[j]);
@@ -301,97 +355,439 @@ long banded_lp_ipm(long n, long m, const long *start, const double *coef, const 
         else if (hxu[j]) x[j] = ux[j] - 1.0;
         else x[j] = 0.0;
     }
-    mul(&R, x, ax);
+    mul(&P->R, x, w->ax);
     for (long k = 0; k < m; ++k) {
-        double v = ax[k];
+        double v = w->ax[k];
         if (hsl[k] && hsu[k]) {
             double lo = lr[k] + 0.25 * (ur[k] - lr[k]), hi = ur[k] - 0.25 * (ur[k] - lr[k]);
             v = v < lo ? lo : (v > hi ? hi : v);
         } else if (hsl[k] && v < lr[k] + 1.0) v = lr[k] + 1.0;
         else if (hsu[k] && v > ur[k] - 1.0) v = ur[k] - 1.0;
-        s[k] = v;
+        w->s[k] = v;
         y[k] = 0.0;
-        wl[k] = hsl[k] ? 1.0 : 0.0;
-        wu[k] = hsu[k] ? 1.0 : 0.0;
+        w->wl[k] = hsl[k] ? 1.0 : 0.0;
+        w->wu[k] = hsu[k] ? 1.0 : 0.0;
         /* a soft row's slacks: multipliers at the weight (y = 0 is dual feasible for them);
          * the slacks at 1 / weight (a row expected to hold: it starts as a hard row would, and
          * the path to an optimum with p = q = 0 is short) or at 1 (``loose``: rows expected to
          * be violated, whose multipliers must travel to -+weight; from 1 / weight that takes
          * 30-40 iterations instead of ~12) */
-        rdp[k] = rdq[k] = dp[k] = dq[k] = dzp[k] = dzq[k] = dpa[k] = dqa[k] = dzpa[k] = dzqa[k] = 0.0;
-        ip[k] = iq[k] = cpz[k] = cqz[k] = 0.0; /* (hard rows keep these at 0) */
-        p[k] = hp[k] ? (loose ? 1.0 : 1.0 / wsoft[k]) : 0.0;
-        q[k] = hq[k] ? (loose ? 1.0 : 1.0 / wsoft[k]) : 0.0;
-        zp[k] = hp[k] ? wsoft[k] : 0.0;
-        zq[k] = hq[k] ? wsoft[k] : 0.0;
+        w->rdp[k] = w->rdq[k] = w->dp[k] = w->dq[k] = w->dzp[k] = w->dzq[k] = 0.0;
+        w->dpa[k] = w->dqa[k] = w->dzpa[k] = w->dzqa[k] = 0.0;
+        w->ip[k] = w->iq[k] = w->cpz[k] = w->cqz[k] = 0.0; /* (hard rows keep these at 0) */
+        w->p[k] = hp[k] ? (loose ? 1.0 : 1.0 / wsoft[k]) : 0.0;
+        w->q[k] = hq[k] ? (loose ? 1.0 : 1.0 / wsoft[k]) : 0.0;
+        w->zp[k] = hp[k] ? wsoft[k] : 0.0;
+        w->zq[k] = hq[k] ? wsoft[k] : 0.0;
     }
     for (long j = 0; j < n; ++j) {
-        zl[j] = hxl[j] ? 1.0 : 0.0;
-        zu[j] = hxu[j] ? 1.0 : 0.0;
+        w->zl[j] = hxl[j] ? 1.0 : 0.0;
+        w->zu[j] = hxu[j] ? 1.0 : 0.0;
     }
+}
 
+/* What an iterate is judged by. */
+typedef struct {
+    double mu;       /* the mean complementarity */
+    double res_p;    /* the largest violation of a hard row (M x - s) */
+    double res_d;    /* the largest dual residual */
+    double pobj;     /* the objective: c'x + x'Hx/2 + the soft rows' penalty at x */
+    double pobj_lin; /* its smooth part c'x + x'Hx/2 */
+    double gx;       /* grad'x, grad = c + Hx */
+    double quad;     /* x'Hx/2 */
+} Measures;
+
+/* The slacks, the residuals and the objective of the iterate (x, y, s, ...). */
+static Measures measure(const Qp *P, Ipm *w, const double *x, const double *y)
+{
+    const long n = P->R.n, m = P->R.m, nsoft = w->nsoft;
+    const long *start = P->R.start;
+    const double *coef = P->R.coef, *c = P->c, *wsoft = P->wsoft, *lr = P->lr, *ur = P->ur, *lx = P->lx, *ux = P->ux;
+    const unsigned char *hxl = w->hxl, *hxu = w->hxu, *fixed = w->fixed, *hsl = w->hsl, *hsu = w->hsu;
+    const unsigned char *hp = w->hp, *hq = w->hq;
+    double *xl = w->xl, *xu = w->xu, *sl = w->sl, *su = w->su, *grad = w->grad, *rdx = w->rdx, *rds = w->rds;
+    double *rp = w->rp, *rdp = w->rdp, *rdq = w->rdq, *ax = w->ax, *mty = w->mty;
+    const double *s = w->s, *zl = w->zl, *zu = w->zu, *wl = w->wl, *wu = w->wu;
+    const double *p = w->p, *q = w->q, *zp = w->zp, *zq = w->zq;
+    double mu = 0.0;
+    for (long j = 0; j < n; ++j) {
+        xl[j] = hxl[j] ? x[j] - lx[j] : 1.0;
+        xu[j] = hxu[j] ? ux[j] - x[j] : 1.0;
+        mu += (hxl[j] ? xl[j] * zl[j] : 0.0) + (hxu[j] ? xu[j] * zu[j] : 0.0);
+    }
+    for (long k = 0; k < m; ++k) {
+        sl[k] = hsl[k] ? s[k] - lr[k] : 1.0;
+        su[k] = hsu[k] ? ur[k] - s[k] : 1.0;
+        mu += (hsl[k] ? sl[k] * wl[k] : 0.0) + (hsu[k] ? su[k] * wu[k] : 0.0);
+    }
+    for (long k = 0; k < m && nsoft; ++k) mu += p[k] * zp[k] + q[k] * zq[k]; /* 0 for hard rows */
+    mu /= (double)w->npairs;
+    mul(&P->R, x, ax);
+    mul_t(&P->R, y, mty);
+    double res_p = 0.0, res_d = 0.0, pobj = 0.0, gx = 0.0, quad = 0.0, pen = 0.0;
+    hess_mul(n, P->h0, P->h1, P->h2, x, grad);
+    for (long j = 0; j < n; ++j) {
+        quad += 0.5 * grad[j] * x[j];
+        pobj += 0.5 * grad[j] * x[j]; /* + c'x below: c'x + x'Hx / 2 */
+        grad[j] += c[j];
+        gx += grad[j] * x[j];
+        rdx[j] = fixed[j] ? 0.0 : grad[j] - mty[j] - zl[j] + zu[j];
+        if (fabs(rdx[j]) > res_d) res_d = fabs(rdx[j]);
+        pobj += c[j] * x[j];
+    }
+    for (long k = 0; k < m; ++k) {
+        rds[k] = y[k] - wl[k] + wu[k];
+        rp[k] = ax[k] - s[k];
+        if (fabs(rds[k]) > res_d) res_d = fabs(rds[k]);
+        if (!(nsoft && (hp[k] || hq[k])) && fabs(rp[k]) > res_p) res_p = fabs(rp[k]); /* hard rows must hold */
+    }
+    for (long k = 0; k < m && nsoft; ++k) {
+        if (!(hp[k] || hq[k])) continue;
+        rdp[k] = hp[k] ? wsoft[k] + y[k] - zp[k] : 0.0;
+        rdq[k] = hq[k] ? wsoft[k] - y[k] - zq[k] : 0.0;
+        rp[k] += q[k] - p[k];
+        if (fabs(rdp[k]) > res_d) res_d = fabs(rdp[k]);
+        if (fabs(rdq[k]) > res_d) res_d = fabs(rdq[k]);
+        /* a soft row's penalty is that of x itself (not of the slack iterates, which may
+         * exceed it): an upper bound on the objective for any x meeting the hard part. A
+         * violation within the rounding of the row's value (8 ulps of its terms) costs
+         * nothing: on fine grids that rounding moves a jerk row (terms ~v b / ds^2 ~ 1e7) by
+         * ~1e-9, which at weight 1e5 would otherwise add noise of ~1e-4 per row to the
+         * objective and keep the bound from certifying it (N = 10 000 on a 30 m road) */
+        const double r = ax[k];
+        const double viol = hq[k] && r < lr[k] ? lr[k] - r : (hp[k] && r > ur[k] ? r - ur[k] : 0.0);
+        const long j = start[k];
+        const double *ck = coef + 3 * k;
+        double terms = fabs(ck[0] * x[j]);
+        if (ck[1] != 0.0) terms += fabs(ck[1] * x[j + 1]);
+        if (ck[2] != 0.0) terms += fabs(ck[2] * x[j + 2]);
+        if (viol > 8.0 * DBL_EPSILON * terms) pen += wsoft[k] * viol;
+    }
+    const Measures out = {mu, res_p, res_d, pobj + pen, pobj, gx, quad};
+    return out;
+}
+
+/* The Lagrangian dual bound of the better of two candidate row multipliers: the iterate y,
+ * and w_l - w_u from the rows' bound multipliers (they differ by the dual residual of s);
+ * either gives a valid bound (see the loop in banded_lp_ipm). The second is tried only when
+ * the first does not already prove the gap. Without the constant pobj_lin - gx (the caller
+ * adds it); -HUGE_VAL when neither is finite. */
+static double lagrangian_bound(const Qp *P, Ipm *w, const double *y, double pobj, double best_dual, double gap_tol)
+{
+    const long n = P->R.n, m = P->R.m;
+    const long *start = P->R.start;
+    const double *coef = P->R.coef, *wsoft = P->wsoft, *lr = P->lr, *ur = P->ur, *lx = P->lx, *ux = P->ux;
+    const unsigned char *hxl = w->hxl, *hxu = w->hxu, *fixed = w->fixed, *hsl = w->hsl, *hsu = w->hsu;
+    const unsigned char *hp = w->hp, *hq = w->hq, *kept = w->kept;
+    const double *wl = w->wl, *wu = w->wu, *grad = w->grad, *mty = w->mty, *absorb = w->absorb;
+    double *tmp = w->tmp, *rhs = w->rhs;
+    double dual = -HUGE_VAL;
+    for (int cand = 0; cand < 2; ++cand) {
+        if (cand == 1 && pobj - (dual > best_dual ? dual : best_dual) <= gap_tol * (1.0 + fabs(pobj)))
+            break; /* the first candidate proves it already */
+        double dv = 0.0;
+        int moved = cand; /* the candidate differs from the iterate y: M'y is recomputed */
+        for (long k = 0; k < m; ++k) {
+            const double v0 = cand ? wl[k] - wu[k] : y[k];
+            const double lo = hsu[k] ? (hp[k] ? -wsoft[k] : -HUGE_VAL) : 0.0;
+            const double hi = hsl[k] ? (hq[k] ? wsoft[k] : HUGE_VAL) : 0.0;
+            const double v = kept[k] ? 0.0 : (v0 < lo ? lo : (v0 > hi ? hi : v0));
+            moved |= v != v0;
+            tmp[k] = v;
+            if (v > 0.0) dv += v * lr[k];
+            else if (v < 0.0) dv += v * ur[k];
+        }
+        if (moved) mul_t(&P->R, tmp, rhs);
+        const double *my = moved ? rhs : mty;
+        for (long j = 0; j < n && isfinite(dv); ++j) {
+            const double u = grad[j] - my[j];
+            if (absorb[j] >= 0.0) {
+                const long k = (long)absorb[j];
+                const double *ck = coef + 3 * k;
+                const double a = ck[j - start[k]];
+                dv += soft_column_min(u, lx[j], ux[j], a, lr[k], ur[k], wsoft[k]);
+            } else if (fixed[j]) dv += u * lx[j];
+            else if (u > 0.0) dv += hxl[j] ? u * lx[j] : -HUGE_VAL;
+            else if (u < 0.0) dv += hxu[j] ? u * ux[j] : -HUGE_VAL;
+        }
+        if (dv > dual) dual = dv;
+    }
+    return dual;
+}
+
+/* From here on the normal equations in extended precision, if the memory is there. */
+static void switch_to_extended(Ipm *w, long n, long m)
+{
+    w->rbuf = malloc(sizeof(real) * (size_t)(4 * n + m + 1));
+    if (w->rbuf != NULL) {
+        w->ext = 1;
+        w->d = w->rbuf, w->e1 = w->d + n, w->e2 = w->e1 + n, w->rr = w->e2 + n, w->axr = w->rr + n;
+    }
+}
+
+/* The barrier weights and the factorisation of the normal equations, shared by both
+ * directions. From here on the slacks are used through their reciprocals: divisions are the
+ * slowest operation of the loops. */
+static void weights_and_factor(const Qp *P, Ipm *w)
+{
+    const long n = P->R.n, m = P->R.m, nsoft = w->nsoft;
+    const unsigned char *hxl = w->hxl, *hxu = w->hxu, *hsl = w->hsl, *hsu = w->hsu, *hp = w->hp, *hq = w->hq;
+    double *xl = w->xl, *xu = w->xu, *sl = w->sl, *su = w->su, *sx = w->sx, *ss = w->ss, *iss = w->iss;
+    double *ip = w->ip, *iq = w->iq, *cpz = w->cpz, *cqz = w->cqz;
+    const double *zl = w->zl, *zu = w->zu, *wl = w->wl, *wu = w->wu, *p = w->p, *q = w->q, *zp = w->zp, *zq = w->zq;
+    for (long j = 0; j < n; ++j) {
+        xl[j] = 1.0 / xl[j];
+        xu[j] = 1.0 / xu[j];
+        sx[j] = (hxl[j] ? zl[j] * xl[j] : 0.0) + (hxu[j] ? zu[j] * xu[j] : 0.0) + 1e-14;
+    }
+    for (long k = 0; k < m; ++k) {
+        sl[k] = 1.0 / sl[k];
+        su[k] = 1.0 / su[k];
+        const double ssr = (hsl[k] ? wl[k] * sl[k] : 0.0) + (hsu[k] ? wu[k] * su[k] : 0.0) + 1e-14;
+        iss[k] = 1.0 / ssr;
+        /* a soft row: s, p and q in series (M x = s + p - q), so their compliances add */
+        if (nsoft && (hp[k] || hq[k])) {
+            ip[k] = hp[k] ? 1.0 / p[k] : 0.0;
+            iq[k] = hq[k] ? 1.0 / q[k] : 0.0;
+            cpz[k] = hp[k] ? p[k] / zp[k] : 0.0;
+            cqz[k] = hq[k] ? q[k] / zq[k] : 0.0;
+            ss[k] = 1.0 / (iss[k] + cpz[k] + cqz[k]);
+        } else ss[k] = ssr;
+    }
+    if (w->ext) factor(&P->R, sx, ss, w->fixed, P->h0, P->h1, P->h2, w->d, w->e1, w->e2);
+    else factor_d(&P->R, sx, ss, w->fixed, P->h0, P->h1, P->h2, w->fd, w->fe1, w->fe2);
+}
+
+/* The Newton direction of the predictor (pass 0) or of the corrector (pass 1: centred by
+ * sigma_mu, with the predictor's second-order terms) into dx, ds, dy, dzl, dzu, dwl, dwu and,
+ * for soft rows, dp, dq, dzp, dzq. */
+static void direction(const Qp *P, Ipm *w, int pass, double sigma_mu)
+{
+    const long n = P->R.n, m = P->R.m, nsoft = w->nsoft;
+    const unsigned char *hxl = w->hxl, *hxu = w->hxu, *fixed = w->fixed, *hsl = w->hsl, *hsu = w->hsu;
+    const unsigned char *hp = w->hp, *hq = w->hq;
+    const double *xl = w->xl, *xu = w->xu, *sl = w->sl, *su = w->su, *ss = w->ss, *iss = w->iss;
+    const double *zl = w->zl, *zu = w->zu, *wl = w->wl, *wu = w->wu, *zp = w->zp, *zq = w->zq;
+    const double *ip = w->ip, *iq = w->iq, *cpz = w->cpz, *cqz = w->cqz, *rdx = w->rdx, *rds = w->rds;
+    const double *rdp = w->rdp, *rdq = w->rdq, *rp = w->rp;
+    const double *dxa = w->dxa, *dsa = w->dsa, *dzla = w->dzla, *dzua = w->dzua, *dwla = w->dwla, *dwua = w->dwua;
+    const double *dpa = w->dpa, *dqa = w->dqa, *dzpa = w->dzpa, *dzqa = w->dzqa;
+    double *rhox = w->rhox, *rhos = w->rhos, *rhoe = w->rhoe, *rhop = w->rhop, *rhoq = w->rhoq;
+    double *dx = w->dx, *ds = w->ds, *dy = w->dy, *dzl = w->dzl, *dzu = w->dzu, *dwl = w->dwl, *dwu = w->dwu;
+    double *dp = w->dp, *dq = w->dq, *dzp = w->dzp, *dzq = w->dzq, *tmp = w->tmp, *rhs = w->rhs;
+    /* complementarity residuals rc = slack * mult (+ second-order term) - sigma mu */
+    /* rho_x = rdx + rc_xl / xl - rc_xu / xu, rho_s = rds + rc_sl / sl - rc_su / su */
+    /* with xl etc. the reciprocals of the slacks, rl / xl_slack = zl - sigma_mu * ixl (+ ...) */
+    for (long j = 0; j < n; ++j) {
+        double ql = 0.0, qu = 0.0; /* rc / slack */
+        if (hxl[j]) ql = zl[j] + (pass ? dxa[j] * dzla[j] - sigma_mu : 0.0) * xl[j];
+        if (hxu[j]) qu = zu[j] + (pass ? -dxa[j] * dzua[j] - sigma_mu : 0.0) * xu[j];
+        rhox[j] = fixed[j] ? 0.0 : rdx[j] + ql - qu;
+        dzl[j] = ql; /* kept for the multiplier steps */
+        dzu[j] = qu;
+    }
+    for (long k = 0; k < m; ++k) {
+        double ql = 0.0, qu = 0.0;
+        if (hsl[k]) ql = wl[k] + (pass ? dsa[k] * dwla[k] - sigma_mu : 0.0) * sl[k];
+        if (hsu[k]) qu = wu[k] + (pass ? -dsa[k] * dwua[k] - sigma_mu : 0.0) * su[k];
+        rhos[k] = rds[k] + ql - qu;
+        dwl[k] = ql;
+        dwu[k] = qu;
+        if (!nsoft) continue;
+        rhoe[k] = rhos[k];
+        if (hp[k] || hq[k]) {
+            /* p, q: Dp dp + dy = -rho_p, Dq dq - dy = -rho_q (D = mult / slack); with
+             * Ss ds + dy = -rho_s and M dx - ds - dp + dq = -rp this leaves
+             * dy = ss (-rp - M dx) - rhoe, ss = 1 / (1/Ss + 1/Dp + 1/Dq) */
+            double g = rhos[k] * iss[k];
+            if (hp[k]) {
+                const double qp = zp[k] + (pass ? dpa[k] * dzpa[k] - sigma_mu : 0.0) * ip[k];
+                rhop[k] = rdp[k] + qp;
+                dzp[k] = qp;
+                g += rhop[k] * cpz[k];
+            }
+            if (hq[k]) {
+                const double qq = zq[k] + (pass ? dqa[k] * dzqa[k] - sigma_mu : 0.0) * iq[k];
+                rhoq[k] = rdq[k] + qq;
+                dzq[k] = qq;
+                g -= rhoq[k] * cqz[k];
+            }
+            rhoe[k] = ss[k] * g;
+        }
+    }
+    /* (Sx + M' Ss M) dx = -rho_x - M'(Ss rp + rho_s) */
+    const double *rho_row = nsoft ? rhoe : rhos; /* rhoe = rhos in hard rows */
+    for (long k = 0; k < m; ++k) tmp[k] = ss[k] * rp[k] + rho_row[k];
+    mul_t(&P->R, tmp, rhs);
+    for (long j = 0; j < n; ++j) rhs[j] = fixed[j] ? 0.0 : -rhox[j] - rhs[j];
+    if (w->ext) {
+        real *rr = w->rr, *axr = w->axr;
+        for (long j = 0; j < n; ++j) rr[j] = rhs[j];
+        back(n, w->d, w->e1, w->e2, rr);
+        for (long j = 0; j < n; ++j) dx[j] = (double)rr[j];
+        mul_r(&P->R, rr, axr); /* M dx before dx is rounded to double */
+        for (long k = 0; k < m; ++k) dy[k] = (double)((real)ss[k] * (-rp[k] - axr[k]) - rho_row[k]);
+    } else {
+        back_d(n, w->fd, w->fe1, w->fe2, rhs);
+        memcpy(dx, rhs, sizeof(double) * (size_t)n);
+        mul(&P->R, dx, w->axd);
+        for (long k = 0; k < m; ++k) dy[k] = ss[k] * (-rp[k] - w->axd[k]) - rho_row[k];
+    }
+    /* dy = Ss (-rp - M dx) - rho_s (above),  ds = (-rho_s - dy) / Ss */
+    for (long k = 0; k < m; ++k) ds[k] = (-rhos[k] - dy[k]) * iss[k];
+    for (long k = 0; k < m && nsoft; ++k) {
+        if (hp[k]) {
+            dp[k] = -(rhop[k] + dy[k]) * cpz[k];
+            dzp[k] = -dzp[k] - zp[k] * dp[k] * ip[k];
+        }
+        if (hq[k]) {
+            dq[k] = (dy[k] - rhoq[k]) * cqz[k];
+            dzq[k] = -dzq[k] - zq[k] * dq[k] * iq[k];
+        }
+    }
+    /* multiplier steps from the complementarity rows: dz = (-rc - z dx) / slack */
+    for (long j = 0; j < n; ++j) {
+        dzl[j] = hxl[j] ? -dzl[j] - zl[j] * dx[j] * xl[j] : 0.0;
+        dzu[j] = hxu[j] ? -dzu[j] + zu[j] * dx[j] * xu[j] : 0.0;
+    }
+    for (long k = 0; k < m; ++k) {
+        dwl[k] = hsl[k] ? -dwl[k] - wl[k] * ds[k] * sl[k] : 0.0;
+        dwu[k] = hsu[k] ? -dwu[k] + wu[k] * ds[k] * su[k] : 0.0;
+    }
+}
+
+/* The primal (*ap) and dual (*ad) step lengths in [0, 1] to the boundary: slack + a d(slack)
+ * >= 0 (slack = 1 / reciprocal) and mult + a d(mult) >= 0. */
+static void step_lengths(const Qp *P, const Ipm *w, double *ap_out, double *ad_out)
+{
+    const long n = P->R.n, m = P->R.m;
+    const unsigned char *hxl = w->hxl, *hxu = w->hxu, *hsl = w->hsl, *hsu = w->hsu;
+    const double *dx = w->dx, *ds = w->ds, *xl = w->xl, *xu = w->xu, *sl = w->sl, *su = w->su;
+    double ap = 1.0, ad = 1.0;
+    for (long j = 0; j < n; ++j) {
+        if (hxl[j] && dx[j] * xl[j] * ap < -1.0) ap = -1.0 / (dx[j] * xl[j]);
+        if (hxu[j] && dx[j] * xu[j] * ap > 1.0) ap = 1.0 / (dx[j] * xu[j]);
+    }
+    for (long k = 0; k < m; ++k) {
+        if (hsl[k] && ds[k] * sl[k] * ap < -1.0) ap = -1.0 / (ds[k] * sl[k]);
+        if (hsu[k] && ds[k] * su[k] * ap > 1.0) ap = 1.0 / (ds[k] * su[k]);
+    }
+    if (w->nsoft) {
+        ap = max_step(m, w->p, w->dp, w->hp, ap);
+        ap = max_step(m, w->q, w->dq, w->hq, ap);
+        ad = max_step(m, w->zp, w->dzp, w->hp, ad);
+        ad = max_step(m, w->zq, w->dzq, w->hq, ad);
+    }
+    ad = max_step(n, w->zl, w->dzl, hxl, ad);
+    ad = max_step(n, w->zu, w->dzu, hxu, ad);
+    ad = max_step(m, w->wl, w->dwl, hsl, ad);
+    ad = max_step(m, w->wu, w->dwu, hsu, ad);
+    *ap_out = ap;
+    *ad_out = ad;
+}
+
+/* The mean complementarity the predictor's step (ap, ad) would reach (Mehrotra's sigma). */
+static double affine_mu(const Qp *P, const Ipm *w, const double *x, double ap, double ad)
+{
+    const long n = P->R.n, m = P->R.m, nsoft = w->nsoft;
+    const double *lr = P->lr, *ur = P->ur, *lx = P->lx, *ux = P->ux;
+    const unsigned char *hxl = w->hxl, *hxu = w->hxu, *hsl = w->hsl, *hsu = w->hsu, *hp = w->hp, *hq = w->hq;
+    const double *dx = w->dx, *ds = w->ds, *zl = w->zl, *zu = w->zu, *dzl = w->dzl, *dzu = w->dzu;
+    const double *s = w->s, *wl = w->wl, *wu = w->wu, *dwl = w->dwl, *dwu = w->dwu;
+    double mu_aff = 0.0;
+    for (long j = 0; j < n; ++j) {
+        if (hxl[j]) mu_aff += (x[j] - lx[j] + ap * dx[j]) * (zl[j] + ad * dzl[j]);
+        if (hxu[j]) mu_aff += (ux[j] - x[j] - ap * dx[j]) * (zu[j] + ad * dzu[j]);
+    }
+    for (long k = 0; k < m; ++k) {
+        if (hsl[k]) mu_aff += (s[k] - lr[k] + ap * ds[k]) * (wl[k] + ad * dwl[k]);
+        if (hsu[k]) mu_aff += (ur[k] - s[k] - ap * ds[k]) * (wu[k] + ad * dwu[k]);
+    }
+    for (long k = 0; k < m && nsoft; ++k) {
+        if (hp[k]) mu_aff += (w->p[k] + ap * w->dp[k]) * (w->zp[k] + ad * w->dzp[k]);
+        if (hq[k]) mu_aff += (w->q[k] + ap * w->dq[k]) * (w->zq[k] + ad * w->dzq[k]);
+    }
+    mu_aff /= (double)w->npairs;
+    return mu_aff;
+}
+
+/* The predictor's step, kept for the corrector's second-order terms. */
+static void keep_predictor(Ipm *w, long n, long m)
+{
+    memcpy(w->dxa, w->dx, sizeof(double) * (size_t)n);
+    memcpy(w->dsa, w->ds, sizeof(double) * (size_t)m);
+    memcpy(w->dzla, w->dzl, sizeof(double) * (size_t)n);
+    memcpy(w->dzua, w->dzu, sizeof(double) * (size_t)n);
+    memcpy(w->dwla, w->dwl, sizeof(double) * (size_t)m);
+    memcpy(w->dwua, w->dwu, sizeof(double) * (size_t)m);
+    if (w->nsoft) {
+        memcpy(w->dpa, w->dp, sizeof(double) * (size_t)m);
+        memcpy(w->dqa, w->dq, sizeof(double) * (size_t)m);
+        memcpy(w->dzpa, w->dzp, sizeof(double) * (size_t)m);
+        memcpy(w->dzqa, w->dzq, sizeof(double) * (size_t)m);
+    }
+}
+
+/* Is the step usable: finite everywhere (the sum of all its entries, in this order), ap > 0? */
+static int usable(const Ipm *w, long n, long m, double ap, double ad)
+{
+    double check = ap + ad;
+    for (long j = 0; j < n; ++j) check += w->dx[j];
+    for (long k = 0; k < m; ++k) check += w->ds[k] + w->dy[k];
+    for (long k = 0; k < m && w->nsoft; ++k) check += w->dp[k] + w->dq[k];
+    return isfinite(check) && ap > 0.0;
+}
+
+/* The corrector's step, staying a little inside the boundary. */
+static void take_step(Ipm *w, long n, long m, double *x, double *y, double ap, double ad)
+{
+    ap = ap * ETA < 1.0 ? ap * ETA : 1.0;
+    ad = ad * ETA < 1.0 ? ad * ETA : 1.0;
+    for (long j = 0; j < n; ++j) {
+        x[j] += ap * w->dx[j];
+        w->zl[j] += ad * w->dzl[j];
+        w->zu[j] += ad * w->dzu[j];
+    }
+    for (long k = 0; k < m; ++k) {
+        w->s[k] += ap * w->ds[k];
+        y[k] += ad * w->dy[k];
+        w->wl[k] += ad * w->dwl[k];
+        w->wu[k] += ad * w->dwu[k];
+    }
+    for (long k = 0; k < m && w->nsoft; ++k) {
+        w->p[k] += ap * w->dp[k];
+        w->q[k] += ap * w->dq[k];
+        w->zp[k] += ad * w->dzp[k];
+        w->zq[k] += ad * w->dzq[k];
+    }
+}
+
+long banded_lp_ipm(long n, long m, const long *start, const double *coef, const double *c,
+                   const double *h0, const double *h1, const double *h2, const double *wsoft, long loose,
+                   const double *lr, const double *ur, const double *lx, const double *ux,
+                   long max_iter, double tol, double gap_tol, double *x, double *y, double *cert_out,
+                   double *work, unsigned char *flags)
+{
+    cert_out[0] = cert_out[1] = cert_out[2] = NAN;
+    if (!jp_rows_valid(n, m, start, coef)) return JP_INVALID_INPUT;
+    const jp_dims dims = {n, m};
+    const Qp P = {{n, m, start, coef}, c, h0, h1, h2, wsoft, lr, ur, lx, ux};
+    Ipm w;
+    long nd, nf;
+    layout(&dims, work, flags, &w, &nd, &nf);
+    classify(&P, &w);
+    start_point(&P, &w, x, y, loose);
+
+    long ret = JP_ITERATION_LIMIT;
+    int last_ok = 0;
+    double res_d_prev = HUGE_VAL;
+    double best_dual = -HUGE_VAL;
     for (long it = 1; it <= max_iter; ++it) {
-        /* slacks and residuals */
-        double mu = 0.0;
-        for (long j = 0; j < n; ++j) {
-            xl[j] = hxl[j] ? x[j] - lx[j] : 1.0;
-            xu[j] = hxu[j] ? ux[j] - x[j] : 1.0;
-            mu += (hxl[j] ? xl[j] * zl[j] : 0.0) + (hxu[j] ? xu[j] * zu[j] : 0.0);
-        }
-        for (long k = 0; k < m; ++k) {
-            sl[k] = hsl[k] ? s[k] - lr[k] : 1.0;
-            su[k] = hsu[k] ? ur[k] - s[k] : 1.0;
-            mu += (hsl[k] ? sl[k] * wl[k] : 0.0) + (hsu[k] ? su[k] * wu[k] : 0.0);
-        }
-        for (long k = 0; k < m && nsoft; ++k) mu += p[k] * zp[k] + q[k] * zq[k]; /* 0 for hard rows */
-        mu /= (double)npairs;
-        mul(&R, x, ax);
-        mul_t(&R, y, mty);
-        double res_p = 0.0, res_d = 0.0, pobj = 0.0, gx = 0.0, quad = 0.0, pen = 0.0;
-        hess_mul(n, h0, h1, h2, x, grad);
-        for (long j = 0; j < n; ++j) {
-            quad += 0.5 * grad[j] * x[j];
-            pobj += 0.5 * grad[j] * x[j]; /* + c'x below: c'x + x'Hx / 2 */
-            grad[j] += c[j];
-            gx += grad[j] * x[j];
-            rdx[j] = fixed[j] ? 0.0 : grad[j] - mty[j] - zl[j] + zu[j];
-            if (fabs(rdx[j]) > res_d) res_d = fabs(rdx[j]);
-            pobj += c[j] * x[j];
-        }
-        for (long k = 0; k < m; ++k) {
-            rds[k] = y[k] - wl[k] + wu[k];
-            rp[k] = ax[k] - s[k];
-            if (fabs(rds[k]) > res_d) res_d = fabs(rds[k]);
-            if (!(nsoft && (hp[k] || hq[k])) && fabs(rp[k]) > res_p) res_p = fabs(rp[k]); /* hard rows must hold */
-        }
-        for (long k = 0; k < m && nsoft; ++k) {
-            if (!(hp[k] || hq[k])) continue;
-            rdp[k] = hp[k] ? wsoft[k] + y[k] - zp[k] : 0.0;
-            rdq[k] = hq[k] ? wsoft[k] - y[k] - zq[k] : 0.0;
-            rp[k] += q[k] - p[k];
-            if (fabs(rdp[k]) > res_d) res_d = fabs(rdp[k]);
-            if (fabs(rdq[k]) > res_d) res_d = fabs(rdq[k]);
-            /* a soft row's penalty is that of x itself (not of the slack iterates, which may
-             * exceed it): an upper bound on the objective for any x meeting the hard part. A
-             * violation within the rounding of the row's value (8 ulps of its terms) costs
-             * nothing: on fine grids that rounding moves a jerk row (terms ~v b / ds^2 ~ 1e7) by
-             * ~1e-9, which at weight 1e5 would otherwise add noise of ~1e-4 per row to the
-             * objective and keep the bound from certifying it (N = 10 000 on a 30 m road) */
-            const double r = ax[k];
-            const double viol = hq[k] && r < lr[k] ? lr[k] - r : (hp[k] && r > ur[k] ? r - ur[k] : 0.0);
-            const long j = start[k];
-            const double *ck = coef + 3 * k;
-            double terms = fabs(ck[0] * x[j]);
-            if (ck[1] != 0.0) terms += fabs(ck[1] * x[j + 1]);
-            if (ck[2] != 0.0) terms += fabs(ck[2] * x[j + 2]);
-            if (viol > 8.0 * DBL_EPSILON * terms) pen += wsoft[k] * viol;
-        }
-        const double pobj_lin = pobj; /* the smooth part c'x + x'Hx/2 */
-        pobj += pen;
+        const Measures M = measure(&P, &w, x, y);
 #ifdef IPM_DEBUG
-        fprintf(stderr, "it %ld mu %.3e res_p %.3e res_d %.3e pobj %.9e\n", it, mu, res_p, res_d, pobj);
+        fprintf(stderr, "it %ld mu %.3e res_p %.3e res_d %.3e pobj %.9e\n", it, M.mu, M.res_p, M.res_d, M.pobj);
 #endif
-        if (!isfinite(mu) || !isfinite(res_p) || !isfinite(res_d) || mu > 1e30) {
+        if (!isfinite(M.mu) || !isfinite(M.res_p) || !isfinite(M.res_d) || M.mu > 1e30) {
             ret = JP_NO_DIRECTION;
             goto done;
         }
@@ -406,268 +802,78 @@ long banded_lp_ipm(long n, long m, const long *start, const double *coef, const 
          * (1 + |c'x|) with x feasible to tol is a certificate of optimality that does not trust
          * the dual residual, which rounding leaves at 1e-9 .. 1e-4 of the multipliers' size on
          * fine grids once the barrier weights reach ~1e12. */
-        /* two candidates for y: the iterate, and w_l - w_u from the rows' bound multipliers
-         * (they differ by the dual residual of s); either gives a valid bound */
-        double dual = -HUGE_VAL;
         /* (only near convergence: far from it the bound is useless and costs a product) */
-        const int near = res_p <= 1e-6 * scale_b && mu * (double)npairs <= 1e-3 * (1.0 + fabs(pobj));
-        if (near && res_d > 0.5 * res_d_prev && !ext) { /* the dual residual stalls: rounding */
-            rbuf = malloc(sizeof(real) * (size_t)(4 * n + m + 1));
-            if (rbuf != NULL) {
-                ext = 1;
-                d = rbuf, e1 = d + n, e2 = e1 + n, rr = e2 + n, axr = rr + n;
-            }
-        }
-        res_d_prev = res_d;
-        for (int cand = 0; cand < 2 * near; ++cand) {
-            if (cand == 1 && pobj - (dual > best_dual ? dual : best_dual) <= gap_tol * (1.0 + fabs(pobj)))
-                break; /* the first candidate proves it already */
-            double dv = 0.0;
-            int moved = cand; /* the candidate differs from the iterate y: M'y is recomputed */
-            for (long k = 0; k < m; ++k) {
-                const double v0 = cand ? wl[k] - wu[k] : y[k];
-                const double lo = hsu[k] ? (hp[k] ? -wsoft[k] : -HUGE_VAL) : 0.0;
-                const double hi = hsl[k] ? (hq[k] ? wsoft[k] : HUGE_VAL) : 0.0;
-                const double v = kept[k] ? 0.0 : (v0 < lo ? lo : (v0 > hi ? hi : v0));
-                moved |= v != v0;
-                tmp[k] = v;
-                if (v > 0.0) dv += v * lr[k];
-                else if (v < 0.0) dv += v * ur[k];
-            }
-            if (moved) mul_t(&R, tmp, rhs);
-            const double *my = moved ? rhs : mty;
-            for (long j = 0; j < n && isfinite(dv); ++j) {
-                const double u = grad[j] - my[j];
-                if (absorb[j] >= 0.0) {
-                    const long k = (long)absorb[j];
-                    const double *ck = coef + 3 * k;
-                    const double a = ck[j - start[k]];
-                    dv += soft_column_min(u, lx[j], ux[j], a, lr[k], ur[k], wsoft[k]);
-                } else if (fixed[j]) dv += u * lx[j];
-                else if (u > 0.0) dv += hxl[j] ? u * lx[j] : -HUGE_VAL;
-                else if (u < 0.0) dv += hxu[j] ? u * ux[j] : -HUGE_VAL;
-            }
-            if (dv > dual) dual = dv;
-        }
+        const int near = M.res_p <= 1e-6 * w.scale_b && M.mu * (double)w.npairs <= 1e-3 * (1.0 + fabs(M.pobj));
+        if (near && M.res_d > 0.5 * res_d_prev && !w.ext) switch_to_extended(&w, n, m); /* the dual residual stalls: rounding */
+        res_d_prev = M.res_d;
+        double dual = near ? lagrangian_bound(&P, &w, y, M.pobj, best_dual, gap_tol) : -HUGE_VAL;
         /* convexity: f* >= f(x) + min over the feasible set of grad'(x* - x) + penalty(x*), and
          * the LP bound with cost grad bounds that minimum from below (for an LP, grad = c and
          * this is D) */
-        if (isfinite(dual)) dual += pobj_lin - gx;
+        if (isfinite(dual)) dual += M.pobj_lin - M.gx;
         if (dual > best_dual) best_dual = dual; /* a bound from any iteration stays valid */
-        const double cert = pobj - best_dual;
+        const double cert = M.pobj - best_dual;
         cert_out[0] = cert;
 #ifdef IPM_DEBUG
-        fprintf(stderr, "   cert %.3e rel %.3e\n", cert, cert / (1.0 + fabs(pobj)));
+        fprintf(stderr, "   cert %.3e rel %.3e\n", cert, cert / (1.0 + fabs(M.pobj)));
 #endif
         /* the gap relative to the size of the objective's parts (a QP's progress and penalty
          * terms can nearly cancel: relative to their sum it would ask for more digits than
          * either term has) */
-        const double size = 1.0 + fabs(pobj - quad) + fabs(quad);
+        const double size = 1.0 + fabs(M.pobj - M.quad) + fabs(M.quad);
         cert_out[1] = size;
-        cert_out[2] = pobj;
-        if (res_p <= tol * scale_b && cert <= gap_tol * size) {
+        cert_out[2] = M.pobj;
+        if (M.res_p <= tol * w.scale_b && cert <= gap_tol * size) {
             ret = it - 1;
             goto done;
         }
-        last_ok = res_p <= 10.0 * tol * scale_b && cert <= gap_tol * size;
+        last_ok = M.res_p <= 10.0 * tol * w.scale_b && cert <= gap_tol * size;
 
-        /* the barrier weights and the factorisation, shared by both directions */
-        /* from here on the slacks are used through their reciprocals: divisions are the
-         * slowest operation of the loops */
-        for (long j = 0; j < n; ++j) {
-            xl[j] = 1.0 / xl[j];
-            xu[j] = 1.0 / xu[j];
-            sx[j] = (hxl[j] ? zl[j] * xl[j] : 0.0) + (hxu[j] ? zu[j] * xu[j] : 0.0) + 1e-14;
-        }
-        for (long k = 0; k < m; ++k) {
-            sl[k] = 1.0 / sl[k];
-            su[k] = 1.0 / su[k];
-            const double ssr = (hsl[k] ? wl[k] * sl[k] : 0.0) + (hsu[k] ? wu[k] * su[k] : 0.0) + 1e-14;
-            iss[k] = 1.0 / ssr;
-            /* a soft row: s, p and q in series (M x = s + p - q), so their compliances add */
-            if (nsoft && (hp[k] || hq[k])) {
-                ip[k] = hp[k] ? 1.0 / p[k] : 0.0;
-                iq[k] = hq[k] ? 1.0 / q[k] : 0.0;
-                cpz[k] = hp[k] ? p[k] / zp[k] : 0.0;
-                cqz[k] = hq[k] ? q[k] / zq[k] : 0.0;
-                ss[k] = 1.0 / (iss[k] + cpz[k] + cqz[k]);
-            } else ss[k] = ssr;
-        }
-        if (ext) factor(&R, sx, ss, fixed, h0, h1, h2, d, e1, e2);
-        else factor_d(&R, sx, ss, fixed, h0, h1, h2, fd, fe1, fe2);
-
+        weights_and_factor(&P, &w);
         double sigma_mu = 0.0;
         for (int pass = 0; pass < 2; ++pass) {
-            /* complementarity residuals rc = slack * mult (+ second-order term) - sigma mu */
-            /* rho_x = rdx + rc_xl / xl - rc_xu / xu, rho_s = rds + rc_sl / sl - rc_su / su */
-            /* with xl etc. the reciprocals of the slacks, rl / xl_slack = zl - sigma_mu * ixl (+ ...) */
-            for (long j = 0; j < n; ++j) {
-                double ql = 0.0, qu = 0.0; /* rc / slack */
-                if (hxl[j]) ql = zl[j] + (pass ? dxa[j] * dzla[j] - sigma_mu : 0.0) * xl[j];
-                if (hxu[j]) qu = zu[j] + (pass ? -dxa[j] * dzua[j] - sigma_mu : 0.0) * xu[j];
-                rhox[j] = fixed[j] ? 0.0 : rdx[j] + ql - qu;
-                dzl[j] = ql; /* kept for the multiplier steps */
-                dzu[j] = qu;
-            }
-            for (long k = 0; k < m; ++k) {
-                double ql = 0.0, qu = 0.0;
-                if (hsl[k]) ql = wl[k] + (pass ? dsa[k] * dwla[k] - sigma_mu : 0.0) * sl[k];
-                if (hsu[k]) qu = wu[k] + (pass ? -dsa[k] * dwua[k] - sigma_mu : 0.0) * su[k];
-                rhos[k] = rds[k] + ql - qu;
-                dwl[k] = ql;
-                dwu[k] = qu;
-                if (!nsoft) continue;
-                rhoe[k] = rhos[k];
-                if (hp[k] || hq[k]) {
-                    /* p, q: Dp dp + dy = -rho_p, Dq dq - dy = -rho_q (D = mult / slack); with
-                     * Ss ds + dy = -rho_s and M dx - ds - dp + dq = -rp this leaves
-                     * dy = ss (-rp - M dx) - rhoe, ss = 1 / (1/Ss + 1/Dp + 1/Dq) */
-                    double g = rhos[k] * iss[k];
-                    if (hp[k]) {
-                        const double qp = zp[k] + (pass ? dpa[k] * dzpa[k] - sigma_mu : 0.0) * ip[k];
-                        rhop[k] = rdp[k] + qp;
-                        dzp[k] = qp;
-                        g += rhop[k] * cpz[k];
-                    }
-                    if (hq[k]) {
-                        const double qq = zq[k] + (pass ? dqa[k] * dzqa[k] - sigma_mu : 0.0) * iq[k];
-                        rhoq[k] = rdq[k] + qq;
-                        dzq[k] = qq;
-                        g -= rhoq[k] * cqz[k];
-                    }
-                    rhoe[k] = ss[k] * g;
-                }
-            }
-            /* (Sx + M' Ss M) dx = -rho_x - M'(Ss rp + rho_s) */
-            const double *rho_row = nsoft ? rhoe : rhos; /* rhoe = rhos in hard rows */
-            for (long k = 0; k < m; ++k) tmp[k] = ss[k] * rp[k] + rho_row[k];
-            mul_t(&R, tmp, rhs);
-            for (long j = 0; j < n; ++j) rhs[j] = fixed[j] ? 0.0 : -rhox[j] - rhs[j];
-            if (ext) {
-                for (long j = 0; j < n; ++j) rr[j] = rhs[j];
-                back(n, d, e1, e2, rr);
-                for (long j = 0; j < n; ++j) dx[j] = (double)rr[j];
-                mul_r(&R, rr, axr); /* M dx before dx is rounded to double */
-                for (long k = 0; k < m; ++k) dy[k] = (double)((real)ss[k] * (-rp[k] - axr[k]) - rho_row[k]);
-            } else {
-                back_d(n, fd, fe1, fe2, rhs);
-                memcpy(dx, rhs, sizeof(double) * (size_t)n);
-                mul(&R, dx, axd);
-                for (long k = 0; k < m; ++k) dy[k] = ss[k] * (-rp[k] - axd[k]) - rho_row[k];
-            }
-            /* dy = Ss (-rp - M dx) - rho_s (above),  ds = (-rho_s - dy) / Ss */
-            for (long k = 0; k < m; ++k) ds[k] = (-rhos[k] - dy[k]) * iss[k];
-            for (long k = 0; k < m && nsoft; ++k) {
-                if (hp[k]) {
-                    dp[k] = -(rhop[k] + dy[k]) * cpz[k];
-                    dzp[k] = -dzp[k] - zp[k] * dp[k] * ip[k];
-                }
-                if (hq[k]) {
-                    dq[k] = (dy[k] - rhoq[k]) * cqz[k];
-                    dzq[k] = -dzq[k] - zq[k] * dq[k] * iq[k];
-                }
-            }
-            /* multiplier steps from the complementarity rows: dz = (-rc - z dx) / slack */
-            for (long j = 0; j < n; ++j) {
-                dzl[j] = hxl[j] ? -dzl[j] - zl[j] * dx[j] * xl[j] : 0.0;
-                dzu[j] = hxu[j] ? -dzu[j] + zu[j] * dx[j] * xu[j] : 0.0;
-            }
-            for (long k = 0; k < m; ++k) {
-                dwl[k] = hsl[k] ? -dwl[k] - wl[k] * ds[k] * sl[k] : 0.0;
-                dwu[k] = hsu[k] ? -dwu[k] + wu[k] * ds[k] * su[k] : 0.0;
-            }
-            /* step lengths to the boundary: slack + a d(slack) >= 0 (slack = 1 / reciprocal) */
-            double ap = 1.0, ad = 1.0;
-            for (long j = 0; j < n; ++j) {
-                if (hxl[j] && dx[j] * xl[j] * ap < -1.0) ap = -1.0 / (dx[j] * xl[j]);
-                if (hxu[j] && dx[j] * xu[j] * ap > 1.0) ap = 1.0 / (dx[j] * xu[j]);
-            }
-            for (long k = 0; k < m; ++k) {
-                if (hsl[k] && ds[k] * sl[k] * ap < -1.0) ap = -1.0 / (ds[k] * sl[k]);
-                if (hsu[k] && ds[k] * su[k] * ap > 1.0) ap = 1.0 / (ds[k] * su[k]);
-            }
-            if (nsoft) {
-                ap = max_step(m, p, dp, hp, ap);
-                ap = max_step(m, q, dq, hq, ap);
-                ad = max_step(m, zp, dzp, hp, ad);
-                ad = max_step(m, zq, dzq, hq, ad);
-            }
-            ad = max_step(n, zl, dzl, hxl, ad);
-            ad = max_step(n, zu, dzu, hxu, ad);
-            ad = max_step(m, wl, dwl, hsl, ad);
-            ad = max_step(m, wu, dwu, hsu, ad);
+            direction(&P, &w, pass, sigma_mu);
+            double ap, ad;
+            step_lengths(&P, &w, &ap, &ad);
             if (pass == 0) {
                 /* predictor: sigma from the complementarity it would reach (Mehrotra) */
-                double mu_aff = 0.0;
-                for (long j = 0; j < n; ++j) {
-                    if (hxl[j]) mu_aff += (x[j] - lx[j] + ap * dx[j]) * (zl[j] + ad * dzl[j]);
-                    if (hxu[j]) mu_aff += (ux[j] - x[j] - ap * dx[j]) * (zu[j] + ad * dzu[j]);
-                }
-                for (long k = 0; k < m; ++k) {
-                    if (hsl[k]) mu_aff += (s[k] - lr[k] + ap * ds[k]) * (wl[k] + ad * dwl[k]);
-                    if (hsu[k]) mu_aff += (ur[k] - s[k] - ap * ds[k]) * (wu[k] + ad * dwu[k]);
-                }
-                for (long k = 0; k < m && nsoft; ++k) {
-                    if (hp[k]) mu_aff += (p[k] + ap * dp[k]) * (zp[k] + ad * dzp[k]);
-                    if (hq[k]) mu_aff += (q[k] + ap * dq[k]) * (zq[k] + ad * dzq[k]);
-                }
-                mu_aff /= (double)npairs;
-                double ratio = mu > 0.0 ? mu_aff / mu : 0.0;
-                sigma_mu = ratio * ratio * ratio * mu;
-                memcpy(dxa, dx, sizeof(double) * (size_t)n);
-                memcpy(dsa, ds, sizeof(double) * (size_t)m);
-                memcpy(dzla, dzl, sizeof(double) * (size_t)n);
-                memcpy(dzua, dzu, sizeof(double) * (size_t)n);
-                memcpy(dwla, dwl, sizeof(double) * (size_t)m);
-                memcpy(dwua, dwu, sizeof(double) * (size_t)m);
-                if (nsoft) {
-                    memcpy(dpa, dp, sizeof(double) * (size_t)m);
-                    memcpy(dqa, dq, sizeof(double) * (size_t)m);
-                    memcpy(dzpa, dzp, sizeof(double) * (size_t)m);
-                    memcpy(dzqa, dzq, sizeof(double) * (size_t)m);
-                }
+                const double mu_aff = affine_mu(&P, &w, x, ap, ad);
+                double ratio = M.mu > 0.0 ? mu_aff / M.mu : 0.0;
+                sigma_mu = ratio * ratio * ratio * M.mu;
+                keep_predictor(&w, n, m);
                 continue;
             }
-            double check = ap + ad;
-            for (long j = 0; j < n; ++j) check += dx[j];
-            for (long k = 0; k < m; ++k) check += ds[k] + dy[k];
-            for (long k = 0; k < m && nsoft; ++k) check += dp[k] + dq[k];
-            if (!isfinite(check) || !(ap > 0.0)) {
+            if (!usable(&w, n, m, ap, ad)) {
                 /* no usable direction left (the barrier weights overflow): stop at the current
                  * point, and say converged only if it nearly meets the criteria */
                 ret = last_ok ? it - 1 : JP_NO_DIRECTION;
                 goto done;
             }
-            /* corrector: take the step, staying a little inside the boundary */
-            ap = ap * ETA < 1.0 ? ap * ETA : 1.0;
-            ad = ad * ETA < 1.0 ? ad * ETA : 1.0;
-            for (long j = 0; j < n; ++j) {
-                x[j] += ap * dx[j];
-                zl[j] += ad * dzl[j];
-                zu[j] += ad * dzu[j];
-            }
-            for (long k = 0; k < m; ++k) {
-                s[k] += ap * ds[k];
-                y[k] += ad * dy[k];
-                wl[k] += ad * dwl[k];
-                wu[k] += ad * dwu[k];
-            }
-            for (long k = 0; k < m && nsoft; ++k) {
-                p[k] += ap * dp[k];
-                q[k] += ap * dq[k];
-                zp[k] += ad * dzp[k];
-                zq[k] += ad * dzq[k];
-            }
+            take_step(&w, n, m, x, y, ap, ad);
         }
     }
 done:
-    free(rbuf);
+    free(w.rbuf);
     return ret;
 }
 
-/* The number of doubles and flag bytes banded_lp_ipm needs as work space. */
-long banded_lp_ipm_work(long n, long m) { return 20 * n + 41 * m; }
-long banded_lp_ipm_flags(long n, long m) { return 3 * n + 5 * m; }
+long banded_lp_ipm_work(long n, long m)
+{
+    const jp_dims dims = {n, m};
+    Ipm w;
+    long nd, nf;
+    layout(&dims, NULL, NULL, &w, &nd, &nf);
+    return nd;
+}
+
+long banded_lp_ipm_flags(long n, long m)
+{
+    const jp_dims dims = {n, m};
+    Ipm w;
+    long nd, nf;
+    layout(&dims, NULL, NULL, &w, &nd, &nf);
+    return nf;
+}
 
 /* ---- test entry point (jerkplan_native.h): the banded Cholesky alone ---- */
 long jp_ipm_normal_solve(long n, long m, const long *start, const double *coef, const double *sx,
