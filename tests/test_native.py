@@ -41,7 +41,8 @@ _PROBE = textwrap.dedent("""
                         obstacles=(Obstacle(s_in=6.0, t_in=1.0, t_out=4.0, v=1.0),))
     out = {"origin": {}}
     for formulation, solver in (("lp", "banded_simplex"), ("qp", "banded_ipm")):
-        r = solve(p, formulation, solver=solver)
+        # the paper's obstacle model: its filter is the C obstacle kernel (the safe model's is numpy)
+        r = solve(p, formulation, solver=solver, obstacle_model="paper")
         out[formulation] = [r.status, r.objective, r.b.tolist()]
     out["origin"] = dict(native.ORIGIN)
     print(json.dumps(out))
