@@ -182,9 +182,10 @@ def scaling_problem(n: int, family: str):
 
 def perturbed(problem):
     """A receding-horizon re-plan: initial state and limits changed a little."""
-    v0 = min(problem.v0 + 0.05, float(problem.v_limit[0]))
-    return problem.replace(v0=v0, a0=min(problem.a0 + 0.02, float(problem.a_max[0])), v_max=problem.v_max * 0.99,
-                           v_terminal=None if problem.v_terminal is None else problem.v_terminal * 0.99)
+    lowered = problem.replace(v0=0.0, v_max=problem.v_max * 0.99,
+                              v_terminal=None if problem.v_terminal is None else problem.v_terminal * 0.99)
+    v0 = min(problem.v0 + 0.05, 0.99 * float(lowered.v_limit[0]))  # below the lowered limit (a0 > 0)
+    return lowered.replace(v0=v0, a0=min(problem.a0 + 0.02, float(problem.a_max[0])))
 
 
 #: LP solvers that keep their basis between solves (``warm_start=True``), timed on re-plans
@@ -210,7 +211,8 @@ def run(quick: bool = False, out: str | Path = "bench", runs: int | None = None,
     out = Path(out)
     runs = runs or (5 if quick else 30)
     budget = 0.4 if quick else 2.0  # seconds of timed runs per configuration, at most
-    names = ["normal"] if quick else list(builtin_scenarios())
+    # the N = 300 built-ins (the on-road scenarios have their own grids: `jerkplan simulate`)
+    names = ["normal"] if quick else [n_ for n_ in builtin_scenarios() if not n_.startswith("onroad_")]
     sizes = list(sizes or ([100, 300, 1000] if quick else [100, 300, 1000, 3000, 10000]))
     rows: list[dict[str, Any]] = []
     has = {m: _importable(m) for m in ("gurobipy", "nlopt", "highspy")}

@@ -5,12 +5,15 @@ import pytest
 
 from problems import Problem, builtin_scenarios, load_scenario
 
-BUILTINS = sorted(builtin_scenarios())
+#: The paper's Section V on-road scenarios (their own grids and limits).
+ONROAD = sorted(n for n in builtin_scenarios() if n.startswith("onroad_"))
+#: The authors' five public scenarios and the paper's Section IV one (N = 300, ds = 0.1 m).
+BUILTINS = sorted(n for n in builtin_scenarios() if n not in ONROAD)
 
 
 @pytest.fixture(scope="session")
 def scenarios():
-    return {name: load_scenario(name) for name in BUILTINS}
+    return {name: load_scenario(name) for name in BUILTINS + ONROAD}
 
 
 def straight_road(v_max=5.0, length=100.0, ds=0.25, v0=0.5, a0=0.0, **kw):

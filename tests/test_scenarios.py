@@ -6,11 +6,12 @@ import pytest
 from problems import load_scenario
 from problems.scenario import describe_builtins
 
-from .conftest import BUILTINS
+from .conftest import BUILTINS, ONROAD
 
 
-def test_the_six_builtins_exist():
+def test_the_nine_builtins_exist():
     assert BUILTINS == ["accelerate", "normal", "paper", "stop", "wait", "zero_maximum"]
+    assert ONROAD == ["onroad_cutin", "onroad_follow", "onroad_stop"]
     assert all(desc and not desc.startswith("BROKEN") for _, desc in describe_builtins())
 
 
@@ -72,3 +73,41 @@ v = 1.0
     inside = (p.s >= 5.0) & (p.s < 10.0)
     np.testing.assert_allclose(p.v_limit[inside], np.sqrt(0.8 / 0.2))
     assert np.all(p.v_limit[~inside] == 8.0)
+
+
+# --------------------------------------------------------------------------- the paper's Section V
+KMH = 1 / 3.6
+
+
+def _d_beta(v_obs, t_safe=2.0, d_min=3.0, d_margin=2.0):
+    """The paper's eq. 23: d_beta = min(v_obs t_safe, d_min) + d_margin."""
+    return min(v_obs * t_safe, d_min) + d_margin
+
+
+@pytest.mark.parametrize("name", ONROAD)
+def test_onroad_limits_and_following_distance(name, scenarios):
+    p = scenarios[name]
+    assert np.all(p.j_max == 1.0) and np.all(p.j_min == -0.5)
+    assert np.all(p.a_max == 1.0) and np.all(p.a_min == -0.5)
+    assert len(p.obstacles) == 1 and "chosen here" in p.description
+    assert p.d_alpha == p.d_beta == pytest.approx(_d_beta(p.obstacles[0].v), abs=1e-12)
+    assert np.max(p.v_limit) == pytest.approx(15 * KMH)  # the ego's cap
+
+
+def test_onroad_scenarios_as_the_paper_describes_them(scenarios):
+    stop, follow, cutin = scenarios["onroad_stop"], scenarios["onroad_follow"], scenarios["onroad_cutin"]
+    # Stopping: a static obstacle ahead, on the path from the start
+    o = stop.obstacles[0]
+    assert o.v == 0.0 and o.t_in == 0.0 and o.s_in > stop.s[0] and stop.d_beta == 2.0
+    # Vehicle Following: a lead vehicle at 10 km/h ahead; v_max = min(v_road, sqrt(a_lat / kappa)) with
+    # the road at 30 km/h, the ego capped at 15 km/h and a_lat = 0.8 m/s^2
+    lead = follow.obstacles[0]
+    assert lead.v == pytest.approx(10 * KMH) and lead.t_in == 0.0 and lead.s_in > 0 and follow.d_beta == 5.0
+    assert follow.a_lat_max == 0.8 and np.max(follow.kappa) > 0
+    expected = np.minimum(min(30 * KMH, 15 * KMH), np.sqrt(0.8 / np.maximum(follow.kappa, 1e-12)))
+    np.testing.assert_allclose(follow.v_limit, expected, rtol=1e-12)
+    curve = follow.v_limit[follow.kappa > 0]
+    assert np.all(curve < lead.v), "the curve is slower than the lead: the ego slows down before it"
+    # Cut-in: a vehicle enters the ego path ahead of the ego a few seconds in
+    c = cutin.obstacles[0]
+    assert c.t_in > 0 and c.v > 0 and cutin.v0 < np.max(cutin.v_limit)
