@@ -1,7 +1,8 @@
 """The ``jerkplan`` command line.
 
 Exit status: 0 solved, 1 a solver did not solve (infeasible / failed), 2 bad input (one line on
-stderr, never a traceback).
+stderr, never a traceback). ``simulate``: 0 no collision and every cycle solved or recovered, 1
+planner failures not recovered, 3 a collision.
 """
 
 from __future__ import annotations
@@ -59,6 +60,24 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--out", type=Path, required=True, help="output folder")
     c.add_argument("--formulations", default="nlp,qp,lp", help="comma-separated (default: nlp,qp,lp)")
 
+    m = sub.add_parser("simulate", help="closed loop: re-plan every cycle while a vehicle with actuator lag follows the "
+                                        "plans; write trace.csv and summary.json")
+    m.add_argument("scenario", help="built-in scenario name or path to a TOML file")
+    m.add_argument("--formulation", "-f", default="lp", help="lp, qp, nlp, lp_soft or any registered name (default: lp)")
+    m.add_argument("--solver", "-s", default=None, help="solver name (default: the formulation's)")
+    m.add_argument("--option", "-o", action="append", metavar="KEY=VALUE",
+                   help="formulation option, e.g. obstacle_model=paper (a_end is always free)")
+    m.add_argument("--rate", type=float, default=10.0, help="planning cycles per second, Hz (default 10)")
+    m.add_argument("--lag", type=float, default=0.2, help="actuator time constant, s (default 0.2; 0: none)")
+    m.add_argument("--speed-gain", type=float, default=1.0,
+                   help="speed feedback added to the plan's acceleration, 1/s (default 1; 0: none)")
+    m.add_argument("--noise", type=float, default=0.0, help="std of the obstacles' measured speed, m/s (default 0)")
+    m.add_argument("--seed", type=int, default=0, help="seed of that noise (default 0)")
+    m.add_argument("--horizon", type=float, default=None, help="planning horizon, m (default: the scenario's length)")
+    m.add_argument("--duration", type=float, default=120.0, help="longest simulated time, s (default 120)")
+    m.add_argument("--out", type=Path, default=None, help="output folder for trace.csv and summary.json")
+    m.add_argument("--no-progress", action="store_true", help="no progress bar (off anyway when stderr is not a terminal)")
+
     sub.add_parser("scenarios", help="list the built-in scenarios")
     sub.add_parser("solvers", help="list formulations and the solvers each accepts, with availability")
     from . import bench
@@ -112,6 +131,38 @@ def _cmd_compare(args) -> int:
     return 0 if all(r.solved for r in results) else 1
 
 
+def _cmd_simulate(args) -> int:
+    from problems.scenario import load_scenario
+
+    from .simulate import check_out_dir, simulate
+
+    problem = load_scenario(args.scenario)
+    if args.out:
+        check_out_dir(args.out)  # before a long run, not after it
+    sim = simulate(problem, args.formulation, solver=args.solver, rate=args.rate, lag=args.lag,
+                   speed_gain=args.speed_gain, noise=args.noise, seed=args.seed, horizon=args.horizon,
+                   duration=args.duration, options=_options(args.option), progress=False if args.no_progress else None)
+    s = sim.summary
+    gap = "no obstacle ahead" if s["min_gap_m"] is None else f"min gap {s['min_gap_m']:.3f} m"
+    arrival = "did not arrive" if s["arrival_time_s"] is None else f"arrived at {s['arrival_time_s']:.2f} s"
+    statuses = ", ".join(f"{n} {k}" for k, n in s["statuses"].items())
+    solve_ms = "" if s["median_solve_ms"] is None else \
+        f", solve median {s['median_solve_ms']:.2f} ms, max {s['max_solve_ms']:.2f} ms"
+    print(f"{problem.name}: {sim.formulation} [{sim.solver}] closed loop, {s['cycles']} cycles at {s['rate_hz']:g} Hz "
+          f"({statuses}); end: {s['end']}, {arrival}")
+    print(f"  collisions {s['collisions']}, {gap}; experienced jerk in [{s['min_jerk']:.3f}, {s['max_jerk']:.3f}] "
+          f"m/s^3 (limits [{s['j_min']:g}, {s['j_max']:g}]), max |a| {s['max_abs_a']:.3f} m/s^2, "
+          f"v over limit by {s['max_v_violation']:.3g} m/s{solve_ms}")
+    if s["unrecovered_failures"]:
+        first = s["failures"][0] if s["failures"] else None
+        why = f": first at t = {first['t']:.2f} s, {first['status']}: {first['message']}" if first else ""
+        print(f"  {s['unrecovered_failures']} planner failure(s) not recovered{why}")
+    if args.out:
+        for path in sim.write(args.out):
+            print(f"wrote {path}")
+    return sim.exit_code
+
+
 def _cmd_scenarios(args) -> int:
     from problems.scenario import describe_builtins
 
@@ -129,7 +180,7 @@ def _cmd_solvers(args) -> int:
     return 0
 
 
-COMMANDS = {"solve": _cmd_solve, "compare": _cmd_compare, "scenarios": _cmd_scenarios, "solvers": _cmd_solvers}
+COMMANDS = {"solve": _cmd_solve, "compare": _cmd_compare, "simulate": _cmd_simulate, "scenarios": _cmd_scenarios, "solvers": _cmd_solvers}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

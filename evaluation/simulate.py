@@ -155,14 +155,20 @@ class Simulation:
 
         from .report import _clean, write_csv
 
-        folder = Path(out_dir)
-        if folder.exists() and not folder.is_dir():
-            raise SimulationError(f"--out {folder}: exists and is not a folder")
+        folder = check_out_dir(out_dir)
         folder.mkdir(parents=True, exist_ok=True)
         trace = write_csv([{k: _cell(r[k]) for k in TRACE_COLUMNS} for r in self.rows], folder / "trace.csv",
                           TRACE_COLUMNS)
         summary = atomic_write_text(folder / "summary.json", json.dumps(_clean(self.summary), indent=2) + "\n")
         return [trace, summary]
+
+
+def check_out_dir(out_dir: str | Path) -> Path:
+    """``out_dir`` as a path; :class:`SimulationError` if it exists and is not a folder."""
+    folder = Path(out_dir)
+    if folder.exists() and not folder.is_dir():
+        raise SimulationError(f"--out {folder}: exists and is not a folder")
+    return folder
 
 
 def _cell(x: Any) -> Any:
