@@ -230,9 +230,13 @@ class _Plan:
 
     The command is the plan's acceleration at the vehicle's position (linear between grid
     points, so that its rate is the plan's jerk) plus ``gain`` times the plan's speed there
-    minus the vehicle's (a speed feedback; 0 re-plans are the only feedback), within
-    ``[a_min, a_max]``. From where the plan comes to rest for good (``rest_at``) on, the
-    command is ``a_min``: a vehicle that overran the plan's stop brakes.
+    minus the vehicle's (a speed feedback; with 0, re-plans are the only feedback), within
+    ``[a_min, a_max]``. Where the plan comes to rest for good (``rest_at``), along its last
+    segment the command is blended (linearly in s, so that it stays continuous) towards the
+    constant deceleration that stops the vehicle there, ``-v^2 / (2 (rest_at - s))`` (the plan's
+    own on that segment when the vehicle is on the plan), where that one brakes harder; from
+    ``rest_at`` on it is ``a_min``. A vehicle that lags behind the plan's braking thus stops
+    where the plan does if ``a_min`` allows, and brakes if it overran the stop.
     """
 
     def __init__(self, s0: float, s: np.ndarray, v: np.ndarray, a: np.ndarray, rest_at: float | None,
@@ -242,6 +246,8 @@ class _Plan:
         self._a = np.asarray(a, dtype=float).tolist()
         self.end = self._s[-1]
         self.rest_at = math.inf if rest_at is None else s0 + rest_at
+        k = bisect.bisect_left(self._s, self.rest_at - 1e-9)  # the grid point where it rests
+        self.last_from = self._s[k - 1] if 0 < k <= len(self._s) and math.isfinite(self.rest_at) else math.inf
         self.a_min, self.a_max, self.gain = a_min, a_max, gain
 
     def command(self, x: float, v: float) -> float | None:
@@ -257,6 +263,9 @@ class _Plan:
         if self.gain:
             v_plan = self._v[i] + w * (self._v[i + 1] - self._v[i])
             a += self.gain * (v_plan - v)
+        if x >= self.last_from:  # the last segment before the plan's stop, blended in along it
+            stop = -v * v / (2.0 * max(self.rest_at - x, 1e-12))
+            a += (x - self.last_from) / (self.rest_at - self.last_from) * min(stop - a, 0.0)
         return min(max(a, self.a_min), self.a_max)
 
 
