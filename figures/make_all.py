@@ -22,6 +22,7 @@ SCRIPTS = (
     "fig4_compare",
     "table_timing",
     "scenarios",
+    "closed_loop",
 )
 
 

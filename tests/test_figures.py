@@ -84,3 +84,11 @@ def test_make_all_lists_every_script():
     for name in make_all.SCRIPTS:
         module = __import__(f"figures.{name}", fromlist=["main"])
         assert callable(module.main)
+
+
+def test_closed_loop_figure(tmp_path):
+    from figures import closed_loop
+
+    written = closed_loop.main(out_dir=tmp_path, scenarios={"stop": "onroad_stop"}, rate=5.0, horizon=30.0)
+    assert {p.name for p in written} == {"closed_loop_stop.png", "closed_loop_stop.pdf"}
+    _check_png(tmp_path / "closed_loop_stop.png")
