@@ -95,7 +95,9 @@ NB02 = [
            "travel time of `inf` means the plan stops before the end of the path (a static obstacle "
            "ahead), drawn dotted in the s-t plane."),
     ("code", SETUP),
-    ("code", 'from figures._common import PUBLIC_SCENARIOS\n'
+    # not figures._common's constant: importing it selects the Agg backend, and the figures
+    # below would no longer show inline
+    ("code", 'PUBLIC_SCENARIOS = ("normal", "accelerate", "stop", "wait", "zero_maximum")  # the authors\' five\n'
              'problems = {name: load_scenario(name) for name in PUBLIC_SCENARIOS}\n'
              'for name, p in problems.items():\n'
              '    print(f"{name:13s} {p.description}")'),
@@ -192,6 +194,106 @@ NB03 = [
 ]
 
 
+# Notebook 04 imports neither evaluation.plots nor the figure scripts: both select matplotlib's
+# Agg backend, and its figures must show inline.
+SETUP04 = """\
+import sys
+from pathlib import Path
+
+ROOT = Path.cwd().parent          # the notebooks run in notebooks/; the repository is one level up
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+%matplotlib inline
+import matplotlib.pyplot as plt
+import numpy as np
+from IPython.display import Markdown, display
+
+from problems import Obstacle, load_scenario
+from formulations import solve
+from evaluation.report import markdown_table
+from evaluation.simulate import simulate
+from evaluation.simulate_plots import plot_closed_loop
+
+ONROAD = ("onroad_stop", "onroad_follow", "onroad_cutin")
+# 5 Hz and a 30 m horizon keep this notebook quick; `jerkplan simulate` and `make figures` use
+# 10 Hz over the whole scenario (figures/closed_loop_*.png)
+FAST = dict(rate=5.0, horizon=30.0)"""
+
+NB04 = [
+    ("md", "# 04 - The closed loop on the paper's on-road scenarios\n\n"
+           "Section V of the paper drives the filtered LP on a test vehicle in three scenarios: stopping behind a "
+           "static obstacle, following a lead vehicle through a curve, and a cut-in. The paper gives the limits "
+           "(`j` in [-0.5, 1.0] m/s^3, `a` in [-0.5, 1.0] m/s^2), the following distance "
+           "`d_beta = min(v_obs t_safe, d_min) + d_margin` (2 s, 3 m, 2 m; `d_alpha = d_beta`) and the speeds of "
+           "the following test; the built-ins `onroad_stop`, `onroad_follow` and `onroad_cutin` choose the rest "
+           "(their descriptions say what). Here each is solved open loop, then driven in closed loop: every cycle "
+           "the planner re-plans from the measured state over a horizon that moves with the vehicle, and a "
+           "vehicle with a first-order actuator lag follows the plan (`evaluation.simulate`)."),
+    ("code", SETUP04),
+    ("code", 'problems = {name: load_scenario(name) for name in ONROAD}\n'
+             'for name, p in problems.items():\n'
+             '    print(f"{name}: {p.description}\\n    N = {p.n}, ds = {p.ds[0]:g} m, d_beta = {p.d_beta:g} m, "\n'
+             '          f"obstacles {p.obstacles}\\n")'),
+    ("md", "## Open loop: the default plans are safe\n\nEvery plan is judged against the obstacles themselves "
+           "(`min_gap_m`, exact between grid points). The paper's Algorithm 1 as written (`obstacle_model=\"paper\"`) "
+           "decides along the times of driving at the limit; in the cut-in, those pass `s = 12 m` before the "
+           "vehicle cuts in, so it is ignored, while the ego vehicle, starting at 5 km/h, is still behind it."),
+    ("code", 'rows = []\n'
+             'for name, p in problems.items():\n'
+             '    for f in ("lp", "qp", "nlp"):\n'
+             '        for model in ("safe", "paper"):\n'
+             '            r = solve(p, f, obstacle_model=model)\n'
+             '            rows.append(dict(scenario=name, formulation=f, obstacle_model=model, status=r.status,\n'
+             '                             min_gap_m=r.metrics.min_gap_m, travel_time_s=r.metrics.travel_time_s))\n'
+             'display(Markdown(markdown_table(rows, list(rows[0]))))'),
+    ("md", "## Closed loop, LP and NLP\n\nDefaults: actuator lag 0.2 s, speed feedback 1 /s (the plan's speed "
+           "minus the vehicle's, added to the plan's acceleration), no noise. A cycle whose plan is not `solved` "
+           "leaves the vehicle on its last solved plan (crosses on the solve-time panel)."),
+    ("code", 'sims = {name: [simulate(p, f, **FAST) for f in ("lp", "nlp")] for name, p in problems.items()}\n'
+             'for name, pair in sims.items():\n'
+             '    plot_closed_loop(pair)\n'
+             '    plt.show()'),
+    ("code", 'keys = ["collisions", "min_gap_m", "final_gap_m", "min_jerk", "max_jerk", "max_v_violation",\n'
+             '        "planner_failures", "cycles", "end", "median_solve_ms", "max_solve_ms"]\n'
+             'rows = [dict(scenario=name, formulation=sim.formulation, **{k: sim.summary[k] for k in keys})\n'
+             '        for name, pair in sims.items() for sim in pair]\n'
+             'display(Markdown(markdown_table(rows, ["scenario", "formulation"] + keys)))'),
+    ("md", "## What the actuator lag does\n\nThe LP on the stop and the following test, lag from 0 to 0.5 s. "
+           "Without lag the vehicle's jerk is the plan's, within its limits; the lag delays the braking "
+           "(the stop ends closer than `d_beta`, by up to about `v0 * lag`) and reshapes the jerk."),
+    ("code", 'rows = []\n'
+             'for name in ("onroad_stop", "onroad_follow"):\n'
+             '    for lag in (0.0, 0.1, 0.2, 0.5):\n'
+             '        s = simulate(problems[name], "lp", lag=lag, **FAST).summary\n'
+             '        rows.append(dict(scenario=name, lag_s=lag, min_jerk=s["min_jerk"], max_jerk=s["max_jerk"],\n'
+             '                         min_gap_m=s["min_gap_m"], final_gap_m=s["final_gap_m"],\n'
+             '                         collisions=s["collisions"], planner_failures=s["planner_failures"]))\n'
+             'display(Markdown(markdown_table(rows, list(rows[0]))))'),
+    ("md", "## Noisy obstacle speeds, several obstacles\n\nThe planner is told the obstacles' speeds with a "
+           "Gaussian error (seeded: the same seed gives the same run). Below, the cut-in with a second, slower "
+           "vehicle 30 m ahead, with and without noise."),
+    ("code", 'cutin = problems["onroad_cutin"]\n'
+             'two = cutin.replace(obstacles=cutin.obstacles + (Obstacle(s_in=30.0, t_in=0.0, t_out=60.0, v=1.0),),\n'
+             '                    name="cutin_and_lead")\n'
+             'rows = []\n'
+             'for noise, seed in ((0.0, 0), (0.3, 0), (0.3, 0), (0.3, 1)):\n'
+             '    s = simulate(two, "lp", noise=noise, seed=seed, duration=30.0, **FAST).summary\n'
+             '    rows.append(dict(noise=noise, seed=seed, collisions=s["collisions"],\n'
+             '                     gaps_m=", ".join(f"{g:.3f}" for g in s["obstacle_min_gaps_m"]),\n'
+             '                     planner_failures=s["planner_failures"]))\n'
+             'display(Markdown(markdown_table(rows, list(rows[0]))))'),
+    ("md", "## Algorithm 1 as written, in the loop\n\nWith `obstacle_model=\"paper\"` every plan of the cut-in runs "
+           "into the vehicle: the verdict calls it `unsafe`, the loop does not follow it and, with no solved plan "
+           "to fall back on, brakes at `a_min`. The vehicle stops before the cut-in vehicle arrives, but the "
+           "planner never recovers: `jerkplan simulate` exits 1."),
+    ("code", 'sim = simulate(cutin, "lp", options={"obstacle_model": "paper"}, **FAST)\n'
+             'print({k: sim.summary[k] for k in ("statuses", "fallbacks", "collisions", "end", "final_s_m")})\n'
+             'print(sim.summary["failures"][0]["message"])\n'
+             'print("exit code:", sim.exit_code)'),
+]
+
+
 def build(cells) -> nbformat.NotebookNode:
     nb = new_notebook(cells=[new_markdown_cell(src) if kind == "md" else new_code_cell(src) for kind, src in cells])
     nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3", "language": "python"}
@@ -201,7 +303,8 @@ def build(cells) -> nbformat.NotebookNode:
     return nb
 
 
-NOTEBOOKS = {"01_reproduce_paper.ipynb": NB01, "02_scenarios.ipynb": NB02, "03_extend.ipynb": NB03}
+NOTEBOOKS = {"01_reproduce_paper.ipynb": NB01, "02_scenarios.ipynb": NB02, "03_extend.ipynb": NB03,
+             "04_closed_loop.ipynb": NB04}
 
 
 def main() -> list[Path]:

@@ -13,7 +13,8 @@ NOTEBOOKS = find_notebooks([NOTEBOOKS_DIR])
 
 
 def test_there_are_notebooks():
-    assert {p.name for p in NOTEBOOKS} >= {"01_reproduce_paper.ipynb", "02_scenarios.ipynb", "03_extend.ipynb"}
+    assert {p.name for p in NOTEBOOKS} >= {"01_reproduce_paper.ipynb", "02_scenarios.ipynb", "03_extend.ipynb",
+                                           "04_closed_loop.ipynb"}
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)
@@ -27,8 +28,10 @@ def test_notebook_runs(path):
         nb = execute(path, in_place=False)
     except NotebookError as exc:
         pytest.fail(str(exc))
-    errors = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", []) if o.output_type == "error"]
-    assert not errors
+    outputs = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])]
+    assert not [o for o in outputs if o.output_type == "error"]
+    # its figures are shown inline (no cell switched matplotlib to a file-only backend)
+    assert any("image/png" in o.get("data", {}) for o in outputs), f"{path.name} shows no figure inline"
 
 
 def test_failing_cell_is_named(tmp_path):
