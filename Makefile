@@ -10,7 +10,7 @@ NATIVE_SRC   := problems/jerk_kernel.c problems/obstacle_kernel.c formulations/b
                 formulations/banded_ipm.c problems/jerkplan_native.h
 NATIVE_STAMP := problems/_native/.built
 
-.PHONY: all install native test figures notebooks bench fuzz clean
+.PHONY: all install native test sanitize figures notebooks bench fuzz clean
 
 all: test
 
@@ -33,6 +33,12 @@ native: $(NATIVE_STAMP)
 
 test: $(STAMP) $(NATIVE_STAMP)
 	$(BIN)/python -m pytest -n 2 -q
+
+# The native code built with AddressSanitizer and UBSan (into its own cache), then the solver
+# tests and the native phase of a seeded fuzz of 300 problems under them, compared with HiGHS
+# and PIQP (tests/test_sanitize.py; a short version runs inside make test)
+sanitize: $(STAMP)
+	$(BIN)/python -m tests.test_sanitize --fuzz 300
 
 # Timings are of single-threaded solves: numpy's BLAS worker threads only spin on the other
 # core and slow the timed thread down.

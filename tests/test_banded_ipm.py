@@ -13,6 +13,7 @@ from problems.errors import SolverUnavailableError, UnknownNameError
 from problems.problem import Problem
 from problems.scenario import builtin_scenarios, load_scenario
 from problems.symbolic import SymbolicGrid
+from tests.test_sanitize import NEEDS_CASADI_PLUGINS
 
 # skipped only where nothing can build it: with a C compiler, a build or load failure fails here
 pytestmark = pytest.mark.skipif(not SOLVERS["banded_ipm"].available() and native.compiler() is None,
@@ -20,7 +21,8 @@ pytestmark = pytest.mark.skipif(not SOLVERS["banded_ipm"].available() and native
 
 
 @pytest.mark.parametrize("name", sorted(builtin_scenarios()))
-@pytest.mark.parametrize("formulation, reference", [("lp", "highspy"), ("qp", "piqp")])
+@pytest.mark.parametrize("formulation, reference", [("lp", "highspy"),
+                                                     pytest.param("qp", "piqp", marks=NEEDS_CASADI_PLUGINS)])
 def test_same_optimum_as_an_established_solver(formulation, reference, name):
     """The LP against HiGHS's simplex; the QP (in b alone, penalty pentadiagonal in b) against PIQP."""
     p = load_scenario(name)
@@ -77,6 +79,7 @@ def test_rows_must_be_banded_and_options_known():
         solve(load_scenario("normal"), "lp", solver="banded_ipm", solver_options={"tolerance": 1.0})
 
 
+@NEEDS_CASADI_PLUGINS  # (the message lists the installed solvers: has_conic loads each plugin)
 def test_without_a_compiler_it_is_unavailable_with_a_clear_message(monkeypatch):
     from formulations import solvers
 
@@ -99,6 +102,7 @@ def _softened_cases():
     return {f.__name__: f for f in (short_stop, zero_limit_ahead, jerk_only_stop)}
 
 
+@NEEDS_CASADI_PLUGINS
 @pytest.mark.parametrize("name", sorted(builtin_scenarios()) + sorted(_softened_cases()))
 def test_soft_lp_same_optimum_as_highs(name):
     """lp_soft in b alone with soft rows against HiGHS on the [b, a, slacks] form: the same
@@ -134,6 +138,7 @@ def test_soft_lp_is_the_default_and_cruises_at_the_limit():
     assert r.objective == pytest.approx(-81 * 16.0, rel=1e-8)
 
 
+@NEEDS_CASADI_PLUGINS
 def test_soft_lp_weights_trade_off_as_with_highs():
     """Cheap slacks are bought (the same trade-off as HiGHS's, to the same objective)."""
     p = _softened_cases()["short_stop"]()
@@ -167,6 +172,7 @@ def test_soft_lp_start_hint_does_not_change_the_answer():
         assert abs(tight.objective - loose.objective) <= 2e-8 * (1 + abs(tight.objective))
 
 
+@NEEDS_CASADI_PLUGINS
 @pytest.mark.parametrize("family", ["fixed_road", "fixed_ds"])
 def test_soft_lp_and_lp_certify_on_fine_grids(family):
     """N = 3000 against HiGHS; N = 10 000 certified (extended precision near the optimum: in

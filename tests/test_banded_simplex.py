@@ -16,6 +16,7 @@ from problems import native
 from problems.errors import SolverUnavailableError, UnknownNameError
 from problems.problem import Problem
 from problems.scenario import builtin_scenarios, load_scenario
+from tests.test_sanitize import NEEDS_CASADI_PLUGINS
 
 # skipped only where nothing can build it: with a C compiler, a build or load failure fails here
 pytestmark = pytest.mark.skipif(not SOLVERS["banded_simplex"].available() and native.compiler() is None,
@@ -124,6 +125,7 @@ def test_options_are_checked_and_warm_start_needs_a_basis_keeping_solver():
         solve(p, "lp", solver="banded_ipm", warm_start=True)
 
 
+@NEEDS_CASADI_PLUGINS  # (the message lists the installed solvers: has_conic loads each plugin)
 def test_without_a_compiler_it_is_unavailable_with_a_clear_message(monkeypatch):
     from formulations import solvers
 
