@@ -278,8 +278,12 @@ static int binding(int sd, int s, double rho_r, double y_r, double ptol, double 
     return *alpha > ptol;
 }
 
-/* the sort key of constraint q: its first column, then its number */
-static long key_of(const LP *P, long q) { return P->f[q] * P->nc + q; }
+/* the sort key of constraint q: its first column (ties: by number, see after()) */
+static long key_of(const LP *P, long q) { return P->f[q]; }
+
+/* Does constraint qa (key ka) sort after qb (key kb)? (Compared as a pair: a composite key
+ * f * (n + m) + q would overflow a 32-bit long from n ~ 27 000 on.) */
+static int after(long ka, long qa, long kb, long qb) { return ka > kb || (ka == kb && qa > qb); }
 
 /* sort W by key: insertion sort, W is nearly sorted */
 static void sort_basis(const LP *P, long *W, long *key)
@@ -289,7 +293,7 @@ static void sort_basis(const LP *P, long *W, long *key)
     for (long r = 1; r < n; ++r) {
         const long w = W[r], k = key[r];
         long i = r - 1;
-        while (i >= 0 && key[i] > k) {
+        while (i >= 0 && after(key[i], W[i], k, w)) {
             W[i + 1] = W[i];
             key[i + 1] = key[i];
             --i;
@@ -634,13 +638,13 @@ long banded_dual_simplex(long n, long m, const long *start, const double *coef, 
         long r = leave;
         {
             const long ke = key_of(&P, enter);
-            while (r > 0 && key[r - 1] > ke) {
+            while (r > 0 && after(key[r - 1], W[r - 1], ke, enter)) {
                 W[r] = W[r - 1];
                 key[r] = key[r - 1];
                 y[r] = y[r - 1];
                 --r;
             }
-            while (r < n - 1 && key[r + 1] < ke) {
+            while (r < n - 1 && after(ke, enter, key[r + 1], W[r + 1])) {
                 W[r] = W[r + 1];
                 key[r] = key[r + 1];
                 y[r] = y[r + 1];
