@@ -36,8 +36,17 @@ SANITIZE_FLAGS = "-fsanitize=address,undefined -fno-sanitize-recover=all -fno-om
 SOLVER_TESTS = ("tests/test_banded_simplex.py", "tests/test_banded_simplex_routines.py", "tests/test_banded_ipm.py",
                 "tests/test_banded_ipm_routines.py", "tests/test_jerk_kernel.py", "tests/test_obstacle_filter_fast.py",
                 "tests/test_native_api.py")
+
+
+def _under_asan() -> bool:
+    try:  # the process's global symbols: ASan's runtime is there when preloaded
+        return hasattr(ctypes.CDLL(None), "__asan_init")
+    except (OSError, TypeError):  # (no dlopen(NULL) on this platform)
+        return False
+
+
 #: Is this process running with ASan's runtime (the child of :func:`run_sanitized`)?
-UNDER_ASAN = hasattr(ctypes.CDLL(None), "__asan_init")
+UNDER_ASAN = _under_asan()
 #: For tests whose references are CasADi solver plugins (PIQP, HiGHS through CasADi).
 NEEDS_CASADI_PLUGINS = pytest.mark.skipif(
     UNDER_ASAN, reason="CasADi loads solver plugins with RTLD_DEEPBIND, which AddressSanitizer refuses")
