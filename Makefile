@@ -49,7 +49,7 @@ figures: $(STAMP)
 	$(BIN)/python -m figures.make_all
 
 notebooks: $(STAMP)
-	$(BIN)/python -m evaluation.notebooks --in-place
+	$(BIN)/python -m evaluation.notebooks --out out/notebooks
 
 bench: $(STAMP)
 	$(BIN)/jerkplan bench

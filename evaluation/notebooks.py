@@ -1,8 +1,10 @@
-"""Execute the notebooks headless: ``python -m evaluation.notebooks [--in-place] [paths]``.
+"""Execute the notebooks headless: ``python -m evaluation.notebooks [--out DIR | --in-place] [paths]``.
 
 Runs each notebook top to bottom with nbclient on the ``python3`` kernel, in the notebook's own
-folder. With ``--in-place`` the executed notebook (with outputs) is written back atomically;
-otherwise it is only checked. The first failing notebook ends the run with exit status 1 and one
+folder. With ``--out DIR`` the executed notebook (with outputs) is written to ``DIR`` (``make
+notebooks``: ``out/notebooks/``, untracked, so that the tracked notebooks stay output-free and
+a clone stays clean); with ``--in-place`` it is written back atomically; otherwise it is only
+checked. The first failing notebook ends the run with exit status 1 and one
 line on stderr naming the notebook and the failing cell.
 """
 
@@ -44,8 +46,11 @@ def find_notebooks(paths: Sequence[str | Path] = ()) -> list[Path]:
     return found
 
 
-def execute(path: str | Path, *, in_place: bool = False, timeout: int = CELL_TIMEOUT_S, kernel: str = KERNEL):
-    """Run notebook ``path``; return the executed ``NotebookNode``; raise :class:`NotebookError`."""
+def execute(path: str | Path, *, in_place: bool = False, timeout: int = CELL_TIMEOUT_S, kernel: str = KERNEL,
+            out_dir: str | Path | None = None):
+    """Run notebook ``path``; return the executed ``NotebookNode``; raise :class:`NotebookError`.
+
+    The executed notebook is written back (``in_place``) or into ``out_dir`` under its own name."""
     import nbformat
     from nbclient import NotebookClient
     from nbclient.exceptions import CellExecutionError, CellTimeoutError, DeadKernelError
@@ -72,17 +77,20 @@ def execute(path: str | Path, *, in_place: bool = False, timeout: int = CELL_TIM
     except (CellTimeoutError, DeadKernelError, TimeoutError) as exc:
         raise NotebookError(path, current["cell"], f"{type(exc).__name__}: {str(exc).strip().splitlines()[0]}") \
             from None
-    if in_place:
+    if in_place or out_dir is not None:
         from problems.files import atomic_write_text
 
-        atomic_write_text(path, nbformat.writes(nb) + "\n")
+        target = path if out_dir is None else Path(out_dir) / path.name
+        atomic_write_text(target, nbformat.writes(nb) + "\n")
     return nb
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m evaluation.notebooks", description=__doc__.splitlines()[0])
     parser.add_argument("paths", nargs="*", help="notebooks or folders (default: notebooks/)")
-    parser.add_argument("--in-place", action="store_true", help="write the outputs back into the notebooks")
+    where = parser.add_mutually_exclusive_group()
+    where.add_argument("--in-place", action="store_true", help="write the outputs back into the notebooks")
+    where.add_argument("--out", type=Path, help="write the executed notebooks (with outputs) into this folder")
     parser.add_argument("--timeout", type=int, default=CELL_TIMEOUT_S, help="seconds per cell (default 300)")
     args = parser.parse_args(argv)
     try:
@@ -92,11 +100,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     for nb in notebooks:
         try:
-            execute(nb, in_place=args.in_place, timeout=args.timeout)
+            execute(nb, in_place=args.in_place, timeout=args.timeout, out_dir=args.out)
         except NotebookError as exc:
             print(f"notebooks: error: {exc}", file=sys.stderr)
             return 1
-        print(f"{'executed' if args.in_place else 'ok'} {nb}", flush=True)
+        done = f"wrote {args.out / nb.name}" if args.out else ("executed" if args.in_place else "ok")
+        print(f"{done} {'' if args.out else nb}".rstrip(), flush=True)
     return 0
 
 

@@ -15,9 +15,8 @@ import textwrap
 from pathlib import Path
 from typing import Sequence
 
-import matplotlib
-
-matplotlib.use("Agg", force=False)
+# No matplotlib.use() here: it would switch a notebook's inline backend to Agg on import (and
+# hide its figures); scripts get Agg from MPLBACKEND (the Makefile) or matplotlib's headless default.
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 

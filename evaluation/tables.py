@@ -28,6 +28,8 @@ PAPER_MS = {"lp": 5.10, "qp": 7.21, "nlp": 3463.0}
 SUMMARY_COLUMNS = ("scenario", "formulation", "solver", "status", "safe", "travel_time_s", "stops_at_s", "objective",
                    "max_abs_jerk", "min_jerk", "max_jerk", "max_jerk_violation", "max_abs_a", "min_obstacle_gap_m",
                    "solve_time_ms")
+#: The columns that do not depend on the machine (the tracked scenario tables use these).
+STABLE_SUMMARY_COLUMNS = tuple(c for c in SUMMARY_COLUMNS if c != "solve_time_ms")
 
 
 def machine_info() -> dict[str, Any]:

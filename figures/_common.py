@@ -7,11 +7,10 @@ import sys
 from pathlib import Path
 from typing import Callable, Iterable
 
-os.environ.setdefault("MPLBACKEND", "Agg")
-
-import matplotlib  # noqa: E402
-
-matplotlib.use("Agg")
+# Agg for the command line, only where no backend was chosen: a notebook that imports a figure
+# script keeps its inline backend (matplotlib.use("Agg") here hid notebook 01's figures).
+if "matplotlib.pyplot" not in sys.modules:
+    os.environ.setdefault("MPLBACKEND", "Agg")
 
 from evaluation.plots import save_figure  # noqa: E402
 

@@ -22,8 +22,7 @@ ROOT = Path.cwd().parent          # the notebooks run in notebooks/; the reposit
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))  # for the figure scripts in figures/
 
-import matplotlib
-matplotlib.use("Agg")
+%matplotlib inline
 import matplotlib.pyplot as plt
 import numpy as np
 from IPython.display import Image, Markdown, display
@@ -34,8 +33,7 @@ from evaluation.compare import compare
 from evaluation.plots import plot_comparison, plot_profiles, plot_st
 from evaluation.tables import SUMMARY_COLUMNS, TIMING_COLUMNS, machine_info, markdown, summary_row, timing_table
 
-OUT = Path(tempfile.mkdtemp(prefix="jerkplan-nb-"))  # figure files of this session go here
-%matplotlib inline'''
+OUT = Path(tempfile.mkdtemp(prefix="jerkplan-nb-"))  # figure files of this session go here'''
 
 NB01 = [
     ("md", "# 01 - Reproducing the paper\n\n"

@@ -65,14 +65,15 @@ def test_timing_table(tmp_path):
 def test_scenario_tables_handle_a_stop(tmp_path):
     from figures import scenarios
 
-    scenarios.main(out_dir=tmp_path, scenarios=("stop",), runs=1)
+    scenarios.main(out_dir=tmp_path, scenarios=("stop",))
     _check_png(tmp_path / "scenario_stop.png")
     rows = list(csv.DictReader((tmp_path / "table_scenario_stop.csv").open()))
     assert {r["formulation"] for r in rows} == {"nlp", "qp", "lp"}
     for r in rows:
         assert math.isinf(float(r["travel_time_s"]))  # the plan stops in front of the static obstacle
         assert float(r["stops_at_s"]) > 0
-        assert float(r["solve_time_ms"]) > 0
+        assert "solve_time_ms" not in r  # machine-dependent: in the untracked timing table only
+        assert r["safe"] == "yes"
     lp = next(r for r in rows if r["formulation"] == "lp")
     assert float(lp["max_abs_jerk"]) <= 0.8 + 1e-6
     assert "inf (stops)" in (tmp_path / "table_scenario_stop.md").read_text()

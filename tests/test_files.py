@@ -123,3 +123,21 @@ def test_no_pickle_or_eval_in_readers():
     for forbidden in ("pickle", "eval(", "exec(", "yaml.load", "np.load"):
         assert forbidden not in src
     assert "tomllib.loads" in src
+
+
+def test_written_files_get_the_users_umask_not_0600(tmp_path):
+    """mkstemp makes its files 0600; an output file must get 0666 less the umask like any tool's."""
+    import os
+    import stat
+
+    from problems.files import atomic_write_text
+
+    old = os.umask(0o022)
+    try:
+        path = atomic_write_text(tmp_path / "out.csv", "a,b\n")
+        assert stat.S_IMODE(path.stat().st_mode) == 0o644
+        os.umask(0o002)
+        path = atomic_write_text(tmp_path / "out2.csv", "a,b\n")
+        assert stat.S_IMODE(path.stat().st_mode) == 0o664
+    finally:
+        os.umask(old)

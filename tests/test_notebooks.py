@@ -30,8 +30,16 @@ def test_notebook_runs(path):
         pytest.fail(str(exc))
     outputs = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])]
     assert not [o for o in outputs if o.output_type == "error"]
-    # its figures are shown inline (no cell switched matplotlib to a file-only backend)
+    # its figures are shown inline (no cell switched matplotlib to a file-only backend): every
+    # cell that draws shows an image
     assert any("image/png" in o.get("data", {}) for o in outputs), f"{path.name} shows no figure inline"
+    import re
+
+    draws = re.compile(r"\bplot_\w+\(|\bplt\.(subplots|figure|plot)\(|\.plot\(")
+    for k, cell in enumerate(nb.cells):
+        if cell.cell_type == "code" and draws.search(cell.source):
+            images = [o for o in cell.get("outputs", []) if "image/png" in o.get("data", {})]
+            assert images, f"{path.name}: cell {k} draws a figure but shows none inline: {cell.source[:80]!r}"
 
 
 def test_failing_cell_is_named(tmp_path):
