@@ -51,7 +51,10 @@ figures: $(STAMP)
 notebooks: $(STAMP)
 	$(BIN)/python -m evaluation.notebooks --out out/notebooks
 
+# the paper's baselines (Gurobi's pip licence is size-limited, enough for N = 300; NLOPT) come
+# from the package registry; without them the report says how to get them
 bench: $(STAMP)
+	$(BIN)/python -m pip install --quiet -e '.[baselines]' || echo "bench: the baselines did not install; their rows say 'not installed'"
 	$(BIN)/jerkplan bench
 
 fuzz: $(STAMP)

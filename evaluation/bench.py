@@ -27,6 +27,8 @@ COLUMNS = ("scenario", "n", "formulation", "solver", "mode", "median_ms", "min_m
            "objective", "travel_time_s", "max_jerk_violation", "status", "call_ms", "solver_ms", "iterations", "note")
 
 NOT_INSTALLED = "not installed"
+#: How to get the paper's baselines (Gurobi with its size-limited pip licence, NLOPT); make bench runs it.
+BASELINES_HINT = "pip install -e '.[baselines]' (gurobipy, nlopt; make bench installs them)"
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -650,7 +652,7 @@ def _write_report(rows, path: Path, exponents, has, quick: bool, runs: int,
     lines += ["## Ratios to the paper's baselines (same run)", "",
               markdown_table(ratio_rows, ["scenario", "formulation", "solver", "median_ms", "baseline", "baseline_ms",
                                           "speed-up", "objective rel. diff"]) if ratio_rows
-              else "No baseline measured (not installed, or failed).\n", ""]
+              else f"No baseline measured (not installed, or failed): {BASELINES_HINT}.\n", ""]
     cols = ["scenario", "formulation", "solver", "status", "median_ms", "min_ms", "max_ms", "runs", "build_ms",
             "call_ms", "objective", "travel_time_s", "max_jerk_violation", "note"]
     main = [r for r in rows if r["n"] == 300 and r["mode"] == "cold" and not r["scenario"].startswith("scaling")

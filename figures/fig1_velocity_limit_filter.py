@@ -34,14 +34,16 @@ def main(out_dir: str | Path | None = None) -> list[Path]:
     fig, (ax, ax_v) = plt.subplots(1, 2, figsize=(10.0, 4.4), layout="constrained",
                                    gridspec_kw={"width_ratios": [1.35, 1]})
     ax.plot(t_orig, s, color="tab:gray", linewidth=1.6, label="ego at the original limit $v_{\\max}$")
-    ax.plot(t_low, s, color="tab:purple", linewidth=1.8, label="ego at the lowered limit $\\hat v_{\\max}$")
-    ax.plot([obs.t_in, obs.t_out], [obs.s_in, obs.s_out], label="obstacle $s_{obs}(t)$", **OBSTACLE_TRACK_STYLE)
+    ax.plot(t_low, s, color="tab:green", linewidth=1.8, label="ego at the lowered limit $\\hat v_{\\max}$")
+    # the paper's caption: the obstacle in red, the ego vehicle at the lowered limit in green
+    ax.plot([obs.t_in, obs.t_out], [obs.s_in, obs.s_out], label="obstacle $s_{obs}(t)$",
+            **{**OBSTACLE_TRACK_STYLE, "color": "tab:red"})
     if ev.s_alpha is not None:
-        ax.plot([ev.t_alpha, obs.t_out], [ev.s_alpha, obs.s_out], color="tab:purple", linestyle=":",
+        ax.plot([ev.t_alpha, obs.t_out], [ev.s_alpha, obs.s_out], color="tab:green", linestyle=":",
                 linewidth=1.2, label=f"aim: $v_\\alpha$ = {ev.v_alpha:.2f} m/s reaches $s_{{out}}$ at $t_{{out}}$")
     t_hi = max(obs.t_out, float(t_low[-1])) * 1.04
     for tag, s_at, t_at, d, color in (("alpha", ev.s_alpha, ev.t_alpha, problem.d_alpha, "tab:orange"),
-                                      ("beta", ev.s_beta, ev.t_beta, problem.d_beta, "tab:red")):
+                                      ("beta", ev.s_beta, ev.t_beta, problem.d_beta, "tab:brown")):
         if s_at is None:
             continue
         ax.axhline(s_at, color=color, linewidth=0.9, linestyle="--")
@@ -64,7 +66,7 @@ def main(out_dir: str | Path | None = None) -> list[Path]:
 
     ax_v.plot(s, problem.v_limit, label="original limit $v_{\\max}$", **LIMIT_STYLE)
     ax_v.plot(s, filt.v_limit, label="lowered limit $\\hat v_{\\max}$", **OBSTACLE_STYLE)
-    for tag, s_at, color in (("alpha", ev.s_alpha, "tab:orange"), ("beta", ev.s_beta, "tab:red")):
+    for tag, s_at, color in (("alpha", ev.s_alpha, "tab:orange"), ("beta", ev.s_beta, "tab:brown")):
         if s_at is not None:
             ax_v.axvline(s_at, color=color, linewidth=0.9, linestyle="--", label=f"$s_\\{tag}$")
     ax_v.set_xlim(s[0], s[-1])

@@ -1,7 +1,5 @@
 """Fig. 4: NLP, QP and LP on the paper scenario: velocity, acceleration and exact jerk sharing
 the s axis, limits dashed, plus the s-t plane with the obstacle.
-
-Also written as ``compare_paper.png`` (the comparison figure the core issue asks for).
 """
 
 from __future__ import annotations
@@ -9,10 +7,10 @@ from __future__ import annotations
 from pathlib import Path
 
 from evaluation.compare import compare
-from evaluation.plots import plot_comparison, save_figure
+from evaluation.plots import plot_comparison
 from problems.scenario import load_scenario
 
-from ._common import out_path, run, save
+from ._common import run, save
 
 SCENARIO = "paper"
 
@@ -31,10 +29,7 @@ def main(out_dir: str | Path | None = None) -> list[Path]:
     problem = load_scenario(SCENARIO)
     results = compare(problem, ("nlp", "qp", "lp"))
     title = "Fig. 4 - " + title_of(results)
-    written = save(plot_comparison(results, title=title, st_panel=True), out_dir, "fig4_compare")
-    written += save_figure(plot_comparison(results, title=title_of(results), st_panel=True),
-                           out_path(out_dir, "compare_paper.png"))
-    return written
+    return save(plot_comparison(results, title=title, st_panel=True), out_dir, "fig4_compare")
 
 
 if __name__ == "__main__":

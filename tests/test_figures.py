@@ -30,12 +30,11 @@ def test_fig1_writes_png_and_pdf(tmp_path):
     assert (tmp_path / "fig1_velocity_limit_filter.pdf").read_bytes()[:5] == b"%PDF-"
 
 
-def test_fig4_writes_compare_paper(tmp_path):
+def test_fig4_writes_the_comparison_once(tmp_path):
     from figures import fig4_compare
 
     names = {p.name for p in fig4_compare.main(out_dir=tmp_path)}
-    assert {"fig4_compare.png", "fig4_compare.pdf", "compare_paper.png"} <= names
-    _check_png(tmp_path / "compare_paper.png")
+    assert names == {"fig4_compare.png", "fig4_compare.pdf"}  # (no duplicate compare_paper.png)
     _check_png(tmp_path / "fig4_compare.png")
 
 
