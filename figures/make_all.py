@@ -23,6 +23,7 @@ SCRIPTS = (
     "table_timing",
     "scenarios",
     "closed_loop",
+    "table_claims",
 )
 
 

@@ -92,3 +92,18 @@ def test_closed_loop_figure(tmp_path):
     written = closed_loop.main(out_dir=tmp_path, scenarios={"stop": "onroad_stop"}, rate=5.0, horizon=30.0)
     assert {p.name for p in written} == {"closed_loop_stop.png", "closed_loop_stop.pdf"}
     _check_png(tmp_path / "closed_loop_stop.png")
+
+
+def test_claims_table_has_a_verdict_per_claim(tmp_path):
+    """The claims table is computed, not typed: each claim has a measured number and a verdict,
+    and the safety and exact-jerk claims come out as measured elsewhere in the suite."""
+    from figures import table_claims
+
+    (path,) = table_claims.main(out_dir=tmp_path)
+    rows = [line for line in path.read_text().splitlines() if line.startswith("| (") or line.startswith("| Fig")]
+    assert len(rows) >= 7
+    text = path.read_text()
+    assert "| (a) the filtered LP satisfies the exact jerk limit (eq. 17) | yes, by construction |" in text
+    assert "| confirmed |" in rows[0]
+    assert "the safe model in 0" in text and "refuted for Algorithm 1 as written" in text
+    assert "0 collisions" in text
