@@ -140,7 +140,7 @@ INIT_OPTIONS = ("nlp", "lp", "wait")
 
 # ---------------------------------------------------------------------------- the compiled NLP
 class CompiledTimeNLP:
-    """An Ipopt ``nlpsol`` of the time-window NLP, built once for ``n`` grid points.
+    r"""An Ipopt ``nlpsol`` of the time-window NLP, built once for ``n`` grid points.
 
     Unknowns ``x = [v (N), a (N), t (N)]``; parameters ``p = [ds, w, r, sigma, c, mu]``
     (``r``, ``sigma``, ``c``, ``mu``: one per segment); rows, in order:
