@@ -84,7 +84,10 @@ branch is therefore solved from up to two starts, and the better result kept:
 * :func:`wait_profile`: the jerk-filtered road profile with one wait inserted as early as the
   windows allow, which meets the pass windows and most yield windows.
 
-``init="wait"`` skips the initial solve. Its time is in ``extras["init_time_s"]`` (and in
+A branch without any window (no obstacle constrains it) whose start would be the filtered
+``nlp``'s plan under an unlowered ceiling is not solved again: that plan is the plain exact
+NLP's optimum and feasible for the branch, hence its optimum (an obstacle-free problem costs
+one filtered ``nlp``). ``init="wait"`` skips the initial solve. Its time is in ``extras["init_time_s"]`` (and in
 ``Result.total_time``).
 
 **Standstill.** A segment with both ends at rest takes infinite time, which no window can
@@ -103,7 +106,7 @@ from __future__ import annotations
 import itertools
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Mapping
 
 import casadi as ca
@@ -651,16 +654,26 @@ class TimeWindowNLP(Formulation):
                     log.append({**entry, "start": None, "status": "dropped", "reason": why})
                     continue
                 starts = [("wait", wait_profile(problem, w, dt_max))]
-                if plan is not None and decisions == fitted and \
-                        window_violation(problem, w, plan.v, plan.t, dt_max) < math.inf:
+                violation = math.inf if plan is None or decisions != fitted else \
+                    window_violation(problem, w, plan.v, plan.t, dt_max)
+                if violation < math.inf:
                     # without windows the branch is the plain exact NLP: the plan's start suffices
                     starts = [(plan.formulation, (plan.v, plan.a))] + (starts if w.active else [])
-                for start, (v0, a0) in starts:
-                    x0 = np.concatenate([v0, a0, guess_times(problem, v0, w, dt_max)])
-                    result = self._solve_branch(problem, program, spec, w, x0, options, dt_max)
-                    nlps += 1
-                    iterations += result.iterations or 0
-                    solve_time += result.solve_time
+                if not w.active and violation <= 1e-9 and init == "nlp" and plan.status == SOLVED \
+                        and np.array_equal(plan.v_obstacle, problem.v_limit):
+                    # the filter lowered nothing: the plan is the plain exact NLP's optimum, and it
+                    # is feasible here, so it is this branch's optimum already (no Ipopt call)
+                    starts = [("nlp (already optimal)", None)]
+                for start, guess in starts:
+                    if guess is None:
+                        result = replace(plan, formulation=self.name, iterations=0, solve_time=0.0, build_time=0.0,
+                                         extras={})
+                    else:
+                        x0 = np.concatenate([guess[0], guess[1], guess_times(problem, guess[0], w, dt_max)])
+                        result = self._solve_branch(problem, program, spec, w, x0, options, dt_max)
+                        nlps += 1
+                        iterations += result.iterations or 0
+                        solve_time += result.solve_time
                     safe = result.status == SOLVED and result.metrics.safe
                     solved_any |= result.status == SOLVED
                     log.append({**entry, "start": start,
@@ -682,8 +695,9 @@ class TimeWindowNLP(Formulation):
         extras.update(branches=decisions, rest_at_s=None if w.rest_at is None else float(problem.s[w.rest_at]),
                       stop_at_s=None if w.stop_index is None else float(problem.s[w.stop_index]))
         label = "/".join(decisions) if decisions else "no obstacle"
+        how = f"best of {nlps} NLPs" if nlps else "the filtered nlp's plan: no window binds, no NLP solved"
         return Result(problem=result.problem, formulation=self.name, solver=spec.name, status=result.status,
-                      message=f"{result.message} (branch {label}, best of {nlps} NLPs)",
+                      message=f"{result.message} (branch {label}, {how})",
                       profile=result.profile, metrics=result.metrics, objective=result.objective,
                       iterations=result.iterations, build_time=build, solve_time=solve_time,
                       v_ceiling=problem.v_limit, v_obstacle=problem.v_limit, extras=extras)

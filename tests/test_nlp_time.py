@@ -235,6 +235,17 @@ def test_arrival_envelopes_bound_every_plan(results):
         assert np.all(t[finite] <= latest[finite] + 1e-9), name
 
 
+def test_without_obstacles_it_is_the_exact_nlp_and_solves_nothing_more():
+    p = road(v_terminal=0.0)
+    r, filtered = solve(p, "nlp_time"), solve(p, "nlp")
+    assert r.status == "solved" and r.extras["branches"] == () and r.extras["nlps_solved"] == 0
+    assert r.objective == filtered.objective and np.array_equal(r.v, filtered.v)
+    # solved again from the same plan, the branch gives the same optimum: nothing was skipped
+    again = solve(p, "nlp_time", init="wait")
+    assert again.extras["nlps_solved"] == 1
+    assert again.objective == pytest.approx(r.objective, rel=1e-8)
+
+
 # ------------------------------------------------------------------ options and failures
 def test_registered_without_the_filter():
     f = FORMULATIONS["nlp_time"]
