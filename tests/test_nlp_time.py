@@ -287,3 +287,17 @@ def test_a_problem_that_cannot_brake_in_time_is_infeasible_without_a_solve():
     p = road(v0=3.0).replace(v_max=np.where(np.arange(300) * 0.1 < 1.0, 5.0, 0.5))
     r = solve(p, "nlp_time")
     assert r.status == "infeasible" and r.message.startswith("pre-check") and r.extras["nlps_solved"] == 0
+
+
+# ------------------------------------------------------------------ the README's table
+def test_the_filter_cost_table(capsys):
+    from evaluation.filter_cost import main
+
+    main(["wait", "readme"])
+    lines = capsys.readouterr().out.splitlines()
+    header = [c.strip() for c in lines[0].strip("|").split("|")]
+    rows = {r[0]: dict(zip(header, r)) for r in ([c.strip() for c in line.strip("|").split("|")] for line in lines[2:])}
+    assert set(rows) == {"wait", "readme example"}
+    assert rows["wait"]["filter's cost (nlp)"] == "0.0 %" and rows["wait"]["branch"] == "pass"
+    cost = float(rows["readme example"]["filter's cost (nlp)"].rstrip(" %"))
+    assert cost > 10 and rows["readme example"]["branch"] == "yield"
