@@ -294,7 +294,7 @@ def test_the_filter_cost_table(capsys):
     from evaluation.filter_cost import main
 
     main(["wait", "readme"])
-    lines = capsys.readouterr().out.splitlines()
+    lines = capsys.readouterr().out.strip().splitlines()
     header = [c.strip() for c in lines[0].strip("|").split("|")]
     rows = {r[0]: dict(zip(header, r)) for r in ([c.strip() for c in line.strip("|").split("|")] for line in lines[2:])}
     assert set(rows) == {"wait", "readme example"}
