@@ -80,17 +80,16 @@ def cost_rows(names: Sequence[str] | None = None) -> list[dict[str, Any]]:
 
 
 def timing_rows(names: Sequence[str] | None = None, runs: int = 11) -> list[dict[str, Any]]:
-    """Median times (ms) of ``nlp_time`` per problem: one Ipopt call of the chosen branch, the
-    branch set (all Ipopt calls), and the answer with its initial filtered ``nlp`` solve."""
+    """Median times (ms) of ``nlp_time`` per problem: the Ipopt call that gave the answer (one
+    branch, one start), the branch set (every Ipopt call), and the answer with its initial
+    filtered ``nlp`` solve; the filtered ``nlp`` alone for scale."""
     rows = []
     for p in problems(names):
         solve(p, "nlp_time")  # compile and warm up
         one, branch_set, total, filtered = [], [], [], []
         for _ in range(runs):
             r = solve(p, "nlp_time")
-            chosen = [e["solve_time_s"] for e in r.extras["branch_log"]
-                      if e["branch"] == r.extras["branches"] and e["status"] == "solved"]
-            one.append(min(chosen))
+            one.append(r.extras["branch_solve_time_s"])
             branch_set.append(r.solve_time)
             total.append(r.total_time)
             filtered.append(solve(p, "nlp").total_time)

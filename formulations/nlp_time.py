@@ -68,8 +68,10 @@ objective is returned (each is judged by :func:`evaluation.metrics.clearance`). 
 obstacles the initial plan decides (each obstacle passed if it enters behind that plan,
 yielded otherwise) and one branch is solved; if it has no safe plan, the branch that yields
 everything (the filter's choice) is solved next. ``extras["branches"]`` holds the decision per
-obstacle, ``extras["nlps_solved"]`` the number of Ipopt calls, ``extras["branch_log"]`` what
-happened to every branch and start.
+obstacle, ``extras["start"]`` the initial guess that led to the plan and
+``extras["branch_solve_time_s"]`` its Ipopt call's time, ``extras["nlps_solved"]`` the number of
+Ipopt calls (``Result.solve_time`` is their sum) and ``extras["branch_log"]`` what happened to
+every branch and start.
 
 **Initial guesses** (option ``init``). The problem is non-convex, and its local optima differ
 mainly in *where* the vehicle waits: :math:`-\sum b` does not price time, so a wait costs only
@@ -633,7 +635,7 @@ class TimeWindowNLP(Formulation):
         line = first_stop_line(problem)
 
         log: list[dict[str, Any]] = []
-        best: tuple[Result, tuple[str, ...], Windows] | None = None
+        best: tuple[Result, tuple[str, ...], Windows, str] | None = None
         nlps, iterations, solve_time = 0, 0, 0.0
         for decisions in branches:
             if best is not None and k > max_branching:
@@ -681,7 +683,7 @@ class TimeWindowNLP(Formulation):
                                 "objective": result.objective, "iterations": result.iterations,
                                 "solve_time_s": result.solve_time, "message": result.message})
                     if safe and (best is None or result.objective < best[0].objective):
-                        best = (result, decisions, w)
+                        best = (result, decisions, w, start)
         extras.update(nlps_solved=nlps, iterations_total=iterations, branch_log=log)
         if best is None:
             extras["branches"] = None
@@ -691,9 +693,10 @@ class TimeWindowNLP(Formulation):
             detail = (first.get("message") or first.get("reason")) if first else "no branch to solve"
             return empty(status, f"no safe plan in {len(branches)} branch{'es' if len(branches) != 1 else ''} "
                                  f"({nlps} NLPs): {detail}", solve_time, build)
-        result, decisions, w = best
+        result, decisions, w, start = best
         extras.update(branches=decisions, rest_at_s=None if w.rest_at is None else float(problem.s[w.rest_at]),
-                      stop_at_s=None if w.stop_index is None else float(problem.s[w.stop_index]))
+                      stop_at_s=None if w.stop_index is None else float(problem.s[w.stop_index]), start=start,
+                      branch_solve_time_s=result.solve_time)
         label = "/".join(decisions) if decisions else "no obstacle"
         how = f"best of {nlps} NLPs" if nlps else "the filtered nlp's plan: no window binds, no NLP solved"
         return Result(problem=result.problem, formulation=self.name, solver=spec.name, status=result.status,
