@@ -71,7 +71,7 @@ everything (the filter's choice) is solved next. ``extras["branches"]`` holds th
 obstacle, ``extras["start"]`` the initial guess that led to the plan and
 ``extras["branch_solve_time_s"]`` its Ipopt call's time, ``extras["nlps_solved"]`` the number of
 Ipopt calls (``Result.solve_time`` is their sum) and ``extras["branch_log"]`` what happened to
-every branch and start.
+every branch and start (``"ipopt"``: whether that start was an Ipopt call).
 
 **Initial guesses** (option ``init``). The problem is non-convex, and its local optima differ
 mainly in *where* the vehicle waits: :math:`-\sum b` does not price time, so a wait costs only
@@ -86,11 +86,18 @@ branch is therefore solved from up to two starts, and the better result kept:
 * :func:`wait_profile`: the jerk-filtered road profile with one wait inserted as early as the
   windows allow, which meets the pass windows and most yield windows.
 
+Where the filtered plan is a feasible point of the branch (:func:`window_violation` at most
+1e-9 s, and safe), it is also a candidate as it is, so the branch set is never worse than it
+even if Ipopt ended worse than it started. A filtered plan can fail to be one: it may come
+closer than :math:`d_\beta` to an obstacle it yields to (the verdict asks for a gap >= 0 only,
+this formulation for :math:`d_\beta`), or rest where the branch moves on (then it is a start
+only, moving on from its rest, :func:`repaired_plan`).
+
 A branch without any window (no obstacle constrains it) whose start would be the filtered
 ``nlp``'s plan under an unlowered ceiling is not solved again: that plan is the plain exact
 NLP's optimum and feasible for the branch, hence its optimum (an obstacle-free problem costs
-one filtered ``nlp``). ``init="wait"`` skips the initial solve. Its time is in ``extras["init_time_s"]`` (and in
-``Result.total_time``).
+one filtered ``nlp``). ``init="wait"`` skips the initial solve; otherwise its time is in
+``extras["init_time_s"]`` (and in ``Result.total_time``).
 
 **Standstill.** A segment with both ends at rest takes infinite time, which no window can
 use: each branch has a *horizon*, the last point with a finite arrival time, beyond which the
@@ -448,6 +455,42 @@ def _speed_envelopes(problem: Problem) -> tuple[np.ndarray, np.ndarray]:
     return b_lo, b_hi
 
 
+def _accelerations(problem: Problem, v: np.ndarray) -> np.ndarray:
+    """``a`` of speeds ``v`` from the dynamics, within the limits, ``a_0 = a0``."""
+    a = np.zeros(problem.n)
+    a[:-1] = (v[1:] ** 2 - v[:-1] ** 2) / (2.0 * problem.ds)
+    a = np.clip(a, problem.a_min, problem.a_max)
+    a[0] = problem.a0
+    return a
+
+
+def repaired_plan(problem: Problem, plan: Result, w: Windows) -> tuple[np.ndarray, np.ndarray]:
+    """``(v, a)`` of a filtered plan that rests before the branch's horizon, made to move on.
+
+    The filtered plan stops for good (or waits) where the filter's ceiling says so, e.g. one
+    grid point past :math:`s^*` behind a static obstacle, where the branch keeps moving. Up to
+    that rest the guess is the plan; from there on it is the jerk filter's start from rest
+    under the road limit (0 where ``w`` sets the speed to 0), as in :func:`wait_profile`. A plan
+    that rests nowhere before the horizon is returned as it is.
+    """
+    from problems.jerk_filter import jerk_filter_problem
+
+    h = w.horizon
+    resting = np.flatnonzero(~np.isfinite(plan.t[: h + 1]))
+    if not resting.size:
+        return plan.v, plan.a
+    q = int(resting[0]) - 1  # the plan rests over segment q
+    limit = np.array(problem.v_limit, dtype=float)
+    limit[w.zero_v] = 0.0
+    stopped = limit.copy()
+    stopped[q] = 0.0
+    v = np.array(plan.v, dtype=float)
+    v[q:] = np.minimum(jerk_filter_problem(problem, stopped).v, limit)[q:]
+    a = _accelerations(problem, v)
+    a[:q] = plan.a[:q]
+    return v, a
+
+
 def wait_profile(problem: Problem, w: Windows, dt_max: float) -> tuple[np.ndarray, np.ndarray]:
     r"""``(v, a)``: the initial guess of a branch that no given plan fits: drive, and wait once.
 
@@ -487,11 +530,7 @@ def wait_profile(problem: Problem, w: Windows, dt_max: float) -> tuple[np.ndarra
             k = min(q - 1, max(1, math.ceil(2.0 * wait / dt_max)))
             creep = float(np.sum(ds[q - k: q])) / wait  # k segments of ds_i / creep seconds each
             v[q - k: q + 1] = np.minimum(creep, limit[q - k: q + 1])
-    a = np.zeros(n)
-    a[:-1] = (v[1:] ** 2 - v[:-1] ** 2) / (2.0 * ds)
-    a = np.clip(a, problem.a_min, problem.a_max)
-    a[0] = problem.a0
-    return v, a
+    return v, _accelerations(problem, v)
 
 
 def guess_times(problem: Problem, v: np.ndarray, w: Windows, dt_max: float) -> np.ndarray:
@@ -653,7 +692,7 @@ class TimeWindowNLP(Formulation):
                                          "stop_at_s": None if w.stop_index is None else float(problem.s[w.stop_index])}
                 why = check_windows(w, earliest, latest)
                 if why:
-                    log.append({**entry, "start": None, "status": "dropped", "reason": why})
+                    log.append({**entry, "start": None, "ipopt": False, "status": "dropped", "reason": why})
                     continue
                 starts = [("wait", wait_profile(problem, w, dt_max))]
                 violation = math.inf if plan is None or decisions != fitted else \
@@ -661,7 +700,17 @@ class TimeWindowNLP(Formulation):
                 if violation < math.inf:
                     # without windows the branch is the plain exact NLP: the plan's start suffices
                     starts = [(plan.formulation, (plan.v, plan.a))] + (starts if w.active else [])
-                if not w.active and violation <= 1e-9 and init == "nlp" and plan.status == SOLVED \
+                elif plan is not None and decisions == fitted and plan.status in (SOLVED, UNSAFE) \
+                        and not np.all(np.isfinite(plan.t[: w.horizon + 1])):
+                    # it rests where the branch moves on: start from it, moving on from its rest
+                    starts.insert(0, (f"{plan.formulation} (moving on from its rest)",
+                                      repaired_plan(problem, plan, w)))
+                feasible_plan = violation <= 1e-9 and plan.status == SOLVED and plan.metrics.safe
+                if feasible_plan:
+                    # a feasible point of this branch is a candidate plan itself: an Ipopt run that
+                    # ends worse than it started cannot make the branch worse than the filtered plan
+                    starts.append((f"{plan.formulation} (as it is)", None))
+                if feasible_plan and not w.active and init == "nlp" \
                         and np.array_equal(plan.v_obstacle, problem.v_limit):
                     # the filter lowered nothing: the plan is the plain exact NLP's optimum, and it
                     # is feasible here, so it is this branch's optimum already (no Ipopt call)
@@ -678,7 +727,7 @@ class TimeWindowNLP(Formulation):
                         solve_time += result.solve_time
                     safe = result.status == SOLVED and result.metrics.safe
                     solved_any |= result.status == SOLVED
-                    log.append({**entry, "start": start,
+                    log.append({**entry, "start": start, "ipopt": guess is not None,
                                 "status": UNSAFE if result.status == SOLVED and not safe else result.status,
                                 "objective": result.objective, "iterations": result.iterations,
                                 "solve_time_s": result.solve_time, "message": result.message})
@@ -689,7 +738,7 @@ class TimeWindowNLP(Formulation):
             extras["branches"] = None
             statuses = {e["status"] for e in log}
             status = FAILED if statuses & {FAILED, UNSAFE} else INFEASIBLE
-            first = next((e for e in log if e["status"] in (status, UNSAFE, "dropped")), None)
+            first = next((e for kind in (status, UNSAFE, "dropped") for e in log if e["status"] == kind), None)
             detail = (first.get("message") or first.get("reason")) if first else "no branch to solve"
             return empty(status, f"no safe plan in {len(branches)} branch{'es' if len(branches) != 1 else ''} "
                                  f"({nlps} NLPs): {detail}", solve_time, build)

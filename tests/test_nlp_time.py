@@ -154,7 +154,7 @@ def test_three_obstacles_passing_one_is_possible_but_not_better():
     # passing C is feasible (the vehicle can be at 14 m by t = 4.5 s), but then it must wait for
     # the block mid-road instead of before C: worse by the objective
     assert ("pass", "yield", "pass") in solved and solved[("pass", "yield", "pass")] > r.objective
-    assert r.extras["nlps_solved"] == sum(e["status"] != "dropped" for e in r.extras["branch_log"])
+    assert r.extras["nlps_solved"] == sum(e["ipopt"] for e in r.extras["branch_log"])
 
 
 def test_beyond_max_branching_the_initial_plan_decides():
@@ -273,14 +273,19 @@ def test_init_options_start_from_the_lp_or_from_nothing():
     for r in (lp_start, no_start):
         assert_safe_and_exact(r)
     assert lp_start.extras["init_plan"] == "lp" and "init_plan" not in no_start.extras
-    assert {e["start"] for e in lp_start.extras["branch_log"] if e["status"] == "solved"} == {"lp", "wait"}
+    assert {e["start"] for e in lp_start.extras["branch_log"] if e["ipopt"]} == {"lp", "wait"}
     assert lp_start.total_time > lp_start.solve_time  # the LP's time is part of the answer
 
 
 def test_solver_failure_is_a_status_not_an_exception():
-    r = solve(README, "nlp_time", solver_options={"ipopt": {"max_iter": 2}})
+    r = solve(README, "nlp_time", init="wait", solver_options={"ipopt": {"max_iter": 2}})
     assert r.status == "failed" and "no safe plan" in r.message and "Maximum_Iterations" in r.message
     assert r.extras["branches"] is None and r.extras["nlps_solved"] >= 1
+    # with the filtered plan, a feasible point of its branch, that plan is the answer
+    kept = solve(README, "nlp_time", solver_options={"ipopt": {"max_iter": 2}})
+    filtered = solve(README, "nlp")
+    assert kept.status == "solved" and kept.extras["start"] == "nlp (as it is)"
+    assert kept.objective == filtered.objective and np.array_equal(kept.v, filtered.v)
 
 
 def test_a_problem_that_cannot_brake_in_time_is_infeasible_without_a_solve():
