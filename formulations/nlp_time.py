@@ -37,8 +37,13 @@ the ego's arrival time at :math:`s`:
   it costs: on a braking segment the tangent row asks for
   about :math:`\Delta s_i (v_i - v_{i+1})/(v_i + v_{i+1})` metres more than needed (none at a
   steady speed, about 1 mm braking at 1 m/s^2 from 2 m/s on a 0.1 m grid), and a segment that
-  contains :math:`s^*` or :math:`s_{out} - d_\beta` sees the obstacle's line extended over the
-  rest of that segment (nothing when those points are on the grid).
+  contains :math:`s^*` sees the obstacle's line extended back to its start (nothing when
+  :math:`s^*` is on the grid). Where the window ends inside a segment,
+  :math:`s_e < s_{out} - d_\beta < s_{e+1}`, it ends there exactly: :math:`t_{e+1} \ge t_{out}`,
+  the tangent row over :math:`[s_e, s_{out} - d_\beta]` only, and the interpolation row
+  :math:`t_e + (1 - \sqrt{1 - \theta})(t_{e+1} - t_e) \ge t_{out}` (a segment covers its first
+  fraction :math:`\theta` of length in at least :math:`1 - \sqrt{1-\theta}` of its time, the pass
+  row's bound read backwards), so that :math:`T(s_{out} - d_\beta) \ge t_{out}`.
 * yield, static obstacle: :math:`s_{ego}(t) \le s^*` on the window, i.e. :math:`T(s^*) \ge
   t_{out}`: the bound :math:`t_m \ge t_{out}` at the last grid point :math:`s_m \le s^*` (exact
   when :math:`s^*` is on the grid, otherwise up to one segment early). The vehicle arrives there
@@ -164,8 +169,9 @@ class CompiledTimeNLP:
       :math:`\sigma_i = 0` the exact segment time, with :math:`r_i = 0`, :math:`\sigma_i = 1` a segment
       at rest (its time frozen at 0 and the row still regular: its gradient in ``t`` is 1);
     * step :math:`t_{i+1} - t_i \in [0, \Delta t_{\max}]`;
-    * tangent :math:`v_i (c_i - t_i) \le \Delta s_i` (free where no yield window needs it);
-    * pass :math:`t_i + \mu_i (t_{i+1} - t_i) \le u_i` (free where no pass window needs it).
+    * tangent :math:`v_i (c_i - t_i) \le \ell_i` (free where no yield window needs it);
+    * interpolation :math:`l_i \le t_i + \mu_i (t_{i+1} - t_i) \le u_i` (a pass, or the end of a
+      yield window inside the segment; free where neither is).
 
     Every branch of every problem with ``n`` points is a new set of numbers for this one
     program: window bounds are bounds on ``t``, and unused rows get infinite bounds.
@@ -202,10 +208,13 @@ class Windows:
     ----------
     lb_t, ub_t : ndarray, shape (N,)
         Bounds on the arrival times (``t_0 = 0``).
-    tangent : ndarray, shape (N-1,)
-        :math:`c_i` of the tangent rows, ``-inf`` where a segment has none.
-    pass_mu, pass_u : ndarray, shape (N-1,)
-        :math:`\mu_i` and the bound :math:`u_i` of the pass rows (``u_i = inf``: none).
+    tangent, tangent_len : ndarray, shape (N-1,)
+        :math:`c_i` and :math:`\ell_i` of the tangent rows :math:`v_i (c_i - t_i) \le \ell_i`
+        (``c_i = -inf``: none; :math:`\ell_i = \Delta s_i` but where a window ends inside segment i).
+    pass_mu, pass_l, pass_u : ndarray, shape (N-1,)
+        :math:`\mu_i` and the bounds of the interpolation rows
+        :math:`l_i \le t_i + \mu_i (t_{i+1} - t_i) \le u_i`: ``u`` for a pass, ``l`` for the end of a
+        yield window inside the segment (``-inf``/``inf``: none).
     horizon : int
         The last point with a finite arrival time: the plan rests over segment ``horizon``
         (``N - 1``: it never rests). Every segment from there on has its time row frozen
@@ -224,7 +233,9 @@ class Windows:
     lb_t: np.ndarray
     ub_t: np.ndarray
     tangent: np.ndarray
+    tangent_len: np.ndarray
     pass_mu: np.ndarray
+    pass_l: np.ndarray
     pass_u: np.ndarray
     horizon: int
     zero_v: np.ndarray
@@ -235,7 +246,8 @@ class Windows:
     @property
     def active(self) -> bool:
         """Whether any window constrains the arrival times (else the branch is the plain NLP)."""
-        return bool(np.any(self.lb_t > 0) or np.any(np.isfinite(self.tangent)) or np.any(np.isfinite(self.pass_u)))
+        return bool(np.any(self.lb_t > 0) or np.any(np.isfinite(self.tangent)) or np.any(np.isfinite(self.pass_u))
+                    or np.any(np.isfinite(self.pass_l)))
 
     @property
     def frozen(self) -> np.ndarray:
@@ -303,11 +315,14 @@ def branch_windows(problem: Problem, decisions: tuple[str, ...], stops: frozense
     ub_t = np.full(n, np.inf)
     ub_t[0] = 0.0
     tangent = np.full(n - 1, -np.inf)
-    mu = np.zeros(n - 1)
+    tangent_len = ds.copy()
+    mu = np.full(n - 1, np.nan)  # nan: the segment's interpolation row is unused so far
+    lo = np.full(n - 1, -np.inf)
     u = np.full(n - 1, np.inf)
     d_beta = problem.d_beta
-    for k, (obs, decision) in enumerate(zip(problem.obstacles, decisions)):
-        label = f"obstacle {k}"
+    order = sorted(range(len(decisions)), key=lambda j: decisions[j] != PASS)  # passes claim their rows first
+    for k in order:
+        obs, decision, label = problem.obstacles[k], decisions[k], f"obstacle {k}"
         if decision == PASS:
             s_p = obs.s_in + PASS_MARGIN
             if s_p <= s[0]:
@@ -319,8 +334,8 @@ def branch_windows(problem: Problem, decisions: tuple[str, ...], stops: frozense
             if i >= horizon:
                 reasons.append(f"{label}: the plan rests at s = {s[horizon]:g} m, before s_in = {obs.s_in:g} m")
                 continue
-            theta = (s_p - s[i]) / ds[i]
-            mu[i] = max(mu[i], math.sqrt(min(max(theta, 0.0), 1.0)))
+            # T(s_p) <= t_i + sqrt(theta) (t_{i+1} - t_i): merged, the larger weight and the earlier time
+            mu[i] = np.fmax(mu[i], math.sqrt(min(max((s_p - s[i]) / ds[i], 0.0), 1.0)))
             u[i] = min(u[i], obs.t_in)
         elif decision == YIELD:
             s_star = obs.s_in - d_beta
@@ -341,14 +356,28 @@ def branch_windows(problem: Problem, decisions: tuple[str, ...], stops: frozense
             if not pts.size:
                 continue
             lam = obs.t_in + (s - s_star) / obs.v  # the obstacle's line (minus d_beta), extended
+            # the window ends inside segment e: T >= Lambda on [s_e, s_end] and T(s_end) >= t_out
+            # (then T >= t_out beyond), instead of the line extended to s_{e+1}
+            e = int(segs[-1]) if segs.size else -1
+            theta = (s_end - s[e]) / ds[e] if e >= 0 else 1.0
+            exact_end = e >= 0 and s[e + 1] > s_end + S_TOL and not np.isfinite(u[e])
+            if exact_end:
+                lam[e + 1] = obs.t_out
             lb_t[pts] = np.maximum(lb_t[pts], lam[pts])
             tangent[segs] = np.maximum(tangent[segs], lam[segs + 1])
+            if exact_end:
+                # T(s_end) >= t_e + (1 - sqrt(1 - theta)) (t_{e+1} - t_e) for every constant
+                # acceleration: merged, the smaller weight and the later time; the tangent row
+                # then stops at s_end
+                mu[e] = np.fmin(mu[e], 1.0 - math.sqrt(1.0 - theta))
+                lo[e] = max(lo[e], obs.t_out)
+                tangent_len[e] = min(tangent_len[e], s_end - s[e])
         else:
             raise UnknownNameError(f"decision {decision!r} for obstacle {k} is unknown: choose 'pass' or 'yield'")
     if lb_t[0] > 0.0:
         reasons.append(f"a yield window needs the vehicle at s = {s[0]:g} m later than t = 0")
-    return Windows(lb_t, ub_t, tangent, mu, u, horizon, np.array(sorted(set(zero_v)), dtype=int), stop_index,
-                   rest_at, reasons)
+    return Windows(lb_t, ub_t, tangent, tangent_len, np.nan_to_num(mu, nan=0.0), lo, u, horizon,
+                   np.array(sorted(set(zero_v)), dtype=int), stop_index, rest_at, reasons)
 
 
 def arrival_envelopes(problem: Problem, dt_max: float) -> tuple[np.ndarray, np.ndarray]:
@@ -422,14 +451,14 @@ def window_violation(problem: Problem, w: Windows, v: np.ndarray, t: np.ndarray,
     active = np.isfinite(w.tangent[seg])
     if active.any():
         k = seg[active]
-        with np.errstate(divide="ignore"):  # the tangent row in time: t_k + ds/v_k >= c_k
-            reach = np.where(v[k] > 0, tt[k] + problem.ds[k] / np.where(v[k] > 0, v[k], 1.0), np.inf)
+        with np.errstate(divide="ignore"):  # the tangent row in time: t_k + len_k / v_k >= c_k
+            reach = np.where(v[k] > 0, tt[k] + w.tangent_len[k] / np.where(v[k] > 0, v[k], 1.0), np.inf)
         worst = max(worst, float(np.max(np.maximum(w.tangent[k] - reach, 0.0))))
-    active = np.isfinite(w.pass_u[seg])
+    active = np.isfinite(w.pass_u[seg]) | np.isfinite(w.pass_l[seg])
     if active.any():
         k = seg[active]
-        lhs = tt[k] + w.pass_mu[k] * (tt[k + 1] - tt[k])
-        worst = max(worst, float(np.max(np.maximum(lhs - w.pass_u[k], 0.0))))
+        row = tt[k] + w.pass_mu[k] * (tt[k + 1] - tt[k])
+        worst = max(worst, float(np.max(np.maximum(np.maximum(row - w.pass_u[k], w.pass_l[k] - row), 0.0))))
     return worst
 
 
@@ -606,9 +635,9 @@ class TimeWindowNLP(Formulation):
         ubx = np.concatenate([ubx, w.ub_t])
         m = n - 1
         free = np.full(m, -np.inf)
-        lbg = np.concatenate([lbg, np.zeros(m), np.zeros(m), free, free])
+        lbg = np.concatenate([lbg, np.zeros(m), np.zeros(m), free, w.pass_l])
         ubg = np.concatenate([ubg, np.zeros(m), np.full(m, dt_max),
-                              np.where(np.isfinite(w.tangent), problem.ds, np.inf), w.pass_u])
+                              np.where(np.isfinite(w.tangent), w.tangent_len, np.inf), w.pass_u])
         x0 = np.clip(x0, lbx, ubx)
         t0 = time.perf_counter()
         try:

@@ -167,6 +167,39 @@ def test_beyond_max_branching_the_initial_plan_decides():
     assert {e["branch"] for e in r.extras["branch_log"]} == {r.extras["branches"]}  # one branch, no search
 
 
+def random_road(*obstacles, ds, points, v_max, v0, a0, v_terminal=None):
+    return Problem.uniform(ds, points, v_max=v_max, a_min=-1.0, a_max=1.0, j_min=-0.8, j_max=0.8, v0=v0, a0=a0,
+                           obstacles=obstacles, v_terminal=v_terminal, name="random")
+
+
+def test_a_window_that_ends_inside_a_segment_ends_there_exactly():
+    # (from a random sweep) a slow car whose window ends at s_out - d_beta = 7.54 m, inside
+    # [7.488, 7.68]: extending its line to 7.68 m asked the filtered plan, which keeps d_beta,
+    # for 0.2 s more there; ended exactly, that plan is a feasible point of its branch again
+    p = random_road(Obstacle(7.9, 0.95, 2.75, 0.356), Obstacle(32.1, 1.2, 6.47, 1.58), ds=0.192, points=190,
+                    v_max=5.93, v0=2.03, a0=-0.3)
+    r, filtered = solve(p, "nlp_time"), solve(p, "nlp")
+    assert_safe_and_exact(r)
+    decisions = nt.decisions_of(p, filtered)
+    assert decisions == ("yield", "yield") and min(c.min_gap_m for c in filtered.metrics.clearances) >= p.d_beta
+    w = nt.branch_windows(p, decisions)
+    e = int(np.flatnonzero(np.isfinite(w.pass_l))[0])
+    assert p.s[e] < 7.5408 < p.s[e + 1] and w.lb_t[e + 1] == pytest.approx(2.75)
+    assert nt.window_violation(p, w, filtered.v, filtered.t, 10.0) <= 1e-9
+    assert r.objective <= filtered.objective + 1e-8 * abs(filtered.objective)
+
+
+def test_a_filtered_plan_closer_than_d_beta_is_not_a_branch_and_can_be_better():
+    # (from a random sweep) the filtered plan passes the verdict (gap 0.15 m >= 0) but not
+    # d_beta, which nlp_time keeps: the premise of "never worse" does not hold, nor the claim
+    p = random_road(Obstacle(8.76, 3.65, 6.51, 0.0), ds=0.109, points=102, v_max=2.9, v0=1.61, a0=0.08,
+                    v_terminal=0.0)
+    r, filtered = solve(p, "nlp_time"), solve(p, "nlp")
+    assert_safe_and_exact(r)
+    assert filtered.status == "solved" and 0 < filtered.metrics.clearances[0].min_gap_m < 0.2
+    assert r.objective > filtered.objective
+
+
 def test_a_wait_too_long_to_creep_ends_in_a_stop_behind_a_static_obstacle(scenarios):
     p = scenarios["stop"].replace(obstacles=(Obstacle(s_in=15.0, t_in=3.0, t_out=5000.0, v=0.0),))
     r = solve(p, "nlp_time")
@@ -187,16 +220,21 @@ def test_yield_keeps_the_following_distance_on_a_coarse_grid_too():
 
 
 # ------------------------------------------------------------------ the windows' mathematics
-def test_a_segment_covers_its_first_theta_of_length_in_at_most_sqrt_theta_of_its_time():
+def test_a_segment_covers_its_first_theta_of_length_in_sqrt_bounded_time():
+    def fraction(theta, v0, v1):  # time to theta * ds over the segment's time, constant acceleration
+        v_mid = np.sqrt((1 - theta) * v0**2 + theta * v1**2)  # v^2 is linear in s
+        return theta * (v0 + v1) / (v0 + v_mid)
+
     rng = np.random.default_rng(7)
     theta = rng.uniform(0.0, 1.0, 20000)
     v0, v1 = rng.uniform(0.0, 5.0, (2, 20000))
-    v1[:50] = rng.uniform(0.1, 5.0, 50)
-    v0[:50] = 0.0  # from rest: the bound is attained
-    v_mid = np.sqrt((1 - theta) * v0**2 + theta * v1**2)  # constant acceleration: v^2 linear in s
-    fraction = theta * (v0 + v1) / (v0 + v_mid)  # time to theta*ds over the segment's time
-    assert np.all(fraction <= np.sqrt(theta) + 1e-12)
-    np.testing.assert_allclose(fraction[:50], np.sqrt(theta[:50]), rtol=1e-12)
+    f = fraction(theta, v0, v1)
+    assert np.all(f <= np.sqrt(theta) + 1e-12)  # the pass row
+    assert np.all(f >= 1 - np.sqrt(1 - theta) - 1e-12)  # the end of a yield window
+    # both bounds are attained: from rest, and braking to rest
+    from_rest, to_rest = fraction(theta, 0.0, v1 + 0.1), fraction(theta, v0 + 0.1, 0.0)
+    np.testing.assert_allclose(from_rest, np.sqrt(theta), rtol=1e-12)
+    np.testing.assert_allclose(to_rest, 1 - np.sqrt(1 - theta), rtol=1e-9, atol=1e-15)
 
 
 def test_grid_bounds_and_the_tangent_row_keep_a_yield_window_between_grid_points():
