@@ -55,7 +55,7 @@ the ego's arrival time at :math:`s`:
   from :math:`s_m` to the end of the path, the plan ends in a stop there
   (``extras["stop_at_s"]``) and every later arrival time is infinite.
 * pass: the vehicle is beyond :math:`s_{in}` (by :data:`PASS_MARGIN`) when the obstacle enters:
-  :math:`T(s_p) \le t_{in}`, :math:`s_p = s_{in} + 10^{-6}` m, with :math:`s_p \in [s_k, s_{k+1})`
+  :math:`T(s_p) \le t_{in}`, :math:`s_p = s_{in} + 10^{-5}` m, with :math:`s_p \in [s_k, s_{k+1})`
   posed as :math:`t_k + \sqrt{\theta}\,(t_{k+1} - t_k) \le t_{in}`, :math:`\theta = (s_p - s_k)/\Delta s_k`.
   The fraction of a segment's time spent on its first :math:`\theta` of length,
   :math:`\theta (v_k + v_{k+1}) / (v_k + v(s_p))`, is at most :math:`\sqrt\theta` for every
@@ -72,7 +72,10 @@ by Ipopt with the same compiled NLP (only numbers change), and the best *safe* p
 objective is returned (each is judged by :func:`evaluation.metrics.clearance`). Beyond that many
 obstacles the initial plan decides (each obstacle passed if it enters behind that plan,
 yielded otherwise) and one branch is solved; if it has no safe plan, the branch that yields
-everything (the filter's choice) is solved next. ``extras["branches"]`` holds the decision per
+everything (the filter's choice) is solved next. If no branch has a safe plan that keeps
+:math:`d_\beta` (an obstacle cutting in closer than that, which the safety verdict still allows
+the filtered plans), the search is repeated with yields that keep :data:`MIN_YIELD_GAP` only;
+``extras["yield_margin_m"]`` says which. ``extras["branches"]`` holds the decision per
 obstacle, ``extras["start"]`` the initial guess that led to the plan and
 ``extras["branch_solve_time_s"]`` its Ipopt call's time, ``extras["nlps_solved"]`` the number of
 Ipopt calls (``Result.solve_time`` is their sum) and ``extras["branch_log"]`` what happened to
@@ -143,7 +146,11 @@ PASS, YIELD = "pass", "yield"
 MAX_BRANCHING = 4
 #: How far beyond ``s_in`` (m) a passing plan must be when the obstacle enters: the safety
 #: verdict counts an obstacle entering within ``GAP_TOL`` (1e-9 m) behind the vehicle as ahead.
-PASS_MARGIN = 1e-6
+PASS_MARGIN = 1e-5
+#: The gap (m) yields keep when no branch can keep ``d_beta`` (an obstacle cutting in within
+#: ``d_beta`` of the vehicle): the safety verdict's 0, plus room for the round-off of summed
+#: segment times (up to ~2e-7 m measured).
+MIN_YIELD_GAP = 1e-5
 #: Tolerance (m) when a window's end is compared with grid points (``s_i = i ds`` rounds).
 S_TOL = 1e-9
 #: Ipopt options of this formulation over jerkplan's defaults (user ``solver_options`` win): the
@@ -277,31 +284,33 @@ def first_stop_line(problem: Problem) -> int | None:
     return int(lines[0]) if lines.size else None
 
 
-def _static_stop_index(problem: Problem, obstacle: Obstacle) -> int:
-    """The last grid point at or behind ``s_in - d_beta`` (-1 if the path starts beyond it)."""
-    return int(np.searchsorted(problem.s, obstacle.s_in - problem.d_beta + S_TOL, side="right")) - 1
+def _static_stop_index(problem: Problem, obstacle: Obstacle, margin: float) -> int:
+    """The last grid point at or behind ``s_in - margin`` (-1 if the path starts beyond it)."""
+    return int(np.searchsorted(problem.s, obstacle.s_in - margin + S_TOL, side="right")) - 1
 
 
 def branch_windows(problem: Problem, decisions: tuple[str, ...], stops: frozenset[int] = frozenset(),
-                   rest_at: int | None = None) -> Windows:
+                   rest_at: int | None = None, margin: float | None = None) -> Windows:
     """The time windows of one branch: ``decisions[k]`` is ``"pass"`` or ``"yield"`` for obstacle ``k``.
 
     ``stops`` holds the static obstacles whose yield ends the plan in a stop (instead of a late
     arrival at ``s_in - d_beta``); ``rest_at`` a stop line (:func:`first_stop_line`) where the
-    plan rests (speed 0 at the next point too) instead of touching and going. Contradictions
+    plan rests (speed 0 at the next point too) instead of touching and going; ``margin`` the gap
+    a yield keeps (default ``problem.d_beta``, written :math:`d_\beta` above). Contradictions
     found on the way are in ``Windows.reasons``.
     """
+    d_beta = problem.d_beta if margin is None else float(margin)
     s, ds, n = problem.s, problem.ds, problem.n
     horizon = first_forced_rest(problem)
     zero_v: list[int] = []
     reasons: list[str] = []
     stop_index = None
     for k in stops:
-        m = _static_stop_index(problem, problem.obstacles[k])
+        m = _static_stop_index(problem, problem.obstacles[k], d_beta)
         stop_index = m if stop_index is None else min(stop_index, m)
     if stop_index is not None:
         if stop_index < 1:
-            reasons.append("the path starts within d_beta of a static obstacle: no stop behind it")
+            reasons.append(f"the path starts within {d_beta:g} m of a static obstacle: no stop behind it")
             stop_index = max(stop_index, 1)
         if stop_index < horizon:
             horizon = stop_index
@@ -319,7 +328,6 @@ def branch_windows(problem: Problem, decisions: tuple[str, ...], stops: frozense
     mu = np.full(n - 1, np.nan)  # nan: the segment's interpolation row is unused so far
     lo = np.full(n - 1, -np.inf)
     u = np.full(n - 1, np.inf)
-    d_beta = problem.d_beta
     order = sorted(range(len(decisions)), key=lambda j: decisions[j] != PASS)  # passes claim their rows first
     for k in order:
         obs, decision, label = problem.obstacles[k], decisions[k], f"obstacle {k}"
@@ -342,9 +350,9 @@ def branch_windows(problem: Problem, decisions: tuple[str, ...], stops: frozense
             if obs.v == 0.0:
                 if k in stops:
                     continue  # the stop keeps the vehicle behind s* for good
-                m = _static_stop_index(problem, obs)
+                m = _static_stop_index(problem, obs, d_beta)
                 if m < 0:
-                    reasons.append(f"{label}: the path starts within d_beta = {d_beta:g} m of it")
+                    reasons.append(f"{label}: the path starts within {d_beta:g} m of it")
                 elif m < horizon:  # (from the horizon on the plan rests: never beyond s* in finite time)
                     lb_t[m] = max(lb_t[m], obs.t_out)
                 continue
@@ -661,52 +669,19 @@ class TimeWindowNLP(Formulation):
                            iterations=stats.get("iter_count"), build_time=0.0, solve_time=solve_time,
                            v_ceiling=problem.v_limit, v_obstacle=problem.v_limit, extras={})
 
-    # ------------------------------------------------------------------ all branches
-    def _solve(self, problem: Problem, spec: SolverSpec, solver_options: Mapping[str, Any] | None,
-               options: dict[str, Any], obstacle: ObstacleFilterResult | None) -> Result:
-        init, dt_max, max_branching = self._validate(options)
-        n, k = problem.n, len(problem.obstacles)
-        extras: dict[str, Any] = {"filter_time_s": 0.0, "objective_kind": options["objective"], "dt_max": dt_max,
-                                  "init": init}
-        nan = np.full(n, np.nan)
-
-        def empty(status: str, message: str, solve_time: float = 0.0, build: float = 0.0) -> Result:
-            return make_result(problem, self.name, spec.name, status, message, nan, nan, objective=float("nan"),
-                               iterations=None, build_time=build, solve_time=solve_time,
-                               v_ceiling=problem.v_limit, v_obstacle=problem.v_limit, extras=extras)
-
-        feasible, diagnosis = braking_check(problem, problem.v_limit, jerk=True)
-        if not feasible:
-            extras.update(branches=None, nlps_solved=0, branch_log=[])
-            return empty(INFEASIBLE, f"pre-check: {diagnosis}")
-        plan = None
-        if init != "wait" or k > max_branching:  # the beyond-max_branching heuristic needs a plan
-            plan = FORMULATIONS["nlp" if init == "nlp" else "lp"].solve(
-                problem, objective=options["objective"], a_end=options["a_end"],
-                obstacle_model=options["obstacle_model"])
-            extras.update(init_plan=plan.formulation, init_status=plan.status, init_objective=plan.objective,
-                          init_time_s=plan.total_time)
-        fitted = decisions_of(problem, plan) if plan is not None else None
-        if k <= max_branching:
-            branches = list(itertools.product((PASS, YIELD), repeat=k))
-            if fitted in branches:  # the initial plan's branch first
-                branches.remove(fitted)
-                branches.insert(0, fitted)
-        else:  # the initial plan decides; yielding everything (the filter's choice) is the fallback
-            everything = tuple(YIELD for _ in range(k))
-            branches = list(dict.fromkeys([fitted or everything, everything]))
-            extras["heuristic"] = (f"{k} obstacles > max_branching = {max_branching}: each obstacle passed if it "
-                                   f"enters behind the {plan.formulation} plan, else yielded (then all yielded if "
-                                   f"that branch has no safe plan)")
-        program, build = self.compiled(n, spec, solver_options)
-        earliest, latest = arrival_envelopes(problem, dt_max)
-        line = first_stop_line(problem)
-
+    # ------------------------------------------------------------------ the branch search
+    def _search(self, problem: Problem, program: CompiledTimeNLP, spec: SolverSpec, options: dict[str, Any],
+                dt_max: float, init: str, plan: Result | None, fitted: tuple[str, ...] | None,
+                branches: list[tuple[str, ...]], envelopes: tuple[np.ndarray, np.ndarray], line: int | None,
+                heuristic: bool, margin: float) -> tuple:
+        """Every branch, variant and start with yields that keep ``margin``: ``(best, log, nlps,
+        iterations, solve_time)``, ``best = (result, decisions, windows, start)`` or ``None``."""
+        earliest, latest = envelopes
         log: list[dict[str, Any]] = []
         best: tuple[Result, tuple[str, ...], Windows, str] | None = None
         nlps, iterations, solve_time = 0, 0, 0.0
         for decisions in branches:
-            if best is not None and k > max_branching:
+            if best is not None and heuristic:
                 break  # the heuristic's fallback is only for a first branch without a safe plan
             statics = frozenset(j for j, (o, d) in enumerate(zip(problem.obstacles, decisions))
                                 if d == YIELD and o.v == 0)
@@ -715,10 +690,11 @@ class TimeWindowNLP(Formulation):
             for variant in variants + ([Variant(stops=statics)] if statics else []):
                 if variant.stops and solved_any:
                     break  # the stop behind a static obstacle is the fallback of a late arrival
-                w = branch_windows(problem, decisions, variant.stops, variant.rest_at)
-                entry: dict[str, Any] = {"branch": decisions, "rest_at_s": None if w.rest_at is None
-                                         else float(problem.s[w.rest_at]),
-                                         "stop_at_s": None if w.stop_index is None else float(problem.s[w.stop_index])}
+                w = branch_windows(problem, decisions, variant.stops, variant.rest_at, margin)
+                entry: dict[str, Any] = {
+                    "branch": decisions, "margin_m": margin,
+                    "rest_at_s": None if w.rest_at is None else float(problem.s[w.rest_at]),
+                    "stop_at_s": None if w.stop_index is None else float(problem.s[w.stop_index])}
                 why = check_windows(w, earliest, latest)
                 if why:
                     log.append({**entry, "start": None, "ipopt": False, "status": "dropped", "reason": why})
@@ -762,6 +738,60 @@ class TimeWindowNLP(Formulation):
                                 "solve_time_s": result.solve_time, "message": result.message})
                     if safe and (best is None or result.objective < best[0].objective):
                         best = (result, decisions, w, start)
+        return best, log, nlps, iterations, solve_time
+
+    # ------------------------------------------------------------------ all branches
+    def _solve(self, problem: Problem, spec: SolverSpec, solver_options: Mapping[str, Any] | None,
+               options: dict[str, Any], obstacle: ObstacleFilterResult | None) -> Result:
+        init, dt_max, max_branching = self._validate(options)
+        n, k = problem.n, len(problem.obstacles)
+        extras: dict[str, Any] = {"filter_time_s": 0.0, "objective_kind": options["objective"], "dt_max": dt_max,
+                                  "init": init}
+        nan = np.full(n, np.nan)
+
+        def empty(status: str, message: str, solve_time: float = 0.0, build: float = 0.0) -> Result:
+            return make_result(problem, self.name, spec.name, status, message, nan, nan, objective=float("nan"),
+                               iterations=None, build_time=build, solve_time=solve_time,
+                               v_ceiling=problem.v_limit, v_obstacle=problem.v_limit, extras=extras)
+
+        feasible, diagnosis = braking_check(problem, problem.v_limit, jerk=True)
+        if not feasible:
+            extras.update(branches=None, nlps_solved=0, branch_log=[])
+            return empty(INFEASIBLE, f"pre-check: {diagnosis}")
+        plan = None
+        if init != "wait" or k > max_branching:  # the beyond-max_branching heuristic needs a plan
+            plan = FORMULATIONS["nlp" if init == "nlp" else "lp"].solve(
+                problem, objective=options["objective"], a_end=options["a_end"],
+                obstacle_model=options["obstacle_model"])
+            extras.update(init_plan=plan.formulation, init_status=plan.status, init_objective=plan.objective,
+                          init_time_s=plan.total_time)
+        fitted = decisions_of(problem, plan) if plan is not None else None
+        if k <= max_branching:
+            branches = list(itertools.product((PASS, YIELD), repeat=k))
+            if fitted in branches:  # the initial plan's branch first
+                branches.remove(fitted)
+                branches.insert(0, fitted)
+        else:  # the initial plan decides; yielding everything (the filter's choice) is the fallback
+            everything = tuple(YIELD for _ in range(k))
+            branches = list(dict.fromkeys([fitted or everything, everything]))
+            extras["heuristic"] = (f"{k} obstacles > max_branching = {max_branching}: each obstacle passed if it "
+                                   f"enters behind the {plan.formulation} plan, else yielded (then all yielded if "
+                                   f"that branch has no safe plan)")
+        program, build = self.compiled(n, spec, solver_options)
+        earliest, latest = arrival_envelopes(problem, dt_max)
+        line = first_stop_line(problem)
+
+        search = dict(problem=problem, program=program, spec=spec, options=options, dt_max=dt_max, init=init,
+                      plan=plan, fitted=fitted, branches=branches, envelopes=(earliest, latest), line=line,
+                      heuristic=k > max_branching)
+        best, log, nlps, iterations, solve_time = self._search(**search, margin=problem.d_beta)
+        margin = problem.d_beta
+        if best is None:  # no branch keeps d_beta: yield with the verdict's gap (plus round-off) instead
+            margin = MIN_YIELD_GAP
+            best, more, nlps2, iterations2, solve_time2 = self._search(**search, margin=margin)
+            log, nlps, iterations, solve_time = log + more, nlps + nlps2, iterations + iterations2, \
+                solve_time + solve_time2
+        extras["yield_margin_m"] = margin
         extras.update(nlps_solved=nlps, iterations_total=iterations, branch_log=log)
         if best is None:
             extras["branches"] = None
@@ -776,7 +806,10 @@ class TimeWindowNLP(Formulation):
                       stop_at_s=None if w.stop_index is None else float(problem.s[w.stop_index]), start=start,
                       branch_solve_time_s=result.solve_time)
         label = "/".join(decisions) if decisions else "no obstacle"
-        how = f"best of {nlps} NLPs" if nlps else "the filtered nlp's plan: no window binds, no NLP solved"
+        how = f"from the start '{start}', best of {nlps} NLPs" if nlps else \
+            "the filtered nlp's plan: no window binds, no NLP solved"
+        if margin < problem.d_beta:
+            how += f"; no branch keeps d_beta = {problem.d_beta:g} m, the yields keep {margin:g} m"
         return Result(problem=result.problem, formulation=self.name, solver=spec.name, status=result.status,
                       message=f"{result.message} (branch {label}, {how})",
                       profile=result.profile, metrics=result.metrics, objective=result.objective,

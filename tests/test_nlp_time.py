@@ -51,6 +51,7 @@ def assert_safe_and_exact(r):
     assert m.max_v_violation <= TOL and m.max_a_violation <= TOL and m.max_jerk_violation <= TOL, r.message
     assert m.max_dynamics_residual <= TOL
     d_beta = r.problem.d_beta
+    assert r.extras["yield_margin_m"] == d_beta  # (the fallback to a smaller gap has its own test)
     for c, decision in zip(m.clearances, r.extras["branches"]):
         assert c.safe
         if c.ahead:
@@ -198,6 +199,19 @@ def test_a_filtered_plan_closer_than_d_beta_is_not_a_branch_and_can_be_better():
     assert_safe_and_exact(r)
     assert filtered.status == "solved" and 0 < filtered.metrics.clearances[0].min_gap_m < 0.2
     assert r.objective > filtered.objective
+
+
+def test_when_no_branch_can_keep_d_beta_the_yields_keep_the_verdicts_gap():
+    # (from a random sweep) two cars cut in 0.8 and 1.15 m ahead within 0.8 s: no plan stays
+    # d_beta = 1 m behind them, nor passes them; the filtered plan is safe (gap >= 0) anyway
+    p = random_road(Obstacle(0.8, 0.075, 7.06, 1.42), Obstacle(1.15, 0.72, 5.25, 2.44), ds=0.065, points=60,
+                    v_max=3.95, v0=0.57, a0=-0.27, v_terminal=0.0)
+    r, filtered = solve(p, "nlp_time"), solve(p, "nlp")
+    assert r.extras["yield_margin_m"] == nt.MIN_YIELD_GAP
+    assert r.status == "solved" and r.metrics.safe and "no branch keeps d_beta" in r.message
+    assert all(e["status"] == "dropped" for e in r.extras["branch_log"] if e["margin_m"] == p.d_beta)
+    assert min(c.min_gap_m for c in r.metrics.clearances) >= nt.MIN_YIELD_GAP - GAP_TOL
+    assert r.objective <= filtered.objective + 1e-8 * abs(filtered.objective)
 
 
 def test_a_wait_too_long_to_creep_ends_in_a_stop_behind_a_static_obstacle(scenarios):
