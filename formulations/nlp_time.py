@@ -37,8 +37,13 @@ the ego's arrival time at :math:`s`:
   it costs: on a braking segment the tangent row asks for
   about :math:`\Delta s_i (v_i - v_{i+1})/(v_i + v_{i+1})` metres more than needed (none at a
   steady speed, about 1 mm braking at 1 m/s^2 from 2 m/s on a 0.1 m grid), and a segment that
-  contains :math:`s^*` or :math:`s_{out} - d_\beta` sees the obstacle's line extended over the
-  rest of that segment (nothing when those points are on the grid).
+  contains :math:`s^*` sees the obstacle's line extended back to its start (nothing when
+  :math:`s^*` is on the grid). Where the window ends inside a segment,
+  :math:`s_e < s_{out} - d_\beta < s_{e+1}`, it ends there exactly: :math:`t_{e+1} \ge t_{out}`,
+  the tangent row over :math:`[s_e, s_{out} - d_\beta]` only, and the interpolation row
+  :math:`t_e + (1 - \sqrt{1 - \theta})(t_{e+1} - t_e) \ge t_{out}` (a segment covers its first
+  fraction :math:`\theta` of length in at least :math:`1 - \sqrt{1-\theta}` of its time, the pass
+  row's bound read backwards), so that :math:`T(s_{out} - d_\beta) \ge t_{out}`.
 * yield, static obstacle: :math:`s_{ego}(t) \le s^*` on the window, i.e. :math:`T(s^*) \ge
   t_{out}`: the bound :math:`t_m \ge t_{out}` at the last grid point :math:`s_m \le s^*` (exact
   when :math:`s^*` is on the grid, otherwise up to one segment early). The vehicle arrives there
@@ -50,7 +55,7 @@ the ego's arrival time at :math:`s`:
   from :math:`s_m` to the end of the path, the plan ends in a stop there
   (``extras["stop_at_s"]``) and every later arrival time is infinite.
 * pass: the vehicle is beyond :math:`s_{in}` (by :data:`PASS_MARGIN`) when the obstacle enters:
-  :math:`T(s_p) \le t_{in}`, :math:`s_p = s_{in} + 10^{-6}` m, with :math:`s_p \in [s_k, s_{k+1})`
+  :math:`T(s_p) \le t_{in}`, :math:`s_p = s_{in} + 10^{-5}` m, with :math:`s_p \in [s_k, s_{k+1})`
   posed as :math:`t_k + \sqrt{\theta}\,(t_{k+1} - t_k) \le t_{in}`, :math:`\theta = (s_p - s_k)/\Delta s_k`.
   The fraction of a segment's time spent on its first :math:`\theta` of length,
   :math:`\theta (v_k + v_{k+1}) / (v_k + v(s_p))`, is at most :math:`\sqrt\theta` for every
@@ -67,9 +72,14 @@ by Ipopt with the same compiled NLP (only numbers change), and the best *safe* p
 objective is returned (each is judged by :func:`evaluation.metrics.clearance`). Beyond that many
 obstacles the initial plan decides (each obstacle passed if it enters behind that plan,
 yielded otherwise) and one branch is solved; if it has no safe plan, the branch that yields
-everything (the filter's choice) is solved next. ``extras["branches"]`` holds the decision per
-obstacle, ``extras["nlps_solved"]`` the number of Ipopt calls, ``extras["branch_log"]`` what
-happened to every branch and start.
+everything (the filter's choice) is solved next. If no branch has a safe plan that keeps
+:math:`d_\beta` (an obstacle cutting in closer than that, which the safety verdict still allows
+the filtered plans), the search is repeated with yields that keep :data:`MIN_YIELD_GAP` only;
+``extras["yield_margin_m"]`` says which. ``extras["branches"]`` holds the decision per
+obstacle, ``extras["start"]`` the initial guess that led to the plan and
+``extras["branch_solve_time_s"]`` its Ipopt call's time, ``extras["nlps_solved"]`` the number of
+Ipopt calls (``Result.solve_time`` is their sum) and ``extras["branch_log"]`` what happened to
+every branch and start (``"ipopt"``: whether that start was an Ipopt call).
 
 **Initial guesses** (option ``init``). The problem is non-convex, and its local optima differ
 mainly in *where* the vehicle waits: :math:`-\sum b` does not price time, so a wait costs only
@@ -84,8 +94,18 @@ branch is therefore solved from up to two starts, and the better result kept:
 * :func:`wait_profile`: the jerk-filtered road profile with one wait inserted as early as the
   windows allow, which meets the pass windows and most yield windows.
 
-``init="wait"`` skips the initial solve. Its time is in ``extras["init_time_s"]`` (and in
-``Result.total_time``).
+Where the filtered plan is a feasible point of the branch (:func:`window_violation` at most
+1e-9 s, and safe), it is also a candidate as it is, so the branch set is never worse than it
+even if Ipopt ended worse than it started. A filtered plan can fail to be one: it may come
+closer than :math:`d_\beta` to an obstacle it yields to (the verdict asks for a gap >= 0 only,
+this formulation for :math:`d_\beta`), or rest where the branch moves on (then it is a start
+only, moving on from its rest, :func:`repaired_plan`).
+
+A branch without any window (no obstacle constrains it) whose start would be the filtered
+``nlp``'s plan under an unlowered ceiling is not solved again: that plan is the plain exact
+NLP's optimum and feasible for the branch, hence its optimum (an obstacle-free problem costs
+one filtered ``nlp``). ``init="wait"`` skips the initial solve; otherwise its time is in
+``extras["init_time_s"]`` (and in ``Result.total_time``).
 
 **Standstill.** A segment with both ends at rest takes infinite time, which no window can
 use: each branch has a *horizon*, the last point with a finite arrival time, beyond which the
@@ -103,7 +123,7 @@ from __future__ import annotations
 import itertools
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Mapping
 
 import casadi as ca
@@ -126,7 +146,11 @@ PASS, YIELD = "pass", "yield"
 MAX_BRANCHING = 4
 #: How far beyond ``s_in`` (m) a passing plan must be when the obstacle enters: the safety
 #: verdict counts an obstacle entering within ``GAP_TOL`` (1e-9 m) behind the vehicle as ahead.
-PASS_MARGIN = 1e-6
+PASS_MARGIN = 1e-5
+#: The gap (m) yields keep when no branch can keep ``d_beta`` (an obstacle cutting in within
+#: ``d_beta`` of the vehicle): the safety verdict's 0, plus room for the round-off of summed
+#: segment times (up to ~2e-7 m measured).
+MIN_YIELD_GAP = 1e-5
 #: Tolerance (m) when a window's end is compared with grid points (``s_i = i ds`` rounds).
 S_TOL = 1e-9
 #: Ipopt options of this formulation over jerkplan's defaults (user ``solver_options`` win): the
@@ -140,7 +164,7 @@ INIT_OPTIONS = ("nlp", "lp", "wait")
 
 # ---------------------------------------------------------------------------- the compiled NLP
 class CompiledTimeNLP:
-    """An Ipopt ``nlpsol`` of the time-window NLP, built once for ``n`` grid points.
+    r"""An Ipopt ``nlpsol`` of the time-window NLP, built once for ``n`` grid points.
 
     Unknowns ``x = [v (N), a (N), t (N)]``; parameters ``p = [ds, w, r, sigma, c, mu]``
     (``r``, ``sigma``, ``c``, ``mu``: one per segment); rows, in order:
@@ -152,8 +176,9 @@ class CompiledTimeNLP:
       :math:`\sigma_i = 0` the exact segment time, with :math:`r_i = 0`, :math:`\sigma_i = 1` a segment
       at rest (its time frozen at 0 and the row still regular: its gradient in ``t`` is 1);
     * step :math:`t_{i+1} - t_i \in [0, \Delta t_{\max}]`;
-    * tangent :math:`v_i (c_i - t_i) \le \Delta s_i` (free where no yield window needs it);
-    * pass :math:`t_i + \mu_i (t_{i+1} - t_i) \le u_i` (free where no pass window needs it).
+    * tangent :math:`v_i (c_i - t_i) \le \ell_i` (free where no yield window needs it);
+    * interpolation :math:`l_i \le t_i + \mu_i (t_{i+1} - t_i) \le u_i` (a pass, or the end of a
+      yield window inside the segment; free where neither is).
 
     Every branch of every problem with ``n`` points is a new set of numbers for this one
     program: window bounds are bounds on ``t``, and unused rows get infinite bounds.
@@ -190,10 +215,13 @@ class Windows:
     ----------
     lb_t, ub_t : ndarray, shape (N,)
         Bounds on the arrival times (``t_0 = 0``).
-    tangent : ndarray, shape (N-1,)
-        :math:`c_i` of the tangent rows, ``-inf`` where a segment has none.
-    pass_mu, pass_u : ndarray, shape (N-1,)
-        :math:`\mu_i` and the bound :math:`u_i` of the pass rows (``u_i = inf``: none).
+    tangent, tangent_len : ndarray, shape (N-1,)
+        :math:`c_i` and :math:`\ell_i` of the tangent rows :math:`v_i (c_i - t_i) \le \ell_i`
+        (``c_i = -inf``: none; :math:`\ell_i = \Delta s_i` but where a window ends inside segment i).
+    pass_mu, pass_l, pass_u : ndarray, shape (N-1,)
+        :math:`\mu_i` and the bounds of the interpolation rows
+        :math:`l_i \le t_i + \mu_i (t_{i+1} - t_i) \le u_i`: ``u`` for a pass, ``l`` for the end of a
+        yield window inside the segment (``-inf``/``inf``: none).
     horizon : int
         The last point with a finite arrival time: the plan rests over segment ``horizon``
         (``N - 1``: it never rests). Every segment from there on has its time row frozen
@@ -212,7 +240,9 @@ class Windows:
     lb_t: np.ndarray
     ub_t: np.ndarray
     tangent: np.ndarray
+    tangent_len: np.ndarray
     pass_mu: np.ndarray
+    pass_l: np.ndarray
     pass_u: np.ndarray
     horizon: int
     zero_v: np.ndarray
@@ -223,7 +253,8 @@ class Windows:
     @property
     def active(self) -> bool:
         """Whether any window constrains the arrival times (else the branch is the plain NLP)."""
-        return bool(np.any(self.lb_t > 0) or np.any(np.isfinite(self.tangent)) or np.any(np.isfinite(self.pass_u)))
+        return bool(np.any(self.lb_t > 0) or np.any(np.isfinite(self.tangent)) or np.any(np.isfinite(self.pass_u))
+                    or np.any(np.isfinite(self.pass_l)))
 
     @property
     def frozen(self) -> np.ndarray:
@@ -253,31 +284,33 @@ def first_stop_line(problem: Problem) -> int | None:
     return int(lines[0]) if lines.size else None
 
 
-def _static_stop_index(problem: Problem, obstacle: Obstacle) -> int:
-    """The last grid point at or behind ``s_in - d_beta`` (-1 if the path starts beyond it)."""
-    return int(np.searchsorted(problem.s, obstacle.s_in - problem.d_beta + S_TOL, side="right")) - 1
+def _static_stop_index(problem: Problem, obstacle: Obstacle, margin: float) -> int:
+    """The last grid point at or behind ``s_in - margin`` (-1 if the path starts beyond it)."""
+    return int(np.searchsorted(problem.s, obstacle.s_in - margin + S_TOL, side="right")) - 1
 
 
 def branch_windows(problem: Problem, decisions: tuple[str, ...], stops: frozenset[int] = frozenset(),
-                   rest_at: int | None = None) -> Windows:
+                   rest_at: int | None = None, margin: float | None = None) -> Windows:
     """The time windows of one branch: ``decisions[k]`` is ``"pass"`` or ``"yield"`` for obstacle ``k``.
 
     ``stops`` holds the static obstacles whose yield ends the plan in a stop (instead of a late
     arrival at ``s_in - d_beta``); ``rest_at`` a stop line (:func:`first_stop_line`) where the
-    plan rests (speed 0 at the next point too) instead of touching and going. Contradictions
+    plan rests (speed 0 at the next point too) instead of touching and going; ``margin`` the gap
+    a yield keeps (default ``problem.d_beta``, written :math:`d_\beta` above). Contradictions
     found on the way are in ``Windows.reasons``.
     """
+    d_beta = problem.d_beta if margin is None else float(margin)
     s, ds, n = problem.s, problem.ds, problem.n
     horizon = first_forced_rest(problem)
     zero_v: list[int] = []
     reasons: list[str] = []
     stop_index = None
     for k in stops:
-        m = _static_stop_index(problem, problem.obstacles[k])
+        m = _static_stop_index(problem, problem.obstacles[k], d_beta)
         stop_index = m if stop_index is None else min(stop_index, m)
     if stop_index is not None:
         if stop_index < 1:
-            reasons.append("the path starts within d_beta of a static obstacle: no stop behind it")
+            reasons.append(f"the path starts within {d_beta:g} m of a static obstacle: no stop behind it")
             stop_index = max(stop_index, 1)
         if stop_index < horizon:
             horizon = stop_index
@@ -291,11 +324,13 @@ def branch_windows(problem: Problem, decisions: tuple[str, ...], stops: frozense
     ub_t = np.full(n, np.inf)
     ub_t[0] = 0.0
     tangent = np.full(n - 1, -np.inf)
-    mu = np.zeros(n - 1)
+    tangent_len = ds.copy()
+    mu = np.full(n - 1, np.nan)  # nan: the segment's interpolation row is unused so far
+    lo = np.full(n - 1, -np.inf)
     u = np.full(n - 1, np.inf)
-    d_beta = problem.d_beta
-    for k, (obs, decision) in enumerate(zip(problem.obstacles, decisions)):
-        label = f"obstacle {k}"
+    order = sorted(range(len(decisions)), key=lambda j: decisions[j] != PASS)  # passes claim their rows first
+    for k in order:
+        obs, decision, label = problem.obstacles[k], decisions[k], f"obstacle {k}"
         if decision == PASS:
             s_p = obs.s_in + PASS_MARGIN
             if s_p <= s[0]:
@@ -307,17 +342,17 @@ def branch_windows(problem: Problem, decisions: tuple[str, ...], stops: frozense
             if i >= horizon:
                 reasons.append(f"{label}: the plan rests at s = {s[horizon]:g} m, before s_in = {obs.s_in:g} m")
                 continue
-            theta = (s_p - s[i]) / ds[i]
-            mu[i] = max(mu[i], math.sqrt(min(max(theta, 0.0), 1.0)))
+            # T(s_p) <= t_i + sqrt(theta) (t_{i+1} - t_i): merged, the larger weight and the earlier time
+            mu[i] = np.fmax(mu[i], math.sqrt(min(max((s_p - s[i]) / ds[i], 0.0), 1.0)))
             u[i] = min(u[i], obs.t_in)
         elif decision == YIELD:
             s_star = obs.s_in - d_beta
             if obs.v == 0.0:
                 if k in stops:
                     continue  # the stop keeps the vehicle behind s* for good
-                m = _static_stop_index(problem, obs)
+                m = _static_stop_index(problem, obs, d_beta)
                 if m < 0:
-                    reasons.append(f"{label}: the path starts within d_beta = {d_beta:g} m of it")
+                    reasons.append(f"{label}: the path starts within {d_beta:g} m of it")
                 elif m < horizon:  # (from the horizon on the plan rests: never beyond s* in finite time)
                     lb_t[m] = max(lb_t[m], obs.t_out)
                 continue
@@ -329,14 +364,28 @@ def branch_windows(problem: Problem, decisions: tuple[str, ...], stops: frozense
             if not pts.size:
                 continue
             lam = obs.t_in + (s - s_star) / obs.v  # the obstacle's line (minus d_beta), extended
+            # the window ends inside segment e: T >= Lambda on [s_e, s_end] and T(s_end) >= t_out
+            # (then T >= t_out beyond), instead of the line extended to s_{e+1}
+            e = int(segs[-1]) if segs.size else -1
+            theta = (s_end - s[e]) / ds[e] if e >= 0 else 1.0
+            exact_end = e >= 0 and s[e + 1] > s_end + S_TOL and not np.isfinite(u[e])
+            if exact_end:
+                lam[e + 1] = obs.t_out
             lb_t[pts] = np.maximum(lb_t[pts], lam[pts])
             tangent[segs] = np.maximum(tangent[segs], lam[segs + 1])
+            if exact_end:
+                # T(s_end) >= t_e + (1 - sqrt(1 - theta)) (t_{e+1} - t_e) for every constant
+                # acceleration: merged, the smaller weight and the later time; the tangent row
+                # then stops at s_end
+                mu[e] = np.fmin(mu[e], 1.0 - math.sqrt(1.0 - theta))
+                lo[e] = max(lo[e], obs.t_out)
+                tangent_len[e] = min(tangent_len[e], s_end - s[e])
         else:
             raise UnknownNameError(f"decision {decision!r} for obstacle {k} is unknown: choose 'pass' or 'yield'")
     if lb_t[0] > 0.0:
         reasons.append(f"a yield window needs the vehicle at s = {s[0]:g} m later than t = 0")
-    return Windows(lb_t, ub_t, tangent, mu, u, horizon, np.array(sorted(set(zero_v)), dtype=int), stop_index,
-                   rest_at, reasons)
+    return Windows(lb_t, ub_t, tangent, tangent_len, np.nan_to_num(mu, nan=0.0), lo, u, horizon,
+                   np.array(sorted(set(zero_v)), dtype=int), stop_index, rest_at, reasons)
 
 
 def arrival_envelopes(problem: Problem, dt_max: float) -> tuple[np.ndarray, np.ndarray]:
@@ -410,14 +459,14 @@ def window_violation(problem: Problem, w: Windows, v: np.ndarray, t: np.ndarray,
     active = np.isfinite(w.tangent[seg])
     if active.any():
         k = seg[active]
-        with np.errstate(divide="ignore"):  # the tangent row in time: t_k + ds/v_k >= c_k
-            reach = np.where(v[k] > 0, tt[k] + problem.ds[k] / np.where(v[k] > 0, v[k], 1.0), np.inf)
+        with np.errstate(divide="ignore"):  # the tangent row in time: t_k + len_k / v_k >= c_k
+            reach = np.where(v[k] > 0, tt[k] + w.tangent_len[k] / np.where(v[k] > 0, v[k], 1.0), np.inf)
         worst = max(worst, float(np.max(np.maximum(w.tangent[k] - reach, 0.0))))
-    active = np.isfinite(w.pass_u[seg])
+    active = np.isfinite(w.pass_u[seg]) | np.isfinite(w.pass_l[seg])
     if active.any():
         k = seg[active]
-        lhs = tt[k] + w.pass_mu[k] * (tt[k + 1] - tt[k])
-        worst = max(worst, float(np.max(np.maximum(lhs - w.pass_u[k], 0.0))))
+        row = tt[k] + w.pass_mu[k] * (tt[k + 1] - tt[k])
+        worst = max(worst, float(np.max(np.maximum(np.maximum(row - w.pass_u[k], w.pass_l[k] - row), 0.0))))
     return worst
 
 
@@ -441,6 +490,42 @@ def _speed_envelopes(problem: Problem) -> tuple[np.ndarray, np.ndarray]:
         else:
             a_lo, a_hi = problem.a_min[i + 1], problem.a_max[i + 1]
     return b_lo, b_hi
+
+
+def _accelerations(problem: Problem, v: np.ndarray) -> np.ndarray:
+    """``a`` of speeds ``v`` from the dynamics, within the limits, ``a_0 = a0``."""
+    a = np.zeros(problem.n)
+    a[:-1] = (v[1:] ** 2 - v[:-1] ** 2) / (2.0 * problem.ds)
+    a = np.clip(a, problem.a_min, problem.a_max)
+    a[0] = problem.a0
+    return a
+
+
+def repaired_plan(problem: Problem, plan: Result, w: Windows) -> tuple[np.ndarray, np.ndarray]:
+    """``(v, a)`` of a filtered plan that rests before the branch's horizon, made to move on.
+
+    The filtered plan stops for good (or waits) where the filter's ceiling says so, e.g. one
+    grid point past :math:`s^*` behind a static obstacle, where the branch keeps moving. Up to
+    that rest the guess is the plan; from there on it is the jerk filter's start from rest
+    under the road limit (0 where ``w`` sets the speed to 0), as in :func:`wait_profile`. A plan
+    that rests nowhere before the horizon is returned as it is.
+    """
+    from problems.jerk_filter import jerk_filter_problem
+
+    h = w.horizon
+    resting = np.flatnonzero(~np.isfinite(plan.t[: h + 1]))
+    if not resting.size:
+        return plan.v, plan.a
+    q = int(resting[0]) - 1  # the plan rests over segment q
+    limit = np.array(problem.v_limit, dtype=float)
+    limit[w.zero_v] = 0.0
+    stopped = limit.copy()
+    stopped[q] = 0.0
+    v = np.array(plan.v, dtype=float)
+    v[q:] = np.minimum(jerk_filter_problem(problem, stopped).v, limit)[q:]
+    a = _accelerations(problem, v)
+    a[:q] = plan.a[:q]
+    return v, a
 
 
 def wait_profile(problem: Problem, w: Windows, dt_max: float) -> tuple[np.ndarray, np.ndarray]:
@@ -482,11 +567,7 @@ def wait_profile(problem: Problem, w: Windows, dt_max: float) -> tuple[np.ndarra
             k = min(q - 1, max(1, math.ceil(2.0 * wait / dt_max)))
             creep = float(np.sum(ds[q - k: q])) / wait  # k segments of ds_i / creep seconds each
             v[q - k: q + 1] = np.minimum(creep, limit[q - k: q + 1])
-    a = np.zeros(n)
-    a[:-1] = (v[1:] ** 2 - v[:-1] ** 2) / (2.0 * ds)
-    a = np.clip(a, problem.a_min, problem.a_max)
-    a[0] = problem.a0
-    return v, a
+    return v, _accelerations(problem, v)
 
 
 def guess_times(problem: Problem, v: np.ndarray, w: Windows, dt_max: float) -> np.ndarray:
@@ -562,9 +643,9 @@ class TimeWindowNLP(Formulation):
         ubx = np.concatenate([ubx, w.ub_t])
         m = n - 1
         free = np.full(m, -np.inf)
-        lbg = np.concatenate([lbg, np.zeros(m), np.zeros(m), free, free])
+        lbg = np.concatenate([lbg, np.zeros(m), np.zeros(m), free, w.pass_l])
         ubg = np.concatenate([ubg, np.zeros(m), np.full(m, dt_max),
-                              np.where(np.isfinite(w.tangent), problem.ds, np.inf), w.pass_u])
+                              np.where(np.isfinite(w.tangent), w.tangent_len, np.inf), w.pass_u])
         x0 = np.clip(x0, lbx, ubx)
         t0 = time.perf_counter()
         try:
@@ -587,6 +668,77 @@ class TimeWindowNLP(Formulation):
         return make_result(problem, self.name, spec.name, status, message, b, x[n:2 * n], objective=objective,
                            iterations=stats.get("iter_count"), build_time=0.0, solve_time=solve_time,
                            v_ceiling=problem.v_limit, v_obstacle=problem.v_limit, extras={})
+
+    # ------------------------------------------------------------------ the branch search
+    def _search(self, problem: Problem, program: CompiledTimeNLP, spec: SolverSpec, options: dict[str, Any],
+                dt_max: float, init: str, plan: Result | None, fitted: tuple[str, ...] | None,
+                branches: list[tuple[str, ...]], envelopes: tuple[np.ndarray, np.ndarray], line: int | None,
+                heuristic: bool, margin: float) -> tuple:
+        """Every branch, variant and start with yields that keep ``margin``: ``(best, log, nlps,
+        iterations, solve_time)``, ``best = (result, decisions, windows, start)`` or ``None``."""
+        earliest, latest = envelopes
+        log: list[dict[str, Any]] = []
+        best: tuple[Result, tuple[str, ...], Windows, str] | None = None
+        nlps, iterations, solve_time = 0, 0, 0.0
+        for decisions in branches:
+            if best is not None and heuristic:
+                break  # the heuristic's fallback is only for a first branch without a safe plan
+            statics = frozenset(j for j, (o, d) in enumerate(zip(problem.obstacles, decisions))
+                                if d == YIELD and o.v == 0)
+            variants = [Variant()] + ([Variant(rest_at=line)] if line is not None else [])
+            solved_any = False
+            for variant in variants + ([Variant(stops=statics)] if statics else []):
+                if variant.stops and solved_any:
+                    break  # the stop behind a static obstacle is the fallback of a late arrival
+                w = branch_windows(problem, decisions, variant.stops, variant.rest_at, margin)
+                entry: dict[str, Any] = {
+                    "branch": decisions, "margin_m": margin,
+                    "rest_at_s": None if w.rest_at is None else float(problem.s[w.rest_at]),
+                    "stop_at_s": None if w.stop_index is None else float(problem.s[w.stop_index])}
+                why = check_windows(w, earliest, latest)
+                if why:
+                    log.append({**entry, "start": None, "ipopt": False, "status": "dropped", "reason": why})
+                    continue
+                starts = [("wait", wait_profile(problem, w, dt_max))]
+                violation = math.inf if plan is None or decisions != fitted else \
+                    window_violation(problem, w, plan.v, plan.t, dt_max)
+                if violation < math.inf:
+                    # without windows the branch is the plain exact NLP: the plan's start suffices
+                    starts = [(plan.formulation, (plan.v, plan.a))] + (starts if w.active else [])
+                elif plan is not None and decisions == fitted and plan.status in (SOLVED, UNSAFE) \
+                        and not np.all(np.isfinite(plan.t[: w.horizon + 1])):
+                    # it rests where the branch moves on: start from it, moving on from its rest
+                    starts.insert(0, (f"{plan.formulation} (moving on from its rest)",
+                                      repaired_plan(problem, plan, w)))
+                feasible_plan = violation <= 1e-9 and plan.status == SOLVED and plan.metrics.safe
+                if feasible_plan:
+                    # a feasible point of this branch is a candidate plan itself: an Ipopt run that
+                    # ends worse than it started cannot make the branch worse than the filtered plan
+                    starts.append((f"{plan.formulation} (as it is)", None))
+                if feasible_plan and not w.active and init == "nlp" \
+                        and np.array_equal(plan.v_obstacle, problem.v_limit):
+                    # the filter lowered nothing: the plan is the plain exact NLP's optimum, and it
+                    # is feasible here, so it is this branch's optimum already (no Ipopt call)
+                    starts = [("nlp (already optimal)", None)]
+                for start, guess in starts:
+                    if guess is None:
+                        result = replace(plan, formulation=self.name, iterations=0, solve_time=0.0, build_time=0.0,
+                                         extras={})
+                    else:
+                        x0 = np.concatenate([guess[0], guess[1], guess_times(problem, guess[0], w, dt_max)])
+                        result = self._solve_branch(problem, program, spec, w, x0, options, dt_max)
+                        nlps += 1
+                        iterations += result.iterations or 0
+                        solve_time += result.solve_time
+                    safe = result.status == SOLVED and result.metrics.safe
+                    solved_any |= result.status == SOLVED
+                    log.append({**entry, "start": start, "ipopt": guess is not None,
+                                "status": UNSAFE if result.status == SOLVED and not safe else result.status,
+                                "objective": result.objective, "iterations": result.iterations,
+                                "solve_time_s": result.solve_time, "message": result.message})
+                    if safe and (best is None or result.objective < best[0].objective):
+                        best = (result, decisions, w, start)
+        return best, log, nlps, iterations, solve_time
 
     # ------------------------------------------------------------------ all branches
     def _solve(self, problem: Problem, spec: SolverSpec, solver_options: Mapping[str, Any] | None,
@@ -629,61 +781,37 @@ class TimeWindowNLP(Formulation):
         earliest, latest = arrival_envelopes(problem, dt_max)
         line = first_stop_line(problem)
 
-        log: list[dict[str, Any]] = []
-        best: tuple[Result, tuple[str, ...], Windows] | None = None
-        nlps, iterations, solve_time = 0, 0, 0.0
-        for decisions in branches:
-            if best is not None and k > max_branching:
-                break  # the heuristic's fallback is only for a first branch without a safe plan
-            statics = frozenset(j for j, (o, d) in enumerate(zip(problem.obstacles, decisions))
-                                if d == YIELD and o.v == 0)
-            variants = [Variant()] + ([Variant(rest_at=line)] if line is not None else [])
-            solved_any = False
-            for variant in variants + ([Variant(stops=statics)] if statics else []):
-                if variant.stops and solved_any:
-                    break  # the stop behind a static obstacle is the fallback of a late arrival
-                w = branch_windows(problem, decisions, variant.stops, variant.rest_at)
-                entry: dict[str, Any] = {"branch": decisions, "rest_at_s": None if w.rest_at is None
-                                         else float(problem.s[w.rest_at]),
-                                         "stop_at_s": None if w.stop_index is None else float(problem.s[w.stop_index])}
-                why = check_windows(w, earliest, latest)
-                if why:
-                    log.append({**entry, "start": None, "status": "dropped", "reason": why})
-                    continue
-                starts = [("wait", wait_profile(problem, w, dt_max))]
-                if plan is not None and decisions == fitted and \
-                        window_violation(problem, w, plan.v, plan.t, dt_max) < math.inf:
-                    # without windows the branch is the plain exact NLP: the plan's start suffices
-                    starts = [(plan.formulation, (plan.v, plan.a))] + (starts if w.active else [])
-                for start, (v0, a0) in starts:
-                    x0 = np.concatenate([v0, a0, guess_times(problem, v0, w, dt_max)])
-                    result = self._solve_branch(problem, program, spec, w, x0, options, dt_max)
-                    nlps += 1
-                    iterations += result.iterations or 0
-                    solve_time += result.solve_time
-                    safe = result.status == SOLVED and result.metrics.safe
-                    solved_any |= result.status == SOLVED
-                    log.append({**entry, "start": start,
-                                "status": UNSAFE if result.status == SOLVED and not safe else result.status,
-                                "objective": result.objective, "iterations": result.iterations,
-                                "solve_time_s": result.solve_time, "message": result.message})
-                    if safe and (best is None or result.objective < best[0].objective):
-                        best = (result, decisions, w)
+        search = dict(problem=problem, program=program, spec=spec, options=options, dt_max=dt_max, init=init,
+                      plan=plan, fitted=fitted, branches=branches, envelopes=(earliest, latest), line=line,
+                      heuristic=k > max_branching)
+        best, log, nlps, iterations, solve_time = self._search(**search, margin=problem.d_beta)
+        margin = problem.d_beta
+        if best is None:  # no branch keeps d_beta: yield with the verdict's gap (plus round-off) instead
+            margin = MIN_YIELD_GAP
+            best, more, nlps2, iterations2, solve_time2 = self._search(**search, margin=margin)
+            log, nlps, iterations, solve_time = log + more, nlps + nlps2, iterations + iterations2, \
+                solve_time + solve_time2
+        extras["yield_margin_m"] = margin
         extras.update(nlps_solved=nlps, iterations_total=iterations, branch_log=log)
         if best is None:
             extras["branches"] = None
             statuses = {e["status"] for e in log}
             status = FAILED if statuses & {FAILED, UNSAFE} else INFEASIBLE
-            first = next((e for e in log if e["status"] in (status, UNSAFE, "dropped")), None)
+            first = next((e for kind in (status, UNSAFE, "dropped") for e in log if e["status"] == kind), None)
             detail = (first.get("message") or first.get("reason")) if first else "no branch to solve"
             return empty(status, f"no safe plan in {len(branches)} branch{'es' if len(branches) != 1 else ''} "
                                  f"({nlps} NLPs): {detail}", solve_time, build)
-        result, decisions, w = best
+        result, decisions, w, start = best
         extras.update(branches=decisions, rest_at_s=None if w.rest_at is None else float(problem.s[w.rest_at]),
-                      stop_at_s=None if w.stop_index is None else float(problem.s[w.stop_index]))
+                      stop_at_s=None if w.stop_index is None else float(problem.s[w.stop_index]), start=start,
+                      branch_solve_time_s=result.solve_time)
         label = "/".join(decisions) if decisions else "no obstacle"
+        how = f"from the start '{start}', best of {nlps} NLPs" if nlps else \
+            "the filtered nlp's plan: no window binds, no NLP solved"
+        if margin < problem.d_beta:
+            how += f"; no branch keeps d_beta = {problem.d_beta:g} m, the yields keep {margin:g} m"
         return Result(problem=result.problem, formulation=self.name, solver=spec.name, status=result.status,
-                      message=f"{result.message} (branch {label}, best of {nlps} NLPs)",
+                      message=f"{result.message} (branch {label}, {how})",
                       profile=result.profile, metrics=result.metrics, objective=result.objective,
                       iterations=result.iterations, build_time=build, solve_time=solve_time,
                       v_ceiling=problem.v_limit, v_obstacle=problem.v_limit, extras=extras)
