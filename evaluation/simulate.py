@@ -44,10 +44,12 @@ r"""Closed loop: a receding-horizon planner driving a vehicle model among moving
   it stays at rest (acceleration 0). The plan is applied at the instant it was asked for:
   solve time is measured, not simulated as a delay.
 * **Fallback.** When a cycle's plan is not ``solved`` (``infeasible``, ``failed``, ``unsafe``),
-  the vehicle keeps following the last solved plan (safe from a state some cycles earlier);
-  with none, it brakes at ``a_min``. Such a cycle is *recovered* when a later cycle solves
-  again; a cycle that had to brake, or a failure that lasts to the end of the run, is not
-  (``unrecovered_failures``; the CLI then exits 1).
+  the vehicle keeps following the last solved plan (``last_plan``) as long as the rest of it,
+  from where the vehicle is, keeps clear of the obstacles as seen now (the verdict of
+  :func:`evaluation.metrics.clearance`); otherwise it brakes at ``a_min`` (``brake``), and
+  also when nothing has been solved yet (``no_plan``). Such a cycle is *recovered* when a later
+  cycle solves again; a ``no_plan`` cycle, or a failure that lasts to the end of the run, is
+  not (``unrecovered_failures``; the CLI then exits 1).
 * **End.** The run ends when the vehicle passes the end of the path (``arrived``), when it is
   at rest with no acceleration at a cycle (``stopped``: the arc-length model cannot plan a
   start from ``v = a = 0``, see the README's standstill section), or after ``duration``
@@ -250,6 +252,27 @@ class _Plan:
         self.last_from = self._s[k - 1] if 0 < k <= len(self._s) and math.isfinite(self.rest_at) else math.inf
         self.a_min, self.a_max, self.gain = a_min, a_max, gain
 
+    def keeps_clear(self, x: float, v: float, obstacles: Sequence[Obstacle], d_beta: float) -> bool:
+        """Whether the rest of the plan, from the vehicle at ``x`` with speed ``v``, keeps a gap
+        ``>= 0`` to ``obstacles`` (as seen now, in the frame of ``x`` and the present time),
+        judged by :func:`evaluation.metrics.clearance`; ``False`` with fewer than 3 points left."""
+        from evaluation.metrics import Profile, clearance
+        from problems.obstacle_filter import plan_times
+
+        i = bisect.bisect_right(self._s, x + 1e-9)
+        s = np.concatenate([[0.0], np.asarray(self._s[i:]) - x])
+        if s.size < 3:
+            return False
+        vs = np.concatenate([[v], self._v[i:]])
+        vs[1:][s[1:] + x >= self.rest_at - 1e-9] = 0.0  # at rest from the plan's stop on
+        if not obstacles:
+            return True
+        rest = Problem(s=s, v_max=float(np.max(vs)) + 1.0, a_min=-1.0, a_max=1.0, j_min=-1.0, j_max=1.0, v0=v,
+                       obstacles=tuple(obstacles), d_alpha=d_beta, d_beta=d_beta)
+        nan = np.full(s.size, np.nan)
+        profile = Profile(s=s, b=vs**2, v=vs, a=nan, jerk=nan, t=plan_times(s, vs))
+        return all(clearance(rest, profile, k).safe for k in range(len(obstacles)))
+
     def command(self, x: float, v: float) -> float | None:
         """The command at position ``x`` and speed ``v``; ``None`` beyond the plan's end."""
         s = self._s
@@ -421,7 +444,7 @@ def simulate(problem: Problem, formulation: str = "lp", solver: str | None = Non
     rows: list[dict[str, Any]] = []
     fine: dict[str, list[float]] = {k: [] for k in ("t", "s", "v", "a", "a_cmd", "v_limit")}
     statuses: dict[str, int] = {}
-    fallbacks = {"last_plan": 0, "brake": 0}
+    fallbacks = {"last_plan": 0, "brake": 0, "no_plan": 0}
     failures: list[dict[str, Any]] = []
     solve_ms: list[float] = []
     over_limit = 0
@@ -491,12 +514,17 @@ def simulate(problem: Problem, formulation: str = "lp", solver: str | None = Non
                 else:
                     if failed_since is None:
                         failed_since = cycle
-                    fallback = "last_plan" if last_plan is not None else "brake"
+                    if last_plan is None:
+                        fallback = "no_plan"  # nothing solved yet: brake
+                    elif last_plan.keeps_clear(s_e, v_e, seen, problem.d_beta):
+                        fallback = "last_plan"
+                    else:
+                        fallback = "brake"  # the last plan runs into an obstacle as seen now
                     fallbacks[fallback] += 1
                     failed_cycles.append((cycle, fallback))
                     if len(failures) < MAX_FAILURES_KEPT:
                         failures.append({"cycle": cycle, "t": t, "status": status, "message": result.message})
-                command = last_plan
+                command = last_plan if fallback in ("", "last_plan") else None
             statuses[status] = statuses.get(status, 0) + 1
             g0 = gap_now(t, s_e)
             row = {"cycle": cycle, "t": t, "s": s_e, "v": v_e, "a": acc, "jerk": None,
@@ -567,8 +595,8 @@ def simulate(problem: Problem, formulation: str = "lp", solver: str | None = Non
         window = jerk[k0:k0 + steps]
         window = window[np.isfinite(window)]
         row["jerk"] = float(window[np.argmax(np.abs(window))]) if window.size else None
-    # not recovered: the cycles that had to brake, and a run of failures that lasts to the end
-    unrecovered = sum(1 for c, fb in failed_cycles if fb == "brake" or (failed_since is not None and c >= failed_since))
+    # not recovered: the cycles with no plan at all, and a run of failures that lasts to the end
+    unrecovered = sum(1 for c, fb in failed_cycles if fb == "no_plan" or (failed_since is not None and c >= failed_since))
     defined = jerk[np.isfinite(jerk)]
     j_min, j_max = float(np.min(problem.j_min)), float(np.max(problem.j_max))
     gaps = [g for g in min_gap.values() if math.isfinite(g)]

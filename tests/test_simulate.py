@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 
 from evaluation.cli import main
-from evaluation.simulate import (SUMMARY_KEYS, TRACE_COLUMNS, SimulationError, _Road, moving_frame_obstacles,
-                                 simulate)
+from evaluation.simulate import (SUMMARY_KEYS, TRACE_COLUMNS, SimulationError, _Plan, _Road,
+                                 moving_frame_obstacles, simulate)
 from formulations import solve
 from problems import Obstacle, load_scenario
 
@@ -147,6 +147,18 @@ def test_speed_noise_is_reproducible_from_the_seed():
     assert [r["s"] for r in exact.rows] != [r["s"] for r in a.rows]
 
 
+def test_a_last_plan_that_runs_into_an_obstacle_as_seen_now_is_not_followed():
+    s = np.arange(0.0, 30.25, 0.25)
+    plan = _Plan(100.0, s, np.full(s.size, 4.0), np.zeros(s.size), None, -0.5, 1.0, 1.0)  # cruise at 4 m/s
+    assert plan.keeps_clear(105.0, 4.0, (), 2.0)
+    assert not plan.keeps_clear(105.0, 4.0, (Obstacle(s_in=10.0, t_in=0.0, t_out=60.0, v=0.0),), 2.0)
+    assert plan.keeps_clear(105.0, 4.0, (Obstacle(s_in=10.0, t_in=0.0, t_out=60.0, v=5.0),), 2.0)
+    assert not plan.keeps_clear(129.9, 4.0, (), 2.0)  # too little of it is left
+    # with noisy speeds the plans trust wrong predictions; a stale one is dropped for braking
+    s = run("onroad_follow", "lp", noise=0.3, seed=0).summary
+    assert s["collisions"] == 0 and s["fallbacks"]["brake"] > 0, s["fallbacks"]
+
+
 def test_lp_re_plans_warm_where_its_solver_keeps_a_basis():
     assert run("onroad_cutin", "lp").summary["warm_start"] is True
     s = simulate(load_scenario("onroad_cutin"), "lp", solver="highs", duration=2.0, **FAST).summary
@@ -186,7 +198,7 @@ def test_cli_simulate_exits_3_on_a_collision_and_1_on_planner_failures(tmp_path,
                     '[[obstacles]]\ns_in = 3.0\nt_in = 0.0\nt_out = 100.0\nv = 0.0\n')
     assert main(["simulate", str(text), "--rate", "5", "--horizon", "15", "--out", str(tmp_path / "w")]) == 3
     summary = json.loads((tmp_path / "w" / "summary.json").read_text())
-    assert summary["collisions"] == 1 and summary["min_gap_m"] < 0 and summary["fallbacks"]["brake"] > 0
+    assert summary["collisions"] == 1 and summary["min_gap_m"] < 0 and summary["fallbacks"]["no_plan"] > 0
     # Algorithm 1 as written: every plan runs into the cut-in vehicle (unsafe), so the vehicle
     # brakes at a_min from the first cycle; it stops in time, but the planner never recovered
     assert main(["simulate", "onroad_cutin", "--rate", "5", "--horizon", "30", "-o", "obstacle_model=paper"]) == 1
