@@ -42,7 +42,8 @@ def test_compare_writes_figure_and_one_metrics_row_per_formulation(tmp_path):
 def test_scenarios_lists_the_builtins(capsys):
     assert main(["scenarios"]) == 0
     names = [line.split()[0] for line in capsys.readouterr().out.splitlines()]
-    assert names == ["accelerate", "normal", "paper", "stop", "wait", "zero_maximum"]
+    assert names == ["accelerate", "normal", "onroad_cutin", "onroad_follow", "onroad_stop", "paper", "stop", "wait",
+                     "zero_maximum"]
 
 
 def test_infeasible_problem_exits_1(tmp_path, capsys):
