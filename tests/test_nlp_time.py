@@ -190,15 +190,17 @@ def test_a_window_that_ends_inside_a_segment_ends_there_exactly():
     assert r.objective <= filtered.objective + 1e-8 * abs(filtered.objective)
 
 
-def test_a_filtered_plan_closer_than_d_beta_is_not_a_branch_and_can_be_better():
-    # (from a random sweep) the filtered plan passes the verdict (gap 0.15 m >= 0) but not
-    # d_beta, which nlp_time keeps: the premise of "never worse" does not hold, nor the claim
+def test_a_static_block_appearing_just_ahead_is_kept_d_beta_away_by_both():
+    # (from a random sweep) a block appears at 8.76 m at 3.65 s as the vehicle nears it. The
+    # safe model once let the filtered plan end 0.15 m from it (legal, gap >= 0, but closer than
+    # d_beta, so no branch of nlp_time and possibly better); since it takes an obstacle ahead as
+    # standing at s_in before t_in, it stops 2.33 m away, and nlp_time is better again
     p = random_road(Obstacle(8.76, 3.65, 6.51, 0.0), ds=0.109, points=102, v_max=2.9, v0=1.61, a0=0.08,
                     v_terminal=0.0)
     r, filtered = solve(p, "nlp_time"), solve(p, "nlp")
     assert_safe_and_exact(r)
-    assert filtered.status == "solved" and 0 < filtered.metrics.clearances[0].min_gap_m < 0.2
-    assert r.objective > filtered.objective
+    assert filtered.status == "solved" and filtered.metrics.clearances[0].min_gap_m >= p.d_beta
+    assert r.objective <= filtered.objective
 
 
 def test_when_no_branch_can_keep_d_beta_the_yields_keep_the_verdicts_gap():
