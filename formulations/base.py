@@ -236,8 +236,14 @@ class Formulation(ABC):
             if np.array_equal(lowered.v_limit, limit.v_limit):
                 break  # the plan's own times lower nothing more: no safe plan from this model
             limit = lowered
+            previous = result
             result = self._solve(problem, spec, solver_options, opts, limit)
             passes += 1
+            if result.status != SOLVED:  # say that it is this ceiling, not the problem, that failed
+                c = previous.metrics.first_unsafe
+                result = replace(result, message=(
+                    f"obstacle pass {passes}: {result.message} (the ceiling lowered because the plan of pass "
+                    f"{passes - 1} {c.describe(problem.obstacles[c.index])})"))
             solve_time += result.solve_time
             build_time += result.build_time
             filter_time += result.extras.get("filter_time_s", 0.0)

@@ -1,0 +1,141 @@
+r"""``autoware_qp``: Autoware's jerk-filtered smoother, the paper's production descendant.
+
+As ``autoware_velocity_smoother``'s ``JerkFilteredSmoother`` poses it (read from its public
+code; see ``../shared/anchors.md`` section 3), with unknowns
+:math:`x = [b, a, \sigma_v, \sigma_a, \sigma_j]`:
+
+.. math::
+
+    \min\; -\sum_i \frac{\Delta s_i}{\max(\hat v_{\max,i}, 0.1)^2} b_i
+      + w_j \sum_i \frac{\big((a_{i+1} - a_i)\, v_{ref,i}\big)^2}{\Delta s_i}
+      + w_v \sum_i \sigma_{v,i}^2 + w_a \sum_i \sigma_{a,i}^2 + w_{jk} \sum_i \sigma_{j,i}^2
+
+subject to :math:`b_{i+1} - b_i = 2 a_i \Delta s_i` and the *soft* limits
+
+.. math::
+
+    0 \le b_i - \sigma_{v,i} \le \hat v_{\max,i}^2,\quad
+    a_{\min,i} \le a_i - \sigma_{a,i} \le a_{\max,i},\quad
+    j_{\min,i}\Delta s_i \le (a_{i+1}-a_i)\, v_{ref,i} - \sigma_{j,i}\Delta s_i \le j_{\max,i}\Delta s_i,
+
+with :math:`b_0 = v_0^2`, :math:`a_0 = a_0`, the last acceleration as ``a_end`` says, and the
+acceleration fixed to 0 where the ceiling is 0 (a stop point). :math:`\hat v_{\max}` is the
+obstacle-filtered limit and :math:`v_{ref,i} = (v_{f,i} + v_{f,i+1})/2` the mean of the
+jerk-filtered velocity over the segment. Nothing bounds ``b`` from below but the soft row, so
+``b`` may go (slightly) negative, as in Autoware; the slacks are free and penalised
+quadratically, so every limit can be broken at a price: whatever the solver says, the result is
+judged on the exact constraints (``metrics``), which is what this formulation is here to show.
+
+Weights: ``weights="default"`` (the smoother's parameter file: jerk 10, over_v 1e5, over_a 5000,
+over_j 2000) or ``"launch"`` (the production override: 0.1, 1e4, 500, 200), or each one given
+as ``w_jerk``, ``w_over_v``, ``w_over_a``, ``w_over_j``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Mapping
+
+import casadi as ca
+import numpy as np
+
+from problems.errors import ProblemError, UnknownNameError
+from problems.obstacle_filter import ObstacleFilterResult
+from problems.problem import Problem
+from problems.symbolic import SymbolicGrid
+
+from .base import Formulation, register
+from .conic import ConicProgram
+from .lp import prefilter
+from .result import INFEASIBLE, Result, make_result
+from .solvers import SolverSpec
+from .status import conic_status
+
+#: Autoware's weights: the smoother's parameter file and the production launch override.
+WEIGHTS = {"default": (10.0, 1e5, 5000.0, 2000.0), "launch": (0.1, 1e4, 500.0, 200.0)}
+#: Below this ceiling (m/s) a point is a stop point: its acceleration is fixed to 0.
+STOP_V = 1e-3
+
+
+@register
+class AutowareQP(Formulation):
+    name = "autoware_qp"
+    description = "Autoware's JerkFilteredSmoother: soft v/a/j limits, jerk as a cost with v_ref = mean v_f"
+    klass = "qp"
+    solvers = ("piqp", "highs", "qpoases", "osqp")
+    # (its objective is its own: the "objective" option only says so)
+    defaults = {"objective": "sum_b", "weights": "default", "w_jerk": None, "w_over_v": None, "w_over_a": None,
+                "w_over_j": None}
+
+    def _compile(self, n: int, spec: SolverSpec, solver_options: Mapping[str, Any], a_end: str):
+        G = SymbolicGrid(n)
+        sv, sa, sj = ca.SX.sym("sv", n), ca.SX.sym("sa", n), ca.SX.sym("sj", n - 1)
+        vr = ca.SX.sym("v_ref_mid", n - 1)
+        wj, wv, wa, wjk = (ca.SX.sym(k) for k in ("w_jerk", "w_over_v", "w_over_a", "w_over_j"))
+        x = ca.vertcat(G.b, G.a, sv, sa, sj)
+        p = ca.vertcat(G.ds, G.w, vr, wj, wv, wa, wjk)
+        da = G.a[1:] - G.a[:-1]
+        f = (G.progress() + wj * ca.sum1((da * vr) ** 2 / G.ds)
+             + wv * ca.sumsqr(sv) + wa * ca.sumsqr(sa) + wjk * ca.sumsqr(sj))
+        g = ca.vertcat(G.dynamics(), G.b - sv, G.a - sa, da * vr - sj * G.ds)
+        return ConicProgram(x, p, f, g, spec, "qp", solver_options)
+
+    def weights(self, options: Mapping[str, Any]) -> tuple[float, float, float, float]:
+        """``(w_jerk, w_over_v, w_over_a, w_over_j)`` from the options (validated)."""
+        preset = options["weights"]
+        if preset not in WEIGHTS:
+            raise UnknownNameError(f"weights {preset!r} is unknown: choose one of {', '.join(WEIGHTS)}")
+        out = []
+        for key, base in zip(("w_jerk", "w_over_v", "w_over_a", "w_over_j"), WEIGHTS[preset]):
+            w = base if options[key] is None else options[key]
+            if isinstance(w, bool) or not isinstance(w, (int, float)) or not math.isfinite(w) or w < 0:
+                raise ProblemError(key, f"must be a finite number >= 0, got {w!r}")
+            out.append(float(w))
+        return tuple(out)
+
+    def _solve(self, problem: Problem, spec: SolverSpec, solver_options: Mapping[str, Any] | None,
+               options: dict[str, Any], obstacle: ObstacleFilterResult) -> Result:
+        w = self.weights(options)
+        n, ds = problem.n, problem.ds
+        obstacle, jerk, extras = prefilter(problem, obstacle)
+        v_hat = np.asarray(obstacle.v_limit, dtype=float)
+        v_f = np.asarray(jerk.v, dtype=float)
+        extras.update({"objective_kind": "autoware", "weights": w})
+        common = dict(v_ceiling=v_hat, v_obstacle=v_hat, v_filtered=v_f, extras=extras)
+        if problem.v0**2 + 2.0 * problem.a0 * ds[0] < 0:  # no slack moves b_1: a0 is held over it
+            nan = np.full(n, np.nan)
+            return make_result(problem, self.name, spec.name, INFEASIBLE,
+                               f"a0 = {problem.a0:g} m/s^2 stops v0 = {problem.v0:g} m/s within the first segment",
+                               nan, nan, objective=float("nan"), iterations=None, build_time=0.0, solve_time=0.0,
+                               **common)
+        program, build = self.compiled(n, spec, solver_options)
+        build += extras["filter_build_time_s"]
+        # Autoware weighs b_i by the arc length it stands for and the inverse squared ceiling
+        w_b = np.concatenate([ds, ds[-1:]]) / np.maximum(v_hat, 0.1) ** 2
+        v_ref_mid = 0.5 * (v_f[:-1] + v_f[1:])
+        pval = np.concatenate([ds, w_b, v_ref_mid, w])
+        inf_n, inf_m = np.full(n, np.inf), np.full(n - 1, np.inf)
+        lb_b, ub_b = -inf_n.copy(), inf_n.copy()
+        lb_b[0] = ub_b[0] = problem.v0**2
+        lb_a, ub_a = -inf_n.copy(), inf_n.copy()
+        stop = v_hat < STOP_V
+        lb_a[stop] = ub_a[stop] = 0.0
+        lb_a[0] = ub_a[0] = problem.a0
+        if options["a_end"] == "zero":
+            lb_a[-1] = ub_a[-1] = 0.0
+        free = np.concatenate([inf_n, inf_n, inf_m])
+        lbx = np.concatenate([lb_b, lb_a, -free])
+        ubx = np.concatenate([ub_b, ub_a, free])
+        lbg = np.concatenate([np.zeros(n - 1), np.zeros(n), problem.a_min, problem.j_min[:-1] * ds])
+        ubg = np.concatenate([np.zeros(n - 1), v_hat**2, problem.a_max, problem.j_max[:-1] * ds])
+        out = program.solve(pval, lbg, ubg, lbx, ubx)
+        status, message = conic_status(spec, out)
+        x = out.x
+        b, a = x[:n].copy(), x[n:2 * n].copy()
+        if np.all(np.isfinite(x)):
+            b[0], a[0] = problem.v0**2, problem.a0
+            sv, sa, sj = x[2 * n:3 * n], x[3 * n:4 * n], x[4 * n:]
+            extras.update({"slack_v_max": float(np.max(np.abs(sv))), "slack_a_max": float(np.max(np.abs(sa))),
+                           "slack_j_max": float(np.max(np.abs(sj))), "b_min": float(np.min(b))})
+        return make_result(problem, self.name, spec.name, status, message, b, a, objective=out.objective,
+                           iterations=out.iterations, build_time=build, solve_time=out.solve_time, **common)
