@@ -29,6 +29,8 @@ from .solvers import SolverSpec, solver_spec
 COMMON_DEFAULTS: dict[str, Any] = {"obstacle_model": "safe", "a_end": "zero"}
 #: Terminal-acceleration conditions: ``a_{N-1} = 0`` (the authors' code) or free.
 A_END = ("zero", "free")
+#: Objectives ``-sum w_i b_i`` (see :func:`objective_weights`).
+OBJECTIVES = ("sum_b", "normalized", "normalized_ref")
 #: Most filter-and-solve passes of the safe obstacle model before it gives up (status unsafe).
 MAX_OBSTACLE_PASSES = 8
 
@@ -67,7 +69,7 @@ def solve(problem: Problem, formulation: str = "lp", solver: str | None = None,
     solver_options : mapping, optional
         Extra CasADi options for the solver (merged over jerkplan's defaults).
     **options
-        Formulation options, e.g. ``objective="normalized"``, ``w_smooth=20``, ``init="paper"``;
+        Formulation options, e.g. ``objective="normalized_ref"``, ``w_smooth=20``, ``init="paper"``;
         every formulation takes ``obstacle_model`` (``"safe"``, the default, ``"paper"`` or
         ``"authors"``, see :meth:`Formulation.solve`) and ``a_end`` (``"zero"``: the last
         acceleration is 0, the default; ``"free"``).
@@ -136,10 +138,11 @@ class Formulation(ABC):
             )
         if merged["a_end"] not in A_END:
             raise UnknownNameError(f"a_end {merged['a_end']!r} is unknown: choose 'zero' or 'free'")
-        if merged["objective"] not in ("sum_b", "normalized"):
+        if merged["objective"] not in OBJECTIVES:
             raise UnknownNameError(
-                f"objective {merged['objective']!r} is unknown: choose 'sum_b' (the paper's -sum b) or "
-                f"'normalized' (-sum b / max(v_max, 0.1)^2, the authors' later code)"
+                f"objective {merged['objective']!r} is unknown: choose 'sum_b' (the paper's -sum b), "
+                f"'normalized' (-sum b / max(v_max, 0.1)^2, v_max the road limit) or 'normalized_ref' "
+                f"(-sum b / max(v_ref, 0.1)^2, v_ref the formulation's own ceiling: the authors' code)"
             )
         return merged
 
@@ -297,10 +300,17 @@ def _freeze(obj: Any) -> Any:
 
 
 # ---------------------------------------------------------------------------- shared numerics
-def objective_weights(problem: Problem, objective: str) -> np.ndarray:
-    """Weights ``w`` of ``-sum w_i b_i``: ones, or ``1 / max(v_limit, 0.1)^2`` ("normalized")."""
+def objective_weights(problem: Problem, objective: str, v_ref: np.ndarray | None = None) -> np.ndarray:
+    """Weights ``w`` of ``-sum w_i b_i``: ones ("sum_b"), ``1 / max(v_limit, 0.1)^2`` with the
+    road limit ("normalized"), or ``1 / max(v_ref, 0.1)^2`` with the formulation's own ceiling
+    ``v_ref`` ("normalized_ref", the authors' code: the jerk-filtered limit for the LP, the
+    obstacle-filtered limit for the QP and the NLP; the caller passes it)."""
     if objective == "normalized":
         return 1.0 / np.maximum(problem.v_limit, 0.1) ** 2
+    if objective == "normalized_ref":
+        if v_ref is None:
+            raise ValueError("objective 'normalized_ref' needs the formulation's reference velocity v_ref")
+        return 1.0 / np.maximum(np.asarray(v_ref, dtype=float), 0.1) ** 2
     return np.ones(problem.n)
 
 

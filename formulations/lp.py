@@ -107,7 +107,7 @@ def lp_numbers(problem: Problem, v_f: np.ndarray, objective: str = "sum_b", a_en
     gets the bounds its ``a_{N-2}`` row already implies (so it binds nothing), and the last
     acceleration is chosen afterwards (:func:`accel_of_b`).
     """
-    pval = np.concatenate([problem.ds, objective_weights(problem, objective)])
+    pval = np.concatenate([problem.ds, objective_weights(problem, objective, v_f)])
     lb_b, ub_b, lb_a, ub_a = state_bounds(problem, v_f)
     lo_pj, hi_pj = pseudo_jerk_bounds(problem, v_f, lb_a, ub_a)
     if a_end == "free":  # the row is (0 - a_{N-2}) / ds: within these bounds for every feasible a_{N-2}

@@ -65,7 +65,7 @@ def nlp_numbers(problem: Problem, v_hat: np.ndarray, objective: str = "sum_b", a
     ds = problem.ds
     lbg = np.concatenate([np.zeros(n - 2), problem.j_min[:-1] * ds])
     ubg = np.concatenate([np.zeros(n - 2), problem.j_max[:-1] * ds])
-    pval = np.concatenate([ds, objective_weights(problem, objective)])
+    pval = np.concatenate([ds, objective_weights(problem, objective, v_hat)])
     return (pval, np.concatenate([lb_v, lb_a]), np.concatenate([ub_v, ub_a]), lbg, ubg)
 
 
@@ -145,7 +145,8 @@ class ExactNLP(Formulation):
         pval, lbx, ubx, lbg, ubg = nlp_numbers(problem, v_hat, options["objective"], options["a_end"])
         t2 = time.perf_counter()
         status, message, x, objective, stats = _ipopt_call(program, spec, x0, pval, lbx, ubx, lbg, ubg, n)
-        init_objective = init_info.get("init_objective")
+        # the start on the NLP's own objective (with "normalized_ref" the LP's weights are not the NLP's)
+        init_objective = float(-np.dot(pval[n - 1:], x0[:n] ** 2)) if init_info.get("init") == "lp" else None
         if status == SOLVED and spec.plugin == "ipopt" and init_info.get("init") == "lp" \
                 and objective > init_objective + 1e-9 * (1.0 + abs(init_objective)):
             # Ipopt pushes the start 1e-2 into the interior (bound_push, bound_frac) and can then

@@ -41,7 +41,7 @@ def qp_numbers(problem: Problem, v_hat: np.ndarray, objective: str = "sum_b", w_
     """Parameters and bounds of the pseudo-jerk QP: ``(p, lbx, ubx, lbg, ubg)`` for ``x = [b, a]``
     and the dynamics rows; shared with the baselines so that every solver sees the identical QP."""
     n = problem.n
-    pval = np.concatenate([problem.ds, objective_weights(problem, objective), [float(w_smooth)]])
+    pval = np.concatenate([problem.ds, objective_weights(problem, objective, v_hat), [float(w_smooth)]])
     lb_b, ub_b, lb_a, ub_a = state_bounds(problem, v_hat, a_end)
     zeros = np.zeros(n - 1)
     return pval, np.concatenate([lb_b, lb_a]), np.concatenate([ub_b, ub_a]), zeros, zeros

@@ -155,7 +155,7 @@ class SoftLP(Formulation):
         a_end = options["a_end"]
         program, build = self.compiled(n, spec, solver_options, a_end if spec.interface == "native" else "zero")
         build += extras["filter_build_time_s"]
-        pval = np.concatenate([ds, v_ref, objective_weights(problem, options["objective"]), weights])
+        pval = np.concatenate([ds, v_ref, objective_weights(problem, options["objective"], v_ref), weights])
         if isinstance(program, BandedIPMProgram):
             # where the jerk filter found no feasible profile, slacks will be needed: start them loose
             out = program.solve(pval, *_banded_bounds(problem, v_c), loose=not jerk.feasible)
