@@ -172,36 +172,51 @@ class NloptSLSQP:
         self.m_eq = m_eq
 
     def solve(self, problem: Problem, xtol_rel: float = 1e-5, maxtime: float = 300.0,
-              objective: str = "sum_b") -> tuple[str, float, np.ndarray, float, float, dict]:
-        """``(status, objective, x, filter_s, solve_s, info)``; same guess as Ipopt (LP solution).
+              objective: str = "sum_b", obstacle_model: str = "safe", init: str = "lp",
+              constraint_tol: float = 1e-8) -> tuple[str, float, np.ndarray, float, float, dict]:
+        """``(status, objective, x, filter_s, solve_s, info)``.
 
-        ``x`` is ``[b, a, v]``, ``b = v^2`` rebuilt from the solver's ``[v, a]``.
+        By default the same problem and guess as jerkplan's NLP (the first obstacle-filtered
+        limit of the safe model, the LP's solution as start). ``obstacle_model``, ``init``
+        (``"lp"`` or ``"paper"``: ``v = `` the obstacle-filtered limit, ``a = 0``) and
+        ``objective`` are the NLP's options of the same names; ``constraint_tol`` is NLOPT's
+        tolerance on every row (the authors' code: 1e-5, with ``xtol_rel = 1e-5``).
+
+        ``x`` is ``[b, a, v]``, ``b = v^2`` rebuilt from the solver's ``[v, a]``; ``info`` has the
+        NLOPT result code and the number of objective evaluations.
         """
         import nlopt
 
         n = problem.n
         t0 = time.perf_counter()
-        obstacle = obstacle_limit(problem)
+        obstacle = obstacle_limit(problem, obstacle_model)
         filter_time = time.perf_counter() - t0
         v_hat = np.asarray(obstacle.v_limit)
         nlp = FORMULATIONS["nlp"]
-        x0, _ = nlp.initial_guess(problem, v_hat, nlp.check_options({"objective": objective}), obstacle)
+        options = nlp.check_options({"objective": objective, "obstacle_model": obstacle_model, "init": init})
+        x0, _ = nlp.initial_guess(problem, v_hat, options, obstacle)
         pval, lbx, ubx, lbg, ubg = nlp_numbers(problem, v_hat, objective)
         jl, ju = lbg[self.m_eq:], ubg[self.m_eq:]
+        callback_s = [0.0]  # time in the callbacks (CasADi's values and dense Jacobians), not in NLOPT
 
         def fobj(x, grad):
+            tc = time.perf_counter()
             fv, gv = self.f(x, pval)
             if grad.size:
                 grad[:] = np.asarray(gv).ravel()
+            callback_s[0] += time.perf_counter() - tc
             return float(fv)
 
         def feq(result, x, grad):
+            tc = time.perf_counter()
             gv, J = self.eq(x, pval)
             result[:] = np.asarray(gv).ravel()
             if grad.size:
                 grad[:] = np.asarray(J)
+            callback_s[0] += time.perf_counter() - tc
 
         def fineq(result, x, grad):
+            tc = time.perf_counter()
             gv, J = self.jerk(x, pval)
             gv, J = np.asarray(gv).ravel(), np.asarray(J)
             m = len(gv)
@@ -210,13 +225,14 @@ class NloptSLSQP:
             if grad.size:
                 grad[:m] = J
                 grad[m:] = -J
+            callback_s[0] += time.perf_counter() - tc
 
         opt = nlopt.opt(nlopt.LD_SLSQP, self.n_x)
         opt.set_lower_bounds(lbx)
         opt.set_upper_bounds(ubx)
         opt.set_min_objective(fobj)
-        opt.add_equality_mconstraint(feq, np.full(self.m_eq, 1e-8))
-        opt.add_inequality_mconstraint(fineq, np.full(2 * (n - 1), 1e-8))
+        opt.add_equality_mconstraint(feq, np.full(self.m_eq, constraint_tol))
+        opt.add_inequality_mconstraint(fineq, np.full(2 * (n - 1), constraint_tol))
         opt.set_xtol_rel(xtol_rel)
         opt.set_maxtime(maxtime)
         t1 = time.perf_counter()
@@ -230,5 +246,5 @@ class NloptSLSQP:
         solve_time = time.perf_counter() - t1
         x = np.asarray(x)
         x = np.concatenate([x[:n] ** 2, x[n:], x[:n]])
-        return status, obj, x, filter_time, solve_time, {"nlopt_result": code,
-                                                                     "evaluations": opt.get_numevals()}
+        return status, obj, x, filter_time, solve_time, {"nlopt_result": code, "evaluations": opt.get_numevals(),
+                                                         "callback_s": callback_s[0]}
