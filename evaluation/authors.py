@@ -1,4 +1,21 @@
-r"""The authors' travel-time convention, to compare with their published numbers like for like.
+r"""The authors' problem as their code poses it, and their travel-time convention.
+
+**Their problem** (:data:`AUTHORS_OPTIONS`, :func:`solve_as_authors`): the scenario ``normal``
+(or any other) is unchanged; what differs is how each formulation poses it, which a scenario
+file does not describe, so the preset is a set of formulation options:
+
+* ``obstacle_model="authors"``: their obstacle filter (:mod:`problems.obstacle_authors`);
+* ``objective="normalized_ref"``: :math:`-\sum_i b_i / \max(v_{ref,i}, 0.1)^2` with the
+  jerk-filtered limit as :math:`v_{ref}` for the LP, the obstacle-filtered limit for the QP and
+  the NLP;
+* ``w_smooth=20`` for the QP (their latest code; the paper has 500);
+* ``a_end="zero"``: the last acceleration fixed to 0 (every method of theirs);
+* ``init="paper"`` for the NLP: their start, ``b`` = the obstacle-filtered limit squared, ``a = 0``.
+
+On the command line: ``jerkplan solve normal -f qp -o obstacle_model=authors
+-o objective=normalized_ref -o w_smooth=20``.
+
+**Their travel times** (:func:`authors_arrival_times`).
 
 jerkplan's metrics (:mod:`evaluation.metrics`) time each segment exactly for its constant
 acceleration, :math:`2\Delta s_i / (v_i + v_{i+1})`, and a segment at rest at both ends takes
@@ -19,7 +36,16 @@ decelerating ones, and makes a stop cost 0.1 s per point).
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
+
+#: The options that pose each formulation's problem as the authors' code does (module docstring).
+AUTHORS_OPTIONS: dict[str, dict[str, Any]] = {
+    "lp": {"obstacle_model": "authors", "objective": "normalized_ref", "a_end": "zero"},
+    "qp": {"obstacle_model": "authors", "objective": "normalized_ref", "a_end": "zero", "w_smooth": 20.0},
+    "nlp": {"obstacle_model": "authors", "objective": "normalized_ref", "a_end": "zero", "init": "paper"},
+}
 
 #: Below this speed (m/s) a point counts as at rest (their threshold).
 V_REST = 1e-6
@@ -66,3 +92,25 @@ def authors_arrival_times(s, v) -> np.ndarray:
 def authors_travel_time(s, v) -> float:
     """Travel time in the authors' convention: the last of :func:`authors_arrival_times`, s."""
     return float(authors_arrival_times(s, v)[-1])
+
+
+def authors_options(formulation: str) -> dict[str, Any]:
+    """A copy of :data:`AUTHORS_OPTIONS` for ``"lp"``, ``"qp"`` or ``"nlp"`` (their three methods)."""
+    try:
+        return dict(AUTHORS_OPTIONS[formulation])
+    except KeyError:
+        known = ", ".join(AUTHORS_OPTIONS)
+        raise ValueError(f"the authors' code has no {formulation!r}: choose one of {known}") from None
+
+
+def solve_as_authors(problem, formulation: str, solver: str | None = None, **overrides: Any):
+    """:func:`formulations.solve` with :func:`authors_options` (``overrides`` win)."""
+    from formulations import solve
+
+    return solve(problem, formulation, solver=solver, **{**authors_options(formulation), **overrides})
+
+
+def authors_objective(b, v_ref) -> float:
+    r"""Their objective :math:`-\sum_i b_i / \max(v_{ref,i}, 0.1)^2` at ``b`` (to score a profile of theirs)."""
+    b = np.asarray(b, dtype=float)
+    return float(-np.sum(b / np.maximum(np.asarray(v_ref, dtype=float), 0.1) ** 2))
