@@ -243,7 +243,7 @@ def _nlp_point_objective(theirs, v_hat):
 def test_their_nlp_is_a_poor_point_17_percent_from_the_exact_optimum(theirs, normal, as_authors):
     """Their nc_* column is feasible, but on their own objective 16.7 % worse than the optimum Ipopt
     reaches from their start (b = obstacle-filtered limit squared, a = 0), from the LP's start, and
-    from their point itself: it is not a local optimum."""
+    from their point itself: a local solver does not stay there."""
     from formulations import FORMULATIONS
     from formulations.nlp import _ipopt_call, nlp_numbers
 
