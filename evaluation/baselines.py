@@ -183,7 +183,7 @@ class NloptSLSQP:
         tolerance on every row (the authors' code: 1e-5, with ``xtol_rel = 1e-5``).
 
         ``x`` is ``[b, a, v]``, ``b = v^2`` rebuilt from the solver's ``[v, a]``; ``info`` has the
-        NLOPT result code and the number of objective evaluations.
+        NLOPT result code, the number of objective evaluations and the time in the callbacks.
         """
         import nlopt
 
