@@ -14,7 +14,7 @@ import math
 import statistics
 from pathlib import Path
 
-from evaluation.authors import authors_travel_time
+from evaluation.authors import authors_objective, authors_travel_time, solve_as_authors
 from formulations import solve
 from problems.files import atomic_write_text
 from problems.problem import Obstacle, Problem
@@ -31,6 +31,16 @@ PAPER_MS = {"lp": 5.10, "qp": 7.21, "nlp": 3463.0}
 def _readme_example() -> Problem:
     return Problem.uniform(0.1, 300, v_max=5.0, a_min=-1.0, a_max=1.0, j_min=-0.8, j_max=0.8, v0=0.5,
                            obstacles=(Obstacle(s_in=8.0, t_in=2.0, t_out=7.0, v=2.0),))
+
+
+def _their_nlp(problem):
+    """Their committed NLP profile ``(b, a)`` from ``../shared/authors`` (beside the repository)."""
+    import csv
+
+    path = Path(__file__).resolve().parents[2] / "shared" / "authors" / "normal_optimization_result.csv"
+    rows = list(csv.DictReader(path.open()))
+    v = [float(r["nc_velocity"]) for r in rows]
+    return [x * x for x in v], [float(r["nc_acceleration"]) for r in rows]
 
 
 def _pct(x: float) -> str:
@@ -135,21 +145,26 @@ def claims() -> list[dict[str, str]]:
         how="`jerkplan simulate onroad_stop -f lp --out DIR`",
         verdict="confirmed in simulation" if collisions == 0 else "refuted"))
 
-    # Fig. 4 / Section IV and the authors' committed run
+    # Fig. 4 / Section IV and the authors' committed run, posed as their code poses it
     p = load_scenario("normal")
-    auth = {f: solve(p, f, obstacle_model="authors", **({"w_smooth": 20.0} if f == "qp" else {})) for f in
-            ("lp", "qp", "nlp")}
-    their = "LP 15.51 s, QP 18.90 s, NLP 21.71 s (their convention; their committed run)"
-    ours = ", ".join(f"{f.upper()} {authors_travel_time(p.s, r.v):.2f} s" for f, r in auth.items())
+    auth = {f: solve_as_authors(p, f) for f in ("lp", "qp", "nlp")}
+    mine = {f: authors_travel_time(p.s, r.v) for f, r in auth.items()}
+    theirs = {"lp": 15.51, "qp": 18.90, "nlp": 21.71}
+    ours = ", ".join(f"{f.upper()} {t:.2f} s" for f, t in mine.items())
     exact = ", ".join(f"{f.upper()} {r.metrics.travel_time_s:.2f} s" for f, r in auth.items())
+    try:
+        b_nc, _ = _their_nlp(p)
+        nc_gap = (authors_objective(b_nc, auth["nlp"].v_obstacle) - auth["nlp"].objective) / abs(auth["nlp"].objective)
+        nc_text = f"; their NLP point is {_pct(nc_gap)} worse than Ipopt's optimum on their own objective"
+    except OSError:  # a clone without ../shared/authors
+        nc_text = " (their committed NLP column is not here: ../shared/authors is missing)"
     rows.append(dict(
-        claim="Fig. 4 / Section IV: arrival times on Normal, the authors' filter and weights",
-        paper=their,
-        measured=f"{ours} in their convention (exact segment times: {exact})",
-        how="`jerkplan solve normal -f lp -o obstacle_model=authors`",
-        verdict=("LP reproduced to 0.01 s; QP and NLP here minimise -sum b, theirs -sum b / v_ref^2, so they "
-                 "differ (their NLP is also a poor local point, see the README)"
-                 if abs(authors_travel_time(p.s, auth["lp"].v) - 15.51) < 0.01 else "LP differs from theirs")))
+        claim="Fig. 4 / Section IV: arrival times on Normal (the authors' committed run, their filter and weights)",
+        paper="LP 15.51 s, QP 18.90 s, NLP 21.71 s (their convention, `../shared/authors/`)",
+        measured=f"{ours} in their convention (exact segment times: {exact}){nc_text}",
+        how="`evaluation.authors.solve_as_authors(load_scenario('normal'), F)`; tests/test_authors.py",
+        verdict=("LP and QP reproduced to 0.01 s; the NLP's 21.71 s refuted: their point is not the optimum"
+                 if all(abs(mine[f] - theirs[f]) < 0.01 for f in ("lp", "qp")) else "LP/QP differ from theirs")))
     return rows
 
 
