@@ -78,11 +78,15 @@ def _pass(ds: np.ndarray, v_ceiling: np.ndarray, v_start: float, a_start: float,
     n = len(v_ceiling)
     v_out = np.empty(n)
     a_out = np.empty(n)
+    # the time to cover h from rest at constant jerk, (6 h / jm)^(1/3), by numpy's power on the
+    # whole array as the compiled passes' callers compute it: numpy's (SIMD) power can differ
+    # from the C library's pow, which Python's ** calls, in the last bit
+    rest = np.power(6.0 * np.asarray(ds, dtype=float)[: n - 1] / np.asarray(j_lim, dtype=float)[: n - 1], 1.0 / 3.0)
     v, a = v_start, a_start
     v_out[0], a_out[0] = v, a
     for i in range(n - 1):
         h, jm = ds[i], j_lim[i]
-        dt = min(h / max(v, _V_EPS), (6.0 * h / jm) ** (1.0 / 3.0))
+        dt = min(h / max(v, _V_EPS), rest[i])
         j = min(jm, (a_lim[i + 1] - a) / dt)
         v = v + a * dt + 0.5 * j * dt * dt
         a = a + j * dt
@@ -127,8 +131,9 @@ class _CompiledPasses:
         m = n - 1
         v, a = ca.SX.sym("v"), ca.SX.sym("a")
         h, jm, al, vc, rest = (ca.SX.sym(k) for k in ("h", "jm", "al", "vc", "rest"))
-        # rest = (6 h / jm)^(1/3), the time to cover h from rest, computed outside with numpy
-        # (the same C pow, so the same bits) instead of once per step in the virtual machine
+        # rest = (6 h / jm)^(1/3), the time to cover h from rest, computed outside by numpy's power
+        # (as _pass and the C kernel's caller do: the same bits) instead of once per step in the
+        # virtual machine
         dt = ca.fmin(h / ca.fmax(v, _V_EPS), rest)
         j = ca.fmin(jm, (al - a) / dt)
         vn = v + a * dt + 0.5 * j * dt * dt

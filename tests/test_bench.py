@@ -76,14 +76,14 @@ def test_compiled_jerk_filter_matches_reference(name):
     v_fw, a_fw = _pass_reference(ds, v_lim, p.v0, p.a0, p.a_max, p.j_max)
     v_bw_r, a_bw_r = _pass_reference(ds[::-1], v_fw[::-1], float(v_fw[-1]), 0.0, -p.a_min[::-1], -p.j_min[::-1])
     r = jf.jerk_filter_problem(p, v_lim)
-    np.testing.assert_allclose(r.v_forward, v_fw, rtol=0, atol=1e-12)
-    np.testing.assert_allclose(r.a_forward, a_fw, rtol=0, atol=1e-12)
-    np.testing.assert_allclose(r.v_backward, v_bw_r[::-1], rtol=0, atol=1e-12)
-    np.testing.assert_allclose(r.a_backward, -a_bw_r[::-1], rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(r.v_forward, v_fw)
+    np.testing.assert_array_equal(r.a_forward, a_fw)
+    np.testing.assert_array_equal(r.v_backward, v_bw_r[::-1])
+    np.testing.assert_array_equal(r.a_backward, -a_bw_r[::-1])
     if r.feasible:
         expect = np.minimum(v_fw, v_bw_r[::-1])
         expect[0] = p.v0
-        np.testing.assert_allclose(r.v, expect, rtol=0, atol=1e-12)
+        np.testing.assert_array_equal(r.v, expect)
 
 
 def test_compiled_jerk_filter_random_limits():

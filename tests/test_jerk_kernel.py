@@ -61,6 +61,26 @@ def test_c_kernel_random_limits_and_repeated_grids(monkeypatch):
                                               err_msg=f"n={n} {field}")
 
 
+@NO_KERNEL
+def test_reference_takes_the_cube_roots_from_numpy_as_the_kernels_do(monkeypatch):
+    """From rest and under limits that often stop the pass, the time bound (6 ds / j)^(1/3)
+    decides many steps; the reference computes it with numpy's power, as the kernels' callers
+    do (numpy's SIMD power and the C library's pow behind Python's ** differ in the last bit
+    for some arguments), so the bits agree there too."""
+    rng = np.random.default_rng(7)
+    for _ in range(20):
+        n = 300
+        s = np.cumsum(rng.uniform(0.05, 0.5, n))
+        v_lim = np.where(rng.random(n) < 0.3, 0.0, rng.uniform(0.0, 2.0, n))
+        a_min, a_max = -rng.uniform(0.3, 2, n), rng.uniform(0.3, 2, n)
+        j_min, j_max = -rng.uniform(0.3, 2, n), rng.uniform(0.3, 2, n)
+        out = _both_backends(monkeypatch, lambda: jf.jerk_filter(s, v_lim, 0.0, 0.0, a_min, a_max, j_min, j_max))
+        v_fw, a_fw = _pass_reference(np.diff(s), v_lim, 0.0, 0.0, a_max, j_max)
+        for backend in ("c", "casadi"):
+            np.testing.assert_array_equal(out[backend].v_forward, v_fw, err_msg=backend)
+            np.testing.assert_array_equal(out[backend].a_forward, a_fw, err_msg=backend)
+
+
 def test_without_a_compiler_the_filter_runs_on_casadi(monkeypatch, tmp_path):
     monkeypatch.setattr(jerk_kernel, "_loaded", {})
     monkeypatch.setattr(native, "_FUNCTIONS", {})  # load again: the cache directory is new
