@@ -9,7 +9,6 @@ the class with :func:`register`.
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import replace
 from abc import ABC, abstractmethod
@@ -17,6 +16,8 @@ from typing import Any, ClassVar, Mapping
 
 import numpy as np
 
+from problems.jerk_filter import B_TOL as _FILTER_B_TOL, braking_envelope, braking_violation
+from problems.jerk_filter import b_tolerance as _b_tolerance_of_ds
 from problems.errors import JerkplanError, UnknownNameError
 from problems.obstacle_filter import (OBSTACLE_MODELS, ObstacleFilterResult, earliest_times, plan_times,
                                       velocity_limit_along, velocity_limit_filter)
@@ -341,7 +342,7 @@ def clip_to_bounds(x: np.ndarray, lbx: np.ndarray, ubx: np.ndarray, tol: float =
 # ---------------------------------------------------------------------------- feasibility pre-check
 #: Absolute tolerance on ``b`` (m^2/s^2) of the pre-check: the solvers' own feasibility tolerance,
 #: so that it never calls infeasible what a solver accepts (e.g. b_1 = 2 a0 ds = 2e-12 at a stop).
-B_TOL = 1e-9
+B_TOL = _FILTER_B_TOL
 
 
 def b_tolerance(problem: Problem) -> float:
@@ -349,17 +350,19 @@ def b_tolerance(problem: Problem) -> float:
 
     A solver meets each row to about :data:`B_TOL`; the acceleration rows reach ``b`` through
     ``b_{i+1} - b_i = 2 a_i ds_i``, magnified by ``2 ds``. Every tolerance-level judgement on
-    ``b`` (pre-check, soft-LP slacks, the NLP's v ceiling) uses this one number, so that they
-    agree with the solvers and with each other.
+    ``b`` (pre-check, jerk filter, soft-LP slacks, the NLP's v ceiling) uses this one number
+    (:func:`problems.jerk_filter.b_tolerance`), so that they agree with the solvers and with
+    each other.
     """
-    return B_TOL * (1.0 + 2.0 * float(np.max(problem.ds)))
+    return _b_tolerance_of_ds(problem.ds)
 
 
 def braking_check(problem: Problem, v_ceiling: np.ndarray, *, jerk: bool = True) -> tuple[bool, str]:
     r"""A cheap, rigorous infeasibility test shared by the formulations: can the vehicle slow down?
 
     Rolls out a *lower envelope* of every trajectory of the discrete model from the fixed
-    initial state: :math:`b_1 = v_0^2 + 2 a_0 \Delta s_0` exactly, then
+    initial state (:func:`problems.jerk_filter.braking_envelope`, which the jerk filter's merge
+    uses too): :math:`b_1 = v_0^2 + 2 a_0 \Delta s_0` exactly, then
     :math:`\underline b_{i+1} = \max(0, \underline b_i + 2 \underline a_i \Delta s_i)` and
     :math:`\underline a_{i+1} = \max(a_{\min,i+1}, \underline a_i + j_{\min,i}\Delta s_i / \underline v_i)`
     (the jerk term only with ``jerk=True``, and only where :math:`\underline v_i > 0`, since the
@@ -371,29 +374,12 @@ def braking_check(problem: Problem, v_ceiling: np.ndarray, *, jerk: bool = True)
 
     Returns ``(feasible, diagnosis)``; the diagnosis names the limit and the place.
     """
-    s, ds = problem.s, problem.ds
-    tol_b = b_tolerance(problem)
-    ceiling = np.asarray(v_ceiling, dtype=float)
-    n = problem.n
-    b, a = problem.v0**2, problem.a0
-    for i in range(n - 1):
-        b_next = b + 2.0 * a * ds[i]
-        if i == 0 and b_next < -tol_b * max(1.0, b):  # the solvers accept b_1 = -1e-12
-            return False, (f"a0 = {problem.a0:g} m/s^2 stops v0 = {problem.v0:g} m/s before s = {s[1]:g} m: the model "
-                           f"needs v0^2 + 2 a0 ds >= 0 on the first segment (a0 is held over it)")
-        b_next = max(b_next, 0.0)
-        v = math.sqrt(max(b, 0.0))
-        a_next = problem.a_min[i + 1]
-        if jerk and v > 0.0:
-            a_next = max(a_next, a + problem.j_min[i] * ds[i] / v)
-        if b_next > ceiling[i + 1] ** 2 * (1 + 1e-9) + tol_b:
-            lo_a, lo_j = float(np.min(problem.a_min[: i + 2])), float(np.min(problem.j_min[: i + 1]))
-            limits = f"a_min = {lo_a:g} m/s^2" + (f", j_min = {lo_j:g} m/s^3" if jerk else "")
-            return False, (f"cannot slow down in time: from v0 = {problem.v0:g} m/s, a0 = {problem.a0:g} m/s^2 the "
-                           f"hardest braking the limits allow ({limits}) is still at {math.sqrt(b_next):.4g} m/s at "
-                           f"s = {s[i + 1]:g} m where the limit is {ceiling[i + 1]:g} m/s")
-        b, a = b_next, a_next
-    if a > 1e-9:
+    b, a = braking_envelope(problem.ds, problem.v0, problem.a0, problem.a_min, problem.j_min, jerk=jerk)
+    diagnosis = braking_violation(problem.s, b, v_ceiling, problem.v0, problem.a0, problem.a_min, problem.j_min,
+                                  jerk=jerk)
+    if diagnosis:
+        return False, diagnosis
+    if a[-1] > 1e-9:
         return False, (f"cannot bring the acceleration from a0 = {problem.a0:g} m/s^2 down to 0 at the last point "
-                       f"s = {s[-1]:g} m within the jerk limit j_min = {problem.j_min[0]:g} m/s^3")
+                       f"s = {problem.s[-1]:g} m within the jerk limit j_min = {problem.j_min[0]:g} m/s^3")
     return True, ""

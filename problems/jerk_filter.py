@@ -17,15 +17,54 @@ the second term of ``dt`` being the time to cover :math:`\Delta s` from rest at 
 (bounded at :math:`v = 0`, where :math:`\Delta s / v` is not). When ``v`` exceeds the limit it is
 clipped to it and the acceleration reset to 0 (the paper's ``max`` is a typo for this clip).
 
-**Backward pass**: the same pass run from the end of the path towards the start, on the
-forward result, with :math:`|a_{\min}|, |j_{\min}|`, starting from the last point's limit with
-zero acceleration; accelerations are negated when reversed back.
+**Backward pass**: the same pass run from the end of the path towards the start, under the
+same limit (as the authors' code that produced their committed result does), with
+:math:`|a_{\min}|, |j_{\min}|`, starting from the last point's limit with zero acceleration;
+accelerations are negated when reversed back. It is the fastest profile from which the limits
+ahead can still be met (in the pass's own discretisation). Running it on the *forward* profile
+instead, as an earlier version did, clipped it into the dip that the forward pass makes when
+:math:`a_0 < 0` (with its acceleration reset to 0 there), so that it started below
+:math:`v_0` and a feasible problem was called infeasible.
 
-**Merge**: ``min(forward, backward)`` point by point. If the backward profile starts below
-``v0`` the vehicle cannot slow down in time under the limits; the filter then rolls out the
-hardest jerk-limited braking from :math:`(v_0, a_0)` (as Autoware does) until it meets the
-backward profile, and reports ``feasible = False`` with the place where the braking profile
-exceeds the speed limit, so no downstream formulation mistakes it for a valid ceiling.
+**Braking envelope** :math:`E` (:func:`braking_envelope`, shared with
+:func:`formulations.base.braking_check`): from :math:`(v_0, a_0)` in the LP's own model,
+:math:`b_1 = v_0^2 + 2 a_0 \Delta s_0`, then
+:math:`b_{i+1} = \max(0, b_i + 2 a_i \Delta s_i)`,
+:math:`a_{i+1} = \max(a_{\min,i+1}, a_i + j_{\min,i} \Delta s_i / \sqrt{b_i})`: a lower bound of
+every trajectory of the exact discrete model, hence of the NLP's and the LP's.
+
+**Merge**: :math:`v_f = \min(\text{forward}, \text{backward})`, :math:`v_{f,0} = v_0`, then
+met with the initial state. The LP, whose jerk rows take :math:`v_f` as the reference speed,
+can change its acceleration by at most :math:`j \Delta s / v_{f,i}` per step; its hardest
+braking under that reference is rolled out from :math:`(v_0, a_0)` like :math:`E` (with the
+speed :math:`\max(v_{f,i}, \sqrt{b_i})`). Where it first ends above :math:`v_f` beyond the
+solvers' tolerance on ``b``, at point :math:`k` (e.g. :math:`v_0` above the backward profile
+while already braking, or a large :math:`a_0` carried into a lower limit), :math:`v_f` becomes
+:math:`E` on the points after the previous such place up to :math:`k`: with :math:`E` as its
+ceiling *and* reference the LP's hardest braking is :math:`E` itself. The rollout resumes from
+:math:`k` until it stays below :math:`v_f`. Finally :math:`v_f \le v_{\lim}` after the first
+point.
+
+What the filter guarantees (``tests/test_filters.py``, ``tests/test_properties.py``):
+
+* :math:`v_{f,i} \le v_{\lim,i}` for :math:`i \ge 1`, :math:`v_{f,0} = v_0`, always;
+* ``feasible = False`` exactly when :math:`E` breaks the limit (or :math:`a_0` reverses the
+  vehicle on the first segment): :func:`formulations.base.braking_check`'s proof, with the same
+  words, that no trajectory of the exact model exists under ``v_limit`` (the NLP is then
+  infeasible too);
+* otherwise the LP's hardest braking with :math:`v_f` as ceiling and jerk reference stays below
+  :math:`v_f` (so :math:`v_f \ge E`): the ceiling never cuts off the motion that the initial
+  state forces on the LP, and where :math:`v_f` had to become :math:`E` the LP has a feasible
+  point there (the hardest braking itself).
+
+It does not guarantee that the LP is feasible whenever the exact problem is. The LP's jerk rows
+use :math:`v_f \ge \sqrt b` as their reference, which limits how fast it can change its
+acceleration wherever it runs below :math:`v_f`, and the passes' own discretisation
+(``dt = ds / v``, the time bound from rest) puts :math:`v_f` above any speed the discrete model
+can have just before a stop, where the LP must ease off its braking to reach
+:math:`a = 0`. ``evaluation/filter_audit.py`` counts how often the LP's solver then says
+``infeasible`` where the exact NLP solves (README, "jerk_filter"). Since :math:`\sqrt{b_i} \le v_{f,i}` is one of the LP's own rows, its exact jerk stays within
+the limits whatever :math:`v_f` is.
 """
 
 from __future__ import annotations
@@ -49,13 +88,15 @@ class JerkFilterResult:
     Attributes
     ----------
     v : ndarray
-        Merged filtered velocity :math:`v_f` (the LP's ceiling and jerk reference).
+        Merged filtered velocity :math:`v_f` (the LP's ceiling and jerk reference): ``v0`` at the
+        first point, never above ``v_limit`` after it.
     v_forward, a_forward : ndarray
         Forward pass.
     v_backward, a_backward : ndarray
         Backward pass (accelerations already negated back to the forward direction).
     feasible : bool
-        ``False`` if the initial state cannot meet the speed limit under the limits.
+        ``False`` exactly when the hardest braking of the exact model from ``(v0, a0)`` breaks
+        ``v_limit`` (:func:`braking_envelope`): then no trajectory stays below it.
     diagnosis : str
         Empty when feasible; otherwise which limit is violated and where.
     """
@@ -98,24 +139,105 @@ def _pass(ds: np.ndarray, v_ceiling: np.ndarray, v_start: float, a_start: float,
     return v_out, a_out
 
 
-def _braking_rollout(ds: np.ndarray, v0: float, a0: float, a_min: np.ndarray,
-                     j_min: np.ndarray) -> np.ndarray:
-    """Hardest jerk-limited braking from (v0, a0): velocity at every grid point (0 once stopped)."""
+#: Absolute tolerance on ``b`` (m^2/s^2) of the solvers' rows (see :func:`b_tolerance`).
+B_TOL = 1e-9
+
+
+def b_tolerance(ds: np.ndarray) -> float:
+    """The solvers' feasibility tolerance expressed on ``b`` (m^2/s^2) for the segments ``ds``.
+
+    A solver meets each row to about :data:`B_TOL`; the acceleration rows reach ``b`` through
+    ``b_{i+1} - b_i = 2 a_i ds_i``, magnified by ``2 ds``. Every tolerance-level judgement on
+    ``b`` (this filter, the pre-check, soft-LP slacks, the NLP's v ceiling) uses this one number,
+    so that they agree with the solvers and with each other.
+    """
+    return B_TOL * (1.0 + 2.0 * float(np.asarray(ds).max()))
+
+
+def braking_envelope(ds: np.ndarray, v0: float, a0: float, a_min: np.ndarray, j_min: np.ndarray, *,
+                     jerk: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    r"""Lower envelope ``(b, a)`` of every trajectory of the discrete model from ``(v0, a0)``.
+
+    :math:`b_1 = v_0^2 + 2 a_0 \Delta s_0` (clipped at 0), then
+    :math:`b_{i+1} = \max(0, b_i + 2 a_i \Delta s_i)` and
+    :math:`a_{i+1} = \max(a_{\min,i+1}, a_i + j_{\min,i}\Delta s_i / \sqrt{b_i})` (the jerk term
+    only with ``jerk=True`` and where :math:`b_i > 0`: the exact jerk row vanishes at rest).
+    Every feasible trajectory has :math:`b_i \ge \underline b_i` and :math:`a_i \ge \underline a_i`
+    (by induction: a lower speed allows a larger change of acceleration), whatever its ceiling.
+    """
     n = len(ds) + 1
-    out = np.zeros(n)
-    v, a = v0, a0
-    out[0] = v
+    b_out, a_out = np.empty(n), np.empty(n)
+    b, a = v0**2, a0
+    b_out[0], a_out[0] = b, a
     for i in range(n - 1):
-        if v <= 0.0:
-            break
-        h = ds[i]
-        dt = h / max(v, _V_EPS)
-        j = max(j_min[i], (a_min[i + 1] - a) / dt)
-        v_new = v + a * dt + 0.5 * j * dt * dt
-        a = a + j * dt
-        v = max(v_new, 0.0)
-        out[i + 1] = v
-    return out
+        b_next = max(b + 2.0 * a * ds[i], 0.0)
+        v = math.sqrt(max(b, 0.0))
+        a_next = a_min[i + 1]
+        if jerk and v > 0.0:
+            a_next = max(a_next, a + j_min[i] * ds[i] / v)
+        b, a = b_next, a_next
+        b_out[i + 1], a_out[i + 1] = b, a
+    return b_out, a_out
+
+
+def _first_overrun(ds: np.ndarray, v: np.ndarray, settle: np.ndarray, start: int, b: float, a: float,
+                   a_min: np.ndarray, j_min: np.ndarray, tol_b: float) -> int:
+    r"""Where the LP's hardest braking under the ceiling and jerk reference ``v`` first ends above
+    ``v`` (beyond the tolerance), or -1.
+
+    The rollout of :func:`braking_envelope` from the state ``(b, a)`` at point ``start``, except
+    that the jerk term's speed is :math:`\max(v_i, \sqrt{b_i})`: the LP's jerk rows use ``v``
+    (the reference is never below the speed, so this envelope lies above the exact one, and
+    above the LP's own wherever it is below ``v``). It stops once :math:`a_i \le 0` and
+    :math:`b_i \le settle_i^2` with ``settle`` the suffix minimum of ``v``: from there on it
+    cannot rise again.
+    """
+    n, i, chunk = len(v), start, 8
+    while i < n - 1:  # in chunks of Python floats (it usually stops within a few points)
+        hi = min(i + chunk, n - 1)
+        hs, vs, jms = ds[i:hi].tolist(), v[i : hi + 1].tolist(), j_min[i:hi].tolist()
+        ams, sts = a_min[i + 1 : hi + 1].tolist(), settle[i + 1 : hi + 1].tolist()
+        for k in range(hi - i):
+            h = hs[k]
+            b_next = max(b + 2.0 * a * h, 0.0)
+            ref = max(vs[k], math.sqrt(max(b, 0.0)))
+            a_next = ams[k]
+            if ref > 0.0:
+                a_next = max(a_next, a + jms[k] * h / ref)
+            b, a = b_next, a_next
+            if b > vs[k + 1] ** 2 * (1 + 1e-9) + tol_b:
+                return i + k + 1
+            if a <= 0.0 and b <= sts[k] ** 2:
+                return -1
+        i, chunk = hi, min(2 * chunk, 1024)
+    return -1
+
+
+def braking_violation(s: np.ndarray, b: np.ndarray, ceiling: np.ndarray, v0: float, a0: float,
+                      a_min: np.ndarray, j_min: np.ndarray, *, jerk: bool = True) -> str:
+    """Where the braking envelope ``b`` (of :func:`braking_envelope`, possibly cut short) breaks
+    ``ceiling`` beyond the solvers' tolerance: a one-line diagnosis, or ``""`` if nowhere.
+
+    Either ``a0`` reverses the vehicle on the first segment (``v0^2 + 2 a0 ds_0 < 0``; ``a0`` is
+    held over it), or the hardest braking is still above the ceiling somewhere.
+    """
+    ds = np.diff(s)
+    tol_b = b_tolerance(ds)
+    b0 = v0**2
+    if b0 + 2.0 * a0 * ds[0] < -tol_b * max(1.0, b0):  # the solvers accept b_1 = -1e-12
+        return (f"a0 = {a0:g} m/s^2 stops v0 = {v0:g} m/s before s = {s[1]:g} m: the model "
+                f"needs v0^2 + 2 a0 ds >= 0 on the first segment (a0 is held over it)")
+    m = len(b)
+    c = np.asarray(ceiling, dtype=float)[1:m]
+    over = np.flatnonzero(b[1:] > c**2 * (1 + 1e-9) + tol_b)
+    if not over.size:
+        return ""
+    i = int(over[0]) + 1
+    lo_a, lo_j = float(np.min(a_min[: i + 1])), float(np.min(j_min[:i]))
+    limits = f"a_min = {lo_a:g} m/s^2" + (f", j_min = {lo_j:g} m/s^3" if jerk else "")
+    return (f"cannot slow down in time: from v0 = {v0:g} m/s, a0 = {a0:g} m/s^2 the hardest braking the "
+            f"limits allow ({limits}) is still at {math.sqrt(b[i]):.4g} m/s at s = {s[i]:g} m where the limit "
+            f"is {c[i - 1]:g} m/s")
 
 
 class _CompiledPasses:
@@ -145,18 +267,16 @@ class _CompiledPasses:
                            [ca.vertcat(vo, ao)])
         acc = step.mapaccum("jerk_pass", m)
         # inputs: [v0, a0] and rows ds, j_max[:-1], a_max[1:], v_lim[1:], rest_fw,
-        #         ds[::-1], -j_min[::-1][:-1], -a_min[::-1][1:], rest_bw
+        #         ds[::-1], -j_min[::-1][:-1], -a_min[::-1][1:], rest_bw, v_lim[::-1][1:]
+        # (the backward pass runs under the same limit, from its last point v_lim[-1] = row 3's last)
         x0 = ca.MX.sym("x0", 2)
-        data = ca.MX.sym("data", 9, m)
+        data = ca.MX.sym("data", 10, m)
         fw = acc(x0, ca.vertcat(data[0:4, :], data[4, :]))
-        v_fw = ca.horzcat(x0[0], fw[0, :])  # 1 x n
-        rev = list(range(n - 1, -1, -1))
-        v_fw_r = v_fw[0, rev]
-        bw = acc(ca.vertcat(v_fw_r[0, 0], 0.0), ca.vertcat(data[5:8, :], v_fw_r[0, 1:], data[8, :]))
+        bw = acc(ca.vertcat(data[3, m - 1], 0.0), ca.vertcat(data[5:8, :], data[9, :], data[8, :]))
         f = ca.Function("jerk_passes", [x0, data], [fw, bw]).expand()
         self.n = n
         self._x0 = np.zeros(2)
-        self._data = np.zeros((9, m), order="F")
+        self._data = np.zeros((10, m), order="F")
         self._fw = np.zeros((2, m), order="F")
         self._bw = np.zeros((2, m), order="F")
         self._buf, self._eval = f.buffer()
@@ -180,13 +300,14 @@ class _CompiledPasses:
         d[7] = a_min[-2::-1]
         d[7] *= -1.0
         d[8] = np.power(6.0 * d[5] / d[6], 1.0 / 3.0)
+        d[9] = v_limit[-2::-1]
         self._eval()
         n = self.n
         v_fw, a_fw = np.empty(n), np.empty(n)
         v_fw[0], a_fw[0] = v0, a0
         v_fw[1:], a_fw[1:] = self._fw[0], self._fw[1]
         v_bw_r, a_bw_r = np.empty(n), np.empty(n)
-        v_bw_r[0], a_bw_r[0] = v_fw[-1], 0.0
+        v_bw_r[0], a_bw_r[0] = v_limit[-1], 0.0
         v_bw_r[1:], a_bw_r[1:] = self._bw[0], self._bw[1]
         return v_fw, a_fw, v_bw_r[::-1].copy(), -a_bw_r[::-1]
 
@@ -283,29 +404,36 @@ def jerk_filter(s: np.ndarray, v_limit: np.ndarray, v0: float, a0: float, a_min:
     s = np.asarray(s, dtype=float)
     v_limit = np.asarray(v_limit, dtype=float)
     ds = np.diff(s)
-    # Forward pass, then backward = the same pass on the reversed forward profile
-    # (_pass(ds[::-1], v_fw[::-1], v_fw[-1], 0, -a_min[::-1], -j_min[::-1]) reversed back, with the
-    # accelerations negated), both compiled (see _CompiledPasses).
+    a_min, j_min = np.asarray(a_min, dtype=float), np.asarray(j_min, dtype=float)
+    # Forward pass, and backward = the same pass on the reversed limit
+    # (_pass(ds[::-1], v_limit[::-1], v_limit[-1], 0, -a_min[::-1], -j_min[::-1]) reversed back, with
+    # the accelerations negated), both compiled (see _CompiledPasses).
     v_fw, a_fw, v_bw, a_bw = _passes(ds, v_limit, v0, a0, a_min, a_max, j_min, j_max)
-
-    if v_bw[0] >= v0 - 1e-12:
-        v = np.minimum(v_fw, v_bw)
-        v[0] = v0
-        feasible, diagnosis = True, ""
-    else:
-        brake = _braking_rollout(ds, v0, a0, a_min, j_min)
-        meet = np.flatnonzero(brake <= v_bw)
-        k = int(meet[0]) if meet.size else len(s) - 1
-        v = v_bw.copy()
-        v[:k] = brake[:k]
-        over = np.flatnonzero(brake[: k + 1] > v_limit[: k + 1] + 1e-9)
-        i = int(over[0]) if over.size else k
-        diagnosis = (
-            f"cannot slow down in time: from v0 = {v0:g} m/s, a0 = {a0:g} m/s^2 the hardest braking "
-            f"(a_min = {a_min[0]:g}, j_min = {j_min[0]:g}) is still at {brake[i]:.3g} m/s at "
-            f"s = {s[i]:g} m where the limit is {v_limit[i]:g} m/s"
-        )
-        feasible = False
+    v = np.minimum(v_fw, v_bw)
+    v[0] = v0
+    # Can the LP, whose jerk reference is v, brake below v from (v0, a0)? Where it cannot, v
+    # becomes the exact hardest braking E on the prefix up to there (the LP can then follow it
+    # exactly: E is its hardest braking under that reference), and the check resumes after it.
+    tol_b = b_tolerance(ds)
+    diagnosis, b_env, a_env = "", None, None
+    i, b, a = 0, v0**2, float(a0)
+    # (a0 reversing the vehicle on the first segment is clipped away by the rollout: asked apart)
+    reverses = b + 2.0 * a * ds[0] < -tol_b * max(1.0, b)
+    settle = np.minimum.accumulate(v[::-1])[::-1]  # min of v_j over j >= i
+    while reverses or (k := _first_overrun(ds, v, settle, i, b, a, a_min, j_min, tol_b)) >= 0:
+        if b_env is None:
+            b_env, a_env = braking_envelope(ds, v0, a0, a_min, j_min)
+            diagnosis = braking_violation(s, b_env, v_limit, v0, a0, a_min, j_min)
+            if diagnosis:  # no trajectory of the exact model stays below the limit
+                over = np.flatnonzero(b_env[1:] > v_limit[1:] ** 2 * (1 + 1e-9) + tol_b)
+                k = int(over[0]) + 1 if over.size else 1
+                v[1 : k + 1] = np.sqrt(b_env[1 : k + 1])
+                break
+        v[i + 1 : k + 1] = np.sqrt(b_env[i + 1 : k + 1])
+        settle = np.minimum.accumulate(v[::-1])[::-1]
+        i, b, a = k, float(b_env[k]), float(a_env[k])
+    np.minimum(v[1:], v_limit[1:], out=v[1:])
+    feasible = diagnosis == ""
     for arr in (v, v_fw, a_fw, v_bw, a_bw):
         arr.setflags(write=False)
     return JerkFilterResult(v, v_fw, a_fw, v_bw, a_bw, feasible, diagnosis)

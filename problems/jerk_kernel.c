@@ -6,9 +6,10 @@
  *
  * All arrays have n points, except ds, rest_fw and rest_bw (n - 1 segments):
  *   rest_fw[i] = (6 ds[i] / j_max[i])^(1/3),  rest_bw[i] = (6 ds[i] / -j_min[i+1])^(1/3).
- * The backward pass runs from the end towards the start under the forward profile, with
- * |a_min| and |j_min|, and is written back in the forward direction (accelerations negated),
- * as jerk_filter does with the reversed arrays.
+ * The backward pass runs from the end towards the start under the same limit v_lim (not under
+ * the forward profile), from v_lim[n-1] at rest acceleration, with |a_min| and |j_min|, and is
+ * written back in the forward direction (accelerations negated), as jerk_filter does with the
+ * reversed arrays.
  */
 #include <math.h>
 
@@ -42,12 +43,12 @@ void jerk_passes(long n, const double *ds, const double *v_lim, double v0, doubl
         v_fw[i + 1] = v;
         a_fw[i + 1] = a;
     }
-    v = v_fw[n - 1];
+    v = v_lim[n - 1];
     a = 0.0;
     v_bw[n - 1] = v;
     a_bw[n - 1] = -a;
     for (long i = n - 2; i >= 0; --i) {
-        STEP(ds[i], -j_min[i + 1], -a_min[i], v_fw[i], rest_bw[i]);
+        STEP(ds[i], -j_min[i + 1], -a_min[i], v_lim[i], rest_bw[i]);
         v_bw[i] = v;
         a_bw[i] = -a;
     }

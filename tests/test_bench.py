@@ -74,16 +74,19 @@ def test_compiled_jerk_filter_matches_reference(name):
     v_lim = velocity_limit_filter(p).v_limit
     ds = p.ds
     v_fw, a_fw = _pass_reference(ds, v_lim, p.v0, p.a0, p.a_max, p.j_max)
-    v_bw_r, a_bw_r = _pass_reference(ds[::-1], v_fw[::-1], float(v_fw[-1]), 0.0, -p.a_min[::-1], -p.j_min[::-1])
+    # the backward pass runs under the same limit, from its last point at zero acceleration
+    v_bw_r, a_bw_r = _pass_reference(ds[::-1], v_lim[::-1], float(v_lim[-1]), 0.0, -p.a_min[::-1], -p.j_min[::-1])
     r = jf.jerk_filter_problem(p, v_lim)
     np.testing.assert_array_equal(r.v_forward, v_fw)
     np.testing.assert_array_equal(r.a_forward, a_fw)
     np.testing.assert_array_equal(r.v_backward, v_bw_r[::-1])
     np.testing.assert_array_equal(r.a_backward, -a_bw_r[::-1])
-    if r.feasible:
-        expect = np.minimum(v_fw, v_bw_r[::-1])
-        expect[0] = p.v0
-        np.testing.assert_array_equal(r.v, expect)
+    # from v0 = 0.5 at rest acceleration the braking envelope never rises above min(forward,
+    # backward) on the built-ins: the merge is the plain minimum
+    assert r.feasible, r.diagnosis
+    expect = np.minimum(v_fw, v_bw_r[::-1])
+    expect[0] = p.v0
+    np.testing.assert_array_equal(r.v, expect)
 
 
 def test_compiled_jerk_filter_random_limits():

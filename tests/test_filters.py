@@ -3,8 +3,10 @@
 import numpy as np
 import pytest
 
-from problems import Obstacle, jerk_filter, jerk_filter_problem, velocity_limit_filter
-from problems.jerk_filter import jerk_limited_ramp, ramp_time_at
+from formulations import solve
+from formulations.base import braking_check
+from problems import Obstacle, Problem, jerk_filter, jerk_filter_problem, velocity_limit_filter
+from problems.jerk_filter import braking_envelope, jerk_limited_ramp, ramp_time_at
 
 from .conftest import BUILTINS, straight_road
 
@@ -85,6 +87,57 @@ def test_stop_too_close_is_reported_infeasible_with_a_diagnosis():
     r = jerk_filter_problem(p)
     assert not r.feasible
     assert "cannot slow down in time" in r.diagnosis and "s = " in r.diagnosis
+    # the verdict is the shared pre-check's proof on the same limit, word for word
+    assert braking_check(p, p.v_limit) == (False, r.diagnosis)
+    assert np.all(r.v[1:] <= p.v_limit[1:])  # the ceiling stays below the limit all the same
+
+
+def test_a0_that_reverses_the_vehicle_on_the_first_segment_is_infeasible():
+    p = straight_road(v_max=5.0, length=10.0, ds=0.5, v0=0.5, a0=-1.0)  # v0^2 + 2 a0 ds < 0
+    r = jerk_filter_problem(p)
+    assert not r.feasible and "stops v0 = 0.5 m/s before s = 0.5 m" in r.diagnosis
+    assert braking_check(p, p.v_limit) == (False, r.diagnosis)
+
+
+# ---------------------------------------------- the merge with the initial state
+def test_braking_start_is_feasible_the_backward_pass_runs_on_the_limit():
+    """The reproducer: a0 < 0 makes the forward pass dip (1.49 m/s at 1.9 m). The backward pass
+    used to run on the forward profile, was clipped into that dip with its acceleration reset,
+    started below v0 and called this feasible problem infeasible. On the limit it is 3 m/s at the
+    start; the LP solves, within the exact limits, and the NLP does at least as well."""
+    p = Problem.uniform(0.1, 300, v_max=3.0, a_min=-1.0, a_max=1.0, j_min=-0.8, j_max=0.8, v0=2.0, a0=-0.9,
+                        v_terminal=0.0)
+    r = jerk_filter_problem(p)
+    assert r.feasible, r.diagnosis
+    assert r.v_forward.min() < 1.5 and r.v_backward[0] == 3.0
+    assert r.v[0] == p.v0 and np.all(r.v[1:] <= p.v_limit[1:])
+    lp, nlp = solve(p, "lp"), solve(p, "nlp")
+    assert lp.solved, lp.message
+    m = lp.metrics
+    assert m.max_v_violation <= 1e-6 and m.max_a_violation <= 1e-6 and m.max_jerk_violation <= 1e-6
+    assert np.all(lp.v <= r.v + 1e-9)  # sqrt(b) <= v_f: the LP's jerk reference bounds its speed
+    assert nlp.solved and nlp.objective <= lp.objective + 1e-6 * abs(lp.objective)
+
+
+def test_where_the_lp_cannot_brake_below_the_minimum_the_ceiling_is_the_hardest_braking():
+    """Accelerating hard (a0 = 1.85) up to a 2 m/s limit: under min(forward, backward) as its
+    jerk reference the LP cannot shed the acceleration in time (its rows allow j_min ds / v_f per
+    step, and v_f = 2 there is above its speed), so it was infeasible, though the exact model is
+    not. There the ceiling is the exact hardest braking from (v0, a0), which the LP can follow."""
+    p = Problem.uniform(0.4, 40, v_max=2.0, a_min=-2.0, a_max=2.5, j_min=-1.5, j_max=0.6, v0=0.8, a0=1.85)
+    r = jerk_filter_problem(p)
+    assert r.feasible, r.diagnosis
+    b_env, _ = braking_envelope(p.ds, p.v0, p.a0, p.a_min, p.j_min)
+    plain = np.minimum(r.v_forward, r.v_backward)
+    plain[0] = p.v0
+    changed = np.flatnonzero(r.v != plain)
+    assert changed.size and np.array_equal(changed, np.arange(1, changed[-1] + 1))  # a prefix
+    np.testing.assert_array_equal(r.v[changed], np.sqrt(b_env[changed]))
+    assert np.all(r.v[1:] <= p.v_limit[1:])
+    lp = solve(p, "lp")
+    assert lp.solved, lp.message
+    assert lp.metrics.max_jerk_violation <= 1e-6 and lp.metrics.max_v_violation <= 1e-6
+    assert solve(p, "nlp").solved
 
 
 # ------------------------------------------------------------------------------ obstacle filter

@@ -39,6 +39,16 @@ def test_c_kernel_and_casadi_passes_give_the_same_bits(name, monkeypatch):
     v_fw, a_fw = _pass_reference(p.ds, v_lim, p.v0, p.a0, p.a_max, p.j_max)
     np.testing.assert_array_equal(out["c"].v_forward, v_fw)
     np.testing.assert_array_equal(out["c"].a_forward, a_fw)
+    v_bw, a_bw = _backward_reference(p.ds, v_lim, p.a_min, p.j_min)
+    np.testing.assert_array_equal(out["c"].v_backward, v_bw)
+    np.testing.assert_array_equal(out["c"].a_backward, a_bw)
+
+
+def _backward_reference(ds, v_lim, a_min, j_min):
+    """The backward pass as specified: the forward pass on the reversed limit, from its last
+    point at zero acceleration, with |a_min| and |j_min|, reversed back (accelerations negated)."""
+    v_r, a_r = _pass_reference(ds[::-1], v_lim[::-1], float(v_lim[-1]), 0.0, -a_min[::-1], -j_min[::-1])
+    return v_r[::-1], -a_r[::-1]
 
 
 @NO_KERNEL
@@ -56,6 +66,9 @@ def test_c_kernel_random_limits_and_repeated_grids(monkeypatch):
             v_fw, a_fw = _pass_reference(np.diff(s), v_lim, v0, 0.1, a_max, j_max)
             np.testing.assert_array_equal(out["c"].v_forward, v_fw, err_msg=f"n={n}")
             np.testing.assert_array_equal(out["c"].a_forward, a_fw, err_msg=f"n={n}")
+            v_bw, a_bw = _backward_reference(np.diff(s), v_lim, a_min, j_min)
+            np.testing.assert_array_equal(out["c"].v_backward, v_bw, err_msg=f"n={n}")
+            np.testing.assert_array_equal(out["c"].a_backward, a_bw, err_msg=f"n={n}")
             for field in ("v", "v_backward", "a_backward"):
                 np.testing.assert_array_equal(getattr(out["c"], field), getattr(out["casadi"], field),
                                               err_msg=f"n={n} {field}")
@@ -76,9 +89,12 @@ def test_reference_takes_the_cube_roots_from_numpy_as_the_kernels_do(monkeypatch
         j_min, j_max = -rng.uniform(0.3, 2, n), rng.uniform(0.3, 2, n)
         out = _both_backends(monkeypatch, lambda: jf.jerk_filter(s, v_lim, 0.0, 0.0, a_min, a_max, j_min, j_max))
         v_fw, a_fw = _pass_reference(np.diff(s), v_lim, 0.0, 0.0, a_max, j_max)
+        v_bw, a_bw = _backward_reference(np.diff(s), v_lim, a_min, j_min)
         for backend in ("c", "casadi"):
             np.testing.assert_array_equal(out[backend].v_forward, v_fw, err_msg=backend)
             np.testing.assert_array_equal(out[backend].a_forward, a_fw, err_msg=backend)
+            np.testing.assert_array_equal(out[backend].v_backward, v_bw, err_msg=backend)
+            np.testing.assert_array_equal(out[backend].a_backward, a_bw, err_msg=backend)
 
 
 def test_without_a_compiler_the_filter_runs_on_casadi(monkeypatch, tmp_path):

@@ -17,7 +17,8 @@ from hypothesis import strategies as st
 from formulations import SOLVERS, solve
 from formulations.result import FAILED, INFEASIBLE, SOLVED, UNSAFE
 from problems import native
-from problems.jerk_filter import jerk_filter_problem
+from formulations.base import b_tolerance
+from problems.jerk_filter import braking_envelope, braking_violation, jerk_filter_problem
 from problems.obstacle_filter import velocity_limit_filter
 from problems.problem import Obstacle, Problem, piecewise
 from problems.scenario import problem_from_dict, problem_to_dict
@@ -120,6 +121,16 @@ def test_every_formulation_solves_or_proves_infeasible(problem):
             # the safety verdict: no solved plan overlaps an obstacle that entered ahead of it
             assert r.metrics.safe, (f, r.metrics.clearances)
             assert all(c.min_gap_m >= -1e-9 for c in r.metrics.clearances if c.ahead), f
+    # "LP infeasible => NLP not solved" holds where the jerk filter says it: its verdict is the
+    # exact model's braking proof on the same limit (the LP's first obstacle pass is the NLP's).
+    # Where the LP's solver says it, it may not: the LP's jerk rows use the filter's profile as
+    # their reference, which near stops and low zones lies above any feasible speed. Measured by
+    # evaluation/filter_audit.py (3000 examples of this strategy): 6 LP-solver verdicts where the
+    # NLP solved, none from the filter (before the filter ran its backward pass on the limit and
+    # met the initial state through the braking envelope: 50, 24 of them from the filter).
+    lp = results["lp"]
+    if lp.status == INFEASIBLE and lp.message.startswith("jerk filter:") and lp.extras["obstacle_passes"] == 1:
+        assert results["nlp"].status == INFEASIBLE, (lp.message, results["nlp"].message)
     # the soft LP always finds the closest profile, unless the first segment alone is impossible
     soft = results["lp_soft"]
     assert soft.status in (SOLVED, UNSAFE) or problem.v0**2 + 2 * problem.a0 * problem.ds[0] < 0, soft.message
@@ -305,22 +316,42 @@ def test_nlp_from_lp_is_at_least_as_good(problem):
 @given(problems())
 def test_filters_respect_their_contract(problem):
     obstacle = velocity_limit_filter(problem)
-    assert np.all(obstacle.v_limit <= problem.v_limit) and np.all(obstacle.v_limit >= 0)
-    jf = jerk_filter_problem(problem, obstacle.v_limit)
+    limit = obstacle.v_limit
+    assert np.all(limit <= problem.v_limit) and np.all(limit >= 0)
+    jf = jerk_filter_problem(problem, limit)
     for arr in (jf.v, jf.v_forward, jf.v_backward):
         assert np.all(np.isfinite(arr)) and np.all(arr >= 0)
     assert np.all(jf.a_forward <= problem.a_max + 1e-9)
     assert np.all(jf.a_backward >= problem.a_min - 1e-9)
     # index 0 is the initial state v0, which an obstacle at the start may put above the limit
-    assert np.all(jf.v_forward[1:] <= obstacle.v_limit[1:] + 1e-9)
-    assert np.all(jf.v_backward <= np.maximum(obstacle.v_limit, jf.v_forward) + 1e-9)
+    assert np.all(jf.v_forward[1:] <= limit[1:])
+    assert np.all(jf.v_backward <= limit)  # the backward pass runs on the limit itself
     assert jf.v[0] == problem.v0
-    if jf.feasible:
-        assert jf.diagnosis == ""
-        assert np.all(jf.v <= obstacle.v_limit + 1e-9)  # never above the limit
-        assert np.all(jf.v[1:] <= np.minimum(jf.v_forward, jf.v_backward)[1:] + 1e-12)
-    else:
-        assert "cannot slow down" in jf.diagnosis and "s = " in jf.diagnosis
+    assert np.all(jf.v[1:] <= limit[1:])  # never above the limit, feasible or not
+    # the verdict is the exact model's braking proof on the same limit (braking_check's)
+    b_env, _ = braking_envelope(problem.ds, problem.v0, problem.a0, problem.a_min, problem.j_min)
+    proof = braking_violation(problem.s, b_env, limit, problem.v0, problem.a0, problem.a_min, problem.j_min)
+    assert jf.feasible == (proof == "") and jf.diagnosis == proof
+    if not jf.feasible:
+        assert "cannot slow down" in jf.diagnosis or "before s = " in jf.diagnosis
+        return
+    # v_f is min(forward, backward), except on a prefix where it is the hardest braking
+    plain = np.minimum(jf.v_forward, jf.v_backward)
+    plain[0] = problem.v0
+    changed = np.flatnonzero(jf.v != plain)
+    if changed.size:
+        assert changed[0] >= 1
+        np.testing.assert_array_equal(jf.v[changed], np.minimum(np.sqrt(b_env), limit)[changed])
+    # ... so that the LP's hardest braking, with v_f as its ceiling and jerk reference, stays
+    # below v_f: the ceiling never cuts off the motion the initial state forces on the LP
+    tol_b = 10 * b_tolerance(problem)
+    b, a = problem.v0**2, problem.a0
+    v, ds, a_min, j_min = jf.v.tolist(), problem.ds.tolist(), problem.a_min.tolist(), problem.j_min.tolist()
+    for i in range(problem.n - 1):
+        b_next = max(b + 2.0 * a * ds[i], 0.0)
+        a = max(a_min[i + 1], a + j_min[i] * ds[i] / v[i]) if v[i] > 0 else a_min[i + 1]
+        b = b_next
+        assert b <= v[i + 1] ** 2 * (1 + 1e-8) + tol_b, (i + 1, math.sqrt(b), v[i + 1])
 
 
 @PROPS
