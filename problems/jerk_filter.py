@@ -445,6 +445,15 @@ def jerk_filter_problem(problem: Problem, v_limit: np.ndarray | None = None) -> 
                        problem.a_min, problem.a_max, problem.j_min, problem.j_max)
 
 
+def forward_pass_problem(problem: Problem, v_limit: np.ndarray | None = None) -> np.ndarray:
+    """The forward pass of :func:`jerk_filter_problem` alone (its ``v_forward``, same bits),
+    without the merge: for callers that need only the fastest profile (``earliest_times``)."""
+    limit = problem.v_limit if v_limit is None else np.asarray(v_limit, dtype=float)
+    v_fw, _, _, _ = _passes(problem.ds, limit, problem.v0, problem.a0, problem.a_min, problem.a_max,
+                            problem.j_min, problem.j_max)
+    return v_fw
+
+
 def jerk_limited_ramp(v0: float, a0: float, j: float, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Closed-form constant-jerk motion: ``(s, v, a)`` at times ``t`` (for tests and oracles)."""
     t = np.asarray(t, dtype=float)

@@ -612,9 +612,9 @@ def earliest_times(problem: Problem) -> np.ndarray:
     plan without jerk limit, such as the QP's, it is a good guess, no bound: the safe model's
     verification covers it). Its exact segment times give each point's earliest arrival.
     """
-    from .jerk_filter import jerk_filter_problem  # the jerk filter imports nothing from here
+    from .jerk_filter import forward_pass_problem  # the jerk filter imports nothing from here
 
-    v = np.minimum(jerk_filter_problem(problem, problem.v_limit).v_forward, problem.v_limit)
+    v = np.minimum(forward_pass_problem(problem), problem.v_limit)
     return plan_times(problem.s, v)
 
 

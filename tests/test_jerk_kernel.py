@@ -42,6 +42,7 @@ def test_c_kernel_and_casadi_passes_give_the_same_bits(name, monkeypatch):
     v_bw, a_bw = _backward_reference(p.ds, v_lim, p.a_min, p.j_min)
     np.testing.assert_array_equal(out["c"].v_backward, v_bw)
     np.testing.assert_array_equal(out["c"].a_backward, a_bw)
+    np.testing.assert_array_equal(jf.forward_pass_problem(p, v_lim), v_fw)  # the pass alone (earliest_times)
 
 
 def _backward_reference(ds, v_lim, a_min, j_min):
