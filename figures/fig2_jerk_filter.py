@@ -2,8 +2,9 @@
 
 Left: the forward pass from the initial state accelerates under ``a_max``/``j_max`` and is
 clipped (acceleration reset) where it reaches the speed limit. Right: the backward pass, run
-from the end of the path on the forward result under ``a_min``/``j_min``. The input limit is
-the obstacle-filtered limit of the paper scenario.
+from the end of the path under the same limit with ``a_min``/``j_min``, and the filtered
+velocity ``v_f`` (their minimum, met with the initial state). The input limit is the
+obstacle-filtered limit of the paper scenario.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
-from evaluation.plots import LIMIT_STYLE, OBSTACLE_STYLE, figure_legend
+from evaluation.plots import FILTERED_STYLE, LIMIT_STYLE, OBSTACLE_STYLE, figure_legend
 
 from ._common import filtered, run, save
 
@@ -31,8 +32,8 @@ def main(out_dir: str | Path | None = None) -> list[Path]:
         ax_v.plot(s, problem.v_limit, label="speed limit $v_{\\max}$", **LIMIT_STYLE)
         ax_v.plot(s, v_hat, label="obstacle-filtered limit $\\hat v_{\\max}$ (input)", **OBSTACLE_STYLE)
         if col == 1:
-            ax_v.plot(s, jf.v_forward, color="tab:blue", linewidth=1.0, alpha=0.45,
-                      label="forward pass (input of the backward pass)")
+            ax_v.plot(s, jf.v_forward, color="tab:blue", linewidth=1.0, alpha=0.45, label="forward pass")
+            ax_v.plot(s, jf.v, label="jerk-filtered $v_f$ (LP ceiling)", **FILTERED_STYLE)
         ax_v.plot(s, v, color=color, linewidth=1.8, label=name.split(" (")[0])
         ax_a.plot(s, a, color=color, linewidth=1.6)
         ax_a.plot(s, problem.a_max, label="acceleration limits", **LIMIT_STYLE)
