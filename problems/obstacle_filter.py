@@ -589,8 +589,10 @@ def _reference_loop(problem: Problem) -> ObstacleFilterResult:
 #: The obstacle models a formulation can use (option ``obstacle_model``); the first is the default.
 OBSTACLE_MODELS = ("safe", "paper", "authors")
 #: Overlap (m) below which a gap still counts as kept, and an obstacle entering this close
-#: behind the vehicle still counts as ahead: round-off of summed segment times, nothing physical.
-GAP_TOL = 1e-9
+#: behind the vehicle still counts as ahead: 1 um, nothing physical. Round-off of the summed
+#: segment times is ~1e-12 m; an interior point's b ~ 1e-18 above a zero ceiling creeps by
+#: ~2e-9 m over a 2 s wait, which 1e-9 m called a collision.
+GAP_TOL = 1e-6
 
 
 def plan_times(s: np.ndarray, v: np.ndarray) -> np.ndarray:

@@ -19,7 +19,7 @@ from formulations.result import FAILED, INFEASIBLE, SOLVED, UNSAFE
 from problems import native
 from formulations.base import b_tolerance
 from problems.jerk_filter import braking_envelope, braking_violation, jerk_filter_problem
-from problems.obstacle_filter import velocity_limit_filter
+from problems.obstacle_filter import GAP_TOL, velocity_limit_filter
 from problems.problem import Obstacle, Problem, piecewise
 from problems.scenario import problem_from_dict, problem_to_dict
 
@@ -120,7 +120,7 @@ def test_every_formulation_solves_or_proves_infeasible(problem):
             assert np.all(np.isfinite(r.b)) and np.all(np.isfinite(r.a)), f
             # the safety verdict: no solved plan overlaps an obstacle that entered ahead of it
             assert r.metrics.safe, (f, r.metrics.clearances)
-            assert all(c.min_gap_m >= -1e-9 for c in r.metrics.clearances if c.ahead), f
+            assert all(c.min_gap_m >= -GAP_TOL for c in r.metrics.clearances if c.ahead), f
     # "LP infeasible => NLP not solved" holds where the jerk filter says it: its verdict is the
     # exact model's braking proof on the same limit (the LP's first obstacle pass is the NLP's).
     # Where the LP's solver says it, it may not: the LP's jerk rows use the filter's profile as
@@ -150,7 +150,7 @@ def test_no_obstacle_model_reports_an_overlap_as_solved(problem):
             assert r.metrics.safe == (r.status == SOLVED), (f, r.metrics.clearances)
         if r.status == UNSAFE:
             c = r.metrics.first_unsafe
-            assert c.min_gap_m < -1e-9 and f"overlap {-c.min_gap_m:.3g} m" in r.message, r.message
+            assert c.min_gap_m < -GAP_TOL and f"overlap {-c.min_gap_m:.3g} m" in r.message, r.message
 
 
 @PROPS
