@@ -66,6 +66,25 @@ class AutowareQP(Formulation):
     # (its objective is its own: the "objective" option only says so)
     defaults = {"objective": "sum_b", "weights": "default", "w_jerk": None, "w_over_v": None, "w_over_a": None,
                 "w_over_j": None}
+    hard = frozenset()  # v, a and j are softened, as Autoware's smoother does
+
+    def profile_objective(self, result: Result, options: Mapping[str, Any]) -> float:
+        """Autoware's objective of the profile, each slack at the smallest value its row needs."""
+        p = result.problem
+        ds = p.ds
+        b, a = result.b, result.a
+        wjk, wv, wa, wj = self.weights(options)
+        v_hat = np.asarray(result.v_obstacle, dtype=float)
+        v_f = np.asarray(result.v_filtered, dtype=float)
+        w_b = np.concatenate([ds, ds[-1:]]) / np.maximum(v_hat, 0.1) ** 2
+        vr = 0.5 * (v_f[:-1] + v_f[1:])
+        da = np.diff(a)
+        sv = b - np.clip(b, 0.0, v_hat**2)
+        sa = a - np.clip(a, p.a_min, p.a_max)
+        jr = da * vr
+        sj = (jr - np.clip(jr, p.j_min[:-1] * ds, p.j_max[:-1] * ds)) / ds
+        return float(-w_b @ b + wjk * np.sum(jr**2 / ds) + wv * np.sum(sv**2) + wa * np.sum(sa**2)
+                     + wj * np.sum(sj**2))
 
     def _compile(self, n: int, spec: SolverSpec, solver_options: Mapping[str, Any], a_end: str):
         G = SymbolicGrid(n)

@@ -193,6 +193,10 @@ class BandedIPMProgram:
         cert, size, objective = ws["cert"].tolist()  # the solver's own figures for its last point judged
         objective += offset
         if it >= 0:
+            if cert < -self.gap_tol * size:  # a dual bound above the objective: x'Hx lost to round-off
+                return self._output(x, f"optimal (its own objective, c'x + x'Hx/2, is lost to round-off: its dual "
+                                       f"bound exceeds it by a relative {-cert / size:.1e}; no certified gap)",
+                                    it, t0, objective=objective)
             return self._output(x, f"optimal (certified relative gap {cert / size:.1e})", it, t0, objective=objective)
         cert = cert / size if np.all(np.isfinite(x)) else float("inf")
         why = _FAILURES.get(it, f"error {it}")

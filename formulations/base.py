@@ -23,8 +23,9 @@ from problems.obstacle_filter import (OBSTACLE_MODELS, ObstacleFilterResult, ear
                                       velocity_limit_along, velocity_limit_filter)
 from problems.problem import Problem
 
-from .result import FAILED, SOLVED, UNSAFE, Result
+from .result import FAILED, INFEASIBLE, SOLVED, UNSAFE, Result
 from .solvers import SolverSpec, solver_spec
+from .verdict import judge_profile
 
 #: Options every formulation takes, with their defaults (a formulation's ``defaults`` add to them).
 COMMON_DEFAULTS: dict[str, Any] = {"obstacle_model": "safe", "a_end": "zero"}
@@ -102,6 +103,9 @@ class Formulation(ABC):
     #: Whether the formulation keeps clear of obstacles through the velocity-limit filter's
     #: ceiling (``_solve`` then receives it); ``False`` for one that poses them itself.
     uses_obstacle_filter: ClassVar[bool] = True
+    #: Limits the formulation imposes as hard constraints, checked on every returned profile
+    #: (:mod:`formulations.verdict`): a subset of ``{"ceiling", "a", "j"}`` (``"j"``: the exact jerk).
+    hard: ClassVar[frozenset] = frozenset({"ceiling", "a", "j"})
 
     def __init__(self) -> None:
         self._cache: dict[tuple, Any] = {}
@@ -204,32 +208,73 @@ class Formulation(ABC):
              options: Mapping[str, Any], limit: ObstacleFilterResult | None) -> Result:
         spec = self.spec(solver)
         opts = self.check_options(options)
+        explicit = solver is not None or bool(solver_options)  # options are per solver
         result = self._solve_safely(problem, spec, solver_options, opts, limit)
-        if solver is not None or solver_options or result.status != FAILED:  # options are per solver
+        if result.status == INFEASIBLE:
+            return self._confirm_infeasible(problem, spec, explicit, opts, limit, result)
+        if explicit or result.status != FAILED:
             return result
         first = result
-        for name in (s for s in self.solvers if s != spec.name):
-            try:
-                other = self.spec(name)
-            except JerkplanError:  # not installed here
-                continue
-            retry = self._solve_safely(problem, other, solver_options, opts, limit)
+        for other in self._other_solvers(spec.name):
+            retry = self._solve_safely(problem, other, None, opts, limit)
+            if retry.status == INFEASIBLE:
+                retry = self._confirm_infeasible(problem, other, False, opts, limit, retry, tried=(spec.name,))
             if retry.status != FAILED:
                 retry.extras["fallback_from"] = first.message
                 return replace(retry, message=f"{retry.message} (after {first.message})")
         return first
 
+    def _other_solvers(self, *skip: str):
+        """The formulation's other installed solvers, in order of preference."""
+        for name in self.solvers:
+            if name in skip:
+                continue
+            try:
+                yield self.spec(name)
+            except JerkplanError:  # not installed here
+                continue
+
+    def _confirm_infeasible(self, problem: Problem, spec: SolverSpec, explicit: bool, opts: dict[str, Any],
+                            limit: ObstacleFilterResult | None, result: Result, tried: tuple[str, ...] = ()) -> Result:
+        """A solver's ``infeasible`` is final only when proven or confirmed.
+
+        Proven: by the rigorous pre-check (:func:`braking_check`, which the LP's jerk filter
+        runs as its first step: messages ``pre-check:`` / ``jerk filter:``) or by a Farkas
+        certificate (``banded_simplex``). Otherwise the formulation's next installed solver
+        is asked. If it says infeasible too, the verdict stands (``extras["confirmed_by"]``);
+        if it solves the problem, the first verdict was wrong: with the default solver the
+        other's result is returned (``extras["fallback_from"]``), with an explicitly chosen
+        one the status becomes ``failed`` and the message says who solved it. If no other
+        solver answers, the verdict stands and the message says it is not confirmed.
+        """
+        if _certified(result):
+            return result
+        for other in self._other_solvers(spec.name, *tried):
+            second = self._solve_safely(problem, other, None, opts, limit)
+            if second.status == INFEASIBLE:
+                result.extras["confirmed_by"] = other.name
+                return replace(result, message=f"{result.message} (confirmed by {other.name})")
+            if second.status in (SOLVED, UNSAFE):
+                if explicit:
+                    return replace(result, status=FAILED, message=(
+                        f"{result.message}, not confirmed: {other.name} solves it (objective "
+                        f"{second.objective:.6g}, {second.status})"))
+                second.extras["fallback_from"] = result.message
+                return replace(second, message=f"{second.message} (after {result.message}, which another solver refutes)")
+        result.extras["confirmed_by"] = None
+        return replace(result, message=f"{result.message} (not confirmed: no other installed solver answered)")
+
     def _solve_safely(self, problem: Problem, spec: SolverSpec, solver_options: Mapping[str, Any] | None,
                       opts: dict[str, Any], limit: ObstacleFilterResult | None) -> Result:
         """One solver: the obstacle model's passes (see :meth:`solve`), then the safety verdict."""
         if not self.uses_obstacle_filter:
-            return _judge(self._solve(problem, spec, solver_options, opts, None))
+            return _judge(self._verified(problem, spec, solver_options, opts, None))
         model = opts["obstacle_model"] if limit is None else "given"
         t0 = time.perf_counter()
         if limit is None:
             limit = obstacle_limit(problem, model)
         obstacle_time = time.perf_counter() - t0
-        result = self._solve(problem, spec, solver_options, opts, limit)
+        result = self._verified(problem, spec, solver_options, opts, limit)
         solve_time, build_time, filter_time, passes = result.solve_time, result.build_time, 0.0, 1
         filter_time += result.extras.get("filter_time_s", 0.0)
         while model == "safe" and result.status == SOLVED and not result.metrics.safe \
@@ -241,7 +286,7 @@ class Formulation(ABC):
                 break  # the plan's own times lower nothing more: no safe plan from this model
             limit = lowered
             previous = result
-            result = self._solve(problem, spec, solver_options, opts, limit)
+            result = self._verified(problem, spec, solver_options, opts, limit)
             passes += 1
             if result.status != SOLVED:  # say that it is this ceiling, not the problem, that failed
                 c = previous.metrics.first_unsafe
@@ -260,6 +305,17 @@ class Formulation(ABC):
         extras["filter_time_s"] = filter_time + obstacle_time
         result = replace(result, solve_time=solve_time, build_time=build_time)
         return _judge(result, passes if model == "safe" else None)
+
+    def profile_objective(self, result: Result, options: Mapping[str, Any]) -> float | None:
+        """The formulation's objective evaluated on ``result``'s returned profile (numpy, from
+        ``b`` and ``a``): what :mod:`formulations.verdict` reports instead of the solver's number.
+        ``None`` when the formulation does not say (then the solver's number is kept)."""
+        return None
+
+    def _verified(self, problem: Problem, spec: SolverSpec, solver_options: Mapping[str, Any] | None,
+                  opts: dict[str, Any], limit: ObstacleFilterResult | None) -> Result:
+        """One ``_solve`` and the verdict on its profile (:func:`formulations.verdict.judge_profile`)."""
+        return judge_profile(self, self._solve(problem, spec, solver_options, opts, limit), opts)
 
     @abstractmethod
     def _compile(self, n: int, spec: SolverSpec, solver_options: Mapping[str, Any], a_end: str) -> Any:
@@ -285,6 +341,12 @@ def obstacle_limit(problem: Problem, model: str = "safe") -> ObstacleFilterResul
     if not problem.obstacles:
         return ObstacleFilterResult(problem.v_limit, plan_times(problem.s, problem.v_limit), ())
     return velocity_limit_along(problem, earliest_times(problem))
+
+
+def _certified(result: Result) -> bool:
+    """Whether an ``infeasible`` carries its own proof (see :meth:`Formulation._confirm_infeasible`)."""
+    m = result.message
+    return "pre-check:" in m or "jerk filter:" in m or "Farkas certificate" in m or bool(result.extras.get("certificate"))
 
 
 def _judge(result: Result, passes: int | None = None) -> Result:

@@ -54,6 +54,8 @@ from .highs_direct import HighsDirectProgram
 from .result import INFEASIBLE, Result, make_result
 from .solvers import SolverSpec
 from .status import conic_status
+from .verdict import profile_breaches
+from evaluation.metrics import profile_from
 
 
 def pseudo_jerk_bounds(problem: Problem, v_ref: np.ndarray, lb_a: np.ndarray, ub_a: np.ndarray
@@ -142,6 +144,10 @@ class FilteredLP(Formulation):
     solvers = ("banded_simplex", "highspy", "banded_ipm", "highs", "piqp", "clp", "qpoases")
     defaults = {"objective": "sum_b", "warm_start": False}
 
+    def profile_objective(self, result: Result, options: Mapping[str, Any]) -> float:
+        """:math:`-\\sum_i w_i b_i` with the weights of the option ``objective`` (reference :math:`v_f`)."""
+        return float(-objective_weights(result.problem, options["objective"], result.v_filtered) @ result.b)
+
     def _compile(self, n: int, spec: SolverSpec, solver_options: Mapping[str, Any], a_end: str):
         G = SymbolicGrid(n)
         a = G.accel_of_b()  # the dynamics solved for a: b is the only unknown
@@ -181,6 +187,16 @@ class FilteredLP(Formulation):
         b = clip_to_bounds(out.x, lbx, ubx) if np.all(np.isfinite(out.x)) else out.x
         a = accel_of_b(problem, b, options["a_end"])
         a[0] = problem.a0  # given, not decided: its row holds to the solver's tolerance
+        if b is not out.x and np.any(b != out.x):
+            # The projection moves b by round-off, which the second differences of a 1 mm
+            # segment turn into 1e-4 m/s^3 beyond the jerk limit: keep the solver's own point
+            # where it meets the verdict's checks and the projected one does not.
+            a_raw = accel_of_b(problem, out.x, options["a_end"])
+            a_raw[0] = problem.a0
+            if profile_breaches(problem, profile_from(problem, b, a), v_f, self.hard, options["a_end"]) \
+                    and not profile_breaches(problem, profile_from(problem, out.x, a_raw), v_f, self.hard,
+                                             options["a_end"]):
+                b, a = out.x, a_raw
         return make_result(problem, self.name, spec.name, status, message, b, a,
                            objective=out.objective, iterations=out.iterations, build_time=build,
                            solve_time=out.solve_time, v_ceiling=v_f, **common)

@@ -96,6 +96,10 @@ class ExactNLP(Formulation):
     solvers = ("ipopt",)
     defaults = {"objective": "sum_b", "init": "lp", "init_solver": None}
 
+    def profile_objective(self, result: Result, options: Mapping[str, Any]) -> float:
+        """:math:`-\\sum_i w_i b_i` of the profile (reference: the obstacle-filtered ceiling)."""
+        return float(-objective_weights(result.problem, options["objective"], result.v_obstacle) @ result.b)
+
     def _compile(self, n: int, spec: SolverSpec, solver_options: Mapping[str, Any], a_end: str) -> CompiledNLP:
         return CompiledNLP(n, spec, solver_options)
 

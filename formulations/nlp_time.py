@@ -135,7 +135,7 @@ from problems.obstacle_filter import ObstacleFilterResult
 from problems.problem import Obstacle, Problem
 from problems.symbolic import SymbolicGrid
 
-from .base import FORMULATIONS, Formulation, braking_check, clip_to_bounds, register
+from .base import FORMULATIONS, Formulation, braking_check, clip_to_bounds, objective_weights, register
 from .nlp import nlp_numbers
 from .result import FAILED, INFEASIBLE, SOLVED, UNSAFE, Result, make_result
 from .solvers import SolverSpec, quiet_output
@@ -605,6 +605,10 @@ class TimeWindowNLP(Formulation):
     solvers = ("ipopt",)
     defaults = {"objective": "sum_b", "init": "nlp", "dt_max": 10.0, "max_branching": MAX_BRANCHING}
     uses_obstacle_filter = False
+
+    def profile_objective(self, result: Result, options: Mapping[str, Any]) -> float:
+        """:math:`-\\sum_i w_i b_i` of the profile (reference: the road limit)."""
+        return float(-objective_weights(result.problem, options["objective"], result.problem.v_limit) @ result.b)
 
     def _compile(self, n: int, spec: SolverSpec, solver_options: Mapping[str, Any], a_end: str) -> CompiledTimeNLP:
         user = dict(solver_options)

@@ -54,6 +54,13 @@ class PseudoJerkQP(Formulation):
     klass = "qp"
     solvers = ("piqp", "banded_ipm", "highs", "qpoases", "osqp")
     defaults = {"objective": "sum_b", "w_smooth": 500.0}
+    hard = frozenset({"ceiling", "a"})  # no jerk row: the exact jerk is only penalised
+
+    def profile_objective(self, result: Result, options: Mapping[str, Any]) -> float:
+        """:math:`-\\sum_i w_i b_i + w_{smooth} \\sum_i (a_{i+1} - a_i)^2 / \\Delta s_i` of the profile."""
+        p = result.problem
+        w = objective_weights(p, options["objective"], result.v_obstacle)
+        return float(-w @ result.b + float(options["w_smooth"]) * np.sum(np.diff(result.a) ** 2 / p.ds))
 
     def _compile(self, n: int, spec: SolverSpec, solver_options: Mapping[str, Any], a_end: str):
         G = SymbolicGrid(n)

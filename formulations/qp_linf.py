@@ -47,6 +47,14 @@ class LinfPseudoJerk(Formulation):
     klass = "lp"
     solvers = ("highs", "piqp", "clp", "qpoases")
     defaults = {"objective": "sum_b", "w_smooth": 200.0}
+    hard = frozenset({"ceiling", "a"})  # no jerk row, as the QP
+
+    def profile_objective(self, result: Result, options: Mapping[str, Any]) -> float:
+        """:math:`-\\sum_i w_i b_i + w_{smooth} \\max_i |a_{i+1} - a_i| / \\Delta s_i` of the profile
+        (:math:`\\psi` at its smallest feasible value)."""
+        p = result.problem
+        w = objective_weights(p, options["objective"], result.v_obstacle)
+        return float(-w @ result.b + float(options["w_smooth"]) * np.max(np.abs(np.diff(result.a)) / p.ds))
 
     def _compile(self, n: int, spec: SolverSpec, solver_options: Mapping[str, Any], a_end: str):
         G = SymbolicGrid(n)

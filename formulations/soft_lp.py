@@ -87,6 +87,21 @@ class SoftLP(Formulation):
     # optimum to ~1e-9 (certified 1e-8) and O(N) per iteration; without a C compiler HiGHS is the default
     solvers = ("banded_ipm", "highs", "piqp", "clp", "qpoases")
     defaults = {"objective": "sum_b", "w_slack_v": 1e5, "w_slack_a": 1e5, "w_slack_j": 1e5}
+    hard = frozenset()  # v, a and j are softened: what they needed is in the message and extras
+
+    def profile_objective(self, result: Result, options: Mapping[str, Any]) -> float:
+        """The objective with the slacks at their smallest values for the profile: each the
+        violation of its row (``v`` in ``b``, the jerk row with the reference :math:`v_f`)."""
+        p = result.problem
+        b, a = result.b, result.a
+        v_ref = np.asarray(result.v_filtered, dtype=float)
+        wv, wa, wj = (float(options[k]) for k in ("w_slack_v", "w_slack_a", "w_slack_j"))
+        sv = np.maximum(b - np.asarray(result.v_ceiling, dtype=float) ** 2, 0.0)
+        sa = np.maximum(np.maximum(a - p.a_max, p.a_min - a), 0.0)
+        jr = np.diff(a) * v_ref[:-1] / p.ds
+        sj = np.maximum(np.maximum(jr - p.j_max[:-1], p.j_min[:-1] - jr), 0.0)
+        w = objective_weights(p, options["objective"], v_ref)
+        return float(-w @ b + wv * sv.sum() + wa * sa.sum() + wj * sj.sum())
 
     def _compile(self, n: int, spec: SolverSpec, solver_options: Mapping[str, Any], a_end: str):
         if spec.interface == "native":
@@ -175,6 +190,7 @@ class SoftLP(Formulation):
             if a_end == "zero":
                 a[-1] = 0.0
         if status == SOLVED:
+            b, a = _settle(problem, b, a, v_c, a_end, isinstance(program, BandedIPMProgram))
             extras.update(_violations(problem, b, a, v_c))
             message += "; " + extras["violation_summary"]
         return make_result(problem, self.name, spec.name, status, message, b, a, objective=out.objective,
@@ -208,14 +224,35 @@ def _banded_bounds(problem: Problem, v_c: np.ndarray):
     return lbg, ubg, lbx, ubx
 
 
+def _settle(problem: Problem, b: np.ndarray, a: np.ndarray, v_c: np.ndarray, a_end: str, b_only: bool):
+    """``(b, a)`` with ``b`` projected onto the ceiling where the solver ended within its
+    tolerance above it (an interior point ends ``b ~ 7e-12`` above a zero ceiling: 2.7e-6 m/s),
+    unless the projection itself makes a limit worse (on a 1 mm segment the move of ``b``
+    becomes jerk); ``a`` follows ``b`` in the b-only form."""
+    tol_b = b_tolerance(problem) * (1.0 + v_c**2)
+    over = (b > v_c**2) & (b - v_c**2 <= tol_b)
+    if not over.any():
+        return b, a
+    b2 = b.copy()
+    b2[over] = v_c[over] ** 2
+    b2[0] = problem.v0**2
+    a2 = a
+    if b_only:
+        a2 = accel_of_b(problem, b2)
+        if a_end == "free":
+            a2[-1] = a2[-2]
+        a2[0] = problem.a0
+    before, after = _violations(problem, b, a, v_c)["violations"], _violations(problem, b2, a2, v_c)["violations"]
+    worse = any(after.get(k, {"max": 0.0})["max"] > before.get(k, {"max": 0.0})["max"] + SLACK_TOL for k in ("a", "j"))
+    return (b, a) if worse else (b2, a2)
+
+
 def _violations(problem: Problem, b: np.ndarray, a: np.ndarray, v_c: np.ndarray) -> dict[str, Any]:
-    """How far the profile leaves each limit, per point, and a one-line summary."""
+    """How far the profile leaves each limit, per point, in m/s, m/s^2 and m/s^3 (what the
+    metrics measure, not ``b``), and a one-line summary."""
     s, ds = problem.s, problem.ds
     v = np.sqrt(np.maximum(b, 0.0))
     slack_v = np.maximum(v - v_c, 0.0)
-    # Judge the speed in b = v^2, where the solver's tolerance lives (b = 1e-10 is 1e-5 m/s).
-    tol_b = b_tolerance(problem) * (1.0 + v_c**2)
-    slack_v[b - v_c**2 <= tol_b] = 0.0
     slack_a = np.maximum(np.maximum(a - problem.a_max, problem.a_min - a), 0.0)
     jerk = np.diff(a) * v[:-1] / ds
     slack_j = np.maximum(np.maximum(jerk - problem.j_max[:-1], problem.j_min[:-1] - jerk), 0.0)

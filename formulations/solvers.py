@@ -152,7 +152,9 @@ SOLVERS: dict[str, SolverSpec] = {
         ),
         SolverSpec(
             "clp", "clp", "conic", frozenset({"lp"}),
-            {}, noisy=True,
+            # CLP's default 1e-7 on scaled rows leaves the exact jerk 3e-4 m/s^3 over its limit on
+            # the paper's road (the verdict then fails it); 1e-10 meets it to 2e-13
+            {"clp": {"PrimalTolerance": 1e-10, "DualTolerance": 1e-10}}, noisy=True,
             note="COIN-OR CLP simplex (LP only), bundled with CasADi",
         ),
         SolverSpec(

@@ -110,9 +110,6 @@ def test_soft_lp_same_optimum_as_highs(name, request):
     """lp_soft in b alone with soft rows against HiGHS on the [b, a, slacks] form: the same
     objective, the same slack verdict; where limits are broken (the last three, infeasible for
     the hard LP) the optimum is unique and the profiles and violations agree too."""
-    if name == "zero_maximum":
-        request.applymarker(pytest.mark.xfail(strict=True, reason="issue 11 item 6: banded_ipm ends b ~ 7e-12 above "
-                                              "a zero ceiling (2.7e-6 m/s) and lp_soft judges it in b"))
     p = load_scenario(name) if name in builtin_scenarios() else _softened_cases()[name]()
     ref = solve(p, "lp_soft", solver="highs")
     r = solve(p, "lp_soft", solver="banded_ipm")
@@ -196,7 +193,14 @@ def test_soft_lp_and_lp_certify_on_fine_grids(family):
     p = scaling_problem(10_000, family)
     r, hard = solve(p, "lp_soft", solver="banded_ipm"), solve(p, "lp", solver="banded_ipm")
     assert r.solved and hard.solved and not r.extras["softened"], (r.message, hard.message)
-    assert abs(r.objective - hard.objective) <= 2e-8 * (1 + abs(hard.objective))
+    r_obj = r.extras["solver_objective"]  # the solver's: the profile's adds its round-off below
+    assert abs(r_obj - hard.objective) <= 2e-8 * (1 + abs(hard.objective))
+    # The objective of lp_soft's profile charges 1e5 per m/s^3 of its rows' round-off (on the
+    # 30 m road 1.4e-9 at most, 4.2e-8 summed over 10 000 jerk rows: 4.2e-3 above the solver's;
+    # at fixed ds 4e-6 below it): within the weight times N rows at 1e-9, while the slack
+    # verdict still says no limit was violated.
+    excess = r.objective - r_obj
+    assert abs(excess) <= 1e5 * p.n * 1e-9, excess
 
 
 def test_soft_rows_must_have_one_weight_per_row():

@@ -284,11 +284,15 @@ def test_banded_ipm_soft_lp_finds_highs_optimum(problem):
     # profile achieves, and a profile off the dynamics by 9e-14 (b_1 = 0 against v0 = 3e-7)
     # dodged a 9e-9 penalty. So HiGHS's objective bounds it from below, and from above the
     # objective of HiGHS's profile plus what mending its dynamics residual could cost
-    tol = 1e-8 * (1 + abs(ref.objective)) + 1e-10  # (+ the rounding of the certificate's sums)
+    # (the solvers' own objectives: Result.objective is now that of the profile, checked below)
+    r_obj, ref_obj = r.extras["solver_objective"], ref.extras["solver_objective"]
+    tol = 1e-8 * (1 + abs(ref_obj)) + 1e-10  # (+ the rounding of the certificate's sums)
     w_sum, ds_min = sum(ref.extras["w_slack"]), min(1.0, float(problem.ds.min()))
     mend = w_sum * problem.n * ref.metrics.max_dynamics_residual / ds_min
-    assert ref.objective - tol <= r.objective <= _soft_objective(problem, ref) + mend + tol, \
-        (r.objective, ref.objective)
+    assert ref_obj - tol <= r_obj <= _soft_objective(problem, ref) + mend + tol, (r_obj, ref_obj)
+    # the reported objective is the profile's, computed here independently
+    for res in (r, ref):
+        assert res.objective == pytest.approx(_soft_objective(problem, res), rel=1e-12, abs=1e-9), res.solver
     assert r.extras["softened"] == ref.extras["softened"], (r.message, ref.message)
     assert r.b[0] == problem.v0**2 and r.a[0] == problem.a0 and r.a[-1] == 0.0
     assert r.metrics.max_dynamics_residual <= TOL * max(1.0, float(np.max(r.b)))

@@ -1,0 +1,145 @@
+r"""The verdict: a result is ``solved`` only when its returned profile says so.
+
+A solver's "optimal" is a claim about *its* variables, to *its* tolerances, in *its* units
+(``b = v^2``, rows scaled by the grid). A user reads m/s, m/s^2 and m/s^3. So every result a
+solver calls solved is checked here, on the profile jerkplan returns, against the constraints
+the formulation imposes as hard ones, in those units:
+
+=================  ==============================================================  ==========
+check              what                                                            tolerance
+=================  ==============================================================  ==========
+initial state      :math:`|v_0 - v0|`, :math:`|a_0 - a0|`                            ``V_TOL``, ``A_TOL``
+dynamics           :math:`|(b_{i+1} - b_i)/(2\Delta s_i) - a_i|` (in m/s^2)            ``A_TOL``
+terminal           :math:`|a_{N-1}|` with ``a_end="zero"``                             ``A_TOL``
+ceiling            :math:`v_i - v_{ceiling,i}` (the formulation's own ceiling)         ``V_TOL``
+acceleration       distance of :math:`a_i` to :math:`[a_{\min,i}, a_{\max,i}]`          ``A_TOL``
+exact jerk         distance of :math:`(a_{i+1}-a_i) v_i/\Delta s_i` to its limits      ``J_TOL``
+=================  ==============================================================  ==========
+
+each tolerance being ``1e-6`` in its unit, times ``max(1, |limit|)`` for the limits (a relative
+1e-6 of a 30 m/s ceiling). A formulation declares which of the last three it imposes hard
+(:attr:`formulations.base.Formulation.hard`): the QPs have no jerk row, the soft ones none of
+the three; the first three hold for every formulation. A result that breaks one is ``failed``,
+and its message says which limit, by how much, where, and what the solver had said.
+
+The objective reported is the formulation's objective *of the returned profile*
+(:meth:`formulations.base.Formulation.profile_objective`), not the solver's number; the
+solver's own is kept in ``extras["solver_objective"]``, and a difference beyond
+``OBJ_RTOL`` relative is stated in the message.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from .result import FAILED, SOLVED, Result
+
+if TYPE_CHECKING:  # pragma: no cover
+    from evaluation.metrics import Profile
+    from problems.problem import Problem
+
+    from .base import Formulation
+
+#: Tolerance on speeds, m/s.
+V_TOL = 1e-6
+#: Tolerance on accelerations (limits, initial state, the dynamics), m/s^2.
+A_TOL = 1e-6
+#: Tolerance on the exact jerk, m/s^3.
+J_TOL = 1e-6
+#: Relative difference between the solver's objective and the profile's that is reported.
+OBJ_RTOL = 1e-6
+#: Hard limits a formulation may declare (the initial state, dynamics and terminal condition
+#: are always checked).
+LIMITS = frozenset({"ceiling", "a", "j"})
+
+
+@dataclass(frozen=True)
+class Breach:
+    """One constraint the profile breaks beyond its tolerance."""
+
+    what: str      # e.g. "exact jerk limit"
+    amount: float  # by how much, in ``unit``
+    unit: str
+    s: float       # where (m)
+    tol: float
+
+    def describe(self) -> str:
+        return f"breaks the {self.what} by {self.amount:.3g} {self.unit} at s = {self.s:g} m (tolerance {self.tol:g})"
+
+
+def _worst(excess: np.ndarray, tol: np.ndarray | float, s: np.ndarray, what: str, unit: str) -> Breach | None:
+    """The largest ``excess - tol`` > 0, as a :class:`Breach` (``None`` when all are within)."""
+    if excess.size == 0:
+        return None
+    over = excess - tol
+    bad = ~(over <= 0)  # NaN counts as a breach
+    if not bad.any():
+        return None
+    k = int(np.nanargmax(np.where(bad, np.nan_to_num(over, nan=np.inf), -np.inf)))
+    t = tol[k] if np.ndim(tol) else tol
+    return Breach(what, float(excess[k]), unit, float(s[k]), float(t))
+
+
+def breaches(result: Result, hard: frozenset[str], a_end: str) -> list[Breach]:
+    """Every check of the module docstring that the result's profile fails (empty: it passes)."""
+    return profile_breaches(result.problem, result.profile, result.v_ceiling, hard, a_end)
+
+
+def profile_breaches(prob: "Problem", p: "Profile", v_ceiling: np.ndarray, hard: frozenset[str],
+                     a_end: str) -> list[Breach]:
+    """:func:`breaches` of a profile ``p`` (:func:`evaluation.metrics.profile_from`) under the
+    ceiling ``v_ceiling``, shape (N,)."""
+    s, ds = prob.s, prob.ds
+    b, v, a = p.b, p.v, p.a
+    if not (np.all(np.isfinite(b)) and np.all(np.isfinite(a))):
+        return [Breach("finite profile", math.nan, "", float(s[0]), 0.0)]
+    out = []
+    out.append(_worst(np.array([abs(v[0] - prob.v0)]), V_TOL, s[:1], "initial speed v0", "m/s"))
+    out.append(_worst(np.array([abs(a[0] - prob.a0)]), A_TOL, s[:1], "initial acceleration a0", "m/s^2"))
+    out.append(_worst(np.abs(np.diff(b) / (2.0 * ds) - a[:-1]), A_TOL, s[:-1], "dynamics b' = 2a", "m/s^2"))
+    if a_end == "zero":
+        out.append(_worst(np.array([abs(a[-1])]), A_TOL, s[-1:], "terminal condition a = 0", "m/s^2"))
+    if "ceiling" in hard:
+        c = np.asarray(v_ceiling, dtype=float)
+        out.append(_worst(v - c, V_TOL * np.maximum(1.0, c), s, "speed ceiling", "m/s"))
+    if "a" in hard:
+        lo, hi = prob.a_min, prob.a_max
+        out.append(_worst(np.maximum(a - hi, lo - a), A_TOL * np.maximum(1.0, np.maximum(-lo, hi)), s,
+                          "acceleration limit", "m/s^2"))
+    if "j" in hard:
+        j = p.jerk[:-1]
+        lo, hi = prob.j_min[:-1], prob.j_max[:-1]
+        defined = np.isfinite(j)  # NaN: an acceleration jump at rest, which the model allows
+        exc = np.where(defined, np.maximum(j - hi, lo - j), 0.0)
+        out.append(_worst(exc, J_TOL * np.maximum(1.0, np.maximum(-lo, hi)), s[:-1], "exact jerk limit", "m/s^3"))
+    return [x for x in out if x is not None]
+
+
+def judge_profile(formulation: "Formulation", result: Result, options: dict) -> Result:
+    """The verdict of the module docstring on one result of ``formulation``.
+
+    Results that are not ``solved`` pass through unchanged. A solved one gets the objective of
+    its profile; one that breaks a hard constraint becomes ``failed``.
+    """
+    if result.status != SOLVED:
+        return result
+    found = breaches(result, formulation.hard, options["a_end"])
+    if found:
+        worst = found[0]
+        more = f" (and {len(found) - 1} more)" if len(found) > 1 else ""
+        return replace(result, status=FAILED, message=(
+            f"not solved: the returned profile {worst.describe()}{more}; {result.message}"))
+    reported = result.objective
+    actual = formulation.profile_objective(result, options)
+    if actual is None or not math.isfinite(actual):
+        return result
+    result.extras["solver_objective"] = reported
+    message = result.message
+    if not (abs(actual - reported) <= OBJ_RTOL * (1.0 + abs(actual))):
+        message += (f" (the solver's objective {reported:.9g} is not that of its profile, {actual:.9g}: "
+                    f"the profile's is reported)")
+    return replace(result, objective=float(actual), message=message)
