@@ -24,8 +24,10 @@ and its message says which limit, by how much, where, and what the solver had sa
 
 The objective reported is the formulation's objective *of the returned profile*
 (:meth:`formulations.base.Formulation.profile_objective`), not the solver's number; the
-solver's own is kept in ``extras["solver_objective"]``, and a difference beyond
-``OBJ_RTOL`` relative is stated in the message.
+solver's own is kept in ``extras["solver_objective"]``. Where the two differ by more than
+``OBJ_RTOL`` relative, the solver's claim of optimality rested on a number that is not its
+profile's (``banded_ipm``'s :math:`c^Tx + x^THx/2` with :math:`H \sim 1/\Delta s^3` on a
+0.1 mm segment is round-off): the result is ``failed`` too.
 """
 
 from __future__ import annotations
@@ -138,8 +140,9 @@ def judge_profile(formulation: "Formulation", result: Result, options: dict) -> 
     if actual is None or not math.isfinite(actual):
         return result
     result.extras["solver_objective"] = reported
-    message = result.message
     if not (abs(actual - reported) <= OBJ_RTOL * (1.0 + abs(actual))):
-        message += (f" (the solver's objective {reported:.9g} is not that of its profile, {actual:.9g}: "
-                    f"the profile's is reported)")
-    return replace(result, objective=float(actual), message=message)
+        # its optimality rests on its own objective (a gap, a certificate): no longer established
+        return replace(result, status=FAILED, objective=float(actual), message=(
+            f"not solved: the solver's objective {reported:.9g} is not that of its profile, {actual:.9g}, so "
+            f"its optimality is not established; {result.message}"))
+    return replace(result, objective=float(actual))
