@@ -37,12 +37,23 @@
  * (the certificate), weights_and_factor() (barrier weights, banded Cholesky), then for the
  * predictor and the corrector direction() and step_lengths(), and take_step().
  */
+#define _POSIX_C_SOURCE 200809L /* clock_gettime under -std=c99 */
+#include <time.h>
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
 #include "jerkplan_native.h"
+
+/* Wall-clock seconds since an arbitrary origin (CLOCK_MONOTONIC) for time_limit: read once per
+ * iteration, ~20 ns against an iteration's microseconds. */
+static double jp_wall_seconds(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
 
 #define ETA 0.995 /* fraction of the step to the boundary */
 
@@ -765,9 +776,11 @@ static void take_step(Ipm *w, long n, long m, double *x, double *y, double ap, d
 long banded_lp_ipm(long n, long m, const long *start, const double *coef, const double *c,
                    const double *h0, const double *h1, const double *h2, const double *wsoft, long loose,
                    const double *lr, const double *ur, const double *lx, const double *ux,
-                   long max_iter, double tol, double gap_tol, double *x, double *y, double *cert_out,
+                   long max_iter, double tol, double gap_tol, double time_limit, double *x, double *y, double *cert_out,
                    double *work, unsigned char *flags)
 {
+    /* time_limit > 0: give up with JP_TIME_LIMIT once that many wall-clock seconds have passed */
+    const double deadline = time_limit > 0.0 ? jp_wall_seconds() + time_limit : HUGE_VAL;
     cert_out[0] = cert_out[1] = cert_out[2] = NAN;
     if (!jp_rows_valid(n, m, start, coef)) return JP_INVALID_INPUT;
     const jp_dims dims = {n, m};
@@ -783,6 +796,10 @@ long banded_lp_ipm(long n, long m, const long *start, const double *coef, const 
     double res_d_prev = HUGE_VAL;
     double best_dual = -HUGE_VAL;
     for (long it = 1; it <= max_iter; ++it) {
+        if (deadline != HUGE_VAL && jp_wall_seconds() > deadline) {
+            ret = JP_TIME_LIMIT;
+            goto done;
+        }
         const Measures M = measure(&P, &w, x, y);
 #ifdef IPM_DEBUG
         fprintf(stderr, "it %ld mu %.3e res_p %.3e res_d %.3e pobj %.9e\n", it, M.mu, M.res_p, M.res_d, M.pobj);

@@ -40,7 +40,7 @@ import casadi as ca
 import numpy as np
 
 from problems import native, native_api
-from problems.errors import UnknownNameError
+from problems.errors import JerkplanError, UnknownNameError
 
 from .conic import ConicOutput
 from .solvers import SolverSpec
@@ -52,6 +52,7 @@ _FAILURES = {  # the C function's status codes (jerkplan_native.h, mirrored in p
     native_api.ITERATION_LIMIT: "iteration limit reached",
     native_api.NO_DIRECTION: "no usable Newton direction left",
     native_api.INVALID_INPUT: "invalid input: a row outside the columns",
+    native_api.TIME_LIMIT: "time limit reached",
 }
 
 
@@ -67,14 +68,23 @@ def available() -> bool:
 
 
 def solver_options(solver: str, tol: float, max_iter: int, options: Mapping[str, Any] | None):
-    """``(tol, gap_tol, max_iter)`` of one of jerkplan's banded solvers: its defaults (``gap_tol``
-    1e-8 for both) updated by ``options``; an unknown key is a one-line error naming it."""
-    opts = {"tol": tol, "gap_tol": 1e-8, "max_iter": max_iter}
-    for key, value in dict(options or {}).items():
+    """``(tol, gap_tol, max_iter, limits)`` of one of jerkplan's banded solvers: its defaults
+    (``gap_tol`` 1e-8 for both) updated by ``options``; ``time_limit`` (wall-clock seconds,
+    checked by the C code once per iteration) and ``max_iter`` are jerkplan's generic limits
+    (:class:`~formulations.solvers.Limits`). An unknown key or a value that is not a positive
+    finite number is a one-line error naming it."""
+    from .solvers import split_limits
+
+    rest, limits = split_limits(options)
+    opts = {"tol": tol, "gap_tol": 1e-8}
+    for key, value in rest.items():
         if key not in opts:
-            raise UnknownNameError(f"{solver} option {key!r} is unknown: valid options are {', '.join(sorted(opts))}")
+            raise UnknownNameError(f"{solver} option {key!r} is unknown: valid options are "
+                                   f"{', '.join(sorted([*opts, 'max_iter', 'time_limit']))}")
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value) or value <= 0:
+            raise JerkplanError(f"{solver} option {key!r} must be a positive finite number, got {value!r}")
         opts[key] = value
-    return float(opts["tol"]), float(opts["gap_tol"]), int(opts["max_iter"])
+    return float(opts["tol"]), float(opts["gap_tol"]), limits.max_iter or int(max_iter), limits
 
 
 def row_windows(A: ca.SX, solver: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -112,7 +122,7 @@ class BandedIPMProgram:
     def __init__(self, x: ca.SX, p: ca.SX, f: ca.SX, g: ca.SX, spec: SolverSpec, klass: str,
                  options: Mapping[str, Any] | None = None, soft: ca.SX | None = None):
         t0 = time.perf_counter()
-        self.tol, self.gap_tol, self.max_iter = solver_options("banded_ipm", 1e-10, 200, options)
+        self.tol, self.gap_tol, self.max_iter, self.limits = solver_options("banded_ipm", 1e-10, 200, options)
         H = ca.hessian(f, x)[0]
         A = ca.jacobian(g, x)
         if ca.depends_on(H, x) or ca.depends_on(A, x):
@@ -188,7 +198,7 @@ class BandedIPMProgram:
         a = ws["addr"]
         it = lib["banded_lp_ipm"](n, m, a["start"], a["coef"], a["cost"], a["h0"], a["h1"], a["h2"], a["soft"],
                                int(bool(loose)), a["lr"], a["ur"], a["lx"], a["ux"], self.max_iter, self.tol,
-                               self.gap_tol, a["x"], a["y"], a["cert"], a["work"], a["flags"])
+                               self.gap_tol, self.limits.time_limit or 0.0, a["x"], a["y"], a["cert"], a["work"], a["flags"])
         x = ws["x"].copy()
         cert, size, objective = ws["cert"].tolist()  # the solver's own figures for its last point judged
         objective += offset
@@ -273,9 +283,10 @@ class BandedIPMProgram:
 
     def _output(self, x, text, iterations, t0, objective=float("nan")) -> ConicOutput:
         ok = text.startswith("optimal")
+        elapsed = time.perf_counter() - t0
         return ConicOutput(x=x, objective=objective if ok else float("nan"), success=ok, return_status=text,
-                           iterations=iterations, solve_time=time.perf_counter() - t0,
-                           lam_x=_NO_DUALS, lam_a=_NO_DUALS)
+                           iterations=iterations, solve_time=elapsed, lam_x=_NO_DUALS, lam_a=_NO_DUALS,
+                           limit_hit=self.limits.verdict(ok, text, elapsed))
 
 
 def _triplet_values(A) -> np.ndarray:

@@ -46,11 +46,22 @@
  * and the final basis on return; flags[0] is set to 1 when a warm start was used.
  * cert_out[0..2]: certified gap, its scale 1 + |c'x|, c'x.
  */
+#define _POSIX_C_SOURCE 200809L /* clock_gettime under -std=c99 */
+#include <time.h>
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
 
 #include "jerkplan_native.h"
+
+/* Wall-clock seconds since an arbitrary origin (CLOCK_MONOTONIC) for time_limit: read once per
+ * iteration, ~20 ns against an iteration's microseconds. */
+static double jp_wall_seconds(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
 
 #define SIDE_L JP_SIDE_L
 #define SIDE_U JP_SIDE_U
@@ -490,9 +501,11 @@ long banded_dual_simplex_iwork(long n, long m)
 
 long banded_dual_simplex(long n, long m, const long *start, const double *coef, const double *cost,
                          const double *lr, const double *ur, const double *lx, const double *ux, long max_iter,
-                         double tol, double gap_tol, long *basis, signed char *side, double *x_out,
+                         double tol, double gap_tol, double time_limit, long *basis, signed char *side, double *x_out,
                          double *cert_out, double *work, long *iwork, long *flags)
 {
+    /* time_limit > 0: give up with JP_TIME_LIMIT once that many wall-clock seconds have passed */
+    const double deadline = time_limit > 0.0 ? jp_wall_seconds() + time_limit : HUGE_VAL;
     cert_out[0] = cert_out[1] = cert_out[2] = NAN;
     flags[0] = 0;
     if (!jp_rows_valid(n, m, start, coef)) return JP_INVALID_INPUT;
@@ -590,6 +603,10 @@ long banded_dual_simplex(long n, long m, const long *start, const double *coef, 
         }
         if (it >= max_iter) {
             it = JP_ITERATION_LIMIT;
+            goto out;
+        }
+        if (deadline != HUGE_VAL && jp_wall_seconds() > deadline) {
+            it = JP_TIME_LIMIT;
             goto out;
         }
 

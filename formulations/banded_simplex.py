@@ -43,6 +43,7 @@ _FAILURES = {  # the C function's status codes (jerkplan_native.h, mirrored in p
     native_api.INVALID_INPUT: "invalid input: a row outside the columns",
     native_api.NO_COLD_START: "no cold start: a cost pushes a column towards an infinite bound",
     native_api.GAP_NOT_CERTIFIED: "the dual bound does not certify the gap",
+    native_api.TIME_LIMIT: "time limit reached",
     native_api.RAY_NOT_PROVEN: "a dual ray that rounding keeps from proving infeasibility (no verdict: another solver can tell)",
 }
 
@@ -72,7 +73,8 @@ class BandedSimplexProgram:
                  options: Mapping[str, Any] | None = None):
         t0 = time.perf_counter()
         n = x.shape[0]
-        self.tol, self.gap_tol, self.max_iter = solver_options("banded_simplex", 1e-9, 10 * n + 100, options)
+        self.tol, self.gap_tol, self.max_iter, self.limits = solver_options("banded_simplex", 1e-9, 10 * n + 100,
+                                                                            options)
         grad = ca.gradient(f, x)
         A = ca.jacobian(g, x)
         if ca.depends_on(grad, x) or ca.depends_on(A, x):
@@ -126,7 +128,7 @@ class BandedSimplexProgram:
         a = ws["addr"]
         it = library()["banded_dual_simplex"](
             self.n_x, self.n_g, a["start"], a["coef"], a["cost"], a["lr"], a["ur"], a["lx"], a["ux"],
-            self.max_iter, self.tol, self.gap_tol, a["basis"], a["side"], a["x"], a["cert"],
+            self.max_iter, self.tol, self.gap_tol, self.limits.time_limit or 0.0, a["basis"], a["side"], a["x"], a["cert"],
             a["work"], a["iwork"], a["flags"])
         gap, size, objective = ws["cert"].tolist()
         if it >= 0:
@@ -142,6 +144,7 @@ class BandedSimplexProgram:
 
     def _output(self, x, text, iterations, t0, objective=float("nan")) -> ConicOutput:
         ok = text.startswith("optimal")
+        elapsed = time.perf_counter() - t0
         return ConicOutput(x=x, objective=objective if ok else float("nan"), success=ok, return_status=text,
-                           iterations=iterations, solve_time=time.perf_counter() - t0,
-                           lam_x=_NO_DUALS, lam_a=_NO_DUALS)
+                           iterations=iterations, solve_time=elapsed, lam_x=_NO_DUALS, lam_a=_NO_DUALS,
+                           limit_hit=self.limits.verdict(ok, text, elapsed))

@@ -24,7 +24,8 @@ from problems.obstacle_filter import (OBSTACLE_MODELS, ObstacleFilterResult, ear
 from problems.problem import Problem
 
 from .result import FAILED, SOLVED, UNSAFE, Result
-from .solvers import SolverSpec, solver_spec
+from .memory import check_memory
+from .solvers import SolverSpec, check_limits, solver_spec
 
 #: Options every formulation takes, with their defaults (a formulation's ``defaults`` add to them).
 COMMON_DEFAULTS: dict[str, Any] = {"obstacle_model": "safe", "a_end": "zero"}
@@ -56,7 +57,8 @@ def get_formulation(name: str) -> "Formulation":
 
 
 def solve(problem: Problem, formulation: str = "lp", solver: str | None = None,
-          solver_options: Mapping[str, Any] | None = None, **options: Any) -> Result:
+          solver_options: Mapping[str, Any] | None = None, *, time_limit: float | None = None,
+          max_iter: int | None = None, **options: Any) -> Result:
     """Solve ``problem`` with a registered formulation.
 
     Parameters
@@ -68,7 +70,20 @@ def solve(problem: Problem, formulation: str = "lp", solver: str | None = None,
     solver : str, optional
         A solver the formulation accepts; its default when omitted.
     solver_options : mapping, optional
-        Extra CasADi options for the solver (merged over jerkplan's defaults).
+        Extra CasADi options for the solver (merged over jerkplan's defaults). The keys
+        ``time_limit`` and ``max_iter`` are jerkplan's own, mapped to every solver's option
+        (:class:`formulations.solvers.Limits`).
+    time_limit : float, optional
+        Wall-clock seconds allowed to *each solver call* (shorthand for
+        ``solver_options={"time_limit": ...}``): Ipopt ``max_wall_time``, HiGHS ``time_limit``,
+        CLP ``MaxWallSeconds``, qpOASES ``CPUtime``, the C solvers' own deadline; PIQP and OSQP
+        (no such option through CasADi) are judged after the call. A call that exceeds it is
+        ``failed`` with the limit named in the message. Like any solver option it turns the
+        default solver's fallback off, so the bound holds for the solve (not once per solver).
+    max_iter : int, optional
+        The solver's own iteration cap (shorthand for ``solver_options={"max_iter": ...}``):
+        Ipopt ``max_iter``, HiGHS simplex/IPM/QP iteration limits, CLP ``MaxNumIteration``,
+        qpOASES ``nWSR``, PIQP and OSQP ``max_iter``, the C solvers' pivots / iterations.
     **options
         Formulation options, e.g. ``objective="normalized_ref"``, ``w_smooth=20``, ``init="paper"``;
         every formulation takes ``obstacle_model`` (``"safe"``, the default, ``"paper"`` or
@@ -83,7 +98,8 @@ def solve(problem: Problem, formulation: str = "lp", solver: str | None = None,
     """
     if not isinstance(problem, Problem):
         raise TypeError(f"problem must be a Problem, got {type(problem).__name__}")
-    return get_formulation(formulation).solve(problem, solver=solver, solver_options=solver_options, **options)
+    return get_formulation(formulation).solve(problem, solver=solver, solver_options=solver_options,
+                                              time_limit=time_limit, max_iter=max_iter, **options)
 
 
 class Formulation(ABC):
@@ -161,7 +177,8 @@ class Formulation(ABC):
         return program, build
 
     def solve(self, problem: Problem, solver: str | None = None,
-              solver_options: Mapping[str, Any] | None = None, **options: Any) -> Result:
+              solver_options: Mapping[str, Any] | None = None, *, time_limit: float | None = None,
+              max_iter: int | None = None, **options: Any) -> Result:
         """Solve ``problem`` (see :func:`formulations.solve`).
 
         Obstacles reach a formulation as a speed ceiling from the velocity-limit filter; how
@@ -189,15 +206,20 @@ class Formulation(ABC):
         names the solver that answered and its message says which one failed first
         (``extras["fallback_from"]``). An explicitly chosen solver is never replaced.
         """
+        solver_options = with_limits(solver_options, time_limit, max_iter)
+        check_memory(problem, self, solver)
         return self._run(problem, solver, solver_options, options, None)
 
     def solve_with_limit(self, problem: Problem, limit: ObstacleFilterResult, solver: str | None = None,
-                         solver_options: Mapping[str, Any] | None = None, **options: Any) -> Result:
+                         solver_options: Mapping[str, Any] | None = None, *, time_limit: float | None = None,
+                         max_iter: int | None = None, **options: Any) -> Result:
         """Solve ``problem`` under a given obstacle-filtered limit, in one pass (no obstacle
         model; the plan is still judged against the obstacles). For formulations that start
         from another's solution (the NLP's LP start) and for experiments with own limits."""
         if not isinstance(limit, ObstacleFilterResult) or np.shape(limit.v_limit) != (problem.n,):
             raise JerkplanError(f"limit must be an ObstacleFilterResult with a v_limit of shape ({problem.n},)")
+        solver_options = with_limits(solver_options, time_limit, max_iter)
+        check_memory(problem, self, solver)
         return self._run(problem, solver, solver_options, options, limit)
 
     def _run(self, problem: Problem, solver: str | None, solver_options: Mapping[str, Any] | None,
@@ -296,6 +318,19 @@ def _judge(result: Result, passes: int | None = None) -> Result:
     if passes is not None:
         why += f" (no safe plan after {passes} obstacle pass{'es' if passes > 1 else ''})"
     return replace(result, status=UNSAFE, message=f"{why}; {result.message}")
+
+
+def with_limits(solver_options: Mapping[str, Any] | None, time_limit: Any, max_iter: Any
+                ) -> Mapping[str, Any] | None:
+    """``solver_options`` with the keyword limits added (validated: a one-line error naming the
+    field; the solver options' own ``time_limit`` / ``max_iter`` are validated the same way)."""
+    if solver_options is not None and not isinstance(solver_options, Mapping):
+        raise JerkplanError(f"solver_options must be a mapping of option names to values, got "
+                            f"{type(solver_options).__name__}")
+    given = {k: v for k, v in (("time_limit", time_limit), ("max_iter", max_iter)) if v is not None}
+    merged = {**dict(solver_options or {}), **given}
+    check_limits(merged.get("time_limit"), merged.get("max_iter"))
+    return merged if (given or solver_options) else solver_options
 
 
 def _freeze(obj: Any) -> Any:

@@ -20,7 +20,9 @@ from typing import Any, Mapping
 import casadi as ca
 import numpy as np
 
-from .solvers import SolverSpec, quiet_output
+from problems.errors import JerkplanError
+
+from .solvers import Limits, SolverSpec, quiet_output, split_limits
 
 
 @dataclass
@@ -35,6 +37,8 @@ class ConicOutput:
     solve_time: float
     lam_x: np.ndarray
     lam_a: np.ndarray
+    #: Which of jerkplan's limits (:class:`~formulations.solvers.Limits`) the call hit, "" if none.
+    limit_hit: str = ""
 
 
 class ConicProgram:
@@ -69,9 +73,9 @@ class ConicProgram:
         self.data = ca.Function("conic_data", [p], [H, h, A, g0])
         self.n_x, self.n_g = x.shape[0], g.shape[0]
         self.spec, self.klass = spec, klass
-        with quiet_output(spec.noisy):
-            self.solver = ca.conic("solver", spec.plugin, {"h": H.sparsity(), "a": A.sparsity()},
-                                   spec.build_options(klass, options))
+        self.limits: Limits = split_limits(options)[1]
+        self.solver = make_solver(spec, lambda: ca.conic("solver", spec.plugin, {"h": H.sparsity(), "a": A.sparsity()},
+                                                         spec.build_options(klass, options)))
         self._last_p: np.ndarray | None = None
         self._last_data: tuple | None = None
         self.build_time = time.perf_counter() - t0
@@ -95,12 +99,13 @@ class ConicProgram:
             stats = self.solver.stats()
             success = bool(stats.get("success", False))
             status = str(stats.get("return_status", "unknown"))
-        except RuntimeError as exc:  # a plugin that throws despite error_on_fail
-            out, success, status, stats = None, False, f"solver error: {_first_line(exc)}", {}
+        except Exception as exc:  # a plugin that throws despite error_on_fail (qpOASES: std::bad_alloc)
+            out, success, status, stats = None, False, f"solver error: {first_line(exc)}", {}
         elapsed = time.perf_counter() - t0
+        hit = self.limits.verdict(success, status, elapsed)
         if out is None:
             nan = np.full(self.n_x, np.nan)
-            return ConicOutput(nan, float("nan"), False, status, None, elapsed, nan, np.full(self.n_g, np.nan))
+            return ConicOutput(nan, float("nan"), False, status, None, elapsed, nan, np.full(self.n_g, np.nan), hit)
         return ConicOutput(
             x=np.asarray(out["x"]).ravel(),
             objective=float(out["cost"]),
@@ -110,7 +115,22 @@ class ConicProgram:
             solve_time=elapsed,
             lam_x=np.asarray(out["lam_x"]).ravel(),
             lam_a=np.asarray(out["lam_a"]).ravel(),
+            limit_hit=hit,
         )
+
+
+def make_solver(spec: SolverSpec, build):
+    """``build()`` (a CasADi solver constructor) with its errors turned into one line: an option
+    the plugin rejects is a :class:`~problems.errors.JerkplanError` naming it."""
+    try:
+        with quiet_output(spec.noisy):
+            return build()
+    except RuntimeError as exc:
+        # CasADi's text: "<file>:<line>: Unknown option: x" first, then suggestions; keep the cause
+        lines = [ln.strip() for ln in str(exc).splitlines() if ln.strip()]
+        cause = next((ln for ln in lines if "option" in ln.lower() and not ln.startswith("Use print_options")),
+                     first_line(exc))
+        raise JerkplanError(f"solver {spec.name!r} rejects its options: {cause.split(': ', 1)[-1]}") from None
 
 
 def _iterations(stats: Mapping[str, Any]) -> int | None:
@@ -124,6 +144,9 @@ def _iterations(stats: Mapping[str, Any]) -> int | None:
     return None
 
 
-def _first_line(exc: BaseException) -> str:
+def first_line(exc: BaseException) -> str:
+    """An exception in one line: its last non-empty line (CasADi puts the cause last), or its
+    type's name (``MemoryError()`` has no text)."""
     lines = [ln.strip() for ln in str(exc).splitlines() if ln.strip()]
-    return lines[-1] if lines else type(exc).__name__
+    text = lines[-1] if lines else ""
+    return f"{type(exc).__name__}: {text}" if text and not isinstance(exc, RuntimeError) else (text or type(exc).__name__)

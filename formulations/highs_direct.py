@@ -22,7 +22,7 @@ import numpy as np
 
 from problems.errors import UnknownNameError
 
-from .conic import ConicOutput
+from .conic import ConicOutput, first_line
 from .solvers import SolverSpec, quiet_output
 
 
@@ -60,7 +60,8 @@ class HighsDirectProgram:
         opts = {"output_flag": False, "presolve": "off", "solver": "simplex",
                 "simplex_dual_edge_weight_strategy": 0,
                 "primal_feasibility_tolerance": 1e-9, "dual_feasibility_tolerance": 1e-9}
-        opts.update(dict(options or {}))
+        user, self.limits = spec.native_options(klass, options)  # time_limit, max_iter -> HiGHS's own
+        opts.update(user)
         for key, value in opts.items():
             if isinstance(value, (dict, list, tuple)) or value is None:
                 raise UnknownNameError(f"highspy option {key!r}: give HiGHS options flat, e.g. "
@@ -114,11 +115,18 @@ class HighsDirectProgram:
                 h.changeColsCost(self.n_x, self._cols, self._cost)
             h.changeColsBounds(self.n_x, self._cols, lbx, ubx)
             h.changeRowsBounds(self.n_g, self._rows, lba, uba)
-        h.run()
-        status = h.getModelStatus()
-        text = h.modelStatusToString(status)
-        sol = h.getSolution()
-        info = h.getInfo()
+        try:
+            h.run()
+            status = h.getModelStatus()
+            text = h.modelStatusToString(status)
+            sol = h.getSolution()
+            info = h.getInfo()
+        except Exception as exc:  # (MemoryError, a C++ exception through pybind11): a status, not a traceback
+            elapsed = time.perf_counter() - t0
+            nan = np.full(self.n_x, np.nan)
+            text = f"solver error: {first_line(exc)}"
+            return ConicOutput(nan, float("nan"), False, text, None, elapsed, _NO_DUALS, _NO_DUALS,
+                               self.limits.verdict(False, text, elapsed))
         optimal = status == self._hp.HighsModelStatus.kOptimal
         x = np.asarray(sol.col_value, dtype=float) if sol.value_valid else np.full(self.n_x, np.nan)
         elapsed = time.perf_counter() - t0
@@ -132,4 +140,5 @@ class HighsDirectProgram:
             # multipliers are not collected: converting them would cost as much as a warm re-solve
             lam_x=_NO_DUALS,
             lam_a=_NO_DUALS,
+            limit_hit=self.limits.verdict(bool(optimal), text, elapsed),
         )

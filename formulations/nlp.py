@@ -42,7 +42,8 @@ from problems.symbolic import SymbolicGrid
 
 from .base import FORMULATIONS, Formulation, braking_check, clip_to_bounds, objective_weights, register, state_bounds
 from .result import INFEASIBLE, SOLVED, Result, make_result
-from .solvers import SolverSpec, quiet_output
+from .conic import first_line, make_solver
+from .solvers import SolverSpec, limit_keywords, quiet_output, split_limits
 from .status import nlp_status
 
 
@@ -83,9 +84,10 @@ class CompiledNLP:
         self.f = G.in_velocity(G.progress())
         dynamics = G.in_velocity(G.dynamics())[1:]
         self.g = ca.vertcat(dynamics, G.jerk_exact_rows())
-        with quiet_output(spec.noisy):
-            self.solver = ca.nlpsol("exact_nlp", spec.plugin, {"x": self.x, "p": self.p, "f": self.f, "g": self.g},
-                                    spec.build_options("nlp", solver_options))
+        self.limits = split_limits(solver_options)[1]
+        self.solver = make_solver(spec, lambda: ca.nlpsol(
+            "exact_nlp", spec.plugin, {"x": self.x, "p": self.p, "f": self.f, "g": self.g},
+            spec.build_options("nlp", solver_options)))
 
 
 @register
@@ -100,7 +102,8 @@ class ExactNLP(Formulation):
         return CompiledNLP(n, spec, solver_options)
 
     def initial_guess(self, problem: Problem, v_ceiling: np.ndarray, options: dict[str, Any],
-                      obstacle: ObstacleFilterResult | None = None) -> tuple[np.ndarray, dict]:
+                      obstacle: ObstacleFilterResult | None = None, limits: Mapping[str, Any] | None = None
+                      ) -> tuple[np.ndarray, dict]:
         """``x0 = [v, a]`` and a record of where it came from.
 
         The LP start is solved under the same obstacle-filtered limit ``obstacle`` as the NLP
@@ -115,7 +118,8 @@ class ExactNLP(Formulation):
             return np.concatenate([v, a]), {"init": "paper"}
         if options["init"] != "lp":
             raise UnknownNameError(f"init {options['init']!r} is unknown: choose 'lp' or 'paper'")
-        lp_options = dict(objective=options["objective"], a_end=options["a_end"])
+        # the LP start runs under the NLP's time_limit / max_iter too (limits: their keywords)
+        lp_options = dict(objective=options["objective"], a_end=options["a_end"], **(limits or {}))
         if obstacle is None:
             lp = FORMULATIONS["lp"].solve(problem, solver=options["init_solver"], **lp_options)
         else:
@@ -139,7 +143,7 @@ class ExactNLP(Formulation):
             return make_result(problem, self.name, spec.name, INFEASIBLE, f"pre-check: {diagnosis}", nan, nan,
                                objective=float("nan"), iterations=None, build_time=0.0, solve_time=0.0,
                                v_ceiling=v_hat, v_obstacle=v_hat, extras=extras)
-        x0, init_info = self.initial_guess(problem, v_hat, options, obstacle)
+        x0, init_info = self.initial_guess(problem, v_hat, options, obstacle, limit_keywords(solver_options))
         program, build = self.compiled(n, spec, solver_options)  # a_end is in the bounds only
 
         pval, lbx, ubx, lbg, ubg = nlp_numbers(problem, v_hat, options["objective"], options["a_end"])
@@ -178,14 +182,16 @@ class ExactNLP(Formulation):
 
 def _ipopt_call(program, spec: SolverSpec, x0, pval, lbx, ubx, lbg, ubg, n: int):
     """One nlpsol call: ``(status, message, x, objective, stats)``; a solver exception is a status."""
+    t0 = time.perf_counter()
     try:
         with quiet_output(spec.noisy):
             sol = program.solver(x0=x0, p=pval, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
         stats = program.solver.stats()
         x = np.asarray(sol["x"]).ravel()
         objective = float(sol["f"])
-    except RuntimeError as exc:
-        stats = {"return_status": f"solver error: {str(exc).strip().splitlines()[-1]}", "success": False}
+    except Exception as exc:  # (MemoryError, a C++ exception): a status, never a traceback
+        stats = {"return_status": f"solver error: {first_line(exc)}", "success": False}
         x, objective = np.full(2 * n, np.nan), float("nan")
-    status, message = nlp_status(spec, stats, bool(np.all(np.isfinite(x))))
+    status, message = nlp_status(spec, stats, bool(np.all(np.isfinite(x))), program.limits,
+                                 time.perf_counter() - t0)
     return status, message, x, objective, stats

@@ -138,7 +138,8 @@ from problems.symbolic import SymbolicGrid
 from .base import FORMULATIONS, Formulation, braking_check, clip_to_bounds, register
 from .nlp import nlp_numbers
 from .result import FAILED, INFEASIBLE, SOLVED, UNSAFE, Result, make_result
-from .solvers import SolverSpec, quiet_output
+from .conic import first_line, make_solver
+from .solvers import SolverSpec, limit_keywords, quiet_output, split_limits
 from .status import nlp_status
 
 PASS, YIELD = "pass", "yield"
@@ -201,9 +202,10 @@ class CompiledTimeNLP:
             t[:-1] + mu * dt,
         ]
         f = G.in_velocity(G.progress())
-        with quiet_output(spec.noisy):
-            self.solver = ca.nlpsol("time_window_nlp", spec.plugin, {"x": x, "p": p, "f": f, "g": ca.vertcat(*rows)},
-                                    spec.build_options("nlp", solver_options))
+        self.limits = split_limits(solver_options)[1]
+        self.solver = make_solver(spec, lambda: ca.nlpsol(
+            "time_window_nlp", spec.plugin, {"x": x, "p": p, "f": f, "g": ca.vertcat(*rows)},
+            spec.build_options("nlp", solver_options)))
 
 
 # ---------------------------------------------------------------------------- windows of a branch
@@ -654,12 +656,12 @@ class TimeWindowNLP(Formulation):
             stats = program.solver.stats()
             x = np.asarray(sol["x"]).ravel()
             objective = float(sol["f"])
-        except RuntimeError as exc:
-            stats = {"return_status": f"solver error: {str(exc).strip().splitlines()[-1]}", "success": False}
+        except Exception as exc:  # (MemoryError, a C++ exception): a status, never a traceback
+            stats = {"return_status": f"solver error: {first_line(exc)}", "success": False}
             x, objective = np.full(3 * n, np.nan), float("nan")
         solve_time = time.perf_counter() - t0
         finite = bool(np.all(np.isfinite(x)))
-        status, message = nlp_status(spec, stats, finite)
+        status, message = nlp_status(spec, stats, finite, program.limits, solve_time)
         if finite:
             x = clip_to_bounds(x, lbx, ubx)
         b = x[:n] ** 2  # the profile is rebuilt from b (its times from v, exactly, by the metrics)
@@ -762,7 +764,8 @@ class TimeWindowNLP(Formulation):
         if init != "wait" or k > max_branching:  # the beyond-max_branching heuristic needs a plan
             plan = FORMULATIONS["nlp" if init == "nlp" else "lp"].solve(
                 problem, objective=options["objective"], a_end=options["a_end"],
-                obstacle_model=options["obstacle_model"])
+                obstacle_model=options["obstacle_model"],
+                **limit_keywords(solver_options))  # the initial plan under the same limits
             extras.update(init_plan=plan.formulation, init_status=plan.status, init_objective=plan.objective,
                           init_time_s=plan.total_time)
         fitted = decisions_of(problem, plan) if plan is not None else None

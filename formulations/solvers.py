@@ -9,13 +9,103 @@ a status on the result, not an exception). Availability is checked with
 from __future__ import annotations
 
 import contextlib
+import math
 import os
 from dataclasses import dataclass, field
 from typing import Any, Mapping
 
 import casadi as ca
 
-from problems.errors import SolverUnavailableError, UnknownNameError
+from problems.errors import JerkplanError, SolverUnavailableError, UnknownNameError
+
+#: jerkplan's solver-independent solver options, translated by every adapter (see :class:`Limits`).
+LIMIT_OPTIONS = ("time_limit", "max_iter")
+
+
+@dataclass(frozen=True)
+class Limits:
+    """A wall-clock and an iteration limit on one solver call, whatever the solver.
+
+    ``time_limit`` (seconds, wall clock) and ``max_iter`` (the solver's own iterations: simplex
+    pivots, interior-point or active-set iterations, ADMM steps) are given as
+    ``solver_options={"time_limit": 2.0, "max_iter": 500}`` or as ``solve(p, "qp",
+    time_limit=2.0)``; :meth:`SolverSpec.build_options` maps them to each solver's option
+    (:data:`_LIMIT_MAP`). A call that hits either is ``failed`` with a message naming the limit
+    (:meth:`verdict`); so is one that returns after ``time_limit`` even with an answer
+    (PIQP and OSQP through CasADi cannot be interrupted: for them the limit is checked after
+    the call). ``None``: the solver's default.
+    """
+
+    time_limit: float | None = None
+    max_iter: int | None = None
+
+    def __bool__(self) -> bool:
+        return self.time_limit is not None or self.max_iter is not None
+
+    def verdict(self, success: bool, text: str, elapsed: float) -> str:
+        """Which limit a call that took ``elapsed`` s and ended with ``text`` hit ("" if none)."""
+        low = text.lower()
+        if self.time_limit is not None and (elapsed > self.time_limit or (not success and any(
+                w in low for w in ("time limit", "walltime", "cputime", "time_limit", "seconds")))):
+            return f"time limit {self.time_limit:g} s reached (the call took {elapsed:.3g} s)"
+        if self.max_iter is not None and not success and any(
+                w in low for w in ("iteration", "iter", "nwsr", "working set")):
+            return f"iteration limit {self.max_iter} reached"
+        return ""
+
+
+def check_limits(time_limit: Any = None, max_iter: Any = None) -> Limits:
+    """Validated :class:`Limits`: ``time_limit`` a positive finite number of seconds, ``max_iter``
+    a positive integer (or ``None``); anything else is a one-line error naming the field."""
+    if time_limit is not None:
+        if isinstance(time_limit, bool) or not isinstance(time_limit, (int, float)) \
+                or not math.isfinite(time_limit) or time_limit <= 0:
+            raise JerkplanError(f"time_limit must be a positive finite number of seconds, got {time_limit!r}")
+        time_limit = float(time_limit)
+    if max_iter is not None:
+        if isinstance(max_iter, bool) or not isinstance(max_iter, (int, float)) or not math.isfinite(max_iter) \
+                or max_iter != int(max_iter) or max_iter < 1 or max_iter > 2**31 - 1:
+            raise JerkplanError(f"max_iter must be a positive integer (at most 2^31 - 1), got {max_iter!r}")
+        max_iter = int(max_iter)
+    return Limits(time_limit, max_iter)
+
+
+def split_limits(options: Mapping[str, Any] | None) -> tuple[dict[str, Any], Limits]:
+    """``options`` without jerkplan's generic limits, and those limits, validated."""
+    rest = dict(options or {})
+    limits = check_limits(*(rest.pop(k, None) for k in LIMIT_OPTIONS))
+    return rest, limits
+
+
+def limit_keywords(options: Mapping[str, Any] | None, keys: tuple[str, ...] = ("time_limit",)) -> dict[str, Any]:
+    """The generic limits ``keys`` present in ``options``, as keywords for a nested
+    :func:`formulations.solve` (the NLP's LP start: its wall clock, not its iteration count,
+    is the NLP's; a pivot is not an Ipopt iteration)."""
+    return {k: v for k, v in dict(options or {}).items() if k in keys and v is not None}
+
+
+def _limit_map(name: str, klass: str, limits: Limits) -> dict[str, Any]:
+    """Solver ``name``'s own options for ``limits`` (CasADi option dictionaries)."""
+    t, k = limits.time_limit, limits.max_iter
+    if name == "ipopt":
+        return {"ipopt": {**({"max_wall_time": t} if t else {}), **({"max_iter": k} if k else {})}}
+    if name == "highs":
+        return {"highs": {**({"time_limit": t} if t else {}),
+                          **({"simplex_iteration_limit": k, "ipm_iteration_limit": k, "qp_iteration_limit": k}
+                             if k else {})}}
+    if name == "highspy":  # flat HiGHS options (formulations.highs_direct)
+        return {**({"time_limit": t} if t else {}), **({"simplex_iteration_limit": k} if k else {})}
+    if name == "clp":  # ClpMaxWallSeconds, ClpMaxNumIteration (ClpParameters.hpp)
+        return {"clp": {**({"MaxWallSeconds": t} if t else {}), **({"MaxNumIteration": k} if k else {})}}
+    if name == "qpoases":  # CPUtime: CPU seconds, which a single-threaded solve spends as wall time
+        return {**({"CPUtime": t} if t else {}), **({"nWSR": k} if k else {})}
+    if name == "piqp":  # no time option: checked after the call
+        return {"piqp": {"max_iter": k}} if k else {}
+    if name == "osqp":  # CasADi's OSQP is built without its time_limit: checked after the call
+        return {"osqp": {"max_iter": k}} if k else {}
+    if name in ("banded_ipm", "banded_simplex"):  # the C solvers' own cap and deadline
+        return {**({"time_limit": t} if t else {}), **({"max_iter": k} if k else {})}
+    raise AssertionError(f"no limit mapping for solver {name!r}")
 
 
 @dataclass(frozen=True)
@@ -47,19 +137,38 @@ class SolverSpec:
     noisy: bool = False  # prints banners/logs that no option turns off: muted around its calls
     note: str = ""
 
+    @property
+    def install(self) -> str:
+        """How to get this solver where it is missing (``jerkplan solvers``)."""
+        if self.interface == "python":
+            return f"pip install {self.plugin} (a dependency of jerkplan: pip install -e . installs it)"
+        if self.interface == "native":
+            return "needs a C compiler (cc, or $CC): e.g. apt-get install gcc, then make native"
+        return "bundled with CasADi: pip install --force-reinstall 'casadi>=3.6.5'"
+
     def available(self) -> bool:
         """Whether the CasADi plugin loads on this machine."""
         return _has_plugin(self.interface, self.plugin)
 
     def build_options(self, klass: str, user: Mapping[str, Any] | None = None) -> dict[str, Any]:
-        """Options for a problem of class ``klass``, user options last (they win)."""
+        """Options for a problem of class ``klass``, user options last (they win); jerkplan's
+        generic ``time_limit`` and ``max_iter`` (:class:`Limits`) become the solver's own."""
+        user, limits = split_limits(user)
         opts: dict[str, Any] = {"error_on_fail": False}
         opts.update(_deep_copy(self.options))
         if klass == "lp":
             _merge(opts, self.lp_options)
+        if limits:
+            _merge(opts, _limit_map(self.name, klass, limits))
         if user:
             _merge(opts, user)
         return opts
+
+    def native_options(self, klass: str, user: Mapping[str, Any] | None = None) -> tuple[dict[str, Any], Limits]:
+        """For adapters that take flat options of their own (highspy, the C solvers): the user's
+        options with the limits mapped in (user options win), and the limits."""
+        user, limits = split_limits(user)
+        return {**_limit_map(self.name, klass, limits), **user}, limits
 
 
 def _deep_copy(d: Mapping[str, Any]) -> dict[str, Any]:

@@ -12,7 +12,7 @@ import numpy as np
 
 from .conic import ConicOutput
 from .result import FAILED, INFEASIBLE, SOLVED
-from .solvers import SolverSpec
+from .solvers import Limits, SolverSpec
 
 # Words in a solver's status text that mean "the problem has no feasible point".
 _INFEASIBLE_WORDS = ("infeasible", "infeas")
@@ -32,15 +32,23 @@ def classify(success: bool, text: str, finite: bool) -> str:
 
 def conic_status(spec: SolverSpec, out: ConicOutput) -> tuple[str, str]:
     """Status and message of a conic solve."""
+    if out.limit_hit:  # jerkplan's time_limit / max_iter: failed, whatever the solver returned
+        return FAILED, f"{spec.name}: {out.limit_hit} ({out.return_status})"
     finite = bool(np.all(np.isfinite(out.x)))
     status = classify(out.success, out.return_status, finite)
     return status, f"{spec.name}: {out.return_status}"
 
 
-def nlp_status(spec: SolverSpec, stats: Mapping[str, Any], finite: bool) -> tuple[str, str]:
-    """Status and message of an nlpsol solve (Ipopt's return_status strings)."""
+def nlp_status(spec: SolverSpec, stats: Mapping[str, Any], finite: bool, limits: Limits | None = None,
+               elapsed: float = 0.0) -> tuple[str, str]:
+    """Status and message of an nlpsol solve (Ipopt's return_status strings); a call that hit
+    one of ``limits`` (Ipopt's Maximum_WallTime_Exceeded, Maximum_Iterations_Exceeded) is
+    ``failed`` with the limit named."""
     text = str(stats.get("return_status", "unknown"))
     success = bool(stats.get("success", False))
+    hit = limits.verdict(success, text, elapsed) if limits else ""
+    if hit:
+        return FAILED, f"{spec.name}: {hit} ({text})"
     status = classify(success, text, finite)
     if text == "Infeasible_Problem_Detected":
         status = INFEASIBLE

@@ -13,7 +13,7 @@
 #define JERKPLAN_NATIVE_H
 
 /* Bumped whenever a prototype, a status code or a workspace size changes. */
-#define JP_API_VERSION 2
+#define JP_API_VERSION 3
 
 /* Status codes of the solvers: a return value >= 0 is the iteration count of a success. */
 #define JP_ITERATION_LIMIT (-1)  /* both: the iteration limit was reached */
@@ -24,6 +24,7 @@
 #define JP_GAP_NOT_CERTIFIED (-6) /* simplex: the dual bound does not certify the gap */
 #define JP_RAY_NOT_PROVEN (-7)   /* simplex: an unbounded ray the Farkas check refutes */
 #define JP_NO_DIRECTION (-8)     /* ipm: the iterates diverge or no Newton direction is left */
+#define JP_TIME_LIMIT (-9)       /* both: the wall-clock limit (time_limit > 0, seconds) was reached */
 
 /* Sides of a simplex constraint (the `side` array): not in the basis, at its lower bound, at
  * its upper bound, or fixed (equal bounds). */
@@ -61,7 +62,7 @@ long banded_dual_simplex_iwork(long n, long m);
 /* Returns the iterations (>= 0) when optimal, else a JP_* code; see banded_simplex.c. */
 long banded_dual_simplex(long n, long m, const long *start, const double *coef, const double *cost,
                          const double *lr, const double *ur, const double *lx, const double *ux, long max_iter,
-                         double tol, double gap_tol, long *basis, signed char *side, double *x_out,
+                         double tol, double gap_tol, double time_limit, long *basis, signed char *side, double *x_out,
                          double *cert_out, double *work, long *iwork, long *flags);
 
 /* Test entry points of its routines (tests/test_banded_simplex_routines.py). */
@@ -84,7 +85,7 @@ long banded_lp_ipm_flags(long n, long m);
 long banded_lp_ipm(long n, long m, const long *start, const double *coef, const double *c,
                    const double *h0, const double *h1, const double *h2, const double *wsoft, long loose,
                    const double *lr, const double *ur, const double *lx, const double *ux,
-                   long max_iter, double tol, double gap_tol, double *x, double *y, double *cert_out,
+                   long max_iter, double tol, double gap_tol, double time_limit, double *x, double *y, double *cert_out,
                    double *work, unsigned char *flags);
 
 /* Test entry point of its banded Cholesky: solves (H + diag(sx) + M' diag(ss) M) x = r in place

@@ -18,7 +18,7 @@ from typing import NamedTuple
 HEADER = Path(__file__).with_name("jerkplan_native.h")
 
 #: ``JP_API_VERSION``: bumped with every change of a prototype, a code or a workspace size.
-API_VERSION = 2
+API_VERSION = 3
 
 # Status codes (a solver's return value >= 0 is its iteration count on success).
 ITERATION_LIMIT = -1
@@ -29,6 +29,7 @@ NO_COLD_START = -5
 GAP_NOT_CERTIFIED = -6
 RAY_NOT_PROVEN = -7
 NO_DIRECTION = -8
+TIME_LIMIT = -9
 
 #: Every ``JP_*`` integer constant of the header by its C name.
 CONSTANTS = {
@@ -41,6 +42,7 @@ CONSTANTS = {
     "JP_GAP_NOT_CERTIFIED": GAP_NOT_CERTIFIED,
     "JP_RAY_NOT_PROVEN": RAY_NOT_PROVEN,
     "JP_NO_DIRECTION": NO_DIRECTION,
+    "JP_TIME_LIMIT": TIME_LIMIT,
     "JP_SIDE_NONE": 0,
     "JP_SIDE_L": 1,
     "JP_SIDE_U": -1,
@@ -70,7 +72,7 @@ LIBRARIES: dict[str, Library] = {
     "banded_simplex": Library("formulations/banded_simplex.c", {
         "banded_dual_simplex_work": (_L, [_L, _L]),
         "banded_dual_simplex_iwork": (_L, [_L, _L]),
-        "banded_dual_simplex": (_L, [_L, _L, _CL, _CD, _CD, _CD, _CD, _CD, _CD, _L, _D, _D, _PL, "signed char *",
+        "banded_dual_simplex": (_L, [_L, _L, _CL, _CD, _CD, _CD, _CD, _CD, _CD, _L, _D, _D, _D, _PL, "signed char *",
                                      _PD, _PD, _PD, _PL, _PL]),
         "jp_simplex_ratio_test": (_L, [_L, _L, _CL, "const signed char *", _CD, _CD, _L, _D, _PD]),
         "jp_simplex_factor_solve": (_L, [_L, _L, _CL, _CD, _CL, _CL, _PD, _L, _L, _PD, _L, _L, _PD, _PL]),
@@ -79,7 +81,7 @@ LIBRARIES: dict[str, Library] = {
     "banded_ipm": Library("formulations/banded_ipm.c", {
         "banded_lp_ipm_work": (_L, [_L, _L]),
         "banded_lp_ipm_flags": (_L, [_L, _L]),
-        "banded_lp_ipm": (_L, [_L, _L, _CL, _CD, _CD, _CD, _CD, _CD, _CD, _L, _CD, _CD, _CD, _CD, _L, _D, _D,
+        "banded_lp_ipm": (_L, [_L, _L, _CL, _CD, _CD, _CD, _CD, _CD, _CD, _L, _CD, _CD, _CD, _CD, _L, _D, _D, _D,
                                _PD, _PD, _PD, _PD, "unsigned char *"]),
         "jp_ipm_normal_solve": (_L, [_L, _L, _CL, _CD, _CD, _CD, "const unsigned char *", _CD, _CD, _CD, _PD, _L]),
     }),

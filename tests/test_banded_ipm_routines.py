@@ -135,7 +135,7 @@ def test_rows_outside_the_columns_are_invalid_input():
     x, y, cert = np.zeros(n), np.zeros(2), np.zeros(3)
     z, inf = np.zeros(n), np.full(2, np.inf)
     status = LIB["banded_lp_ipm"](n, 2, _ptr(start), _ptr(coef), _ptr(ones), _ptr(z), _ptr(z), _ptr(z), None, 0,
-                                  _ptr(-inf), _ptr(inf), _ptr(z), _ptr(ones), 50, 1e-10, 1e-8, _ptr(x), _ptr(y),
+                                  _ptr(-inf), _ptr(inf), _ptr(z), _ptr(ones), 50, 1e-10, 1e-8, 0.0, _ptr(x), _ptr(y),
                                   _ptr(cert), _ptr(work), _ptr(flags))
     assert status == native_api.INVALID_INPUT and np.all(np.isnan(cert))
 

@@ -356,7 +356,7 @@ def test_the_solver_refuses_rows_outside_the_columns_and_sizes_its_workspace():
     basis, side, flags = _longs([-1] * n), np.zeros(n + m, np.int8), _longs([0, 0])
     x, cert = np.zeros(n), np.zeros(3)
     status = LIB["banded_dual_simplex"](n, m, _ptr(start), _ptr(coef), _ptr(-one), _ptr(np.zeros(m)), _ptr(np.ones(m)),
-                                        _ptr(z), _ptr(one), 100, 1e-9, 1e-8, _ptr(basis), _ptr(side), _ptr(x),
+                                        _ptr(z), _ptr(one), 100, 1e-9, 1e-8, 0.0, _ptr(basis), _ptr(side), _ptr(x),
                                         _ptr(cert), _ptr(work), _ptr(iwork), _ptr(flags))
     assert status == native_api.INVALID_INPUT and np.all(np.isnan(cert))
     for n, m in ((1, 0), (3, 4), (300, 598)):  # what layout() takes: exactly what the arrays need

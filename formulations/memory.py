@@ -1,0 +1,2 @@
+def check_memory(problem, formulation, solver):
+    return None
