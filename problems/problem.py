@@ -29,7 +29,8 @@ from typing import Any, Iterable, Optional, Sequence
 
 import numpy as np
 
-from .errors import ProblemError
+from .errors import JerkplanError, ProblemError
+from .memory import check_points
 
 #: Relative slack used when comparing the initial state with the limits (floating point only).
 _TOL = 1e-9
@@ -153,6 +154,20 @@ class Problem:
         Distances of the velocity-limit filter, m, ``d_alpha >= d_beta > 0`` (Section III.A).
     name, description : str
         Labels used in plots, tables and files.
+    curvature : sequence of (s_from, s_to, kappa), optional
+        Keyword only, not a field: curvature zones over ``[s_from, s_to)`` as a scenario file's
+        ``[[path.curvature]]`` (tuples or mappings with those keys); the per-point ``kappa`` is
+        built from them (0 elsewhere). Not together with ``kappa``.
+    speed_zones : sequence of (s_from, s_to, v_max), optional
+        Keyword only, not a field (alias ``speed_zone``, the file's ``[[limits.speed_zone]]``):
+        each lowers ``v_max`` to its value over ``[s_from, s_to)``.
+
+    An unknown keyword is a :class:`~problems.errors.JerkplanError` naming it and the valid
+    ones. The scenario file's names map to these fields one to one: ``[initial] v, a`` ->
+    ``v0, a0``, ``[terminal] v`` -> ``v_terminal``, ``[path] s`` -> ``s`` (``ds`` + ``points``:
+    :meth:`uniform`), ``kappa_profile`` -> ``kappa``, ``[obstacle_filter] d_alpha, d_beta`` and
+    ``[limits]`` under their own names; ``initial_v``, ``initial_a`` and ``terminal_v`` are
+    accepted as aliases.
     """
 
     s: np.ndarray
@@ -182,6 +197,7 @@ class Problem:
             raise ProblemError("s", "must be a list of numbers") from None
         if s.ndim != 1 or s.size < 3:
             raise ProblemError("s", f"must be a 1-D grid of at least 3 points, got shape {s.shape}")
+        check_points("s", s.size)  # the copies below: refused by name rather than a MemoryError
         if not np.isfinite(s).all():
             i = int(np.flatnonzero(~np.isfinite(s))[0])
             raise ProblemError("s", f"must be finite, got {s[i]} at index {i}")
@@ -284,12 +300,15 @@ class Problem:
 
     @classmethod
     def uniform(cls, ds: float, points: int, **kwargs: Any) -> "Problem":
-        """A problem on the uniform grid ``s_i = i * ds``, ``i = 0 .. points-1``."""
+        """A problem on the uniform grid ``s_i = i * ds``, ``i = 0 .. points-1`` (a scenario
+        file's ``[path] ds, points``). A grid too large for this machine's memory is refused
+        before it is allocated (``points``: :func:`problems.memory.check_points`)."""
         ds = _as_scalar("ds", ds)
         if ds <= 0:
             raise ProblemError("ds", f"must be > 0, got {ds}")
         if isinstance(points, bool) or not isinstance(points, (int, np.integer)) or points < 3:
             raise ProblemError("points", f"must be an integer >= 3, got {points!r}")
+        check_points("points", int(points))
         return cls(s=np.arange(int(points)) * ds, **kwargs)
 
     def __eq__(self, other: object) -> bool:
@@ -305,6 +324,81 @@ class Problem:
         return True
 
     __hash__ = None  # type: ignore[assignment]  # mutable-looking arrays: not hashable
+
+
+#: Keyword aliases of :class:`Problem`: a scenario file's names, flattened.
+ALIASES = {"initial_v": "v0", "initial_a": "a0", "terminal_v": "v_terminal", "kappa_profile": "kappa",
+           "speed_zone": "speed_zones"}
+_SEGMENT_KEYWORDS = ("curvature", "speed_zones")
+_dataclass_init = Problem.__init__
+
+
+def _problem_init(self, *args: Any, **kwargs: Any) -> None:
+    """:class:`Problem`'s constructor: aliases resolved, unknown keywords refused by name, zone
+    segments turned into per-point arrays, then the dataclass's own ``__init__``."""
+    names = [f.name for f in fields(Problem) if f.init]
+    if len(args) > len(names):
+        raise JerkplanError(f"Problem takes at most {len(names)} positional arguments ({', '.join(names)}), "
+                            f"got {len(args)}")
+    given: dict[str, Any] = dict(zip(names, args))
+    for key, value in kwargs.items():
+        name = ALIASES.get(key, key)
+        if name not in names and name not in _SEGMENT_KEYWORDS:
+            valid = ", ".join([*names, *_SEGMENT_KEYWORDS])
+            raise JerkplanError(f"Problem has no field {key!r}: valid names are {valid} "
+                                f"(aliases: {', '.join(f'{a} = {b}' for a, b in ALIASES.items())})")
+        if name in given:
+            raise JerkplanError(f"Problem: {name!r} given twice (once as {key!r})")
+        given[name] = value
+    missing = [n for n in ("s", "v_max", "a_min", "a_max", "j_min", "j_max", "v0") if n not in given]
+    if missing:
+        raise JerkplanError(f"Problem: missing {', '.join(missing)} (required: s, v_max, a_min, a_max, j_min, "
+                            f"j_max, v0)")
+    curvature, zones = given.pop("curvature", None), given.pop("speed_zones", None)
+    if curvature is not None or zones is not None:
+        try:
+            s = np.asarray(given["s"], dtype=float)
+        except (TypeError, ValueError):
+            raise ProblemError("s", "must be a list of numbers") from None
+        if s.ndim != 1 or s.size < 3:
+            raise ProblemError("s", f"must be a 1-D grid of at least 3 points, got shape {s.shape}")
+        if curvature is not None:
+            if given.get("kappa") is not None:
+                raise ProblemError("curvature", "give either curvature segments or a per-point kappa, not both")
+            given["kappa"] = piecewise(s, 0.0, _segments("curvature", curvature, "kappa", s), combine=None)
+        if zones is not None:
+            base = _as_grid_array("v_max", given["v_max"], s.size)
+            given["v_max"] = np.minimum(base, piecewise(s, np.inf, _segments("speed_zones", zones, "v_max", s)))
+    _dataclass_init(self, **given)
+
+
+def _segments(field: str, segments: Any, key: str, s: np.ndarray) -> list[tuple[float, float, float]]:
+    """``(s_from, s_to, value)`` triples from tuples or mappings (a scenario file's tables),
+    each checked as the file's zones are: finite, ``s_to > s_from``, covering a grid point."""
+    if isinstance(segments, (str, bytes, dict)) or not isinstance(segments, Iterable):
+        raise ProblemError(field, f"must be a list of (s_from, s_to, {key}) segments, got {type(segments).__name__}")
+    out = []
+    for k, seg in enumerate(segments):
+        where = f"{field}[{k}]"
+        if isinstance(seg, dict):
+            extra = set(seg) - {"s_from", "s_to", key}
+            if extra or len(seg) != 3:
+                raise ProblemError(where, f"needs exactly the keys s_from, s_to, {key}, got {', '.join(map(str, seg))}")
+            seg = (seg["s_from"], seg["s_to"], seg[key])
+        if isinstance(seg, (str, bytes)) or not isinstance(seg, Sequence) or len(seg) != 3:
+            raise ProblemError(where, f"must be (s_from, s_to, {key}), got {seg!r}")
+        s_from, s_to, value = (_as_scalar(f"{where}.{n}", v) for n, v in zip(("s_from", "s_to", key), seg))
+        if s_to <= s_from:
+            raise ProblemError(where, f"s_to = {s_to:g} must be > s_from = {s_from:g}")
+        if not ((s >= s_from - 1e-9) & (s < s_to - 1e-9)).any():
+            raise ProblemError(where, f"[{s_from:g}, {s_to:g}) covers no grid point")
+        if key == "v_max" and value < 0:
+            raise ProblemError(f"{where}.v_max", f"must be >= 0, got {value:g}")
+        out.append((s_from, s_to, value))
+    return out
+
+
+Problem.__init__ = _problem_init  # type: ignore[method-assign]
 
 
 def piecewise(s: np.ndarray, base: float, zones: Iterable[tuple[float, float, float]], *, combine=min) -> np.ndarray:

@@ -55,6 +55,7 @@ import tomli_w
 
 from .errors import JerkplanError, ProblemError, ScenarioError, UnknownNameError
 from .files import atomic_write_text
+from .memory import check_points
 from .problem import Obstacle, Problem, piecewise
 
 _SCHEMA: dict[str, Any] = {
@@ -75,6 +76,9 @@ _SCHEMA: dict[str, Any] = {
 _REQUIRED = {"": ("name", "path", "limits", "initial"), "limits": ("v_max", "a_max", "a_min", "j_max", "j_min"),
              "initial": ("v",), "obstacles": ("s_in", "t_in", "t_out"), "speed_zone": ("s_from", "s_to", "v_max"),
              "curvature": ("s_from", "s_to", "kappa")}
+
+#: Largest scenario file read (bytes): checked before reading, so that a huge file is refused at once.
+MAX_FILE_BYTES = 256 * 2**20
 
 _TYPE_NAMES = {float: "a number", int: "an integer", str: "a string", list: "a list"}
 
@@ -146,6 +150,7 @@ def problem_from_dict(data: Mapping[str, Any], *, source: str = "scenario") -> P
                 raise ScenarioError(f"path.ds: must be > 0, got {path['ds']}")
             if path["points"] < 3:
                 raise ScenarioError(f"path.points: must be >= 3, got {path['points']}")
+            check_points("path.points", path["points"])  # before np.arange allocates it
             s = np.arange(path["points"]) * float(path["ds"])
         if s.size < 3 or not np.all(np.isfinite(s)) or np.any(np.diff(s) <= 0):
             Problem(s=s, v_max=1.0, a_min=-1, a_max=1, j_min=-1, j_max=1, v0=0)  # raises the precise error
@@ -233,23 +238,39 @@ def load_scenario(name_or_path: str | Path) -> Problem:
     ScenarioError
         If the file is not valid TOML or does not follow the schema; the message names the key.
     """
+    if not isinstance(name_or_path, (str, Path)):
+        raise ScenarioError(f"scenario must be a built-in name or a path, got {type(name_or_path).__name__}")
     text_path = Path(name_or_path)
     builtins = builtin_scenarios()
     if str(name_or_path) in builtins:
         text_path = builtins[str(name_or_path)]
+    elif text_path.is_dir():
+        raise ScenarioError(f"{text_path}: is a directory, not a scenario file")
+    elif text_path.exists() and not text_path.is_file():
+        raise ScenarioError(f"{text_path}: not a regular file (a device or a pipe), not a scenario file")
+    elif not text_path.is_file() and (text_path.suffix or len(text_path.parts) > 1):  # meant as a path
+        raise UnknownNameError(f"{text_path}: no such file (and not a built-in scenario name)")
     elif not text_path.is_file():
         names = ", ".join(sorted(builtins))
         raise UnknownNameError(f"unknown scenario {str(name_or_path)!r}: not a file and not a built-in ({names})")
     try:
+        size = text_path.stat().st_size
+        if size > MAX_FILE_BYTES:
+            raise ScenarioError(f"{text_path}: {size} bytes is larger than a scenario file can be "
+                                f"({MAX_FILE_BYTES} bytes: an explicit s of a million points takes ~25 MB)")
         raw = text_path.read_bytes()
     except OSError as exc:
-        raise ScenarioError(f"{text_path}: cannot read ({exc.strerror})") from None
+        raise ScenarioError(f"{text_path}: cannot read ({exc.strerror or exc})") from None
     try:
         data = tomllib.loads(raw.decode("utf-8"))
-    except UnicodeDecodeError:
-        raise ScenarioError(f"{text_path}: not a UTF-8 text file") from None
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(f"{text_path}: not a UTF-8 text file (byte {exc.start} is 0x{raw[exc.start]:02x})") from None
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{text_path}: not valid TOML ({exc})") from None
+    except RecursionError:  # tomllib parses nested arrays and inline tables recursively
+        raise ScenarioError(f"{text_path}: not a scenario file (arrays or tables nested too deeply to parse)") from None
+    except MemoryError:
+        raise ScenarioError(f"{text_path}: not enough memory to parse it") from None
     return problem_from_dict(data, source=str(text_path))
 
 
