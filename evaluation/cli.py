@@ -9,9 +9,10 @@ recovered, 1 planner failures not recovered, 3 a collision.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Iterable, Mapping, Sequence
 
 from problems.errors import JerkplanError
 
@@ -40,26 +41,155 @@ def _options(pairs: Sequence[str]) -> dict[str, Any]:
     return out
 
 
+def _split_options(formulation: str, pairs: Mapping[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
+    """``KEY=VALUE`` pairs of ``--option`` -> (formulation options, solver options).
+
+    A key the formulation has (``w_smooth``, ``objective``, ...) is a formulation option; any
+    other key passes through to the solver (``tol=1e-6`` for the C solvers, ``ipopt.tol=1e-8``
+    (a dotted key: a nested CasADi option), ``time_limit``, ``max_iter``), which validates it.
+    """
+    from formulations import get_formulation
+    from formulations.base import COMMON_DEFAULTS
+
+    f = get_formulation(formulation)
+    known = {**COMMON_DEFAULTS, **f.defaults}
+    form: dict[str, Any] = {}
+    solver: dict[str, Any] = {}
+    for key, value in pairs.items():
+        if key in known:
+            form[key] = value
+            continue
+        *heads, last = key.split(".")
+        node = solver
+        for h in heads:
+            if not h or not isinstance(node.setdefault(h, {}), dict):
+                raise JerkplanError(f"--option {key}: a dotted key needs a name before every dot, e.g. ipopt.tol")
+            node = node[h]
+        node[last] = value
+    return form, solver
+
+
+def _solve_cli(problem, formulation: str, solver: str | None, pairs: Mapping[str, Any], **limits):
+    """:func:`formulations.solve` with ``--option`` pairs routed (:func:`_split_options`); a
+    solver that rejects a passed-through key says so, with the formulation's own options."""
+    from formulations import get_formulation, solve
+    from formulations.base import COMMON_DEFAULTS
+
+    form, solver_options = _split_options(formulation, pairs)
+    limits = {k: v for k, v in limits.items() if v is not None}
+    try:
+        return solve(problem, formulation, solver=solver, solver_options=solver_options or None, **limits, **form)
+    except JerkplanError as exc:
+        if not solver_options:
+            raise
+        valid = ", ".join(sorted({**COMMON_DEFAULTS, **get_formulation(formulation).defaults}))
+        raise JerkplanError(f"{exc} (--option keys that are not options of formulation {formulation!r} go to "
+                            f"the solver; its options are {valid})") from None
+
+
+def _scoped(pairs: Sequence[str] | None, flag: str, names: Sequence[str]) -> dict[str, list[str]]:
+    """``[F:]KEY=VALUE`` (compare): per formulation, the pairs for it; unscoped ones go to all."""
+    out: dict[str, list[str]] = {n: [] for n in names}
+    for pair in pairs or ():
+        head, sep, rest = pair.partition(":")
+        if sep and "=" not in head:
+            if head not in out:
+                raise JerkplanError(f"{flag} {pair!r}: {head!r} is not one of the compared formulations "
+                                    f"({', '.join(names)})")
+            out[head].append(rest)
+        else:
+            for n in names:
+                out[n].append(pair)
+    return out
+
+
+def _solver_map(values: Sequence[str] | None, names: Sequence[str]) -> dict[str, str]:
+    """``--solver F=S`` (or one ``S`` for every formulation) -> {formulation: solver}."""
+    out: dict[str, str] = {}
+    for value in values or ():
+        f, sep, s = value.partition("=")
+        if not sep:
+            out.update({n: value for n in names})
+        elif f not in names or not s:
+            raise JerkplanError(f"--solver {value!r}: expected FORMULATION=SOLVER with FORMULATION one of "
+                                f"{', '.join(names)}, e.g. lp=highspy")
+        else:
+            out[f] = s
+    return out
+
+
+def _same_file(a: Path, b: Path) -> bool:
+    """Whether two paths name one file: the same inode if both exist (links), else the same
+    absolute path with every symbolic link resolved."""
+    try:
+        if a.exists() and b.exists():
+            return os.path.samefile(a, b)
+    except OSError:
+        pass
+    return a.resolve() == b.resolve()
+
+
+def check_outputs(inputs: Iterable[Path], outputs: Mapping[str, Path]) -> None:
+    """Refuse (one line, exit 2) an output path that is an input file or another output.
+
+    ``outputs`` maps the option that names it (``--out``, ``--metrics``, ...) to the path.
+    Checked before anything is solved or written, so that a scenario is never overwritten.
+    """
+    inputs = [Path(p) for p in inputs]
+    seen: list[tuple[str, Path]] = []
+    for flag, path in outputs.items():
+        path = Path(path)
+        for src in inputs:
+            if _same_file(path, src):
+                raise JerkplanError(f"{flag} {path}: is the input scenario file {src}; refusing to overwrite it")
+        for other_flag, other in seen:
+            if _same_file(path, other):
+                raise JerkplanError(f"{flag} {path}: is also the {other_flag} output; give each output its own path")
+        if path.is_dir():
+            raise JerkplanError(f"{flag} {path}: is a directory; give a file name")
+        seen.append((flag, path))
+
+
+def _scenario_file(name: str) -> list[Path]:
+    """The file a scenario argument reads (a built-in's own file too): never an output."""
+    from problems.scenario import builtin_scenarios
+
+    builtins = builtin_scenarios()
+    return [builtins[name]] if name in builtins else [Path(name)]
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="jerkplan", description="Jerk-constrained velocity planning: exact NLP, pseudo-jerk QP, "
                                               "filtered LP.")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     s = sub.add_parser("solve", help="solve one scenario with one formulation")
-    s.add_argument("scenario", help="built-in scenario name or path to a TOML file")
+    s.add_argument("scenario", help="built-in scenario name (`jerkplan scenarios`) or path to a TOML file")
     s.add_argument("--formulation", "-f", default="lp",
                    help="lp, qp, nlp, lp_soft or any registered name (default: lp; see `jerkplan solvers`)")
     s.add_argument("--solver", "-s", default=None, help="solver name (default: the formulation's)")
     s.add_argument("--option", "-o", action="append", metavar="KEY=VALUE",
-                   help="formulation option, e.g. w_smooth=20, objective=normalized, init=paper")
+                   help="formulation option, e.g. w_smooth=20, objective=normalized, init=paper; any other key goes "
+                        "to the solver, e.g. tol=1e-6, ipopt.tol=1e-8 (dotted: nested)")
+    s.add_argument("--time-limit", type=float, default=None, metavar="SECONDS",
+                   help="wall-clock limit of each solver call (failed when exceeded)")
+    s.add_argument("--max-iter", type=int, default=None, help="iteration limit of each solver call")
     s.add_argument("--out", type=Path, help="write the profile CSV (s,v,a,jerk,t)")
     s.add_argument("--metrics", type=Path, help="write the metrics JSON")
     s.add_argument("--plot", type=Path, help="write a velocity/acceleration/jerk figure (PNG)")
 
     c = sub.add_parser("compare", help="solve one scenario with nlp, qp and lp; write compare.png and metrics.csv")
-    c.add_argument("scenario")
+    c.add_argument("scenario", help="built-in scenario name (`jerkplan scenarios`) or path to a TOML file")
     c.add_argument("--out", type=Path, required=True, help="output folder")
     c.add_argument("--formulations", default="nlp,qp,lp", help="comma-separated (default: nlp,qp,lp)")
+    c.add_argument("--solver", "-s", action="append", metavar="F=SOLVER",
+                   help="solver of one formulation, e.g. lp=highspy (repeatable; a bare SOLVER: every formulation)")
+    c.add_argument("--option", "-o", action="append", metavar="[F:]KEY=VALUE",
+                   help="option of formulation F (or of every one without F:), e.g. qp:w_smooth=20; a key that is not "
+                        "a formulation option goes to the solver, e.g. lp:tol=1e-6, time_limit=2")
+    c.add_argument("--time-limit", type=float, default=None, metavar="SECONDS",
+                   help="wall-clock limit of each solver call (failed when exceeded)")
+    c.add_argument("--max-iter", type=int, default=None, help="iteration limit of each solver call")
 
     m = sub.add_parser("simulate", help="closed loop: re-plan every cycle while a vehicle with actuator lag follows the "
                                         "plans; write trace.csv and summary.json")
@@ -79,7 +209,10 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--out", type=Path, default=None, help="output folder for trace.csv and summary.json")
     m.add_argument("--no-progress", action="store_true", help="no progress bar (off anyway when stderr is not a terminal)")
 
-    sub.add_parser("scenarios", help="list the built-in scenarios")
+    sc = sub.add_parser("scenarios", help="list the built-in scenarios, or write one as TOML to start from")
+    sc.add_argument("--dump", metavar="NAME", default=None,
+                    help="write built-in NAME as a scenario file (to stdout, or to --out)")
+    sc.add_argument("--out", type=Path, default=None, help="with --dump: the file to write (not an existing one)")
     sub.add_parser("solvers", help="list formulations and the solvers each accepts, with availability")
     from . import bench
     bench.add_parser(sub)
@@ -87,18 +220,20 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _cmd_solve(args) -> int:
-    from formulations import solve
     from problems.scenario import load_scenario
 
     from .report import write_metrics_json, write_profile
 
+    check_outputs(_scenario_file(args.scenario),
+                  {k: v for k, v in (("--out", args.out), ("--metrics", args.metrics), ("--plot", args.plot)) if v})
     problem = load_scenario(args.scenario)
-    result = solve(problem, args.formulation, solver=args.solver, **_options(args.option))
+    result = _solve_cli(problem, args.formulation, args.solver, _options(args.option), time_limit=args.time_limit,
+                        max_iter=args.max_iter)
     m = result.metrics
-    travel = "inf (stops before the end of the path)" if m.travel_time_s == float("inf") else f"{m.travel_time_s:.3f} s"
+    travel = _travel(result)
     print(f"{problem.name}: {result.formulation} [{result.solver}] {result.status} - {result.message}")
     if result.status in ("solved", "unsafe"):
-        print(f"  objective {result.objective:.6g}, travel time {travel}, exact jerk in "
+        print(f"  objective {result.objective:.6g}, {travel}, exact jerk in "
               f"[{m.min_jerk:.4g}, {m.max_jerk:.4g}] m/s^3, violations v {m.max_v_violation:.2g} "
               f"a {m.max_a_violation:.2g} j {m.max_jerk_violation:.2g}")
         print(f"  build {result.build_time * 1e3:.1f} ms, filters {result.extras.get('filter_time_s', 0) * 1e3:.2f} ms, "
@@ -132,6 +267,16 @@ def _safety_line(result) -> str:
             f"({c.margin_to_d_beta_m:+.3f} m against d_beta = {problem.d_beta:g} m)")
 
 
+def _travel(result) -> str:
+    """The travel time, or where the plan stops for good (never "inf s")."""
+    m = result.metrics
+    if m.travel_time_s != float("inf"):
+        return f"travel time {m.travel_time_s:.3f} s"
+    where = m.stalled_at_s
+    return "no travel time (the plan stops before the end of the path)" if where is None else \
+        f"stops at s = {where:g} m (before the end of the path, {result.problem.s[-1]:g} m)"
+
+
 def _exit_code(results) -> int:
     """3 if any plan is unsafe, else 1 if any did not solve, else 0."""
     if any(r.status == "unsafe" for r in results):
@@ -142,16 +287,27 @@ def _exit_code(results) -> int:
 def _cmd_compare(args) -> int:
     from problems.scenario import load_scenario
 
-    from .compare import compare, write_comparison
+    from .compare import write_comparison
 
-    problem = load_scenario(args.scenario)
     names = [f.strip() for f in args.formulations.split(",") if f.strip()]
-    results = compare(problem, names)
+    if not names:
+        raise JerkplanError("--formulations: give at least one, e.g. nlp,qp,lp")
+    from formulations import get_formulation
+
+    for n in names:
+        get_formulation(n)  # an unknown name fails here, before anything is solved
+    check_outputs(_scenario_file(args.scenario), {"--out (compare.png)": args.out / "compare.png",
+                                                  "--out (metrics.csv)": args.out / "metrics.csv"})
+    problem = load_scenario(args.scenario)
+    solvers = _solver_map(args.solver, names)
+    pairs = _scoped(args.option, "--option", names)
+    results = [_solve_cli(problem, f, solvers.get(f), _options(pairs[f]), time_limit=args.time_limit,
+                          max_iter=args.max_iter) for f in names]
     for path in write_comparison(results, args.out):
         print(f"wrote {path}")
     for r in results:
         m = r.metrics
-        print(f"  {r.formulation:4s} [{r.solver}] {r.status}: travel time {m.travel_time_s:.3f} s, "
+        print(f"  {r.formulation:4s} [{r.solver}] {r.status}: {_travel(r)}, "
               f"objective {r.objective:.6g}, jerk [{m.min_jerk:.3g}, {m.max_jerk:.3g}]; {_safety_line(r)}")
     return _exit_code(results)
 
@@ -161,6 +317,9 @@ def _cmd_simulate(args) -> int:
 
     from .simulate import check_out_dir, simulate
 
+    if args.out:
+        check_outputs(_scenario_file(args.scenario), {"--out (trace.csv)": args.out / "trace.csv",
+                                                      "--out (summary.json)": args.out / "summary.json"})
     problem = load_scenario(args.scenario)
     if args.out:
         check_out_dir(args.out)  # before a long run, not after it
@@ -189,19 +348,49 @@ def _cmd_simulate(args) -> int:
 
 
 def _cmd_scenarios(args) -> int:
-    from problems.scenario import describe_builtins
+    from problems.files import atomic_write_text
+    from problems.scenario import builtin_scenarios, describe_builtins, load_scenario
 
-    for name, description in describe_builtins():
-        print(f"{name:14s} {description}")
+    if args.dump is None:
+        if args.out is not None:
+            raise JerkplanError("--out: only with --dump NAME")
+        for name, description in describe_builtins():
+            print(f"{name:14s} {description}")
+        return 0
+    builtins = builtin_scenarios()
+    if args.dump not in builtins:
+        raise JerkplanError(f"--dump {args.dump!r}: not a built-in scenario (one of {', '.join(sorted(builtins))})")
+    # the built-in's own file: its zones and comments are the best start (it loads back to the
+    # same Problem: tests/test_cli.py); load_scenario first, so a broken built-in is not passed on
+    load_scenario(args.dump)
+    text = builtins[args.dump].read_text(encoding="utf-8")
+    if args.out is None:
+        sys.stdout.write(text)
+        return 0
+    check_outputs([builtins[args.dump]], {"--out": args.out})
+    if args.out.exists():
+        raise JerkplanError(f"--out {args.out}: exists; refusing to overwrite it (remove it or pick another name)")
+    print(f"wrote {atomic_write_text(args.out, text)}")
     return 0
 
 
 def _cmd_solvers(args) -> int:
     from formulations import FORMULATIONS, SOLVERS
 
+    print("formulations (the default solver is the first installed one of its list):")
     for name, f in FORMULATIONS.items():
-        marks = [f"{s}{'' if SOLVERS[s].available() else ' (not installed)'}" for s in f.solvers]
-        print(f"{name:4s} {f.description}\n     solvers: {', '.join(marks)} (default {f.default_solver})")
+        marks = [f"{s}{'' if SOLVERS[s].available() else ' (missing)'}" for s in f.solvers]
+        print(f"  {name:11s} {f.description}\n              solvers: {', '.join(marks)} (default {f.default_solver})")
+    print("solvers:")
+    for name, spec in SOLVERS.items():
+        state = "installed" if spec.available() else f"MISSING: {spec.install}"
+        print(f"  {name:14s} {'/'.join(sorted(spec.classes)):10s} {state}; {spec.note}")
+    print("baselines (jerkplan bench only):")
+    for module, what in (("gurobipy", "Gurobi, LP and QP"), ("nlopt", "NLOPT SLSQP, NLP")):
+        import importlib.util
+
+        state = "installed" if importlib.util.find_spec(module) else "MISSING: pip install -e '.[baselines]'"
+        print(f"  {module:14s} {what}: {state}")
     return 0
 
 
@@ -218,8 +407,20 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"jerkplan: error: {exc}", file=sys.stderr)
         return 2
     except (OSError, ValueError, TypeError) as exc:  # e.g. an unwritable --out path
-        print(f"jerkplan: error: {exc}", file=sys.stderr)
+        print(f"jerkplan: error: {_one_line(exc)}", file=sys.stderr)
         return 2
+    except RecursionError:
+        print("jerkplan: error: input nested too deeply to read", file=sys.stderr)
+        return 2
+    except MemoryError:
+        print("jerkplan: error: not enough memory for this input (see `Problem size and limits` in the README)",
+              file=sys.stderr)
+        return 2
+
+
+def _one_line(exc: BaseException) -> str:
+    lines = [ln.strip() for ln in str(exc).splitlines() if ln.strip()]
+    return lines[0] if lines else type(exc).__name__
 
 
 if __name__ == "__main__":
