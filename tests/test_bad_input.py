@@ -208,6 +208,18 @@ BAD_FILES = {
     "a_min_pos": (GOOD.replace("a_min = -1.0", "a_min = 0.0"), "limits.a_min: must be < 0"),
     "j_max_neg": (GOOD.replace("j_max = 0.8", "j_max = -0.1"), "limits.j_max: must be > 0"),
     "negative_speed": (GOOD.replace("v_max = 5.0", "v_max = -5.0"), "limits.v_max: must be >= 0"),
+    # issue 11 item 11: a hostile user's files
+    "deep_array": (GOOD + "x = " + "[" * 500 + "]" * 500 + "\n", "nested too deeply"),
+    "deep_table": (GOOD + "x = " + "{a = " * 500 + "1" + "}" * 500 + "\n", "nested too deeply"),
+    "huge_points": (GOOD.replace("points = 11", "points = 1000000000000"),
+                    "path.points: 1000000000000 points is more than"),
+    "huger_points": (GOOD.replace("points = 11", "points = 99999999999999999999999"), "path.points"),
+    "latin1": (b"name = \"caf\xe9\"\n", "not a UTF-8 text file (byte 11 is 0xe9)"),
+    "junk": (bytes(np.random.default_rng(11).integers(0, 256, 4096, dtype=np.uint8)), "not a UTF-8 text file"),
+    "nul_bytes": (b"name = \"t\"\n\x00\x00\x00", "not valid TOML"),
+    "empty": ("", "name: required key is missing"),
+    "nested_list": (GOOD.replace("v_max = 5.0", "v_max = [[5.0]]"), "limits.v_max: must be a list of numbers"),
+    "points_float": (GOOD.replace("points = 11", "points = 1e12"), "path.points: must be an integer"),
 }
 
 
@@ -217,6 +229,8 @@ def test_bad_scenario_file(tmp_path, case, capsys):
     path = tmp_path / "s.toml"
     if text is None:
         path.write_bytes(b"\xff\xfe\x00name")
+    elif isinstance(text, bytes):
+        path.write_bytes(text)
     else:
         path.write_text(text)
     with pytest.raises(ScenarioError) as e:
@@ -227,6 +241,33 @@ def test_bad_scenario_file(tmp_path, case, capsys):
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and err.startswith("jerkplan: error:") and needle in err
     assert "Traceback" not in err
+
+
+@pytest.mark.parametrize("kind, needle", [("directory", "is a directory"), ("missing", "no such file"),
+                                          ("fifo", "not a regular file")])
+def test_scenario_path_that_is_not_a_file(tmp_path, kind, needle, capsys):
+    import os
+
+    path = tmp_path / "s.toml"
+    if kind == "directory":
+        path.mkdir()
+    elif kind == "fifo":
+        os.mkfifo(path)  # reading it would block forever: refused before opening
+    with pytest.raises(JerkplanError) as e:
+        load_scenario(path)
+    assert needle in one_line(e.value) and str(path) in str(e.value)
+    assert main(["solve", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and needle in err and str(path) in err
+
+
+def test_oversized_file_is_refused_before_reading(tmp_path, monkeypatch, capsys):
+    import problems.scenario as scenario
+
+    path = write(tmp_path, GOOD)
+    monkeypatch.setattr(scenario, "MAX_FILE_BYTES", 100)  # GOOD is ~150 bytes
+    with pytest.raises(ScenarioError, match="bytes is larger than a scenario file can be"):
+        load_scenario(path)
 
 
 def test_good_file_is_accepted(tmp_path):

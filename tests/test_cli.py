@@ -77,3 +77,117 @@ class _nullcontext:
 
     def __exit__(self, *a):
         return False
+
+
+# ------------------------------------------------------------------ outputs never overwrite inputs (issue 11 item 11)
+def _rc(argv):
+    try:
+        return main(argv)
+    except SystemExit as exc:
+        return exc.code
+
+
+@pytest.mark.parametrize("flag", ["--out", "--metrics", "--plot"])
+def test_an_output_naming_the_input_is_refused(tmp_path, flag, capsys):
+    from problems.scenario import builtin_scenarios
+
+    src = tmp_path / "in.toml"
+    text = builtin_scenarios()["normal"].read_text()
+    src.write_text(text)
+    (tmp_path / "sub").mkdir()
+    link = tmp_path / "link.toml"
+    link.symlink_to(src)
+    for target in (src, tmp_path / "sub" / ".." / "in.toml", link):  # the same file, spelled three ways
+        assert _rc(["solve", str(src), flag, str(target)]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and "refusing to overwrite" in err and flag in err
+    assert src.read_text() == text  # untouched
+
+
+def test_two_outputs_on_one_path_and_outputs_over_a_builtin_are_refused(tmp_path, capsys):
+    from problems.scenario import builtin_scenarios
+
+    out = tmp_path / "x.csv"
+    assert _rc(["solve", "normal", "--out", str(out), "--metrics", str(out)]) == 2
+    assert "is also the --out output" in capsys.readouterr().err and not out.exists()
+    builtin = builtin_scenarios()["paper"]
+    before = builtin.read_bytes()
+    assert _rc(["solve", "paper", "--metrics", str(builtin)]) == 2
+    assert builtin.read_bytes() == before
+    # compare and simulate write fixed names into a folder: the input cannot be one of them
+    src = tmp_path / "metrics.csv"
+    src.write_text(builtin.read_text())
+    assert _rc(["compare", str(src), "--out", str(tmp_path)]) == 2
+    assert "refusing to overwrite" in capsys.readouterr().err and src.read_text() == builtin.read_text()
+    src2 = tmp_path / "summary.json"
+    src2.write_text(builtin.read_text())
+    assert _rc(["simulate", str(src2), "--out", str(tmp_path), "--duration", "1"]) == 2
+    assert src2.read_text() == builtin.read_text()
+
+
+# ------------------------------------------------------------------ the scripting surface (issue 13)
+def test_dump_round_trips_every_builtin(tmp_path, capsys):
+    from problems.scenario import builtin_scenarios, load_scenario
+
+    for name in builtin_scenarios():
+        path = tmp_path / f"{name}.toml"
+        assert _rc(["scenarios", "--dump", name, "--out", str(path)]) == 0
+        assert load_scenario(path) == load_scenario(name)
+    capsys.readouterr()
+    assert _rc(["scenarios", "--dump", "normal"]) == 0  # to stdout
+    out = capsys.readouterr().out
+    (tmp_path / "stdout.toml").write_text(out)
+    assert load_scenario(tmp_path / "stdout.toml") == load_scenario("normal")
+    assert _rc(["scenarios", "--dump", "normal", "--out", str(tmp_path / "normal.toml")]) == 2  # exists
+    assert _rc(["scenarios", "--dump", "nope"]) == 2
+    assert "not a built-in" in capsys.readouterr().err
+
+
+def test_solvers_lists_installed_and_how_to_get_the_rest(capsys, monkeypatch):
+    from formulations import SOLVERS, solvers as solvers_module
+
+    assert _rc(["solvers"]) == 0
+    out = capsys.readouterr().out
+    for name, spec in SOLVERS.items():
+        line = next(ln for ln in out.splitlines() if ln.split()[:1] == [name])
+        assert ("installed" in line) == spec.available()
+    assert "pip install -e '.[baselines]'" in out or "gurobipy" in out
+    monkeypatch.setitem(solvers_module._AVAILABLE, ("python", "highspy"), False)  # as if it were missing
+    assert _rc(["solvers"]) == 0
+    line = next(ln for ln in capsys.readouterr().out.splitlines() if ln.split()[:1] == ["highspy"])
+    assert "MISSING: pip install highspy" in line
+
+
+def test_compare_takes_solvers_and_options_per_formulation(tmp_path, capsys):
+    rc = _rc(["compare", "stop", "--out", str(tmp_path), "--formulations", "qp,lp", "--solver", "lp=highspy",
+              "-o", "qp:w_smooth=20", "-o", "lp:simplex_iteration_limit=100000"])
+    assert rc == 0
+    rows = list(csv.DictReader((tmp_path / "metrics.csv").open()))
+    assert {r["formulation"]: r["solver"] for r in rows} == {"qp": "piqp", "lp": "highspy"}
+    out = capsys.readouterr().out
+    assert "inf s" not in out and "stops at s = " in out  # the stop scenario rests behind its obstacle
+    # a solver option the solver rejects: one line that names it and the formulation's own options
+    assert _rc(["compare", "normal", "--out", str(tmp_path), "-o", "lp:tool=1e-6"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "'tool'" in err and "warm_start" in err
+    assert _rc(["compare", "normal", "--out", str(tmp_path), "--solver", "milp=highs"]) == 2
+    assert _rc(["compare", "normal", "--out", str(tmp_path), "-o", "nlpx:tol=1"]) == 2
+
+
+def test_solve_passes_solver_options_and_limits(tmp_path, capsys):
+    assert _rc(["solve", "normal", "-f", "lp", "-o", "tol=1e-7", "-o", "gap_tol=1e-9"]) == 0
+    assert _rc(["solve", "normal", "-f", "nlp", "--max-iter", "2"]) == 1
+    assert "iteration limit 2 reached" in capsys.readouterr().out
+    assert _rc(["solve", "normal", "--time-limit", "0"]) == 2
+    assert "time_limit must be a positive" in capsys.readouterr().err
+
+
+def test_every_positional_argument_has_help():
+    from evaluation.cli import build_parser
+
+    parser = build_parser()
+    sub = next(a for a in parser._actions if a.dest == "command")
+    for name, p in sub.choices.items():
+        for action in p._actions:
+            if not action.option_strings:
+                assert action.help, f"{name}: positional {action.dest} has no help"
