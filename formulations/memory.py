@@ -1,2 +1,50 @@
-def check_memory(problem, formulation, solver):
-    return None
+"""The memory guard: refuse, before building anything, a grid that cannot fit in memory.
+
+A formulation's memory grows with the grid size N: CasADi's symbolic expressions and the
+compiled function of one grid size (linear in N), the solver's own matrices (linear for the
+sparse and banded solvers; qpOASES keeps dense factors of its working set, so quadratic), and
+the Result's profiles. :func:`estimate_bytes` is that model, fitted to peak resident memory
+measured on this machine (``python -m evaluation.largest_n --memory``, N = 2000 and 8000, the
+fixed-ds scaling problem) and doubled for safety; :func:`check_memory` compares it with
+:func:`problems.memory.available_bytes` (``MemAvailable``) and raises a
+:class:`~problems.errors.JerkplanError` naming N, the estimate and what is available.
+"""
+
+from __future__ import annotations
+
+from problems.errors import JerkplanError
+from problems.memory import available_bytes, gib
+
+#: Measured peak bytes per grid point, per formulation, with its default solver (build + solve;
+#: the solver's share is small for every solver but qpOASES). N = 8000: lp 3.2-5.2 KB, qp
+#: 3.6-4.6 KB, lp_soft ..., nlp ...; the formulations not measured take the largest of their kind.
+BYTES_PER_POINT = {"lp": 5.3e3, "lp_soft": 8e3, "qp": 7.7e3, "qp_linf": 6e3, "autoware_qp": 8e3,
+                   "nlp": 12e3, "nlp_time": 40e3}
+#: qpOASES's dense working-set factors: bytes per N^2 (188 MB at N = 2000, 3.1 GB at 8000).
+QPOASES_BYTES_PER_POINT_SQUARED = 48.0
+#: The estimate is the measured figure times this (peaks vary with the problem's numbers).
+SAFETY = 2.0
+
+
+def estimate_bytes(n: int, formulation: str, solver: str) -> float:
+    """Peak bytes to build and solve a grid of ``n`` points (see the module docstring)."""
+    per_point = BYTES_PER_POINT.get(formulation, max(BYTES_PER_POINT.values()))
+    need = per_point * n
+    if solver == "qpoases":
+        need += QPOASES_BYTES_PER_POINT_SQUARED * float(n) ** 2
+    if formulation == "nlp":  # its LP start is built and solved too
+        need += BYTES_PER_POINT["lp"] * n
+    return SAFETY * need
+
+
+def check_memory(problem, formulation, solver: str | None) -> None:
+    """Raise :class:`~problems.errors.JerkplanError` if ``problem``'s grid cannot fit for
+    ``formulation`` (an instance) and ``solver`` (``None``: its default) on this machine."""
+    name = solver if isinstance(solver, str) else formulation.default_solver
+    need = estimate_bytes(problem.n, formulation.name, name)
+    avail = available_bytes()
+    if need > avail:
+        raise JerkplanError(
+            f"N = {problem.n} points: {formulation.name} with {name} needs about {gib(need)} of memory "
+            f"(estimate, see formulations/memory.py); {gib(avail)} is available here: use fewer points"
+            + (" or another solver (qpOASES grows with N^2)" if name == "qpoases" else ""))
