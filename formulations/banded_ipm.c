@@ -25,6 +25,7 @@
  * below the rounding of a row's value: 8 ulps of its terms) within
  * gap_tol (relative to 1 + |objective|) of the optimum; see the loop. Returns the iteration
  * count (>= 0) on convergence, else a status code of jerkplan_native.h: JP_ITERATION_LIMIT,
+ * JP_TIME_LIMIT (time_limit > 0 wall-clock seconds passed, checked before every iteration),
  * JP_NO_DIRECTION when the iterates diverge or no direction is left (infeasible or unbounded
  * problems, or a gap the rounding errors do not let the dual bound close), JP_INVALID_INPUT
  * for a row outside the columns. On return x holds the last iterate, y the row

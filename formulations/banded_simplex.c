@@ -36,7 +36,8 @@
  * the optimum.
  *
  * Returns the iteration count (>= 0) when optimal, else a status code of jerkplan_native.h:
- * JP_ITERATION_LIMIT, JP_INFEASIBLE (no multiplier bounds the dual ray of a violated
+ * JP_ITERATION_LIMIT (max_iter pivots), JP_TIME_LIMIT (time_limit > 0 wall-clock seconds passed,
+ * checked before every pivot), JP_INFEASIBLE (no multiplier bounds the dual ray of a violated
  * constraint, and the ray's Farkas certificate checks out in interval sums), JP_SINGULAR (a
  * numerically singular basis), JP_INVALID_INPUT (a row outside the columns), JP_NO_COLD_START
  * (a cost pushes a column towards an infinite bound), JP_GAP_NOT_CERTIFIED, or

@@ -4,8 +4,9 @@ A formulation's memory grows with the grid size N: CasADi's symbolic expressions
 compiled function of one grid size (linear in N), the solver's own matrices (linear for the
 sparse and banded solvers; qpOASES keeps dense factors of its working set, so quadratic), and
 the Result's profiles. :func:`estimate_bytes` is that model, fitted to peak resident memory
-measured on this machine (``python -m evaluation.largest_n --memory``, N = 2000 and 8000, the
-fixed-ds scaling problem) and doubled for safety; :func:`check_memory` compares it with
+measured on this machine (peak resident memory above the process's start, N = 2000 and 8000,
+the fixed-ds scaling problem of ``python -m evaluation.largest_n``, which reports it too) and
+doubled for safety; :func:`check_memory` compares it with
 :func:`problems.memory.available_bytes` (``MemAvailable``) and raises a
 :class:`~problems.errors.JerkplanError` naming N, the estimate and what is available.
 """
@@ -15,11 +16,13 @@ from __future__ import annotations
 from problems.errors import JerkplanError
 from problems.memory import available_bytes, gib
 
-#: Measured peak bytes per grid point, per formulation, with its default solver (build + solve;
-#: the solver's share is small for every solver but qpOASES). N = 8000: lp 3.2-5.2 KB, qp
-#: 3.6-4.6 KB, lp_soft ..., nlp ...; the formulations not measured take the largest of their kind.
-BYTES_PER_POINT = {"lp": 5.3e3, "lp_soft": 8e3, "qp": 7.7e3, "qp_linf": 6e3, "autoware_qp": 8e3,
-                   "nlp": 12e3, "nlp_time": 40e3}
+#: Peak bytes per grid point (build + solve), the largest over the solvers measured at N = 8000:
+#: lp 3.2 (banded_simplex) to 5.2 KB (highs); qp 3.6 (piqp) to 7.6 KB (highs); lp_soft 4.5 KB
+#: (banded_ipm); nlp 12.2 KB (Ipopt, its LP start included). Not measured: qp_linf and
+#: autoware_qp (taken as lp_soft's rounded up: one or two more columns per point) and nlp_time
+#: (3N unknowns and about 6N rows against the nlp's 2N and 2N: taken as 3 x nlp).
+BYTES_PER_POINT = {"lp": 5.3e3, "lp_soft": 5e3, "qp": 7.7e3, "qp_linf": 6e3, "autoware_qp": 8e3,
+                   "nlp": 12.5e3, "nlp_time": 37.5e3}
 #: qpOASES's dense working-set factors: bytes per N^2 (188 MB at N = 2000, 3.1 GB at 8000).
 QPOASES_BYTES_PER_POINT_SQUARED = 48.0
 #: The estimate is the measured figure times this (peaks vary with the problem's numbers).
@@ -32,8 +35,6 @@ def estimate_bytes(n: int, formulation: str, solver: str) -> float:
     need = per_point * n
     if solver == "qpoases":
         need += QPOASES_BYTES_PER_POINT_SQUARED * float(n) ** 2
-    if formulation == "nlp":  # its LP start is built and solved too
-        need += BYTES_PER_POINT["lp"] * n
     return SAFETY * need
 
 
