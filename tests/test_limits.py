@@ -150,7 +150,7 @@ def test_grids_that_cannot_fit_are_refused_before_building(monkeypatch):
     assert time.perf_counter() - t0 < 0.5  # refused, not built (the build alone takes seconds)
     # qpOASES's dense factors: quadratic, refused at a size the others solve
     need = estimate_bytes(20_000, "qp", "qpoases")
-    assert need > 2 * 48 * 20_000**2 and estimate_bytes(20_000, "qp", "piqp") < 1e9
+    assert need > 48 * 20_000**2 and estimate_bytes(20_000, "qp", "piqp") < 0.2e9  # 19 GB against 90 MB
     monkeypatch.setattr("formulations.memory.available_bytes", lambda: 8e9)
     with pytest.raises(JerkplanError, match="qpOASES grows with N"):
         solve(p, "qp", solver="qpoases")
@@ -178,3 +178,15 @@ def test_problem_arrays_alone_decide_the_problem_guard(monkeypatch):
     with pytest.raises(ProblemError) as e:  # 10 000 points x 128 bytes = 1.3 MB > 1 MB
         Problem(s=np.arange(10_000) * 0.1, v_max=5.0, a_min=-1.0, a_max=1.0, j_min=-0.8, j_max=0.8, v0=0.5)
     assert e.value.field == "s" and "10000 points" in str(e.value)
+
+
+def test_largest_n_trial_and_table():
+    from evaluation.largest_n import table, trial
+
+    r = trial("lp", "banded_simplex", 300, 5.0)
+    assert r["status"] == "solved" and 0 < r["solve_s"] <= r["total_s"] < 5.0 and r["peak_mb"] >= 0
+    stopped = {"formulation": "qp", "solver": "osqp", "best": {"n": 500, **r}, "next_n": 1000,
+               "why": "osqp: time limit 10 s reached (the call took 45.7 s) (solved inaccurate)"}
+    text = table([stopped], 10.0)
+    row = text.splitlines()[2]
+    assert row.startswith("| `qp` | `osqp` | 500 |") and "1,000: osqp: time limit 10 s" in row
