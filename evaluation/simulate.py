@@ -425,7 +425,11 @@ def simulate(problem: Problem, formulation: str = "lp", solver: str | None = Non
     if "warm_start" in f.defaults and "warm_start" not in options:  # warm where the solver keeps a basis
         options["warm_start"] = spec.name in WARM_SOLVERS
     warm = bool(options.get("warm_start", False))
-    f.check_options({**options, "a_end": "free"})  # unknown options fail before the first cycle
+    from formulations.solvers import LIMIT_OPTIONS, check_limits
+
+    # unknown options fail before the first cycle; time_limit / max_iter bound each cycle's solver call
+    check_limits(*(options.get(k) for k in LIMIT_OPTIONS))
+    f.check_options({**{k: v for k, v in options.items() if k not in LIMIT_OPTIONS}, "a_end": "free"})
 
     period = 1.0 / rate
     steps = max(1, int(math.ceil(period / dt - 1e-9)))

@@ -9,9 +9,9 @@
 
 from .base import FORMULATIONS, Formulation, get_formulation, register, solve
 from .result import FAILED, INFEASIBLE, SOLVED, UNSAFE, Result
-from .solvers import SOLVERS, SolverSpec
+from .solvers import SOLVERS, Limits, SolverSpec
 
 from . import lp, qp, nlp, soft_lp, nlp_time, autoware_qp, qp_linf  # noqa: E402,F401  (registers the built-in formulations)
 
-__all__ = ["FORMULATIONS", "Formulation", "Result", "SOLVERS", "SolverSpec", "get_formulation", "register", "solve",
+__all__ = ["FORMULATIONS", "Formulation", "Limits", "Result", "SOLVERS", "SolverSpec", "get_formulation", "register", "solve",
            "SOLVED", "INFEASIBLE", "FAILED", "UNSAFE"]

@@ -191,3 +191,14 @@ def test_every_positional_argument_has_help():
         for action in p._actions:
             if not action.option_strings:
                 assert action.help, f"{name}: positional {action.dest} has no help"
+
+
+def test_simulate_takes_a_time_limit_per_cycle(tmp_path, capsys):
+    # 1 us per solver call: every cycle fails with the limit named, the vehicle brakes (exit 1)
+    assert _rc(["simulate", "onroad_stop", "-o", "time_limit=1e-6", "--duration", "0.3", "--no-progress",
+                "--out", str(tmp_path)]) == 1
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["statuses"] == {"failed": summary["cycles"]} and summary["cycles"] >= 3
+    assert "time limit 1e-06 s reached" in summary["failures"][0]["message"]
+    assert _rc(["simulate", "onroad_stop", "-o", "max_iter=0"]) == 2
+    assert "max_iter must be a positive integer" in capsys.readouterr().err
