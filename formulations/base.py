@@ -76,8 +76,9 @@ def solve(problem: Problem, formulation: str = "lp", solver: str | None = None,
     time_limit : float, optional
         Wall-clock seconds allowed to *each solver call* (shorthand for
         ``solver_options={"time_limit": ...}``): Ipopt ``max_wall_time``, HiGHS ``time_limit``,
-        CLP ``MaxWallSeconds``, qpOASES ``CPUtime``, the C solvers' own deadline; PIQP and OSQP
-        (no such option through CasADi) are judged after the call. A call that exceeds it is
+        CLP ``MaxWallSeconds``, the C solvers' own deadline; PIQP and OSQP (no such option
+        through CasADi) and qpOASES (``CPUtime`` is passed, but CasADi's sparse qpOASES does not
+        stop on it) are judged after the call. A call that exceeds it is
         ``failed`` with the limit named in the message. Like any solver option it turns the
         default solver's fallback off, so the bound holds for the solve (not once per solver).
     max_iter : int, optional

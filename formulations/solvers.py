@@ -32,8 +32,8 @@ class Limits:
     time_limit=2.0)``; :meth:`SolverSpec.build_options` maps them to each solver's option
     (:data:`_LIMIT_MAP`). A call that hits either is ``failed`` with a message naming the limit
     (:meth:`verdict`); so is one that returns after ``time_limit`` even with an answer
-    (PIQP and OSQP through CasADi cannot be interrupted: for them the limit is checked after
-    the call). ``None``: the solver's default.
+    (PIQP, OSQP and qpOASES through CasADi cannot be interrupted: for them the limit is
+    checked after the call). ``None``: the solver's default.
     """
 
     time_limit: float | None = None
@@ -97,7 +97,7 @@ def _limit_map(name: str, klass: str, limits: Limits) -> dict[str, Any]:
         return {**({"time_limit": t} if t else {}), **({"simplex_iteration_limit": k} if k else {})}
     if name == "clp":  # ClpMaxWallSeconds, ClpMaxNumIteration (ClpParameters.hpp)
         return {"clp": {**({"MaxWallSeconds": t} if t else {}), **({"MaxNumIteration": k} if k else {})}}
-    if name == "qpoases":  # CPUtime: CPU seconds, which a single-threaded solve spends as wall time
+    if name == "qpoases":  # CPUtime (CPU seconds): passed, but the sparse solver did not stop on it here
         return {**({"CPUtime": t} if t else {}), **({"nWSR": k} if k else {})}
     if name == "piqp":  # no time option: checked after the call
         return {"piqp": {"max_iter": k}} if k else {}
