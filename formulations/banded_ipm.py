@@ -71,8 +71,8 @@ def solver_options(solver: str, tol: float, max_iter: int, options: Mapping[str,
     """``(tol, gap_tol, max_iter, limits)`` of one of jerkplan's banded solvers: its defaults
     (``gap_tol`` 1e-8 for both) updated by ``options``; ``time_limit`` (wall-clock seconds,
     checked by the C code once per iteration) and ``max_iter`` are jerkplan's generic limits
-    (:class:`~formulations.solvers.Limits`). An unknown key or a value that is not a positive
-    finite number is a one-line error naming it."""
+    (:class:`~formulations.solvers.Limits`). An unknown key or a value that is not a finite
+    number >= 0 is a one-line error naming it."""
     from .solvers import split_limits
 
     rest, limits = split_limits(options)
@@ -81,8 +81,8 @@ def solver_options(solver: str, tol: float, max_iter: int, options: Mapping[str,
         if key not in opts:
             raise UnknownNameError(f"{solver} option {key!r} is unknown: valid options are "
                                    f"{', '.join(sorted([*opts, 'max_iter', 'time_limit']))}")
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value) or value <= 0:
-            raise JerkplanError(f"{solver} option {key!r} must be a positive finite number, got {value!r}")
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value) or value < 0:
+            raise JerkplanError(f"{solver} option {key!r} must be a finite number >= 0, got {value!r}")
         opts[key] = value
     return float(opts["tol"]), float(opts["gap_tol"]), limits.max_iter or int(max_iter), limits
 
