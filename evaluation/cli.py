@@ -88,7 +88,12 @@ def _solve_cli(problem, formulation: str, solver: str | None, pairs: Mapping[str
 
 
 def _scoped(pairs: Sequence[str] | None, flag: str, names: Sequence[str]) -> dict[str, list[str]]:
-    """``[F:]KEY=VALUE`` (compare): per formulation, the pairs for it; unscoped ones go to all."""
+    """``[F:]KEY=VALUE`` (compare): per formulation, the pairs for it. An unscoped key that is an
+    option of some of the formulations goes to those (``w_smooth``: the QP); any other unscoped
+    key to every formulation's solver (``time_limit=2``)."""
+    from formulations import get_formulation
+    from formulations.base import COMMON_DEFAULTS
+
     out: dict[str, list[str]] = {n: [] for n in names}
     for pair in pairs or ():
         head, sep, rest = pair.partition(":")
@@ -97,9 +102,11 @@ def _scoped(pairs: Sequence[str] | None, flag: str, names: Sequence[str]) -> dic
                 raise JerkplanError(f"{flag} {pair!r}: {head!r} is not one of the compared formulations "
                                     f"({', '.join(names)})")
             out[head].append(rest)
-        else:
-            for n in names:
-                out[n].append(pair)
+            continue
+        key = pair.partition("=")[0]
+        having = [n for n in names if key in {**COMMON_DEFAULTS, **get_formulation(n).defaults}]
+        for n in having or names:
+            out[n].append(pair)
     return out
 
 

@@ -162,6 +162,9 @@ def test_compare_takes_solvers_and_options_per_formulation(tmp_path, capsys):
     rc = _rc(["compare", "stop", "--out", str(tmp_path), "--formulations", "qp,lp", "--solver", "lp=highspy",
               "-o", "qp:w_smooth=20", "-o", "lp:simplex_iteration_limit=100000"])
     assert rc == 0
+    # unscoped: w_smooth is the QP's only, so it goes to the QP alone (not to the LP's solver)
+    assert _rc(["compare", "stop", "--out", str(tmp_path / "u"), "--formulations", "qp,lp", "-o", "w_smooth=20"]) == 0
+    assert _rc(["compare", "stop", "--out", str(tmp_path / "u"), "--formulations", "qp,lp", "-o", "max_iter=2"]) == 1
     rows = list(csv.DictReader((tmp_path / "metrics.csv").open()))
     assert {r["formulation"]: r["solver"] for r in rows} == {"qp": "piqp", "lp": "highspy"}
     out = capsys.readouterr().out
