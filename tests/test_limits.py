@@ -46,14 +46,14 @@ def test_a_time_limit_below_the_call_is_failed_by_every_solver(formulation, solv
     assert "time limit 1e-06 s reached" in _one_line(r.message), r.message
 
 
-@pytest.mark.parametrize("formulation, solver, n, limit", [
-    ("lp", "banded_simplex", 10_000, 0.05),  # ~0.1-0.4 s unlimited (N^1.7 pivots) on the 30 m road
-    ("lp", "highspy", 10_000, 0.05),
-    ("lp_soft", "banded_ipm", 20_000, 0.01),  # ~0.1 s unlimited
-    ("nlp", "ipopt", 3_000, 0.1),            # ~0.5 s unlimited
+@pytest.mark.parametrize("formulation, solver, n, family, limit", [
+    ("lp", "banded_simplex", 10_000, "fixed_road", 0.05),  # 0.8 s unlimited here (N^1.7 pivots)
+    ("lp", "highspy", 10_000, "fixed_road", 0.05),         # 0.8 s
+    ("lp_soft", "banded_ipm", 20_000, "fixed_ds", 0.01),   # 0.24 s
+    ("nlp", "ipopt", 3_000, "fixed_road", 0.1),            # 0.5 s
 ])
-def test_interruptible_solvers_stop_near_the_limit(formulation, solver, n, limit):
-    p = scaling_problem(n, "fixed_road")
+def test_interruptible_solvers_stop_near_the_limit(formulation, solver, n, family, limit):
+    p = scaling_problem(n, family)
     r = solve(p, formulation, solver=solver, time_limit=limit)
     assert r.status == "failed" and "time limit" in r.message, r.message
     # the solver stops at its next check: one pivot / iteration (< 40 ms here, an Ipopt
