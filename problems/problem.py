@@ -398,6 +398,17 @@ def _segments(field: str, segments: Any, key: str, s: np.ndarray) -> list[tuple[
     return out
 
 
+def _signature():
+    """The dataclass's signature plus the zone keywords (what ``help(Problem)`` and IDEs show)."""
+    import inspect
+
+    sig = inspect.signature(_dataclass_init)
+    extra = [inspect.Parameter(n, inspect.Parameter.KEYWORD_ONLY, default=None) for n in _SEGMENT_KEYWORDS]
+    return sig.replace(parameters=[*sig.parameters.values(), *extra])
+
+
+_problem_init.__signature__ = _signature()  # type: ignore[attr-defined]
+_problem_init.__doc__ = _dataclass_init.__doc__
 Problem.__init__ = _problem_init  # type: ignore[method-assign]
 
 
