@@ -23,8 +23,9 @@ from problems.obstacle_filter import (OBSTACLE_MODELS, ObstacleFilterResult, ear
                                       velocity_limit_along, velocity_limit_filter)
 from problems.problem import Problem
 
+from .memory import check_memory
 from .result import FAILED, INFEASIBLE, SOLVED, UNSAFE, Result
-from .solvers import SolverSpec, solver_spec
+from .solvers import SolverSpec, check_limits, solver_spec
 from .verdict import judge_profile
 
 #: Options every formulation takes, with their defaults (a formulation's ``defaults`` add to them).
@@ -57,7 +58,8 @@ def get_formulation(name: str) -> "Formulation":
 
 
 def solve(problem: Problem, formulation: str = "lp", solver: str | None = None,
-          solver_options: Mapping[str, Any] | None = None, **options: Any) -> Result:
+          solver_options: Mapping[str, Any] | None = None, *, time_limit: float | None = None,
+          max_iter: int | None = None, **options: Any) -> Result:
     """Solve ``problem`` with a registered formulation.
 
     Parameters
@@ -69,7 +71,21 @@ def solve(problem: Problem, formulation: str = "lp", solver: str | None = None,
     solver : str, optional
         A solver the formulation accepts; its default when omitted.
     solver_options : mapping, optional
-        Extra CasADi options for the solver (merged over jerkplan's defaults).
+        Extra CasADi options for the solver (merged over jerkplan's defaults). The keys
+        ``time_limit`` and ``max_iter`` are jerkplan's own, mapped to every solver's option
+        (:class:`formulations.solvers.Limits`).
+    time_limit : float, optional
+        Wall-clock seconds allowed to *each solver call* (shorthand for
+        ``solver_options={"time_limit": ...}``): Ipopt ``max_wall_time``, HiGHS ``time_limit``,
+        CLP ``MaxWallSeconds``, the C solvers' own deadline; PIQP and OSQP (no such option
+        through CasADi) and qpOASES (``CPUtime`` is passed, but CasADi's sparse qpOASES does not
+        stop on it) are judged after the call. A call that exceeds it is
+        ``failed`` with the limit named in the message. Like any solver option it turns the
+        default solver's fallback off, so the bound holds for the solve (not once per solver).
+    max_iter : int, optional
+        The solver's own iteration cap (shorthand for ``solver_options={"max_iter": ...}``):
+        Ipopt ``max_iter``, HiGHS simplex/IPM/QP iteration limits, CLP ``MaxNumIteration``,
+        qpOASES ``nWSR``, PIQP and OSQP ``max_iter``, the C solvers' pivots / iterations.
     **options
         Formulation options, e.g. ``objective="normalized_ref"``, ``w_smooth=20``, ``init="paper"``;
         every formulation takes ``obstacle_model`` (``"safe"``, the default, ``"paper"`` or
@@ -84,7 +100,8 @@ def solve(problem: Problem, formulation: str = "lp", solver: str | None = None,
     """
     if not isinstance(problem, Problem):
         raise TypeError(f"problem must be a Problem, got {type(problem).__name__}")
-    return get_formulation(formulation).solve(problem, solver=solver, solver_options=solver_options, **options)
+    return get_formulation(formulation).solve(problem, solver=solver, solver_options=solver_options,
+                                              time_limit=time_limit, max_iter=max_iter, **options)
 
 
 class Formulation(ABC):
@@ -165,7 +182,8 @@ class Formulation(ABC):
         return program, build
 
     def solve(self, problem: Problem, solver: str | None = None,
-              solver_options: Mapping[str, Any] | None = None, **options: Any) -> Result:
+              solver_options: Mapping[str, Any] | None = None, *, time_limit: float | None = None,
+              max_iter: int | None = None, **options: Any) -> Result:
         """Solve ``problem`` (see :func:`formulations.solve`).
 
         Obstacles reach a formulation as a speed ceiling from the velocity-limit filter; how
@@ -193,15 +211,20 @@ class Formulation(ABC):
         names the solver that answered and its message says which one failed first
         (``extras["fallback_from"]``). An explicitly chosen solver is never replaced.
         """
+        solver_options = with_limits(solver_options, time_limit, max_iter)
+        check_memory(problem, self, solver)
         return self._run(problem, solver, solver_options, options, None)
 
     def solve_with_limit(self, problem: Problem, limit: ObstacleFilterResult, solver: str | None = None,
-                         solver_options: Mapping[str, Any] | None = None, **options: Any) -> Result:
+                         solver_options: Mapping[str, Any] | None = None, *, time_limit: float | None = None,
+                         max_iter: int | None = None, **options: Any) -> Result:
         """Solve ``problem`` under a given obstacle-filtered limit, in one pass (no obstacle
         model; the plan is still judged against the obstacles). For formulations that start
         from another's solution (the NLP's LP start) and for experiments with own limits."""
         if not isinstance(limit, ObstacleFilterResult) or np.shape(limit.v_limit) != (problem.n,):
             raise JerkplanError(f"limit must be an ObstacleFilterResult with a v_limit of shape ({problem.n},)")
+        solver_options = with_limits(solver_options, time_limit, max_iter)
+        check_memory(problem, self, solver)
         return self._run(problem, solver, solver_options, options, limit)
 
     def _run(self, problem: Problem, solver: str | None, solver_options: Mapping[str, Any] | None,
@@ -211,7 +234,8 @@ class Formulation(ABC):
         explicit = solver is not None or bool(solver_options)  # options are per solver
         result = self._solve_safely(problem, spec, solver_options, opts, limit)
         if result.status == INFEASIBLE:
-            return self._confirm_infeasible(problem, spec, explicit, opts, limit, result)
+            return self._confirm_infeasible(problem, spec, explicit, opts, limit, result,
+                                            limits=_limits_only(solver_options))
         if explicit or result.status != FAILED:
             return result
         first = result
@@ -235,7 +259,8 @@ class Formulation(ABC):
                 continue
 
     def _confirm_infeasible(self, problem: Problem, spec: SolverSpec, explicit: bool, opts: dict[str, Any],
-                            limit: ObstacleFilterResult | None, result: Result, tried: tuple[str, ...] = ()) -> Result:
+                            limit: ObstacleFilterResult | None, result: Result, tried: tuple[str, ...] = (),
+                            limits: Mapping[str, Any] | None = None) -> Result:
         """A solver's ``infeasible`` is final only when proven or confirmed.
 
         Proven: by the rigorous pre-check (:func:`braking_check`, which the LP's jerk filter
@@ -245,12 +270,13 @@ class Formulation(ABC):
         if it solves the problem, the first verdict was wrong: with the default solver the
         other's result is returned (``extras["fallback_from"]``), with an explicitly chosen
         one the status becomes ``failed`` and the message says who solved it. If no other
-        solver answers, the verdict stands and the message says it is not confirmed.
+        solver answers, the verdict stands and the message says it is not confirmed. ``limits``
+        (the caller's ``time_limit`` / ``max_iter``, no other solver option) bound the second solver too.
         """
         if _certified(result):
             return result
         for other in self._other_solvers(spec.name, *tried):
-            second = self._solve_safely(problem, other, None, opts, limit)
+            second = self._solve_safely(problem, other, limits, opts, limit)
             if second.status == INFEASIBLE:
                 result.extras["confirmed_by"] = other.name
                 return replace(result, message=f"{result.message} (confirmed by {other.name})")
@@ -343,6 +369,12 @@ def obstacle_limit(problem: Problem, model: str = "safe") -> ObstacleFilterResul
     return velocity_limit_along(problem, earliest_times(problem))
 
 
+def _limits_only(solver_options: Mapping[str, Any] | None) -> dict[str, Any] | None:
+    """The jerkplan limits among ``solver_options`` (they apply to any solver; the rest do not)."""
+    kept = {k: v for k, v in (solver_options or {}).items() if k in ("time_limit", "max_iter")}
+    return kept or None
+
+
 def _certified(result: Result) -> bool:
     """Whether an ``infeasible`` carries its own proof (see :meth:`Formulation._confirm_infeasible`)."""
     m = result.message
@@ -358,6 +390,19 @@ def _judge(result: Result, passes: int | None = None) -> Result:
     if passes is not None:
         why += f" (no safe plan after {passes} obstacle pass{'es' if passes > 1 else ''})"
     return replace(result, status=UNSAFE, message=f"{why}; {result.message}")
+
+
+def with_limits(solver_options: Mapping[str, Any] | None, time_limit: Any, max_iter: Any
+                ) -> Mapping[str, Any] | None:
+    """``solver_options`` with the keyword limits added (validated: a one-line error naming the
+    field; the solver options' own ``time_limit`` / ``max_iter`` are validated the same way)."""
+    if solver_options is not None and not isinstance(solver_options, Mapping):
+        raise JerkplanError(f"solver_options must be a mapping of option names to values, got "
+                            f"{type(solver_options).__name__}")
+    given = {k: v for k, v in (("time_limit", time_limit), ("max_iter", max_iter)) if v is not None}
+    merged = {**dict(solver_options or {}), **given}
+    check_limits(merged.get("time_limit"), merged.get("max_iter"))
+    return merged if (given or solver_options) else solver_options
 
 
 def _freeze(obj: Any) -> Any:
