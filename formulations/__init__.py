@@ -11,7 +11,7 @@ from .base import FORMULATIONS, Formulation, get_formulation, register, solve
 from .result import FAILED, INFEASIBLE, SOLVED, UNSAFE, Result
 from .solvers import SOLVERS, SolverSpec
 
-from . import lp, qp, nlp, soft_lp, nlp_time, autoware_qp, qp_linf  # noqa: E402,F401  (registers the built-in formulations)
+from . import lp, qp, nlp, soft_lp, nlp_time, autoware_qp, qp_linf, slp  # noqa: E402,F401  (registers the built-in formulations)
 
 __all__ = ["FORMULATIONS", "Formulation", "Result", "SOLVERS", "SolverSpec", "get_formulation", "register", "solve",
            "SOLVED", "INFEASIBLE", "FAILED", "UNSAFE"]

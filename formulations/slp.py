@@ -1,0 +1,347 @@
+r"""``slp``: the exact NLP (eq. 5) by a sequence of conservative LPs (issue 14, part 1).
+
+The exact jerk row of eq. 5 is, with the pseudo-jerk :math:`p_i = (a_{i+1} - a_i)/\Delta s_i`
+(a linear function of ``b`` once :math:`a_i = (b_{i+1} - b_i)/(2\Delta s_i)` is substituted, as
+in :mod:`formulations.lp`),
+
+.. math::
+
+    j_{\min,i} \le p_i \sqrt{b_i} \le j_{\max,i}, \qquad j_{\min,i} < 0 < j_{\max,i}.
+
+Where :math:`b_i > 0` it reads :math:`p_i \le j_{\max,i}\, b_i^{-1/2}` and
+:math:`p_i \ge j_{\min,i}\, b_i^{-1/2}` (where :math:`b_i = 0` the row vanishes and binds
+nothing). :math:`\varphi(b) = b^{-1/2}` is **convex** on :math:`b > 0`, so each of the two sides
+is the region under a convex function (or over a concave one): not convex, but its tangent is
+a global *under*-estimator, :math:`\varphi(b) \ge \varphi(\bar b) + \varphi'(\bar b)(b - \bar b)
+= \tfrac32 \bar b^{-1/2} - \tfrac12 \bar b^{-3/2} b` for every :math:`b > 0` and every expansion
+point :math:`\bar b > 0`. Hence the linear rows
+
+.. math::
+
+    p_i + \tfrac12 j_{\max,i}\, \bar b_i^{-3/2}\, b_i \le \tfrac32 j_{\max,i}\, \bar b_i^{-1/2},
+    \qquad
+    p_i + \tfrac12 j_{\min,i}\, \underline b_i^{-3/2}\, b_i \ge \tfrac32 j_{\min,i}\, \underline b_i^{-1/2}
+
+**imply the exact ones**: for :math:`b_i > 0`, :math:`p_i \le j_{\max}(\tfrac32 \bar b^{-1/2} -
+\tfrac12 \bar b^{-3/2} b_i) \le j_{\max} b_i^{-1/2}` (multiply the tangent inequality by
+:math:`j_{\max} > 0`), so :math:`p_i\sqrt{b_i} \le j_{\max}`; the lower side likewise with
+:math:`j_{\min} < 0`, which turns the tangent's under-estimate into an over-estimate; for
+:math:`b_i = 0` the exact row holds trivially. This is inner approximation without any trust
+region (the tangent of the concave :math:`\sqrt{\cdot}` of COPP, written for :math:`1/\sqrt{\cdot}`):
+**every feasible point of every LP of the sequence satisfies the exact jerk limits**, and the
+speed and acceleration rows are the exact ones (:math:`0 \le b \le \hat v_{\max}^2`, the
+acceleration bounds, the dynamics substituted), so every iterate is feasible for eq. 5 with the
+obstacle-filtered ceiling :math:`\hat v_{\max}` that :mod:`formulations.nlp` uses.
+
+Where :math:`b_i` is fixed (``b_0 = v_0^2``, or a zero ceiling) the row is linear already: the exact
+bounds :math:`j/\sqrt{b_i}` on :math:`p_i` (none where :math:`b_i = 0`).
+
+**The sequence.** Start from the filtered LP's solution :math:`b^{(0)}` (feasible for eq. 5,
+since :math:`v_f \le \hat v_{\max}`), linearise at :math:`\bar b = \underline b = b^{(k)}`, solve the
+LP for :math:`b^{(k+1)}`, repeat. At :math:`\bar b_i = b^{(k)}_i` the tangent row at the current
+iterate is the exact row itself, which the iterate satisfies; so :math:`b^{(k)}` is feasible for
+LP :math:`k+1` and the objective never increases (the convex-concave procedure). Where
+:math:`b^{(k)}_i` is small (below ``b_floor``, default (0.1 m/s)^2) the expansion point is raised to
+:math:`\bar b_i = \max(b^{(k)}_i, \min(b_{floor}, (j_{\max,i}/p^{(k)}_i)^2))` (the last term only
+where :math:`p^{(k)}_i > 0`), which keeps the iterate feasible (its row value is at most
+:math:`j_{\max}/\sqrt{\bar b_i} \cdot (\tfrac32 - \tfrac12 b^{(k)}_i/\bar b_i) \ge j_{\max}/\sqrt{\bar
+b_i} \ge p^{(k)}_i`) while the coefficients :math:`\bar b^{-3/2}` stay bounded (a vehicle at rest
+would otherwise give an infinite one). Each LP is re-solved warm from the last optimal basis
+(``banded_simplex``: only the tangent coefficients and the right-hand sides change; the rows stay
+within three columns). It stops when an iteration improves the objective by less than ``rtol``
+(relative; default 1e-9) or after ``max_iter`` (default 30) LPs. Near an optimum at which the
+active rows fix ``b`` (a vertex, as the bang-bang profiles here are), the tangent rows are
+Newton's linearisation of the active jerk rows and the iterates converge quadratically.
+
+Optional trust region (``trust_region``, m^2/s^2, default ``inf``: none): :math:`|b_i - b^{(k)}_i|
+\le \Delta` at every free point. It is not needed for feasibility (the tangent rows hold
+globally) and, measured on the built-ins, only adds iterations; it is there for experiments.
+
+The returned plan is exact-feasible up to the LP solver's row tolerance (1e-9 on :math:`p_i`,
+i.e. at most :math:`10^{-9}\sqrt{b_i}` m/s^3 on the jerk); each iterate is also checked on the
+exact rows (the same arithmetic as :mod:`evaluation.metrics`) and one that misses them by more
+than ``EXACT_TOL`` is not accepted: the sequence stops at the previous one.
+
+``extras``: ``iterations`` (LPs after the start), ``objectives`` (the start's and each accepted
+iterate's objective), ``lp_objective`` (the start's), ``improvement`` (relative, start to
+end), ``converged``, ``pivots`` (simplex iterations per LP), ``iterates_b`` (each accepted
+iterate's ``b``, the start first), ``init_time_s`` (the filtered LP, filters included).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Any, Mapping
+
+import casadi as ca
+import numpy as np
+
+from problems.errors import ProblemError
+from problems.obstacle_filter import ObstacleFilterResult
+from problems.problem import Problem
+from problems.symbolic import SymbolicGrid
+
+from .banded_simplex import BandedSimplexProgram
+from .base import Formulation, clip_to_bounds, objective_weights, register, state_bounds
+from .highs_direct import HighsDirectProgram
+from .lp import accel_of_b, lp_numbers, prefilter
+from .result import FAILED, INFEASIBLE, SOLVED, Result, make_result
+from .solvers import SolverSpec
+
+#: Largest exact-jerk excess (m/s^3) an accepted iterate may have: the solvers' row tolerance
+#: (1e-9 on the pseudo-jerk, times a speed of a few m/s) rounds the tangent rows' margin away at most
+#: this much; the tests hold the returned plans to it.
+EXACT_TOL = 1e-9
+
+class _TangentSimplex(BandedSimplexProgram):
+    """``banded_simplex`` for the sequence: a new linearisation changes only the tangent
+    coefficients (one nonzero per tangent row, on the column of ``b_i``), which are written into
+    the kept coefficient table in place instead of evaluating the CasADi data and allocating the
+    workspace again (0.27 of 0.30 ms per LP at N = 300). The basis is kept either way."""
+
+    def set_layout(self, n: int) -> None:
+        """Where the tangent coefficients sit: rows ``N-1 + i`` and ``2(N-1) + i`` (i < N-1),
+        column ``i``; the parameter tail ``[c_up, c_lo]`` holds their values."""
+        m = n - 1
+        self._trow = np.concatenate([np.arange(m, 2 * m), np.arange(2 * m, 3 * m)])
+        self._tslot = np.concatenate([np.arange(m), np.arange(m)]) - self._start[self._trow]
+        self._tail = 2 * m
+
+    def _evaluate(self, p: np.ndarray) -> None:
+        head, tail = p[:-self._tail], p[-self._tail:]
+        if self._p is not None and np.array_equal(head, self._p[:-self._tail]):
+            coef = self._ws["coef"]
+            coef[self._trow, self._tslot] = self._base + tail
+            self._p = np.array(p, dtype=float)
+            return
+        super()._evaluate(p)
+        self._base = self._ws["coef"][self._trow, self._tslot] - tail
+
+
+class _TangentHighs(HighsDirectProgram):
+    """``highspy`` for the sequence: a new linearisation changes matrix entries, which
+    ``changeCoeff`` updates in the kept model (``HighsDirectProgram`` would pass a new model and
+    lose the basis)."""
+
+    def set_layout(self, n: int) -> None:
+        rows = np.asarray(self.sparsity.row(), dtype=np.int64)
+        cols = np.repeat(np.arange(self.n_x), np.diff(np.asarray(self.sparsity.colind())))
+        self._entries = (rows, cols)
+
+    def solve(self, p, lbg, ubg, lbx, ubx, x0=None, warm=False):
+        if self._a_values is not None and self._p is not None and not np.array_equal(p, self._p):
+            a_values = np.asarray(self.data(p)[1].nonzeros(), dtype=float)
+            rows, cols = self._entries
+            for k in np.nonzero(a_values != self._a_values)[0]:
+                self.highs.changeCoeff(int(rows[k]), int(cols[k]), float(a_values[k]))
+            self._a_values = a_values
+        return super().solve(p, lbg, ubg, lbx, ubx, x0=x0, warm=warm)
+
+
+_PROGRAMS = {"banded_simplex": _TangentSimplex, "highspy": _TangentHighs}
+
+
+def exact_jerk_excess(problem: Problem, b: np.ndarray, a: np.ndarray) -> float:
+    r"""Largest excess of the exact jerk :math:`(a_{i+1}-a_i)\sqrt{\max(b_i,0)}/\Delta s_i` over its
+    limits, m/s^3 (0 when within), computed as :func:`evaluation.metrics.profile_from` does."""
+    v = np.sqrt(np.maximum(b[:-1], 0.0))
+    j = np.diff(a) * v / problem.ds
+    return float(max(0.0, np.max(j - problem.j_max[:-1]), np.max(problem.j_min[:-1] - j)))
+
+
+class Linearisation:
+    r"""The tangent jerk rows of one problem, re-linearised at each iterate (module docstring).
+
+    Everything that does not depend on the iterate is computed once here.
+
+    Parameters
+    ----------
+    problem : Problem
+    lb_b, ub_b, lb_a, ub_a : ndarray, shape (N,)
+        Bounds of ``b`` and ``a`` (:func:`formulations.base.state_bounds` with ``a_end="zero"``).
+    a_end : {"zero", "free"}
+    b_floor : float
+        Smallest expansion point used where the iterate's ``b_i`` is below it (m^2/s^2).
+    """
+
+    def __init__(self, problem: Problem, lb_b: np.ndarray, ub_b: np.ndarray, lb_a: np.ndarray, ub_a: np.ndarray,
+                 a_end: str, b_floor: float):
+        self.ds = ds = problem.ds
+        self.a0, self.a_end, self.b_floor = problem.a0, a_end, b_floor
+        self.jmax, self.jmin = problem.j_max[:-1], problem.j_min[:-1]
+        self.widest_hi = (ub_a[1:] - lb_a[:-1]) / ds  # what the acceleration bounds already allow
+        self.widest_lo = (lb_a[1:] - ub_a[:-1]) / ds
+        self.ub = ub_b[:-1]
+        fixed = lb_b[:-1] == ub_b[:-1]
+        self.free = ~fixed
+        beta = np.maximum(lb_b[:-1], 0.0)
+        pos = fixed & (beta > 0)  # a fixed b_i = beta > 0: the exact row is linear, j / sqrt(beta) on p_i
+        root = np.sqrt(np.where(pos, beta, 1.0))
+        self.fixed_up = np.where(pos, self.jmax / root, np.inf)  # beta = 0: no row
+        self.fixed_lo = np.where(pos, self.jmin / root, -np.inf)
+        self.lb_a, self.ub_a = lb_a, ub_a
+
+    def exact_excess(self, b: np.ndarray, a: np.ndarray) -> float:
+        """:func:`exact_jerk_excess` with the cached grid (the same arithmetic)."""
+        j = np.diff(a) * np.sqrt(np.maximum(b[:-1], 0.0)) / self.ds
+        return float(max(0.0, np.max(j - self.jmax), np.max(self.jmin - j)))
+
+    def rows(self, b: np.ndarray) -> tuple[np.ndarray, ...]:
+        r"""Coefficients and bounds of the two tangent rows at the iterate ``b``, shape (N-1,) each.
+
+        Returns ``c_up, lo_up, hi_up, c_lo, lo_lo, hi_lo``: row ``i`` of the upper side is
+        ``lo_up <= p_i + c_up b_i <= hi_up``, of the lower side ``lo_lo <= p_i + c_lo b_i <= hi_lo``.
+        The bounds no tangent sets are the ones the acceleration bounds imply anyway (``c_up >= 0 >=
+        c_lo`` and ``0 <= b <= ub``), so every row is boxed and finite, as ``banded_simplex`` wants.
+        """
+        a = np.empty(b.size)
+        a[:-1] = np.diff(b) / (2.0 * self.ds)
+        a[-1] = 0.0  # the rows' own a (SymbolicGrid.accel_of_b); a_0 is fixed by its row's bounds
+        p = np.diff(a) / self.ds
+        bi = np.maximum(b[:-1], 0.0)
+        e_up, e_lo = bi.copy(), bi.copy()
+        low = bi < self.b_floor
+        if low.any():  # raise the expansion point, but not beyond what keeps the iterate feasible
+            pl = p[low]
+            with np.errstate(divide="ignore"):
+                cap_up = np.where(pl > 0, (self.jmax[low] / np.where(pl > 0, pl, 1.0)) ** 2, np.inf)
+                cap_lo = np.where(pl < 0, (self.jmin[low] / np.where(pl < 0, pl, -1.0)) ** 2, np.inf)
+            e_up[low] = np.maximum(bi[low], np.minimum(self.b_floor, cap_up))
+            e_lo[low] = np.maximum(bi[low], np.minimum(self.b_floor, cap_lo))
+        inv_up, inv_lo = 1.0 / np.sqrt(e_up), 1.0 / np.sqrt(e_lo)
+        c_up = np.where(self.free, 0.5 * self.jmax * inv_up**3, 0.0)
+        c_lo = np.where(self.free, 0.5 * self.jmin * inv_lo**3, 0.0)
+        r_up = np.where(self.free, 1.5 * self.jmax * inv_up, self.fixed_up)
+        r_lo = np.where(self.free, 1.5 * self.jmin * inv_lo, self.fixed_lo)
+        hi_up = np.minimum(r_up, self.widest_hi + c_up * self.ub)
+        lo_lo = np.maximum(r_lo, self.widest_lo + c_lo * self.ub)
+        lo_up, hi_lo = self.widest_lo.copy(), self.widest_hi.copy()
+        if self.a_end == "free":  # as the filtered LP: the last row binds nothing, a_{N-1} is chosen afterwards
+            c_up[-1] = c_lo[-1] = 0.0
+            lo_up[-1] = lo_lo[-1] = -self.ub_a[-2] / self.ds[-1]
+            hi_up[-1] = hi_lo[-1] = -self.lb_a[-2] / self.ds[-1]
+        return c_up, lo_up, hi_up, c_lo, lo_lo, hi_lo
+
+
+@register
+class SequentialLP(Formulation):
+    name = "slp"
+    description = "exact NLP (eq. 5) by sequential conservative LPs: tangent rows of 1/sqrt(b), from the filtered LP"
+    klass = "lp"
+    solvers = ("banded_simplex", "highspy")
+    defaults = {"objective": "sum_b", "max_iter": 30, "rtol": 1e-9, "b_floor": 0.01, "trust_region": math.inf}
+
+    def _compile(self, n: int, spec: SolverSpec, solver_options: Mapping[str, Any], a_end: str):
+        G = SymbolicGrid(n)
+        c_up, c_lo = ca.SX.sym("c_up", n - 1), ca.SX.sym("c_lo", n - 1)
+        a = G.accel_of_b()
+        pj = (a[1:] - a[:-1]) / G.ds
+        b = G.b[:-1]
+        g = ca.vertcat(a[:-1], pj + c_up * b, pj + c_lo * b)
+        p = ca.vertcat(G.ds, G.w, c_up, c_lo)
+        program = _PROGRAMS[spec.plugin](G.b, p, G.progress(), g, spec, "lp", solver_options)
+        program.set_layout(n)
+        return program
+
+    def _options(self, options: dict[str, Any]) -> tuple[int, float, float, float]:
+        def number(key, low, integer=False):
+            x = options[key]
+            ok = not isinstance(x, bool) and isinstance(x, (int,) if integer else (int, float))
+            if not ok or (not integer and math.isnan(x)) or x < low:
+                raise ProblemError(key, f"must be {'an integer' if integer else 'a number'} >= {low:g}, got {x!r}")
+            return x
+        max_iter = number("max_iter", 0, integer=True)
+        rtol, b_floor, tr = number("rtol", 0.0), number("b_floor", 1e-12), number("trust_region", 0.0)
+        if not math.isfinite(b_floor) or not math.isfinite(rtol):
+            raise ProblemError("b_floor" if not math.isfinite(b_floor) else "rtol", "must be finite")
+        return int(max_iter), float(rtol), float(b_floor), float(tr)
+
+    def _solve(self, problem: Problem, spec: SolverSpec, solver_options: Mapping[str, Any] | None,
+               options: dict[str, Any], obstacle: ObstacleFilterResult) -> Result:
+        max_iter, rtol, b_floor, trust = self._options(options)
+        n, a_end = problem.n, options["a_end"]
+        v_hat = np.asarray(obstacle.v_limit, dtype=float)
+        obstacle, jerk, extras = prefilter(problem, obstacle)
+        extras["objective_kind"] = options["objective"]
+        common = dict(v_ceiling=v_hat, v_obstacle=v_hat, v_filtered=jerk.v, extras=extras)
+        nan = np.full(n, np.nan)
+
+        def give_up(status, message, build=0.0, solve_time=0.0):
+            return make_result(problem, self.name, spec.name, status, message, nan, nan, objective=float("nan"),
+                               iterations=None, build_time=build, solve_time=solve_time, **common)
+
+        if not jerk.feasible:  # the filter's verdict is braking_check's proof (same envelope)
+            return give_up(INFEASIBLE, f"jerk filter: {jerk.diagnosis}")
+        program, build = self.compiled(n, spec, solver_options)
+        build += extras["filter_build_time_s"]
+        t0 = time.perf_counter()
+        lb_b, ub_b, lb_a, ub_a = state_bounds(problem, v_hat)
+        w = objective_weights(problem, options["objective"], v_hat)
+        head = np.concatenate([problem.ds, w])
+        zero = np.zeros(n - 1)
+        # LP 0: the filtered LP itself (tangent coefficients 0, v_f as ceiling and reference; the
+        # pseudo-jerk row written twice, each copy bounded on one side), solved by this program so
+        # that its basis starts the sequence
+        v_f = np.asarray(jerk.v, dtype=float)
+        _, lbx0, ubx0, lbg_lp, ubg_lp = lp_numbers(problem, v_f, options["objective"], a_end)
+        widest_lo = (lb_a[1:] - ub_a[:-1]) / problem.ds
+        widest_hi = (ub_a[1:] - lb_a[:-1]) / problem.ds
+        lo_pj, hi_pj = lbg_lp[n - 1:], ubg_lp[n - 1:]
+        lbg = np.concatenate([lb_a[:-1], np.minimum(widest_lo, lo_pj), lo_pj])
+        ubg = np.concatenate([ub_a[:-1], hi_pj, np.maximum(widest_hi, hi_pj)])
+        out = program.solve(np.concatenate([head, zero, zero]), lbg, ubg, lbx0, ubx0, warm=False)
+        pivots = [out.iterations]
+        if not out.success:
+            # the filtered LP is more conservative than eq. 5: its infeasibility proves nothing here
+            return give_up(FAILED, f"no exact-feasible start: the filtered LP (LP 0) is {out.return_status}",
+                           build, time.perf_counter() - t0)
+        b = clip_to_bounds(out.x, lbx0, ubx0)
+        objectives = [float(-w @ b)]
+        iterates = [b.copy()]
+        converged, message = False, ""
+        lin = Linearisation(problem, lb_b, ub_b, lb_a, ub_a, a_end, b_floor)
+        for _ in range(max_iter):
+            c_up, lo_up, hi_up, c_lo, lo_lo, hi_lo = lin.rows(b)
+            lbg = np.concatenate([lb_a[:-1], lo_up, lo_lo])
+            ubg = np.concatenate([ub_a[:-1], hi_up, hi_lo])
+            lbx, ubx = lb_b, ub_b
+            if math.isfinite(trust):
+                lbx, ubx = np.maximum(lb_b, b - trust), np.minimum(ub_b, b + trust)
+            out = program.solve(np.concatenate([head, c_up, c_lo]), lbg, ubg, lbx, ubx, warm=True)
+            pivots.append(out.iterations)
+            if not out.success:  # the last iterate is feasible for it, so this is a solver failure
+                message = f"LP {len(pivots) - 1} of the sequence: {out.return_status}"
+                break
+            nb = clip_to_bounds(out.x, lbx, ubx)
+            na = accel_of_b(problem, nb, a_end)
+            na[0] = problem.a0
+            excess = lin.exact_excess(nb, na)
+            if excess > EXACT_TOL:  # round-off beyond the solver's tolerance: keep the last iterate
+                message = f"LP {len(pivots) - 1}: its point misses the exact jerk by {excess:.1e} m/s^3, not taken"
+                converged = True
+                break
+            f_new = float(-w @ nb)
+            gain = objectives[-1] - f_new
+            b = nb
+            objectives.append(f_new)
+            iterates.append(b.copy())
+            if gain <= rtol * max(1.0, abs(f_new)):
+                converged = True
+                break
+        solve_time = time.perf_counter() - t0
+        if message.startswith("LP") and not converged:
+            return give_up(FAILED, message, build, solve_time)
+        a = accel_of_b(problem, b, a_end)
+        a[0] = problem.a0  # given, not decided
+        first = objectives[0]
+        n_lp = len(pivots) - 1
+        extras.update(iterations=n_lp, objectives=objectives, lp_objective=first, converged=converged,
+                      improvement=(first - objectives[-1]) / max(1.0, abs(first)), pivots=pivots,
+                      iterates_b=iterates)
+        text = (f"{'converged' if converged else 'stopped at max_iter'} after {n_lp} LPs beyond the filtered LP, "
+                f"objective {first:.6g} -> {objectives[-1]:.6g}")
+        if message:
+            text += f"; {message}"
+        return make_result(problem, self.name, spec.name, SOLVED, text, b, a, objective=objectives[-1],
+                           iterations=n_lp, build_time=build, solve_time=solve_time, **common)
