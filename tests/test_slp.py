@@ -1,0 +1,155 @@
+"""``slp``: the exact NLP by sequential conservative LPs (tangent rows of 1/sqrt(b))."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from formulations import solve
+from formulations.lp import accel_of_b
+from formulations.slp import exact_jerk_excess
+from evaluation.metrics import measure
+from problems.errors import ProblemError
+from problems.problem import Obstacle, Problem, piecewise
+from problems.scenario import builtin_scenarios, load_scenario
+
+#: Exact-model feasibility of every iterate (m/s^3, m/s^2, m/s): the LP solvers' row tolerance is
+#: 1e-9 on the pseudo-jerk and the tangent rows hold with slack, so the vertices land within ~1e-10
+#: (measured: at most 9e-11 m/s^3 on the built-ins); 1e-9 is the issue's bar.
+EXACT = 1e-9
+#: Objective gap to Ipopt's optimum: the issue's target is 0.1 %; measured ~3e-10 relative, so 1e-6
+#: still fails loudly on a real regression (one missing Newton step leaves ~3e-6 on `normal`).
+GAP = 1e-6
+BUILTINS = sorted(builtin_scenarios())
+
+
+def _iterates_feasible(problem, result):
+    """Every accepted iterate, measured on the exact model by evaluation.metrics."""
+    worst = 0.0
+    for b in result.extras["iterates_b"]:
+        a = accel_of_b(problem, b, "zero")
+        a[0] = problem.a0
+        _, m = measure(problem, b, a)
+        worst = max(worst, m.max_jerk_violation, m.max_a_violation, m.max_v_violation)
+        assert m.max_dynamics_residual <= 1e-9
+        # the formulation's own check agrees with the metrics
+        assert exact_jerk_excess(problem, b, a) == pytest.approx(m.max_jerk_violation, abs=1e-15)
+    return worst
+
+
+@pytest.mark.parametrize("name", BUILTINS)
+def test_builtins_every_iterate_exact_feasible_and_ipopts_optimum(name):
+    p = load_scenario(name)
+    r = solve(p, "slp")
+    assert r.status == "solved", r.message
+    assert _iterates_feasible(p, r) <= EXACT
+    # ceiling: the NLP's obstacle-filtered limit, met exactly
+    assert np.all(r.v <= r.v_ceiling + 1e-12)
+    lp, nlp = solve(p, "lp"), solve(p, "nlp")
+    assert lp.solved and nlp.solved
+    objs = r.extras["objectives"]
+    # monotone (each iterate is feasible for the next LP) and never worse than the filtered LP
+    assert all(b <= a + 1e-9 * abs(a) for a, b in zip(objs, objs[1:]))
+    assert r.objective <= lp.objective + 1e-9 * abs(lp.objective)
+    assert objs[0] == pytest.approx(lp.objective, rel=1e-9)  # LP 0 is the filtered LP
+    assert abs(r.objective - nlp.objective) <= GAP * abs(nlp.objective)
+    assert r.extras["converged"] and r.extras["iterations"] >= 1
+
+
+def test_strictly_better_than_the_filtered_lp_where_its_ceiling_binds():
+    """On `normal` the jerk filter's ceiling costs the LP 6 %: the sequence recovers it."""
+    r = solve(load_scenario("normal"), "slp")
+    assert r.extras["improvement"] > 0.05
+
+
+def _random_problem(rng: np.random.Generator) -> Problem:
+    n = int(rng.integers(20, 90))
+    steps = rng.uniform(0.05, 1.0, n - 1) if rng.random() < 0.5 else np.full(n - 1, rng.choice([0.1, 0.25, 0.5]))
+    s = np.concatenate([[0.0], np.cumsum(steps)])
+    base = float(rng.uniform(1.0, 15.0))
+    zones = []
+    for _ in range(int(rng.integers(0, 3))):
+        begin = float(rng.uniform(0.0, s[-1]))
+        end = begin + float(rng.uniform(0.5, max(s[-1] / 3, 1.0)))
+        zones.append((begin, end, 0.0 if rng.random() < 0.25 else float(rng.uniform(0.3, base))))
+    v_max = piecewise(s, base, zones)
+    a_lim, j_lim = rng.uniform(0.3, 2.0, 2), rng.uniform(0.3, 2.0, 2)
+    v0 = float(rng.uniform(0.0, v_max[0]))
+    a0 = float(rng.uniform(-0.5, 0.5) * min(a_lim))
+    obstacles = ()
+    if rng.random() < 0.3:
+        obstacles = (Obstacle(s_in=float(rng.uniform(0.3, 0.8) * s[-1]), t_in=float(rng.uniform(0.5, 4.0)),
+                              t_out=float(rng.uniform(5.0, 12.0)), v=float(rng.uniform(0.0, 3.0))),)
+    return Problem(s=s, v_max=v_max, a_min=-a_lim[0], a_max=a_lim[1], j_min=-j_lim[0], j_max=j_lim[1], v0=v0,
+                   a0=a0, obstacles=obstacles, d_alpha=2.0, d_beta=1.0)
+
+
+def test_random_problems_iterates_exact_feasible_never_worse_than_lp():
+    rng = np.random.default_rng(14)
+    solved = 0
+    for _ in range(40):
+        p = _random_problem(rng)
+        r, lp = solve(p, "slp"), solve(p, "lp")
+        if lp.status == "solved":
+            # the filtered LP's point is LP 0's: whenever it exists the sequence has a start
+            assert r.status == "solved", r.message
+        if r.status != "solved":
+            assert r.status in ("infeasible", "failed", "unsafe"), r.status
+            continue
+        solved += 1
+        assert _iterates_feasible(p, r) <= EXACT
+        if lp.status == "solved":
+            assert r.objective <= lp.objective + 1e-9 * abs(lp.objective)
+    assert solved >= 20  # the generator mostly makes feasible problems: the loop tests something
+
+
+def test_random_problems_reach_ipopts_objective():
+    """Where Ipopt solves from the LP start, the sequence ends at its objective or better (Ipopt
+    is local too) within 0.1 %."""
+    rng = np.random.default_rng(7)
+    compared = 0
+    for _ in range(15):
+        p = _random_problem(rng)
+        r, nlp = solve(p, "slp"), solve(p, "nlp")
+        if r.solved and nlp.solved:
+            compared += 1
+            assert r.objective <= nlp.objective + 1e-3 * abs(nlp.objective)
+    assert compared >= 8
+
+
+def test_infeasible_problem_is_infeasible():
+    """From 5 m/s with the path ending at rest 3 m ahead no braking within |a| <= 1 can stop
+    (v0^2 / (2 |a_min|) = 12.5 m): the braking envelope proves it, whatever the linearisation."""
+    p = Problem.uniform(0.1, 31, v_max=[5.0] * 30 + [0.0], a_min=-1.0, a_max=1.0, j_min=-0.8, j_max=0.8, v0=5.0)
+    r = solve(p, "slp")
+    assert r.status == "infeasible", r.message
+    assert solve(p, "nlp").status == "infeasible"
+
+
+def test_highspy_gives_the_same_optimum():
+    p = load_scenario("normal")
+    a, b = solve(p, "slp", solver="banded_simplex"), solve(p, "slp", solver="highspy")
+    assert a.solved and b.solved
+    assert b.objective == pytest.approx(a.objective, rel=1e-9)
+    assert b.metrics.max_jerk_violation <= EXACT
+
+
+def test_options_are_validated():
+    p = load_scenario("normal")
+    for key, bad in (("max_iter", -1), ("max_iter", 1.5), ("rtol", float("nan")), ("b_floor", 0.0),
+                     ("trust_region", -1.0)):
+        with pytest.raises(ProblemError, match=key):
+            solve(p, "slp", **{key: bad})
+
+
+def test_max_iter_zero_is_the_filtered_lp_and_a_trust_region_keeps_feasibility():
+    p = load_scenario("stop")
+    lp = solve(p, "lp")
+    r0 = solve(p, "slp", max_iter=0)
+    assert r0.solved and r0.objective == pytest.approx(lp.objective, rel=1e-9)
+    rt = solve(p, "slp", trust_region=0.5, max_iter=60)
+    assert rt.solved and _iterates_feasible(p, rt) <= EXACT
+    # each step moves b by at most the radius (m^2/s^2)
+    bs = rt.extras["iterates_b"]
+    assert max(np.max(np.abs(y - x)) for x, y in zip(bs, bs[1:])) <= 0.5 + 1e-12
+    assert rt.objective <= lp.objective
