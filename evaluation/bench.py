@@ -552,6 +552,32 @@ def _best(rows, scenario, formulation, mode="cold", exclude=("gurobi", "nlopt_sl
     return min(cands, key=lambda r: r["median_ms"]) if cands else None
 
 
+def slp_vs_ipopt(rows) -> list[dict[str, Any]]:
+    """Per N = 300 built-in scenario where both solved: the SLP (its default solver) beside Ipopt,
+    from the same run: medians, speed-up, relative objective gap ``(slp - ipopt) / |ipopt|``
+    (negative: the SLP is better), iterations and the SLP's exact jerk violation."""
+    from formulations import FORMULATIONS
+
+    if "slp" not in FORMULATIONS:
+        return []
+    sname = FORMULATIONS["slp"].default_solver
+    out = []
+    for r in rows:
+        if r["formulation"] != "slp" or r["solver"] != sname or r["n"] != 300 or r["mode"] != "cold" \
+                or r["status"] != "solved" or "re-plan" in (r["note"] or "") or r["scenario"].startswith("scaling"):
+            continue
+        ip = next((q for q in rows if q["scenario"] == r["scenario"] and q["formulation"] == "nlp"
+                   and q["solver"] == "ipopt" and q["n"] == 300 and q["mode"] == "cold"
+                   and "re-plan" not in (q["note"] or "")), None)
+        if not ip or ip["status"] != "solved" or not ip["median_ms"] or r["objective"] is None:
+            continue
+        out.append({"scenario": r["scenario"], "slp_ms": r["median_ms"], "ipopt_ms": ip["median_ms"],
+                    "speed-up": ip["median_ms"] / r["median_ms"], "iterations": r["iterations"],
+                    "gap": (r["objective"] - ip["objective"]) / max(abs(ip["objective"]), 1e-12),
+                    "max_jerk_violation": r["max_jerk_violation"] or 0.0})
+    return out
+
+
 def _targets(rows, exponents) -> list[dict[str, Any]]:
     sc = "normal"
     out = []
@@ -587,6 +613,23 @@ def _targets(rows, exponents) -> list[dict[str, Any]]:
     else:
         target("NLOPT SLSQP / Ipopt", None, 100, unit="x", cmp=">=",
                detail=f"SLSQP: {sl['status'] if sl else 'no row'}")
+    cmp = slp_vs_ipopt(rows)
+    if cmp:  # issue 14: the exact problem at LP speed, measured beside Ipopt in this run
+        med = float(np.median([c["slp_ms"] for c in cmp]))
+        target("SLP filters + solve, median over the N = 300 built-ins", med, 2.0,
+               detail=", ".join(f"{c['scenario']} {c['slp_ms']:.3g}" for c in cmp))
+        slow = min(cmp, key=lambda c: c["speed-up"])
+        target("Ipopt / SLP on the same problem (smallest)", slow["speed-up"], 10.0, unit="x", cmp=">=",
+               detail=f"{slow['scenario']}: Ipopt {slow['ipopt_ms']:.3g} ms vs SLP {slow['slp_ms']:.3g} ms; median "
+                      f"{float(np.median([c['speed-up'] for c in cmp])):.3g}x")
+        far = max(cmp, key=lambda c: c["gap"])
+        target("SLP objective above Ipopt's (largest)", 100 * far["gap"], 0.1, unit="%",
+               detail=f"on {far['scenario']} (negative: SLP better)")
+        bad = max(cmp, key=lambda c: c["max_jerk_violation"])
+        target("SLP exact jerk violation (largest)", bad["max_jerk_violation"], 1e-9, unit="m/s^3",
+               detail=f"on {bad['scenario']}")
+    else:
+        target("SLP filters + solve, median over the N = 300 built-ins", None, 2.0, detail="slp or ipopt not solved")
     fl = [r for r in rows if r["formulation"] == "filters" and r["n"] == 300]
     worst = max(fl, key=lambda r: r["median_ms"]) if fl else None
     target("filters (obstacle + jerk), worst scenario", worst and worst["median_ms"], 0.1,
@@ -634,6 +677,12 @@ def _write_report(rows, path: Path, exponents, has, quick: bool, runs: int,
     if breakdown:
         lines += ["## Where the time goes (scenario `normal`, N = 300, medians of this run)", "",
                   markdown_table(list(breakdown), ["formulation", "part", "median_ms", "note"]), ""]
+    cmp = slp_vs_ipopt(rows)
+    if cmp:
+        lines += ["## SLP beside Ipopt (issue 14: the exact problem by sequential conservative LPs; same run)", "",
+                  markdown_table(cmp, ["scenario", "slp_ms", "ipopt_ms", "speed-up", "iterations", "gap",
+                                       "max_jerk_violation"]), "",
+                  "`gap`: (SLP - Ipopt) / |Ipopt| of the objective; `iterations`: LPs after the filtered LP.", ""]
     # ratios to the baselines
     ratio_rows = []
     for r in rows:
