@@ -113,6 +113,37 @@ def claims() -> list[dict[str, str]]:
         verdict=("order confirmed; the NLP's cost refuted: Ipopt solves the exact problem in tens of ms, not seconds"
                  if lp_qp == qp_nlp == len(times) and ratio < 100 else "see table_timing.md")))
 
+    # (e) the premise: the exact problem is too slow, so approximate it (issue 14: `slp`)
+    slp = {n: solve(load_scenario(n), "slp") for n in names}
+    pairs = [(n, slp[n], res[n]["nlp"]) for n in names if slp[n].solved and res[n]["nlp"].solved]
+    if pairs:
+        from evaluation.metrics import measure
+        from formulations.lp import accel_of_b
+
+        sgaps = [(s.objective - q.objective) / abs(q.objective) for _, s, q in pairs]
+        worst_it = 0.0  # every iterate of the sequence, measured on the exact model
+        for n, s, _ in pairs:
+            p = load_scenario(n)
+            for b in s.extras["iterates_b"]:
+                a = accel_of_b(p, b)
+                a[0] = p.a0
+                worst_it = max(worst_it, measure(p, b, a)[1].max_jerk_violation)
+        lps = [s.extras["iterations"] for _, s, _ in pairs]
+        grid = [n for n in PAPER_GRID if n in slp and slp[n].solved and res[n]["nlp"].solved]
+        faster = sum(_median_ms(load_scenario(n), "slp") < times[n]["nlp"] for n in grid)
+        exact = max(abs(g) for g in sgaps) <= 1e-3 and worst_it <= 1e-9
+        rows.append(dict(
+            claim="(e) the premise: the exact problem (eq. 5) is too slow to solve, so approximate it",
+            paper="the NLP takes 3463 ms, the LP 5.1 ms",
+            measured=(f"sequential conservative LPs (`slp`: tangent rows of 1/sqrt(b), from the filtered LP) reach "
+                      f"Ipopt's objective within {max(abs(g) for g in sgaps):.1e} (relative) on {len(pairs)} "
+                      f"built-ins in {min(lps)}-{max(lps)} LPs after the filtered LP; every iterate exact-feasible "
+                      f"(largest exact-jerk violation {worst_it:.1e} m/s^3); faster than Ipopt on {faster}/{len(grid)} "
+                      f"N = 300 scenarios in the same run (ratios: README, `make bench`)"),
+            how="`jerkplan solve NAME -f slp`; `make bench` (report.md: SLP beside Ipopt); tests/test_slp.py",
+            verdict=("refuted: the exact optimum at LP-like cost; the approximation is not needed for speed"
+                     if exact and faster == len(grid) else "holds: see the measured column")))
+
     # (d) collisions are avoided, open loop
     paper_unsafe = [(n, f) for n in names for f in ("lp", "qp", "nlp")
                     if solve(load_scenario(n), f, obstacle_model="paper").status == "unsafe"]
