@@ -36,36 +36,58 @@ obstacle-filtered ceiling :math:`\hat v_{\max}` that :mod:`formulations.nlp` use
 Where :math:`b_i` is fixed (``b_0 = v_0^2``, or a zero ceiling) the row is linear already: the exact
 bounds :math:`j/\sqrt{b_i}` on :math:`p_i` (none where :math:`b_i = 0`).
 
-**The sequence.** Start from the filtered LP's solution :math:`b^{(0)}` (feasible for eq. 5,
-since :math:`v_f \le \hat v_{\max}`), linearise at :math:`\bar b = \underline b = b^{(k)}`, solve the
-LP for :math:`b^{(k+1)}`, repeat. At :math:`\bar b_i = b^{(k)}_i` the tangent row at the current
-iterate is the exact row itself, which the iterate satisfies; so :math:`b^{(k)}` is feasible for
-LP :math:`k+1` and the objective never increases (the convex-concave procedure). Where
+**The sequence.** LP 0 is the filtered LP (:mod:`formulations.lp`: ceiling and jerk reference
+:math:`v_f`) posed in this program's rows (tangent coefficients 0, the pseudo-jerk row written
+twice, each copy bounded on one side), so its solution :math:`b^{(0)}` is the filtered LP's
+(feasible for eq. 5, since :math:`v_f \le \hat v_{\max}`) and its basis starts the sequence. Then
+linearise at :math:`\bar b = \underline b = b^{(k)}`, lift the ceiling to :math:`\hat v_{\max}`,
+solve the LP for :math:`b^{(k+1)}`, repeat. At :math:`\bar b_i = b^{(k)}_i` the tangent row at the
+current iterate is the exact row itself, which the iterate satisfies; so :math:`b^{(k)}` is
+feasible for LP :math:`k+1` and the objective never increases (the convex-concave procedure; a
+fixed point is a KKT point of eq. 5, which is non-convex: a *local* optimum, see below). Where
 :math:`b^{(k)}_i` is small (below ``b_floor``, default (0.1 m/s)^2) the expansion point is raised to
 :math:`\bar b_i = \max(b^{(k)}_i, \min(b_{floor}, (j_{\max,i}/p^{(k)}_i)^2))` (the last term only
-where :math:`p^{(k)}_i > 0`), which keeps the iterate feasible (its row value is at most
-:math:`j_{\max}/\sqrt{\bar b_i} \cdot (\tfrac32 - \tfrac12 b^{(k)}_i/\bar b_i) \ge j_{\max}/\sqrt{\bar
-b_i} \ge p^{(k)}_i`) while the coefficients :math:`\bar b^{-3/2}` stay bounded (a vehicle at rest
-would otherwise give an infinite one). Each LP is re-solved warm from the last optimal basis
-(``banded_simplex``: only the tangent coefficients and the right-hand sides change; the rows stay
-within three columns). It stops when an iteration improves the objective by less than ``rtol``
-(relative; default 1e-9) or after ``max_iter`` (default 30) LPs. Near an optimum at which the
-active rows fix ``b`` (a vertex, as the bang-bang profiles here are), the tangent rows are
-Newton's linearisation of the active jerk rows and the iterates converge quadratically.
+where :math:`p^{(k)}_i > 0`; the lower side alike with :math:`j_{\min}`). That keeps the iterate
+feasible: at :math:`b^{(k)}_i \le \bar b_i` the row reads :math:`p^{(k)}_i \le j_{\max}\bar
+b_i^{-1/2}(\tfrac32 - \tfrac12 b^{(k)}_i/\bar b_i)`, whose right side is at least
+:math:`j_{\max}\bar b_i^{-1/2}`, which is :math:`\ge p^{(k)}_i` because :math:`\bar b_i \le
+(j_{\max}/p^{(k)}_i)^2` (trivially where :math:`p^{(k)}_i \le 0`); and the coefficients
+:math:`\bar b^{-3/2}` stay bounded (a vehicle at rest would otherwise give an infinite one).
+Each LP is re-solved warm from the last optimal basis (``banded_simplex``: only the tangent
+coefficients and the bounds change, written in place; the rows stay within three columns, so its
+banded factorisation applies; ``highspy``: the same model, ``changeCoeff``). It stops when an
+iteration improves the objective by less than ``rtol`` (relative; default 1e-9) or after
+``max_iter`` (default 30) LPs. Near an optimum at which the active rows fix ``b`` (a vertex, as
+the bang-bang profiles here are), the tangent rows are Newton's linearisation of the active jerk rows: on the built-ins LP 1 needs ~100-200 pivots from
+LP 0's basis, the later ones 0-4 (the basis stays, the vertex moves), and the objective's gap to
+Ipopt falls like 1e-3, 1e-6, 1e-10.
 
 Optional trust region (``trust_region``, m^2/s^2, default ``inf``: none): :math:`|b_i - b^{(k)}_i|
 \le \Delta` at every free point. It is not needed for feasibility (the tangent rows hold
-globally) and, measured on the built-ins, only adds iterations; it is there for experiments.
+globally); it is there for experiments.
 
 The returned plan is exact-feasible up to the LP solver's row tolerance (1e-9 on :math:`p_i`,
-i.e. at most :math:`10^{-9}\sqrt{b_i}` m/s^3 on the jerk); each iterate is also checked on the
-exact rows (the same arithmetic as :mod:`evaluation.metrics`) and one that misses them by more
-than ``EXACT_TOL`` is not accepted: the sequence stops at the previous one.
+i.e. at most :math:`10^{-9}\sqrt{b_i}` m/s^3 on the jerk; at a vertex the rows hold to round-off,
+measured <= 1e-10 m/s^3); each iterate is also checked on the exact rows (the same arithmetic
+as :mod:`evaluation.metrics`) and one that misses them by more than ``EXACT_TOL`` is not
+accepted: the sequence stops at the previous one. Only LP 0, the filtered LP's own point, is
+taken unchecked: on grids with sub-millimetre segments the round-off of ``b`` alone makes the
+exact jerk of any solver's point (the LP's, Ipopt's) miss by 1e-8 to 1e-4 m/s^3, and the
+sequence then keeps the LP's.
 
-``extras``: ``iterations`` (LPs after the start), ``objectives`` (the start's and each accepted
-iterate's objective), ``lp_objective`` (the start's), ``improvement`` (relative, start to
-end), ``converged``, ``pivots`` (simplex iterations per LP), ``iterates_b`` (each accepted
-iterate's ``b``, the start first), ``init_time_s`` (the filtered LP, filters included).
+What it does not do: it is a local method. From the filtered LP it ends at Ipopt's objective
+(started from the same LP) to ~3e-10 on the built-ins, but on 4 of 277 random feasible problems
+(``tests/test_slp.py``'s generator, seed 2026) at a different, worse KKT point, 0.014 % to 1.8 %
+above Ipopt's. Where LP 0 is infeasible (the filtered LP is more conservative than eq. 5) there
+is no start: the status is ``failed`` (not ``infeasible``, which only the braking envelope, the
+jerk filter's verdict, proves). With ``a_end="free"`` the last row binds nothing and
+``a_{N-1}`` is chosen afterwards, as in the filtered LP (no jerk over the last segment where the
+last point's acceleration limits allow it).
+
+``extras``: ``iterations`` (LPs after LP 0), ``objectives`` (LP 0's and each accepted iterate's
+objective, on this formulation's weights), ``lp_objective`` (LP 0's), ``improvement``
+(relative, LP 0 to the end), ``converged``, ``pivots`` (simplex iterations per LP, LP 0 first),
+``iterates_b`` (each accepted iterate's ``b``, LP 0's first), and the filters' times.
 """
 
 from __future__ import annotations
