@@ -58,9 +58,9 @@ coefficients and the bounds change, written in place; the rows stay within three
 banded factorisation applies; ``highspy``: the same model, ``changeCoeff``). It stops when an
 iteration improves the objective by less than ``rtol`` (relative; default 1e-9) or after
 ``max_iter`` (default 30) LPs. Near an optimum at which the active rows fix ``b`` (a vertex, as
-the bang-bang profiles here are), the tangent rows are Newton's linearisation of the active jerk rows: on the built-ins LP 1 needs ~100-200 pivots from
-LP 0's basis, the later ones 0-4 (the basis stays, the vertex moves), and the objective's gap to
-Ipopt falls like 1e-3, 1e-6, 1e-10.
+the bang-bang profiles here are), the tangent rows are Newton's linearisation of the active
+jerk rows: on the built-ins LP 1 needs ~20-200 pivots from LP 0's basis, the later ones 0-4 (the
+basis stays, the vertex moves), and the objective's gap to Ipopt falls like 1e-3, 1e-6, 1e-10.
 
 Optional trust region (``trust_region``, m^2/s^2, default ``inf``: none): :math:`|b_i - b^{(k)}_i|
 \le \Delta` at every free point. It is not needed for feasibility (the tangent rows hold
