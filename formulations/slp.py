@@ -64,7 +64,8 @@ basis stays, the vertex moves), and the objective's gap to Ipopt falls like 1e-3
 
 Optional trust region (``trust_region``, m^2/s^2, default ``inf``: none): :math:`|b_i - b^{(k)}_i|
 \le \Delta` at every free point. It is not needed for feasibility (the tangent rows hold
-globally); it is there for experiments.
+globally) and, measured on ``normal``, ``stop`` and ``wait``, it does not help: the same optimum,
+about the same pivots with a radius of 1-5, and 7-20 LPs instead of 4-7 with 0.2.
 
 The returned plan is exact-feasible up to the LP solver's row tolerance (1e-9 on :math:`p_i`,
 i.e. at most :math:`10^{-9}\sqrt{b_i}` m/s^3 on the jerk; at a vertex the rows hold to round-off,
