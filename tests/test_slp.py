@@ -153,3 +153,36 @@ def test_max_iter_zero_is_the_filtered_lp_and_a_trust_region_keeps_feasibility()
     bs = rt.extras["iterates_b"]
     assert max(np.max(np.abs(y - x)) for x, y in zip(bs, bs[1:])) <= 0.5 + 1e-12
     assert rt.objective <= lp.objective
+
+
+@pytest.mark.parametrize("name", ["normal", "stop", "onroad_cutin"])
+def test_tangent_rows_imply_the_exact_rows_for_every_speed(name):
+    """The inner approximation itself: for any b in [0, ub] the largest (smallest) pseudo-jerk the
+    upper (lower) tangent row allows times sqrt(b) stays within j_max (j_min), at expansion points
+    from the start, from a vehicle at rest (b = 0: the raised floor) and random ones; and the iterate
+    the rows were made at satisfies them (so the next LP is feasible and the objective monotone)."""
+    from formulations.base import state_bounds
+    from formulations.slp import Linearisation
+
+    p = load_scenario(name)
+    r = solve(p, "slp")
+    lb_b, ub_b, lb_a, ub_a = state_bounds(p, r.v_ceiling)
+    lin = Linearisation(p, lb_b, ub_b, lb_a, ub_a, "zero", 0.01)
+    rng = np.random.default_rng(3)
+    at_rest = r.extras["iterates_b"][0].copy()
+    at_rest[1:-1] *= rng.random(p.n - 2) < 0.7  # some interior points at rest
+    for it in (r.extras["iterates_b"][0], r.b, at_rest):
+        c_up, lo_up, hi_up, c_lo, lo_lo, hi_lo = lin.rows(it)
+        free = lb_b[:-1] != ub_b[:-1]
+        for _ in range(50):
+            b = rng.random(p.n - 1) * ub_b[:-1]
+            b[rng.random(p.n - 1) < 0.1] = 0.0
+            v = np.sqrt(b)
+            # relative 1e-12: the product of a rounded coefficient and b
+            assert np.all(((hi_up - c_up * b) * v)[free] <= p.j_max[:-1][free] * (1 + 1e-12))
+            assert np.all(((lo_lo - c_lo * b) * v)[free] >= p.j_min[:-1][free] * (1 + 1e-12))
+        pj = np.diff(np.concatenate([np.diff(it) / (2 * p.ds), [0.0]])) / p.ds
+        row_up, row_lo = pj + c_up * it[:-1], pj + c_lo * it[:-1]
+        tol = 1e-9 * (1 + np.abs(hi_up))
+        if it is not at_rest:  # at_rest is no iterate: its jerk is not within the limits
+            assert np.all(row_up <= hi_up + tol) and np.all(row_lo >= lo_lo - 1e-9 * (1 + np.abs(lo_lo)))
