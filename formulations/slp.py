@@ -57,7 +57,7 @@ Each LP is re-solved warm from the last optimal basis (``banded_simplex``: only 
 coefficients and the bounds change, written in place; the rows stay within three columns, so its
 banded factorisation applies; ``highspy``: the same model, ``changeCoeff``). It stops when an
 iteration improves the objective by less than ``rtol`` (relative; default 1e-9) or after
-``max_iter`` (default 30) LPs. Near an optimum at which the active rows fix ``b`` (a vertex, as
+``max_lps`` (default 30) LPs. Near an optimum at which the active rows fix ``b`` (a vertex, as
 the bang-bang profiles here are), the tangent rows are Newton's linearisation of the active
 jerk rows: on the built-ins LP 1 needs ~20-200 pivots from LP 0's basis, the later ones 0-4 (the
 basis stays, the vertex moves), and the objective's gap to Ipopt falls like 1e-3, 1e-6, 1e-10.
@@ -253,7 +253,11 @@ class SequentialLP(Formulation):
     description = "exact NLP (eq. 5) by sequential conservative LPs: tangent rows of 1/sqrt(b), from the filtered LP"
     klass = "lp"
     solvers = ("banded_simplex", "highspy")
-    defaults = {"objective": "sum_b", "max_iter": 30, "rtol": 1e-9, "b_floor": 0.01, "trust_region": math.inf}
+    defaults = {"objective": "sum_b", "max_lps": 30, "rtol": 1e-9, "b_floor": 0.01, "trust_region": math.inf}
+
+    def profile_objective(self, result: Result, options: Mapping[str, Any]) -> float:
+        """:math:`-\\sum_i w_i b_i` of the profile, as the NLP's (reference: the obstacle-filtered ceiling)."""
+        return float(-objective_weights(result.problem, options["objective"], result.v_obstacle) @ result.b)
 
     def _compile(self, n: int, spec: SolverSpec, solver_options: Mapping[str, Any], a_end: str):
         G = SymbolicGrid(n)
@@ -274,15 +278,15 @@ class SequentialLP(Formulation):
             if not ok or (not integer and math.isnan(x)) or x < low:
                 raise ProblemError(key, f"must be {'an integer' if integer else 'a number'} >= {low:g}, got {x!r}")
             return x
-        max_iter = number("max_iter", 0, integer=True)
+        max_lps = number("max_lps", 0, integer=True)
         rtol, b_floor, tr = number("rtol", 0.0), number("b_floor", 1e-12), number("trust_region", 0.0)
         if not math.isfinite(b_floor) or not math.isfinite(rtol):
             raise ProblemError("b_floor" if not math.isfinite(b_floor) else "rtol", "must be finite")
-        return int(max_iter), float(rtol), float(b_floor), float(tr)
+        return int(max_lps), float(rtol), float(b_floor), float(tr)
 
     def _solve(self, problem: Problem, spec: SolverSpec, solver_options: Mapping[str, Any] | None,
                options: dict[str, Any], obstacle: ObstacleFilterResult) -> Result:
-        max_iter, rtol, b_floor, trust = self._options(options)
+        max_lps, rtol, b_floor, trust = self._options(options)
         n, a_end = problem.n, options["a_end"]
         v_hat = np.asarray(obstacle.v_limit, dtype=float)
         obstacle, jerk, extras = prefilter(problem, obstacle)
@@ -324,7 +328,7 @@ class SequentialLP(Formulation):
         iterates = [b.copy()]
         converged, message = False, ""
         lin = Linearisation(problem, lb_b, ub_b, lb_a, ub_a, a_end, b_floor)
-        for _ in range(max_iter):
+        for _ in range(max_lps):
             c_up, lo_up, hi_up, c_lo, lo_lo, hi_lo = lin.rows(b)
             lbg = np.concatenate([lb_a[:-1], lo_up, lo_lo])
             ubg = np.concatenate([ub_a[:-1], hi_up, hi_lo])
@@ -362,7 +366,7 @@ class SequentialLP(Formulation):
         extras.update(iterations=n_lp, objectives=objectives, lp_objective=first, converged=converged,
                       improvement=(first - objectives[-1]) / max(1.0, abs(first)), pivots=pivots,
                       iterates_b=iterates)
-        text = (f"{'converged' if converged else 'stopped at max_iter'} after {n_lp} LPs beyond the filtered LP, "
+        text = (f"{'converged' if converged else 'stopped at max_lps'} after {n_lp} LPs beyond the filtered LP, "
                 f"objective {first:.6g} -> {objectives[-1]:.6g}")
         if message:
             text += f"; {message}"

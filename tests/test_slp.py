@@ -136,18 +136,18 @@ def test_highspy_gives_the_same_optimum():
 
 def test_options_are_validated():
     p = load_scenario("normal")
-    for key, bad in (("max_iter", -1), ("max_iter", 1.5), ("rtol", float("nan")), ("b_floor", 0.0),
+    for key, bad in (("max_lps", -1), ("max_lps", 1.5), ("rtol", float("nan")), ("b_floor", 0.0),
                      ("trust_region", -1.0)):
         with pytest.raises(ProblemError, match=key):
             solve(p, "slp", **{key: bad})
 
 
-def test_max_iter_zero_is_the_filtered_lp_and_a_trust_region_keeps_feasibility():
+def test_max_lps_zero_is_the_filtered_lp_and_a_trust_region_keeps_feasibility():
     p = load_scenario("stop")
     lp = solve(p, "lp")
-    r0 = solve(p, "slp", max_iter=0)
+    r0 = solve(p, "slp", max_lps=0)
     assert r0.solved and r0.objective == pytest.approx(lp.objective, rel=1e-9)
-    rt = solve(p, "slp", trust_region=0.5, max_iter=60)
+    rt = solve(p, "slp", trust_region=0.5, max_lps=60)
     assert rt.solved and _iterates_feasible(p, rt) <= EXACT
     # each step moves b by at most the radius (m^2/s^2)
     bs = rt.extras["iterates_b"]
