@@ -51,6 +51,8 @@ from .banded_ipm import BandedIPMProgram
 from .banded_simplex import BandedSimplexProgram
 from .conic import ConicProgram
 from .highs_direct import HighsDirectProgram
+from .proxsuite_direct import ProxsuiteProgram
+from .stagewise import STAGEWISE_PLUGINS, StagewiseProgram
 from .result import INFEASIBLE, Result, make_result
 from .solvers import SolverSpec
 from .status import conic_status
@@ -130,7 +132,8 @@ def accel_of_b(problem: Problem, b: np.ndarray, a_end: str = "zero") -> np.ndarr
 
 # the LP's own adapters (by plugin name; the rest go through CasADi's conic interface), and
 # those that keep a basis between solves for ``warm_start``
-_PROGRAMS = {"highspy": HighsDirectProgram, "banded_ipm": BandedIPMProgram, "banded_simplex": BandedSimplexProgram}
+_PROGRAMS = {"highspy": HighsDirectProgram, "banded_ipm": BandedIPMProgram, "banded_simplex": BandedSimplexProgram,
+             "proxsuite": ProxsuiteProgram}
 _WARM = (HighsDirectProgram, BandedSimplexProgram)
 
 
@@ -139,10 +142,12 @@ class FilteredLP(Formulation):
     name = "lp"
     description = "filtered LP (paper eq. 16): obstacle filter + jerk filter + linearised jerk"
     klass = "lp"
-    solvers = ("banded_simplex", "highspy", "banded_ipm", "highs", "piqp", "clp", "qpoases")
+    solvers = ("banded_simplex", "highspy", "banded_ipm", "highs", "piqp", "clp", "qpoases", "hpipm", "fatrop", "proxqp")
     defaults = {"objective": "sum_b", "warm_start": False}
 
     def _compile(self, n: int, spec: SolverSpec, solver_options: Mapping[str, Any], a_end: str):
+        if spec.plugin in STAGEWISE_PLUGINS:  # the same LP in the OCP form HPIPM and FATROP read
+            return StagewiseProgram(n, spec, "lp", solver_options)
         G = SymbolicGrid(n)
         a = G.accel_of_b()  # the dynamics solved for a: b is the only unknown
         p = ca.vertcat(G.ds, G.w)

@@ -30,6 +30,8 @@ from problems.errors import ProblemError
 from .banded_ipm import BandedIPMProgram
 from .base import Formulation, braking_check, clip_to_bounds, objective_weights, register, state_bounds
 from .conic import ConicProgram
+from .proxsuite_direct import ProxsuiteProgram
+from .stagewise import STAGEWISE_PLUGINS, StagewiseProgram
 from .lp import accel_of_b
 from .result import INFEASIBLE, Result, make_result
 from .solvers import SolverSpec
@@ -52,7 +54,7 @@ class PseudoJerkQP(Formulation):
     name = "qp"
     description = "pseudo-jerk QP (paper eq. 9): smoothness penalty on da/ds, no jerk constraint"
     klass = "qp"
-    solvers = ("piqp", "banded_ipm", "highs", "qpoases", "osqp")
+    solvers = ("piqp", "banded_ipm", "highs", "qpoases", "osqp", "hpipm", "fatrop", "proxqp")
     defaults = {"objective": "sum_b", "w_smooth": 500.0}
 
     def _compile(self, n: int, spec: SolverSpec, solver_options: Mapping[str, Any], a_end: str):
@@ -67,6 +69,10 @@ class PseudoJerkQP(Formulation):
             if a_end == "free":
                 a = ca.vertcat(a[:-1], a[-2])
             return BandedIPMProgram(G.b, p, ca.substitute(f, G.a, a), a[:-1], spec, "qp", solver_options)
+        if spec.plugin in STAGEWISE_PLUGINS:  # the same QP in the OCP form HPIPM and FATROP read
+            return StagewiseProgram(n, spec, "qp", solver_options)
+        if spec.plugin == "proxsuite":
+            return ProxsuiteProgram(ca.vertcat(G.b, G.a), p, f, G.dynamics(), spec, "qp", solver_options)
         return ConicProgram(ca.vertcat(G.b, G.a), p, f, G.dynamics(), spec, "qp", solver_options)
 
     def _solve(self, problem: Problem, spec: SolverSpec, solver_options: Mapping[str, Any] | None,

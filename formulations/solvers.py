@@ -168,6 +168,28 @@ SOLVERS: dict[str, SolverSpec] = {
                       "polish": True}, "warm_start_primal": True},
             note="OSQP first-order ADMM (QP only: it does not converge on the LP)",
         ),
+        # solver peers (issue 14): structure-exploiting OCP solvers and ProxQP, on the LP and the QP
+        SolverSpec(
+            "hpipm", "hpipm", "conic", frozenset({"lp", "qp"}),
+            # HPIPM's own defaults stop at residuals 1e-6 (LP objective 3e-8 off); at 1e-8 the LP
+            # is within 1e-9 of HiGHS in 34 iterations; 1e-10 is not reached in 200
+            {"hpipm": {"mode": "robust", "iter_max": 200, "res_g_max": 1e-8, "res_b_max": 1e-8,
+                       "res_d_max": 1e-8, "res_m_max": 1e-8}},
+            note="HPIPM Riccati-based interior point on the stage-wise form (formulations/stagewise.py), "
+                 "bundled with CasADi",
+        ),
+        SolverSpec(
+            "fatrop", "fatrop", "nlpsol", frozenset({"lp", "qp"}),
+            {"print_time": False, "fatrop": {"print_level": 0, "tol": 1e-10}},
+            noisy=True,  # prints its structure detection and banner on stdout
+            note="FATROP structure-exploiting interior point (an NLP solver) on the stage-wise form, "
+                 "bundled with CasADi",
+        ),
+        SolverSpec(
+            "proxqp", "proxsuite", "python", frozenset({"lp", "qp"}),
+            {"eps_abs": 1e-9, "eps_rel": 0.0, "eps_primal_inf": 1e-12, "eps_dual_inf": 1e-12, "max_iter": 10000},
+            note="ProxQP proximal augmented Lagrangian, sparse backend (pip proxsuite; extra 'peers')",
+        ),
         SolverSpec(
             "ipopt", "ipopt", "nlpsol", frozenset({"nlp"}),
             {**_QUIET_IPOPT, "ipopt": {**_QUIET_IPOPT["ipopt"], "tol": 1e-10, "constr_viol_tol": 1e-10,

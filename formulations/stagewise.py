@@ -1,0 +1,158 @@
+r"""The LP and the QP posed stage by stage, for the optimal-control QP solvers HPIPM and FATROP.
+
+HPIPM (CasADi's ``conic`` plugin) and FATROP (CasADi's ``nlpsol`` plugin: its ``conic`` twin
+fails here in its restoration phase, an assertion in CasADi 3.8's interface) exploit the structure of an
+optimal control problem: unknowns ordered ``[x_0, u_0, x_1, u_1, ..., x_{K}]`` and rows ordered
+``[gap_0, gap_1, ...]`` with ``gap_k = A_k x_k + B_k u_k - x_{k+1}``. Their Riccati recursion
+then costs O(K) per iteration. Handed the LP's ``[b]`` or the QP's ``[b; a]`` form (unknowns
+stacked, not interleaved), HPIPM refuses it at construction and FATROP's structure detection
+fails, so they get this form instead, which has the same feasible set and objective:
+
+.. math::
+
+    x_k = (b_k, a_k),\quad u_k = \frac{a_{k+1} - a_k}{\Delta s_k}\ \text{(the pseudo-jerk)},\quad
+    b_{k+1} = b_k + 2 \Delta s_k a_k,\quad a_{k+1} = a_k + \Delta s_k u_k,
+
+``k = 0 .. N-2`` (``K = N - 1`` stages, ``nx = 2``, ``nu = 1``, no other rows: every limit is a
+bound). The objective is ``-sum w_i b_i`` (LP) plus ``w_smooth sum ds_k u_k^2`` (the QP's
+``w_smooth sum (a_{k+1}-a_k)^2 / ds_k``).
+
+:class:`StagewiseProgram` takes the bounds in the layout of the formulation that calls it
+(the LP: ``x = b`` with rows ``[a_0 .. a_{N-2}, pseudo-jerk_0 .. pseudo-jerk_{N-2}]``, ``a_{N-1} = 0``;
+the QP: ``x = [b, a]`` with the dynamics rows) and returns ``x`` in that layout, so that the
+LP and the QP use it as they use :class:`~formulations.conic.ConicProgram`.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any, Mapping
+
+import casadi as ca
+import numpy as np
+
+from .conic import ConicOutput, _first_line, _iterations
+from .solvers import SolverSpec, quiet_output
+
+#: CasADi plugins that need the stage-wise form
+STAGEWISE_PLUGINS = ("hpipm", "fatrop")
+
+
+class StagewiseProgram:
+    """The LP (``klass="lp"``) or the QP (``"qp"``) on ``n`` points as a ``K = n - 1`` stage OCP.
+
+    Parameters
+    ----------
+    n : int
+        Grid points.
+    spec : SolverSpec
+        A solver in :data:`STAGEWISE_PLUGINS`.
+    klass : {"lp", "qp"}
+    options : mapping, optional
+        Extra CasADi options for the solver.
+
+    Notes
+    -----
+    Unknowns ``z`` (length ``3n - 1``): ``z[3k] = b_k``, ``z[3k+1] = a_k``, ``z[3k+2] = u_k``
+    (``k < n - 1``). The parameters are the formulation's own (``[ds, w]`` for the LP,
+    ``[ds, w, w_smooth]`` for the QP). A ``conic`` plugin (HPIPM) gets the matrices, evaluated
+    once per parameter vector; an ``nlpsol`` plugin (FATROP) the expressions, with ``p`` as its
+    parameter and its structure detected from them (``structure_detection="auto"``).
+    """
+
+    def __init__(self, n: int, spec: SolverSpec, klass: str, options: Mapping[str, Any] | None = None):
+        if klass not in ("lp", "qp"):
+            raise ValueError("StagewiseProgram poses the LP or the QP")
+        t0 = time.perf_counter()
+        self.n, self.spec, self.klass = n, spec, klass
+        K = n - 1
+        z = ca.SX.sym("z", 3 * n - 1)
+        b, a, u = z[0::3], z[1::3], z[2::3]
+        ds, w = ca.SX.sym("ds", K), ca.SX.sym("w", n)
+        p = [ds, w]
+        f = -ca.dot(w, b)
+        if klass == "qp":
+            ws = ca.SX.sym("w_smooth")
+            p.append(ws)
+            f += ws * ca.sum1(ds * u**2)
+        # gap_k = A_k x_k + B_k u_k - x_{k+1}, stage after stage (the order HPIPM/FATROP read);
+        # FATROP's structure detection wants the opposite sign (+x_{k+1}: it raises otherwise)
+        self.nlp = spec.interface == "nlpsol"
+        sign = -1.0 if self.nlp else 1.0
+        gaps = [sign * ca.vertcat(b[k] + 2 * ds[k] * a[k] - b[k + 1], a[k] + ds[k] * u[k] - a[k + 1])
+                for k in range(K)]
+        g = ca.vertcat(*gaps)
+        p = ca.vertcat(*p)
+        opts = spec.build_options(klass, options)
+        if self.nlp:  # every row is a gap (an equality): FATROP needs to know which rows are
+            opts.setdefault("equality", [True] * (2 * K))
+            opts.setdefault("structure_detection", "auto")
+            with quiet_output(spec.noisy):
+                self.solver = ca.nlpsol("solver", spec.plugin, {"x": z, "p": p, "f": f, "g": g}, opts)
+        else:
+            zero = ca.DM.zeros(z.shape)
+            H, grad = ca.hessian(f, z)
+            h = ca.substitute(grad, z, zero)
+            A = ca.jacobian(g, z)
+            self.data = ca.Function("stagewise_data", [p], [H, h, A])
+            # HPIPM's stage dimensions (nu and ng of length K + 1: the last stage has no control)
+            for key, val in {"N": K, "nx": [2] * n, "nu": [1] * K + [0], "ng": [0] * n}.items():
+                opts.setdefault(key, val)
+            with quiet_output(spec.noisy):
+                self.solver = ca.conic("solver", spec.plugin, {"h": H.sparsity(), "a": A.sparsity()}, opts)
+        self.n_g = 2 * K
+        self._last_p: np.ndarray | None = None
+        self._last_data: tuple | None = None
+        self.build_time = time.perf_counter() - t0
+
+    # ------------------------------------------------------------------ layouts
+    def _bounds(self, lbg, ubg, lbx, ubx):
+        """The formulation's bounds -> bounds on ``z``."""
+        n = self.n
+        lbz, ubz = np.full(3 * n - 1, -np.inf), np.full(3 * n - 1, np.inf)
+        if self.klass == "lp":  # x = b; rows: a_0..a_{N-2}, then the pseudo-jerk rows
+            lbz[0::3], ubz[0::3] = lbx, ubx
+            lbz[1:3 * n - 3:3], ubz[1:3 * n - 3:3] = lbg[:n - 1], ubg[:n - 1]
+            lbz[3 * n - 2] = ubz[3 * n - 2] = 0.0  # a_{N-1} = 0, as accel_of_b's last row
+            lbz[2::3], ubz[2::3] = lbg[n - 1:], ubg[n - 1:]
+        else:  # x = [b, a]; the rows are the dynamics (equalities, in the gaps here)
+            lbz[0::3], ubz[0::3] = lbx[:n], ubx[:n]
+            lbz[1::3], ubz[1::3] = lbx[n:], ubx[n:]
+        return lbz, ubz
+
+    def _x_of_z(self, z: np.ndarray) -> np.ndarray:
+        return z[0::3] if self.klass == "lp" else np.concatenate([z[0::3], z[1::3]])
+
+    def solve(self, p: np.ndarray, lbg: np.ndarray, ubg: np.ndarray, lbx: np.ndarray, ubx: np.ndarray,
+              x0: np.ndarray | None = None) -> ConicOutput:
+        """Solve with the formulation's parameters and bounds (its own layout); never raises on
+        solver failure. The multipliers are of the stage-wise form (not mapped back)."""
+        t0 = time.perf_counter()
+        lbz, ubz = self._bounds(np.asarray(lbg, float), np.asarray(ubg, float), np.asarray(lbx, float),
+                                np.asarray(ubx, float))
+        zeros = np.zeros(self.n_g)
+        if self.nlp:
+            args = dict(p=p, lbg=zeros, ubg=zeros, lbx=lbz, ubx=ubz)
+        else:
+            if self._last_p is None or not np.array_equal(p, self._last_p):
+                self._last_data = self.data(p)
+                self._last_p = np.array(p, dtype=float)
+            H, h, A = self._last_data
+            args = dict(h=H, g=h, a=A, lba=zeros, uba=zeros, lbx=lbz, ubx=ubz)
+        try:
+            with quiet_output(self.spec.noisy):
+                out = self.solver(**args)
+            stats = self.solver.stats()
+            success = bool(stats.get("success", False))
+            status = str(stats.get("return_status", "unknown"))
+        except RuntimeError as exc:
+            out, success, status, stats = None, False, f"solver error: {_first_line(exc)}", {}
+        elapsed = time.perf_counter() - t0
+        if out is None:
+            nan = np.full(self.n if self.klass == "lp" else 2 * self.n, np.nan)
+            return ConicOutput(nan, float("nan"), False, status, None, elapsed, nan, np.full(self.n_g, np.nan))
+        z = np.asarray(out["x"]).ravel()
+        return ConicOutput(x=self._x_of_z(z), objective=float(out["f" if self.nlp else "cost"]), success=success,
+                           return_status=status, iterations=_iterations(stats), solve_time=elapsed,
+                           lam_x=np.asarray(out["lam_x"]).ravel(),
+                           lam_a=np.asarray(out["lam_g" if self.nlp else "lam_a"]).ravel())
