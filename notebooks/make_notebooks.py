@@ -85,6 +85,15 @@ NB01 = [
              'display(Markdown(markdown(rows, TIMING_COLUMNS)))\n'
              'info = machine_info()\n'
              'print({k: info[k] for k in ("platform", "cpu_count", "python", "numpy", "casadi")})'),
+    ("md", "## What the paper claims, and what we measured\n\nOne row per claim: the paper's number, jerkplan's on "
+           "the same scenarios and grid, the command that measures it again, and a verdict. The cell below computes "
+           "every number now, with `figures/table_claims.py`'s own function in its quick mode (speed medians of 3 "
+           "runs, the closed loop at 5 Hz over a 30 m horizon); `make figures` writes the full table to "
+           "`figures/table_claims.md` (10 Hz over the whole scenario), which the README summarises. Timings on a "
+           "loaded machine can reorder LP and QP in a 3-run median: the verdict then says so."),
+    ("code", 'from figures.table_claims import claims, table_markdown\n'
+             'claim_rows = claims(quick=True)\n'
+             'display(Markdown(table_markdown(claim_rows)))'),
 ]
 
 NB02 = [
