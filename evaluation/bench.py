@@ -296,6 +296,16 @@ def run(quick: bool = False, out: str | Path = "bench", runs: int | None = None,
     breakdown: list[dict[str, Any]] = []
     tasks.append(("where the time goes", lambda: breakdown.extend(time_breakdown(runs))))
 
+    # the oracles' travel times on the same problems (each formulation's excess is in the report)
+    oracle_rows: list[dict[str, Any]] = []
+    excess_rows: list[dict[str, Any]] = []
+
+    def oracle_task():
+        o, e = oracle_table(oracle_problems(names, quick))
+        oracle_rows.extend(o)
+        excess_rows.extend(e)
+    tasks.append(("oracles", oracle_task))
+
     # receding horizon: re-solve after a small change, cold and warm
     rh_names = ["normal"] if quick else [n_ for n_ in names if n_ != "paper"]
     for name in rh_names:
@@ -356,8 +366,80 @@ def run(quick: bool = False, out: str | Path = "bench", runs: int | None = None,
     csv_path = write_csv(rows, out / "results.csv", COLUMNS)
     fig_path = Path(figure) if figure else (out / "bench_scaling.png" if quick else Path("figures/bench_scaling.png"))
     exponents = _scaling_figure(rows, fig_path)
-    md_path = _write_report(rows, out / "report.md", exponents, has, quick, runs, breakdown)
+    md_path = _write_report(rows, out / "report.md", exponents, has, quick, runs, breakdown, oracle_rows, excess_rows)
     return [csv_path, md_path, fig_path]
+
+
+def oracle_problems(names: Sequence[str], quick: bool = False) -> dict[str, Any]:
+    """The oracles' problems: the benchmark's built-ins (speed zones: TOPP-RA and COPP only), two
+    straight 30 m roads with constant limits where Ruckig applies too (free end, stop at the
+    end) and, in the full run, the straight on-road scenarios (a static obstacle, a cut-in)."""
+    from problems.problem import Problem
+    from problems.scenario import load_scenario
+
+    out = {name: load_scenario(name) for name in names}
+    for end in (None, 0.0):
+        label = "straight_30m_" + ("free" if end is None else "stop")
+        out[label] = Problem.uniform(0.1, 301, v_max=3.0, a_min=-1.0, a_max=1.0, j_min=-0.8, j_max=0.8, v0=0.5,
+                                     v_terminal=end, name=label)
+    if not quick:
+        out.update({name: load_scenario(name) for name in ("onroad_stop", "onroad_cutin")})
+    return out
+
+
+def oracle_table(problems: dict[str, Any]) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+    """Every oracle (:mod:`evaluation.oracles`) on each problem, and each formulation's excess.
+
+    Returns ``(oracle_rows, excess_rows)``: one row per problem x oracle (status, travel time,
+    solve time, what it relaxed or why it was skipped), and one per problem x formulation (its
+    default solver's plan, one untimed solve) with ``(T - T_oracle) / T_oracle`` per oracle
+    (none for Ruckig on a plan that is not jerk-limited: the QP's)."""
+    from formulations import FORMULATIONS, solve
+
+    from . import oracles as O
+
+    oracle_rows, excess_rows = [], []
+    for name, problem in problems.items():
+        ors = O.oracles(problem)
+        for oname, o in ors.items():
+            oracle_rows.append({"scenario": name, "oracle": oname, "status": o.status,
+                                "kind": "bound" if o.lower_bound else "peer", "travel_time_s": _f(o.travel_time_s),
+                                "solve_ms": o.solve_time_s * 1e3, "note": o.reason})
+        for fname in FORMULATIONS:
+            r = solve(problem, fname)
+            T = r.metrics.travel_time_s if r.solved else math.nan
+            jerk_ok = r.solved and r.metrics.max_jerk_violation <= 1e-6
+            row = {"scenario": name, "formulation": fname, "status": r.status, "travel_time_s": _f(T),
+                   "max_jerk_violation": _f(r.metrics.max_jerk_violation)}
+            for oname, o in ors.items():
+                e = O.excess(T, o) if (oname != "ruckig" or jerk_ok) else math.nan
+                row[f"vs {oname}"] = _f(e)
+            excess_rows.append(row)
+    return oracle_rows, excess_rows
+
+
+#: solvers timed against banded_ipm in the report's "solver peers" section
+PEER_SOLVERS = ("hpipm", "fatrop", "proxqp", "piqp", "highs", "osqp")
+
+
+def _peer_rows(rows) -> list[dict[str, Any]]:
+    """banded_ipm against the peers, LP and QP, N = 300, same run: medians, ratio, objective."""
+    out = []
+    for r in rows:
+        if r["n"] != 300 or r["mode"] != "cold" or r["formulation"] not in ("lp", "qp") \
+                or r["solver"] not in PEER_SOLVERS or "re-plan" in (r["note"] or "") \
+                or r["scenario"].startswith("scaling_"):
+            continue
+        ref = _find(rows, scenario=r["scenario"], n=300, formulation=r["formulation"], solver="banded_ipm", mode="cold")
+        if ref is None or ref["status"] != "solved" or ref["median_ms"] is None:
+            continue
+        ok = r["status"] == "solved" and r["median_ms"] is not None
+        out.append({"scenario": r["scenario"], "formulation": r["formulation"], "peer": r["solver"],
+                    "status": r["status"], "peer_ms": r["median_ms"] if ok else None,
+                    "banded_ipm_ms": ref["median_ms"],
+                    "peer / banded_ipm": r["median_ms"] / ref["median_ms"] if ok else None,
+                    "objective rel. diff": _rel(r["objective"], ref["objective"]) if ok else None})
+    return out
 
 
 def time_breakdown(runs: int = 30, scenario: str = "normal") -> list[dict[str, Any]]:
@@ -616,7 +698,8 @@ def _targets(rows, exponents) -> list[dict[str, Any]]:
 
 
 def _write_report(rows, path: Path, exponents, has, quick: bool, runs: int,
-                  breakdown: Sequence[dict[str, Any]] = ()) -> Path:
+                  breakdown: Sequence[dict[str, Any]] = (), oracle_rows: Sequence[dict[str, Any]] = (),
+                  excess_rows: Sequence[dict[str, Any]] = ()) -> Path:
     from problems.files import atomic_write_text
 
     from .report import markdown_table
@@ -653,6 +736,25 @@ def _write_report(rows, path: Path, exponents, has, quick: bool, runs: int,
               markdown_table(ratio_rows, ["scenario", "formulation", "solver", "median_ms", "baseline", "baseline_ms",
                                           "speed-up", "objective rel. diff"]) if ratio_rows
               else f"No baseline measured (not installed, or failed): {BASELINES_HINT}.\n", ""]
+    peers = _peer_rows(rows)
+    lines += ["## Solver peers: banded_ipm against HPIPM, FATROP, ProxQP, PIQP, HiGHS, OSQP (N = 300, same run)", "",
+              "Medians of filters + solve; `peer / banded_ipm` > 1 means banded_ipm is faster. HPIPM and FATROP "
+              "solve the stage-wise form (`formulations/stagewise.py`), ProxQP and the rest the formulation's own.", "",
+              markdown_table(peers, ["scenario", "formulation", "peer", "status", "peer_ms", "banded_ipm_ms",
+                                     "peer / banded_ipm", "objective rel. diff"]) if peers
+              else "No peer measured (banded_ipm or the peers unavailable).\n", ""]
+    if oracle_rows:
+        lines += ["## Oracles (`evaluation/oracles.py`): time-optimal references, obstacles ignored", "",
+                  "Ruckig (jerk-limited, constant limits) and TOPP-RA (no jerk limits) are lower bounds on every "
+                  "plan's travel time (Ruckig on the jerk-limited ones); COPP's TOPP3-LP is a peer.", "",
+                  markdown_table(list(oracle_rows), ["scenario", "oracle", "kind", "status", "travel_time_s",
+                                                     "solve_ms", "note"]), "",
+                  "Each formulation's travel time (default solver, one untimed solve) over each oracle's, "
+                  "relative (empty: the plan rests for good, was not solved, or, for Ruckig, leaves the exact "
+                  "jerk limit: the QPs have no jerk row):", ""]
+        onames = list(dict.fromkeys(o["oracle"] for o in oracle_rows))
+        lines += [markdown_table(list(excess_rows), ["scenario", "formulation", "status", "travel_time_s",
+                                                     "max_jerk_violation", *[f"vs {o}" for o in onames]]), ""]
     cols = ["scenario", "formulation", "solver", "status", "median_ms", "min_ms", "max_ms", "runs", "build_ms",
             "call_ms", "objective", "travel_time_s", "max_jerk_violation", "note"]
     main = [r for r in rows if r["n"] == 300 and r["mode"] == "cold" and not r["scenario"].startswith("scaling")

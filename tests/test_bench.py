@@ -62,6 +62,25 @@ def test_solvers_agree(quick_rows):
             assert abs(o - ref) <= 1e-5 * max(1.0, abs(ref)), (key, objs)
 
 
+def test_report_has_the_peers_and_the_oracles(quick_rows):
+    """The peers are timed next to banded_ipm in the same run, and every formulation's plan on
+    normal is at least TOPP-RA's time (a lower bound on every plan, up to its round-off)."""
+    from evaluation import oracles as O
+
+    _, rows, report = quick_rows
+    assert "## Solver peers" in report and "## Oracles" in report
+    peers = {r["solver"] for r in rows if r["formulation"] in ("lp", "qp") and r["status"] == "solved"}
+    for name in ("hpipm", "fatrop", "proxqp"):
+        if name in peers:  # installed here: its ratio to banded_ipm is in the report
+            assert f"| normal | qp | {name} | solved |" in report
+    if O.available("toppra"):
+        T = O.toppra_oracle(load_scenario("normal")).travel_time_s
+        assert f"| normal | toppra | bound | solved | {T:.4g} |" in report
+        for r in rows:
+            if r["scenario"] == "normal" and r["status"] == "solved" and r["travel_time_s"] and r["n"] == "300":
+                assert float(r["travel_time_s"]) >= T * (1 - 1e-9), (r["formulation"], r["solver"])
+
+
 # ------------------------------------------------------------------ reference jerk filter
 # The plain Python loop kept in problems/jerk_filter.py is the readable specification of
 # the compiled passes: the reference they must match bit for bit.
