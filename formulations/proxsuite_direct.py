@@ -7,8 +7,8 @@ problem up anew (``init``, no initial guess), so that the same input gives the s
 the time is that of a cold solve, like the CasADi plugins'.
 
 ProxQP's infeasibility test (``eps_primal_inf``, default 1e-4) calls the feasible LP of
-``normal`` primal infeasible (at N = 300, after 75 iterations); at 1e-12 it solves it in ~110
-iterations. The adapter sets 1e-12: an infeasible problem then ends at the iteration limit
+``normal`` primal infeasible (at N = 300, after 75 iterations); at 1e-12 it solves the LPs of the
+built-ins in 140-270 iterations. The adapter sets 1e-12: an infeasible problem then ends at the iteration limit
 (``failed``) rather than being called infeasible, which a fallback solver then decides.
 """
 
