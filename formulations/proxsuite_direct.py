@@ -42,7 +42,8 @@ class ProxsuiteProgram:
         self.data = ca.Function("proxsuite_data", [p], [H, ca.substitute(grad, x, zero), A, ca.substitute(g, x, zero)])
         self.n_x, self.n_g = x.shape[0], g.shape[0]
         self.spec, self.klass = spec, klass
-        self.settings = {**dict(spec.options), **dict(options or {})}
+        mapped, self.limits = spec.native_options(klass, options)
+        self.settings = {**dict(spec.options), **mapped}
         self._last_p: np.ndarray | None = None
         self._mats: tuple | None = None
         self.build_time = time.perf_counter() - t0
@@ -89,6 +90,7 @@ class ProxsuiteProgram:
             out = ConicOutput(nan, float("nan"), False, f"solver error: {exc}".splitlines()[0], None, 0.0, nan,
                               np.full(self.n_g, np.nan))
         out.solve_time = time.perf_counter() - t0
+        out.limit_hit = self.limits.verdict(out.success, out.return_status, out.solve_time)
         return out
 
 

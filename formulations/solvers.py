@@ -103,6 +103,12 @@ def _limit_map(name: str, klass: str, limits: Limits) -> dict[str, Any]:
         return {"piqp": {"max_iter": k}} if k else {}
     if name == "osqp":  # CasADi's OSQP is built without its time_limit: checked after the call
         return {"osqp": {"max_iter": k}} if k else {}
+    if name == "hpipm":  # no time option: checked after the call
+        return {"hpipm": {"iter_max": k}} if k else {}
+    if name == "fatrop":  # no time option through CasADi: checked after the call
+        return {"fatrop": {"max_iter": k}} if k else {}
+    if name == "proxqp":  # ProxQP settings by name (formulations.proxsuite_direct); no time option
+        return {"max_iter": k} if k else {}
     if name in ("banded_ipm", "banded_simplex"):  # the C solvers' own cap and deadline
         return {**({"time_limit": t} if t else {}), **({"max_iter": k} if k else {})}
     raise AssertionError(f"no limit mapping for solver {name!r}")

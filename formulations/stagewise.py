@@ -31,8 +31,8 @@ from typing import Any, Mapping
 import casadi as ca
 import numpy as np
 
-from .conic import ConicOutput, _first_line, _iterations
-from .solvers import SolverSpec, quiet_output
+from .conic import ConicOutput, _iterations, first_line
+from .solvers import SolverSpec, quiet_output, split_limits
 
 #: CasADi plugins that need the stage-wise form
 STAGEWISE_PLUGINS = ("hpipm", "fatrop")
@@ -84,6 +84,7 @@ class StagewiseProgram:
         g = ca.vertcat(*gaps)
         p = ca.vertcat(*p)
         opts = spec.build_options(klass, options)
+        self.limits = split_limits(options)[1]  # time_limit: neither solver has one, judged after the call
         if self.nlp:  # every row is a gap (an equality): FATROP needs to know which rows are
             opts.setdefault("equality", [True] * (2 * K))
             opts.setdefault("structure_detection", "auto")
@@ -144,15 +145,29 @@ class StagewiseProgram:
                 out = self.solver(**args)
             stats = self.solver.stats()
             success = bool(stats.get("success", False))
-            status = str(stats.get("return_status", "unknown"))
+            status = _status_text(self.spec.name, stats)
         except RuntimeError as exc:
-            out, success, status, stats = None, False, f"solver error: {_first_line(exc)}", {}
+            out, success, status, stats = None, False, f"solver error: {first_line(exc)}", {}
         elapsed = time.perf_counter() - t0
+        hit = self.limits.verdict(success, status, elapsed)
         if out is None:
             nan = np.full(self.n if self.klass == "lp" else 2 * self.n, np.nan)
-            return ConicOutput(nan, float("nan"), False, status, None, elapsed, nan, np.full(self.n_g, np.nan))
+            return ConicOutput(nan, float("nan"), False, status, None, elapsed, nan, np.full(self.n_g, np.nan), hit)
         z = np.asarray(out["x"]).ravel()
         return ConicOutput(x=self._x_of_z(z), objective=float(out["f" if self.nlp else "cost"]), success=success,
                            return_status=status, iterations=_iterations(stats), solve_time=elapsed,
                            lam_x=np.asarray(out["lam_x"]).ravel(),
-                           lam_a=np.asarray(out["lam_g" if self.nlp else "lam_a"]).ravel())
+                           lam_a=np.asarray(out["lam_g" if self.nlp else "lam_a"]).ravel(), limit_hit=hit)
+
+
+#: HPIPM's return codes (hpipm_common.h) and FATROP's return flags, as words: CasADi gives numbers.
+_CODES = {"hpipm": {0: "success", 1: "maximum number of iterations reached", 2: "minimum step length reached",
+                    3: "NaN in the solution", 4: "inconsistent equality constraints"},
+          "fatrop": {0: "success", 1: "maximum number of iterations reached"}}
+
+
+def _status_text(name: str, stats: Mapping[str, Any]) -> str:
+    """The solver's return status in words (``"<code>: <meaning>"`` where the code is known)."""
+    code = (stats.get("fatrop") or {}).get("return_flag") if name == "fatrop" else stats.get("return_status")
+    words = _CODES.get(name, {}).get(code) if isinstance(code, int) else None
+    return f"{code}: {words}" if words else str(code if code is not None else "unknown")
