@@ -197,6 +197,11 @@ NATIVE_SOLVERS = ("banded_simplex", "banded_ipm")
 
 
 # ----------------------------------------------------------------------------- the run
+#: Configurations the quick run leaves out, with why (measured on ``normal``, N = 300, this machine).
+SLOW_IN_QUICK = {("autoware_qp", "qpoases"): "one solve takes ~130 s (4226 working-set changes of the sparse "
+                                             "qpOASES on Autoware's QP; it cannot be interrupted)"}
+
+
 def run(quick: bool = False, out: str | Path = "bench", runs: int | None = None, figure: str | Path | None = None,
         progress: bool = True, sizes: Sequence[int] | None = None) -> list[Path]:
     """Run the benchmark; returns the written paths."""
@@ -247,6 +252,10 @@ def run(quick: bool = False, out: str | Path = "bench", runs: int | None = None,
                 def t(problem=problem, name=name, n=n, fname=fname, sname=sname):
                     if not SOLVERS[sname].available():
                         add({**base(name, n, fname, sname), "status": NOT_INSTALLED})
+                        return
+                    if quick and (fname, sname) in SLOW_IN_QUICK:
+                        add({**base(name, n, fname, sname), "status": "skipped",
+                             "note": f"skipped in --quick: {SLOW_IN_QUICK[fname, sname]}"})
                         return
                     add({**base(name, n, fname, sname), **_time_solve(problem, fname, sname, runs, budget)})
                 tasks.append((f"{name}: {fname} {sname}", t))
