@@ -79,6 +79,21 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--out", type=Path, default=None, help="output folder for trace.csv and summary.json")
     m.add_argument("--no-progress", action="store_true", help="no progress bar (off anyway when stderr is not a terminal)")
 
+    w = sub.add_parser("sweep", help="generated scenarios x formulations x solvers, locally or on Dask; write "
+                                     "results.csv and summary.md (resumable)")
+    w.add_argument("--scenarios", type=int, default=1000, help="number of generated scenarios (default 1000)")
+    w.add_argument("--seed", type=int, default=0, help="generator seed (default 0)")
+    w.add_argument("--formulations", default="lp,qp,nlp", help="comma-separated (default: lp,qp,nlp)")
+    w.add_argument("--solvers", default=None,
+                   help="comma-separated: each formulation with those it accepts (default: each one's default)")
+    w.add_argument("--option", "-o", action="append", metavar="KEY=VALUE",
+                   help="formulation option for all (w_smooth=20) or one formulation (qp.w_smooth=20)")
+    w.add_argument("--workers", type=int, default=None, help="local processes (default: the cores; 0: in process)")
+    w.add_argument("--scheduler", default=None, help="Dask scheduler address, e.g. tcp://host:8786 (needs .[sweep])")
+    w.add_argument("--write-scenarios", action="store_true", help="also write every scenario as DIR/scenarios/*.toml")
+    w.add_argument("--out", type=Path, required=True, help="output folder (a rerun into it resumes)")
+    w.add_argument("--no-progress", action="store_true", help="no progress bar (off anyway when stderr is not a terminal)")
+
     sub.add_parser("scenarios", help="list the built-in scenarios")
     sub.add_parser("solvers", help="list formulations and the solvers each accepts, with availability")
     from . import bench
@@ -188,6 +203,22 @@ def _cmd_simulate(args) -> int:
     return sim.exit_code
 
 
+def _cmd_sweep(args) -> int:
+    from .sweep import sweep
+
+    names = lambda text: [x.strip() for x in text.split(",") if x.strip()]  # noqa: E731
+    res = sweep(args.out, scenarios=args.scenarios, seed=args.seed, formulations=names(args.formulations),
+                solvers=None if args.solvers is None else names(args.solvers), options=_options(args.option),
+                workers=args.workers, scheduler=args.scheduler, progress=False if args.no_progress else None,
+                write_scenarios=args.write_scenarios)
+    failed = sum(r["status"] == "failed" for r in res.rows)
+    print(f"sweep: {len(res.rows)} rows ({res.ran} solved now, {res.skipped} already done; {res.where}); "
+          f"{failed} failed")
+    for path in res.paths:
+        print(f"wrote {path}")
+    return 0
+
+
 def _cmd_scenarios(args) -> int:
     from problems.scenario import describe_builtins
 
@@ -205,7 +236,7 @@ def _cmd_solvers(args) -> int:
     return 0
 
 
-COMMANDS = {"solve": _cmd_solve, "compare": _cmd_compare, "simulate": _cmd_simulate, "scenarios": _cmd_scenarios, "solvers": _cmd_solvers}
+COMMANDS = {"solve": _cmd_solve, "compare": _cmd_compare, "simulate": _cmd_simulate, "sweep": _cmd_sweep, "scenarios": _cmd_scenarios, "solvers": _cmd_solvers}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

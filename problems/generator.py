@@ -1,0 +1,199 @@
+r"""A seeded scenario generator: many different, valid problems, each regenerated from its seed.
+
+Scenario ``index`` of seed ``seed`` is drawn from its own random stream,
+``numpy.random.default_rng(SeedSequence(seed, spawn_key=(index,)))``, so it depends on
+``(seed, index)`` and :data:`GENERATOR_VERSION` only: not on how many scenarios are drawn, in
+which order, or in which process. :func:`generate` returns a validated :class:`Problem` whose
+name (``gen-<seed>-<index>``) and description say how to draw it again; ``dump_scenario`` writes
+it as TOML and ``load_scenario`` reads back an equal problem.
+
+What is drawn (every choice in :func:`_draw`):
+
+* **road and grid**: length ``L`` in [30, 150] m on ``N`` points, ``N`` from
+  :data:`GRID_SIZES` (few sizes, so that each worker compiles a formulation a few times, not once
+  per scenario); uniform (60 %) or not (segments ``L w_i / sum w``, ``w_i`` in [0.4, 1.6]);
+* **limit set** (:data:`LIMIT_SETS`): the paper's Section IV limits, Section V's on-road
+  limits, a sporty set, or each limit drawn at random;
+* **speed**: a road limit in [3, 15] m/s, 0-2 speed zones at 30-100 % of it (one in 20 a stop
+  zone, ``v_max = 0``), 0-2 curves of radius 10-100 m (``a_lat_max`` in [0.8, 3] m/s^2);
+* **obstacles** (0-2, kinds :data:`OBSTACLE_KINDS`): ``static`` (on the path for a while),
+  ``lead`` (a slower vehicle ahead from ``t = 0``), ``cutin`` (enters 5-20 m ahead of where the
+  ego would be at ``v0``), ``behind`` (enters behind the ego's position at
+  ``v0``); ``d_beta`` is Section V's ``min(2 v_obs, 3) + 2`` m with the first obstacle's speed;
+* **initial state**: ``v0`` in [5, 100] % of the start's limit, ``a0 = 0`` half of the time,
+  else in [0.3 a_min, 0.5 a_max]; **terminal**: free (60 %), a stop (25 %), or a speed below
+  the last limit.
+
+Nothing guarantees feasibility: a stop zone close ahead of a fast start is infeasible, and
+the sweep records it so.
+"""
+
+from __future__ import annotations
+
+import re
+from typing import Any
+
+import numpy as np
+
+from .errors import JerkplanError
+from .problem import Obstacle, Problem, piecewise
+
+#: Bumped whenever a draw changes: a sweep folder records it and refuses to mix versions.
+GENERATOR_VERSION = 1
+#: Grid sizes N (a compiled formulation is reused per size).
+GRID_SIZES = (100, 150, 200, 300)
+#: ``name -> (a_min, a_max, j_min, j_max)``; ``"random"`` draws each.
+LIMIT_SETS = {
+    "paper": (-1.0, 1.0, -0.8, 0.8),      # Section IV
+    "onroad": (-0.5, 1.0, -0.5, 1.0),     # Section V
+    "sporty": (-3.0, 2.0, -2.0, 2.0),
+    "random": None,
+}
+OBSTACLE_KINDS = ("static", "lead", "cutin", "behind")
+
+_NAME = re.compile(r"^gen-(\d+)-(\d+)$")
+
+
+def _check_int(field: str, value: Any) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
+        raise JerkplanError(f"{field}: must be an integer >= 0, got {value!r}")
+    return int(value)
+
+
+def scenario_name(seed: int, index: int) -> str:
+    """``gen-<seed>-<index>``: the name :func:`generate` gives, which :func:`parse_name` reads."""
+    return f"gen-{_check_int('seed', seed)}-{_check_int('index', index)}"
+
+
+def parse_name(name: str) -> tuple[int, int]:
+    """``(seed, index)`` of a generated scenario's name."""
+    m = _NAME.match(str(name))
+    if not m:
+        raise JerkplanError(f"scenario name: {name!r} is not a generated name gen-<seed>-<index>")
+    return int(m.group(1)), int(m.group(2))
+
+
+def rng_for(seed: int, index: int) -> np.random.Generator:
+    """The random stream of scenario ``index`` of ``seed`` (independent of every other index)."""
+    return np.random.default_rng(np.random.SeedSequence(_check_int("seed", seed),
+                                                        spawn_key=(_check_int("index", index),)))
+
+
+def generate(seed: int, index: int = 0) -> Problem:
+    """Scenario ``index`` of ``seed``: a valid :class:`Problem`, the same on every call and machine.
+
+    Parameters
+    ----------
+    seed, index : int
+        Non-negative integers; the scenario depends on them (and on :data:`GENERATOR_VERSION`)
+        only.
+
+    Returns
+    -------
+    Problem
+        Named ``gen-<seed>-<index>``; its description lists the drawn features
+        (see :func:`features`).
+    """
+    return _draw(seed, index)[0]
+
+
+def features(seed: int, index: int = 0) -> dict[str, Any]:
+    """What scenario ``index`` of ``seed`` contains: grid, limit set, zones, curves, obstacle kinds,
+    terminal condition (the tags a sweep groups its results by)."""
+    return _draw(seed, index)[1]
+
+
+def feature_tag(f: dict[str, Any]) -> str:
+    """One compact string of :func:`features`, e.g. ``N=200 nonuniform paper zones=1 curves=0 obs=lead+cutin end=stop``."""
+    obs = "+".join(f["obstacles"]) or "none"
+    return (f"N={f['points']} {f['grid']} {f['limits']} zones={f['zones']}{'(stop)' if f['stop_zone'] else ''} "
+            f"curves={f['curves']} obs={obs} end={f['terminal']}")
+
+
+def generate_many(count: int, seed: int = 0, start: int = 0) -> list[Problem]:
+    """Scenarios ``start .. start + count - 1`` of ``seed``."""
+    count, start = _check_int("count", count), _check_int("start", start)
+    return [generate(seed, i) for i in range(start, start + count)]
+
+
+def _draw(seed: int, index: int) -> tuple[Problem, dict[str, Any]]:
+    rng = rng_for(seed, index)
+    u = lambda lo, hi: float(rng.uniform(lo, hi))  # noqa: E731
+
+    n = int(rng.choice(GRID_SIZES))
+    length = u(30.0, 150.0)
+    uniform = rng.random() < 0.6
+    if uniform:
+        s = np.arange(n) * (length / (n - 1))
+    else:
+        w = rng.uniform(0.4, 1.6, n - 1)
+        s = np.concatenate([[0.0], np.cumsum(w * (length / w.sum()))])
+    end = float(s[-1])
+
+    limit_set = str(rng.choice(list(LIMIT_SETS)))
+    if LIMIT_SETS[limit_set] is None:
+        a_min, a_max, j_min, j_max = -u(0.3, 3.0), u(0.3, 2.5), -u(0.3, 2.5), u(0.3, 2.5)
+    else:
+        a_min, a_max, j_min, j_max = LIMIT_SETS[limit_set]
+
+    v_road = u(3.0, 15.0)
+    zones, stop_zone = [], False
+    for _ in range(int(rng.integers(0, 3))):
+        z0 = u(0.1, 0.9) * end
+        z1 = min(z0 + u(5.0, 40.0), end)
+        stop = rng.random() < 0.05
+        stop_zone |= stop
+        zones.append((z0, z1, 0.0 if stop else u(0.3, 1.0) * v_road))
+    v_max = piecewise(s, v_road, zones)
+
+    curves = []
+    for _ in range(int(rng.integers(0, 3))):
+        c0 = u(0.05, 0.9) * end
+        curves.append((c0, min(c0 + u(5.0, 30.0), end), float(rng.choice([-1.0, 1.0])) / u(10.0, 100.0)))
+    kappa = piecewise(s, 0.0, curves, combine=None) if curves else None
+    a_lat = u(0.8, 3.0) if curves else None
+
+    # the limit at the start decides the initial state (a stop zone or curve may cover s = 0)
+    probe = Problem(s=s, v_max=v_max, a_min=a_min, a_max=a_max, j_min=j_min, j_max=j_max, v0=0.0,
+                    kappa=kappa, a_lat_max=a_lat)
+    v0 = u(0.05, 1.0) * float(probe.v_limit[0])
+    a0 = 0.0 if rng.random() < 0.5 else u(0.3 * a_min, 0.5 * a_max)
+
+    r = rng.random()
+    terminal_kind = "free" if r < 0.6 else ("stop" if r < 0.85 else "slow")
+    v_terminal = None if terminal_kind == "free" else (
+        0.0 if terminal_kind == "stop" else u(0.0, 1.0) * float(probe.v_limit[-1]))
+
+    obstacles, kinds = [], []
+    for _ in range(int(rng.integers(0, 3))):
+        kind = str(rng.choice(OBSTACLE_KINDS))
+        if kind == "static":
+            t_in = 0.0 if rng.random() < 0.5 else u(0.0, 5.0)
+            o = Obstacle(s_in=u(0.3, 0.9) * end, t_in=t_in, t_out=t_in + u(3.0, 30.0), v=0.0)
+        elif kind == "lead":
+            v_obs = u(0.3, 0.8) * v_road
+            o = Obstacle(s_in=min(u(10.0, 40.0), 0.8 * end), t_in=0.0, t_out=u(20.0, 120.0), v=v_obs)
+        elif kind == "cutin":
+            t_in = u(1.0, 5.0)
+            v_obs = u(0.3, 0.9) * v_road
+            o = Obstacle(s_in=min(v0 * t_in + u(5.0, 20.0), 0.9 * end), t_in=t_in, t_out=t_in + u(5.0, 30.0),
+                         v=v_obs)
+        else:  # behind: enters where the ego, at v0, has already passed
+            t_in = u(1.0, 4.0)
+            o = Obstacle(s_in=u(0.0, 0.5) * v0 * t_in, t_in=t_in, t_out=t_in + u(5.0, 20.0), v=u(0.5, 1.2) * v_road)
+        obstacles.append(o)
+        kinds.append(kind)
+    v_first = obstacles[0].v if obstacles else 0.0
+    d_beta = min(2.0 * v_first, 3.0) + 2.0   # Section V: min(v_obs t_safe, d_min) + d_margin
+    d_alpha = d_beta + u(0.0, 3.0)
+
+    f = {"seed": int(seed), "index": int(index), "points": n, "length_m": end,
+         "grid": "uniform" if uniform else "nonuniform", "limits": limit_set, "zones": len(zones),
+         "stop_zone": stop_zone, "curves": len(curves), "obstacles": kinds, "terminal": terminal_kind}
+    name = scenario_name(seed, index)
+    description = (f"generated: problems.generator.generate(seed={seed}, index={index}), "
+                   f"generator v{GENERATOR_VERSION}; {feature_tag(f)}")
+    problem = Problem(s=s, v_max=v_max, a_min=a_min, a_max=a_max, j_min=j_min, j_max=j_max, v0=v0, a0=a0,
+                      v_terminal=v_terminal, kappa=kappa, a_lat_max=a_lat, obstacles=tuple(obstacles),
+                      d_alpha=d_alpha, d_beta=d_beta, name=name, description=description)
+    return problem, f
