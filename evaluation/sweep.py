@@ -23,9 +23,9 @@ rows do not depend on where a task ran: only the timing columns (:data:`TIMING_C
 differ between runs.
 
 Lost workers: a worker process that dies takes only its unfinished tasks with it. Locally the
-pool is restarted and those tasks are submitted again; a task that was in flight in
-:data:`MAX_ATTEMPTS` crashes gets the status ``failed`` with the reason, so that one poisonous
-scenario cannot stop a sweep. On Dask the scheduler reschedules them itself
+pool is restarted and those tasks run again, one at a time; a task that crashes its worker
+:data:`MAX_ATTEMPTS` times alone gets the status ``failed`` with the reason, so that one
+poisonous scenario cannot stop a sweep. On Dask the scheduler reschedules them itself
 (``distributed.scheduler.allowed-failures``); a task it gives up on (``KilledWorker``) is
 ``failed`` the same way.
 """
@@ -58,8 +58,8 @@ COLUMNS = ("seed", "index", "scenario", "formulation", "solver", "solver_used", 
 TIMING_COLUMNS = ("solve_ms", "build_ms")
 #: The identity of a row: a rerun skips the tasks whose key is already in results.csv.
 KEY = ("seed", "index", "formulation", "solver")
-#: A task in flight during this many worker crashes is recorded as ``failed``.
-MAX_ATTEMPTS = 3
+#: A task that crashes its worker this many times, alone, is recorded as ``failed``.
+MAX_ATTEMPTS = 2
 #: The default formulations.
 DEFAULT_FORMULATIONS = ("lp", "qp", "nlp")
 #: Exact-jerk violation counted as a violation, m/s^3: the solvers meet their rows to ~1e-8
@@ -369,35 +369,49 @@ def sweep(out: str | Path, scenarios: int = 1000, seed: int = 0,
 
 
 def _run_local(todo: list[Task], workers: int, runner, record) -> str:
-    """A process pool over ``workers`` cores; a dead worker's tasks are submitted again."""
+    """A process pool over ``workers`` cores; a dead worker's tasks are submitted again.
+
+    After a crash the tasks that were in flight are *suspects*: each runs alone in the next
+    pool, so a second crash names its task exactly; a task that crashes its worker
+    :data:`MAX_ATTEMPTS` times alone is recorded as ``failed`` and the sweep goes on.
+    """
     import multiprocessing
+    from collections import deque
 
     # one BLAS thread per worker: the workers already fill the cores
     for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS"):
         os.environ.setdefault(var, "1")
     context = multiprocessing.get_context("spawn")  # no fork of a process that holds solver threads
-    pending = list(reversed(todo))  # popped from the end: in order
+    pending = deque(todo)
+    suspects: deque[Task] = deque()
     attempts: dict[Task, int] = {}
     window = 4 * workers  # tasks in flight: few, so that a crash implicates few
-    while pending:
+    while pending or suspects:
         pool = ProcessPoolExecutor(max_workers=workers, mp_context=context)
         in_flight: dict[Any, Task] = {}
         try:
+            while suspects:
+                row = pool.submit(runner, suspects[0]).result()
+                record(row)
+                suspects.popleft()
             while pending or in_flight:
                 while pending and len(in_flight) < window:
-                    t = pending.pop()
+                    t = pending.popleft()
                     in_flight[pool.submit(runner, t)] = t
                 finished, _ = wait(in_flight, return_when=FIRST_COMPLETED)
                 for fut in finished:
-                    t = in_flight.pop(fut)
-                    record(fut.result())  # BrokenProcessPool here: the handler below
+                    row = fut.result()  # BrokenProcessPool: the handler below
+                    in_flight.pop(fut)
+                    record(row)
         except BrokenProcessPool:
-            for t in in_flight.values():
+            if in_flight:  # crashed in the windowed phase: every task in flight is a suspect
+                suspects.extend(in_flight.values())
+            else:  # crashed alone: that task did it
+                t = suspects[0]
                 attempts[t] = attempts.get(t, 0) + 1
                 if attempts[t] >= MAX_ATTEMPTS:
-                    record(_crashed_row(t, f"a worker process died {MAX_ATTEMPTS} times while this task was in flight"))
-                else:
-                    pending.append(t)
+                    record(_crashed_row(t, f"its worker process died each of the {MAX_ATTEMPTS} times it ran"))
+                    suspects.popleft()
         finally:
             pool.shutdown(wait=True, cancel_futures=True)
     return f"{workers} local process{'es' if workers != 1 else ''}"
