@@ -23,6 +23,7 @@ SCRIPTS = (
     "table_timing",
     "scenarios",
     "closed_loop",
+    "sweep_summary",
     "table_claims",
 )
 

@@ -94,6 +94,14 @@ def test_closed_loop_figure(tmp_path):
     _check_png(tmp_path / "closed_loop_stop.png")
 
 
+def test_sweep_figure(tmp_path):
+    from figures import sweep_summary
+
+    written = sweep_summary.main(out_dir=tmp_path, scenarios=4, workers=0)
+    assert {p.name for p in written} == {"sweep_summary.png", "sweep_summary.pdf"}
+    _check_png(tmp_path / "sweep_summary.png")
+
+
 def test_claims_table_has_a_verdict_per_claim(tmp_path):
     """The claims table is computed, not typed: each claim has a measured number and a verdict,
     and the safety and exact-jerk claims come out as measured elsewhere in the suite."""
