@@ -274,7 +274,7 @@ def _check_manifest(folder: Path, options: Mapping[str, Any]) -> None:
 # ----------------------------------------------------------------------------- running
 @dataclass
 class SweepResult:
-    """What :func:`sweep` did: the folder, this sweep's rows (old and new) and the counts."""
+    """What :func:`sweep` did: the folder, this sweep's rows (old and new, in task order) and the counts."""
 
     out: Path
     rows: list[dict[str, str]]
@@ -358,8 +358,9 @@ def sweep(out: str | Path, scenarios: int = 1000, seed: int = 0,
         writer.close()
         if bar is not None:
             bar.close()
-    wanted = {t.key for t in tasks}
-    rows = [r for r in read_results(csv_path) if tuple(r[k] for k in KEY) in wanted]
+    # this sweep's rows in the order of its tasks (the file has them in the order they finished)
+    found = {tuple(r[k] for k in KEY): r for r in read_results(csv_path)}
+    rows = [found[t.key] for t in tasks if t.key in found]
     summary = folder / "summary.md"
     from problems.files import atomic_write_text
 
