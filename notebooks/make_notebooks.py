@@ -292,6 +292,73 @@ NB04 = [
 ]
 
 
+SETUP05 = '''\
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path.cwd().parent          # the notebooks run in notebooks/; the repository is one level up
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+%matplotlib inline
+import matplotlib.pyplot as plt
+import numpy as np
+from IPython.display import Markdown, display
+
+from problems.generator import features, generate
+from problems.scenario import dump_scenario, load_scenario
+from evaluation.sweep import load_table, read_results, sweep
+from evaluation.sweep_plots import plot_sweep
+
+OUT = Path(tempfile.mkdtemp(prefix="jerkplan-nb-"))  # the sweep of this session goes here'''
+
+NB05 = [
+    ("md", "# 05 - Sweeps over generated scenarios\n\n"
+           "`problems.generator` draws scenarios from a seed: road length and grid (uniform or not), speed zones "
+           "(some of them stops), curves, obstacles (static, a slower lead, a cut-in ahead, one entering behind), "
+           "the initial state, the terminal condition and a limit set. `evaluation.sweep` solves every scenario "
+           "with every formulation (and solver), on the local cores or a Dask cluster, and writes `results.csv` "
+           "and `summary.md`. This notebook runs a small sweep; `jerkplan sweep --scenarios 1000 --out DIR` runs "
+           "a large one."),
+    ("code", SETUP05),
+    ("md", "## One generated scenario\n\nScenario `index` of `seed` depends on those two numbers only; written as "
+           "TOML it reads back as the same problem."),
+    ("code", 'p = generate(0, 3)\n'
+             'print(p.name, "-", p.description)\n'
+             'print(features(0, 3))\n'
+             'path = dump_scenario(p, OUT / f"{p.name}.toml")\n'
+             'print("round trip equal:", load_scenario(path) == p == generate(0, 3))\n'
+             'lines = path.read_text().splitlines()\n'
+             'lists = [line.split(" =")[0] for line in lines if line.endswith("= [")]\n'
+             'print("\\n".join(line for line in lines if not line.startswith(" ") and line != "]" and not line.endswith("= [")))\n'
+             'print("(per-point lists left out:", ", ".join(lists) + ")")'),
+    ("md", "## A small sweep\n\n12 scenarios x `lp`, `qp`, `nlp` on the local cores. A second call into the same "
+           "folder finds every row done and solves nothing: an interrupted sweep resumes the same way."),
+    ("code", 'res = sweep(OUT / "sweep", scenarios=12, seed=0, progress=False)\n'
+             'print(f"{len(res.rows)} rows, {res.ran} solved now ({res.where})")\n'
+             'again = sweep(OUT / "sweep", scenarios=12, seed=0, progress=False)\n'
+             'print(f"again: {again.ran} solved, {again.skipped} already done")\n'
+             'display(Markdown((OUT / "sweep" / "summary.md").read_text()))'),
+    ("md", "## The figure, from the CSV\n\nStatuses, the gap to the exact NLP on `-sum b`, the exact-jerk "
+           "violation of the solved plans (the QP has no jerk constraint) and the travel time over the NLP's."),
+    ("code", 'rows = read_results(OUT / "sweep" / "results.csv")\n'
+             'fig = plot_sweep(rows)\n'
+             'plt.show()'),
+    ("md", "## Reading the rows\n\n`load_table` turns the rows into columns; here the scenario where the LP is "
+           "furthest from the NLP on `-sum b`."),
+    ("code", 'table = load_table(rows)\n'
+             'lp, nlp = (table["formulation"] == "lp"), (table["formulation"] == "nlp")\n'
+             'both = [i for i in sorted(set(table["index"][lp & (table["status"] == "solved")]) '
+             '& set(table["index"][nlp & (table["status"] == "solved")]))]\n'
+             'sum_b = lambda mask, i: float(table["sum_b"][mask & (table["index"] == i)][0])\n'
+             'gaps = {int(i): (sum_b(nlp, i) - sum_b(lp, i)) / sum_b(nlp, i) for i in both}\n'
+             'worst = max(gaps, key=gaps.get)\n'
+             'print(f"gen-0-{worst}: LP {100 * gaps[worst]:.2f} % below the NLP on sum b; "\n'
+             '      f"{features(0, worst)}")'),
+]
+
+
 def build(cells) -> nbformat.NotebookNode:
     nb = new_notebook(cells=[new_markdown_cell(src) if kind == "md" else new_code_cell(src) for kind, src in cells])
     nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3", "language": "python"}
@@ -302,7 +369,7 @@ def build(cells) -> nbformat.NotebookNode:
 
 
 NOTEBOOKS = {"01_reproduce_paper.ipynb": NB01, "02_scenarios.ipynb": NB02, "03_extend.ipynb": NB03,
-             "04_closed_loop.ipynb": NB04}
+             "04_closed_loop.ipynb": NB04, "05_sweep.ipynb": NB05}
 
 
 def main() -> list[Path]:
