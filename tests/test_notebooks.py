@@ -14,7 +14,7 @@ NOTEBOOKS = find_notebooks([NOTEBOOKS_DIR])
 
 def test_there_are_notebooks():
     assert {p.name for p in NOTEBOOKS} >= {"01_reproduce_paper.ipynb", "02_scenarios.ipynb", "03_extend.ipynb",
-                                           "04_closed_loop.ipynb"}
+                                           "04_closed_loop.ipynb", "05_sweep.ipynb"}
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)
