@@ -27,7 +27,9 @@ pool is restarted and those tasks run again, one at a time; a task that crashes 
 :data:`MAX_ATTEMPTS` times alone gets the status ``failed`` with the reason, so that one
 poisonous scenario cannot stop a sweep. On Dask the scheduler reschedules them itself
 (``distributed.scheduler.allowed-failures``); a task it gives up on (``KilledWorker``) is
-``failed`` the same way.
+``failed`` the same way. Dask runs :data:`DASK_BATCH` tasks per Dask task (its overhead per task
+is about that of a solve), so a lost worker costs the unfinished rows of its batches, which
+run again; the rows are still appended as they reach the client.
 """
 
 from __future__ import annotations
@@ -60,6 +62,8 @@ TIMING_COLUMNS = ("solve_ms", "build_ms")
 KEY = ("seed", "index", "formulation", "solver")
 #: A task that crashes its worker this many times, alone, is recorded as ``failed``.
 MAX_ATTEMPTS = 2
+#: Tasks per Dask task: Dask's overhead per task is of the order of a whole LP solve.
+DASK_BATCH = 8
 #: The default formulations.
 DEFAULT_FORMULATIONS = ("lp", "qp", "nlp")
 #: Exact-jerk violation counted as a violation, m/s^3: the solvers meet their rows to ~1e-8
@@ -418,8 +422,17 @@ def _run_local(todo: list[Task], workers: int, runner, record) -> str:
     return f"{workers} local process{'es' if workers != 1 else ''}"
 
 
-def _run_dask(todo: list[Task], scheduler: Any, runner, record) -> str:
-    """On a Dask cluster: every task submitted, rows recorded as they complete."""
+def run_batch(runner: Callable[[Task], dict[str, str]], tasks: Sequence[Task]) -> list[dict[str, str]]:
+    """The rows of several tasks (one Dask task: its overhead, ~10 ms, is that of a whole LP sweep row)."""
+    return [runner(t) for t in tasks]
+
+
+def _run_dask(todo: list[Task], scheduler: Any, runner, record, batch: int = DASK_BATCH) -> str:
+    """On a Dask cluster: batches of ``batch`` tasks, rows recorded as each batch completes.
+
+    A batch whose worker the scheduler gave up on (``KilledWorker``) is split into single tasks;
+    a single task that kills its workers so is recorded as ``failed``.
+    """
     try:
         from distributed import Client, as_completed
         from distributed.scheduler import KilledWorker
@@ -431,14 +444,24 @@ def _run_dask(todo: list[Task], scheduler: Any, runner, record) -> str:
     except (OSError, TimeoutError, ValueError) as exc:
         raise SweepError(f"--scheduler {scheduler}: cannot connect ({exc})") from None
     try:
-        futures = {client.submit(runner, t, pure=False): t for t in todo}
-        for fut in as_completed(list(futures)):
-            t = futures.pop(fut)
+        batches = [todo[k:k + batch] for k in range(0, len(todo), batch)]
+        futures = {client.submit(run_batch, runner, b, pure=False): b for b in batches}
+        queue = as_completed(list(futures))
+        for fut in queue:
+            b = futures.pop(fut)
             try:
-                row = fut.result()
+                rows = fut.result()
             except KilledWorker as exc:
-                row = _crashed_row(t, f"the Dask scheduler gave up on it: {exc}")
-            record(row)
+                if len(b) > 1:
+                    for t in b:
+                        single = client.submit(run_batch, runner, [t], pure=False)
+                        futures[single] = [t]
+                        queue.add(single)
+                    rows = []
+                else:
+                    rows = [_crashed_row(b[0], f"the Dask scheduler gave up on it: {exc}")]
+            for row in rows:
+                record(row)
             fut.release()
         return f"Dask at {client.scheduler.address}"
     finally:

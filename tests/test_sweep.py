@@ -236,16 +236,28 @@ def test_a_task_that_always_kills_its_worker_is_failed_not_fatal(tmp_path, refer
     assert _strip(rest) == _strip(ref)
 
 
-def test_dask_cluster_gives_the_reference_rows_and_survives_a_dead_worker(tmp_path, reference):
+def test_dask_cluster_gives_the_reference_rows_and_survives_dead_workers(tmp_path, reference):
+    """A real LocalCluster (loopback, 2 worker processes): the rows of the in-process run; a worker
+    that dies once is rescheduled by Dask (allowed-failures 1 here); a task that always kills its
+    worker ends as one ``failed`` row (its batch split, the other tasks of it solved)."""
     distributed = pytest.importorskip("distributed", reason="dask.distributed not installed (pip install -e '.[sweep]')")
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                  dashboard_address=None) as cluster:
+    import dask
+
+    with dask.config.set({"distributed.scheduler.allowed-failures": 1}), \
+            distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                     dashboard_address=None) as cluster:
         plain = sweep(tmp_path / "plain", scenarios=6, scheduler=cluster.scheduler_address, progress=False)
         lost = sweep(tmp_path / "lost", scenarios=6, scheduler=cluster.scheduler_address, progress=False,
                      runner=functools.partial(crash_once, str(tmp_path / "marker")))
+        poison = sweep(tmp_path / "poison", scenarios=2, scheduler=cluster.scheduler_address, progress=False,
+                       runner=crash_always)
     assert plain.where.startswith("Dask at tcp://127.0.0.1:")
     assert (tmp_path / "marker").exists()
     assert _strip(plain.rows) == _strip(_first(reference.rows, 6)) == _strip(lost.rows)
+    bad = [r for r in poison.rows if r["index"] == "0" and r["formulation"] == "qp"]
+    assert len(bad) == 1 and bad[0]["status"] == "failed" and "gave up" in bad[0]["message"]
+    ref = [r for r in _first(reference.rows, 2) if not (r["index"] == "0" and r["formulation"] == "qp")]
+    assert _strip([r for r in poison.rows if r is not bad[0]]) == _strip(ref)
 
 
 # ----------------------------------------------------------------------------- the command line
