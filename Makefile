@@ -10,7 +10,7 @@ NATIVE_SRC   := problems/jerk_kernel.c problems/obstacle_kernel.c formulations/b
                 formulations/banded_ipm.c problems/jerkplan_native.h
 NATIVE_STAMP := problems/_native/.built
 
-.PHONY: all install native test sanitize figures notebooks bench fuzz clean
+.PHONY: all install native test sanitize figures notebooks bench fuzz sweep clean
 
 all: test
 
@@ -56,6 +56,10 @@ notebooks: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python -m pip install --quiet -e '.[baselines]' || echo "bench: the baselines did not install; their rows say 'not installed'"
 	$(BIN)/jerkplan bench
+
+# 1000 generated scenarios x lp/qp/nlp on the local cores into out/sweep (a rerun resumes)
+sweep: $(STAMP)
+	$(BIN)/python -m evaluation.cli sweep --scenarios 1000 --seed 0 --out out/sweep
 
 fuzz: $(STAMP)
 	JERKPLAN_FUZZ_EXAMPLES=5000 $(BIN)/python -m pytest -q tests/test_properties.py

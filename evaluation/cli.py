@@ -207,10 +207,15 @@ def _cmd_sweep(args) -> int:
     from .sweep import sweep
 
     names = lambda text: [x.strip() for x in text.split(",") if x.strip()]  # noqa: E731
-    res = sweep(args.out, scenarios=args.scenarios, seed=args.seed, formulations=names(args.formulations),
-                solvers=None if args.solvers is None else names(args.solvers), options=_options(args.option),
-                workers=args.workers, scheduler=args.scheduler, progress=False if args.no_progress else None,
-                write_scenarios=args.write_scenarios)
+    try:
+        res = sweep(args.out, scenarios=args.scenarios, seed=args.seed, formulations=names(args.formulations),
+                    solvers=None if args.solvers is None else names(args.solvers), options=_options(args.option),
+                    workers=args.workers, scheduler=args.scheduler, progress=False if args.no_progress else None,
+                    write_scenarios=args.write_scenarios)
+    except KeyboardInterrupt:  # every finished row is on disk: say so, not a traceback
+        print(f"jerkplan: sweep interrupted; the finished rows are in {args.out / 'results.csv'}, "
+              "the same command resumes", file=sys.stderr)
+        return 130
     failed = sum(r["status"] == "failed" for r in res.rows)
     print(f"sweep: {len(res.rows)} rows ({res.ran} solved now, {res.skipped} already done; {res.where}); "
           f"{failed} failed")

@@ -50,7 +50,7 @@ from typing import Any, Callable, Iterable, Mapping, Sequence
 import numpy as np
 
 from problems.errors import JerkplanError
-from problems.generator import GENERATOR_VERSION, feature_tag, features, generate
+from problems.generator import GENERATOR_VERSION, feature_tag, features, generate, generate_with_features
 
 #: The columns of ``results.csv``, in order.
 COLUMNS = ("seed", "index", "scenario", "formulation", "solver", "solver_used", "status", "safe", "solve_ms",
@@ -115,9 +115,9 @@ def run_task(task: Task) -> dict[str, str]:
     """
     from formulations import solve
 
-    problem = generate(task.seed, task.index)
+    problem, drawn = generate_with_features(task.seed, task.index)
     row = {"seed": task.seed, "index": task.index, "scenario": problem.name, "formulation": task.formulation,
-           "solver": task.solver, "features": feature_tag(features(task.seed, task.index))}
+           "solver": task.solver, "features": feature_tag(drawn)}
     try:
         r = solve(problem, task.formulation, solver=None if task.default else task.solver, **dict(task.options))
     except Exception as exc:  # noqa: BLE001 - one bad task must not end a sweep of thousands
@@ -340,14 +340,21 @@ def sweep(out: str | Path, scenarios: int = 1000, seed: int = 0,
     writer = _Writer(csv_path)
     ran = 0
 
+    stop = _Interrupt()
+
     def record(row: Mapping[str, str]) -> None:
         nonlocal ran
+        if stop.count > 1:  # forced: this row may be a solver's reaction to the interrupt
+            raise KeyboardInterrupt
         writer.write(row)
         ran += 1
         if bar is not None:
             bar.update(1)
+        if stop.count:
+            raise KeyboardInterrupt
 
     try:
+        stop.__enter__()
         if not todo:
             where = "nothing to do"
         elif scheduler is not None:
@@ -359,6 +366,7 @@ def sweep(out: str | Path, scenarios: int = 1000, seed: int = 0,
         else:
             where = _run_local(todo, workers or os.cpu_count() or 1, runner, record)
     finally:
+        stop.__exit__()
         writer.close()
         if bar is not None:
             bar.close()
@@ -371,6 +379,48 @@ def sweep(out: str | Path, scenarios: int = 1000, seed: int = 0,
     atomic_write_text(summary, summarize(rows, formulations=[t.formulation for t in tasks]))
     return SweepResult(out=folder, rows=rows, ran=ran, skipped=len(tasks) - len(todo), where=where,
                        paths=[csv_path, summary])
+
+
+class _Interrupt:
+    """Ctrl-C during a sweep: the first lets the task in progress finish and stops after its row,
+    the second stops at once without writing another row.
+
+    Raising ``KeyboardInterrupt`` inside a solve is not safe: CasADi turns it into the solver's
+    failure (Ipopt: ``NonIpopt_Exception_Thrown``), which would be written as that task's row and
+    never solved again. Installed only in the main thread, and not where SIGINT is ignored.
+    """
+
+    def __init__(self) -> None:
+        self.count = 0
+        self.old: Any = None
+
+    def __enter__(self) -> "_Interrupt":
+        import signal
+        import threading
+
+        if threading.current_thread() is threading.main_thread() and signal.getsignal(signal.SIGINT) is not signal.SIG_IGN:
+            self.old = signal.signal(signal.SIGINT, self._handle)
+        return self
+
+    def _handle(self, signum, frame) -> None:
+        self.count += 1
+        if self.count > 1:
+            raise KeyboardInterrupt
+
+    def __exit__(self, *exc: Any) -> None:
+        import signal
+
+        if self.old is not None:
+            signal.signal(signal.SIGINT, self.old)
+            self.old = None
+
+
+def _worker_init() -> None:
+    """Pool workers ignore Ctrl-C (the terminal sends it to them too): the parent decides, and a
+    ``KeyboardInterrupt`` inside a solve would come back as a failed row."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _run_local(todo: list[Task], workers: int, runner, record) -> str:
@@ -392,7 +442,7 @@ def _run_local(todo: list[Task], workers: int, runner, record) -> str:
     attempts: dict[Task, int] = {}
     window = 4 * workers  # tasks in flight: few, so that a crash implicates few
     while pending or suspects:
-        pool = ProcessPoolExecutor(max_workers=workers, mp_context=context)
+        pool = ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_worker_init)
         in_flight: dict[Any, Task] = {}
         try:
             while suspects:

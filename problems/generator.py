@@ -103,6 +103,11 @@ def features(seed: int, index: int = 0) -> dict[str, Any]:
     return _draw(seed, index)[1]
 
 
+def generate_with_features(seed: int, index: int = 0) -> tuple[Problem, dict[str, Any]]:
+    """``(generate(seed, index), features(seed, index))`` from one draw."""
+    return _draw(seed, index)
+
+
 def feature_tag(f: dict[str, Any]) -> str:
     """One compact string of :func:`features`, e.g. ``N=200 nonuniform paper zones=1 curves=0 obs=lead+cutin end=stop``."""
     obs = "+".join(f["obstacles"]) or "none"

@@ -173,24 +173,40 @@ def test_a_row_cut_short_is_solved_again(tmp_path, reference):
     assert res.ran == 1 and _strip(read_results(path)) == _strip(_first(reference.rows, 2))
 
 
-def test_a_killed_run_loses_no_finished_row(tmp_path, reference):
-    """SIGKILL the CLI while it writes rows, then resume: every row once, equal to the reference."""
+def _run_until(cmd, out, rows, sig):
+    """Start the CLI, send ``sig`` once results.csv has ``rows`` rows; its exit code and stderr."""
+    def own_session():  # SIGINT at its default (a shell's background job would ignore it)
+        os.setsid()
+        signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=own_session)
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and proc.poll() is None and len(read_results(out / "results.csv")) < rows:
+        time.sleep(0.002)
+    os.killpg(proc.pid, sig)  # the whole group, as a terminal's Ctrl-C
+    _, err = proc.communicate(timeout=60)
+    return proc.returncode, err
+
+
+def test_an_interrupted_or_killed_run_loses_no_finished_row(tmp_path, reference):
+    """Ctrl-C, then SIGKILL, then a full rerun: every row once, equal to the reference. Ctrl-C
+    lets the solve in progress finish (raised inside Ipopt it came back as a failed row that a
+    rerun would have kept: 1 interruption in 6 before)."""
     out = tmp_path / "run"
     cmd = [sys.executable, "-m", "evaluation.cli", "sweep", "--scenarios", str(REF_SCENARIOS), "--workers", "0",
            "--no-progress", "--out", str(out)]
-    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline and proc.poll() is None:
-        if len(read_results(out / "results.csv")) >= 6:
-            break
-        time.sleep(0.005)
-    proc.send_signal(signal.SIGKILL)
-    proc.wait()
+    code, err = _run_until(cmd, out, 6, signal.SIGINT)
     kept = read_results(out / "results.csv")
+    assert code == 130 and "interrupted" in err and "Traceback" not in err, err
     assert 6 <= len(kept) < 3 * REF_SCENARIOS, "the run ended before it could be interrupted"
+    code, _ = _run_until(cmd, out, len(kept) + 6, signal.SIGKILL)
+    assert code == -signal.SIGKILL
+    killed = read_results(out / "results.csv")
+    assert len(kept) + 6 <= len(killed) < 3 * REF_SCENARIOS
     resumed = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert resumed.returncode == 0, resumed.stderr
-    assert f"{len(kept)} already done" in resumed.stdout
+    assert f"{len(killed)} already done" in resumed.stdout
     rows = read_results(out / "results.csv")
     assert len(rows) == 3 * REF_SCENARIOS and _strip(rows) == _strip(reference.rows)
 
