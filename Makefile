@@ -17,7 +17,11 @@ all: test
 $(STAMP): pyproject.toml setup.py
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[test]'
+	# the peers, oracles and Dask are tested where they install (wheels from the registry);
+	# without them their tests skip and say why
+	$(BIN)/python -m pip install --quiet -e '.[test,peers,oracles,sweep]' || \
+	  { echo "install: the optional peers/oracles/sweep extras did not install; their tests will skip"; \
+	    $(BIN)/python -m pip install --quiet -e '.[test]'; }
 	$(BIN)/python -m ipykernel install --sys-prefix --name python3 >/dev/null
 	touch $(STAMP)
 
@@ -62,7 +66,7 @@ sweep: $(STAMP)
 	$(BIN)/python -m evaluation.cli sweep --scenarios 1000 --seed 0 --out out/sweep
 
 fuzz: $(STAMP)
-	JERKPLAN_FUZZ_EXAMPLES=5000 $(BIN)/python -m pytest -q tests/test_properties.py
+	JERKPLAN_FUZZ_EXAMPLES=5000 $(BIN)/python -m pytest -q -n 2 tests/test_properties.py tests/test_cross_solver.py
 
 clean:
 	rm -rf $(VENV) .pytest_cache .hypothesis problems/_native

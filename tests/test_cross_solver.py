@@ -37,7 +37,7 @@ from problems.problem import Problem
 
 EXAMPLES = int(os.environ.get("JERKPLAN_FUZZ_EXAMPLES", "200"))
 PROPS = settings(max_examples=EXAMPLES, deadline=None, derandomize=True, database=None, print_blob=True,
-                 phases=[Phase.explicit, Phase.reuse, Phase.generate] if os.environ.get("JERKPLAN_NO_SHRINK") else None,
+                 phases=(Phase.explicit, Phase.reuse, Phase.generate) if os.environ.get("JERKPLAN_NO_SHRINK") else tuple(Phase),
                  suppress_health_check=list(HealthCheck))
 SIZES = (3, 4, 5, 8, 13, 21)
 #: The formulations whose solvers are compared (the NLP has one solver: tests/test_properties.py
