@@ -47,7 +47,7 @@ from problems.symbolic import SymbolicGrid
 from .base import Formulation, register
 from .conic import ConicProgram
 from .lp import prefilter
-from .result import INFEASIBLE, Result, make_result
+from .result import FAILED, INFEASIBLE, Result, make_result
 from .solvers import SolverSpec
 from .status import conic_status
 
@@ -149,6 +149,12 @@ class AutowareQP(Formulation):
         ubg = np.concatenate([np.zeros(n - 1), v_hat**2, problem.a_max, problem.j_max[:-1] * ds])
         out = program.solve(pval, lbg, ubg, lbx, ubx)
         status, message = conic_status(spec, out)
+        if status == INFEASIBLE:
+            # any a with its fixed values gives a b through the dynamics (b is free) and every
+            # limit has a slack: past the check above this QP always has a point. PIQP and OSQP
+            # called it infeasible where the penalties reach 1e8 (HiGHS and qpOASES solved it).
+            status, message = FAILED, (f"{message}: not so, Autoware's QP has a feasible point by construction "
+                                       f"(free b, a slack on every limit), the solver failed numerically")
         x = out.x
         b, a = x[:n].copy(), x[n:2 * n].copy()
         if np.all(np.isfinite(x)):

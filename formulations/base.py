@@ -338,6 +338,12 @@ class Formulation(ABC):
         ``None`` when the formulation does not say (then the solver's number is kept)."""
         return None
 
+    def own_breaches(self, result: Result, options: Mapping[str, Any]) -> list:
+        """Breaches of the formulation's *own* rows beyond :data:`formulations.verdict.J_TOL`
+        (a list of :class:`formulations.verdict.Breach`), beside the exact ones: a solver that
+        reports the LP solved must return a point of the LP. Default: none to check."""
+        return []
+
     def _verified(self, problem: Problem, spec: SolverSpec, solver_options: Mapping[str, Any] | None,
                   opts: dict[str, Any], limit: ObstacleFilterResult | None) -> Result:
         """One ``_solve`` and the verdict on its profile (:func:`formulations.verdict.judge_profile`)."""

@@ -74,10 +74,17 @@ class ConicProgram:
         self.n_x, self.n_g = x.shape[0], g.shape[0]
         self.spec, self.klass = spec, klass
         self.limits: Limits = split_limits(options)[1]
-        self.solver = make_solver(spec, lambda: ca.conic("solver", spec.plugin, {"h": H.sparsity(), "a": A.sparsity()},
-                                                         spec.build_options(klass, options)))
+        opts = spec.build_options(klass, options)
+        self._build = lambda: ca.conic("solver", spec.plugin, {"h": H.sparsity(), "a": A.sparsity()}, opts)
+        self.solver = make_solver(spec, self._build)
+        # CasADi's qpOASES hot-starts every call after the first from the last one's working
+        # set: the same QP then got a different answer after another problem (28 of 200 random
+        # LPs, some "solved" where a fresh solver fails or the reverse). A fresh solver per call
+        # makes the answer the input's alone.
+        self._fresh = spec.plugin == "qpoases"
         self._last_p: np.ndarray | None = None
         self._last_data: tuple | None = None
+        self._called = False
         self.build_time = time.perf_counter() - t0
 
     def solve(self, p: np.ndarray, lbg: np.ndarray, ubg: np.ndarray, lbx: np.ndarray, ubx: np.ndarray,
@@ -93,6 +100,10 @@ class ConicProgram:
         args = dict(h=H, g=h, a=A, lba=lbg - g0, uba=ubg - g0, lbx=lbx, ubx=ubx)
         if x0 is not None:
             args["x0"] = x0
+        if self._fresh and self._called:
+            with quiet_output(self.spec.noisy):
+                self.solver = self._build()
+        self._called = True
         try:
             with quiet_output(self.spec.noisy):
                 out = self.solver(**args)

@@ -147,6 +147,18 @@ class FilteredLP(Formulation):
     solvers = ("banded_simplex", "highspy", "banded_ipm", "highs", "piqp", "clp", "qpoases", "hpipm", "fatrop", "proxqp")
     defaults = {"objective": "sum_b", "warm_start": False}
 
+    def own_breaches(self, result: Result, options: Mapping[str, Any]) -> list:
+        """The linearised jerk rows at ``v_f`` (the LP's constraint, not the exact jerk), in m/s^3."""
+        from .verdict import linear_jerk_breach
+
+        p, v_f = result.problem, np.asarray(result.v_filtered, dtype=float)
+        lb_b, ub_b, lb_a, ub_a = state_bounds(p, v_f)
+        lo, hi = pseudo_jerk_bounds(p, v_f, lb_a, ub_a)
+        if options["a_end"] == "free":  # its last row binds nothing (lp_numbers)
+            lo[-1], hi[-1] = -np.inf, np.inf
+        found = linear_jerk_breach(p, result.a, lo, hi, b=result.b)
+        return [found] if found is not None else []
+
     def profile_objective(self, result: Result, options: Mapping[str, Any]) -> float:
         """:math:`-\\sum_i w_i b_i` with the weights of the option ``objective`` (reference :math:`v_f`)."""
         return float(-objective_weights(result.problem, options["objective"], result.v_filtered) @ result.b)

@@ -601,7 +601,7 @@ def plan_times(s: np.ndarray, v: np.ndarray) -> np.ndarray:
     ds = np.diff(np.asarray(s, dtype=float))
     v = np.asarray(v, dtype=float)
     vsum = v[:-1] + v[1:]
-    with np.errstate(divide="ignore"):
+    with np.errstate(divide="ignore", over="ignore"):  # v ~ 1e-300: a segment of "infinite" time, as meant
         seg = np.where(vsum > 0, 2.0 * ds / np.where(vsum > 0, vsum, 1.0), np.inf)
     return np.concatenate([[0.0], np.cumsum(seg)])
 
