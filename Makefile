@@ -14,11 +14,11 @@ NATIVE_STAMP := problems/_native/.built
 
 all: test
 
+# the peers, oracles and Dask are tested where they install (wheels from the registry);
+# without them their tests skip and say why
 $(STAMP): pyproject.toml setup.py
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	# the peers, oracles and Dask are tested where they install (wheels from the registry);
-	# without them their tests skip and say why
 	$(BIN)/python -m pip install --quiet -e '.[test,peers,oracles,sweep]' || \
 	  { echo "install: the optional peers/oracles/sweep extras did not install; their tests will skip"; \
 	    $(BIN)/python -m pip install --quiet -e '.[test]'; }
