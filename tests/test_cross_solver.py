@@ -16,7 +16,7 @@ touch, zero limits and stops, a tight jerk with a loose acceleration and the rev
 initial acceleration, grids of 3 points. Grid sizes come from a short list so that each
 solver's compiled program is reused.
 
-``JERKPLAN_FUZZ_EXAMPLES`` sets the number of examples per formulation (100 in ``make test``,
+``JERKPLAN_FUZZ_EXAMPLES`` sets the number of examples per formulation (200 in ``make test``,
 5000 in ``make fuzz``).
 """
 
@@ -35,7 +35,7 @@ from formulations.result import FAILED, INFEASIBLE, SOLVED, UNSAFE
 from formulations.verdict import A_TOL, J_TOL, V_TOL
 from problems.problem import Problem
 
-EXAMPLES = int(os.environ.get("JERKPLAN_FUZZ_EXAMPLES", "100"))
+EXAMPLES = int(os.environ.get("JERKPLAN_FUZZ_EXAMPLES", "200"))
 PROPS = settings(max_examples=EXAMPLES, deadline=None, derandomize=True, database=None, print_blob=True,
                  phases=(Phase.explicit, Phase.reuse, Phase.generate) if os.environ.get("JERKPLAN_NO_SHRINK") else tuple(Phase),
                  suppress_health_check=list(HealthCheck))
