@@ -62,7 +62,9 @@ class AutowareQP(Formulation):
     name = "autoware_qp"
     description = "Autoware's JerkFilteredSmoother: soft v/a/j limits, jerk as a cost with v_ref = mean v_f"
     klass = "qp"
-    solvers = ("piqp", "highs", "qpoases", "osqp")
+    # not HiGHS: its QP solver answers "Optimal" far from the optimum on the pseudo-jerk QP
+    # (formulations/qp.py) and "Not Set" on this one's normal
+    solvers = ("piqp", "qpoases", "osqp")
     # (its objective is its own: the "objective" option only says so)
     defaults = {"objective": "sum_b", "weights": "default", "w_jerk": None, "w_over_v": None, "w_over_a": None,
                 "w_over_j": None}

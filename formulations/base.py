@@ -9,6 +9,7 @@ the class with :func:`register`.
 
 from __future__ import annotations
 
+import os
 import time
 from dataclasses import replace
 from abc import ABC, abstractmethod
@@ -248,10 +249,13 @@ class Formulation(ABC):
                 return replace(retry, message=f"{retry.message} (after {first.message})")
         return first
 
-    def _other_solvers(self, *skip: str):
-        """The formulation's other installed solvers, in order of preference."""
+    def _other_solvers(self, *skip: str, native_only: bool = False):
+        """The formulation's other installed solvers, in order of preference (``native_only``:
+        jerkplan's own, without asking CasADi whether a plugin loads)."""
+        from .solvers import SOLVERS
+
         for name in self.solvers:
-            if name in skip:
+            if name in skip or (native_only and SOLVERS[name].interface != "native"):
                 continue
             try:
                 yield self.spec(name)
@@ -275,7 +279,7 @@ class Formulation(ABC):
         """
         if _certified(result):
             return result
-        for other in self._other_solvers(spec.name, *tried):
+        for other in self._other_solvers(spec.name, *tried, native_only=_CONFIRM_NATIVE_ONLY()):
             second = self._solve_safely(problem, other, limits, opts, limit)
             if second.status == INFEASIBLE:
                 result.extras["confirmed_by"] = other.name
@@ -373,6 +377,12 @@ def obstacle_limit(problem: Problem, model: str = "safe") -> ObstacleFilterResul
     if not problem.obstacles:
         return ObstacleFilterResult(problem.v_limit, plan_times(problem.s, problem.v_limit), ())
     return velocity_limit_along(problem, earliest_times(problem))
+
+
+def _CONFIRM_NATIVE_ONLY() -> bool:
+    """Under the sanitizers (tests/test_sanitize.py) CasADi's plugins cannot be loaded (they are
+    opened with RTLD_DEEPBIND, which the ASan runtime refuses): confirm with native solvers only."""
+    return os.environ.get("JERKPLAN_CONFIRM_NATIVE_ONLY") == "1"
 
 
 def _limits_only(solver_options: Mapping[str, Any] | None) -> dict[str, Any] | None:

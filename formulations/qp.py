@@ -54,7 +54,9 @@ class PseudoJerkQP(Formulation):
     name = "qp"
     description = "pseudo-jerk QP (paper eq. 9): smoothness penalty on da/ds, no jerk constraint"
     klass = "qp"
-    solvers = ("piqp", "banded_ipm", "highs", "qpoases", "osqp", "hpipm", "fatrop", "proxqp")
+    # not HiGHS: its QP solver says "Optimal" at -0.0208 where six others agree on -4.2753 (a
+    # 13-point grid with a 1e-5 m segment, tests/test_cross_solver.py; -0.0020 vs -2.2775 on another)
+    solvers = ("piqp", "banded_ipm", "qpoases", "osqp", "hpipm", "fatrop", "proxqp")
     defaults = {"objective": "sum_b", "w_smooth": 500.0}
     hard = frozenset({"ceiling", "a"})  # no jerk row: the exact jerk is only penalised
 

@@ -190,6 +190,8 @@ class SoftLP(Formulation):
             if a_end == "zero":
                 a[-1] = 0.0
         if status == SOLVED:
+            # the solver's own point, for the verdict's objective check (its optimality is about it)
+            extras["solver_profile"] = (b.copy(), a.copy())
             b, a = _settle(problem, b, a, v_c, a_end, isinstance(program, BandedIPMProgram))
             extras.update(_violations(problem, b, a, v_c))
             message += "; " + extras["violation_summary"]

@@ -99,7 +99,9 @@ def linear_jerk_breach(prob: "Problem", a: np.ndarray, lo_pj: np.ndarray, hi_pj:
         up = np.where(np.isfinite(hi_pj) & (hi_pj > 0), (pj - hi_pj) * prob.j_max[:-1] / hi_pj, 0.0)
         down = np.where(np.isfinite(lo_pj) & (lo_pj < 0), (lo_pj - pj) * prob.j_min[:-1] / lo_pj, 0.0)
     exc = np.maximum(up, down)
-    tol = J_TOL * np.maximum(1.0, np.maximum(-prob.j_min[:-1], prob.j_max[:-1]))
+    # ten times the exact jerk's: the row is a surrogate (the exact jerk is checked at J_TOL),
+    # and an interior point such as FATROP stops ~1e-6 outside it
+    tol = 10.0 * J_TOL * np.maximum(1.0, np.maximum(-prob.j_min[:-1], prob.j_max[:-1]))
     if b is not None:
         # a from b in double precision: eps b / ds per acceleration, / ds again per row. On a
         # 1e-5 m segment beside b ~ 4 m^2/s^2 that is ~9e-6 /s^2 (x v_f in m/s^3), far above
@@ -150,6 +152,16 @@ def profile_breaches(prob: "Problem", p: "Profile", v_ceiling: np.ndarray, hard:
     return [x for x in out if x is not None]
 
 
+class _AtPoint:
+    """``result`` seen at another point ``(b, a)`` (what :meth:`profile_objective` reads)."""
+
+    def __init__(self, result: Result, b: np.ndarray, a: np.ndarray) -> None:
+        self._result, self.b, self.a = result, b, a
+
+    def __getattr__(self, name: str):
+        return getattr(self._result, name)
+
+
 def judge_profile(formulation: "Formulation", result: Result, options: dict) -> Result:
     """The verdict of the module docstring on one result of ``formulation``.
 
@@ -169,7 +181,12 @@ def judge_profile(formulation: "Formulation", result: Result, options: dict) -> 
     if actual is None or not math.isfinite(actual):
         return result
     result.extras["solver_objective"] = reported
-    if not (abs(actual - reported) <= OBJ_RTOL * (1.0 + abs(actual))):
+    raw = result.extras.pop("solver_profile", None)
+    # a formulation that moved the solver's point afterwards (lp_soft projects round-off above a
+    # zero ceiling onto it: 2e-9 of b, 2e-4 of objective at weight 1e5) says where it was; the
+    # solver's number is checked against that point's objective, the reported one is the profile's
+    claimed = actual if raw is None else formulation.profile_objective(_AtPoint(result, *raw), options)
+    if not (abs(claimed - reported) <= OBJ_RTOL * (1.0 + abs(claimed))):
         # its optimality rests on its own objective (a gap, a certificate): no longer established
         return replace(result, status=FAILED, objective=float(actual), message=(
             f"not solved: the solver's objective {reported:.9g} is not that of its profile, {actual:.9g}, so "

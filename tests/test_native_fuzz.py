@@ -250,7 +250,9 @@ def compare(problem: Problem, mine: dict[str, dict], ref: dict[str, dict], repor
         if agree and a["status"] == "solved":
             allowed = rtol * a.get("size", 1.0 + abs(b["objective"]))
             if key.startswith("lp_soft"):  # HiGHS meets each slack's row to 1e-9 at weight 1e5
-                allowed += 3 * 1e5 * 1e-9 * problem.n
+                # and the objective is the profile's: each slack recomputed from b, whose
+                # round-off at 1e5 per unit was 3.9e-8 of it between the two (seed 11)
+                allowed += 3 * 1e5 * 1e-9 * problem.n + 1e-7 * (1.0 + abs(b["objective"]))
             agree = abs(a["objective"] - b["objective"]) <= allowed
         if agree:
             report.counts[f"{key}: agrees ({a['status']})"] += 1

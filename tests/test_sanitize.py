@@ -80,7 +80,10 @@ def sanitizer_env(log_dir: Path) -> tuple[dict | None, str]:
     env.update(JERKPLAN_NATIVE_CFLAGS=SANITIZE_FLAGS, JERKPLAN_CACHE=str(native.cache_dir() / "sanitize"),
                LD_PRELOAD=" ".join(filter(None, [asan, env.get("LD_PRELOAD", "")])),
                ASAN_OPTIONS=f"detect_leaks=0:log_path={log_dir / 'asan'}",
-               UBSAN_OPTIONS=f"print_stacktrace=1:log_path={log_dir / 'ubsan'}")
+               UBSAN_OPTIONS=f"print_stacktrace=1:log_path={log_dir / 'ubsan'}",
+               # CasADi loads its plugins with RTLD_DEEPBIND, which the ASan runtime refuses: a
+               # second opinion on an 'infeasible' comes from jerkplan's own solvers only here
+               JERKPLAN_CONFIRM_NATIVE_ONLY="1")
     return env, ""
 
 
