@@ -71,6 +71,7 @@ from .conic import ConicProgram
 from .banded_ipm import BandedIPMProgram
 from .lp import accel_of_b, prefilter
 from .result import INFEASIBLE, SOLVED, Result, make_result
+from .verdict import OBJ_RTOL
 from .solvers import SolverSpec
 from .status import conic_status
 
@@ -92,16 +93,8 @@ class SoftLP(Formulation):
     def profile_objective(self, result: Result, options: Mapping[str, Any]) -> float:
         """The objective with the slacks at their smallest values for the profile: each the
         violation of its row (``v`` in ``b``, the jerk row with the reference :math:`v_f`)."""
-        p = result.problem
-        b, a = result.b, result.a
-        v_ref = np.asarray(result.v_filtered, dtype=float)
-        wv, wa, wj = (float(options[k]) for k in ("w_slack_v", "w_slack_a", "w_slack_j"))
-        sv = np.maximum(b - np.asarray(result.v_ceiling, dtype=float) ** 2, 0.0)
-        sa = np.maximum(np.maximum(a - p.a_max, p.a_min - a), 0.0)
-        jr = np.diff(a) * v_ref[:-1] / p.ds
-        sj = np.maximum(np.maximum(jr - p.j_max[:-1], p.j_min[:-1] - jr), 0.0)
-        w = objective_weights(p, options["objective"], v_ref)
-        return float(-w @ b + wv * sv.sum() + wa * sa.sum() + wj * sj.sum())
+        return _soft_objective(result.problem, result.b, result.a, np.asarray(result.v_ceiling, dtype=float),
+                               np.asarray(result.v_filtered, dtype=float), options)
 
     def _compile(self, n: int, spec: SolverSpec, solver_options: Mapping[str, Any], a_end: str):
         if spec.interface == "native":
@@ -192,7 +185,12 @@ class SoftLP(Formulation):
         if status == SOLVED:
             # the solver's own point, for the verdict's objective check (its optimality is about it)
             extras["solver_profile"] = (b.copy(), a.copy())
-            b, a = _settle(problem, b, a, v_c, a_end, isinstance(program, BandedIPMProgram))
+            b2, a2 = _settle(problem, b, a, v_c, a_end, isinstance(program, BandedIPMProgram))
+            # the projection is for round-off: where it moves the objective (2.6e-3 of 0.43 with a
+            # 1e-5 m segment beside a zero ceiling) it is not round-off, and the solver's point stays
+            f0 = _soft_objective(problem, b, a, v_c, v_ref, options)
+            if abs(_soft_objective(problem, b2, a2, v_c, v_ref, options) - f0) <= OBJ_RTOL * (1.0 + abs(f0)):
+                b, a = b2, a2
             extras.update(_violations(problem, b, a, v_c))
             message += "; " + extras["violation_summary"]
         return make_result(problem, self.name, spec.name, status, message, b, a, objective=out.objective,
@@ -224,6 +222,18 @@ def _banded_bounds(problem: Problem, v_c: np.ndarray):
     lbg = np.concatenate([[problem.a0], problem.a_min, problem.j_min[:-1], np.full(n, -np.inf)])
     ubg = np.concatenate([[problem.a0], problem.a_max, problem.j_max[:-1], v_c**2])
     return lbg, ubg, lbx, ubx
+
+
+def _soft_objective(problem: Problem, b: np.ndarray, a: np.ndarray, v_c: np.ndarray, v_ref: np.ndarray,
+                    options: Mapping[str, Any]) -> float:
+    """``-w . b`` plus each slack at its smallest for ``(b, a)``: the soft LP's objective of a profile."""
+    wv, wa, wj = (float(options[k]) for k in ("w_slack_v", "w_slack_a", "w_slack_j"))
+    sv = np.maximum(b - v_c**2, 0.0)
+    sa = np.maximum(np.maximum(a - problem.a_max, problem.a_min - a), 0.0)
+    jr = np.diff(a) * v_ref[:-1] / problem.ds
+    sj = np.maximum(np.maximum(jr - problem.j_max[:-1], problem.j_min[:-1] - jr), 0.0)
+    w = objective_weights(problem, options["objective"], v_ref)
+    return float(-w @ b + wv * sv.sum() + wa * sa.sum() + wj * sj.sum())
 
 
 def _settle(problem: Problem, b: np.ndarray, a: np.ndarray, v_c: np.ndarray, a_end: str, b_only: bool):
