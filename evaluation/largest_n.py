@@ -25,7 +25,7 @@ from typing import Any, Sequence
 SIZES = (500, 1_000, 2_000, 5_000, 10_000, 20_000, 50_000, 100_000, 200_000, 500_000, 1_000_000, 2_000_000)
 #: (formulation, solver) pairs: every solver on each class it accepts.
 PAIRS = (("lp", "banded_simplex"), ("lp", "highspy"), ("lp", "banded_ipm"), ("lp", "highs"), ("lp", "piqp"),
-         ("lp", "clp"), ("lp", "qpoases"), ("qp", "banded_ipm"), ("qp", "piqp"), ("qp", "highs"), ("qp", "osqp"),
+         ("lp", "clp"), ("lp", "qpoases"), ("qp", "banded_ipm"), ("qp", "piqp"), ("qp", "osqp"),
          ("qp", "qpoases"), ("lp_soft", "banded_ipm"), ("nlp", "ipopt"))
 
 
