@@ -165,6 +165,13 @@ def _scenario_file(name: str) -> list[Path]:
     return [builtins[name]] if name in builtins else [Path(name)]
 
 
+def _add_limits(p: argparse.ArgumentParser) -> None:
+    """``--time-limit`` and ``--max-iter``: jerkplan's limits on each solver call."""
+    p.add_argument("--time-limit", type=float, default=None, metavar="SECONDS",
+                   help="wall-clock limit of each solver call (failed when exceeded)")
+    p.add_argument("--max-iter", type=int, default=None, help="iteration limit of each solver call")
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="jerkplan", description="Jerk-constrained velocity planning: exact NLP, pseudo-jerk QP, "
                                               "filtered LP.")
@@ -178,9 +185,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--option", "-o", action="append", metavar="KEY=VALUE",
                    help="formulation option, e.g. w_smooth=20, objective=normalized, init=paper; any other key goes "
                         "to the solver, e.g. tol=1e-6, ipopt.tol=1e-8 (dotted: nested)")
-    s.add_argument("--time-limit", type=float, default=None, metavar="SECONDS",
-                   help="wall-clock limit of each solver call (failed when exceeded)")
-    s.add_argument("--max-iter", type=int, default=None, help="iteration limit of each solver call")
+    _add_limits(s)
     s.add_argument("--out", type=Path, help="write the profile CSV (s,v,a,jerk,t)")
     s.add_argument("--metrics", type=Path, help="write the metrics JSON")
     s.add_argument("--plot", type=Path, help="write a velocity/acceleration/jerk figure (PNG)")
@@ -194,9 +199,7 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--option", "-o", action="append", metavar="[F:]KEY=VALUE",
                    help="option of formulation F (or of every one without F:), e.g. qp:w_smooth=20; a key that is not "
                         "a formulation option goes to the solver, e.g. lp:tol=1e-6, time_limit=2")
-    c.add_argument("--time-limit", type=float, default=None, metavar="SECONDS",
-                   help="wall-clock limit of each solver call (failed when exceeded)")
-    c.add_argument("--max-iter", type=int, default=None, help="iteration limit of each solver call")
+    _add_limits(c)
 
     m = sub.add_parser("simulate", help="closed loop: re-plan every cycle while a vehicle with actuator lag follows the "
                                         "plans; write trace.csv and summary.json")

@@ -13,19 +13,25 @@ from nbformat.v4 import new_code_cell, new_markdown_cell, new_notebook
 
 HERE = Path(__file__).resolve().parent
 
+
+def _path_and_plots(comment: str = "") -> str:
+    """What every notebook's first cell does after its stdlib imports: the repository on the path
+    (``comment``: why, where the notebook needs more than the package) and inline figures."""
+    return (f"ROOT = Path.cwd().parent          # the notebooks run in notebooks/; the repository is one level up\n"
+            f"if str(ROOT) not in sys.path:\n"
+            f"    sys.path.insert(0, str(ROOT)){comment}\n"
+            f"\n"
+            f"%matplotlib inline\n"
+            f"import matplotlib.pyplot as plt\n"
+            f"import numpy as np\n")
+
+
 SETUP = '''\
 import sys
 import tempfile
 from pathlib import Path
 
-ROOT = Path.cwd().parent          # the notebooks run in notebooks/; the repository is one level up
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))  # for the figure scripts in figures/
-
-%matplotlib inline
-import matplotlib.pyplot as plt
-import numpy as np
-from IPython.display import Image, Markdown, display
+''' + _path_and_plots("  # for the figure scripts in figures/") + '''from IPython.display import Image, Markdown, display
 
 from problems import Obstacle, Problem, load_scenario, velocity_limit_filter, jerk_filter_problem
 from formulations import FORMULATIONS, register, solve
@@ -207,14 +213,7 @@ SETUP04 = """\
 import sys
 from pathlib import Path
 
-ROOT = Path.cwd().parent          # the notebooks run in notebooks/; the repository is one level up
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
-
-%matplotlib inline
-import matplotlib.pyplot as plt
-import numpy as np
-from IPython.display import Markdown, display
+""" + _path_and_plots() + """from IPython.display import Markdown, display
 
 from problems import Obstacle, load_scenario
 from formulations import solve
@@ -306,14 +305,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-ROOT = Path.cwd().parent          # the notebooks run in notebooks/; the repository is one level up
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
-
-%matplotlib inline
-import matplotlib.pyplot as plt
-import numpy as np
-from IPython.display import Markdown, display
+''' + _path_and_plots() + '''from IPython.display import Markdown, display
 
 from problems.generator import features, generate
 from problems.scenario import dump_scenario, load_scenario
