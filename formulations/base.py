@@ -279,7 +279,7 @@ class Formulation(ABC):
         """
         if _certified(result):
             return result
-        for other in self._other_solvers(spec.name, *tried, native_only=_CONFIRM_NATIVE_ONLY()):
+        for other in self._other_solvers(spec.name, *tried, native_only=_confirm_native_only()):
             second = self._solve_safely(problem, other, limits, opts, limit)
             if second.status == INFEASIBLE:
                 result.extras["confirmed_by"] = other.name
@@ -379,7 +379,7 @@ def obstacle_limit(problem: Problem, model: str = "safe") -> ObstacleFilterResul
     return velocity_limit_along(problem, earliest_times(problem))
 
 
-def _CONFIRM_NATIVE_ONLY() -> bool:
+def _confirm_native_only() -> bool:
     """Under the sanitizers (tests/test_sanitize.py) CasADi's plugins cannot be loaded (they are
     opened with RTLD_DEEPBIND, which the ASan runtime refuses): confirm with native solvers only."""
     return os.environ.get("JERKPLAN_CONFIRM_NATIVE_ONLY") == "1"

@@ -156,7 +156,7 @@ class FilteredLP(Formulation):
         lo, hi = pseudo_jerk_bounds(p, v_f, lb_a, ub_a)
         if options["a_end"] == "free":  # its last row binds nothing (lp_numbers)
             lo[-1], hi[-1] = -np.inf, np.inf
-        found = linear_jerk_breach(p, result.a, lo, hi, b=result.b)
+        found = linear_jerk_breach(p, result.b, result.a, lo, hi)
         return [found] if found is not None else []
 
     def profile_objective(self, result: Result, options: Mapping[str, Any]) -> float:

@@ -86,35 +86,34 @@ def _worst(excess: np.ndarray, tol: np.ndarray | float, s: np.ndarray, what: str
     return Breach(what, float(excess[k]), unit, float(s[k]), float(t))
 
 
-def linear_jerk_breach(prob: "Problem", a: np.ndarray, lo_pj: np.ndarray, hi_pj: np.ndarray,
-                       what: str = "LP's linearised jerk row", b: np.ndarray | None = None) -> Breach | None:
+def linear_jerk_breach(prob: "Problem", b: np.ndarray, a: np.ndarray, lo_pj: np.ndarray, hi_pj: np.ndarray,
+                       what: str = "LP's linearised jerk row") -> Breach | None:
     """The worst breach of the pseudo-jerk rows ``lo_pj <= (a_{i+1} - a_i)/ds_i <= hi_pj``
     (shape (N-1,)), in m/s^3: a row's excess times ``j_max_i / hi_pj_i`` (``j_min_i / lo_pj_i``
     below), i.e. times the reference speed the row was linearised at. So a solution of the
-    formulation's *own* problem is checked to the same tolerance as the exact jerk, whatever
-    ``1/ds`` scales its rows by (on a 1e-4 m segment a row in 1/s^2 units is 1e4 times larger),
-    plus, given ``b``, the round-off of ``a`` computed from it."""
-    pj = np.diff(a) / prob.ds
+    formulation's *own* problem is checked in the exact jerk's units, whatever ``1/ds`` scales
+    its rows by (on a 1e-4 m segment a row in 1/s^2 units is 1e4 times larger), allowing for
+    the round-off of ``a`` computed from ``b``."""
+    ds = prob.ds
+    pj = np.diff(a) / ds
+    upper, lower = np.isfinite(hi_pj) & (hi_pj > 0), np.isfinite(lo_pj) & (lo_pj < 0)
     with np.errstate(divide="ignore", invalid="ignore"):
-        up = np.where(np.isfinite(hi_pj) & (hi_pj > 0), (pj - hi_pj) * prob.j_max[:-1] / hi_pj, 0.0)
-        down = np.where(np.isfinite(lo_pj) & (lo_pj < 0), (lo_pj - pj) * prob.j_min[:-1] / lo_pj, 0.0)
-    exc = np.maximum(up, down)
+        to_jerk_up = np.where(upper, prob.j_max[:-1] / np.where(upper, hi_pj, 1.0), 0.0)
+        to_jerk_down = np.where(lower, prob.j_min[:-1] / np.where(lower, lo_pj, -1.0), 0.0)
+        exc = np.maximum(np.where(upper, (pj - hi_pj) * to_jerk_up, 0.0),
+                         np.where(lower, (lo_pj - pj) * to_jerk_down, 0.0))
     # ten times the exact jerk's: the row is a surrogate (the exact jerk is checked at J_TOL),
     # and an interior point such as FATROP stops ~1e-6 outside it
     tol = 10.0 * J_TOL * np.maximum(1.0, np.maximum(-prob.j_min[:-1], prob.j_max[:-1]))
-    if b is not None:
-        # a from b in double precision: eps b / ds per acceleration, / ds again per row. On a
-        # 1e-5 m segment beside b ~ 4 m^2/s^2 that is ~9e-6 /s^2 (x v_f in m/s^3), far above
-        # any solver's tolerance: the row cannot be checked more finely than that
-        bb = np.abs(np.asarray(b, dtype=float))
-        big = np.maximum(np.maximum(bb[:-2], bb[1:-1]), bb[2:]) if bb.size > 2 else bb[:1]
-        ds = prob.ds
-        step = np.minimum(ds[:-1], ds[1:]) if ds.size > 1 else ds
-        rough = np.zeros(ds.size)
-        rough[:big.size] = 4.0 * np.finfo(float).eps * big / (ds[:big.size] * step[:big.size])
-        scale = np.where(np.isfinite(hi_pj) & (hi_pj > 0), prob.j_max[:-1] / np.where(hi_pj > 0, hi_pj, 1.0), 0.0)
-        tol = tol + rough * np.abs(scale)
-    return _worst(exc, tol, prob.s[:-1], what, "m/s^3")
+    # a from b in double precision: eps b / ds per acceleration, / ds again per row. On a 1e-5 m
+    # segment beside b ~ 4 m^2/s^2 that is ~9e-6 /s^2 (x v_f in m/s^3), far above any solver's
+    # tolerance: the row cannot be checked more finely than that (the last row: a_{N-1} is given)
+    bb = np.abs(np.asarray(b, dtype=float))
+    rough = np.zeros(ds.size)
+    if ds.size > 1:
+        big = np.maximum(np.maximum(bb[:-2], bb[1:-1]), bb[2:])
+        rough[:-1] = 4.0 * np.finfo(float).eps * big / (ds[:-1] * np.minimum(ds[:-1], ds[1:]))
+    return _worst(exc, tol + rough * to_jerk_up, prob.s[:-1], what, "m/s^3")
 
 
 def breaches(result: Result, hard: frozenset[str], a_end: str) -> list[Breach]:

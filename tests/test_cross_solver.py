@@ -179,7 +179,6 @@ def test_every_solver_agrees(formulation):
             tol = _objective_tolerance(formulation, problem, ref)
             for s, r in loose.items():  # compared on their own, loosely (see LOOSE)
                 assert r.objective >= best - 1e-3 * (1.0 + abs(best)), (s, r.objective, objectives)
-            best = min(objectives.values())
             assert max(objectives.values()) - best <= tol, {s: (r.objective, r.message) for s, r in solved.items()}
 
     check()
