@@ -1,5 +1,5 @@
 """Measuring, comparing, plotting and benchmarking solutions; the command-line interface.
 
-Kept import-light on purpose: ``formulations`` imports :mod:`evaluation.metrics`, and the
-modules that use ``formulations`` (compare, plots, cli, bench) are imported where needed.
+The layer above :mod:`formulations`: nothing below imports from here (the exact-model
+metrics the formulations are judged by live in :mod:`problems.metrics`).
 """

@@ -17,7 +17,7 @@ On the command line: ``jerkplan solve normal -f qp -o obstacle_model=authors
 
 **Their travel times** (:func:`authors_arrival_times`).
 
-jerkplan's metrics (:mod:`evaluation.metrics`) time each segment exactly for its constant
+jerkplan's metrics (:mod:`problems.metrics`) time each segment exactly for its constant
 acceleration, :math:`2\Delta s_i / (v_i + v_{i+1})`, and a segment at rest at both ends takes
 forever. The authors' code (``Optimizer::computeTime`` in pflab-ut/jerk_optimal_velocity_planning)
 times each segment with the speed at its *end* and charges a fixed 0.1 s for every point at rest:

@@ -138,7 +138,7 @@ def _f(x) -> float | None:
 
 
 def _measure_x(problem, x: np.ndarray) -> dict[str, Any]:
-    from evaluation.metrics import measure
+    from problems.metrics import measure
 
     from formulations.lp import accel_of_b
 

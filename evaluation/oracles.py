@@ -287,7 +287,7 @@ def _copp_solve(problem: Problem) -> tuple[float, dict[str, Any]]:
     there, which differ from COPP's own discretisation of the jerk)."""
     import copp_py as copp
 
-    from evaluation.metrics import measure
+    from problems.metrics import measure
 
     s = np.asarray(problem.s, dtype=float)
     n = problem.n

@@ -46,7 +46,7 @@ r"""Closed loop: a receding-horizon planner driving a vehicle model among moving
 * **Fallback.** When a cycle's plan is not ``solved`` (``infeasible``, ``failed``, ``unsafe``),
   the vehicle keeps following the last solved plan (``last_plan``) as long as the rest of it,
   from where the vehicle is, keeps clear of the obstacles as seen now (the verdict of
-  :func:`evaluation.metrics.clearance`); otherwise it brakes at ``a_min`` (``brake``), and
+  :func:`problems.metrics.clearance`); otherwise it brakes at ``a_min`` (``brake``), and
   also when nothing has been solved yet (``no_plan``). Such a cycle is *recovered* when a later
   cycle solves again; a ``no_plan`` cycle, or a failure that lasts to the end of the run, is
   not (``unrecovered_failures``; the CLI then exits 1).
@@ -56,7 +56,7 @@ r"""Closed loop: a receding-horizon planner driving a vehicle model among moving
   seconds (``duration``).
 
 Measurements, over every integration step: the gap to each obstacle that entered the path
-ahead of the vehicle (the rule of :func:`evaluation.metrics.clearance`), while it is on the
+ahead of the vehicle (the rule of :func:`problems.metrics.clearance`), while it is on the
 path; a collision is a gap below ``-GAP_TOL``. The *experienced jerk* is the finite difference
 of the vehicle's acceleration over one step, while it moves at both ends of the step; the
 acceleration's drop to 0 the instant the vehicle comes to rest is a jump at a standstill,
@@ -94,7 +94,7 @@ SUMMARY_KEYS = (
     "standstill_accel_jumps", "rate_hz", "lag_s", "speed_gain", "noise_mps", "seed", "horizon_m", "horizon_points",
     "dt_s", "duration_s", "warm_start", "options", "j_min", "j_max", "a_min", "a_max", "d_beta", "failures",
 )
-#: Velocity below which the vehicle counts as at rest, m/s (that of :mod:`evaluation.metrics`).
+#: Velocity below which the vehicle counts as at rest, m/s (that of :mod:`problems.metrics`).
 V_REST = 1e-6
 #: Failure messages kept in the summary, at most.
 MAX_FAILURES_KEPT = 20
@@ -255,8 +255,8 @@ class _Plan:
     def keeps_clear(self, x: float, v: float, obstacles: Sequence[Obstacle], d_beta: float) -> bool:
         """Whether the rest of the plan, from the vehicle at ``x`` with speed ``v``, keeps a gap
         ``>= 0`` to ``obstacles`` (as seen now, in the frame of ``x`` and the present time),
-        judged by :func:`evaluation.metrics.clearance`; ``False`` with fewer than 3 points left."""
-        from evaluation.metrics import Profile, clearance
+        judged by :func:`problems.metrics.clearance`; ``False`` with fewer than 3 points left."""
+        from problems.metrics import Profile, clearance
         from problems.obstacle_filter import plan_times
 
         i = bisect.bisect_right(self._s, x + 1e-9)

@@ -127,7 +127,7 @@ def claims(quick: bool = False) -> list[dict[str, str]]:
     slp = {n: solve(load_scenario(n), "slp") for n in names}
     pairs = [(n, slp[n], res[n]["nlp"]) for n in names if slp[n].solved and res[n]["nlp"].solved]
     if pairs:
-        from evaluation.metrics import measure
+        from problems.metrics import measure
         from formulations.lp import accel_of_b
 
         sgaps = [(s.objective - q.objective) / abs(q.objective) for _, s, q in pairs]

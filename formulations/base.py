@@ -202,7 +202,7 @@ class Formulation(ABC):
         * ``"authors"``: the authors' public code's filter, one pass.
 
         Whatever the model, the returned plan is judged against the obstacles themselves
-        (:func:`evaluation.metrics.clearance`): one that overlaps an obstacle that entered ahead
+        (:func:`problems.metrics.clearance`): one that overlaps an obstacle that entered ahead
         of it has the status ``unsafe`` (profile kept), with the obstacle, time and overlap in
         the message.
 

@@ -57,7 +57,7 @@ from .result import INFEASIBLE, Result, make_result
 from .solvers import SolverSpec
 from .status import conic_status
 from .verdict import profile_breaches
-from evaluation.metrics import profile_from
+from problems.metrics import profile_from
 
 
 def pseudo_jerk_bounds(problem: Problem, v_ref: np.ndarray, lb_a: np.ndarray, ub_a: np.ndarray

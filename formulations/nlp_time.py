@@ -69,7 +69,7 @@ combinations is a branch. A branch whose windows contradict each other or the ri
 envelopes of the limits (:func:`arrival_envelopes`: no plan of the model arrives anywhere
 earlier or later) is dropped without a solve (:func:`check_windows`); every other one is solved
 by Ipopt with the same compiled NLP (only numbers change), and the best *safe* plan by
-objective is returned (each is judged by :func:`evaluation.metrics.clearance`). Beyond that many
+objective is returned (each is judged by :func:`problems.metrics.clearance`). Beyond that many
 obstacles the initial plan decides (each obstacle passed if it enters behind that plan,
 yielded otherwise) and one branch is solved; if it has no safe plan, the branch that yields
 everything (the filter's choice) is solved next. If no branch has a safe plan that keeps
@@ -129,7 +129,7 @@ from typing import Any, Mapping
 import casadi as ca
 import numpy as np
 
-from evaluation.metrics import V_REST
+from problems.metrics import V_REST
 from problems.errors import ProblemError, UnknownNameError
 from problems.obstacle_filter import ObstacleFilterResult
 from problems.problem import Obstacle, Problem

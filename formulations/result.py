@@ -8,11 +8,11 @@ from typing import Any
 
 import numpy as np
 
-from evaluation.metrics import Metrics, Profile, measure
+from problems.metrics import Metrics, Profile, measure
 from problems.problem import Problem
 
 SOLVED, INFEASIBLE, FAILED = "solved", "infeasible", "failed"
-#: A plan the solver solved that runs into an obstacle (see :func:`evaluation.metrics.clearance`).
+#: A plan the solver solved that runs into an obstacle (see :func:`problems.metrics.clearance`).
 UNSAFE = "unsafe"
 
 
@@ -35,7 +35,7 @@ class Result:
     message : str
         The solver's own status text, or the reason (e.g. the jerk filter's diagnosis).
     profile : Profile
-        ``s, b, v, a, jerk, t`` on the grid (see :mod:`evaluation.metrics`).
+        ``s, b, v, a, jerk, t`` on the grid (see :mod:`problems.metrics`).
     metrics : Metrics
         Measured on the exact constraints, whatever the formulation.
     objective : float

@@ -70,7 +70,7 @@ about the same pivots with a radius of 1-5, and 7-20 LPs instead of 4-7 with 0.2
 The returned plan is exact-feasible up to the LP solver's row tolerance (1e-9 on :math:`p_i`,
 i.e. at most :math:`10^{-9}\sqrt{b_i}` m/s^3 on the jerk; at a vertex the rows hold to round-off,
 measured <= 1e-10 m/s^3); each iterate is also checked on the exact rows (the same arithmetic
-as :mod:`evaluation.metrics`) and one that misses them by more than ``EXACT_TOL`` is not
+as :mod:`problems.metrics`) and one that misses them by more than ``EXACT_TOL`` is not
 accepted: the sequence stops at the previous one. Only LP 0, the filtered LP's own point, is
 taken unchecked: on grids with sub-millimetre segments the round-off of ``b`` alone makes the
 exact jerk of any solver's point (the LP's, Ipopt's) miss by 1e-8 to 1e-4 m/s^3, and the
@@ -167,7 +167,7 @@ _PROGRAMS = {"banded_simplex": _TangentSimplex, "highspy": _TangentHighs}
 
 def exact_jerk_excess(problem: Problem, b: np.ndarray, a: np.ndarray) -> float:
     r"""Largest excess of the exact jerk :math:`(a_{i+1}-a_i)\sqrt{\max(b_i,0)}/\Delta s_i` over its
-    limits, m/s^3 (0 when within), computed as :func:`evaluation.metrics.profile_from` does."""
+    limits, m/s^3 (0 when within), computed as :func:`problems.metrics.profile_from` does."""
     v = np.sqrt(np.maximum(b[:-1], 0.0))
     j = np.diff(a) * v / problem.ds
     return float(max(0.0, np.max(j - problem.j_max[:-1]), np.max(problem.j_min[:-1] - j)))

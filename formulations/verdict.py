@@ -41,7 +41,7 @@ import numpy as np
 from .result import FAILED, SOLVED, Result
 
 if TYPE_CHECKING:  # pragma: no cover
-    from evaluation.metrics import Profile
+    from problems.metrics import Profile
     from problems.problem import Problem
 
     from .base import Formulation
@@ -123,7 +123,7 @@ def breaches(result: Result, hard: frozenset[str], a_end: str) -> list[Breach]:
 
 def profile_breaches(prob: "Problem", p: "Profile", v_ceiling: np.ndarray, hard: frozenset[str],
                      a_end: str) -> list[Breach]:
-    """:func:`breaches` of a profile ``p`` (:func:`evaluation.metrics.profile_from`) under the
+    """:func:`breaches` of a profile ``p`` (:func:`problems.metrics.profile_from`) under the
     ceiling ``v_ceiling``, shape (N,)."""
     s, ds = prob.s, prob.ds
     b, v, a = p.b, p.v, p.a

@@ -664,7 +664,7 @@ def velocity_limit_along(problem: Problem, t_ref: np.ndarray, ceiling: np.ndarra
             events.append(ObstacleEvent(obs, True))
             continue
         s_at_tin = float(np.interp(obs.t_in, tf, sf))
-        if s_at_tin > obs.s_in + GAP_TOL:  # the verdict's rule (evaluation.metrics.clearance)
+        if s_at_tin > obs.s_in + GAP_TOL:  # the verdict's rule (problems.metrics.clearance)
             events.append(ObstacleEvent(obs, True))
             continue
         # Ahead of the reference when it enters, so the vehicle is behind s_in at t_in: before

@@ -7,7 +7,7 @@ installed solver it accepts, each chosen explicitly (no fallback), and asserts:
 * no two solvers disagree on feasibility: one ``solved`` and another ``infeasible`` means one
   of them is wrong (``failed`` is allowed: an honest failure, never a wrong answer);
 * every ``solved`` profile meets the formulation's hard limits in m/s, m/s^2 and m/s^3
-  (measured here by :func:`evaluation.metrics.measure`, independently of the verdict);
+  (measured here by :func:`problems.metrics.measure`, independently of the verdict);
 * the objectives of the solved ones agree (the reported objective is that of the profile).
 
 The generator is its own (not the one of ``tests/test_properties.py``), aimed at what broke

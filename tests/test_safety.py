@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from evaluation.cli import main
-from evaluation.metrics import measure
+from problems.metrics import measure
 from formulations import SOLVED, UNSAFE, solve
 from problems.problem import Obstacle, Problem
 from problems.scenario import load_scenario

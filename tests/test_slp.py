@@ -8,7 +8,7 @@ import pytest
 from formulations import solve
 from formulations.lp import accel_of_b
 from formulations.slp import exact_jerk_excess
-from evaluation.metrics import measure
+from problems.metrics import measure
 from problems.errors import ProblemError
 from problems.problem import Obstacle, Problem, piecewise
 from problems.scenario import builtin_scenarios, load_scenario
@@ -24,7 +24,7 @@ BUILTINS = sorted(builtin_scenarios())
 
 
 def _iterates_feasible(problem, result):
-    """Every accepted iterate, measured on the exact model by evaluation.metrics."""
+    """Every accepted iterate, measured on the exact model by problems.metrics."""
     worst = 0.0
     for b in result.extras["iterates_b"]:
         a = accel_of_b(problem, b, "zero")
