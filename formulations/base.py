@@ -3,8 +3,10 @@
 A formulation turns a :class:`~problems.problem.Problem` into an optimisation problem from the
 shared symbolic description (:class:`problems.symbolic.SymbolicGrid`), compiles it once per grid
 size and solver (cached on the formulation instance), and solves it with new numbers each call.
-To add one, subclass :class:`Formulation`, implement ``_compile`` and ``_solve``, and decorate
-the class with :func:`register`.
+Most are a :class:`problems.model.Model` (unknowns, objective, a list of constraint blocks):
+rows, bounds, the verdict's checks and the profile's objective all come from it. To add one,
+subclass :class:`Formulation`, set ``model``, implement ``_compile`` and ``_solve``, and decorate
+the class with :func:`register` (README, "Add a formulation").
 """
 
 from __future__ import annotations
@@ -22,6 +24,8 @@ from problems.jerk_filter import b_tolerance as _b_tolerance_of_ds
 from problems.errors import JerkplanError, UnknownNameError
 from problems.obstacle_filter import (OBSTACLE_MODELS, ObstacleFilterResult, earliest_times, plan_times,
                                       velocity_limit_along, velocity_limit_filter)
+from problems.metrics import profile_from
+from problems.model import Model, Numbers, accel_state_bounds
 from problems.problem import Problem
 
 from .memory import check_memory
@@ -124,6 +128,9 @@ class Formulation(ABC):
     #: Limits the formulation imposes as hard constraints, checked on every returned profile
     #: (:mod:`formulations.verdict`): a subset of ``{"ceiling", "a", "j"}`` (``"j"``: the exact jerk).
     hard: ClassVar[frozenset] = frozenset({"ceiling", "a", "j"})
+    #: The formulation as constraint blocks (:class:`problems.model.Model`), or ``None`` for one
+    #: that states its rows itself (then ``hard`` and ``own_breaches`` say what the verdict checks).
+    model: ClassVar[Model | None] = None
 
     def __init__(self) -> None:
         self._cache: dict[tuple, Any] = {}
@@ -336,11 +343,36 @@ class Formulation(ABC):
         result = replace(result, solve_time=solve_time, build_time=build_time)
         return _judge(result, passes if model == "safe" else None)
 
+    def context(self, problem: Problem, ceiling: np.ndarray, options: Mapping[str, Any],
+                v_ref: np.ndarray | None = None) -> Numbers:
+        """The numbers the blocks read (:class:`problems.model.Numbers`) under the formulation's
+        ``ceiling``: the objective weights with ``ceiling`` as their reference (the LP's
+        :math:`v_f`, the obstacle-filtered limit of the others), the linearisation reference
+        ``v_ref`` (default: the ceiling), ``w_smooth`` and ``a_end`` from ``options``."""
+        ceiling = np.asarray(ceiling, dtype=float)
+        w_smooth = options.get("w_smooth", 0.0)
+        return Numbers(ceiling=ceiling, weights=objective_weights(problem, options.get("objective", "sum_b"), ceiling),
+                       v_ref=ceiling if v_ref is None else np.asarray(v_ref, dtype=float),
+                       w_smooth=float(w_smooth) if w_smooth is not None else 0.0, a_end=options.get("a_end", "zero"))
+
+    def numbers(self, problem: Problem, ceiling: np.ndarray, **options: Any) -> tuple[np.ndarray, ...]:
+        """``(p, lbx, ubx, lbg, ubg)`` of the formulation's model for ``problem`` under ``ceiling``
+        (:meth:`problems.model.Model.numbers`; options ``objective``, ``a_end``, ``w_smooth``)."""
+        return self.model.numbers(problem, self.context(problem, ceiling, options))
+
+    def result_context(self, result: Result, options: Mapping[str, Any]) -> Numbers:
+        """:meth:`context` of a result: its ceiling and its jerk-filtered reference, if any."""
+        return self.context(result.problem, result.v_ceiling, options, result.v_filtered)
+
     def profile_objective(self, result: Result, options: Mapping[str, Any]) -> float | None:
         """The formulation's objective evaluated on ``result``'s returned profile (numpy, from
         ``b`` and ``a``): what :mod:`formulations.verdict` reports instead of the solver's number.
-        ``None`` when the formulation does not say (then the solver's number is kept)."""
-        return None
+        From the model's blocks (:meth:`problems.model.Model.profile_objective`); ``None`` for a
+        formulation without a model that does not say (then the solver's number is kept)."""
+        if self.model is None:
+            return None
+        profile = profile_from(result.problem, result.b, result.a)
+        return self.model.profile_objective(result.problem, profile, self.result_context(result, options))
 
     def own_breaches(self, result: Result, options: Mapping[str, Any]) -> list:
         """Breaches of the formulation's *own* rows beyond :data:`formulations.verdict.J_TOL`
@@ -454,12 +486,8 @@ def state_bounds(problem: Problem, v_ceiling: np.ndarray, a_end: str = "zero"
     """
     lb_b = np.zeros(problem.n)
     ub_b = np.asarray(v_ceiling, dtype=float) ** 2
-    lb_a = problem.a_min.copy()
-    ub_a = problem.a_max.copy()
     lb_b[0] = ub_b[0] = problem.v0**2
-    lb_a[0] = ub_a[0] = problem.a0
-    if a_end == "zero":
-        lb_a[-1] = ub_a[-1] = 0.0
+    lb_a, ub_a = accel_state_bounds(problem, a_end)  # the blocks' a bounds (problems.model)
     return lb_b, ub_b, lb_a, ub_a
 
 

@@ -36,17 +36,16 @@ from __future__ import annotations
 import time
 from typing import Any, Mapping
 
-import casadi as ca
 import numpy as np
 
 from problems.errors import UnknownNameError
 from problems.jerk_filter import ensure_compiled, jerk_filter_problem
 from problems.obstacle_filter import ObstacleFilterResult
 from problems.problem import Problem
-from problems.symbolic import SymbolicGrid
+from problems.model import (ACCELERATION, INITIAL_ACCELERATION, LINEARISED_JERK, TERMINAL_ACCELERATION, Model,
+                            accel_of_b, dynamics, initial_speed, speed_ceiling)
 
-from .base import (Formulation, braking_check, clip_to_bounds, obstacle_limit, objective_weights, register,
-                   state_bounds)
+from .base import FORMULATIONS, Formulation, braking_check, clip_to_bounds, obstacle_limit, register
 from .banded_ipm import BandedIPMProgram
 from .banded_simplex import BandedSimplexProgram
 from .conic import ConicProgram
@@ -56,26 +55,7 @@ from .stagewise import STAGEWISE_PLUGINS, StagewiseProgram
 from .result import INFEASIBLE, Result, make_result
 from .solvers import SolverSpec
 from .status import conic_status
-from .verdict import profile_breaches
 from problems.metrics import profile_from
-
-
-def pseudo_jerk_bounds(problem: Problem, v_ref: np.ndarray, lb_a: np.ndarray, ub_a: np.ndarray
-                       ) -> tuple[np.ndarray, np.ndarray]:
-    r"""Bounds of :math:`(a_{i+1} - a_i)/\Delta s_i` equivalent to the linearised jerk rows with ``v_ref``.
-
-    :math:`j_i / v_{ref,i}`, clipped to what the acceleration bounds allow anyway
-    (``(ub_a[i+1] - lb_a[i]) / ds`` and ``(lb_a[i+1] - ub_a[i]) / ds``), which also covers
-    ``v_ref = 0``.
-    """
-    ds = problem.ds
-    v = np.asarray(v_ref, dtype=float)[:-1]
-    widest_hi = (ub_a[1:] - lb_a[:-1]) / ds
-    widest_lo = (lb_a[1:] - ub_a[:-1]) / ds
-    with np.errstate(divide="ignore", over="ignore"):  # v_ref = 1e-309: inf, clipped below
-        hi = np.where(v > 0, problem.j_max[:-1] / np.where(v > 0, v, 1.0), np.inf)
-        lo = np.where(v > 0, problem.j_min[:-1] / np.where(v > 0, v, 1.0), -np.inf)
-    return np.maximum(lo, widest_lo), np.minimum(hi, widest_hi)
 
 
 def prefilter(problem: Problem, obstacle: ObstacleFilterResult | None = None, obstacle_model: str = "safe"):
@@ -101,35 +81,19 @@ def prefilter(problem: Problem, obstacle: ObstacleFilterResult | None = None, ob
     return obstacle, jerk, extras
 
 
+#: The filtered LP as blocks: b alone is unknown (a from the dynamics), the acceleration rows
+#: a_0 .. a_{N-2} (a_0 fixed by the initial state, a_{N-1} = 0 eliminated), then the linearised jerk.
+MODEL = Model(unknowns=("b",), blocks=(
+    dynamics(), speed_ceiling("b"), ACCELERATION, initial_speed("b"), INITIAL_ACCELERATION,
+    TERMINAL_ACCELERATION, LINEARISED_JERK))
+
+
 def lp_numbers(problem: Problem, v_f: np.ndarray, objective: str = "sum_b", a_end: str = "zero"):
-    """Parameters and bounds of the filtered LP of ``problem`` with the jerk-filtered ``v_f``.
-
-    Returns ``(p, lbx, ubx, lbg, ubg)`` for the unknown ``x = b`` and the rows
-    ``[a_i (N-1), (a_{i+1} - a_i) / ds_i (N-1)]`` with ``a`` from :meth:`SymbolicGrid.accel_of_b`
-    (``a_0`` fixed by equal bounds, ``a_{N-1} = 0`` in the rows); shared with the baselines
-    (Gurobi) so that every solver sees the identical LP. With ``a_end="free"`` the last jerk row
-    gets the bounds its ``a_{N-2}`` row already implies (so it binds nothing), and the last
-    acceleration is chosen afterwards (:func:`accel_of_b`).
-    """
-    pval = np.concatenate([problem.ds, objective_weights(problem, objective, v_f)])
-    lb_b, ub_b, lb_a, ub_a = state_bounds(problem, v_f)
-    lo_pj, hi_pj = pseudo_jerk_bounds(problem, v_f, lb_a, ub_a)
-    if a_end == "free":  # the row is (0 - a_{N-2}) / ds: within these bounds for every feasible a_{N-2}
-        lo_pj[-1], hi_pj[-1] = -ub_a[-2] / problem.ds[-1], -lb_a[-2] / problem.ds[-1]
-    return pval, lb_b, ub_b, np.concatenate([lb_a[:-1], lo_pj]), np.concatenate([ub_a[:-1], hi_pj])
-
-
-def accel_of_b(problem: Problem, b: np.ndarray, a_end: str = "zero") -> np.ndarray:
-    """Numeric twin of :meth:`SymbolicGrid.accel_of_b`: ``a`` from ``b`` through the dynamics.
-
-    ``a_{N-1}`` is 0 (``a_end="zero"``) or, free, the last segment's acceleration within the
-    last point's limits (no jerk over the last segment where the limits allow it).
-    """
-    b = np.asarray(b, dtype=float)
-    a = np.concatenate([np.diff(b) / (2.0 * problem.ds), [0.0]])
-    if a_end == "free":
-        a[-1] = min(max(a[-2], problem.a_min[-1]), problem.a_max[-1])
-    return a
+    """``(p, lbx, ubx, lbg, ubg)`` of the filtered LP (:data:`MODEL`) with the jerk-filtered ``v_f``
+    as ceiling and reference (:meth:`formulations.base.Formulation.numbers`); with ``a_end="free"``
+    the last jerk row gets the bounds its ``a_{N-2}`` row already implies (so it binds nothing),
+    and the last acceleration is chosen afterwards (:func:`problems.model.accel_of_b`)."""
+    return FORMULATIONS["lp"].numbers(problem, v_f, objective=objective, a_end=a_end)
 
 
 # the LP's own adapters (by plugin name; the rest go through CasADi's conic interface), and
@@ -147,31 +111,15 @@ class FilteredLP(Formulation):
     solvers = ("banded_simplex", "highspy", "banded_ipm", "highs", "piqp", "clp", "qpoases", "hpipm", "fatrop", "proxqp")
     defaults = {"objective": "sum_b", "warm_start": False}
 
-    def own_breaches(self, result: Result, options: Mapping[str, Any]) -> list:
-        """The linearised jerk rows at ``v_f`` (the LP's constraint, not the exact jerk), in m/s^3."""
-        from .verdict import linear_jerk_breach
-
-        p, v_f = result.problem, np.asarray(result.v_filtered, dtype=float)
-        lb_b, ub_b, lb_a, ub_a = state_bounds(p, v_f)
-        lo, hi = pseudo_jerk_bounds(p, v_f, lb_a, ub_a)
-        if options["a_end"] == "free":  # its last row binds nothing (lp_numbers)
-            lo[-1], hi[-1] = -np.inf, np.inf
-        found = linear_jerk_breach(p, result.b, result.a, lo, hi)
-        return [found] if found is not None else []
-
-    def profile_objective(self, result: Result, options: Mapping[str, Any]) -> float:
-        """:math:`-\\sum_i w_i b_i` with the weights of the option ``objective`` (reference :math:`v_f`)."""
-        return float(-objective_weights(result.problem, options["objective"], result.v_filtered) @ result.b)
+    model = MODEL
+    hard = MODEL.hard
 
     def _compile(self, n: int, spec: SolverSpec, solver_options: Mapping[str, Any], a_end: str):
         if spec.plugin in STAGEWISE_PLUGINS:  # the same LP in the OCP form HPIPM and FATROP read
             return StagewiseProgram(n, spec, "lp", solver_options)
-        G = SymbolicGrid(n)
-        a = G.accel_of_b()  # the dynamics solved for a: b is the only unknown
-        p = ca.vertcat(G.ds, G.w)
-        g = ca.vertcat(a[:-1], (a[1:] - a[:-1]) / G.ds)  # the pseudo-jerk da/ds: rows of O(1)
+        t = MODEL.transcribe(n)  # x = b; rows [a_0 .. a_{N-2}, pseudo-jerk da/ds (rows of O(1))]
         program = _PROGRAMS.get(spec.plugin, ConicProgram)
-        return program(G.b, p, G.progress(), g, spec, "lp", solver_options)
+        return program(t.x, t.p, t.f, t.g, spec, "lp", solver_options)
 
     def _solve(self, problem: Problem, spec: SolverSpec, solver_options: Mapping[str, Any] | None,
                options: dict[str, Any], obstacle: ObstacleFilterResult) -> Result:
@@ -188,7 +136,8 @@ class FilteredLP(Formulation):
         program, build = self.compiled(n, spec, solver_options)  # a_end is in the bounds only
         build += extras["filter_build_time_s"]
         v_f = np.asarray(jerk.v)
-        pval, lbx, ubx, lbg, ubg = lp_numbers(problem, v_f, options["objective"], options["a_end"])
+        ctx = self.context(problem, v_f, options)
+        pval, lbx, ubx, lbg, ubg = MODEL.numbers(problem, ctx)
         warm = bool(options.get("warm_start", False))
         if warm and not isinstance(program, _WARM):
             raise UnknownNameError(f"warm_start needs the solver 'banded_simplex' or 'highspy' (got {spec.name!r})")
@@ -210,9 +159,8 @@ class FilteredLP(Formulation):
             # where it meets the verdict's checks and the projected one does not.
             a_raw = accel_of_b(problem, out.x, options["a_end"])
             a_raw[0] = problem.a0
-            if profile_breaches(problem, profile_from(problem, b, a), v_f, self.hard, options["a_end"]) \
-                    and not profile_breaches(problem, profile_from(problem, out.x, a_raw), v_f, self.hard,
-                                             options["a_end"]):
+            if MODEL.breaches(problem, profile_from(problem, b, a), ctx) \
+                    and not MODEL.breaches(problem, profile_from(problem, out.x, a_raw), ctx):
                 b, a = out.x, a_raw
         return make_result(problem, self.name, spec.name, status, message, b, a,
                            objective=out.objective, iterations=out.iterations, build_time=build,

@@ -28,7 +28,6 @@ starts from :math:`b = \hat v_{\max}^2`, :math:`a = 0` as the authors' code does
 
 from __future__ import annotations
 
-import math
 import time
 from typing import Any, Mapping
 
@@ -38,52 +37,39 @@ import numpy as np
 from problems.errors import UnknownNameError
 from problems.obstacle_filter import ObstacleFilterResult
 from problems.problem import Problem
-from problems.symbolic import SymbolicGrid
+from problems.model import (ACCELERATION, EXACT_JERK, FIRST_SPEED, INITIAL_ACCELERATION, TERMINAL_ACCELERATION, Model,
+                            dynamics, initial_speed, speed_ceiling)
 
-from .base import FORMULATIONS, Formulation, braking_check, clip_to_bounds, objective_weights, register, state_bounds
+from .base import FORMULATIONS, Formulation, braking_check, clip_to_bounds, register
 from .result import INFEASIBLE, SOLVED, Result, make_result
 from .conic import first_line, make_solver
 from .solvers import SolverSpec, limit_keywords, quiet_output, split_limits
 from .status import nlp_status
 
 
-def nlp_numbers(problem: Problem, v_hat: np.ndarray, objective: str = "sum_b", a_end: str = "zero"):
-    """Parameters and bounds of the exact NLP of ``problem`` under the ceiling ``v_hat``.
+#: The exact NLP as blocks: unknowns [v, a] (b = v^2 eliminated); rows: the dynamics from the
+#: second segment on (the first holds fixed numbers only: ``v_1`` is fixed by its bounds,
+#: :data:`problems.model.FIRST_SPEED`), then the exact jerk times ds; the rest are bounds.
+MODEL = Model(unknowns=("v", "a"), blocks=(
+    dynamics(first=1), speed_ceiling("v"), ACCELERATION, EXACT_JERK, initial_speed("v"), INITIAL_ACCELERATION,
+    FIRST_SPEED, TERMINAL_ACCELERATION))
 
-    Returns ``(p, lbx, ubx, lbg, ubg)`` for the variables ``x = [v, a]`` and the rows
-    ``[dynamics 1..N-2 (N-2), jerk * ds (N-1)]`` of :class:`CompiledNLP` (equality rows have
-    ``lbg == ubg``); shared with the NLOPT baseline so both solve the identical problem.
-    """
-    n = problem.n
-    lb_b, ub_b, lb_a, ub_a = state_bounds(problem, v_hat, a_end)
-    # b = v^2 exactly, so v <= v_hat is b's ceiling itself (no tolerance needed on v).
-    lb_v, ub_v = np.sqrt(lb_b), np.asarray(v_hat, dtype=float).copy()
-    lb_v[0] = ub_v[0] = problem.v0  # not sqrt(v0^2): for a tiny v0 it rounds above v0 (lbx > ubx)
-    # v_1 follows from the fixed initial state (the dynamics row 0, dropped: see the module doc).
-    # The pre-check lets b_1 miss [0, v_hat_1^2] by b_tolerance; clip it into the ceiling.
-    b1 = problem.v0**2 + 2.0 * problem.a0 * problem.ds[0]
-    lb_v[1] = ub_v[1] = math.sqrt(min(max(b1, 0.0), ub_v[1] ** 2))
-    ds = problem.ds
-    lbg = np.concatenate([np.zeros(n - 2), problem.j_min[:-1] * ds])
-    ubg = np.concatenate([np.zeros(n - 2), problem.j_max[:-1] * ds])
-    pval = np.concatenate([ds, objective_weights(problem, objective, v_hat)])
-    return (pval, np.concatenate([lb_v, lb_a]), np.concatenate([ub_v, ub_a]), lbg, ubg)
+
+def nlp_numbers(problem: Problem, v_hat: np.ndarray, objective: str = "sum_b", a_end: str = "zero"):
+    """``(p, lbx, ubx, lbg, ubg)`` of the exact NLP (:data:`MODEL`) under the ceiling ``v_hat``
+    (equality rows have ``lbg == ubg``)."""
+    return FORMULATIONS["nlp"].numbers(problem, v_hat, objective=objective, a_end=a_end)
 
 
 class CompiledNLP:
     """An ``nlpsol`` built once for ``n`` grid points."""
 
     def __init__(self, n: int, spec: SolverSpec, solver_options: Mapping[str, Any]):
-        G = SymbolicGrid(n)
+        t = MODEL.transcribe(n)
         self.n = n
         # b = v^2 substituted (see the module doc): unknowns [v, a], the dynamics
-        # v_{i+1}^2 - v_i^2 = 2 a_i ds_i for i >= 1 (row 0 is fixed by v_1's bounds) and the exact
-        # jerk rows; the objective -sum w b becomes -sum w v^2.
-        self.x = ca.vertcat(G.v, G.a)
-        self.p = ca.vertcat(G.ds, G.w)
-        self.f = G.in_velocity(G.progress())
-        dynamics = G.in_velocity(G.dynamics())[1:]
-        self.g = ca.vertcat(dynamics, G.jerk_exact_rows())
+        # v_{i+1}^2 - v_i^2 = 2 a_i ds_i for i >= 1 and the exact jerk rows; -sum w b = -sum w v^2
+        self.x, self.p, self.f, self.g = t.x, t.p, t.f, t.g
         self.limits = split_limits(solver_options)[1]
         self.solver = make_solver(spec, lambda: ca.nlpsol(
             "exact_nlp", spec.plugin, {"x": self.x, "p": self.p, "f": self.f, "g": self.g},
@@ -98,9 +84,8 @@ class ExactNLP(Formulation):
     solvers = ("ipopt",)
     defaults = {"objective": "sum_b", "init": "lp", "init_solver": None}
 
-    def profile_objective(self, result: Result, options: Mapping[str, Any]) -> float:
-        """:math:`-\\sum_i w_i b_i` of the profile (reference: the obstacle-filtered ceiling)."""
-        return float(-objective_weights(result.problem, options["objective"], result.v_obstacle) @ result.b)
+    model = MODEL
+    hard = MODEL.hard
 
     def _compile(self, n: int, spec: SolverSpec, solver_options: Mapping[str, Any], a_end: str) -> CompiledNLP:
         return CompiledNLP(n, spec, solver_options)
@@ -150,7 +135,7 @@ class ExactNLP(Formulation):
         x0, init_info = self.initial_guess(problem, v_hat, options, obstacle, limit_keywords(solver_options))
         program, build = self.compiled(n, spec, solver_options)  # a_end is in the bounds only
 
-        pval, lbx, ubx, lbg, ubg = nlp_numbers(problem, v_hat, options["objective"], options["a_end"])
+        pval, lbx, ubx, lbg, ubg = self.numbers(problem, v_hat, **options)
         t2 = time.perf_counter()
         status, message, x, objective, stats = _ipopt_call(program, spec, x0, pval, lbx, ubx, lbg, ubg, n)
         # the start on the NLP's own objective (with "normalized_ref" the LP's weights are not the NLP's)

@@ -24,29 +24,31 @@ import numpy as np
 
 from problems.obstacle_filter import ObstacleFilterResult
 from problems.problem import Problem
+from problems.model import (ACCELERATION, INITIAL_ACCELERATION, PSEUDO_JERK_PENALTY, TERMINAL_ACCELERATION, Model,
+                            accel_of_b, dynamics, initial_speed, speed_ceiling)
 from problems.symbolic import SymbolicGrid
 from problems.errors import ProblemError
 
 from .banded_ipm import BandedIPMProgram
-from .base import Formulation, braking_check, clip_to_bounds, objective_weights, register, state_bounds
+from .base import FORMULATIONS, Formulation, braking_check, clip_to_bounds, register
 from .conic import ConicProgram
 from .proxsuite_direct import ProxsuiteProgram
 from .stagewise import STAGEWISE_PLUGINS, StagewiseProgram
-from .lp import accel_of_b
 from .result import INFEASIBLE, Result, make_result
 from .solvers import SolverSpec
 from .status import conic_status
 
 
+#: The pseudo-jerk QP as blocks: unknowns [b, a], the dynamics rows; the rest are bounds.
+MODEL = Model(unknowns=("b", "a"), params=("ds", "w", "w_smooth"), blocks=(
+    dynamics(), speed_ceiling("b"), ACCELERATION, initial_speed("b"), INITIAL_ACCELERATION,
+    TERMINAL_ACCELERATION, PSEUDO_JERK_PENALTY))
+
+
 def qp_numbers(problem: Problem, v_hat: np.ndarray, objective: str = "sum_b", w_smooth: float = 500.0,
                a_end: str = "zero"):
-    """Parameters and bounds of the pseudo-jerk QP: ``(p, lbx, ubx, lbg, ubg)`` for ``x = [b, a]``
-    and the dynamics rows; shared with the baselines so that every solver sees the identical QP."""
-    n = problem.n
-    pval = np.concatenate([problem.ds, objective_weights(problem, objective, v_hat), [float(w_smooth)]])
-    lb_b, ub_b, lb_a, ub_a = state_bounds(problem, v_hat, a_end)
-    zeros = np.zeros(n - 1)
-    return pval, np.concatenate([lb_b, lb_a]), np.concatenate([ub_b, ub_a]), zeros, zeros
+    """``(p, lbx, ubx, lbg, ubg)`` of the pseudo-jerk QP (:data:`MODEL`) under the ceiling ``v_hat``."""
+    return FORMULATIONS["qp"].numbers(problem, v_hat, objective=objective, w_smooth=w_smooth, a_end=a_end)
 
 
 @register
@@ -58,31 +60,25 @@ class PseudoJerkQP(Formulation):
     # 13-point grid with a 1e-5 m segment, tests/test_cross_solver.py; -0.0020 vs -2.2775 on another)
     solvers = ("piqp", "banded_ipm", "qpoases", "osqp", "hpipm", "fatrop", "proxqp")
     defaults = {"objective": "sum_b", "w_smooth": 500.0}
-    hard = frozenset({"ceiling", "a"})  # no jerk row: the exact jerk is only penalised
-
-    def profile_objective(self, result: Result, options: Mapping[str, Any]) -> float:
-        """:math:`-\\sum_i w_i b_i + w_{smooth} \\sum_i (a_{i+1} - a_i)^2 / \\Delta s_i` of the profile."""
-        p = result.problem
-        w = objective_weights(p, options["objective"], result.v_obstacle)
-        return float(-w @ result.b + float(options["w_smooth"]) * np.sum(np.diff(result.a) ** 2 / p.ds))
+    model = MODEL
+    hard = MODEL.hard  # no jerk row: the exact jerk is only penalised
 
     def _compile(self, n: int, spec: SolverSpec, solver_options: Mapping[str, Any], a_end: str):
-        G = SymbolicGrid(n)
-        p = ca.vertcat(G.ds, G.w, G.w_smooth)
-        f = G.progress() + G.smoothness()
         if spec.interface == "native":
             # banded_ipm: the same QP in b alone (a from the dynamics, as the LP), whose
             # pseudo-jerk penalty is then pentadiagonal in b and its rows the a_i bounds; a
             # free last acceleration is best set equal to the one before (no last penalty term)
+            G = SymbolicGrid(n)
+            p, f = ca.vertcat(G.ds, G.w, G.w_smooth), G.progress() + G.smoothness()
             a = G.accel_of_b()
             if a_end == "free":
                 a = ca.vertcat(a[:-1], a[-2])
             return BandedIPMProgram(G.b, p, ca.substitute(f, G.a, a), a[:-1], spec, "qp", solver_options)
         if spec.plugin in STAGEWISE_PLUGINS:  # the same QP in the OCP form HPIPM and FATROP read
             return StagewiseProgram(n, spec, "qp", solver_options)
-        if spec.plugin == "proxsuite":
-            return ProxsuiteProgram(ca.vertcat(G.b, G.a), p, f, G.dynamics(), spec, "qp", solver_options)
-        return ConicProgram(ca.vertcat(G.b, G.a), p, f, G.dynamics(), spec, "qp", solver_options)
+        t = MODEL.transcribe(n)  # x = [b, a], the dynamics rows
+        program = ProxsuiteProgram if spec.plugin == "proxsuite" else ConicProgram
+        return program(t.x, t.p, t.f, t.g, spec, "qp", solver_options)
 
     def _solve(self, problem: Problem, spec: SolverSpec, solver_options: Mapping[str, Any] | None,
                options: dict[str, Any], obstacle: ObstacleFilterResult) -> Result:
@@ -106,7 +102,7 @@ class PseudoJerkQP(Formulation):
                                v_ceiling=obstacle.v_limit, v_obstacle=obstacle.v_limit, extras=extras)
         a_end = options["a_end"]
         program, build = self.compiled(n, spec, solver_options, a_end if spec.interface == "native" else "zero")
-        pval, lbx, ubx, lbg, ubg = qp_numbers(problem, obstacle.v_limit, options["objective"], w_smooth, a_end)
+        pval, lbx, ubx, lbg, ubg = self.numbers(problem, obstacle.v_limit, **options)
         if isinstance(program, BandedIPMProgram):  # unknown b, rows a_0 .. a_{N-2}
             lbg, ubg, lbx, ubx = lbx[n:2 * n - 1], ubx[n:2 * n - 1], lbx[:n], ubx[:n]
         out = program.solve(pval, lbg, ubg, lbx, ubx)

@@ -25,19 +25,25 @@ from __future__ import annotations
 import math
 from typing import Any, Mapping
 
-import casadi as ca
 import numpy as np
 
 from problems.errors import ProblemError
 from problems.obstacle_filter import ObstacleFilterResult
 from problems.problem import Problem
-from problems.symbolic import SymbolicGrid
+from problems.model import (ACCELERATION, INITIAL_ACCELERATION, LINF_BOUND, LINF_PSEUDO_JERK, TERMINAL_ACCELERATION,
+                            Model, dynamics, initial_speed, speed_ceiling)
 
-from .base import Formulation, braking_check, clip_to_bounds, objective_weights, register, state_bounds
+from .base import Formulation, braking_check, clip_to_bounds, register
 from .conic import ConicProgram
 from .result import INFEASIBLE, Result, make_result
 from .solvers import SolverSpec
 from .status import conic_status
+
+#: The L-infinity pseudo-jerk LP as blocks: unknowns [b, a, psi]; rows: the dynamics (= 0), then
+#: pj - psi (<= 0) and pj + psi (>= 0); the rest are bounds.
+MODEL = Model(unknowns=("b", "a", "psi"), params=("ds", "w", "w_smooth"), blocks=(
+    dynamics(), speed_ceiling("b"), ACCELERATION, initial_speed("b"), INITIAL_ACCELERATION,
+    TERMINAL_ACCELERATION, LINF_PSEUDO_JERK, LINF_BOUND))
 
 
 @register
@@ -47,22 +53,12 @@ class LinfPseudoJerk(Formulation):
     klass = "lp"
     solvers = ("highs", "piqp", "clp", "qpoases")
     defaults = {"objective": "sum_b", "w_smooth": 200.0}
-    hard = frozenset({"ceiling", "a"})  # no jerk row, as the QP
-
-    def profile_objective(self, result: Result, options: Mapping[str, Any]) -> float:
-        """:math:`-\\sum_i w_i b_i + w_{smooth} \\max_i |a_{i+1} - a_i| / \\Delta s_i` of the profile
-        (:math:`\\psi` at its smallest feasible value)."""
-        p = result.problem
-        w = objective_weights(p, options["objective"], result.v_obstacle)
-        return float(-w @ result.b + float(options["w_smooth"]) * np.max(np.abs(np.diff(result.a)) / p.ds))
+    model = MODEL
+    hard = MODEL.hard  # no jerk row, as the QP
 
     def _compile(self, n: int, spec: SolverSpec, solver_options: Mapping[str, Any], a_end: str):
-        G = SymbolicGrid(n)
-        psi, w = ca.SX.sym("psi"), ca.SX.sym("w_smooth")
-        x = ca.vertcat(G.b, G.a, psi)
-        pj = G.pseudo_jerk()
-        g = ca.vertcat(G.dynamics(), pj - psi, pj + psi)  # = 0, <= 0, >= 0
-        return ConicProgram(x, ca.vertcat(G.ds, G.w, w), G.progress() + w * psi, g, spec, "lp", solver_options)
+        t = MODEL.transcribe(n)
+        return ConicProgram(t.x, t.p, t.f, t.g, spec, "lp", solver_options)
 
     def _solve(self, problem: Problem, spec: SolverSpec, solver_options: Mapping[str, Any] | None,
                options: dict[str, Any], obstacle: ObstacleFilterResult) -> Result:
@@ -79,14 +75,7 @@ class LinfPseudoJerk(Formulation):
             return make_result(problem, self.name, spec.name, INFEASIBLE, f"pre-check: {diagnosis}", nan, nan,
                                objective=float("nan"), iterations=None, build_time=0.0, solve_time=0.0, **common)
         program, build = self.compiled(n, spec, solver_options)  # a_end is in the bounds only
-        lb_b, ub_b, lb_a, ub_a = state_bounds(problem, v_hat, options["a_end"])
-        weights = objective_weights(problem, options["objective"], v_hat)
-        pval = np.concatenate([problem.ds, weights, [float(w)]])
-        lbx = np.concatenate([lb_b, lb_a, [0.0]])
-        ubx = np.concatenate([ub_b, ub_a, [np.inf]])
-        m = n - 1
-        lbg = np.concatenate([np.zeros(m), np.full(m, -np.inf), np.zeros(m)])
-        ubg = np.concatenate([np.zeros(m), np.zeros(m), np.full(m, np.inf)])
+        pval, lbx, ubx, lbg, ubg = self.numbers(problem, v_hat, **options)
         out = program.solve(pval, lbg, ubg, lbx, ubx)
         status, message = conic_status(spec, out)
         x = clip_to_bounds(out.x, lbx, ubx) if np.all(np.isfinite(out.x)) else out.x

@@ -10,6 +10,7 @@ check              what                                                         
 =================  ==============================================================  ==========
 initial state      :math:`|v_0 - v0|`, :math:`|a_0 - a0|`                            ``V_TOL``, ``A_TOL``
 dynamics           :math:`|(b_{i+1} - b_i)/(2\Delta s_i) - a_i|` (in m/s^2)            ``A_TOL``
+dynamics (speed)   :math:`|\sqrt{b_{i+1}} - \sqrt{\max(b_i + 2\Delta s_i a_i, 0)}|`   ``V_TOL`` x max(1, v) + 3.2e-6
 terminal           :math:`|a_{N-1}|` with ``a_end="zero"``                             ``A_TOL``
 ceiling            :math:`v_i - v_{ceiling,i}` (the formulation's own ceiling)         ``V_TOL``
 acceleration       distance of :math:`a_i` to :math:`[a_{\min,i}, a_{\max,i}]`          ``A_TOL``
@@ -17,9 +18,13 @@ exact jerk         distance of :math:`(a_{i+1}-a_i) v_i/\Delta s_i` to its limit
 =================  ==============================================================  ==========
 
 each tolerance being ``1e-6`` in its unit, times ``max(1, |limit|)`` for the limits (a relative
-1e-6 of a 30 m/s ceiling). A formulation declares which of the last three it imposes hard
-(:attr:`formulations.base.Formulation.hard`): the QPs have no jerk row, the soft ones none of
-the three; the first three hold for every formulation. A result that breaks one is ``failed``,
+1e-6 of a 30 m/s ceiling). The dynamics are checked in m/s too: next to standstill 1e-6 m/s^2 on
+a 5 cm segment is 3e-4 m/s of speed; the 3.2e-6 m/s is the square root of
+:data:`problems.model.B_ROUNDOFF` (1e-11 m^2/s^2 of ``b``), the round-off of an interior point at
+rest. Every check is a block's (:mod:`problems.model`): a formulation with a ``model`` is checked
+by its blocks (the LP's linearised jerk rows too, at ``10 J_TOL`` in m/s^3); one without says
+which of the last three limits it imposes hard (:attr:`formulations.base.Formulation.hard`): the
+soft ones none of them; the first four hold for every formulation. A result that breaks one is ``failed``,
 and its message says which limit, by how much, where, and what the solver had said.
 
 The objective reported is the formulation's objective *of the returned profile*
@@ -33,10 +38,14 @@ profile's (``banded_ipm``'s :math:`c^Tx + x^THx/2` with :math:`H \sim 1/\Delta s
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from typing import TYPE_CHECKING
 
 import numpy as np
+
+from problems.model import (A_TOL, ACCELERATION, EXACT_JERK, INITIAL_ACCELERATION, J_TOL,  # noqa: F401 (re-exported)
+                            TERMINAL_ACCELERATION, V_TOL, Breach, Model, Numbers, dynamics, initial_speed,
+                            speed_ceiling)
 
 from .result import FAILED, SOLVED, Result
 
@@ -46,12 +55,6 @@ if TYPE_CHECKING:  # pragma: no cover
 
     from .base import Formulation
 
-#: Tolerance on speeds, m/s.
-V_TOL = 1e-6
-#: Tolerance on accelerations (limits, initial state, the dynamics), m/s^2.
-A_TOL = 1e-6
-#: Tolerance on the exact jerk, m/s^3.
-J_TOL = 1e-6
 #: Relative difference between the solver's objective and the profile's that is reported.
 OBJ_RTOL = 1e-6
 #: Hard limits a formulation may declare (the initial state, dynamics and terminal condition
@@ -59,96 +62,25 @@ OBJ_RTOL = 1e-6
 LIMITS = frozenset({"ceiling", "a", "j"})
 
 
-@dataclass(frozen=True)
-class Breach:
-    """One constraint the profile breaks beyond its tolerance."""
-
-    what: str      # e.g. "exact jerk limit"
-    amount: float  # by how much, in ``unit``
-    unit: str
-    s: float       # where (m)
-    tol: float
-
-    def describe(self) -> str:
-        return f"breaks the {self.what} by {self.amount:.3g} {self.unit} at s = {self.s:g} m (tolerance {self.tol:g})"
-
-
-def _worst(excess: np.ndarray, tol: np.ndarray | float, s: np.ndarray, what: str, unit: str) -> Breach | None:
-    """The largest ``excess - tol`` > 0, as a :class:`Breach` (``None`` when all are within)."""
-    if excess.size == 0:
-        return None
-    over = excess - tol
-    bad = ~(over <= 0)  # NaN counts as a breach
-    if not bad.any():
-        return None
-    k = int(np.nanargmax(np.where(bad, np.nan_to_num(over, nan=np.inf), -np.inf)))
-    t = tol[k] if np.ndim(tol) else tol
-    return Breach(what, float(excess[k]), unit, float(s[k]), float(t))
-
-
-def linear_jerk_breach(prob: "Problem", b: np.ndarray, a: np.ndarray, lo_pj: np.ndarray, hi_pj: np.ndarray,
-                       what: str = "LP's linearised jerk row") -> Breach | None:
-    """The worst breach of the pseudo-jerk rows ``lo_pj <= (a_{i+1} - a_i)/ds_i <= hi_pj``
-    (shape (N-1,)), in m/s^3: a row's excess times ``j_max_i / hi_pj_i`` (``j_min_i / lo_pj_i``
-    below), i.e. times the reference speed the row was linearised at. So a solution of the
-    formulation's *own* problem is checked in the exact jerk's units, whatever ``1/ds`` scales
-    its rows by (on a 1e-4 m segment a row in 1/s^2 units is 1e4 times larger), allowing for
-    the round-off of ``a`` computed from ``b``."""
-    ds = prob.ds
-    pj = np.diff(a) / ds
-    upper, lower = np.isfinite(hi_pj) & (hi_pj > 0), np.isfinite(lo_pj) & (lo_pj < 0)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        to_jerk_up = np.where(upper, prob.j_max[:-1] / np.where(upper, hi_pj, 1.0), 0.0)
-        to_jerk_down = np.where(lower, prob.j_min[:-1] / np.where(lower, lo_pj, -1.0), 0.0)
-        exc = np.maximum(np.where(upper, (pj - hi_pj) * to_jerk_up, 0.0),
-                         np.where(lower, (lo_pj - pj) * to_jerk_down, 0.0))
-    # ten times the exact jerk's: the row is a surrogate (the exact jerk is checked at J_TOL),
-    # and an interior point such as FATROP stops ~1e-6 outside it
-    tol = 10.0 * J_TOL * np.maximum(1.0, np.maximum(-prob.j_min[:-1], prob.j_max[:-1]))
-    # a from b in double precision: eps b / ds per acceleration, / ds again per row. On a 1e-5 m
-    # segment beside b ~ 4 m^2/s^2 that is ~9e-6 /s^2 (x v_f in m/s^3), far above any solver's
-    # tolerance: the row cannot be checked more finely than that (the last row: a_{N-1} is given)
-    bb = np.abs(np.asarray(b, dtype=float))
-    rough = np.zeros(ds.size)
-    if ds.size > 1:
-        big = np.maximum(np.maximum(bb[:-2], bb[1:-1]), bb[2:])
-        rough[:-1] = 4.0 * np.finfo(float).eps * big / (ds[:-1] * np.minimum(ds[:-1], ds[1:]))
-    return _worst(exc, tol + rough * to_jerk_up, prob.s[:-1], what, "m/s^3")
-
-
 def breaches(result: Result, hard: frozenset[str], a_end: str) -> list[Breach]:
-    """Every check of the module docstring that the result's profile fails (empty: it passes)."""
+    """Every check of the module docstring that the result's profile fails (empty: it passes),
+    for a formulation without a model (``hard``: the limits it imposes)."""
     return profile_breaches(result.problem, result.profile, result.v_ceiling, hard, a_end)
+
+
+#: The checks of a formulation without a model: the blocks every formulation has, and the limits
+#: by the name of its ``hard`` set.
+_ALWAYS = (dynamics(), initial_speed("b"), INITIAL_ACCELERATION, TERMINAL_ACCELERATION)
+_LIMIT_BLOCKS = {"ceiling": speed_ceiling("b"), "a": ACCELERATION, "j": EXACT_JERK}
 
 
 def profile_breaches(prob: "Problem", p: "Profile", v_ceiling: np.ndarray, hard: frozenset[str],
                      a_end: str) -> list[Breach]:
     """:func:`breaches` of a profile ``p`` (:func:`problems.metrics.profile_from`) under the
-    ceiling ``v_ceiling``, shape (N,)."""
-    s, ds = prob.s, prob.ds
-    b, v, a = p.b, p.v, p.a
-    if not (np.all(np.isfinite(b)) and np.all(np.isfinite(a))):
-        return [Breach("finite profile", math.nan, "", float(s[0]), 0.0)]
-    out = []
-    out.append(_worst(np.array([abs(v[0] - prob.v0)]), V_TOL, s[:1], "initial speed v0", "m/s"))
-    out.append(_worst(np.array([abs(a[0] - prob.a0)]), A_TOL, s[:1], "initial acceleration a0", "m/s^2"))
-    out.append(_worst(np.abs(np.diff(b) / (2.0 * ds) - a[:-1]), A_TOL, s[:-1], "dynamics b' = 2a", "m/s^2"))
-    if a_end == "zero":
-        out.append(_worst(np.array([abs(a[-1])]), A_TOL, s[-1:], "terminal condition a = 0", "m/s^2"))
-    if "ceiling" in hard:
-        c = np.asarray(v_ceiling, dtype=float)
-        out.append(_worst(v - c, V_TOL * np.maximum(1.0, c), s, "speed ceiling", "m/s"))
-    if "a" in hard:
-        lo, hi = prob.a_min, prob.a_max
-        out.append(_worst(np.maximum(a - hi, lo - a), A_TOL * np.maximum(1.0, np.maximum(-lo, hi)), s,
-                          "acceleration limit", "m/s^2"))
-    if "j" in hard:
-        j = p.jerk[:-1]
-        lo, hi = prob.j_min[:-1], prob.j_max[:-1]
-        defined = np.isfinite(j)  # NaN: an acceleration jump at rest, which the model allows
-        exc = np.where(defined, np.maximum(j - hi, lo - j), 0.0)
-        out.append(_worst(exc, J_TOL * np.maximum(1.0, np.maximum(-lo, hi)), s[:-1], "exact jerk limit", "m/s^3"))
-    return [x for x in out if x is not None]
+    ceiling ``v_ceiling``, shape (N,): the standard blocks' checks (:mod:`problems.model`)."""
+    model = Model(unknowns=("b", "a"), blocks=_ALWAYS + tuple(_LIMIT_BLOCKS[k] for k in sorted(hard)))
+    ctx = Numbers(ceiling=np.asarray(v_ceiling, dtype=float), weights=np.ones(prob.n), a_end=a_end)
+    return model.breaches(prob, p, ctx)
 
 
 class _AtPoint:
@@ -169,7 +101,10 @@ def judge_profile(formulation: "Formulation", result: Result, options: dict) -> 
     """
     if result.status != SOLVED:
         return result
-    found = breaches(result, formulation.hard, options["a_end"]) + list(formulation.own_breaches(result, options))
+    if formulation.model is not None:  # its blocks' checks (problems.model)
+        found = formulation.model.breaches(result.problem, result.profile, formulation.result_context(result, options))
+    else:
+        found = breaches(result, formulation.hard, options["a_end"]) + list(formulation.own_breaches(result, options))
     if found:
         worst = found[0]
         more = f" (and {len(found) - 1} more)" if len(found) > 1 else ""

@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from problems.model import accel_excess, dynamics_residual, jerk_excess, speed_excess
 from problems.obstacle_filter import GAP_TOL
 from problems.problem import Obstacle, Problem
 
@@ -264,13 +265,13 @@ def measure(problem: Problem, b: np.ndarray, a: np.ndarray) -> tuple[Profile, Me
                           tuple(nan for _ in problem.obstacles),
                           clearances=tuple(Clearance(k, True, nan, nan, nan, nan, False)
                                            for k in range(len(problem.obstacles))))
-    v_viol = float(np.max(np.maximum(p.v - problem.v_limit, 0.0)))
-    a_viol = float(np.max(np.maximum(np.maximum(p.a - problem.a_max, problem.a_min - p.a), 0.0)))
+    # the violations are the model's blocks' own measures (problems.model), against the road's limits
+    v_viol = float(np.max(np.maximum(speed_excess(p.v, problem.v_limit), 0.0)))
+    a_viol = float(np.max(np.maximum(accel_excess(problem, p.a), 0.0)))
     j = p.jerk[:-1]
     defined = np.isfinite(j)
-    j_viol = np.maximum(np.maximum(j - problem.j_max[:-1], problem.j_min[:-1] - j), 0.0)
-    j_viol = float(np.max(j_viol[defined])) if defined.any() else 0.0
-    dyn = float(np.max(np.abs(np.diff(p.b) - 2.0 * p.a[:-1] * problem.ds)))
+    j_viol = float(np.max(np.maximum(jerk_excess(problem, p), 0.0)[defined])) if defined.any() else 0.0
+    dyn = float(np.max(dynamics_residual(problem, p.b, p.a)))
     jumps = int(np.count_nonzero(~defined))
     stalled = None
     if not np.isfinite(p.t[-1]):

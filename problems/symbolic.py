@@ -4,6 +4,7 @@ CasADi expressions over an N-point arc-length grid. Decision variables:
 
 * :math:`b \in \mathbb{R}^N`, :math:`b_i = v_i^2` (squared velocity);
 * :math:`a \in \mathbb{R}^N`, acceleration;
+* :math:`\psi`, a bound on every :math:`|a_{i+1}-a_i|/\Delta s_i` (the L-infinity pseudo-jerk's);
 * :math:`v \in \mathbb{R}^N`, velocity, :math:`v_i = \sqrt{b_i} \ge 0` (the exact
   formulation's unknown, with :math:`b = v^2` substituted by :meth:`SymbolicGrid.in_velocity`:
   it writes the exact jerk :math:`(a_{i+1}-a_i)\sqrt{b_i}/\Delta s_i` as the smooth bilinear
@@ -47,6 +48,7 @@ class SymbolicGrid:
         self.v_ref = ca.SX.sym("v_ref", n)
         self.w = ca.SX.sym("w", n)
         self.w_smooth = ca.SX.sym("w_smooth")
+        self.psi = ca.SX.sym("psi")  # a bound on every |pseudo-jerk| (the L-infinity form's unknown)
 
     # ---------------------------------------------------------------- building blocks
     @property

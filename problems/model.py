@@ -1,0 +1,519 @@
+r"""The model written once: named constraint blocks, and their transcription into a program.
+
+A *block* is one constraint (or penalty) of the velocity-planning model, stated once over the
+grid symbols of :class:`problems.symbolic.SymbolicGrid`:
+
+* its rows, either general expressions (``rows``) or elements of one grid variable (``on`` and
+  ``at``: e.g. :math:`b_0`, every :math:`a_i`);
+* their bounds as numbers of the problem, ``bounds(problem, ctx) -> (lo, hi)``, where ``ctx``
+  (:class:`Numbers`) carries the formulation's own numbers (ceiling, reference speed, weights);
+* its objective term, if any (``cost``, symbolic, and ``profile_cost``, on a returned profile);
+* its check on a returned profile in user units, ``breach(problem, profile, ctx)``: what the
+  verdict (:mod:`formulations.verdict`) reports, with its tolerance.
+
+A formulation is a :class:`Model`: its unknowns (``("b",)``, ``("b", "a")``, ``("v", "a")``, ...),
+its parameters, its objective and its blocks. :meth:`Model.transcribe` turns it into
+``(x, p, f, g)`` for a grid size and :meth:`Model.numbers` gives ``(p, lbx, ubx, lbg, ubg)`` for a
+problem. Grid variables that are not unknowns are eliminated: without ``a``, the dynamics are
+solved for it, :math:`a_i = (b_{i+1}-b_i)/(2\Delta s_i)`, :math:`a_{N-1} = 0`
+(:meth:`~problems.symbolic.SymbolicGrid.accel_of_b`; the dynamics block then has no rows);
+without ``b``, :math:`b = v^2`. An element row on an unknown becomes a bound of that unknown; an
+element row on an eliminated variable becomes a row of its expression (dropped where that is a
+constant, e.g. :math:`a_{N-1} = 0`); the same element named by two blocks is one row or bound,
+the later block's bounds replacing the earlier's (a boundary condition fixes a value inside its
+limits). The remaining rows follow in block order.
+
+Tolerances of the checks (:data:`V_TOL`, :data:`A_TOL`, :data:`J_TOL`) are ``1e-6`` in their
+unit, times ``max(1, |limit|)`` for the limits.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from functools import lru_cache
+from typing import TYPE_CHECKING, Any, Callable
+
+import casadi as ca
+import numpy as np
+
+from .symbolic import SymbolicGrid
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .metrics import Profile
+    from .problem import Problem
+
+#: Tolerance on speeds, m/s.
+V_TOL = 1e-6
+#: Tolerance on accelerations (limits, initial state, the dynamics), m/s^2.
+A_TOL = 1e-6
+#: Tolerance on the exact jerk, m/s^3.
+J_TOL = 1e-6
+#: Round-off allowed on ``b`` (m^2/s^2) where the dynamics are checked in m/s: at rest an
+#: interior point leaves ``b`` and ``b_i + 2 a_i ds_i`` ~1e-12 apart (the square root makes that
+#: 1e-6 m/s); 1e-11 (3.2e-6 m/s at rest) passes them and still fails a 1e-4 m/s hidden speed.
+B_ROUNDOFF = 1e-11
+
+
+@dataclass(frozen=True)
+class Breach:
+    """One constraint the profile breaks beyond its tolerance."""
+
+    what: str      # e.g. "exact jerk limit"
+    amount: float  # by how much, in ``unit``
+    unit: str
+    s: float       # where (m)
+    tol: float
+
+    def describe(self) -> str:
+        return f"breaks the {self.what} by {self.amount:.3g} {self.unit} at s = {self.s:g} m (tolerance {self.tol:g})"
+
+
+def worst(excess: np.ndarray, tol: np.ndarray | float, s: np.ndarray, what: str, unit: str) -> Breach | None:
+    """The largest ``excess - tol`` > 0, as a :class:`Breach` (``None`` when all are within)."""
+    if excess.size == 0:
+        return None
+    over = excess - tol
+    bad = ~(over <= 0)  # NaN counts as a breach
+    if not bad.any():
+        return None
+    k = int(np.nanargmax(np.where(bad, np.nan_to_num(over, nan=np.inf), -np.inf)))
+    t = tol[k] if np.ndim(tol) else tol
+    return Breach(what, float(excess[k]), unit, float(s[k]), float(t))
+
+
+@dataclass(frozen=True)
+class Numbers:
+    """A formulation's own numbers for one problem, which the blocks' bounds and checks read.
+
+    ``ceiling``: its speed ceiling (N,), m/s; ``weights``: ``w`` of the progress ``-sum w_i b_i``;
+    ``v_ref``: the reference speed of a linearised jerk (the LP's :math:`v_f`), or ``None``;
+    ``w_smooth``: the weight of a pseudo-jerk penalty; ``a_end``: ``"zero"`` or ``"free"``.
+    """
+
+    ceiling: np.ndarray
+    weights: np.ndarray
+    v_ref: np.ndarray | None = None
+    w_smooth: float = 0.0
+    a_end: str = "zero"
+
+
+@dataclass(frozen=True)
+class Block:
+    """One named constraint or penalty of the model (see the module docstring).
+
+    Either ``rows(G) -> SX`` (general rows) or ``on`` (a grid variable: ``"b"``, ``"a"``, ``"v"``,
+    ``"psi"``) with ``at`` (an index or slice of it); ``bounds(problem, ctx) -> (lo, hi)`` of those
+    rows (broadcast to their number); ``breach(problem, profile, ctx) -> [Breach]``; ``cost(G)`` and
+    ``profile_cost(problem, profile, ctx)`` for a penalty; ``limit`` the name of the hard limit it
+    poses (``"ceiling"``, ``"a"``, ``"j"``: :attr:`formulations.base.Formulation.hard`).
+    ``defines_a``: its rows are the dynamics, which eliminating ``a`` solves (then it has no rows).
+    """
+
+    name: str
+    rows: Callable[[SymbolicGrid], ca.SX] | None = None
+    on: str | None = None
+    at: Any = None  # an index or slice of ``on``; None: every element
+    bounds: Callable[["Problem", Numbers], tuple[Any, Any]] | None = None
+    breach: Callable[["Problem", "Profile", Numbers], list[Breach]] | None = None
+    cost: Callable[[SymbolicGrid], ca.SX] | None = None
+    profile_cost: Callable[["Problem", "Profile", Numbers], float] | None = None
+    limit: str | None = None
+    defines_a: bool = False
+
+
+# ---------------------------------------------------------------------------- the checks' numbers
+def speed_excess(v: np.ndarray, ceiling: np.ndarray) -> np.ndarray:
+    """:math:`v_i - v_{ceiling,i}`, m/s (> 0: over)."""
+    return v - np.asarray(ceiling, dtype=float)
+
+
+def accel_excess(problem: "Problem", a: np.ndarray) -> np.ndarray:
+    """Distance of :math:`a_i` outside :math:`[a_{\\min,i}, a_{\\max,i}]`, m/s^2 (> 0: outside)."""
+    return np.maximum(a - problem.a_max, problem.a_min - a)
+
+
+def jerk_excess(problem: "Problem", profile: "Profile") -> np.ndarray:
+    """Distance of the exact jerk outside its limits, m/s^3, shape (N-1,); 0 where the jerk is
+    not defined (an acceleration jump at rest, which the model allows)."""
+    j = profile.jerk[:-1]
+    exc = np.maximum(j - problem.j_max[:-1], problem.j_min[:-1] - j)
+    return np.where(np.isfinite(j), exc, 0.0)
+
+
+def dynamics_residual(problem: "Problem", b: np.ndarray, a: np.ndarray) -> np.ndarray:
+    """:math:`|b_{i+1} - b_i - 2 a_i \\Delta s_i|`, (m/s)^2, shape (N-1,)."""
+    return np.abs(np.diff(b) - 2.0 * a[:-1] * problem.ds)
+
+
+def dynamics_speed_residual(problem: "Problem", b: np.ndarray, a: np.ndarray) -> np.ndarray:
+    r""":math:`|\sqrt{b_{i+1}} - \sqrt{\max(b_i + 2 a_i \Delta s_i, 0)}|`, m/s, shape (N-1,): the
+    dynamics' miss in the speed it produces (``b`` read as :math:`\max(b, 0)`, as the profile's
+    speed is)."""
+    b = np.maximum(b, 0.0)
+    return np.abs(np.sqrt(b[1:]) - np.sqrt(np.maximum(b[:-1] + 2.0 * a[:-1] * problem.ds, 0.0)))
+
+
+# ---------------------------------------------------------------------------- the standard blocks
+def _dynamics_breach(problem, profile, ctx) -> list[Breach]:
+    b, a, s = profile.b, profile.a, problem.s
+    out = [worst(np.abs(np.diff(b) / (2.0 * problem.ds) - a[:-1]), A_TOL, s[:-1], "dynamics b' = 2a", "m/s^2")]
+    # in m/s too: next to standstill 1e-6 m/s^2 over a 5 cm segment is 3e-4 m/s of speed
+    v_tol = V_TOL * np.maximum(1.0, np.maximum(profile.v[:-1], profile.v[1:])) + math.sqrt(B_ROUNDOFF)
+    out.append(worst(dynamics_speed_residual(problem, b, a), v_tol, s[:-1], "dynamics in speed", "m/s"))
+    return [x for x in out if x is not None]
+
+
+def dynamics(first: int = 0) -> Block:
+    """:math:`b_{i+1} - b_i - 2 a_i \\Delta s_i = 0` for ``i >= first`` (:math:`db/ds = 2a`);
+    checked in m/s^2 and in m/s (:func:`dynamics_speed_residual`) on every segment."""
+    return Block("dynamics", rows=lambda G: G.dynamics()[first:], bounds=lambda p, c: (0.0, 0.0),
+                 breach=_dynamics_breach, defines_a=True)
+
+
+def speed_ceiling(on: str = "b") -> Block:
+    """:math:`0 \\le b_i \\le v_{ceiling,i}^2` (``on="b"``) or :math:`0 \\le v_i \\le v_{ceiling,i}`
+    (``on="v"``: the same set for :math:`b = v^2`, without squaring the ceiling's numbers)."""
+    def bounds(problem, ctx):
+        c = np.asarray(ctx.ceiling, dtype=float)
+        return np.zeros(problem.n), (c**2 if on == "b" else c.copy())
+
+    def breach(problem, profile, ctx):
+        c = np.asarray(ctx.ceiling, dtype=float)
+        return _some(worst(speed_excess(profile.v, c), V_TOL * np.maximum(1.0, c), problem.s, "speed ceiling", "m/s"))
+    return Block("speed ceiling", on=on, bounds=bounds, breach=breach, limit="ceiling")
+
+
+def _accel_breach(problem, profile, ctx):
+    lo, hi = problem.a_min, problem.a_max
+    return _some(worst(accel_excess(problem, profile.a), A_TOL * np.maximum(1.0, np.maximum(-lo, hi)), problem.s,
+                       "acceleration limit", "m/s^2"))
+
+
+#: :math:`a_{\min,i} \le a_i \le a_{\max,i}`.
+ACCELERATION = Block("acceleration", on="a", bounds=lambda p, c: (p.a_min.copy(), p.a_max.copy()),
+                     breach=_accel_breach, limit="a")
+
+
+def _exact_jerk_check(problem, profile) -> Breach | None:
+    lo, hi = problem.j_min[:-1], problem.j_max[:-1]
+    return worst(jerk_excess(problem, profile), J_TOL * np.maximum(1.0, np.maximum(-lo, hi)), problem.s[:-1],
+                 "exact jerk limit", "m/s^3")
+
+
+#: Exact jerk rows :math:`j_{\min,i}\Delta s_i \le (a_{i+1}-a_i) v_i \le j_{\max,i}\Delta s_i`.
+EXACT_JERK = Block("exact jerk", rows=lambda G: G.jerk_exact_rows(),
+                   bounds=lambda p, c: (p.j_min[:-1] * p.ds, p.j_max[:-1] * p.ds),
+                   breach=lambda p, prof, c: _some(_exact_jerk_check(p, prof)), limit="j")
+
+
+def initial_speed(on: str = "b") -> Block:
+    """:math:`b_0 = v_0^2` (``on="b"``) or :math:`v_0 = v0` (``on="v"``, exact for a tiny v0,
+    whose square root of its square can round above it)."""
+    def bounds(problem, ctx):
+        x = problem.v0**2 if on == "b" else problem.v0
+        return x, x
+
+    def breach(problem, profile, ctx):
+        return _some(worst(np.array([abs(profile.v[0] - problem.v0)]), V_TOL, problem.s[:1], "initial speed v0",
+                           "m/s"))
+    return Block("initial speed", on=on, at=0, bounds=bounds, breach=breach)
+
+
+#: :math:`a_0 = a0`.
+INITIAL_ACCELERATION = Block(
+    "initial acceleration", on="a", at=0, bounds=lambda p, c: (p.a0, p.a0),
+    breach=lambda p, prof, c: _some(worst(np.array([abs(prof.a[0] - p.a0)]), A_TOL, p.s[:1],
+                                          "initial acceleration a0", "m/s^2")))
+
+
+def _first_speed(problem, ctx):
+    # b_1 from the fixed initial state; the pre-check lets it miss [0, ceiling_1^2] by b_tolerance
+    b1 = problem.v0**2 + 2.0 * problem.a0 * problem.ds[0]
+    v1 = math.sqrt(min(max(b1, 0.0), float(ctx.ceiling[1]) ** 2))
+    return v1, v1
+
+
+#: :math:`v_1 = \sqrt{v_0^2 + 2 a_0 \Delta s_0}` (clipped into the ceiling): the first dynamics row,
+#: which holds fixed numbers only, as a bound (for the velocity form, see :mod:`formulations.nlp`).
+FIRST_SPEED = Block("first speed", on="v", at=1, bounds=_first_speed)
+
+
+def _terminal_bounds(problem, ctx):
+    if ctx.a_end == "zero":
+        return 0.0, 0.0
+    return problem.a_min[-1], problem.a_max[-1]  # free: the acceleration limits' own
+
+
+def _terminal_breach(problem, profile, ctx):
+    if ctx.a_end != "zero":
+        return []
+    return _some(worst(np.array([abs(profile.a[-1])]), A_TOL, problem.s[-1:], "terminal condition a = 0", "m/s^2"))
+
+
+#: :math:`a_{N-1} = 0` with ``a_end="zero"``; free within the limits otherwise.
+TERMINAL_ACCELERATION = Block("terminal acceleration", on="a", at=-1, bounds=_terminal_bounds,
+                              breach=_terminal_breach)
+
+
+def accel_state_bounds(problem: "Problem", a_end: str = "zero") -> tuple[np.ndarray, np.ndarray]:
+    """Bounds of ``a`` from the blocks :data:`ACCELERATION`, :data:`INITIAL_ACCELERATION` and
+    :data:`TERMINAL_ACCELERATION` (in that order: a boundary condition replaces the limits)."""
+    lo, hi = problem.a_min.copy(), problem.a_max.copy()
+    ctx = Numbers(ceiling=problem.v_limit, weights=np.ones(problem.n), a_end=a_end)
+    for block, k in ((INITIAL_ACCELERATION, 0), (TERMINAL_ACCELERATION, -1)):
+        lo[k], hi[k] = block.bounds(problem, ctx)
+    return lo, hi
+
+
+def pseudo_jerk_bounds(problem: "Problem", v_ref: np.ndarray, lb_a: np.ndarray, ub_a: np.ndarray
+                       ) -> tuple[np.ndarray, np.ndarray]:
+    r"""Bounds of :math:`(a_{i+1} - a_i)/\Delta s_i` equivalent to the linearised jerk rows with ``v_ref``.
+
+    :math:`j_i / v_{ref,i}`, clipped to what the acceleration bounds allow anyway
+    (``(ub_a[i+1] - lb_a[i]) / ds`` and ``(lb_a[i+1] - ub_a[i]) / ds``), which also covers
+    ``v_ref = 0``.
+    """
+    ds = problem.ds
+    v = np.asarray(v_ref, dtype=float)[:-1]
+    widest_hi = (ub_a[1:] - lb_a[:-1]) / ds
+    widest_lo = (lb_a[1:] - ub_a[:-1]) / ds
+    with np.errstate(divide="ignore", over="ignore"):  # v_ref = 1e-309: inf, clipped below
+        hi = np.where(v > 0, problem.j_max[:-1] / np.where(v > 0, v, 1.0), np.inf)
+        lo = np.where(v > 0, problem.j_min[:-1] / np.where(v > 0, v, 1.0), -np.inf)
+    return np.maximum(lo, widest_lo), np.minimum(hi, widest_hi)
+
+
+def _linearised_bounds(problem, ctx):
+    lb_a, ub_a = accel_state_bounds(problem, "zero")
+    lo, hi = pseudo_jerk_bounds(problem, ctx.v_ref, lb_a, ub_a)
+    if ctx.a_end == "free":  # the row is (0 - a_{N-2}) / ds: within these bounds for every feasible a_{N-2}
+        lo[-1], hi[-1] = -ub_a[-2] / problem.ds[-1], -lb_a[-2] / problem.ds[-1]
+    return lo, hi
+
+
+def linear_jerk_breach(prob: "Problem", b: np.ndarray, a: np.ndarray, lo_pj: np.ndarray, hi_pj: np.ndarray,
+                       what: str = "LP's linearised jerk row") -> Breach | None:
+    """The worst breach of the pseudo-jerk rows ``lo_pj <= (a_{i+1} - a_i)/ds_i <= hi_pj``
+    (shape (N-1,)), in m/s^3: a row's excess times ``j_max_i / hi_pj_i`` (``j_min_i / lo_pj_i``
+    below), i.e. times the reference speed the row was linearised at. So a solution of the
+    formulation's *own* problem is checked in the exact jerk's units, whatever ``1/ds`` scales
+    its rows by (on a 1e-4 m segment a row in 1/s^2 units is 1e4 times larger), allowing for
+    the round-off of ``a`` computed from ``b``."""
+    ds = prob.ds
+    pj = np.diff(a) / ds
+    upper, lower = np.isfinite(hi_pj) & (hi_pj > 0), np.isfinite(lo_pj) & (lo_pj < 0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        to_jerk_up = np.where(upper, prob.j_max[:-1] / np.where(upper, hi_pj, 1.0), 0.0)
+        to_jerk_down = np.where(lower, prob.j_min[:-1] / np.where(lower, lo_pj, -1.0), 0.0)
+        exc = np.maximum(np.where(upper, (pj - hi_pj) * to_jerk_up, 0.0),
+                         np.where(lower, (lo_pj - pj) * to_jerk_down, 0.0))
+    # ten times the exact jerk's: the row is a surrogate (the exact jerk is checked at J_TOL),
+    # and an interior point such as FATROP stops ~1e-6 outside it
+    tol = 10.0 * J_TOL * np.maximum(1.0, np.maximum(-prob.j_min[:-1], prob.j_max[:-1]))
+    # a from b in double precision: eps b / ds per acceleration, / ds again per row. On a 1e-5 m
+    # segment beside b ~ 4 m^2/s^2 that is ~9e-6 /s^2 (x v_f in m/s^3), far above any solver's
+    # tolerance: the row cannot be checked more finely than that (the last row: a_{N-1} is given)
+    bb = np.abs(np.asarray(b, dtype=float))
+    rough = np.zeros(ds.size)
+    if ds.size > 1:
+        big = np.maximum(np.maximum(bb[:-2], bb[1:-1]), bb[2:])
+        rough[:-1] = 4.0 * np.finfo(float).eps * big / (ds[:-1] * np.minimum(ds[:-1], ds[1:]))
+    return worst(exc, tol + rough * to_jerk_up, prob.s[:-1], what, "m/s^3")
+
+
+def _linearised_breach(problem, profile, ctx):
+    lo, hi = _linearised_bounds(problem, ctx)
+    if ctx.a_end == "free":  # its last row binds nothing (see _linearised_bounds)
+        lo[-1], hi[-1] = -np.inf, np.inf
+    # the rows imply the exact jerk limits (eq. 17): both are the formulation's promise
+    return _some(_exact_jerk_check(problem, profile), linear_jerk_breach(problem, profile.b, profile.a, lo, hi))
+
+
+#: The LP's linearised jerk (eq. 15) posed as pseudo-jerk bounds
+#: :math:`j_{\min,i}/v_{ref,i} \le (a_{i+1}-a_i)/\Delta s_i \le j_{\max,i}/v_{ref,i}` (rows of O(1)
+#: whose matrix depends on the grid only; :func:`pseudo_jerk_bounds`). Checked as those rows and
+#: as the exact jerk, which they imply for :math:`\sqrt{b} \le v_{ref}` (eq. 17).
+LINEARISED_JERK = Block("linearised jerk", rows=lambda G: G.pseudo_jerk(), bounds=_linearised_bounds,
+                        breach=_linearised_breach, limit="j")
+
+#: The pseudo-jerk penalty :math:`w_{smooth}\sum_i (a_{i+1}-a_i)^2/\Delta s_i` (the QP's, eq. 9).
+PSEUDO_JERK_PENALTY = Block(
+    "pseudo-jerk penalty", cost=lambda G: G.smoothness(),
+    profile_cost=lambda p, prof, c: float(c.w_smooth) * float(np.sum(np.diff(prof.a) ** 2 / p.ds)))
+
+
+def _linf_bounds(problem, ctx):
+    m = problem.n - 1
+    return (np.concatenate([np.full(m, -np.inf), np.zeros(m)]), np.concatenate([np.zeros(m), np.full(m, np.inf)]))
+
+
+#: The L-infinity pseudo-jerk: :math:`-\psi \le (a_{i+1}-a_i)/\Delta s_i \le \psi`, cost
+#: :math:`w_{smooth}\psi` (on a profile: :math:`\psi` at its smallest, the largest pseudo-jerk).
+LINF_PSEUDO_JERK = Block(
+    "L-infinity pseudo-jerk", rows=lambda G: ca.vertcat(G.pseudo_jerk() - G.psi, G.pseudo_jerk() + G.psi),
+    bounds=_linf_bounds, cost=lambda G: G.w_smooth * G.psi,
+    profile_cost=lambda p, prof, c: float(c.w_smooth) * float(np.max(np.abs(np.diff(prof.a)) / p.ds)))
+#: :math:`\psi \ge 0` (implied by the rows above; a bound for the solver).
+LINF_BOUND = Block("L-infinity bound", on="psi", at=0, bounds=lambda p, c: (0.0, np.inf))
+
+
+def _some(*found: Breach | None) -> list[Breach]:
+    return [x for x in found if x is not None]
+
+
+#: The order of the checks in a verdict's message (the first is the one named).
+CHECK_ORDER = ("initial speed v0", "initial acceleration a0", "dynamics b' = 2a", "dynamics in speed",
+               "terminal condition a = 0", "speed ceiling", "acceleration limit", "exact jerk limit",
+               "LP's linearised jerk row")
+
+
+# ---------------------------------------------------------------------------- transcription
+@dataclass(frozen=True)
+class Transcription:
+    """A :class:`Model` on ``n`` grid points: ``x, p, f, g`` and where each block's rows went."""
+
+    n: int
+    grid: SymbolicGrid
+    x: ca.SX
+    p: ca.SX
+    f: ca.SX
+    g: ca.SX
+    # per block: its number of rows, (rows into x: block row index, x index), (into g: same)
+    targets: tuple[tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray], ...]
+
+
+@dataclass(frozen=True)
+class Model:
+    r"""A formulation as data: unknowns, parameters, objective and blocks (module docstring).
+
+    Parameters
+    ----------
+    unknowns : tuple of str
+        Grid variables that are unknowns, in the order of ``x``: from ``"b"``, ``"a"``, ``"v"``,
+        ``"psi"``.
+    blocks : tuple of Block
+    params : tuple of str
+        Grid parameters in the order of ``p``: from ``"ds"``, ``"v_ref"``, ``"w"``, ``"w_smooth"``.
+    objective : callable, optional
+        ``G -> SX``; default the progress :math:`-\sum_i w_i b_i`. The blocks' costs are added.
+    """
+
+    unknowns: tuple[str, ...]
+    blocks: tuple[Block, ...]
+    params: tuple[str, ...] = ("ds", "w")
+    objective: Callable[[SymbolicGrid], ca.SX] = field(default=lambda G: G.progress())
+    _cache: dict = field(default_factory=dict, compare=False, hash=False, repr=False)
+
+    @property
+    def hard(self) -> frozenset:
+        """The hard limits its blocks pose (``"ceiling"``, ``"a"``, ``"j"``)."""
+        return frozenset(b.limit for b in self.blocks if b.limit)
+
+    def transcribe(self, n: int) -> Transcription:
+        """``(x, p, f, g)`` on ``n`` points and the blocks' row targets (cached per ``n``)."""
+        if n in self._cache:
+            return self._cache[n]
+        G = SymbolicGrid(n)
+        sizes = {"b": n, "a": n, "v": n, "psi": 1}
+        offset, k = {}, 0
+        for u in self.unknowns:
+            offset[u], k = k, k + sizes[u]
+        x = ca.vertcat(*(getattr(G, u) for u in self.unknowns))
+        old, new = [], []  # the elimination of the grid variables that are not unknowns
+        if "a" not in offset:
+            old.append(G.a), new.append(G.accel_of_b())
+        if "b" not in offset and "v" in offset:
+            old.append(G.b), new.append(G.v**2)
+
+        def sub(e: ca.SX) -> ca.SX:
+            return ca.substitute([e], old, new)[0] if old else e
+
+        rows: list[ca.SX] = []
+        keyed: dict[tuple[str, int], int] = {}
+        targets = []
+        for block in self.blocks:
+            kx, ix, kg, ig, size = [], [], [], [], 0
+            if block.on is not None:
+                var = block.on
+                idx = np.atleast_1d(np.arange(sizes[var])[slice(None) if block.at is None else block.at])
+                expr, size = (None if var in offset else sub(getattr(G, var))), idx.size
+                for j, i in enumerate(idx):
+                    if expr is None:
+                        kx.append(j), ix.append(offset[var] + int(i))
+                    elif not expr[int(i)].is_constant():  # a constant (a_{N-1} = 0 eliminated): no row
+                        if (var, int(i)) not in keyed:
+                            keyed[(var, int(i))] = len(rows)
+                            rows.append(expr[int(i)])
+                        kg.append(j), ig.append(keyed[(var, int(i))])
+            elif block.rows is not None and not (block.defines_a and "a" not in offset):
+                e = sub(block.rows(G))
+                size = e.shape[0]
+                kg, ig = list(range(e.shape[0])), list(range(len(rows), len(rows) + e.shape[0]))
+                rows.extend(ca.vertsplit(e))
+            targets.append((size, *(np.asarray(t, dtype=int) for t in (kx, ix, kg, ig))))
+        f = self.objective(G)
+        for block in self.blocks:
+            if block.cost is not None:
+                f = f + block.cost(G)
+        f = sub(f)
+        g = ca.vertcat(*rows) if rows else ca.SX(0, 1)
+        p = ca.vertcat(*(getattr(G, name) for name in self.params))
+        free = {str(s) for s in ca.symvar(ca.vertcat(f, g))} - {str(s) for s in ca.symvar(ca.vertcat(x, p))}
+        if free:
+            raise ValueError(f"the model uses symbols that are neither unknowns nor parameters: {sorted(free)[:3]}")
+        out = Transcription(n, G, x, p, f, g, tuple(targets))
+        self._cache[n] = out
+        return out
+
+    def numbers(self, problem: "Problem", ctx: Numbers) -> tuple[np.ndarray, ...]:
+        """``(p, lbx, ubx, lbg, ubg)`` of ``problem`` for the transcription on ``problem.n`` points:
+        each block's bounds where its rows went, in block order (a later block replaces an earlier
+        one's bounds on the same element); unbounded where no block bounds."""
+        t = self.transcribe(problem.n)
+        nx, ng = t.x.shape[0], t.g.shape[0]
+        lbx, ubx = np.full(nx, -np.inf), np.full(nx, np.inf)
+        lbg, ubg = np.full(ng, -np.inf), np.full(ng, np.inf)
+        for block, (size, kx, ix, kg, ig) in zip(self.blocks, t.targets):
+            if block.bounds is None or (kx.size == 0 and kg.size == 0):
+                continue
+            lo, hi = (np.broadcast_to(np.asarray(z, dtype=float), (size,)) for z in block.bounds(problem, ctx))
+            lbx[ix], ubx[ix] = lo[kx], hi[kx]
+            lbg[ig], ubg[ig] = lo[kg], hi[kg]
+        values = {"ds": problem.ds, "w": ctx.weights, "v_ref": ctx.v_ref, "w_smooth": [float(ctx.w_smooth)]}
+        pval = np.concatenate([np.asarray(values[name], dtype=float) for name in self.params])
+        return pval, lbx, ubx, lbg, ubg
+
+    def breaches(self, problem: "Problem", profile: "Profile", ctx: Numbers) -> list[Breach]:
+        """Every block's check that ``profile`` fails, in :data:`CHECK_ORDER` (empty: it passes)."""
+        if not (np.all(np.isfinite(profile.b)) and np.all(np.isfinite(profile.a))):
+            return [Breach("finite profile", math.nan, "", float(problem.s[0]), 0.0)]
+        found = [x for block in self.blocks if block.breach is not None for x in block.breach(problem, profile, ctx)]
+        rank = {w: k for k, w in enumerate(CHECK_ORDER)}
+        return sorted(found, key=lambda x: rank.get(x.what, len(rank)))
+
+    def profile_objective(self, problem: "Problem", profile: "Profile", ctx: Numbers) -> float:
+        """The objective on a returned profile: :math:`-\\sum_i w_i b_i` plus every block's cost
+        at its smallest for the profile (e.g. :math:`\\psi` = the largest pseudo-jerk)."""
+        f = -float(np.asarray(ctx.weights, dtype=float) @ profile.b)
+        return f + sum(b.profile_cost(problem, profile, ctx) for b in self.blocks if b.profile_cost is not None)
+
+
+@lru_cache(maxsize=8)
+def _accel_function(n: int) -> ca.Function:
+    G = SymbolicGrid(n)
+    return ca.Function("accel_of_b", [G.b, G.ds], [G.accel_of_b()])
+
+
+def accel_of_b(problem: "Problem", b: np.ndarray, a_end: str = "zero") -> np.ndarray:
+    """``a`` from ``b`` through the dynamics: :meth:`SymbolicGrid.accel_of_b` evaluated (the one
+    definition the eliminated models are transcribed with).
+
+    ``a_{N-1}`` is 0 (``a_end="zero"``) or, free, the last segment's acceleration within the
+    last point's limits (no jerk over the last segment where the limits allow it).
+    """
+    b = np.asarray(b, dtype=float)
+    a = np.asarray(_accel_function(b.size)(b, problem.ds)).ravel()
+    if a_end == "free":
+        a[-1] = min(max(a[-2], problem.a_min[-1]), problem.a_max[-1])
+    return a
