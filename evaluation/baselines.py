@@ -2,11 +2,11 @@
 
 * :func:`lp_data` / :func:`qp_data` assemble the filtered LP / pseudo-jerk QP exactly as
   :mod:`formulations.lp` / :mod:`formulations.qp` do (same filters, same compiled
-  :class:`formulations.conic.ConicProgram` data function ``p -> (H, h, A, g0)``, same bounds),
-  so every solver sees the same matrices.
+  :class:`formulations.conic.ConicProgram` data function ``p -> (H, h, A, g0)``, the same
+  bounds from the formulation's blocks), so every solver sees the same matrices.
 * :func:`gurobi_solve`: Gurobi (``gurobipy``) on those matrices.
 * :class:`NloptSLSQP`: NLOPT ``LD_SLSQP`` on the exact NLP of :mod:`formulations.nlp` (same
-  variables ``[v, a]``, rows, bounds and initial guess), with exact gradients and dense
+  variables ``[v, a]``, blocks, bounds and initial guess), with exact gradients and dense
   Jacobians from CasADi, as the authors' code does.
 
 Optional packages: each entry point raises :class:`ImportError` when its package is missing;
@@ -23,9 +23,7 @@ import casadi as ca
 import numpy as np
 
 from formulations import FORMULATIONS
-from formulations.lp import lp_numbers
-from formulations.nlp import CompiledNLP, nlp_numbers
-from formulations.qp import qp_numbers
+from formulations.nlp import MODEL as NLP_MODEL
 from formulations.solvers import SOLVERS, solver_spec
 from problems.jerk_filter import jerk_filter_problem
 from formulations.base import obstacle_limit
@@ -68,7 +66,7 @@ def lp_data(problem: Problem, objective: str = "sum_b", sparse: bool = True) -> 
     obstacle = obstacle_limit(problem)
     jerk = jerk_filter_problem(problem, obstacle.v_limit)
     filter_time = time.perf_counter() - t0
-    pval, lbx, ubx, lbg, ubg = lp_numbers(problem, np.asarray(jerk.v), objective)
+    pval, lbx, ubx, lbg, ubg = FORMULATIONS["lp"].numbers(problem, np.asarray(jerk.v), objective=objective)
     return _assemble(_program("lp", problem.n), pval, lbg, ubg, lbx, ubx, filter_time, problem.n, sparse)
 
 
@@ -77,7 +75,8 @@ def qp_data(problem: Problem, objective: str = "sum_b", w_smooth: float = 500.0,
     t0 = time.perf_counter()
     obstacle = obstacle_limit(problem)
     filter_time = time.perf_counter() - t0
-    pval, lbx, ubx, lbg, ubg = qp_numbers(problem, obstacle.v_limit, objective, w_smooth)
+    pval, lbx, ubx, lbg, ubg = FORMULATIONS["qp"].numbers(problem, obstacle.v_limit, objective=objective,
+                                                          w_smooth=w_smooth)
     return _assemble(_program("qp", problem.n), pval, lbg, ubg, lbx, ubx, filter_time, problem.n, sparse)
 
 
@@ -153,18 +152,22 @@ def nlopt_version() -> str:
 class NloptSLSQP:
     """NLOPT ``LD_SLSQP`` on the exact NLP of :mod:`formulations.nlp` for ``n`` points.
 
-    The variables, objective, rows and bounds are those of :class:`formulations.nlp.CompiledNLP`
-    and :func:`formulations.nlp.nlp_numbers` (rows with ``lbg == ubg`` are the equalities).
+    The variables, objective, rows and bounds are those of the NLP's blocks
+    (:data:`formulations.nlp.MODEL`): the dynamics block's rows are the equalities, the exact
+    jerk block's the inequalities.
     """
 
     def __init__(self, n: int):
         import nlopt  # noqa: F401  (fail early when missing)
 
-        nlp = CompiledNLP(n, SOLVERS["ipopt"], {})
+        t = NLP_MODEL.transcribe(n)
         self.n = n
-        x, p, f, g = nlp.x, nlp.p, nlp.f, nlp.g
-        m_eq = n - 2  # the dynamics rows come first, then the jerk rows (see nlp_numbers)
-        eq, jerk = g[:m_eq], g[m_eq:]
+        x, p, f, g = t.x, t.p, t.f, t.g
+        self.eq_rows, self.jerk_rows = t.rows_of("dynamics"), t.rows_of("exact jerk")
+        if self.eq_rows.size + self.jerk_rows.size != g.shape[0]:
+            raise ValueError("the NLP has rows that are neither dynamics nor exact jerk: NLOPT's split needs them")
+        m_eq = self.eq_rows.size
+        eq, jerk = g[self.eq_rows.tolist()], g[self.jerk_rows.tolist()]
         self.n_x = x.shape[0]
         self.f = ca.Function("f", [x, p], [f, ca.gradient(f, x)])
         self.eq = ca.Function("eq", [x, p], [eq, ca.densify(ca.jacobian(eq, x))])
@@ -195,8 +198,8 @@ class NloptSLSQP:
         nlp = FORMULATIONS["nlp"]
         options = nlp.check_options({"objective": objective, "obstacle_model": obstacle_model, "init": init})
         x0, _ = nlp.initial_guess(problem, v_hat, options, obstacle)
-        pval, lbx, ubx, lbg, ubg = nlp_numbers(problem, v_hat, objective)
-        jl, ju = lbg[self.m_eq:], ubg[self.m_eq:]
+        pval, lbx, ubx, lbg, ubg = nlp.numbers(problem, v_hat, objective=objective)
+        jl, ju = lbg[self.jerk_rows], ubg[self.jerk_rows]
         callback_s = [0.0]  # time in the callbacks (CasADi's values and dense Jacobians), not in NLOPT
 
         def fobj(x, grad):

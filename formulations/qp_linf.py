@@ -22,22 +22,11 @@ softens v and a with slacks (``over_v`` 1e5, ``over_a`` 5000), which ``lp_soft``
 
 from __future__ import annotations
 
-import math
-from typing import Any, Mapping
-
-import numpy as np
-
-from problems.errors import ProblemError
-from problems.obstacle_filter import ObstacleFilterResult
-from problems.problem import Problem
 from problems.model import (ACCELERATION, INITIAL_ACCELERATION, LINF_BOUND, LINF_PSEUDO_JERK, TERMINAL_ACCELERATION,
                             Model, dynamics, initial_speed, speed_ceiling)
 
-from .base import Formulation, braking_check, clip_to_bounds, register
-from .conic import ConicProgram
-from .result import INFEASIBLE, Result, make_result
-from .solvers import SolverSpec
-from .status import conic_status
+from .base import register
+from .generic import ModelFormulation
 
 #: The L-infinity pseudo-jerk LP as blocks: unknowns [b, a, psi]; rows: the dynamics (= 0), then
 #: pj - psi (<= 0) and pj + psi (>= 0); the rest are bounds.
@@ -47,7 +36,7 @@ MODEL = Model(unknowns=("b", "a", "psi"), params=("ds", "w", "w_smooth"), blocks
 
 
 @register
-class LinfPseudoJerk(Formulation):
+class LinfPseudoJerk(ModelFormulation):
     name = "qp_linf"
     description = "L-infinity pseudo-jerk (Autoware's LinfPseudoJerkSmoother): one bound psi on |da/ds|, weighted"
     klass = "lp"
@@ -55,31 +44,3 @@ class LinfPseudoJerk(Formulation):
     defaults = {"objective": "sum_b", "w_smooth": 200.0}
     model = MODEL
     hard = MODEL.hard  # no jerk row, as the QP
-
-    def _compile(self, n: int, spec: SolverSpec, solver_options: Mapping[str, Any], a_end: str):
-        t = MODEL.transcribe(n)
-        return ConicProgram(t.x, t.p, t.f, t.g, spec, "lp", solver_options)
-
-    def _solve(self, problem: Problem, spec: SolverSpec, solver_options: Mapping[str, Any] | None,
-               options: dict[str, Any], obstacle: ObstacleFilterResult) -> Result:
-        w = options["w_smooth"]
-        if isinstance(w, bool) or not isinstance(w, (int, float)) or not math.isfinite(w) or w < 0:
-            raise ProblemError("w_smooth", f"must be a finite number >= 0, got {w!r}")
-        n = problem.n
-        v_hat = np.asarray(obstacle.v_limit, dtype=float)
-        extras: dict[str, Any] = {"filter_time_s": 0.0, "w_smooth": float(w), "objective_kind": options["objective"]}
-        common = dict(v_ceiling=v_hat, v_obstacle=v_hat, extras=extras)
-        feasible, diagnosis = braking_check(problem, v_hat, jerk=False)  # no jerk row, as the QP
-        if not feasible:
-            nan = np.full(n, np.nan)
-            return make_result(problem, self.name, spec.name, INFEASIBLE, f"pre-check: {diagnosis}", nan, nan,
-                               objective=float("nan"), iterations=None, build_time=0.0, solve_time=0.0, **common)
-        program, build = self.compiled(n, spec, solver_options)  # a_end is in the bounds only
-        pval, lbx, ubx, lbg, ubg = self.numbers(problem, v_hat, **options)
-        out = program.solve(pval, lbg, ubg, lbx, ubx)
-        status, message = conic_status(spec, out)
-        x = clip_to_bounds(out.x, lbx, ubx) if np.all(np.isfinite(out.x)) else out.x
-        extras["psi"] = float(x[-1])
-        return make_result(problem, self.name, spec.name, status, message, x[:n], x[n:2 * n],
-                           objective=out.objective, iterations=out.iterations, build_time=build,
-                           solve_time=out.solve_time, **common)

@@ -37,6 +37,7 @@ from typing import TYPE_CHECKING, Any, Callable
 import casadi as ca
 import numpy as np
 
+from .jerk_filter import B_TOL
 from .symbolic import SymbolicGrid
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -49,10 +50,12 @@ V_TOL = 1e-6
 A_TOL = 1e-6
 #: Tolerance on the exact jerk, m/s^3.
 J_TOL = 1e-6
-#: Round-off allowed on ``b`` (m^2/s^2) where the dynamics are checked in m/s: at rest an
-#: interior point leaves ``b`` and ``b_i + 2 a_i ds_i`` ~1e-12 apart (the square root makes that
-#: 1e-6 m/s); 1e-11 (3.2e-6 m/s at rest) passes them and still fails a 1e-4 m/s hidden speed.
-B_ROUNDOFF = 1e-11
+#: Round-off allowed on ``b`` (m^2/s^2) where the dynamics are checked in m/s, per segment
+#: ``B_ROUNDOFF (1 + 2 ds_i)``: the solvers' feasibility tolerance on ``b``
+#: (:data:`problems.jerk_filter.B_TOL`, magnified by ``2 ds`` through the acceleration rows). At rest
+#: the square root turns it into up to 3.3e-5 m/s (an honest interior point, Ipopt or ProxQP,
+#: leaves 0.6-2.7e-5 m/s there); a residual of 3.7e-9 on a 5 cm segment (6.1e-5 m/s) is not one.
+B_ROUNDOFF = B_TOL
 
 
 @dataclass(frozen=True)
@@ -159,7 +162,8 @@ def _dynamics_breach(problem, profile, ctx) -> list[Breach]:
     b, a, s = profile.b, profile.a, problem.s
     out = [worst(np.abs(np.diff(b) / (2.0 * problem.ds) - a[:-1]), A_TOL, s[:-1], "dynamics b' = 2a", "m/s^2")]
     # in m/s too: next to standstill 1e-6 m/s^2 over a 5 cm segment is 3e-4 m/s of speed
-    v_tol = V_TOL * np.maximum(1.0, np.maximum(profile.v[:-1], profile.v[1:])) + math.sqrt(B_ROUNDOFF)
+    v_tol = V_TOL * np.maximum(1.0, np.maximum(profile.v[:-1], profile.v[1:])) \
+        + np.sqrt(B_ROUNDOFF * (1.0 + 2.0 * problem.ds))
     out.append(worst(dynamics_speed_residual(problem, b, a), v_tol, s[:-1], "dynamics in speed", "m/s"))
     return [x for x in out if x is not None]
 
@@ -381,6 +385,11 @@ class Transcription:
     g: ca.SX
     # per block: its number of rows, (rows into x: block row index, x index), (into g: same)
     targets: tuple[tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray], ...]
+    names: tuple[str, ...]
+
+    def rows_of(self, name: str) -> np.ndarray:
+        """Indices into ``g`` of the rows of the block ``name`` (e.g. the equalities of a baseline)."""
+        return np.concatenate([t[4] for t, b in zip(self.targets, self.names) if b == name] or [np.zeros(0, int)])
 
 
 @dataclass(frozen=True)
@@ -409,6 +418,14 @@ class Model:
     def hard(self) -> frozenset:
         """The hard limits its blocks pose (``"ceiling"``, ``"a"``, ``"j"``)."""
         return frozenset(b.limit for b in self.blocks if b.limit)
+
+    def unpack(self, x: np.ndarray, n: int) -> dict[str, np.ndarray]:
+        """The unknowns' values in a solution ``x`` on ``n`` points, by name (views of ``x``)."""
+        out, k = {}, 0
+        for u in self.unknowns:
+            size = 1 if u == "psi" else n
+            out[u], k = x[k:k + size], k + size
+        return out
 
     def transcribe(self, n: int) -> Transcription:
         """``(x, p, f, g)`` on ``n`` points and the blocks' row targets (cached per ``n``)."""
@@ -462,7 +479,7 @@ class Model:
         free = {str(s) for s in ca.symvar(ca.vertcat(f, g))} - {str(s) for s in ca.symvar(ca.vertcat(x, p))}
         if free:
             raise ValueError(f"the model uses symbols that are neither unknowns nor parameters: {sorted(free)[:3]}")
-        out = Transcription(n, G, x, p, f, g, tuple(targets))
+        out = Transcription(n, G, x, p, f, g, tuple(targets), tuple(b.name for b in self.blocks))
         self._cache[n] = out
         return out
 
