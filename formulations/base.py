@@ -131,6 +131,9 @@ class Formulation(ABC):
     #: The formulation as constraint blocks (:class:`problems.model.Model`), or ``None`` for one
     #: that states its rows itself (then ``hard`` and ``own_breaches`` say what the verdict checks).
     model: ClassVar[Model | None] = None
+    #: The reference speed of the objective weights "normalized_ref": the formulation's
+    #: ``"ceiling"`` or its linearisation reference ``"v_ref"`` (the soft LP's :math:`v_f`).
+    weights_reference: ClassVar[str] = "ceiling"
 
     def __init__(self) -> None:
         self._cache: dict[tuple, Any] = {}
@@ -346,14 +349,18 @@ class Formulation(ABC):
     def context(self, problem: Problem, ceiling: np.ndarray, options: Mapping[str, Any],
                 v_ref: np.ndarray | None = None) -> Numbers:
         """The numbers the blocks read (:class:`problems.model.Numbers`) under the formulation's
-        ``ceiling``: the objective weights with ``ceiling`` as their reference (the LP's
-        :math:`v_f`, the obstacle-filtered limit of the others), the linearisation reference
-        ``v_ref`` (default: the ceiling), ``w_smooth`` and ``a_end`` from ``options``."""
+        ``ceiling``: the linearisation reference ``v_ref`` (default: the ceiling), the objective
+        weights with the ceiling as their reference (the LP's :math:`v_f`, the obstacle-filtered
+        limit of the others; ``v_ref`` where :attr:`weights_reference` says so), ``w_smooth``,
+        the slack weights ``w_slack_v/a/j`` and ``a_end`` from ``options``."""
         ceiling = np.asarray(ceiling, dtype=float)
+        v_ref = ceiling if v_ref is None else np.asarray(v_ref, dtype=float)
+        reference = v_ref if self.weights_reference == "v_ref" else ceiling
         w_smooth = options.get("w_smooth", 0.0)
-        return Numbers(ceiling=ceiling, weights=objective_weights(problem, options.get("objective", "sum_b"), ceiling),
-                       v_ref=ceiling if v_ref is None else np.asarray(v_ref, dtype=float),
-                       w_smooth=float(w_smooth) if w_smooth is not None else 0.0, a_end=options.get("a_end", "zero"))
+        return Numbers(ceiling=ceiling, weights=objective_weights(problem, options.get("objective", "sum_b"), reference),
+                       v_ref=v_ref, w_smooth=float(w_smooth) if w_smooth is not None else 0.0,
+                       a_end=options.get("a_end", "zero"),
+                       w_slack=tuple(float(options.get(k, 0.0)) for k in ("w_slack_v", "w_slack_a", "w_slack_j")))
 
     def numbers(self, problem: Problem, ceiling: np.ndarray, **options: Any) -> tuple[np.ndarray, ...]:
         """``(p, lbx, ubx, lbg, ubg)`` of the formulation's model for ``problem`` under ``ceiling``

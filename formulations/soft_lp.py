@@ -64,9 +64,12 @@ import numpy as np
 from problems.errors import ProblemError
 from problems.obstacle_filter import ObstacleFilterResult
 from problems.problem import Problem
+from problems.metrics import profile_from
+from problems.model import (INITIAL_ACCELERATION, NONNEGATIVE_SPEED, SLACK_BOUNDS, SOFT_ACCELERATION, SOFT_JERK,
+                            SOFT_SPEED, TERMINAL_ACCELERATION, Model, Numbers, dynamics, initial_speed)
 from problems.symbolic import SymbolicGrid
 
-from .base import Formulation, b_tolerance, objective_weights, register
+from .base import Formulation, b_tolerance, register
 from .conic import ConicProgram
 from .banded_ipm import BandedIPMProgram
 from .lp import accel_of_b, prefilter
@@ -79,6 +82,13 @@ from .status import conic_status
 SLACK_TOL = 1e-7
 
 
+#: The soft LP's ``[b, a, sv, sa, sj]`` form as blocks: rows the dynamics (= 0), the soft jerk
+#: (<= j_max ds, >= j_min ds), the soft acceleration (<= a_max, >= a_min), the soft speed (<= v_c^2).
+MODEL = Model(unknowns=("b", "a", "sv", "sa", "sj"), params=("ds", "v_ref", "w", "w_slack_v", "w_slack_a", "w_slack_j"),
+              blocks=(dynamics(), NONNEGATIVE_SPEED, initial_speed("b"), INITIAL_ACCELERATION, TERMINAL_ACCELERATION,
+                      SOFT_JERK, SOFT_ACCELERATION, SOFT_SPEED) + SLACK_BOUNDS)
+
+
 @register
 class SoftLP(Formulation):
     name = "lp_soft"
@@ -88,33 +98,15 @@ class SoftLP(Formulation):
     # optimum to ~1e-9 (certified 1e-8) and O(N) per iteration; without a C compiler HiGHS is the default
     solvers = ("banded_ipm", "highs", "piqp", "clp", "qpoases")
     defaults = {"objective": "sum_b", "w_slack_v": 1e5, "w_slack_a": 1e5, "w_slack_j": 1e5}
-    hard = frozenset()  # v, a and j are softened: what they needed is in the message and extras
-
-    def profile_objective(self, result: Result, options: Mapping[str, Any]) -> float:
-        """The objective with the slacks at their smallest values for the profile: each the
-        violation of its row (``v`` in ``b``, the jerk row with the reference :math:`v_f`)."""
-        return _soft_objective(result.problem, result.b, result.a, np.asarray(result.v_ceiling, dtype=float),
-                               np.asarray(result.v_filtered, dtype=float), options)
+    model = MODEL
+    hard = MODEL.hard  # none: v, a and j are softened, what they needed is in the message and extras
+    weights_reference = "v_ref"  # "normalized_ref" weighs with v_f, the ceiling is min(v_f, v_hat)
 
     def _compile(self, n: int, spec: SolverSpec, solver_options: Mapping[str, Any], a_end: str):
         if spec.interface == "native":
             return self._compile_banded(n, spec, solver_options, a_end)
-        G = SymbolicGrid(n)
-        sv, sa, sj = ca.SX.sym("sv", n), ca.SX.sym("sa", n), ca.SX.sym("sj", n - 1)
-        wv, wa, wj = ca.SX.sym("wv"), ca.SX.sym("wa"), ca.SX.sym("wj")
-        x = ca.vertcat(G.b, G.a, sv, sa, sj)
-        p = ca.vertcat(G.ds, G.v_ref, G.w, wv, wa, wj)
-        jr = G.jerk_linearized_rows()
-        g = ca.vertcat(
-            G.dynamics(),            # = 0
-            jr - sj * G.ds,          # <= j_max ds
-            jr + sj * G.ds,          # >= j_min ds
-            G.a - sa,                # <= a_max
-            G.a + sa,                # >= a_min
-            G.b - sv,                # <= v_c^2
-        )
-        f = G.progress() + wv * ca.sum1(sv) + wa * ca.sum1(sa) + wj * ca.sum1(sj)
-        return ConicProgram(x, p, f, g, spec, "lp", solver_options)
+        t = MODEL.transcribe(n)
+        return ConicProgram(t.x, t.p, t.f, t.g, spec, "lp", solver_options)
 
     @staticmethod
     def _compile_banded(n: int, spec: SolverSpec, solver_options: Mapping[str, Any],
@@ -163,14 +155,15 @@ class SoftLP(Formulation):
         a_end = options["a_end"]
         program, build = self.compiled(n, spec, solver_options, a_end if spec.interface == "native" else "zero")
         build += extras["filter_build_time_s"]
-        pval = np.concatenate([ds, v_ref, objective_weights(problem, options["objective"], v_ref), weights])
+        ctx = self.context(problem, v_c, options, v_ref)
+        pval, lbx, ubx, lbg, ubg = MODEL.numbers(problem, ctx)
         if isinstance(program, BandedIPMProgram):
             # where the jerk filter found no feasible profile, slacks will be needed: start them loose
             out = program.solve(pval, *_banded_bounds(problem, v_c), loose=not jerk.feasible)
             b = out.x.copy()
             a = np.full(n, np.nan)
         else:
-            out = program.solve(pval, *_conic_bounds(problem, v_c, a_end))
+            out = program.solve(pval, lbg, ubg, lbx, ubx)
             b, a = out.x[:n].copy(), out.x[n:2 * n].copy()
         status, message = conic_status(spec, out)
         if np.all(np.isfinite(out.x)):
@@ -188,30 +181,13 @@ class SoftLP(Formulation):
             b2, a2 = _settle(problem, b, a, v_c, a_end, isinstance(program, BandedIPMProgram))
             # the projection is for round-off: where it moves the objective (2.6e-3 of 0.43 with a
             # 1e-5 m segment beside a zero ceiling) it is not round-off, and the solver's point stays
-            f0 = _soft_objective(problem, b, a, v_c, v_ref, options)
-            if abs(_soft_objective(problem, b2, a2, v_c, v_ref, options) - f0) <= OBJ_RTOL * (1.0 + abs(f0)):
+            f0 = _soft_objective(problem, b, a, ctx)
+            if abs(_soft_objective(problem, b2, a2, ctx) - f0) <= OBJ_RTOL * (1.0 + abs(f0)):
                 b, a = b2, a2
             extras.update(_violations(problem, b, a, v_c))
             message += "; " + extras["violation_summary"]
         return make_result(problem, self.name, spec.name, status, message, b, a, objective=out.objective,
                            iterations=out.iterations, build_time=build, solve_time=out.solve_time, **common)
-
-
-def _conic_bounds(problem: Problem, v_c: np.ndarray, a_end: str = "zero"):
-    """``lbg, ubg, lbx, ubx`` of the ``[b, a, sv, sa, sj]`` form (``_compile``)."""
-    n, ds = problem.n, problem.ds
-    inf_n, inf_m = np.full(n, np.inf), np.full(n - 1, np.inf)
-    lb_b, ub_b = np.zeros(n), inf_n.copy()
-    lb_b[0] = ub_b[0] = problem.v0**2
-    lb_a, ub_a = -inf_n.copy(), inf_n.copy()
-    lb_a[0] = ub_a[0] = problem.a0
-    if a_end == "zero":
-        lb_a[-1] = ub_a[-1] = 0.0
-    lbx = np.concatenate([lb_b, lb_a, np.zeros(3 * n - 1)])
-    ubx = np.concatenate([ub_b, ub_a, np.full(3 * n - 1, np.inf)])
-    lbg = np.concatenate([np.zeros(n - 1), -inf_m, problem.j_min[:-1] * ds, -inf_n, problem.a_min, -inf_n])
-    ubg = np.concatenate([np.zeros(n - 1), problem.j_max[:-1] * ds, inf_m, problem.a_max, inf_n, v_c**2])
-    return lbg, ubg, lbx, ubx
 
 
 def _banded_bounds(problem: Problem, v_c: np.ndarray):
@@ -224,16 +200,10 @@ def _banded_bounds(problem: Problem, v_c: np.ndarray):
     return lbg, ubg, lbx, ubx
 
 
-def _soft_objective(problem: Problem, b: np.ndarray, a: np.ndarray, v_c: np.ndarray, v_ref: np.ndarray,
-                    options: Mapping[str, Any]) -> float:
-    """``-w . b`` plus each slack at its smallest for ``(b, a)``: the soft LP's objective of a profile."""
-    wv, wa, wj = (float(options[k]) for k in ("w_slack_v", "w_slack_a", "w_slack_j"))
-    sv = np.maximum(b - v_c**2, 0.0)
-    sa = np.maximum(np.maximum(a - problem.a_max, problem.a_min - a), 0.0)
-    jr = np.diff(a) * v_ref[:-1] / problem.ds
-    sj = np.maximum(np.maximum(jr - problem.j_max[:-1], problem.j_min[:-1] - jr), 0.0)
-    w = objective_weights(problem, options["objective"], v_ref)
-    return float(-w @ b + wv * sv.sum() + wa * sa.sum() + wj * sj.sum())
+def _soft_objective(problem: Problem, b: np.ndarray, a: np.ndarray, ctx: Numbers) -> float:
+    """``-w . b`` plus each slack at its smallest for ``(b, a)``: the soft LP's objective of a
+    profile, from its blocks (:meth:`problems.model.Model.profile_objective`)."""
+    return MODEL.profile_objective(problem, profile_from(problem, b, a), ctx)
 
 
 def _settle(problem: Problem, b: np.ndarray, a: np.ndarray, v_c: np.ndarray, a_end: str, b_only: bool):

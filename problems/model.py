@@ -91,7 +91,8 @@ class Numbers:
 
     ``ceiling``: its speed ceiling (N,), m/s; ``weights``: ``w`` of the progress ``-sum w_i b_i``;
     ``v_ref``: the reference speed of a linearised jerk (the LP's :math:`v_f`), or ``None``;
-    ``w_smooth``: the weight of a pseudo-jerk penalty; ``a_end``: ``"zero"`` or ``"free"``.
+    ``w_smooth``: the weight of a pseudo-jerk penalty; ``a_end``: ``"zero"`` or ``"free"``;
+    ``w_slack``: the weights of the soft limits' slacks (speed, acceleration, jerk).
     """
 
     ceiling: np.ndarray
@@ -99,6 +100,7 @@ class Numbers:
     v_ref: np.ndarray | None = None
     w_smooth: float = 0.0
     a_end: str = "zero"
+    w_slack: tuple[float, float, float] = (0.0, 0.0, 0.0)  # of the speed, acceleration, jerk slacks
 
 
 @dataclass(frozen=True)
@@ -244,9 +246,7 @@ FIRST_SPEED = Block("first speed", on="v", at=1, bounds=_first_speed)
 
 
 def _terminal_bounds(problem, ctx):
-    if ctx.a_end == "zero":
-        return 0.0, 0.0
-    return problem.a_min[-1], problem.a_max[-1]  # free: the acceleration limits' own
+    return (0.0, 0.0) if ctx.a_end == "zero" else None  # free: nothing beyond the other blocks' bounds
 
 
 def _terminal_breach(problem, profile, ctx):
@@ -255,7 +255,7 @@ def _terminal_breach(problem, profile, ctx):
     return _some(worst(np.array([abs(profile.a[-1])]), A_TOL, problem.s[-1:], "terminal condition a = 0", "m/s^2"))
 
 
-#: :math:`a_{N-1} = 0` with ``a_end="zero"``; free within the limits otherwise.
+#: :math:`a_{N-1} = 0` with ``a_end="zero"``; nothing with ``a_end="free"`` (the limits, if any, hold).
 TERMINAL_ACCELERATION = Block("terminal acceleration", on="a", at=-1, bounds=_terminal_bounds,
                               breach=_terminal_breach)
 
@@ -266,7 +266,9 @@ def accel_state_bounds(problem: "Problem", a_end: str = "zero") -> tuple[np.ndar
     lo, hi = problem.a_min.copy(), problem.a_max.copy()
     ctx = Numbers(ceiling=problem.v_limit, weights=np.ones(problem.n), a_end=a_end)
     for block, k in ((INITIAL_ACCELERATION, 0), (TERMINAL_ACCELERATION, -1)):
-        lo[k], hi[k] = block.bounds(problem, ctx)
+        given = block.bounds(problem, ctx)
+        if given is not None:
+            lo[k], hi[k] = given
     return lo, hi
 
 
@@ -362,6 +364,50 @@ LINF_PSEUDO_JERK = Block(
 LINF_BOUND = Block("L-infinity bound", on="psi", at=0, bounds=lambda p, c: (0.0, np.inf))
 
 
+#: :math:`b_i \ge 0` without a ceiling (a soft formulation's: its ceiling is a soft row).
+NONNEGATIVE_SPEED = Block("b >= 0", on="b", bounds=lambda p, c: (0.0, np.inf))
+
+
+def _slack_bound(name: str) -> Block:
+    return Block(f"slack {name} >= 0", on=name, bounds=lambda p, c: (0.0, np.inf))
+
+
+#: :math:`\sigma \ge 0` for each slack.
+SLACK_BOUNDS = tuple(_slack_bound(k) for k in ("sv", "sa", "sj"))
+
+
+def _linearised_rows_value(problem, profile, ctx):
+    return np.diff(profile.a) * np.asarray(ctx.v_ref, dtype=float)[:-1] / problem.ds
+
+
+#: Soft linearised jerk: :math:`(j_{\min,i} - \sigma^j_i)\Delta s_i \le (a_{i+1}-a_i) v_{ref,i}
+#: \le (j_{\max,i} + \sigma^j_i)\Delta s_i`, cost :math:`w^j \sum_i \sigma^j_i` (on a profile: each
+#: slack the row's violation, in m/s^3 at the reference speed).
+SOFT_JERK = Block(
+    "soft linearised jerk",
+    rows=lambda G: ca.vertcat(G.jerk_linearized_rows() - G.sj * G.ds, G.jerk_linearized_rows() + G.sj * G.ds),
+    bounds=lambda p, c: (np.concatenate([np.full(p.n - 1, -np.inf), p.j_min[:-1] * p.ds]),
+                         np.concatenate([p.j_max[:-1] * p.ds, np.full(p.n - 1, np.inf)])),
+    cost=lambda G: G.w_slack_j * ca.sum1(G.sj),
+    profile_cost=lambda p, prof, c: float(c.w_slack[2]) * float(np.sum(np.maximum(np.maximum(
+        _linearised_rows_value(p, prof, c) - p.j_max[:-1], p.j_min[:-1] - _linearised_rows_value(p, prof, c)), 0.0))))
+
+#: Soft acceleration: :math:`a_{\min,i} - \sigma^a_i \le a_i \le a_{\max,i} + \sigma^a_i`, cost :math:`w^a \sum_i \sigma^a_i`.
+SOFT_ACCELERATION = Block(
+    "soft acceleration", rows=lambda G: ca.vertcat(G.a - G.sa, G.a + G.sa),
+    bounds=lambda p, c: (np.concatenate([np.full(p.n, -np.inf), p.a_min]), np.concatenate([p.a_max, np.full(p.n, np.inf)])),
+    cost=lambda G: G.w_slack_a * ca.sum1(G.sa),
+    profile_cost=lambda p, prof, c: float(c.w_slack[1]) * float(np.sum(np.maximum(accel_excess(p, prof.a), 0.0))))
+
+#: Soft speed ceiling in ``b``: :math:`b_i \le v_{ceiling,i}^2 + \sigma^v_i`, cost :math:`w^v \sum_i \sigma^v_i`.
+SOFT_SPEED = Block(
+    "soft speed ceiling", rows=lambda G: G.b - G.sv,
+    bounds=lambda p, c: (-np.inf, np.asarray(c.ceiling, dtype=float) ** 2),
+    cost=lambda G: G.w_slack_v * ca.sum1(G.sv),
+    profile_cost=lambda p, prof, c: float(c.w_slack[0]) * float(np.sum(np.maximum(
+        prof.b - np.asarray(c.ceiling, dtype=float) ** 2, 0.0))))
+
+
 def _some(*found: Breach | None) -> list[Breach]:
     return [x for x in found if x is not None]
 
@@ -400,10 +446,11 @@ class Model:
     ----------
     unknowns : tuple of str
         Grid variables that are unknowns, in the order of ``x``: from ``"b"``, ``"a"``, ``"v"``,
-        ``"psi"``.
+        ``"psi"`` and the slacks ``"sv"``, ``"sa"``, ``"sj"``.
     blocks : tuple of Block
     params : tuple of str
-        Grid parameters in the order of ``p``: from ``"ds"``, ``"v_ref"``, ``"w"``, ``"w_smooth"``.
+        Grid parameters in the order of ``p``: from ``"ds"``, ``"v_ref"``, ``"w"``, ``"w_smooth"``,
+        ``"w_slack_v"``, ``"w_slack_a"``, ``"w_slack_j"``.
     objective : callable, optional
         ``G -> SX``; default the progress :math:`-\sum_i w_i b_i`. The blocks' costs are added.
     """
@@ -423,7 +470,7 @@ class Model:
         """The unknowns' values in a solution ``x`` on ``n`` points, by name (views of ``x``)."""
         out, k = {}, 0
         for u in self.unknowns:
-            size = 1 if u == "psi" else n
+            size = {"psi": 1, "sj": n - 1}.get(u, n)
             out[u], k = x[k:k + size], k + size
         return out
 
@@ -432,7 +479,7 @@ class Model:
         if n in self._cache:
             return self._cache[n]
         G = SymbolicGrid(n)
-        sizes = {"b": n, "a": n, "v": n, "psi": 1}
+        sizes = {"b": n, "a": n, "v": n, "psi": 1, "sv": n, "sa": n, "sj": n - 1}
         offset, k = {}, 0
         for u in self.unknowns:
             offset[u], k = k, k + sizes[u]
@@ -494,10 +541,14 @@ class Model:
         for block, (size, kx, ix, kg, ig) in zip(self.blocks, t.targets):
             if block.bounds is None or (kx.size == 0 and kg.size == 0):
                 continue
-            lo, hi = (np.broadcast_to(np.asarray(z, dtype=float), (size,)) for z in block.bounds(problem, ctx))
+            given = block.bounds(problem, ctx)
+            if given is None:  # this block poses nothing for these numbers (a free terminal acceleration)
+                continue
+            lo, hi = (np.broadcast_to(np.asarray(z, dtype=float), (size,)) for z in given)
             lbx[ix], ubx[ix] = lo[kx], hi[kx]
             lbg[ig], ubg[ig] = lo[kg], hi[kg]
-        values = {"ds": problem.ds, "w": ctx.weights, "v_ref": ctx.v_ref, "w_smooth": [float(ctx.w_smooth)]}
+        values = {"ds": problem.ds, "w": ctx.weights, "v_ref": ctx.v_ref, "w_smooth": [float(ctx.w_smooth)],
+                  "w_slack_v": ctx.w_slack[:1], "w_slack_a": ctx.w_slack[1:2], "w_slack_j": ctx.w_slack[2:]}
         pval = np.concatenate([np.asarray(values[name], dtype=float) for name in self.params])
         return pval, lbx, ubx, lbg, ubg
 

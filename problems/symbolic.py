@@ -5,6 +5,8 @@ CasADi expressions over an N-point arc-length grid. Decision variables:
 * :math:`b \in \mathbb{R}^N`, :math:`b_i = v_i^2` (squared velocity);
 * :math:`a \in \mathbb{R}^N`, acceleration;
 * :math:`\psi`, a bound on every :math:`|a_{i+1}-a_i|/\Delta s_i` (the L-infinity pseudo-jerk's);
+* :math:`\sigma^v, \sigma^a \in \mathbb{R}^N`, :math:`\sigma^j \in \mathbb{R}^{N-1}` (``sv``, ``sa``,
+  ``sj``): the slacks of softened speed, acceleration and jerk limits (weights ``w_slack_*``);
 * :math:`v \in \mathbb{R}^N`, velocity, :math:`v_i = \sqrt{b_i} \ge 0` (the exact
   formulation's unknown, with :math:`b = v^2` substituted by :meth:`SymbolicGrid.in_velocity`:
   it writes the exact jerk :math:`(a_{i+1}-a_i)\sqrt{b_i}/\Delta s_i` as the smooth bilinear
@@ -49,6 +51,9 @@ class SymbolicGrid:
         self.w = ca.SX.sym("w", n)
         self.w_smooth = ca.SX.sym("w_smooth")
         self.psi = ca.SX.sym("psi")  # a bound on every |pseudo-jerk| (the L-infinity form's unknown)
+        # slacks of the soft limits (speed in b, acceleration, linearised jerk) and their weights
+        self.sv, self.sa, self.sj = ca.SX.sym("sv", n), ca.SX.sym("sa", n), ca.SX.sym("sj", n - 1)
+        self.w_slack_v, self.w_slack_a, self.w_slack_j = (ca.SX.sym(k) for k in ("wv", "wa", "wj"))
 
     # ---------------------------------------------------------------- building blocks
     @property

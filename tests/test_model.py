@@ -45,14 +45,21 @@ def _hand_written(form: str, n: int):
         pj = G.pseudo_jerk()
         return (ca.vertcat(G.b, G.a, G.psi), ca.vertcat(G.ds, G.w, G.w_smooth), G.progress() + G.w_smooth * G.psi,
                 ca.vertcat(G.dynamics(), pj - G.psi, pj + G.psi))
+    if form == "lp_soft":  # [b, a, sv, sa, sj]: dynamics, soft jerk, soft acceleration, soft speed in b
+        jr = G.jerk_linearized_rows()
+        return (ca.vertcat(G.b, G.a, G.sv, G.sa, G.sj),
+                ca.vertcat(G.ds, G.v_ref, G.w, G.w_slack_v, G.w_slack_a, G.w_slack_j),
+                G.progress() + G.w_slack_v * ca.sum1(G.sv) + G.w_slack_a * ca.sum1(G.sa) + G.w_slack_j * ca.sum1(G.sj),
+                ca.vertcat(G.dynamics(), jr - G.sj * G.ds, jr + G.sj * G.ds, G.a - G.sa, G.a + G.sa, G.b - G.sv))
     # nlp, eq. 5 in [v, a]: dynamics from the second segment on, exact jerk times ds
     return (ca.vertcat(G.v, G.a), ca.vertcat(G.ds, G.w), G.in_velocity(G.progress()),
             ca.vertcat(G.in_velocity(G.dynamics())[1:], G.jerk_exact_rows()))
 
 
-@pytest.mark.parametrize("form", ["lp", "qp", "qp_linf", "nlp"])
+@pytest.mark.parametrize("form", ["lp", "qp", "qp_linf", "nlp", "lp_soft"])
 def test_blocks_transcribe_to_the_hand_written_program(form):
-    """Same unknowns, parameters, objective and rows, in the same order: equal to the last bit."""
+    """Same unknowns, parameters, objective and rows, in the same order: equal to the last bit (the
+    objective's value to round-off: the blocks add the penalties in another order)."""
     n = 7
     t = FORMULATIONS[form].model.transcribe(n)
     x, p, f, g = _hand_written(form, n)
@@ -62,7 +69,9 @@ def test_blocks_transcribe_to_the_hand_written_program(form):
     xv, pv = rng.uniform(0.1, 2.0, x.shape[0]), rng.uniform(0.1, 2.0, p.shape[0])
     mine = ca.Function("m", [t.x, t.p], [t.f, t.g, ca.jacobian(t.g, t.x), ca.hessian(t.f, t.x)[0]])
     ref = ca.Function("r", [x, p], [f, g, ca.jacobian(g, x), ca.hessian(f, x)[0]])
-    for a, b in zip(mine(xv, pv), ref(xv, pv)):
+    (f_mine, *rest_mine), (f_ref, *rest_ref) = mine(xv, pv), ref(xv, pv)
+    assert float(f_mine) == pytest.approx(float(f_ref), rel=1e-14)
+    for a, b in zip(rest_mine, rest_ref):
         np.testing.assert_array_equal(np.asarray(ca.DM(a).full()), np.asarray(ca.DM(b).full()))
 
 
