@@ -126,7 +126,8 @@ class Formulation(ABC):
     #: ceiling (``_solve`` then receives it); ``False`` for one that poses them itself.
     uses_obstacle_filter: ClassVar[bool] = True
     #: Limits the formulation imposes as hard constraints, checked on every returned profile
-    #: (:mod:`formulations.verdict`): a subset of ``{"ceiling", "a", "j"}`` (``"j"``: the exact jerk).
+    #: (:mod:`formulations.verdict`): a subset of ``{"ceiling", "a", "j"}`` (``"j"``: the exact jerk);
+    #: for a formulation with a ``model``, its blocks' limits (``model.hard``), which the verdict checks.
     hard: ClassVar[frozenset] = frozenset({"ceiling", "a", "j"})
     #: The formulation as constraint blocks (:class:`problems.model.Model`), or ``None`` for one
     #: that states its rows itself (then ``hard`` and ``own_breaches`` say what the verdict checks).
@@ -382,7 +383,8 @@ class Formulation(ABC):
         return self.model.profile_objective(result.problem, profile, self.result_context(result, options))
 
     def own_breaches(self, result: Result, options: Mapping[str, Any]) -> list:
-        """Breaches of the formulation's *own* rows beyond :data:`formulations.verdict.J_TOL`
+        """For a formulation without a ``model`` (one with a model is checked by its blocks):
+        breaches of the formulation's *own* rows beyond :data:`formulations.verdict.J_TOL`
         (a list of :class:`formulations.verdict.Breach`), beside the exact ones: a solver that
         reports the LP solved must return a point of the LP. Default: none to check."""
         return []
