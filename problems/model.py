@@ -153,10 +153,10 @@ def dynamics_residual(problem: "Problem", b: np.ndarray, a: np.ndarray) -> np.nd
 
 def dynamics_speed_residual(problem: "Problem", b: np.ndarray, a: np.ndarray) -> np.ndarray:
     r""":math:`|\sqrt{b_{i+1}} - \sqrt{\max(b_i + 2 a_i \Delta s_i, 0)}|`, m/s, shape (N-1,): the
-    dynamics' miss in the speed it produces (``b`` read as :math:`\max(b, 0)`, as the profile's
-    speed is)."""
-    b = np.maximum(b, 0.0)
-    return np.abs(np.sqrt(b[1:]) - np.sqrt(np.maximum(b[:-1] + 2.0 * a[:-1] * problem.ds, 0.0)))
+    dynamics' miss in the speed it produces (speeds read as :math:`\sqrt{\max(\cdot, 0)}`, as the
+    profile's are; ``b_i`` itself unclipped, so a formulation whose ``b`` may dip below 0 is judged
+    on its own dynamics)."""
+    return np.abs(np.sqrt(np.maximum(b[1:], 0.0)) - np.sqrt(np.maximum(b[:-1] + 2.0 * a[:-1] * problem.ds, 0.0)))
 
 
 # ---------------------------------------------------------------------------- the standard blocks
