@@ -20,7 +20,10 @@ from .simulate_plots import COLORS
 from .sweep import JERK_TOL, gaps_to
 
 _EXTRA = ("tab:orange", "tab:brown", "tab:olive", "tab:cyan", "tab:gray", "tab:pink")
-STATUS_COLORS = {"solved": "tab:green", "unsafe": "tab:red", "infeasible": "tab:gray", "failed": "black"}
+#: Status colours: greys and yellow, none of which a formulation's line uses (the line panels'
+#: green is the QP and red the NLP), so a bar never reads as a formulation.
+STATUS_COLORS = {"solved": "0.78", "unsafe": "gold", "infeasible": "0.5", "failed": "black"}
+_STATUS_TEXT = {"solved": "black", "unsafe": "black", "infeasible": "white", "failed": "white"}
 #: Jerk violations below this are drawn at it (a log axis has no zero).
 JERK_FLOOR = 1e-12
 
@@ -57,8 +60,8 @@ def plot_sweep(rows: Sequence[Mapping[str, str]], *, title: str | None = None):
             share = sum(r["status"] == status for r in rs) / max(len(rs), 1)
             ax.barh(y, share, left=left, color=color, label=status if y == 0 else None)
             if share >= 0.06:
-                ax.text(left + share / 2, y, f"{100 * share:.0f}%", ha="center", va="center", color="white",
-                        fontsize=8)
+                ax.text(left + share / 2, y, f"{100 * share:.0f}%", ha="center", va="center",
+                        color=_STATUS_TEXT[status], fontsize=8)
             left += share
     ax.set_yticks(range(len(groups)), [label[g] for g in groups])
     ax.invert_yaxis()
@@ -78,6 +81,10 @@ def plot_sweep(rows: Sequence[Mapping[str, str]], *, title: str | None = None):
     ax.set_xlabel("gap to the NLP, (J - J_nlp) / |J_nlp|, J = -sum b")
     ax.set_ylabel("share of the scenarios both solved")
     ax.set_title("optimality gap" if ref else "optimality gap (no nlp in this sweep)")
+    below = [label[g] for g in groups if g != ref and any(x[1] < -1e-6 for x in per.get(g, []))]
+    if below:  # below the exact optimum: only a plan that breaks an exact limit can be there
+        ax.text(0.02, 0.97, f"gap < 0 ({', '.join(below)}): better than the exact NLP\nonly by breaking "
+                "an exact limit (see 'exact jerk')", transform=ax.transAxes, va="top", fontsize=7.5)
 
     ax = axes[1, 0]
     for g in groups:
