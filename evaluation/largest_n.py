@@ -2,7 +2,7 @@
 
 ``python -m evaluation.largest_n [--budget 10] [--out table.md]`` (not part of ``make test``):
 for every formulation x solver pair, the ``normal``-like scaling problem
-(:func:`evaluation.bench.scaling_problem`, ``fixed_ds``: 3/5/4 m/s speed zones in thirds,
+(:func:`problems.families.scaling_problem`, ``fixed_ds``: 3/5/4 m/s speed zones in thirds,
 ``ds = 0.1`` m, ``v0 = 0.5``, stop at the end, no obstacle) is solved at growing N (about x2
 per step) until a solve is not ``solved`` within ``budget`` seconds of wall clock (build,
 filters and solve: what a user waits for), or the memory guard refuses the grid. Every trial
@@ -34,7 +34,7 @@ def trial(formulation: str, solver: str, n: int, budget: float) -> dict[str, Any
     import resource
     import time
 
-    from evaluation.bench import scaling_problem
+    from problems.families import scaling_problem
     from formulations import solve
     from problems.errors import JerkplanError
 

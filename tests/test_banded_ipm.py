@@ -180,7 +180,7 @@ def test_soft_lp_and_lp_certify_on_fine_grids(family):
     """N = 3000 against HiGHS; N = 10 000 certified (extended precision near the optimum: in
     double the dual bound stalled at ~1e-7 on the 30 m road), the soft LP equal to the hard LP,
     which needs no slack here."""
-    from evaluation.bench import scaling_problem
+    from problems.families import scaling_problem
 
     p = scaling_problem(3000, family)
     ref = solve(p, "lp_soft", solver="highs")

@@ -24,7 +24,7 @@ pytestmark = pytest.mark.skipif(not SOLVERS["banded_simplex"].available() and na
 
 
 def _replan(problem):
-    from evaluation.bench import perturbed
+    from problems.families import perturbed
 
     return perturbed(problem)
 

@@ -6,7 +6,7 @@ import time
 import numpy as np
 import pytest
 
-from evaluation.bench import scaling_problem
+from problems.families import scaling_problem
 from formulations import FORMULATIONS, SOLVERS, solve
 from formulations.memory import estimate_bytes
 from formulations.solvers import Limits, check_limits

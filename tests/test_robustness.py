@@ -161,7 +161,7 @@ def test_nlp_solves_a_start_from_rest():
 def test_jerkplans_lp_solvers_on_a_thousand_points(solver, rtol, family):
     """jerkplan's own LP solvers at N = 1000 on both scaling families, against HiGHS: a vertex
     certified to rounding (the simplex), an interior point certified to gap_tol = 1e-8."""
-    from evaluation.bench import scaling_problem
+    from problems.families import scaling_problem
     from formulations import SOLVERS
 
     from problems import native

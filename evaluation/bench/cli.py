@@ -1,0 +1,42 @@
+"""``jerkplan bench [--quick]`` and ``python -m evaluation.bench``: the arguments and the command."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Sequence
+
+
+def _arguments(b: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    b.add_argument("--quick", action="store_true", help="one scenario, few runs, small scaling (< 1 min)")
+    b.add_argument("--out", type=Path, default=Path("bench"), help="output folder (default: bench/)")
+    b.add_argument("--runs", type=int, default=None, help="timed runs per configuration (default 30; quick 5)")
+    b.add_argument("--figure", type=Path, default=None,
+                   help="scaling figure (default: figures/bench_scaling.png; quick: <out>/bench_scaling.png)")
+    b.add_argument("--no-progress", action="store_true", help="no progress bar")
+    b.set_defaults(handler=_cmd_bench)
+    return b
+
+
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    """Register the ``bench`` sub-command."""
+    return _arguments(subparsers.add_parser(
+        "bench", help="benchmark formulations x solvers against the paper's baselines"))
+
+
+def _cmd_bench(args) -> int:
+    from .runner import run
+
+    paths = run(quick=args.quick, out=args.out, runs=args.runs, figure=args.figure, progress=not args.no_progress)
+    for p in paths:
+        print(f"wrote {p}")
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m evaluation.bench [--quick] ...``: the same as ``jerkplan bench ...``."""
+    parser = _arguments(argparse.ArgumentParser(prog="python -m evaluation.bench",
+                                                description="benchmark formulations x solvers against the "
+                                                            "paper's baselines"))
+    args = parser.parse_args(argv)
+    return args.handler(args)

@@ -1,0 +1,186 @@
+"""The benchmark's outputs beside the CSV: the Markdown report, the scaling figure, machine and versions."""
+
+from __future__ import annotations
+
+import os
+import platform
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from ..report import markdown_table
+from .targets import baseline_ratios, peer_rows, slp_vs_ipopt, targets
+
+NOT_INSTALLED = "not installed"
+#: How to get the paper's baselines (Gurobi with its size-limited pip licence, NLOPT); make bench runs it.
+BASELINES_HINT = "pip install -e '.[baselines]' (gurobipy, nlopt; make bench installs them)"
+
+
+# ----------------------------------------------------------------------------- scaling
+def fit_exponent(ns, ts) -> float:
+    r"""The least-squares slope ``k`` of ``log t = k log N + c`` over the finite positive times
+    (``nan`` with fewer than two)."""
+    ns, ts = np.asarray(ns, float), np.asarray(ts, float)
+    ok = np.isfinite(ts) & (ts > 0)
+    if ok.sum() < 2:
+        return float("nan")
+    return float(np.polyfit(np.log(ns[ok]), np.log(ts[ok]), 1)[0])
+
+
+def scaling_figure(rows, path: Path) -> dict[tuple[str, str, str], float]:
+    """Draw the two scaling families' medians against N (log-log) into ``path``.
+
+    Returns ``(family, formulation, solver) -> k`` (:func:`fit_exponent`) for every series
+    solved at all its sizes; a series that failed at some N is drawn dashed, with those N
+    in its label, and gets no exponent (one over the sizes it solved would flatter it).
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from problems.files import atomic_write
+
+    exps: dict[tuple[str, str, str], float] = {}
+    fig, axes = plt.subplots(1, 2, figsize=(11, 5.6), sharey=True)
+    # one colour per formulation x solver in both panels
+    pairs = list(dict.fromkeys((r["formulation"], r["solver"]) for r in rows if r["scenario"].startswith("scaling_")))
+    colour = {pair: plt.cm.tab10(i % 10) for i, pair in enumerate(pairs)}
+    for ax, family in zip(axes, ("fixed_road", "fixed_ds")):
+        sc = [r for r in rows if r["scenario"] == f"scaling_{family}"]
+        for fname, sname in dict.fromkeys((r["formulation"], r["solver"]) for r in sc):
+            series = [r for r in sc if r["formulation"] == fname and r["solver"] == sname]
+            rs = sorted((r for r in series if r["status"] == "solved"), key=lambda r: r["n"])
+            if not rs:
+                continue
+            ns, ts = [r["n"] for r in rs], [r["median_ms"] for r in rs]
+            k = fit_exponent(ns, ts)
+            failed = sorted(r["n"] for r in series if r["status"] != "solved")
+            if failed:
+                ax.loglog(ns, ts, "o--", alpha=0.6, color=colour[(fname, sname)],
+                          label=f"{fname} [{sname}]: failed at N = {', '.join(map(str, failed))}")
+                continue
+            exps[(family, fname, sname)] = k
+            ax.loglog(ns, ts, "o-", color=colour[(fname, sname)], label=f"{fname} [{sname}]: N^{k:.2f}")
+        ax.set_title("fixed 30 m road, ds shrinking" if family == "fixed_road" else "fixed ds = 0.1 m, road growing")
+        ax.set_xlabel("grid points N")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=2, fontsize=8, frameon=False)
+    axes[0].set_ylabel("filters + solve, median ms")
+    fig.tight_layout()
+    atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=120, format="png"))
+    plt.close(fig)
+    return exps
+
+
+# ----------------------------------------------------------------------------- machine
+def versions(has: dict[str, bool]) -> dict[str, str]:
+    """Python, CasADi, NumPy, SciPy and the installed versions of highspy, gurobipy, nlopt, jerkplan."""
+    import casadi
+    import scipy
+    from importlib.metadata import PackageNotFoundError, version
+
+    v = {"python": platform.python_version(), "casadi": casadi.__version__, "numpy": np.__version__,
+         "scipy": scipy.__version__}
+    for pkg in ("highspy", "gurobipy", "nlopt", "jerkplan"):
+        try:
+            v[pkg] = version(pkg)
+        except PackageNotFoundError:
+            v[pkg] = NOT_INSTALLED
+    return v
+
+
+def machine() -> str:
+    """CPU model, logical cores, OS and kernel."""
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as fh:
+            for line in fh:
+                if line.startswith("model name"):
+                    cpu = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    return f"{cpu}, {os.cpu_count()} logical cores, {platform.system()} {platform.release()}"
+
+
+# ----------------------------------------------------------------------------- Markdown
+def _not_replan_n300(rows):
+    return [r for r in rows if r["n"] == 300 and r["mode"] == "cold" and not r["scenario"].startswith("scaling")
+            and "re-plan" not in (r["note"] or "")]
+
+
+def _oracle_section(oracle_rows, excess_rows) -> list[str]:
+    lines = ["## Oracles (`evaluation/oracles.py`): time-optimal references, obstacles ignored", "",
+             "Ruckig (jerk-limited, constant limits) and TOPP-RA (no jerk limits) are lower bounds on every "
+             "plan's travel time (Ruckig on the jerk-limited ones); COPP's TOPP3-LP is a peer.", "",
+             markdown_table(list(oracle_rows), ["scenario", "oracle", "kind", "status", "travel_time_s",
+                                                "solve_ms", "note"]), "",
+             "Each formulation's travel time (default solver, one untimed solve) over each oracle's, "
+             "relative (empty: the plan rests for good, was not solved, or, for Ruckig, leaves the exact "
+             "jerk limit: the QPs have no jerk row):", ""]
+    onames = list(dict.fromkeys(o["oracle"] for o in oracle_rows))
+    return lines + [markdown_table(list(excess_rows), ["scenario", "formulation", "status", "travel_time_s",
+                                                       "max_jerk_violation", *[f"vs {o}" for o in onames]]), ""]
+
+
+def report_markdown(rows, exponents, has, quick: bool, runs: int, breakdown: Sequence[dict[str, Any]] = (),
+                    oracle_rows: Sequence[dict[str, Any]] = (), excess_rows: Sequence[dict[str, Any]] = ()) -> str:
+    """The report's text: machine and versions, targets, where the time goes, SLP beside Ipopt,
+    ratios to the baselines, peers, oracles, all configurations at N = 300, re-plans, scaling."""
+    lines = ["# jerkplan benchmark", ""]
+    if quick:
+        lines += ["**Quick run** (`--quick`): one scenario, few runs, N <= 1000; not the full benchmark.", ""]
+    lines += [f"- Machine: {machine()}", f"- Timed runs per configuration: up to {runs} after one warm-up "
+              "(fewer for slow configurations, within a time budget); medians in ms of filters + solve.", ""]
+    lines += ["## Versions", "", markdown_table([{"package": k, "version": v} for k, v in versions(has).items()],
+                                                 ["package", "version"]), ""]
+    lines += ["## Targets (medians, N = 300, scenario `normal` unless noted)", "",
+              markdown_table(targets(rows, exponents), ["target", "measured", "limit", "result", "detail"]), ""]
+    if breakdown:
+        lines += ["## Where the time goes (scenario `normal`, N = 300, medians of this run)", "",
+                  markdown_table(list(breakdown), ["formulation", "part", "median_ms", "note"]), ""]
+    cmp = slp_vs_ipopt(rows)
+    if cmp:
+        lines += ["## SLP beside Ipopt (issue 14: the exact problem by sequential conservative LPs; same run)", "",
+                  markdown_table(cmp, ["scenario", "slp_ms", "ipopt_ms", "speed-up", "iterations", "gap",
+                                       "max_jerk_violation"]), "",
+                  "`gap`: (SLP - Ipopt) / |Ipopt| of the objective; `iterations`: LPs after the filtered LP.", ""]
+    ratio_rows = baseline_ratios(rows)
+    lines += ["## Ratios to the paper's baselines (same run)", "",
+              markdown_table(ratio_rows, ["scenario", "formulation", "solver", "median_ms", "baseline", "baseline_ms",
+                                          "speed-up", "objective rel. diff"]) if ratio_rows
+              else f"No baseline measured (not installed, or failed): {BASELINES_HINT}.\n", ""]
+    peers = peer_rows(rows)
+    lines += ["## Solver peers: banded_ipm against HPIPM, FATROP, ProxQP, PIQP, HiGHS, OSQP (N = 300, same run)", "",
+              "Medians of filters + solve; `peer / banded_ipm` > 1 means banded_ipm is faster. HPIPM and FATROP "
+              "solve the stage-wise form (`formulations/stagewise.py`), ProxQP and the rest the formulation's own.", "",
+              markdown_table(peers, ["scenario", "formulation", "peer", "status", "peer_ms", "banded_ipm_ms",
+                                     "peer / banded_ipm", "objective rel. diff"]) if peers
+              else "No peer measured (banded_ipm or the peers unavailable).\n", ""]
+    if oracle_rows:
+        lines += _oracle_section(oracle_rows, excess_rows)
+    cols = ["scenario", "formulation", "solver", "status", "median_ms", "min_ms", "max_ms", "runs", "build_ms",
+            "call_ms", "objective", "travel_time_s", "max_jerk_violation", "note"]
+    lines += ["## All formulations x solvers at N = 300", "", markdown_table(_not_replan_n300(rows), cols), ""]
+    rh = [r for r in rows if "re-plan" in (r["note"] or "") or r["mode"] == "warm"]
+    lines += ["## Receding horizon: re-solve after a small change of v0, a0 and the limits", "",
+              markdown_table(rh, ["scenario", "formulation", "solver", "mode", "status", "median_ms", "min_ms",
+                                  "iterations", "objective", "note"]), ""]
+    sc = [r for r in rows if r["scenario"].startswith("scaling")]
+    lines += ["## Scaling (figure: `bench_scaling.png`)", "",
+              markdown_table(sc, ["scenario", "n", "formulation", "solver", "status", "median_ms", "runs",
+                                  "iterations", "build_ms", "max_jerk_violation"]), "",
+              markdown_table([{"family": f, "formulation": k, "solver": s, "exponent": e}
+                              for (f, k, s), e in sorted(exponents.items())],
+                             ["family", "formulation", "solver", "exponent"]), ""]
+    return "\n".join(lines) + "\n"
+
+
+def write_report(rows, path: Path, exponents, has, quick: bool, runs: int, **sections) -> Path:
+    """:func:`report_markdown` written (atomically) to ``path``."""
+    from problems.files import atomic_write_text
+
+    return atomic_write_text(path, report_markdown(rows, exponents, has, quick, runs, **sections))
+

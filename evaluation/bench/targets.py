@@ -1,0 +1,222 @@
+"""The speed targets (PASS/MISS with the measured figure) and the comparisons drawn from one run's rows.
+
+Every function here reads the rows :func:`evaluation.bench.run` measured (dicts with the
+columns :data:`evaluation.bench.runner.COLUMNS`) and measures nothing itself: the targets, the
+SLP beside Ipopt, the ratios to the paper's baselines and banded_ipm beside its peers all
+compare configurations *of the same run*.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Sequence
+
+import numpy as np
+
+from .cases import PEER_SOLVERS
+
+#: The scenario the targets are measured on (unless a target says otherwise).
+TARGET_SCENARIO = "normal"
+
+
+def find(rows, **kw) -> dict[str, Any] | None:
+    """The first row whose columns equal ``kw``."""
+    for r in rows:
+        if all(r.get(k) == v for k, v in kw.items()):
+            return r
+    return None
+
+
+def _replan(r) -> bool:
+    return "re-plan" in (r["note"] or "")
+
+
+def best(rows, scenario, formulation, mode="cold", exclude=("gurobi", "nlopt_slsqp")) -> dict[str, Any] | None:
+    """The fastest solved N = 300 row of ``formulation`` on ``scenario`` (baselines and re-plans excluded)."""
+    cands = [r for r in rows if r["scenario"] == scenario and r["formulation"] == formulation and r["mode"] == mode
+             and r["status"] == "solved" and not _replan(r) and r["solver"] not in exclude
+             and r["median_ms"] is not None and r["n"] == 300]
+    return min(cands, key=lambda r: r["median_ms"]) if cands else None
+
+
+def rel(a, b) -> float | None:
+    """``|a - b| / max(|b|, 1e-12)``, or ``None`` if either is missing."""
+    if a is None or b is None:
+        return None
+    return abs(a - b) / max(abs(b), 1e-12)
+
+
+def slp_vs_ipopt(rows) -> list[dict[str, Any]]:
+    """Per N = 300 built-in scenario where both solved: the SLP (its default solver) beside Ipopt,
+    from the same run: medians, speed-up, relative objective gap ``(slp - ipopt) / |ipopt|``
+    (negative: the SLP is better), iterations and the SLP's exact jerk violation."""
+    from formulations import FORMULATIONS
+
+    if "slp" not in FORMULATIONS:
+        return []
+    sname = FORMULATIONS["slp"].default_solver
+    out = []
+    for r in rows:
+        if r["formulation"] != "slp" or r["solver"] != sname or r["n"] != 300 or r["mode"] != "cold" \
+                or r["status"] != "solved" or _replan(r) or r["scenario"].startswith("scaling"):
+            continue
+        ip = next((q for q in rows if q["scenario"] == r["scenario"] and q["formulation"] == "nlp"
+                   and q["solver"] == "ipopt" and q["n"] == 300 and q["mode"] == "cold" and not _replan(q)), None)
+        if not ip or ip["status"] != "solved" or not ip["median_ms"] or r["objective"] is None:
+            continue
+        out.append({"scenario": r["scenario"], "slp_ms": r["median_ms"], "ipopt_ms": ip["median_ms"],
+                    "speed-up": ip["median_ms"] / r["median_ms"], "iterations": r["iterations"],
+                    "gap": (r["objective"] - ip["objective"]) / max(abs(ip["objective"]), 1e-12),
+                    "max_jerk_violation": r["max_jerk_violation"] or 0.0})
+    return out
+
+
+def check(name: str, value: float | None, limit: float, unit: str = "ms", cmp: str = "<=",
+          detail: str = "") -> dict[str, Any]:
+    """One target's row: ``value cmp limit`` (``cmp`` one of ``<=``, ``<``, ``>=``) is PASS, else
+    MISS; a missing or non-finite ``value`` is ``not measured`` and MISS."""
+    if value is None or not math.isfinite(value):
+        return {"target": name, "measured": "not measured", "limit": f"{cmp} {limit:g} {unit}",
+                "result": "MISS", "detail": detail or "no measurement"}
+    ok = value <= limit if cmp == "<=" else (value < limit if cmp == "<" else value >= limit)
+    return {"target": name, "measured": f"{value:.4g} {unit}", "limit": f"{cmp} {limit:g} {unit}",
+            "result": "PASS" if ok else "MISS", "detail": detail}
+
+
+def _speed_targets(rows, sc: str) -> list[dict[str, Any]]:
+    """LP, LP / Gurobi, QP, Ipopt and SLSQP / Ipopt on ``sc``."""
+    out = []
+    lp = best(rows, sc, "lp")
+    out.append(check("LP filters + solve (best solver)", lp and lp["median_ms"], 1.0, detail=lp and f"{lp['solver']}" or ""))
+    g = find(rows, scenario=sc, formulation="lp", solver="gurobi", mode="cold")
+    if lp and g and g["status"] == "solved":
+        out.append(check("LP / Gurobi on the identical LP", lp["median_ms"] / g["median_ms"], 1 / 3, unit="x",
+                         detail=f"{lp['median_ms']:.3g} ms vs Gurobi {g['median_ms']:.3g} ms"))
+    else:
+        out.append(check("LP / Gurobi on the identical LP", None, 1 / 3, unit="x",
+                         detail=f"Gurobi: {g['status'] if g else 'no row'} {g and g.get('note') or ''}"))
+    qp = best(rows, sc, "qp")
+    out.append(check("QP filters + solve (best solver)", qp and qp["median_ms"], 1.5, detail=qp and qp["solver"] or ""))
+    ip = find(rows, scenario=sc, formulation="nlp", solver="ipopt", mode="cold")
+    ok_ip = bool(ip and ip["status"] == "solved")
+    # Ipopt not solved: "not measured", a MISS (never a PASS at a measured 0 ms)
+    out.append(check("NLP Ipopt", ip["median_ms"] if ok_ip else None, 30.0))
+    sl = find(rows, scenario=sc, formulation="nlp", solver="nlopt_slsqp")
+    if ok_ip and sl and sl["median_ms"] is not None:
+        out.append(check("NLOPT SLSQP / Ipopt", sl["median_ms"] / ip["median_ms"], 100, unit="x", cmp=">=",
+                         detail=f"SLSQP {sl['median_ms']:.4g} ms ({sl['status']}) vs Ipopt {ip['median_ms']:.3g} ms"))
+    else:
+        out.append(check("NLOPT SLSQP / Ipopt", None, 100, unit="x", cmp=">=",
+                         detail=f"SLSQP: {sl['status'] if sl else 'no row'}"))
+    return out
+
+
+def _slp_targets(rows) -> list[dict[str, Any]]:
+    """Issue 14: the exact problem at LP speed, measured beside Ipopt in this run."""
+    cmp = slp_vs_ipopt(rows)
+    if not cmp:
+        return [check("SLP filters + solve, median over the N = 300 built-ins", None, 2.0,
+                      detail="slp or ipopt not solved")]
+    med = float(np.median([c["slp_ms"] for c in cmp]))
+    slow = min(cmp, key=lambda c: c["speed-up"])
+    far = max(cmp, key=lambda c: c["gap"])
+    bad = max(cmp, key=lambda c: c["max_jerk_violation"])
+    return [
+        check("SLP filters + solve, median over the N = 300 built-ins", med, 2.0,
+              detail=", ".join(f"{c['scenario']} {c['slp_ms']:.3g}" for c in cmp)),
+        check("Ipopt / SLP on the same problem (smallest)", slow["speed-up"], 10.0, unit="x", cmp=">=",
+              detail=f"{slow['scenario']}: Ipopt {slow['ipopt_ms']:.3g} ms vs SLP {slow['slp_ms']:.3g} ms; median "
+                     f"{float(np.median([c['speed-up'] for c in cmp])):.3g}x"),
+        check("SLP objective above Ipopt's (largest)", 100 * far["gap"], 0.1, unit="%",
+              detail=f"on {far['scenario']} (negative: SLP better)"),
+        check("SLP exact jerk violation (largest)", bad["max_jerk_violation"], 1e-9, unit="m/s^3",
+              detail=f"on {bad['scenario']}"),
+    ]
+
+
+def _growth_targets(exponents: dict[tuple[str, str, str], float]) -> list[dict[str, Any]]:
+    """Per family x formulation: met with the solver that grows slowest; all are listed."""
+    out = []
+    for family, fname in dict.fromkeys((f, n) for f, n, _ in sorted(exponents)):
+        per_solver = {s: k for (f, n, s), k in exponents.items() if (f, n) == (family, fname)}
+        best_s = min(per_solver, key=per_solver.get)
+        detail = ", ".join(f"{s} {k:.2f}" for s, k in sorted(per_solver.items()))
+        out.append(check(f"growth exponent {fname}, {family}", per_solver[best_s], 1.2, unit="", detail=detail))
+    return out
+
+
+def _warm_target(rows) -> dict[str, Any]:
+    """Per warm-starting solver its worst scenario; the target is met with the best solver."""
+    worst_warm: dict[str, dict] = {}
+    for r in rows:
+        if r["mode"] == "warm" and r["formulation"] == "lp" and r["status"] == "solved":
+            if r["solver"] not in worst_warm or r["median_ms"] > worst_warm[r["solver"]]["median_ms"]:
+                worst_warm[r["solver"]] = r
+    wr = min(worst_warm.values(), key=lambda r: r["median_ms"]) if worst_warm else None
+    others = ", ".join(f"{s} {r['median_ms']:.3g} ms on {r['scenario']}" for s, r in sorted(worst_warm.items()))
+    return check("warm LP re-solve (worst scenario)", wr and wr["median_ms"], 0.3,
+                 detail=wr and f"{wr['solver']} on {wr['scenario']} (worst per solver: {others})" or "")
+
+
+def targets(rows, exponents: dict[tuple[str, str, str], float]) -> list[dict[str, Any]]:
+    """Every target's row (:func:`check`), in the report's order.
+
+    Parameters
+    ----------
+    rows : list of dict
+        The run's results rows.
+    exponents : dict
+        ``(family, formulation, solver) -> k`` of ``median_ms ~ N^k`` fitted on the scaling
+        rows (:func:`evaluation.bench.report.scaling_figure`).
+    """
+    out = _speed_targets(rows, TARGET_SCENARIO) + _slp_targets(rows)
+    fl = [r for r in rows if r["formulation"] == "filters" and r["n"] == 300]
+    worst = max(fl, key=lambda r: r["median_ms"]) if fl else None
+    out.append(check("filters (obstacle + jerk), worst scenario", worst and worst["median_ms"], 0.1,
+                     detail=worst and f"on {worst['scenario']}" or ""))
+    out += _growth_targets(exponents)
+    out.append(_warm_target(rows))
+    builds = [r for r in rows if r["n"] == 300 and r["build_ms"] is not None and r["status"] == "solved"
+              and not r["scenario"].startswith("scaling")]  # compiled once: the first scenario pays
+    wb = max(builds, key=lambda r: r["build_ms"]) if builds else None
+    out.append(check("first build at N = 300 (worst formulation x solver)", wb and wb["build_ms"] / 1e3, 0.5,
+                     unit="s", cmp="<", detail=wb and f"{wb['formulation']} [{wb['solver']}]" or ""))
+    return out
+
+
+def baseline_ratios(rows) -> list[dict[str, Any]]:
+    """Each solved N = 300 cold row beside the paper's baseline on the same problem (Gurobi for
+    the LP and QP, NLOPT SLSQP for the NLP): both medians, speed-up, relative objective difference."""
+    out = []
+    for r in rows:
+        if r["n"] != 300 or r["mode"] != "cold" or r["status"] != "solved" or r["median_ms"] is None or _replan(r):
+            continue
+        ref = "gurobi" if r["formulation"] in ("lp", "qp") else ("nlopt_slsqp" if r["formulation"] == "nlp" else None)
+        if not ref or r["solver"] == ref:
+            continue
+        b = find(rows, scenario=r["scenario"], n=300, formulation=r["formulation"], solver=ref, mode="cold")
+        if b and b["status"] == "solved" and b["median_ms"]:
+            out.append({"scenario": r["scenario"], "formulation": r["formulation"], "solver": r["solver"],
+                        "median_ms": r["median_ms"], "baseline": ref, "baseline_ms": b["median_ms"],
+                        "speed-up": b["median_ms"] / r["median_ms"],
+                        "objective rel. diff": rel(r["objective"], b["objective"])})
+    return out
+
+
+def peer_rows(rows, peers: Sequence[str] = PEER_SOLVERS) -> list[dict[str, Any]]:
+    """banded_ipm against the peers, LP and QP, N = 300, same run: medians, ratio, objective."""
+    out = []
+    for r in rows:
+        if r["n"] != 300 or r["mode"] != "cold" or r["formulation"] not in ("lp", "qp") \
+                or r["solver"] not in peers or _replan(r) or r["scenario"].startswith("scaling_"):
+            continue
+        ref = find(rows, scenario=r["scenario"], n=300, formulation=r["formulation"], solver="banded_ipm", mode="cold")
+        if ref is None or ref["status"] != "solved" or ref["median_ms"] is None:
+            continue
+        ok = r["status"] == "solved" and r["median_ms"] is not None
+        out.append({"scenario": r["scenario"], "formulation": r["formulation"], "peer": r["solver"],
+                    "status": r["status"], "peer_ms": r["median_ms"] if ok else None,
+                    "banded_ipm_ms": ref["median_ms"],
+                    "peer / banded_ipm": r["median_ms"] / ref["median_ms"] if ok else None,
+                    "objective rel. diff": rel(r["objective"], ref["objective"]) if ok else None})
+    return out
