@@ -1,7 +1,5 @@
 """Bad input: every case gives a one-line error naming the field; the CLI exits 2 without a traceback."""
 
-import math
-
 import numpy as np
 import pytest
 
@@ -312,7 +310,19 @@ def test_cli_infeasible_exit_1(tmp_path, capsys):
     assert "infeasible" in out and "cannot slow down" in out
 
 
-def test_errors_are_one_hierarchy():
-    for cls in (ProblemError, ScenarioError, UnknownNameError):
-        assert issubclass(cls, JerkplanError)
-    assert math.isnan(float("nan"))
+def test_errors_are_one_hierarchy(tmp_path):
+    """A bad problem, a bad scenario file and an unknown name each raise their own class, all
+    caught by one ``except JerkplanError``, with a one-line message naming what was wrong."""
+    bad_file = write(tmp_path, GOOD.replace("points = 11", "points = -3"))
+    cases = [(lambda: Problem.uniform(0.5, 11, v_max=3.0, a_min=-1, a_max=1, j_min=-0.8, j_max=0.8, v0=-1.0),
+              ProblemError, "v0"),
+             (lambda: load_scenario(bad_file), ScenarioError, "points"),
+             (lambda: solve(load_scenario("paper"), "no_such_formulation"), UnknownNameError, "no_such_formulation")]
+    for call, cls, field in cases:
+        try:
+            call()
+        except JerkplanError as exc:
+            assert isinstance(exc, cls), (cls, type(exc))
+            assert field in str(exc) and "\n" not in str(exc), str(exc)
+        else:
+            raise AssertionError(f"no {cls.__name__} for a bad {field}")

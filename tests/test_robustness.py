@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from formulations import solve
+from formulations import FORMULATIONS, solve
 from formulations.base import braking_check
 from formulations.result import FAILED, INFEASIBLE, SOLVED
 from problems import Problem, load_scenario
@@ -125,8 +125,35 @@ def test_piqp_iteration_limit_is_not_solved():
 
 
 
-def test_default_solver_failure_falls_back_and_says_so():
-    """PIQP stalls at its tolerance on this degenerate QP (b fixed at 0 over a long stop zone)."""
+@pytest.mark.parametrize("formulation", ["lp", "qp"])
+def test_default_solver_failure_falls_back_and_says_so(formulation, monkeypatch):
+    """The default solver is made to fail (an iteration cap of 1 on its calls only): solve()
+    answers with the next installed solver, the same optimum, and says which one failed first;
+    an explicit choice of that solver is never replaced."""
+    form = FORMULATIONS[formulation]
+    default = form.default_solver
+    p = load_scenario("paper")
+    failed = solve(p, formulation, solver=default, max_iter=1)
+    assert failed.status == FAILED and failed.message.startswith(f"{default}:")
+
+    real = form._solve_safely
+
+    def default_fails(problem, spec, solver_options, opts, limit):
+        return real(problem, spec, {"max_iter": 1} if spec.name == default else solver_options, opts, limit)
+
+    monkeypatch.setattr(form, "_solve_safely", default_fails)
+    r = solve(p, formulation)
+    assert r.solved and r.solver != default, (r.solver, r.message)
+    assert r.extras["fallback_from"] == failed.message
+    assert r.message.endswith(f"(after {failed.message})")
+    ref = solve(p, formulation, solver=r.solver)  # the fallback's answer is that solver's own
+    assert abs(r.objective - ref.objective) <= 1e-9 * (1 + abs(ref.objective))
+    assert solve(p, formulation, solver=default).status == FAILED  # explicit: never replaced
+
+
+def test_degenerate_stop_zone_qp_is_solved():
+    """b fixed at 0 over a long stop zone: PIQP has stalled at its tolerance here; the default
+    path (PIQP or its fallback) solves it, and an explicit PIQP never says solved wrongly."""
     s = np.array([0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17, 18, 19, 20, 21, 22, 23, 24, 25, 25.5,
                   26, 26.5, 27, 27.5, 28, 28.5, 29, 29.5, 30, 30.5, 31, 31.5, 31.75, 32, 32.25, 33.25, 33.75, 34.25,
                   34.5, 34.75, 35, 35.25, 35.5, 35.75, 35.875, 36, 37, 38, 38.125, 38.1875, 38.6875, 39.1875])
@@ -135,13 +162,12 @@ def test_default_solver_failure_falls_back_and_says_so():
     a_min = np.full(59, -1.0)
     a_min[5:11], a_min[51:53], a_min[55] = -2.0, -2.0, -3.0
     p = Problem(s=s, v_max=v_max, a_min=a_min, a_max=1.0, j_min=-1.0, j_max=1.0, v0=7e-6)
+    r = solve(p, "qp")
+    assert r.solved, r.message
     explicit = solve(p, "qp", solver="piqp")
-    if explicit.status == FAILED:  # the explicit choice is never replaced ...
-        r = solve(p, "qp")  # ... the default is, and the result says so
-        assert r.solved and r.solver != "piqp" and "after piqp:" in r.message
-        assert r.extras["fallback_from"] == explicit.message
-    else:
-        assert explicit.solved
+    assert explicit.status in (SOLVED, FAILED)
+    if explicit.solved:
+        assert abs(explicit.objective - r.objective) <= 1e-6 * (1 + abs(r.objective))
 
 
 def test_nlp_solves_a_start_from_rest():
