@@ -79,11 +79,43 @@ def test_scenario_tables_handle_a_stop(tmp_path):
 
 
 def test_make_all_lists_every_script():
+    """Every script of the figures package (a public module beside make_all) is run by ``make figures``."""
+    import pkgutil
+
+    import figures
     from figures import make_all
 
-    for name in make_all.SCRIPTS:
-        module = __import__(f"figures.{name}", fromlist=["main"])
-        assert callable(module.main)
+    scripts = {m.name for m in pkgutil.iter_modules(figures.__path__) if not m.name.startswith("_")} - {"make_all"}
+    assert set(make_all.SCRIPTS) == scripts
+    assert len(make_all.SCRIPTS) == len(scripts)  # each once
+
+
+def test_make_all_runs_a_script_into_a_folder(tmp_path, capsys):
+    from figures import make_all
+
+    written = make_all.make_all(out_dir=tmp_path, scripts=("fig1_velocity_limit_filter",))
+    assert sorted(p.name for p in written) == ["fig1_velocity_limit_filter.pdf", "fig1_velocity_limit_filter.png"]
+    _check_png(tmp_path / "fig1_velocity_limit_filter.png")
+    out = capsys.readouterr().out.splitlines()
+    assert len(out) == 2 and all(line.startswith("wrote ") for line in out), out
+
+
+def test_make_all_stops_at_a_failing_script(monkeypatch, capsys):
+    """A script that raises: exit status 1, the script named, and the scripts after it not run."""
+    from figures import fig1_velocity_limit_filter, fig2_jerk_filter, make_all
+
+    ran = []
+
+    def boom(out_dir=None):
+        raise RuntimeError("no display")
+
+    monkeypatch.setattr(fig1_velocity_limit_filter, "main", boom)
+    monkeypatch.setattr(fig2_jerk_filter, "main", lambda out_dir=None: ran.append("fig2") or [])
+    monkeypatch.setattr(make_all, "SCRIPTS", ("fig1_velocity_limit_filter", "fig2_jerk_filter"))
+    assert make_all.main([]) == 1
+    assert ran == []
+    err = capsys.readouterr().err
+    assert "figures: error: fig1_velocity_limit_filter failed: RuntimeError: no display" in err
 
 
 def test_closed_loop_figure(tmp_path):
