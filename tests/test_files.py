@@ -1,7 +1,5 @@
 """Files: reading never executes code; every writer is atomic (temp file + rename)."""
 
-import inspect
-
 import numpy as np
 import pytest
 
@@ -67,19 +65,58 @@ def test_dump_scenario_is_atomic_and_round_trips(tmp_path, monkeypatch):
     assert _listing(tmp_path) == ["rt.toml"]
 
 
-def test_every_writer_goes_through_atomic_write():
-    import evaluation.plots as plots
-    import evaluation.report as report
-    import problems.scenario as scenario
+class _NoRename:
+    """``os`` for problems.files, except that the final rename of a temporary file fails."""
 
-    for module in (report, plots, scenario):
-        src = inspect.getsource(module)
-        assert "atomic_write" in src
-        for forbidden in ("open(", ".write_text(", ".write_bytes(", "np.save", "to_csv("):
-            if forbidden == "open(" and module is scenario:
-                continue
-            assert forbidden not in src.replace("tmp.write_text(", ""), (module.__name__, forbidden)
-    assert "savefig(tmp" in inspect.getsource(plots.save_figure)
+    def __getattr__(self, name):
+        import os
+
+        return getattr(os, name)
+
+    def replace(self, src, dst):
+        raise Boom(f"rename {src} -> {dst} refused")
+
+
+def test_every_writer_goes_through_atomic_write(tmp_path, monkeypatch):
+    """With the atomic rename refused, every writer of results, figures, scenarios and the
+    benchmark's report fails and leaves nothing behind: none writes its file directly."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    import problems.files as files
+    from evaluation import report
+    from evaluation.bench.report import write_report
+    from evaluation.compare import write_comparison
+    from evaluation.plots import save_figure
+    from formulations import solve
+
+    p = Problem.uniform(0.5, 11, v_max=3.0, a_min=-1, a_max=1, j_min=-0.8, j_max=0.8, v0=1.0, name="w")
+    r = solve(p, "lp")
+    assert r.solved
+    writers = {
+        "write_profile": lambda d: report.write_profile(r, d / "p.csv"),
+        "write_metrics_json": lambda d: report.write_metrics_json(r, d / "m.json"),
+        "write_csv": lambda d: report.write_csv(report.metrics_rows([r]), d / "metrics.csv", report.METRIC_COLUMNS),
+        "save_figure": lambda d: save_figure(plt.figure(), d / "f.png", pdf=True),
+        "write_comparison": lambda d: write_comparison([r], d),
+        "dump_scenario": lambda d: dump_scenario(p, d / "s.toml"),
+        "bench write_report": lambda d: write_report([], d / "report.md", {}, {}, True, 1),
+    }
+    for name, write in writers.items():  # each writes normally ...
+        d = tmp_path / "ok" / name
+        d.mkdir(parents=True)
+        write(d)
+        assert _listing(d) and all(f.stat().st_size > 0 for f in d.iterdir()), name
+    monkeypatch.setattr(files, "os", _NoRename())
+    for name, write in writers.items():  # ... and with the rename refused, writes nothing
+        d = tmp_path / "refused" / name
+        d.mkdir(parents=True)
+        with pytest.raises(Boom):
+            write(d)
+        assert _listing(d) == [], (name, _listing(d))
+    plt.close("all")
 
 
 def test_report_writers_interrupted(tmp_path, monkeypatch):
@@ -116,13 +153,38 @@ def test_save_figure_interrupted(tmp_path):
     assert _listing(tmp_path) == []
 
 
-def test_no_pickle_or_eval_in_readers():
-    import problems.scenario as scenario
+def test_reading_a_scenario_executes_nothing(tmp_path, monkeypatch):
+    """Every built-in scenario loads with eval, exec, pickle and numpy's loaders made to fail,
+    and a field holding an expression or a pickle file is refused, never run."""
+    import builtins
+    import pickle
 
-    src = inspect.getsource(scenario)
-    for forbidden in ("pickle", "eval(", "exec(", "yaml.load", "np.load"):
-        assert forbidden not in src
-    assert "tomllib.loads" in src
+    from problems.errors import ScenarioError
+    from problems.scenario import builtin_scenarios
+
+    def forbidden(*a, **k):
+        raise Boom("a reader executed or unpickled something")
+
+    for module, name in ((builtins, "eval"), (builtins, "exec"), (pickle, "load"), (pickle, "loads"),
+                         (np, "load"), (np, "fromfile")):
+        monkeypatch.setattr(module, name, forbidden)
+    loaded = {name: load_scenario(path) for name, path in builtin_scenarios().items()}
+    assert len(loaded) >= 9 and all(p.n >= 2 for p in loaded.values())
+    monkeypatch.undo()
+
+    marker = tmp_path / "ran"
+    expr = f"__import__('pathlib').Path('{marker}').touch() or 0.5"  # a number, if it were evaluated
+    text = builtin_scenarios()["normal"].read_text()
+    assert "[initial]\nv = 0.5\n" in text
+    bad = tmp_path / "expr.toml"
+    bad.write_text(text.replace("[initial]\nv = 0.5\n", f'[initial]\nv = "{expr}"\n'))
+    with pytest.raises(ScenarioError):
+        load_scenario(bad)
+    pickled = tmp_path / "p.toml"
+    pickled.write_bytes(pickle.dumps(loaded["normal"]))
+    with pytest.raises(ScenarioError):
+        load_scenario(pickled)
+    assert not marker.exists()
 
 
 def test_written_files_get_the_users_umask_not_0600(tmp_path):
