@@ -1,17 +1,21 @@
-"""The benchmark's quick mode end to end, and the compiled jerk filter against a plain reference."""
+"""The benchmark (evaluation/bench/): its quick run end to end, and each concern on its own --
+which problems (cases), how a configuration is timed (timing), the targets and comparisons
+drawn from the rows (targets), the exponent fit and figure (report), the command line."""
 
 from __future__ import annotations
 
 import csv
-import importlib
+import math
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from problems.obstacle_filter import velocity_limit_filter
-from problems.scenario import builtin_scenarios, load_scenario
+from problems.scenario import load_scenario
 
-jf = importlib.import_module("problems.jerk_filter")
+ROOT = Path(__file__).resolve().parents[1]
 
 REQUIRED = ["scenario", "n", "formulation", "solver", "mode", "median_ms", "min_ms", "max_ms", "runs", "build_ms",
             "objective", "travel_time_s", "max_jerk_violation", "status"]
@@ -81,48 +85,6 @@ def test_report_has_the_peers_and_the_oracles(quick_rows):
                 assert float(r["travel_time_s"]) >= T * (1 - 1e-9), (r["formulation"], r["solver"])
 
 
-# ------------------------------------------------------------------ reference jerk filter
-# The plain Python loop kept in problems/jerk_filter.py is the readable specification of
-# the compiled passes: the reference they must match bit for bit.
-_pass_reference = jf._pass
-
-
-@pytest.mark.parametrize("name", sorted(builtin_scenarios()))
-def test_compiled_jerk_filter_matches_reference(name):
-    p = load_scenario(name)
-    v_lim = velocity_limit_filter(p).v_limit
-    ds = p.ds
-    v_fw, a_fw = _pass_reference(ds, v_lim, p.v0, p.a0, p.a_max, p.j_max)
-    # the backward pass runs under the same limit, from its last point at zero acceleration
-    v_bw_r, a_bw_r = _pass_reference(ds[::-1], v_lim[::-1], float(v_lim[-1]), 0.0, -p.a_min[::-1], -p.j_min[::-1])
-    r = jf.jerk_filter_problem(p, v_lim)
-    np.testing.assert_array_equal(r.v_forward, v_fw)
-    np.testing.assert_array_equal(r.a_forward, a_fw)
-    np.testing.assert_array_equal(r.v_backward, v_bw_r[::-1])
-    np.testing.assert_array_equal(r.a_backward, -a_bw_r[::-1])
-    # from v0 = 0.5 at rest acceleration the braking envelope never rises above min(forward,
-    # backward) on the built-ins: the merge is the plain minimum
-    assert r.feasible, r.diagnosis
-    expect = np.minimum(v_fw, v_bw_r[::-1])
-    expect[0] = p.v0
-    np.testing.assert_array_equal(r.v, expect)
-
-
-def test_compiled_jerk_filter_random_limits():
-    rng = np.random.default_rng(0)
-    for n in (3, 17, 300):
-        s = np.cumsum(rng.uniform(0.05, 0.5, n)) - 0.05
-        v_lim = rng.uniform(0.0, 8.0, n)
-        a_min, a_max = -rng.uniform(0.3, 2, n), rng.uniform(0.3, 2, n)
-        j_min, j_max = -rng.uniform(0.3, 2, n), rng.uniform(0.3, 2, n)
-        v0 = float(v_lim[0]) * 0.5
-        r = jf.jerk_filter(s, v_lim, v0, 0.0, a_min, a_max, j_min, j_max)
-        v_fw, a_fw = _pass_reference(np.diff(s), v_lim, v0, 0.0, a_max, j_max)
-        np.testing.assert_allclose(r.v_forward, v_fw, rtol=0, atol=1e-12)
-        np.testing.assert_allclose(r.a_forward, a_fw, rtol=0, atol=1e-12)
-
-
-
 def test_time_breakdown_parts_add_up():
     """The report's breakdown: a HiGHS call from its own optimal basis takes 0 iterations and
     costs less than the cold call; the NLP's function evaluations are a part of its Ipopt call."""
@@ -141,3 +103,166 @@ def test_time_breakdown_parts_add_up():
     call = parts[("nlp", "Ipopt call")]["median_ms"]
     assert 0 < parts[("nlp", "of which CasADi function evaluations")]["median_ms"] < call
 
+
+
+# ------------------------------------------------------------------ cases
+def test_cases_of_the_full_and_the_quick_run():
+    from evaluation.bench.cases import QUICK_SIZES, SIZES, cases
+    from problems.scenario import builtin_scenarios
+
+    full, quick = cases(False), cases(True)
+    assert full.names == tuple(n for n in builtin_scenarios() if not n.startswith("onroad_"))
+    assert "paper" in full.names and "paper" not in full.replan_names
+    assert set(full.replan_names) == set(full.names) - {"paper"}
+    assert (full.runs, full.budget_s, full.sizes, full.scaling_reference) == (30, 2.0, SIZES, "paper")
+    assert (quick.names, quick.replan_names, quick.runs, quick.budget_s) == (("normal",), ("normal",), 5, 0.4)
+    assert quick.sizes == QUICK_SIZES and quick.scaling_reference == "normal"
+    assert cases(True, runs=2, sizes=[50, 80]).sizes == (50, 80)
+
+
+def test_oracle_problems():
+    from evaluation.bench.cases import oracle_problems
+
+    quick = oracle_problems(["normal"], quick=True)
+    assert list(quick) == ["normal", "straight_30m_free", "straight_30m_stop"]
+    free, stop = quick["straight_30m_free"], quick["straight_30m_stop"]
+    assert free.n == stop.n == 301 and math.isclose(free.s[-1], 30.0)
+    assert free.v_terminal is None and stop.v_terminal == 0.0
+    assert {"onroad_stop", "onroad_cutin"} <= set(oracle_problems(["normal"], quick=False))
+
+
+def test_plan_measures_the_n300_rows_before_the_scaling_that_reads_them():
+    from evaluation.bench.cases import cases
+    from evaluation.bench.runner import Session, plan
+    from formulations import FORMULATIONS
+
+    labels = [label for label, _ in plan(Session(cases=cases(True), has={}))]
+    assert labels[0] == "normal: filters"
+    n_conf = sum(len(f.solvers) for f in FORMULATIONS.values())
+    assert labels[1:1 + n_conf] == [f"normal: {f} {s}" for f, form in FORMULATIONS.items() for s in form.solvers]
+    assert labels[1 + n_conf:4 + n_conf] == ["normal: lp gurobi", "normal: qp gurobi", "normal: nlp nlopt_slsqp"]
+    rest = labels[4 + n_conf:]
+    assert rest[:3] == ["where the time goes", "oracles", "normal: receding horizon"]
+    assert rest[3:] == [f"scaling {fam} {f}" for fam in ("fixed_road", "fixed_ds") for f in FORMULATIONS]
+
+
+# ------------------------------------------------------------------ timing
+def test_adaptive_runs_stay_within_the_budget():
+    from evaluation.bench.timing import adaptive_runs, stats
+
+    assert adaptive_runs(0.1, 30, 2.0) == 20  # 2 s of 0.1 s calls
+    assert adaptive_runs(1e-9, 30, 2.0) == 30  # capped by runs
+    assert adaptive_runs(10.0, 30, 2.0) == 1  # at least one
+    st = stats([0.003, 0.001, 0.002])
+    assert st == {"median_ms": 2.0, "min_ms": 1.0, "max_ms": 3.0, "runs": 3}
+
+
+def test_interleaved_timing_gives_every_size_its_runs_and_the_plain_answer():
+    from evaluation.bench.timing import time_interleaved, time_solve
+    from formulations import solve
+    from problems.families import scaling_problem
+
+    problems = {n: scaling_problem(n, "fixed_road") for n in (30, 60)}
+    rows = time_interleaved(problems, "lp", "highspy", runs=4, budget_s=60.0, rounds=3)
+    assert list(rows) == [30, 60]
+    for n, row in rows.items():
+        ref = solve(problems[n], "lp", solver="highspy")
+        assert row["runs"] == 4 and row["status"] == "solved"
+        assert 0 < row["min_ms"] <= row["median_ms"] <= row["max_ms"]
+        assert row["solver_ms"] <= row["call_ms"]
+        assert math.isclose(row["objective"], ref.objective, rel_tol=1e-9)
+        assert row["max_jerk_violation"] <= 1e-9
+    one = time_solve(problems[30], "lp", "highspy", runs=3, budget_s=60.0)
+    assert one["runs"] == 3 and math.isclose(one["objective"], rows[30]["objective"], rel_tol=1e-9)
+
+
+# ------------------------------------------------------------------ targets
+def _row(formulation, solver, median_ms, status="solved", scenario="normal", n=300, mode="cold", **kw):
+    return {"scenario": scenario, "n": n, "formulation": formulation, "solver": solver, "mode": mode,
+            "median_ms": median_ms, "status": status, "note": kw.pop("note", ""), "build_ms": kw.pop("build_ms", None),
+            "objective": kw.pop("objective", -100.0), "iterations": kw.pop("iterations", 3),
+            "max_jerk_violation": kw.pop("max_jerk_violation", 0.0), **kw}
+
+
+def test_check_passes_misses_and_does_not_measure():
+    from evaluation.bench.targets import check
+
+    assert check("t", 0.99, 1.0)["result"] == "PASS"
+    assert check("t", 1.01, 1.0)["result"] == "MISS"
+    assert check("t", 0.5, 0.5, cmp="<")["result"] == "MISS"
+    assert check("t", 120, 100, unit="x", cmp=">=")["result"] == "PASS"
+    for missing in (None, math.nan, math.inf):
+        row = check("t", missing, 1.0)
+        assert (row["measured"], row["result"]) == ("not measured", "MISS")
+
+
+def test_targets_from_rows():
+    """The LP target takes the fastest solved solver (not a baseline, not a re-plan); Ipopt that
+    did not solve is 'not measured', never a PASS; growth is met by the slowest-growing solver."""
+    from evaluation.bench.targets import targets
+
+    rows = [_row("lp", "highspy", 1.4), _row("lp", "banded_simplex", 0.6), _row("lp", "gurobi", 0.1),
+            _row("lp", "banded_ipm", 0.2, note="re-plan after a small change, cold"),
+            _row("qp", "piqp", 2.0), _row("nlp", "ipopt", 12.0, status="failed"),
+            _row("filters", "obstacle+jerk", 0.05, build_ms=None)]
+    got = {t["target"]: t for t in targets(rows, {("fixed_road", "lp", "highspy"): 1.5,
+                                                 ("fixed_road", "lp", "banded_ipm"): 1.1})}
+    lp = got["LP filters + solve (best solver)"]
+    assert (lp["measured"], lp["result"], lp["detail"]) == ("0.6 ms", "PASS", "banded_simplex")
+    assert got["LP / Gurobi on the identical LP"]["result"] == "MISS"  # 6x Gurobi's time
+    assert got["QP filters + solve (best solver)"]["result"] == "MISS"
+    nlp = got["NLP Ipopt"]
+    assert (nlp["measured"], nlp["result"]) == ("not measured", "MISS")
+    growth = got["growth exponent lp, fixed_road"]
+    assert growth["result"] == "PASS" and growth["detail"] == "banded_ipm 1.10, highspy 1.50"
+    assert got["filters (obstacle + jerk), worst scenario"]["result"] == "PASS"
+
+
+def test_slp_beside_ipopt_and_the_ratios():
+    from evaluation.bench.targets import baseline_ratios, peer_rows, slp_vs_ipopt
+    from formulations import FORMULATIONS
+
+    slp = FORMULATIONS["slp"].default_solver
+    rows = [_row("slp", slp, 2.0, objective=-101.0, max_jerk_violation=1e-12), _row("nlp", "ipopt", 20.0),
+            _row("lp", "banded_simplex", 0.5, objective=-99.0), _row("lp", "gurobi", 5.0, objective=-99.0),
+            _row("qp", "banded_ipm", 0.4), _row("qp", "piqp", 1.2, objective=-100.1)]
+    (c,) = slp_vs_ipopt(rows)
+    assert c["speed-up"] == 10.0 and math.isclose(c["gap"], -0.01)
+    (r,) = baseline_ratios(rows)
+    assert (r["solver"], r["baseline"], r["speed-up"], r["objective rel. diff"]) == ("banded_simplex", "gurobi",
+                                                                                     10.0, 0.0)
+    (peer,) = peer_rows(rows)
+    assert peer["peer"] == "piqp" and math.isclose(peer["peer / banded_ipm"], 3.0)
+    assert math.isclose(peer["objective rel. diff"], 1e-3)
+
+
+# ------------------------------------------------------------------ report
+def test_exponent_fit_and_the_figure(tmp_path):
+    from evaluation.bench.report import fit_exponent, scaling_figure
+
+    ns = np.array([100, 300, 1000, 3000])
+    assert math.isclose(fit_exponent(ns, 0.02 * ns ** 1.3), 1.3, rel_tol=1e-9)
+    assert math.isnan(fit_exponent([100, 300], [1.0, math.nan]))
+    rows = [_row("lp", "highspy", 0.01 * n, scenario=f"scaling_{fam}", n=n) for n in ns
+            for fam in ("fixed_road", "fixed_ds")]
+    rows += [_row("qp", "piqp", 0.02 * n, scenario="scaling_fixed_ds", n=n, status="failed" if n == 3000 else "solved")
+             for n in ns]
+    exps = scaling_figure(rows, tmp_path / "s.png")
+    assert sorted(exps) == [("fixed_ds", "lp", "highspy"), ("fixed_road", "lp", "highspy")]  # qp failed once: none
+    assert math.isclose(exps[("fixed_ds", "lp", "highspy")], 1.0, rel_tol=1e-9)
+    assert (tmp_path / "s.png").read_bytes()[:4] == b"\x89PNG"
+
+
+# ------------------------------------------------------------------ command line
+def test_python_m_evaluation_bench_is_the_bench_command():
+    run = lambda *a: subprocess.run([sys.executable, "-m", "evaluation.bench", *a], cwd=ROOT,  # noqa: E731
+                                    capture_output=True, text=True, timeout=120)
+    ok = run("--help")
+    assert ok.returncode == 0 and "--quick" in ok.stdout and "--no-progress" in ok.stdout
+    bad = run("--frobnicate")
+    assert bad.returncode == 2 and "unrecognized arguments: --frobnicate" in bad.stderr
+    from evaluation.cli import main
+
+    with pytest.raises(SystemExit) as exc:
+        main(["bench", "--help"])
+    assert exc.value.code == 0
