@@ -2,7 +2,8 @@
 
 Each module of ``problems/`` is imported in a process that has imported no project module
 before, and must not bring in any module of ``formulations`` or ``evaluation``; each module of
-``formulations/`` must not bring in ``evaluation``. The imports a module makes only when a
+``formulations/`` must not bring in ``evaluation``; and none of ``evaluation/`` brings in
+``figures`` or ``tests``. The imports a module makes only when a
 function runs are checked by running the layer's work: the filters, scenarios, generator and
 metrics of ``problems`` without ``formulations``, and a solve with every formulation without
 ``evaluation``.
@@ -24,9 +25,10 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-LAYERS = ("problems", "formulations", "evaluation")
+#: the project's packages, bottom up (figures and the tests use evaluation, nothing uses them)
+LAYERS = ("problems", "formulations", "evaluation", "figures", "tests")
 #: what each layer may not import: everything above it
-ABOVE = {"problems": ("formulations", "evaluation"), "formulations": ("evaluation",)}
+ABOVE = {"problems": LAYERS[1:], "formulations": LAYERS[2:], "evaluation": LAYERS[3:]}
 
 # Run in a fresh interpreter: for each module name on stdin, fork, import it in the child and
 # report which project modules the import brought in.
@@ -88,7 +90,7 @@ def test_the_module_lists_are_complete():
     assert {"evaluation.bench.runner", "evaluation.bench.targets", "evaluation.cli"} <= set(modules_of("evaluation"))
 
 
-@pytest.mark.parametrize("layer", ["problems", "formulations"])
+@pytest.mark.parametrize("layer", ["problems", "formulations", "evaluation"])
 def test_importing_a_module_brings_in_no_layer_above(layer):
     got = imported_by(modules_of(layer))
     errors = {m: g["error"] for m, g in got.items() if isinstance(g, dict)}
@@ -100,10 +102,11 @@ def test_importing_a_module_brings_in_no_layer_above(layer):
     assert not bad, f"{layer} imports from above: {bad}"
 
 
-def test_the_probe_sees_an_upward_import():
-    """The same probe on evaluation's modules does see formulations and problems come in."""
-    got = imported_by(["evaluation.bench.runner"])["evaluation.bench.runner"]
-    assert "problems.families" in got and "evaluation.bench.targets" in got
+def test_the_probe_sees_what_an_import_brings_in():
+    """The same probe does see the layers below come in, and an upward import of tests."""
+    got = imported_by(["evaluation.bench.runner", "tests.test_bench"])
+    assert {"problems.families", "evaluation.bench.targets"} <= set(got["evaluation.bench.runner"])
+    assert "tests" in got["tests.test_bench"] and "problems.scenario" in got["tests.test_bench"]
 
 
 def _run(code: str) -> list[str]:
