@@ -87,7 +87,8 @@ def _speed_targets(rows, sc: str) -> list[dict[str, Any]]:
     """LP, LP / Gurobi, QP, Ipopt and SLSQP / Ipopt on ``sc``."""
     out = []
     lp = best(rows, sc, "lp")
-    out.append(check("LP filters + solve (best solver)", lp and lp["median_ms"], 1.0, detail=lp and f"{lp['solver']}" or ""))
+    out.append(check("LP filters + solve (best solver)", lp and lp["median_ms"], 1.0,
+                     detail=lp and f"{lp['solver']}" or ""))
     g = find(rows, scenario=sc, formulation="lp", solver="gurobi", mode="cold")
     if lp and g and g["status"] == "solved":
         out.append(check("LP / Gurobi on the identical LP", lp["median_ms"] / g["median_ms"], 1 / 3, unit="x",
