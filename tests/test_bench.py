@@ -266,3 +266,43 @@ def test_python_m_evaluation_bench_is_the_bench_command():
     with pytest.raises(SystemExit) as exc:
         main(["bench", "--help"])
     assert exc.value.code == 0
+
+
+# ------------------------------------------------------------------ the baselines' rows
+def test_baseline_rows_without_the_baselines_installed(monkeypatch):
+    """Gurobi's and NLOPT's tasks give a full row whatever is installed: here with stand-ins
+    for their solve calls (answering with HiGHS's LP optimum and the NLP's), judged by the exact
+    model like every other row; and 'not installed' rows when they are missing."""
+    from evaluation import baselines
+    from evaluation.bench.cases import cases
+    from evaluation.bench.runner import COLUMNS, Session, time_gurobi, time_nlopt
+    from formulations import solve
+
+    p = load_scenario("normal")
+    lp, nlp = solve(p, "lp", solver="highspy"), solve(p, "nlp")
+    monkeypatch.setattr(baselines, "gurobi_solve", lambda d: ("solved", lp.objective, lp.b.copy(), 1e-3, 4e-4))
+
+    class FakeSLSQP:
+        def __init__(self, n):
+            assert n == p.n
+
+        def solve(self, problem):
+            return "solved", nlp.objective, np.concatenate([nlp.b, nlp.a]), 2e-3, 5e-2, \
+                {"nlopt_result": 4, "evaluations": 77}
+
+    monkeypatch.setattr(baselines, "NloptSLSQP", FakeSLSQP)
+    s = Session(cases=cases(False, runs=2), has={"gurobipy": True, "nlopt": True})
+    time_gurobi(s, "normal", p, "lp")
+    time_nlopt(s, "normal", p)
+    g, sl = s.rows
+    assert list(g) == list(COLUMNS) and g["status"] == "solved" and g["runs"] >= 1
+    assert g["objective"] == lp.objective and math.isclose(g["travel_time_s"], lp.metrics.travel_time_s)
+    assert g["max_jerk_violation"] <= 1e-9 and "optimize() alone (Gurobi Runtime, last run) 0.4 ms" in g["note"]
+    assert sl["runs"] == 1 and math.isclose(sl["median_ms"], 52.0) and sl["solver_ms"] == 50.0
+    assert math.isclose(sl["travel_time_s"], nlp.metrics.travel_time_s, rel_tol=1e-9)
+    assert sl["note"] == "one run (no warm-up): nlopt result 4, 77 evaluations"
+
+    s = Session(cases=cases(True, runs=1), has={"gurobipy": False, "nlopt": True})
+    time_gurobi(s, "normal", p, "qp")
+    time_nlopt(s, "normal", p)
+    assert [(r["solver"], r["status"]) for r in s.rows] == [("gurobi", "not installed"), ("nlopt_slsqp", "skipped")]
