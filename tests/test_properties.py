@@ -272,6 +272,10 @@ def test_banded_ipm_soft_lp_finds_highs_optimum(problem):
     problem that needs softening), with HiGHS's objective and slack verdict; never a wrong
     "solved"."""
     ref = _solve(problem, "lp_soft", solver="highs")
+    if ref.status == FAILED and "not that of its profile" in ref.message:
+        # HiGHS left a 1e5-weighted slack at its feasibility tolerance (2e-10 of b over a zero
+        # ceiling: -2e-10 claimed, 2e-5 its profile's): the verdict refuses it, so CLP is the reference
+        ref = _solve(problem, "lp_soft", solver="clp")
     r = _solve(problem, "lp_soft", solver="banded_ipm")
     if r.status == FAILED and "no proof either way" in r.message and ref.status in (SOLVED, UNSAFE):
         # an honest non-answer (solve() then falls back to HiGHS), seen only where the softening
@@ -303,6 +307,21 @@ def test_banded_ipm_soft_lp_finds_highs_optimum(problem):
     assert r.extras["softened"] == ref.extras["softened"], (r.message, ref.message)
     assert r.b[0] == problem.v0**2 and r.a[0] == problem.a0 and r.a[-1] == 0.0
     assert r.metrics.max_dynamics_residual <= TOL * max(1.0, float(np.max(r.b)))
+
+
+def test_soft_lp_slack_at_highs_tolerance_is_not_solved():
+    """Found by the property above: a start at rest with a0 = 1e-10 under a zero ceiling must
+    exceed it (b_1 = 2e-10, 1.41e-5 m/s). HiGHS puts that on a slack within its feasibility
+    tolerance and claims -2e-10; the profile's objective with the 1e5 weight is 2e-5, so the
+    verdict refuses HiGHS's "Optimal", while banded_ipm and CLP agree on the penalised optimum."""
+    problem = Problem(s=[0.0, 1.0, 2.0], v_max=0.0, a_min=-1, a_max=1, j_min=-1, j_max=1, v0=0.0, a0=1e-10)
+    highs = _solve(problem, "lp_soft", solver="highs")
+    assert highs.status == FAILED and "not that of its profile" in highs.message, highs.message
+    ipm, clp = _solve(problem, "lp_soft", solver="banded_ipm"), _solve(problem, "lp_soft", solver="clp")
+    assert ipm.status == clp.status == SOLVED, (ipm.message, clp.message)
+    assert np.max(ipm.v - ipm.v_ceiling) == pytest.approx(np.sqrt(2e-10), rel=1e-3)
+    # the penalty of 1.41e-5 m/s at weight 1e5 on b's slack (2e-10 x 1e5 = 2e-5), both solvers
+    assert ipm.objective == pytest.approx(2e-5, rel=1e-2) and clp.objective == pytest.approx(2e-5, rel=1e-2)
 
 
 @PROPS
