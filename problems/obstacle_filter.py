@@ -29,7 +29,6 @@ acceleration from rest) instead of :math:`\Delta s / 0`.
 
 from __future__ import annotations
 
-import contextlib
 import ctypes
 import math
 from dataclasses import dataclass
@@ -97,28 +96,6 @@ def _segment_time(ds: float, v_here: float, v_next: float) -> float:
     return math.inf
 
 
-# Classes of an obstacle at a reference point (the fast filter's bookkeeping). The limit an
-# obstacle imposes at a point depends only on its class there: nothing, v_alpha or v_beta.
-_UNDECIDED = 0  # t_i < t_in: not on the path yet, relevance not decided
-_IGNORED = 1  # cut in behind the ego vehicle (final)
-_OUTSIDE = 2  # relevant, but it has left the path: t_i > t_out (final: times only increase)
-_CLEAR = 3  # relevant, on the path, gap > d_alpha
-_ALPHA = 4  # d_beta < gap <= d_alpha: limit v_alpha
-_BETA = 5  # gap <= d_beta: limit v_beta = v
-
-# When the classes change at points only _NEAR points apart _STREAK times in a row (a gap that
-# hovers at d_alpha or d_beta), the next points are processed one by one, as the loop does:
-# _SCALAR_RUN of them, doubled each time the chatter goes on.
-_NEAR = 8
-_STREAK = 3
-_SCALAR_RUN = 32
-# A clear obstacle's bound is moved on by the cheap distance argument while it gains this much.
-_LEAP = 8
-# Below this limit (m/s) a segment time ds / c may overflow to inf.
-_TINY_SPEED = 1e-250
-_SILENT = contextlib.nullcontext()
-
-
 _KERNEL_SOURCE = Path(__file__).with_name("obstacle_kernel.c")
 _P, _D, _L = ctypes.c_void_p, ctypes.c_double, ctypes.c_long
 _KERNEL_SIGNATURE = {"obstacle_filter": ([_L, _P, _P, _L, _P, _P, _P, _P, _P, _D, _D, _P, _P, _P, _P], None)}
@@ -145,12 +122,11 @@ def velocity_limit_filter(problem: Problem) -> ObstacleFilterResult:
     Returns
     -------
     ObstacleFilterResult
-        Bit-identical to :func:`_reference_filter`, the specification: computed by its loop
-        written in C where a C compiler is available (``obstacle_kernel.c``), else by the
-        vectorised numpy path :func:`_fast_filter`.
+        Bit-identical to :func:`_reference_filter`: the reference loop :func:`_reference_loop`
+        written in C (``obstacle_kernel.c``) where it loads, else that loop itself.
     """
     kernel = _kernel()
-    return _keep_initial_speed(problem, _native_filter(problem, kernel) if kernel else _fast_filter(problem))
+    return _keep_initial_speed(problem, _native_filter(problem, kernel) if kernel else _reference_loop(problem))
 
 
 def _native_filter(problem: Problem, kernel) -> ObstacleFilterResult:
@@ -191,326 +167,18 @@ def _keep_initial_speed(problem: Problem, result: ObstacleFilterResult) -> Obsta
     return ObstacleFilterResult(v, result.t_ref, result.events)
 
 
-def _fast_filter(problem: Problem) -> ObstacleFilterResult:
-    """The fast path of :func:`velocity_limit_filter`, bit-identical to :func:`_reference_loop`.
-
-    Notes
-    -----
-    The rule at a point depends only on each obstacle's class there (undecided, ignored, off
-    the path, clear, within ``d_alpha``, within ``d_beta``). While the classes stay as they
-    are, the limit is ``min(v_road, c)`` for one constant ``c``, and the reference times of the
-    rest of the path are a cumulative sum of segment times, with the loop's order of additions.
-    The first point where some class would change along these candidate times is found with
-    vectorised comparisons; everything before it is final, that point is processed exactly as
-    the loop does, and the candidate is rebuilt only if the change lowers or raises the limit
-    somewhere ahead. Each obstacle changes class only a few times, so a handful of O(N) numpy
-    passes replace the per-point loop.
-    """
-    s, v_road = problem.s, problem.v_limit
-    n = len(s)
-    ds = s[1:] - s[:-1]
-    v_here = v_road[:-1]
-    v_low = v_here.min()
-    no_zero = bool(v_low > 0.0)
-    if no_zero:
-        road_tiny = bool(v_low < _TINY_SPEED)
-    else:  # some limit in (0, _TINY_SPEED): more such values than zeros
-        road_tiny = np.count_nonzero(v_road < _TINY_SPEED) > n - np.count_nonzero(v_road)
-    # seg_road[j]: the time of segment j at the road limit (the loop's _segment_time)
-    with np.errstate(over="ignore") if road_tiny else _SILENT:
-        if no_zero:
-            seg_road = ds / v_here
-        else:  # divisions only where they are defined (np.errstate would cost more than the rest)
-            v_next = v_road[1:]
-            seg_road = np.full(n - 1, math.inf)
-            np.divide(2.0 * ds, v_next, out=seg_road, where=v_next > 0)
-            np.divide(ds, v_here, out=seg_road, where=v_here > 0)
-    t = np.empty(n)
-    t[0] = 0.0
-    obstacles = problem.obstacles
-    if not obstacles:
-        t[1:] = seg_road
-        with np.errstate(over="ignore") if road_tiny else _SILENT:
-            np.add.accumulate(t, out=t)  # sequential sums: t[i+1] = t[i] + seg[i], as the loop
-        return ObstacleFilterResult(v_road.copy(), t, ())
-
-    d_alpha, d_beta = problem.d_alpha, problem.d_beta
-    m = len(obstacles)
-    cls = [_UNDECIDED] * m
-    s_alpha: list[float | None] = [None] * m
-    t_alpha: list[float | None] = [None] * m
-    v_alpha: list[float | None] = [None] * m
-    s_beta: list[float | None] = [None] * m
-    t_beta: list[float | None] = [None] * m
-    stop_at: list[float | None] = [None] * m
-    v_hat = v_road.copy()
-    s_item, v_road_item, t_item = s.item, v_road.item, t.item
-    inf = math.inf
-
-    def process(i: int, t_i: float, s_i: float) -> float:
-        """The loop's rule at point i (t[i] = t_i set): the obstacles' limit there (inf: none),
-        or -1.0 to stop for good. The limit stays the same while no class changes."""
-        limit = inf
-        stop = False
-        for k in range(m):
-            c = cls[k]
-            if c == _IGNORED or c == _OUTSIDE:
-                continue
-            obs = obstacles[k]
-            if c == _UNDECIDED:
-                if not t_i >= obs.t_in:
-                    continue
-                if i == 0:
-                    s_ego_at_tin = s_i
-                elif math.isinf(t_i):
-                    s_ego_at_tin = s_item(i - 1)
-                else:
-                    t_prev, s_prev = t_item(i - 1), s_item(i - 1)
-                    w = (obs.t_in - t_prev) / (t_i - t_prev)
-                    s_ego_at_tin = s_prev + w * (s_i - s_prev)
-                if not s_ego_at_tin <= obs.s_in:
-                    cls[k] = _IGNORED
-                    continue
-            if not (obs.t_in <= t_i <= obs.t_out):
-                cls[k] = _OUTSIDE  # t_i >= t_in once decided: it has left
-                continue
-            gap = obs.s_in + obs.v * (t_i - obs.t_in) - s_i
-            if gap <= d_beta:
-                cls[k] = _BETA
-                if s_beta[k] is None:
-                    s_beta[k], t_beta[k] = s_i, t_i
-                limit = min(limit, obs.v)
-                if obs.v <= 0.0:
-                    stop_at[k] = s_i
-                    stop = True
-            elif gap <= d_alpha:
-                cls[k] = _ALPHA
-                if v_alpha[k] is None:
-                    s_alpha[k], t_alpha[k] = s_i, t_i
-                    v_alpha[k] = (obs.s_out - s_i) / (obs.t_out - t_i) if t_i < obs.t_out else inf
-                limit = min(limit, v_alpha[k])
-            else:
-                cls[k] = _CLEAR
-        return -1.0 if stop else limit
-
-    lists: list[list[float]] = []
-
-    def scalar_run(start: int, stop_before: int) -> tuple[int, float]:
-        """Points start .. stop_before-1 one by one, as the loop (start >= 1).
-
-        Returns the last point processed and the obstacles' limit there (-1.0: stopped)."""
-        if not lists:
-            lists.extend((s.tolist(), v_road.tolist()))
-        s_l, v_road_l = lists
-        t_i = t_item(start - 1)
-        v_prev = v_hat.item(start - 1)
-        for i in range(start, stop_before):
-            s_i = s_l[i]
-            v_next = v_road_l[i]
-            if v_prev > 0:  # _segment_time, inline
-                t_i = t_i + (s_i - s_l[i - 1]) / v_prev
-            elif v_next > 0:
-                t_i = t_i + 2.0 * (s_i - s_l[i - 1]) / v_next
-            else:
-                t_i = t_i + inf
-            t[i] = t_i
-            c = process(i, t_i, s_i)
-            if c < 0.0:
-                v_hat[i] = 0.0
-                return i, c
-            v_prev = min(v_next, c)
-            v_hat[i] = v_prev
-        return stop_before - 1, c
-
-    s_abs = max(abs(s_item(0)), abs(s_item(n - 1)))
-    win = [n] * m  # along the candidate: the first point with t > t_out (it leaves the path)
-
-    def clear_bound(k: int, q: int) -> int:
-        """A point up to which a clear obstacle certainly stays clear (q <= result <= win[k]).
-
-        The gap shrinks at most by the distance driven, so it stays above d_alpha while
-        s_j - s_q < gap_q - d_alpha (with a margin far above the rounding errors of the gaps).
-        """
-        obs = obstacles[k]
-        s_q = s_item(q)
-        gap_q = obs.s_in + obs.v * (t_item(q) - obs.t_in) - s_q
-        margin = 1e-9 * (1.0 + abs(obs.s_in) + abs(obs.s_out) + s_abs + abs(d_alpha))
-        x = gap_q - d_alpha - 2.0 * margin
-        if not x > 0.0:
-            return q
-        return q + int(s[q:win[k]].searchsorted(s_q + x, "right"))
-
-    def gap_change(k: int, q: int) -> int:
-        """First point >= q where obstacle k's class differs from cls[k] (exact, vectorised)."""
-        obs = obstacles[k]
-        ck = cls[k]
-        w = win[k]
-        if w > q:
-            gap = obs.s_in + obs.v * (t[q:w] - obs.t_in) - s[q:w]
-            if ck == _CLEAR:
-                change = gap <= d_alpha
-            elif ck == _ALPHA:
-                change = (gap <= d_beta) | (gap > d_alpha)
-            else:
-                change = gap > d_beta
-            idx = int(change.argmax())
-            if change[idx]:
-                return q + idx
-        return w
-
-    def first_change(k: int, q: int) -> None:
-        """ev[k]: no class change of obstacle k on q .. ev[k]-1; exact[k]: it changes at ev[k]."""
-        obs = obstacles[k]
-        ck = cls[k]
-        if ck == _UNDECIDED:
-            ev[k], exact[k] = q + int(t[q:].searchsorted(obs.t_in)), True  # first t >= t_in
-            return
-        win[k] = w = q + int(t[q:].searchsorted(obs.t_out, "right"))  # first t > t_out: it leaves
-        if ck == _CLEAR and w > q:
-            j = clear_bound(k, q)
-            if j > q:
-                ev[k], exact[k] = j, j >= w
-                return
-        elif w > q and c_cand >= obs.v and (w - 1 <= q or v_road[q:w - 1].min() >= obs.v):
-            # The ego vehicle is nowhere slower than the obstacle, so the gap does not grow (but
-            # for rounding: far below the margin). Within d_beta it stays there; within d_alpha
-            # it stays there until it drops to d_beta, found by bisection.
-            s_in, v, t_in = obs.s_in, obs.v, obs.t_in
-            margin = 1e-12 * (w - q + 2) * (v * abs(t_item(w - 1)) + abs(s_in) + s_abs + 1.0)
-            gap_q = s_in + v * (t_item(q) - t_in) - s_item(q)
-            if ck == _BETA:
-                if gap_q <= d_beta - margin:
-                    ev[k], exact[k] = w, True
-                    return
-            elif gap_q <= d_alpha - margin:
-                lo, hi = q - 1, w  # the gap at lo (>= p, alpha there) is above d_beta; hi: within, or w
-                while hi - lo > 1:
-                    mid = (lo + hi) >> 1
-                    if s_in + v * (t_item(mid) - t_in) - s_item(mid) > d_beta:
-                        lo = mid
-                    else:
-                        hi = mid
-                if lo < q or s_in + v * (t_item(lo) - t_in) - s_item(lo) > d_beta + margin:
-                    ev[k], exact[k] = hi, True  # and no point before lo is within d_beta
-                    return
-        ev[k], exact[k] = gap_change(k, q), True
-
-    def refine(k: int) -> None:
-        """Move the bound ev[k] of a clear obstacle on: leap while the gap is large, then search."""
-        q = ev[k]
-        j = clear_bound(k, q)
-        if j >= q + _LEAP:
-            ev[k], exact[k] = j, j >= win[k]
-        else:
-            ev[k], exact[k] = gap_change(k, q), True
-
-    live = list(range(m))  # obstacles whose class can still change
-    ev = [n] * m  # next class change of each live obstacle along the candidate times...
-    exact = [True] * m  # ... or, where False, only a point before which it does not change
-    c = process(0, 0.0, s_item(0))
-    stopped = c < 0.0
-    v_hat[0] = 0.0 if stopped else min(v_road_item(0), c)
-    live = [k for k in live if cls[k] != _IGNORED and cls[k] != _OUTSIDE]
-    p = 0  # last point processed: t[:p+1], v_hat[:p+1] and the classes at p are final
-    c_cand = inf  # the candidate (t, v_hat after the last rebuild) is driven at min(v_road, c_cand)
-    fresh = True  # the candidate must be (re)built from p
-    road_from = 0  # v_hat[road_from + 1:] is still v_road
-    changed = live
-    streak, run = 0, _SCALAR_RUN
-    while not stopped and p < n - 1:
-        if fresh:
-            fresh = False
-            changed = live
-            if not c > 0.0:  # cannot happen (a stop ends the plan, v_alpha > 0); stay exact anyway
-                p, c = scalar_run(p + 1, n)
-                stopped = c < 0.0
-                break
-            # the rest of the path driven at v_hat = min(v_road, c): times are the loop's sums
-            # a speed of ~1e-300 m/s: segment times overflow to inf, as the loop's floats do
-            # silently (np.errstate only then: it costs microseconds)
-            with np.errstate(over="ignore") if road_tiny or c < _TINY_SPEED else _SILENT:
-                if c == inf:
-                    if road_from > p:
-                        v_hat[p + 1:] = v_road[p + 1:]
-                        road_from = p
-                    t[p + 1:] = seg_road[p:]
-                else:
-                    np.minimum(v_road[p + 1:], c, out=v_hat[p + 1:])
-                    road_from = n
-                    if no_zero:
-                        np.divide(ds[p:], v_hat[p:-1], out=t[p + 1:])
-                    else:
-                        t[p + 1:] = np.where(v_here[p:] > c, ds[p:] / c, seg_road[p:])  # v_hat: c or v_road
-                tail = t[p:]
-                np.add.accumulate(tail, out=tail)  # sequential: t[i+1] = t[i] + seg[i], as the loop
-            c_cand = c
-        for k in changed:
-            first_change(k, p + 1)
-        while True:  # the next class change: the earliest ev, made exact where it is a bound
-            e, k_e = n, -1
-            for k in live:
-                if ev[k] < e:
-                    e, k_e = ev[k], k
-            if k_e < 0 or exact[k_e]:
-                break
-            refine(k_e)
-        if e >= n:
-            break
-        # the next class change: point e exactly as the loop does
-        c = process(e, t_item(e), s_item(e))
-        stopped = c < 0.0
-        v_hat[e] = 0.0 if stopped else min(v_road_item(e), c)
-        streak = streak + 1 if e - p <= _NEAR else 0
-        p = e
-        if stopped or e == n - 1:
-            break
-        live = [k for k in live if cls[k] != _IGNORED and cls[k] != _OUTSIDE]
-        if c != c_cand:
-            # the candidate stays exact if min(v_road, c) is the same everywhere ahead
-            lo = min(c, c_cand)
-            fresh = not (lo >= v_road_item(e) and lo >= v_road[e:].max())
-        if streak >= _STREAK:  # the classes chatter: point by point for a while
-            p, c = scalar_run(e + 1, min(n, e + 1 + run))
-            stopped = c < 0.0
-            streak, run = 0, 2 * run
-            live = [k for k in live if cls[k] != _IGNORED and cls[k] != _OUTSIDE]
-            fresh = True
-        elif streak == 0:
-            run = _SCALAR_RUN
-        if not fresh:
-            changed = [k for k in live if ev[k] == e]
-
-    if stopped and p < n - 1:  # waiting for a static obstacle: the plan ends in a stop
-        v_hat[p:] = 0.0
-        v_next = v_road[p + 1:]
-        seg = np.full(n - 1 - p, inf)
-        with np.errstate(over="ignore") if road_tiny else _SILENT:
-            np.divide(2.0 * ds[p:], v_next, out=seg, where=v_next > 0)  # _segment_time(ds, 0, v_next)
-            t[p + 1:] = seg
-            tail = t[p:]
-            np.add.accumulate(tail, out=tail)
-
-    events = tuple([
-        ObstacleEvent(  # positional (faster): obstacle, ignored, s/t/v_alpha, s/t/v_beta, stop_at
-            obs, cls[k] == _UNDECIDED or cls[k] == _IGNORED, s_alpha[k], t_alpha[k], v_alpha[k],
-            s_beta[k], t_beta[k], obs.v if s_beta[k] is not None else None, stop_at[k],
-        )
-        for k, obs in enumerate(obstacles)
-    ])
-    v_hat.setflags(write=False)
-    return ObstacleFilterResult(v_hat, t, events)
-
-
 def _reference_filter(problem: Problem) -> ObstacleFilterResult:
     """:func:`_reference_loop` with the same first-point rule as :func:`velocity_limit_filter`."""
     return _keep_initial_speed(problem, _reference_loop(problem))
 
 
 def _reference_loop(problem: Problem) -> ObstacleFilterResult:
-    """The specification of :func:`velocity_limit_filter`: a plain loop over the points.
+    """The reference implementation of :func:`velocity_limit_filter`: a plain loop over the
+    points, as the module docstring describes it (without the first-point rule).
 
-    Kept as the readable definition (and the test oracle); :func:`velocity_limit_filter`
-    returns exactly the same arrays and events, only faster. Inputs and output as there.
+    The readable definition, the test oracle of the C kernel (``obstacle_kernel.c``, the same
+    loop operation for operation: the same arrays and events, bit for bit) and what runs where
+    the kernel cannot be built. Inputs and output as there.
     """
     s, v_road = problem.s, problem.v_limit
     n = len(s)

@@ -1,30 +1,34 @@
-"""The fast velocity-limit filter is bit-identical to the per-point loop that specifies it."""
+"""The velocity-limit filter's C kernel is bit-identical to the per-point loop that is its
+reference (``obstacle_filter._reference_loop``), which runs where there is no compiler."""
 
 import dataclasses
 
 import numpy as np
 import pytest
 
-from problems import Obstacle, Problem, load_scenario
-from problems.obstacle_filter import (_fast_filter, _keep_initial_speed, _reference_filter, reference_times,
-                                     velocity_limit_filter)
+from problems import Obstacle, Problem, load_scenario, native
+from problems import obstacle_filter as of
+from problems.obstacle_filter import _reference_filter, reference_times, velocity_limit_filter
 
 from .conftest import BUILTINS
 
+# skipped only where nothing can build the kernel (with a compiler, a failure fails here)
+NO_KERNEL = pytest.mark.skipif(of._kernel() is None and native.compiler() is None,
+                               reason="no C compiler on this machine")
+
 
 def assert_identical(problem):
-    """Both implementations (the C loop where it compiles, and the vectorised numpy path used
-    without a compiler) against the Python loop that specifies them."""
-    ref = _reference_filter(problem)
-    numpy_path = _keep_initial_speed(problem, _fast_filter(problem))
-    _assert_same(numpy_path, ref)
-    return _assert_same(velocity_limit_filter(problem), ref)
+    """The C kernel (what :func:`velocity_limit_filter` runs) against the reference loop."""
+    assert of._kernel() is not None, native.ORIGIN.get("obstacle_kernel")
+    return _assert_same(velocity_limit_filter(problem), _reference_filter(problem))
 
 
 def _assert_same(fast, ref):
-    assert np.array_equal(fast.v_limit, ref.v_limit), np.flatnonzero(fast.v_limit != ref.v_limit)[:5]
-    assert np.array_equal(fast.t_ref, ref.t_ref), np.flatnonzero(fast.t_ref != ref.t_ref)[:5]
-    assert fast.v_limit.dtype == ref.v_limit.dtype and fast.t_ref.dtype == ref.t_ref.dtype
+    """Byte for byte (signed zeros and NaN included), and the events with their types."""
+    for field in ("v_limit", "t_ref"):
+        x, y = getattr(fast, field), getattr(ref, field)
+        assert x.dtype == y.dtype == np.float64 and x.shape == y.shape, field
+        assert x.tobytes() == y.tobytes(), (field, np.flatnonzero(x.view(np.uint64) != y.view(np.uint64))[:5])
     assert fast.v_limit.flags.writeable == ref.v_limit.flags.writeable
     assert [dataclasses.astuple(e) for e in fast.events] == [dataclasses.astuple(e) for e in ref.events]
     assert [type(x) for e in fast.events for x in dataclasses.astuple(e)] == \
@@ -35,7 +39,7 @@ def _assert_same(fast, ref):
 # ------------------------------------------------------------------------------ random problems
 def _grid(rng):
     n = int(rng.integers(3, 400))
-    kind = rng.integers(4)
+    kind = rng.integers(5)
     if kind == 0:
         return np.arange(n) * float(rng.choice([0.05, 0.1, 0.25, 0.5, 1.0]))
     if kind == 1:
@@ -43,6 +47,9 @@ def _grid(rng):
     if kind == 2:  # offset start, a few very short steps
         steps = rng.choice([0.1, 0.3, 1e-3], n - 1, p=[0.6, 0.3, 0.1])
         return float(rng.uniform(-20, 20)) + np.cumsum(np.concatenate(([0.0], steps)))
+    if kind == 3:  # degenerate: steps from 1 nm to 100 m
+        steps = rng.choice([1e-9, 1e-6, 0.1, 100.0], n - 1, p=[0.1, 0.1, 0.6, 0.2])
+        return np.cumsum(np.concatenate(([0.0], steps)))
     return np.arange(n) * 0.1
 
 
@@ -106,11 +113,13 @@ def random_problem(seed):
 
 
 # ------------------------------------------------------------------------------ tests
+@NO_KERNEL
 @pytest.mark.parametrize("name", BUILTINS)
 def test_builtin_scenarios(name):
     assert_identical(load_scenario(name))
 
 
+@NO_KERNEL
 @pytest.mark.parametrize("block", range(10))
 def test_random_problems(block):
     for seed in range(block * 300, (block + 1) * 300):
@@ -138,6 +147,7 @@ def test_random_problems_hit_every_case():
     assert all(v >= 20 for v in seen.values()), seen
 
 
+@NO_KERNEL
 def test_paper_scenario_with_several_obstacles():
     paper = load_scenario("paper")
     for obstacles in [
@@ -149,6 +159,7 @@ def test_paper_scenario_with_several_obstacles():
         assert_identical(paper.replace(obstacles=obstacles))
 
 
+@NO_KERNEL
 def test_following_at_exactly_the_gap():
     # an obstacle at the road speed, starting exactly d_beta / d_alpha ahead: the gap hovers at
     # the threshold and the class may flip from point to point
@@ -160,10 +171,11 @@ def test_following_at_exactly_the_gap():
                 assert_identical(p)
 
 
+@NO_KERNEL
 @pytest.mark.parametrize("speed", [5e-324, 2.2e-308, 1e-300, 1e-249])
 def test_crawling_speeds_overflow_to_inf_silently(speed):
     """A speed of ~1e-300 m/s makes segment times overflow to inf: the loop's floats do it
-    silently, and so does the fast path (no RuntimeWarning, which the properties treat as an error)."""
+    silently, and so does the C kernel (no RuntimeWarning, which the properties treat as an error)."""
     import warnings
 
     p = load_scenario("paper")
@@ -175,3 +187,27 @@ def test_crawling_speeds_overflow_to_inf_silently(speed):
         with warnings.catch_warnings():
             warnings.simplefilter("error")
             assert_identical(q)
+
+
+def test_without_the_kernel_the_reference_loop_runs(monkeypatch):
+    """No C compiler: velocity_limit_filter is the reference loop itself (with the first-point rule)."""
+    calls = []
+
+    def loop(problem):
+        calls.append(problem)
+        return reference_loop(problem)
+
+    def no_kernel(*args):
+        raise AssertionError("the C kernel ran")
+
+    reference_loop = of._reference_loop
+    monkeypatch.setattr(of, "_kernel", lambda: None)
+    monkeypatch.setattr(of, "_native_filter", no_kernel)
+    monkeypatch.setattr(of, "_reference_loop", loop)
+    p = load_scenario("normal").replace(v0=0.0)
+    fast_start = p.replace(obstacles=(Obstacle(0.5, 0.0, 3.0, 0.0),), v0=0.0)  # stops at once
+    for q in (p, fast_start, p.replace(obstacles=())):
+        r = velocity_limit_filter(q)
+        assert calls[-1] is q
+        _assert_same(r, _reference_filter(q))
+    assert velocity_limit_filter(fast_start).v_limit[1] == 0.0
