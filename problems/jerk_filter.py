@@ -73,7 +73,6 @@ import math
 import time
 from dataclasses import dataclass
 
-import casadi as ca
 import numpy as np
 
 from .problem import Problem
@@ -112,31 +111,55 @@ class JerkFilterResult:
 
 def _pass(ds: np.ndarray, v_ceiling: np.ndarray, v_start: float, a_start: float,
           a_lim: np.ndarray, j_lim: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """One accelerating pass along ``ds`` (length N-1) under ``v_ceiling`` (length N).
+    r"""One accelerating pass along ``ds`` (length N-1) under ``v_ceiling`` (length N).
 
-    The readable specification of the compiled passes below (tests check them against it).
+    The reference implementation of both passes (the module docstring's step, one segment per
+    iteration); ``jerk_kernel.c`` is the same loop in C, operation for operation, and the tests
+    compare the two bit for bit. The backward pass is this pass on the reversed arrays
+    (:func:`_reference_passes`).
+
+    Returns
+    -------
+    v, a : ndarray, shape (N,)
+        The speed and acceleration at every point, ``(v_start, a_start)`` at the first.
     """
     n = len(v_ceiling)
-    v_out = np.empty(n)
-    a_out = np.empty(n)
     # the time to cover h from rest at constant jerk, (6 h / jm)^(1/3), by numpy's power on the
-    # whole array as the compiled passes' callers compute it: numpy's (SIMD) power can differ
-    # from the C library's pow, which Python's ** calls, in the last bit
-    rest = np.power(6.0 * np.asarray(ds, dtype=float)[: n - 1] / np.asarray(j_lim, dtype=float)[: n - 1], 1.0 / 3.0)
-    v, a = v_start, a_start
-    v_out[0], a_out[0] = v, a
+    # whole array as the kernel's caller computes it: numpy's (SIMD) power can differ from the C
+    # library's pow, which Python's ** calls, in the last bit
+    rest = np.power(6.0 * np.asarray(ds, dtype=float)[: n - 1] / np.asarray(j_lim, dtype=float)[: n - 1],
+                    1.0 / 3.0).tolist()
+    # Python floats: indexing numpy arrays element by element costs ~5x more per step
+    hs, jms = np.asarray(ds, dtype=float).tolist(), np.asarray(j_lim, dtype=float).tolist()
+    a_lims, v_ceils = np.asarray(a_lim, dtype=float).tolist(), np.asarray(v_ceiling, dtype=float).tolist()
+    v, a = float(v_start), float(a_start)
+    v_out, a_out = [v], [a]
     for i in range(n - 1):
-        h, jm = ds[i], j_lim[i]
-        dt = min(h / max(v, _V_EPS), rest[i])
-        j = min(jm, (a_lim[i + 1] - a) / dt)
+        dt = min(hs[i] / max(v, _V_EPS), rest[i])
+        # dt = 0 only where ds / v is below the smallest double: IEEE's x / 0, which Python
+        # raises on (+inf for x >= 0, whose min is jm; 0 / 0 = NaN, whose min is jm too)
+        j = min(jms[i], (a_lims[i + 1] - a) / dt) if dt != 0.0 else (jms[i] if a_lims[i + 1] >= a else -math.inf)
         v = v + a * dt + 0.5 * j * dt * dt
         a = a + j * dt
-        if v > v_ceiling[i + 1]:
-            v, a = v_ceiling[i + 1], 0.0
+        if v > v_ceils[i + 1]:
+            v, a = v_ceils[i + 1], 0.0
         elif v < 0.0:
             v, a = 0.0, 0.0
-        v_out[i + 1], a_out[i + 1] = v, a
-    return v_out, a_out
+        v_out.append(v)
+        a_out.append(a)
+    return np.array(v_out), np.array(a_out)
+
+
+def _reference_passes(ds, v_limit, v0, a0, a_min, a_max, j_min, j_max):
+    """Forward and backward passes by :func:`_pass` (what runs without a C compiler).
+
+    The backward pass is the forward pass on the reversed limit, from its last point at zero
+    acceleration, with ``-a_min`` and ``-j_min``, reversed back with its accelerations negated.
+    Returns ``(v_fw, a_fw, v_bw, a_bw)``.
+    """
+    v_fw, a_fw = _pass(ds, v_limit, v0, a0, a_max, j_max)
+    v_r, a_r = _pass(ds[::-1], v_limit[::-1], float(v_limit[-1]), 0.0, -a_min[::-1], -j_min[::-1])
+    return v_fw, a_fw, v_r[::-1].copy(), -a_r[::-1]
 
 
 #: Absolute tolerance on ``b`` (m^2/s^2) of the solvers' rows (see :func:`b_tolerance`).
@@ -240,80 +263,9 @@ def braking_violation(s: np.ndarray, b: np.ndarray, ceiling: np.ndarray, v0: flo
             f"is {c[i - 1]:g} m/s")
 
 
-class _CompiledPasses:
-    """Forward + backward pass for ``n`` points as one expanded CasADi SX function.
-
-    The step is exactly :func:`_pass`'s arithmetic (same operations in the same order, IEEE
-    ``fmin``/``fmax``/``pow``), unrolled by ``mapaccum`` and evaluated through a preallocated
-    buffer, so a call costs microseconds instead of a Python loop over N points. Results equal
-    :func:`_pass` bit for bit on the built-in scenarios (tests/test_bench.py checks it).
-    """
-
-    def __init__(self, n: int):
-        m = n - 1
-        v, a = ca.SX.sym("v"), ca.SX.sym("a")
-        h, jm, al, vc, rest = (ca.SX.sym(k) for k in ("h", "jm", "al", "vc", "rest"))
-        # rest = (6 h / jm)^(1/3), the time to cover h from rest, computed outside by numpy's power
-        # (as _pass and the C kernel's caller do: the same bits) instead of once per step in the
-        # virtual machine
-        dt = ca.fmin(h / ca.fmax(v, _V_EPS), rest)
-        j = ca.fmin(jm, (al - a) / dt)
-        vn = v + a * dt + 0.5 * j * dt * dt
-        an = a + j * dt
-        over, under = vn > vc, vn < 0.0
-        vo = ca.if_else(over, vc, ca.if_else(under, 0.0, vn))
-        ao = ca.if_else(over, 0.0, ca.if_else(under, 0.0, an))
-        step = ca.Function("jerk_step", [ca.vertcat(v, a), ca.vertcat(h, jm, al, vc, rest)],
-                           [ca.vertcat(vo, ao)])
-        acc = step.mapaccum("jerk_pass", m)
-        # inputs: [v0, a0] and rows ds, j_max[:-1], a_max[1:], v_lim[1:], rest_fw,
-        #         ds[::-1], -j_min[::-1][:-1], -a_min[::-1][1:], rest_bw, v_lim[::-1][1:]
-        # (the backward pass runs under the same limit, from its last point v_lim[-1] = row 3's last)
-        x0 = ca.MX.sym("x0", 2)
-        data = ca.MX.sym("data", 10, m)
-        fw = acc(x0, ca.vertcat(data[0:4, :], data[4, :]))
-        bw = acc(ca.vertcat(data[3, m - 1], 0.0), ca.vertcat(data[5:8, :], data[9, :], data[8, :]))
-        f = ca.Function("jerk_passes", [x0, data], [fw, bw]).expand()
-        self.n = n
-        self._x0 = np.zeros(2)
-        self._data = np.zeros((10, m), order="F")
-        self._fw = np.zeros((2, m), order="F")
-        self._bw = np.zeros((2, m), order="F")
-        self._buf, self._eval = f.buffer()
-        self._buf.set_arg(0, memoryview(self._x0))
-        self._buf.set_arg(1, memoryview(self._data.reshape(-1, order="F")))
-        self._buf.set_res(0, memoryview(self._fw.reshape(-1, order="F")))
-        self._buf.set_res(1, memoryview(self._bw.reshape(-1, order="F")))
-        self._fn = f  # keep the function alive with its buffer
-
-    def __call__(self, ds, v_limit, v0, a0, a_min, a_max, j_min, j_max):
-        d = self._data
-        self._x0[0], self._x0[1] = v0, a0
-        d[0] = ds
-        d[1] = j_max[:-1]
-        d[2] = a_max[1:]
-        d[3] = v_limit[1:]
-        d[4] = np.power(6.0 * d[0] / d[1], 1.0 / 3.0)
-        d[5] = ds[::-1]
-        d[6] = j_min[:0:-1]
-        d[6] *= -1.0
-        d[7] = a_min[-2::-1]
-        d[7] *= -1.0
-        d[8] = np.power(6.0 * d[5] / d[6], 1.0 / 3.0)
-        d[9] = v_limit[-2::-1]
-        self._eval()
-        n = self.n
-        v_fw, a_fw = np.empty(n), np.empty(n)
-        v_fw[0], a_fw[0] = v0, a0
-        v_fw[1:], a_fw[1:] = self._fw[0], self._fw[1]
-        v_bw_r, a_bw_r = np.empty(n), np.empty(n)
-        v_bw_r[0], a_bw_r[0] = v_limit[-1], 0.0
-        v_bw_r[1:], a_bw_r[1:] = self._bw[0], self._bw[1]
-        return v_fw, a_fw, v_bw_r[::-1].copy(), -a_bw_r[::-1]
-
-
 class _NativePasses:
-    """The same two passes through the C kernel of :mod:`problems.jerk_kernel` (same bits).
+    """The two passes of :func:`_reference_passes` through the C kernel of
+    :mod:`problems.jerk_kernel` (the same bits).
 
     Inputs and outputs go through one preallocated block whose row addresses are taken once
     (taking a numpy array's address costs about 1 us, the whole kernel a few).
@@ -323,7 +275,7 @@ class _NativePasses:
 
     def __init__(self, n: int, kernel):
         self.n = n
-        self._kernel = kernel
+        self.kernel = kernel
         self._block = np.zeros((len(self._ROWS), n))
         base, stride = self._block.ctypes.data, self._block.strides[0]
         self._ptr = [base + k * stride for k in range(len(self._ROWS))]
@@ -343,32 +295,33 @@ class _NativePasses:
             np.power(6.0 * blk[0, :-1] / -blk[4, 1:], 1.0 / 3.0, out=blk[7, :-1])
             self._rest_of = key
         p = self._ptr
-        self._kernel(n, p[0], p[1], v0, a0, p[2], p[3], p[4], p[5], p[6], p[7], p[8], p[9], p[10], p[11])
+        self.kernel(n, p[0], p[1], v0, a0, p[2], p[3], p[4], p[5], p[6], p[7], p[8], p[9], p[10], p[11])
         return blk[8].copy(), blk[9].copy(), blk[10].copy(), blk[11].copy()
 
 
-_COMPILED: dict[tuple[int, bool], "_CompiledPasses | _NativePasses"] = {}
+_COMPILED: dict[int, _NativePasses] = {}
 
 
-def _program(n: int) -> "tuple[_CompiledPasses | _NativePasses, bool]":
-    """The passes for ``n`` points, and whether they were built just now."""
+def _program(n: int) -> tuple[_NativePasses | None, bool]:
+    """The C passes for ``n`` points (``None`` without the kernel), and whether they were set up
+    just now."""
     from . import jerk_kernel
 
     kernel = jerk_kernel.load()  # compiles the C source the first time on this machine
-    key = (n, kernel is not None)
-    prog = _COMPILED.get(key)
-    if prog is not None:
+    if kernel is None:
+        return None, False
+    prog = _COMPILED.get(n)
+    if prog is not None and prog.kernel is kernel:
         return prog, False
-    prog = _COMPILED[key] = _CompiledPasses(n) if kernel is None else _NativePasses(n, kernel)
+    prog = _COMPILED[n] = _NativePasses(n, kernel)
     return prog, True
 
 
 def ensure_compiled(n: int) -> float:
-    """Compile the passes for ``n`` points if needed; the seconds it took (0 when cached).
+    """Load (compiling if need be) the C kernel and set up its buffers for ``n`` points; the
+    seconds it took (0 when done before, or without a kernel: the reference needs nothing).
 
-    The C kernel (:mod:`problems.jerk_kernel`) when a C compiler is available, else the CasADi
-    function. Lets callers count the one-off compilation as build time, apart from the filter's
-    run time.
+    Lets callers count the one-off compilation as build time, apart from the filter's run time.
     """
     t0 = time.perf_counter()
     _, built = _program(n)
@@ -376,10 +329,12 @@ def ensure_compiled(n: int) -> float:
 
 
 def _passes(ds, v_limit, v0, a0, a_min, a_max, j_min, j_max):
-    """Forward and backward passes (compiled once per grid size)."""
+    """Forward and backward passes: the C kernel (:class:`_NativePasses`) where it loads, else
+    the reference :func:`_reference_passes` (the same bits)."""
     prog, _ = _program(len(v_limit))
-    return prog(ds, v_limit, float(v0), float(a0), np.asarray(a_min, dtype=float), np.asarray(a_max, dtype=float),
-                np.asarray(j_min, dtype=float), np.asarray(j_max, dtype=float))
+    args = (ds, v_limit, float(v0), float(a0), np.asarray(a_min, dtype=float), np.asarray(a_max, dtype=float),
+            np.asarray(j_min, dtype=float), np.asarray(j_max, dtype=float))
+    return _reference_passes(*args) if prog is None else prog(*args)
 
 
 def jerk_filter(s: np.ndarray, v_limit: np.ndarray, v0: float, a0: float, a_min: np.ndarray,
@@ -405,9 +360,8 @@ def jerk_filter(s: np.ndarray, v_limit: np.ndarray, v0: float, a0: float, a_min:
     v_limit = np.asarray(v_limit, dtype=float)
     ds = np.diff(s)
     a_min, j_min = np.asarray(a_min, dtype=float), np.asarray(j_min, dtype=float)
-    # Forward pass, and backward = the same pass on the reversed limit
-    # (_pass(ds[::-1], v_limit[::-1], v_limit[-1], 0, -a_min[::-1], -j_min[::-1]) reversed back, with
-    # the accelerations negated), both compiled (see _CompiledPasses).
+    # Forward pass, and backward = the same pass on the reversed limit, reversed back with the
+    # accelerations negated (_reference_passes; in C where the kernel loads)
     v_fw, a_fw, v_bw, a_bw = _passes(ds, v_limit, v0, a0, a_min, a_max, j_min, j_max)
     v = np.minimum(v_fw, v_bw)
     v[0] = v0

@@ -1,8 +1,10 @@
 /* The jerk filter's two passes in C: exactly problems.jerk_filter._pass, step for step.
  *
- * Same IEEE operations in the same order as the Python specification (compiled without
- * -ffast-math and with -ffp-contract=off, so no fused multiply-add changes a bit); the cube
- * roots `rest` are computed by the caller with numpy, as in the CasADi version.
+ * Same IEEE operations in the same order as the Python reference (compiled without
+ * -ffast-math and with -ffp-contract=off, so no fused multiply-add changes a bit), and its
+ * min/max (PY_MIN, PY_MAX: Python's choice of operand, so NaN and signed zeros too give the
+ * same bits); the cube roots `rest` are computed by the caller with numpy, as the reference
+ * does.
  *
  * All arrays have n points, except ds, rest_fw and rest_bw (n - 1 segments):
  *   rest_fw[i] = (6 ds[i] / j_max[i])^(1/3),  rest_bw[i] = (6 ds[i] / -j_min[i+1])^(1/3).
@@ -15,10 +17,14 @@
 
 #include "jerkplan_native.h"
 
+/* Python's min(x, y) is x unless y < x; max(x, y) is x unless y > x */
+#define PY_MIN(x, y) ((y) < (x) ? (y) : (x))
+#define PY_MAX(x, y) ((y) > (x) ? (y) : (x))
+
 #define STEP(h, jm, al, vc, rest)                          \
     do {                                                   \
-        double dt = fmin((h) / fmax(v, 1e-6), (rest));     \
-        double j = fmin((jm), ((al) - a) / dt);            \
+        double dt = PY_MIN((h) / PY_MAX(v, 1e-6), (rest)); \
+        double j = PY_MIN((jm), ((al) - a) / dt);          \
         v = v + a * dt + 0.5 * j * dt * dt;                \
         a = a + j * dt;                                    \
         if (v > (vc)) {                                    \

@@ -1,14 +1,14 @@
 """The jerk filter's passes as a small C kernel, built at install time (or once per machine).
 
-The CasADi virtual machine evaluates the compiled passes of :mod:`problems.jerk_filter` in about
-40 us at N = 300 (two passes of ~38 scalar instructions per point); the same loop in C takes a
-few microseconds. ``jerk_kernel.c`` holds it, written operation for operation like the Python
-specification ``jerk_filter._pass`` (tests check bit-identity against it).
+The jerk filter has two implementations of its passes: the reference, ``jerk_filter._pass``, a
+plain Python loop (about 1 ms at N = 300 for both passes), and this kernel, ``jerk_kernel.c``,
+the same loop written operation for operation in C (a few microseconds; tests check that the
+two agree bit for bit).
 
 :func:`load` loads it through :mod:`problems.native` (built at install time, or at run time into
 a verified per-user cache) and returns its ``jerk_passes`` function, or ``None`` when it can
-neither be loaded nor built (no C compiler), or ``JERKPLAN_JERK_KERNEL=casadi`` asks for the
-CasADi path: the filter then runs on the CasADi virtual machine, with the same results.
+neither be loaded nor built (no C compiler), or ``JERKPLAN_JERK_KERNEL=python`` asks for the
+reference: the filter then runs the Python loop, with the same results.
 """
 
 from __future__ import annotations
@@ -25,10 +25,11 @@ _loaded: dict[str, object] = {}
 
 
 def backend() -> str:
-    """``"c"`` or ``"casadi"``: what ``JERKPLAN_JERK_KERNEL`` asks for (``auto``: C if it builds)."""
+    """``"auto"`` (C if it builds), ``"c"`` (C or an error) or ``"python"`` (the reference loop):
+    what ``JERKPLAN_JERK_KERNEL`` asks for."""
     choice = os.environ.get("JERKPLAN_JERK_KERNEL", "auto").strip().lower()
-    if choice not in ("auto", "c", "casadi"):
-        raise UnknownNameError(f"JERKPLAN_JERK_KERNEL={choice!r} is unknown: use 'auto', 'c' or 'casadi'")
+    if choice not in ("auto", "c", "python"):
+        raise UnknownNameError(f"JERKPLAN_JERK_KERNEL={choice!r} is unknown: use 'auto', 'c' or 'python'")
     return choice
 
 
@@ -42,7 +43,7 @@ def load():
     choice = os.environ.get("JERKPLAN_JERK_KERNEL", "auto")
     if choice in _loaded:  # one answer per setting of the variable
         return _loaded[choice]
-    _loaded[choice] = fn = _load() if backend() != "casadi" else None
+    _loaded[choice] = fn = _load() if backend() != "python" else None
     return fn
 
 

@@ -1,14 +1,34 @@
-"""The velocity-limit filter (Algorithm 1) and the jerk filter (Algorithm 2), on known answers."""
+"""The velocity-limit filter (Algorithm 1) and the jerk filter (Algorithm 2), on known answers.
+
+Every test runs twice: on the C kernels, and on the reference loops that run without a C
+compiler (``tests/test_jerk_kernel.py`` and ``tests/test_obstacle_filter_fast.py`` check that
+the two agree bit for bit)."""
 
 import numpy as np
 import pytest
 
 from formulations import solve
 from formulations.base import braking_check
-from problems import Obstacle, Problem, jerk_filter, jerk_filter_problem, velocity_limit_filter
-from problems.jerk_filter import braking_envelope, jerk_limited_ramp, ramp_time_at
+from problems import Obstacle, Problem, jerk_filter, jerk_filter_problem, native, obstacle_filter, \
+    velocity_limit_filter
+from problems.jerk_filter import _program, braking_envelope, jerk_limited_ramp, ramp_time_at
 
 from .conftest import BUILTINS, straight_road
+
+
+@pytest.fixture(autouse=True, params=["kernels", "reference"])
+def implementation(request, monkeypatch):
+    """Both filters on their C kernels, or on their reference loops."""
+    if request.param == "reference":
+        monkeypatch.setenv("JERKPLAN_JERK_KERNEL", "python")
+        monkeypatch.setattr(obstacle_filter, "_kernel", lambda: None)
+        assert _program(300)[0] is None
+    else:
+        if obstacle_filter._kernel() is None and native.compiler() is None:
+            pytest.skip("no C compiler on this machine")
+        monkeypatch.setenv("JERKPLAN_JERK_KERNEL", "c")
+        assert _program(300)[0] is not None and obstacle_filter._kernel() is not None
+    return request.param
 
 
 # ------------------------------------------------------------------------------ jerk filter

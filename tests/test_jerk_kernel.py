@@ -1,5 +1,5 @@
-"""The jerk filter's C kernel: the same bits as the Python specification and the CasADi passes,
-a fallback to CasADi without a compiler, and a compile-once cache."""
+"""The jerk filter's two implementations: the C kernel gives the same bits as the reference loop
+(``jerk_filter._pass``), the reference runs without a compiler, and the kernel is compiled once."""
 
 from __future__ import annotations
 
@@ -13,92 +13,190 @@ from problems.errors import SolverUnavailableError, UnknownNameError
 from problems.obstacle_filter import velocity_limit_filter
 from problems.scenario import builtin_scenarios, load_scenario
 
+from .test_obstacle_filter_fast import random_problem
+
 jf = importlib.import_module("problems.jerk_filter")
 # skipped only where nothing can build the kernel (with a compiler, a failure fails here)
 NO_KERNEL = pytest.mark.skipif(native.functions("jerk_kernel") is None and native.compiler() is None,
                                reason="no C compiler on this machine")
-_pass_reference = jf._pass  # the readable specification
+FIELDS = ("v", "v_forward", "a_forward", "v_backward", "a_backward")
 
 
 def _both_backends(monkeypatch, call):
+    """``call()`` through the C kernel and through the reference loop."""
     out = {}
-    for backend in ("c", "casadi"):
+    for backend in ("c", "python"):
         monkeypatch.setenv("JERKPLAN_JERK_KERNEL", backend)
         out[backend] = call()
     return out
 
 
-@NO_KERNEL
-@pytest.mark.parametrize("name", sorted(builtin_scenarios()))
-def test_c_kernel_and_casadi_passes_give_the_same_bits(name, monkeypatch):
-    p = load_scenario(name)
-    v_lim = velocity_limit_filter(p).v_limit
-    out = _both_backends(monkeypatch, lambda: jf.jerk_filter_problem(p, v_lim))
-    for field in ("v", "v_forward", "a_forward", "v_backward", "a_backward"):
-        np.testing.assert_array_equal(getattr(out["c"], field), getattr(out["casadi"], field), err_msg=field)
-    v_fw, a_fw = _pass_reference(p.ds, v_lim, p.v0, p.a0, p.a_max, p.j_max)
-    np.testing.assert_array_equal(out["c"].v_forward, v_fw)
-    np.testing.assert_array_equal(out["c"].a_forward, a_fw)
-    v_bw, a_bw = _backward_reference(p.ds, v_lim, p.a_min, p.j_min)
-    np.testing.assert_array_equal(out["c"].v_backward, v_bw)
-    np.testing.assert_array_equal(out["c"].a_backward, a_bw)
-    np.testing.assert_array_equal(jf.forward_pass_problem(p, v_lim), v_fw)  # the pass alone (earliest_times)
+def assert_same_bits(fast, ref, where=""):
+    """Every array byte for byte (signed zeros and NaN included), the verdict word for word."""
+    for field in FIELDS:
+        x, y = getattr(fast, field), getattr(ref, field)
+        assert x.dtype == y.dtype == np.float64 and x.shape == y.shape, (where, field)
+        if x.tobytes() != y.tobytes():
+            i = int(np.flatnonzero(x.view(np.uint64) != y.view(np.uint64))[0])
+            raise AssertionError(f"{where} {field}[{i}]: C {x[i]!r} != reference {y[i]!r}")
+    assert (fast.feasible, fast.diagnosis) == (ref.feasible, ref.diagnosis), where
 
 
 def _backward_reference(ds, v_lim, a_min, j_min):
     """The backward pass as specified: the forward pass on the reversed limit, from its last
     point at zero acceleration, with |a_min| and |j_min|, reversed back (accelerations negated)."""
-    v_r, a_r = _pass_reference(ds[::-1], v_lim[::-1], float(v_lim[-1]), 0.0, -a_min[::-1], -j_min[::-1])
+    v_r, a_r = jf._pass(ds[::-1], v_lim[::-1], float(v_lim[-1]), 0.0, -a_min[::-1], -j_min[::-1])
     return v_r[::-1], -a_r[::-1]
 
 
+def test_the_backend_setting_chooses_the_implementation(monkeypatch):
+    monkeypatch.setenv("JERKPLAN_JERK_KERNEL", "python")
+    assert jf._program(300) == (None, False) and jf.ensure_compiled(300) == 0.0
+    p = load_scenario("normal")
+    r = jf.jerk_filter_problem(p)
+    v_fw, a_fw = jf._pass(p.ds, p.v_limit, p.v0, p.a0, p.a_max, p.j_max)
+    v_bw, a_bw = _backward_reference(p.ds, p.v_limit, p.a_min, p.j_min)
+    for got, want in ((r.v_forward, v_fw), (r.a_forward, a_fw), (r.v_backward, v_bw), (r.a_backward, a_bw)):
+        assert got.tobytes() == want.tobytes()
+
+
 @NO_KERNEL
-def test_c_kernel_random_limits_and_repeated_grids(monkeypatch):
-    """Random limits, and the cube roots the kernel keeps between calls on the same grid."""
+@pytest.mark.parametrize("name", sorted(builtin_scenarios()))
+def test_c_kernel_and_reference_give_the_same_bits_on_the_builtins(name, monkeypatch):
+    p = load_scenario(name)
+    for v_lim in (p.v_limit, velocity_limit_filter(p).v_limit):
+        out = _both_backends(monkeypatch, lambda: jf.jerk_filter_problem(p, v_lim))
+        assert_same_bits(out["c"], out["python"], name)
+        monkeypatch.setenv("JERKPLAN_JERK_KERNEL", "c")
+        assert jf._program(p.n)[0] is not None  # the C kernel did run
+        # the forward pass alone (earliest_times)
+        assert jf.forward_pass_problem(p, v_lim).tobytes() == out["python"].v_forward.tobytes()
+
+
+# ------------------------------------------------------------------------------ random problems
+def _grid(rng):
+    n = int(rng.choice([2, 3, 4, int(rng.integers(5, 400))]))
+    kind = int(rng.integers(5))
+    if kind == 0:  # uniform, from 1 nm to 1 km
+        steps = np.full(n - 1, float(rng.choice([1e-9, 1e-3, 0.1, 1.0, 1e3])))
+    elif kind == 1:
+        steps = rng.uniform(0.01, 1.0, n - 1)
+    elif kind == 2:  # mostly 0.1 m, some very short and some very long steps
+        steps = rng.choice([0.1, 1e-9, 1e-4, 50.0], n - 1, p=[0.7, 0.1, 0.1, 0.1])
+    elif kind == 3:  # steps over many orders of magnitude
+        steps = 10.0 ** rng.uniform(-6, 2, n - 1)
+    else:
+        steps = np.full(n - 1, 0.1)
+    return float(rng.choice([0.0, rng.uniform(-100, 100)])) + np.cumsum(np.concatenate(([0.0], steps)))
+
+
+def _limit(rng, n, lo, hi):
+    """A positive limit, constant or per point, from ``lo`` to ``hi`` (log-uniform)."""
+    if rng.random() < 0.5:
+        return np.full(n, 10.0 ** rng.uniform(np.log10(lo), np.log10(hi)))
+    return 10.0 ** rng.uniform(np.log10(lo), np.log10(hi), n)
+
+
+def random_limits(seed):
+    """Arguments of :func:`jerk_filter`: degenerate grids, zero speed limits (zones, isolated
+    stop lines, a zero limit everywhere), tiny and huge acceleration and jerk limits, and an
+    initial state anywhere within them (braking hard into a stop included)."""
+    rng = np.random.default_rng(seed)
+    s = _grid(rng)
+    n = s.size
+    v_lim = np.full(n, float(rng.choice([0.0, 0.5, 3.0, 30.0, rng.uniform(0.0, 10.0)])))
+    for _ in range(int(rng.integers(0, 4))):  # zones, some of them at 0
+        a = int(rng.integers(0, n))
+        v_lim[a: a + int(rng.integers(1, max(2, n // 3)))] = rng.choice([0.0, 0.3, 1.0, rng.uniform(0, 10)])
+    for _ in range(int(rng.integers(0, 3))):  # isolated zeros
+        v_lim[int(rng.integers(0, n))] = 0.0
+    if rng.random() < 0.2:
+        v_lim = v_lim * rng.uniform(0.5, 1.5, n)
+    a_max, a_min = _limit(rng, n, 1e-6, 1e3), -_limit(rng, n, 1e-6, 1e3)
+    j_max, j_min = _limit(rng, n, 1e-6, 1e4), -_limit(rng, n, 1e-6, 1e4)
+    v0 = float(rng.choice([0.0, 1.0, rng.random()])) * float(v_lim[0])
+    a0 = float(rng.choice([a_min[0], a_max[0], 0.0, rng.uniform(a_min[0], a_max[0])]))
+    return s, v_lim, v0, a0, a_min, a_max, j_min, j_max
+
+
+@NO_KERNEL
+@pytest.mark.parametrize("block", range(4))
+def test_c_kernel_and_reference_give_the_same_bits_on_random_limits(block, monkeypatch):
+    for seed in range(block * 400, (block + 1) * 400):
+        args = random_limits(seed)
+        out = _both_backends(monkeypatch, lambda: jf.jerk_filter(*args))
+        assert_same_bits(out["c"], out["python"], f"seed {seed}")
+
+
+@NO_KERNEL
+@pytest.mark.parametrize("block", range(2))
+def test_c_kernel_and_reference_give_the_same_bits_behind_obstacles(block, monkeypatch):
+    """The obstacle-filtered limits of the obstacle filter's random problems (stops, v_alpha
+    and v_beta phases), from the problems' own initial states."""
+    for seed in range(block * 500, (block + 1) * 500):
+        p = random_problem(seed)
+        v_lim = velocity_limit_filter(p).v_limit
+        out = _both_backends(monkeypatch, lambda: jf.jerk_filter_problem(p, v_lim))
+        assert_same_bits(out["c"], out["python"], f"seed {seed}")
+
+
+@NO_KERNEL
+def test_steps_too_short_to_time_give_the_same_bits(monkeypatch):
+    """Steps of 5e-324 m: ds / v underflows to a zero dt, where the C division gives +-inf or
+    NaN and Python's would raise; the reference follows IEEE there (no exception, same bits)."""
+    s = np.array([0.0, 5e-324, 1e-323, 1.5e-323, 1.0, 1.0 + 5e-16])
+    n = s.size
+    for v0, a0, a_max in ((2.0, 0.0, 0.5), (2.0, 0.5, 0.25), (2.0, -0.5, 0.5), (0.0, 0.0, 0.5), (2.0, 0.5, 0.5)):
+        args = (s, np.full(n, 3.0), v0, a0, -np.ones(n), np.full(n, a_max), -np.ones(n), np.ones(n))
+        out = _both_backends(monkeypatch, lambda: jf.jerk_filter(*args))
+        assert_same_bits(out["c"], out["python"], f"v0={v0} a0={a0} a_max={a_max}")
+
+
+def test_random_limits_hit_every_case(monkeypatch):
+    """The random arguments exercise infeasible starts, the merge with the braking envelope,
+    stops within a pass, the time bound from rest and profiles clipped at the limit."""
+    monkeypatch.setenv("JERKPLAN_JERK_KERNEL", "python")
+    seen = dict(infeasible=0, envelope=0, stopped=0, clipped=0, rest_bound=0, tiny_steps=0, two_points=0)
+    for seed in range(1600):
+        s, v_lim, v0, a0, a_min, a_max, j_min, j_max = random_limits(seed)
+        r = jf.jerk_filter(s, v_lim, v0, a0, a_min, a_max, j_min, j_max)
+        plain = np.minimum(r.v_forward, r.v_backward)
+        plain[0] = v0
+        np.minimum(plain[1:], v_lim[1:], out=plain[1:])
+        ds = np.diff(s)
+        seen["infeasible"] += not r.feasible
+        seen["envelope"] += r.feasible and not np.array_equal(r.v, plain)
+        seen["stopped"] += bool(np.any((r.v_forward[1:] == 0.0) & (v_lim[1:] > 0.0)))
+        seen["clipped"] += bool(np.any((r.v_forward[1:] == v_lim[1:]) & (v_lim[1:] > 0.0)))
+        rest = (6 * ds / j_max[:-1]) ** (1 / 3)
+        seen["rest_bound"] += bool(np.any(rest < ds / np.maximum(r.v_forward[:-1], 1e-6)))
+        seen["tiny_steps"] += bool(ds.min() < 1e-6)
+        seen["two_points"] += s.size == 2
+    assert all(v >= 20 for v in seen.values()), seen
+
+
+@NO_KERNEL
+def test_c_kernel_keeps_its_cube_roots_only_for_the_same_grid_and_jerk_limits(monkeypatch):
+    """The kernel's caller keeps the cube roots (6 ds / j)^(1/3) between calls on the same
+    grid: new speed and acceleration limits keep them, new jerk limits or a new grid do not."""
     rng = np.random.default_rng(1)
     for n in (2, 3, 40, 300):
         s = np.cumsum(rng.uniform(0.05, 0.5, n))
-        for _ in range(3):  # same grid: new speed and acceleration limits, then new jerk limits
+        j_min, j_max = -rng.uniform(0.3, 2, n), rng.uniform(0.3, 2, n)
+        for k in range(4):
+            if k == 2:
+                j_min, j_max = -rng.uniform(0.3, 2, n), rng.uniform(0.3, 2, n)
+            if k == 3:
+                s = s * 1.5
             v_lim = rng.uniform(0.0, 8.0, n)
             a_min, a_max = -rng.uniform(0.3, 2, n), rng.uniform(0.3, 2, n)
-            j_min, j_max = -rng.uniform(0.3, 2, n), rng.uniform(0.3, 2, n)
             v0 = float(v_lim[0]) * 0.5
             out = _both_backends(monkeypatch, lambda: jf.jerk_filter(s, v_lim, v0, 0.1, a_min, a_max, j_min, j_max))
-            v_fw, a_fw = _pass_reference(np.diff(s), v_lim, v0, 0.1, a_max, j_max)
-            np.testing.assert_array_equal(out["c"].v_forward, v_fw, err_msg=f"n={n}")
-            np.testing.assert_array_equal(out["c"].a_forward, a_fw, err_msg=f"n={n}")
-            v_bw, a_bw = _backward_reference(np.diff(s), v_lim, a_min, j_min)
-            np.testing.assert_array_equal(out["c"].v_backward, v_bw, err_msg=f"n={n}")
-            np.testing.assert_array_equal(out["c"].a_backward, a_bw, err_msg=f"n={n}")
-            for field in ("v", "v_backward", "a_backward"):
-                np.testing.assert_array_equal(getattr(out["c"], field), getattr(out["casadi"], field),
-                                              err_msg=f"n={n} {field}")
+            assert_same_bits(out["c"], out["python"], f"n={n} call {k}")
 
 
-@NO_KERNEL
-def test_reference_takes_the_cube_roots_from_numpy_as_the_kernels_do(monkeypatch):
-    """From rest and under limits that often stop the pass, the time bound (6 ds / j)^(1/3)
-    decides many steps; the reference computes it with numpy's power, as the kernels' callers
-    do (numpy's SIMD power and the C library's pow behind Python's ** differ in the last bit
-    for some arguments), so the bits agree there too."""
-    rng = np.random.default_rng(7)
-    for _ in range(20):
-        n = 300
-        s = np.cumsum(rng.uniform(0.05, 0.5, n))
-        v_lim = np.where(rng.random(n) < 0.3, 0.0, rng.uniform(0.0, 2.0, n))
-        a_min, a_max = -rng.uniform(0.3, 2, n), rng.uniform(0.3, 2, n)
-        j_min, j_max = -rng.uniform(0.3, 2, n), rng.uniform(0.3, 2, n)
-        out = _both_backends(monkeypatch, lambda: jf.jerk_filter(s, v_lim, 0.0, 0.0, a_min, a_max, j_min, j_max))
-        v_fw, a_fw = _pass_reference(np.diff(s), v_lim, 0.0, 0.0, a_max, j_max)
-        v_bw, a_bw = _backward_reference(np.diff(s), v_lim, a_min, j_min)
-        for backend in ("c", "casadi"):
-            np.testing.assert_array_equal(out[backend].v_forward, v_fw, err_msg=backend)
-            np.testing.assert_array_equal(out[backend].a_forward, a_fw, err_msg=backend)
-            np.testing.assert_array_equal(out[backend].v_backward, v_bw, err_msg=backend)
-            np.testing.assert_array_equal(out[backend].a_backward, a_bw, err_msg=backend)
-
-
-def test_without_a_compiler_the_filter_runs_on_casadi(monkeypatch, tmp_path):
+# ------------------------------------------------------------------------------ loading
+def test_without_a_compiler_the_filter_runs_the_reference(monkeypatch, tmp_path):
     monkeypatch.setattr(jerk_kernel, "_loaded", {})
     monkeypatch.setattr(native, "_FUNCTIONS", {})  # load again: the cache directory is new
     monkeypatch.setenv("JERKPLAN_CACHE", str(tmp_path))
@@ -108,14 +206,15 @@ def test_without_a_compiler_the_filter_runs_on_casadi(monkeypatch, tmp_path):
     assert jerk_kernel.load() is None
     assert not any(tmp_path.iterdir())  # no half-built library left behind
     p = load_scenario("normal")
+    assert jf._program(p.n) == (None, False)
     r = jf.jerk_filter_problem(p)
-    v_fw, _ = _pass_reference(p.ds, p.v_limit, p.v0, p.a0, p.a_max, p.j_max)
-    np.testing.assert_array_equal(r.v_forward, v_fw)
+    v_fw, _ = jf._pass(p.ds, p.v_limit, p.v0, p.a0, p.a_max, p.j_max)
+    assert r.v_forward.tobytes() == v_fw.tobytes()
     monkeypatch.setenv("JERKPLAN_JERK_KERNEL", "c")  # asked for explicitly: a clear error
     with pytest.raises(SolverUnavailableError, match="C jerk kernel could not be compiled or loaded: .*no C compiler"):
         jerk_kernel.load()
-    monkeypatch.setenv("JERKPLAN_JERK_KERNEL", "fortran")
-    with pytest.raises(UnknownNameError, match="JERKPLAN_JERK_KERNEL='fortran'"):
+    monkeypatch.setenv("JERKPLAN_JERK_KERNEL", "casadi")  # the CasADi passes are gone: named, not ignored
+    with pytest.raises(UnknownNameError, match="JERKPLAN_JERK_KERNEL='casadi' is unknown: use 'auto', 'c' or 'python'"):
         jerk_kernel.load()
 
 
