@@ -65,6 +65,11 @@ can have just before a stop, where the LP must ease off its braking to reach
 :math:`a = 0`. ``evaluation/filter_audit.py`` counts how often the LP's solver then says
 ``infeasible`` where the exact NLP solves (README, "jerk_filter"). Since :math:`\sqrt{b_i} \le v_{f,i}` is one of the LP's own rows, its exact jerk stays within
 the limits whatever :math:`v_f` is.
+
+The passes have two implementations that give the same bits: the reference :func:`_pass`, a
+plain loop over the points, and the same loop in C (:mod:`problems.jerk_kernel`), which runs
+wherever it could be built (the reference runs without a C compiler). The merge is one Python
+function for both: it usually stops within a few points.
 """
 
 from __future__ import annotations

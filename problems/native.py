@@ -22,7 +22,7 @@ whole library or none.
 
 Without a C compiler (``$CC``, else Python's own ``CC``, else ``cc``) at install time the
 installation still succeeds; without one at run time either, :func:`functions` returns
-``None`` and every user of it runs its pure-Python/CasADi path.
+``None`` and every user of it runs its pure-Python path.
 
 Environment: ``JERKPLAN_NATIVE=runtime`` ignores the installed libraries (the cache only:
 what the cache tests use); ``JERKPLAN_NATIVE_CFLAGS`` adds compiler flags (``make sanitize``:
