@@ -141,9 +141,10 @@ def _pass(ds: np.ndarray, v_ceiling: np.ndarray, v_start: float, a_start: float,
     v_out, a_out = [v], [a]
     for i in range(n - 1):
         dt = min(hs[i] / max(v, _V_EPS), rest[i])
-        # dt = 0 only where ds / v is below the smallest double: IEEE's x / 0, which Python
-        # raises on (+inf for x >= 0, whose min is jm; 0 / 0 = NaN, whose min is jm too)
-        j = min(jms[i], (a_lims[i + 1] - a) / dt) if dt != 0.0 else (jms[i] if a_lims[i + 1] >= a else -math.inf)
+        x = a_lims[i + 1] - a
+        # x / dt; dt = 0 only where ds / v is below the smallest double, and there Python raises
+        # where IEEE (and C) give x / +0: +inf, -inf or NaN
+        j = min(jms[i], x / dt if dt != 0.0 else math.inf if x > 0.0 else -math.inf if x < 0.0 else math.nan)
         v = v + a * dt + 0.5 * j * dt * dt
         a = a + j * dt
         if v > v_ceils[i + 1]:

@@ -143,10 +143,12 @@ def test_c_kernel_and_reference_give_the_same_bits_behind_obstacles(block, monke
 @NO_KERNEL
 def test_steps_too_short_to_time_give_the_same_bits(monkeypatch):
     """Steps of 5e-324 m: ds / v underflows to a zero dt, where the C division gives +-inf or
-    NaN and Python's would raise; the reference follows IEEE there (no exception, same bits)."""
+    NaN and Python's would raise; the reference follows IEEE there (no exception, same bits), also
+    from a NaN acceleration (input no Problem would accept)."""
     s = np.array([0.0, 5e-324, 1e-323, 1.5e-323, 1.0, 1.0 + 5e-16])
     n = s.size
-    for v0, a0, a_max in ((2.0, 0.0, 0.5), (2.0, 0.5, 0.25), (2.0, -0.5, 0.5), (0.0, 0.0, 0.5), (2.0, 0.5, 0.5)):
+    cases = ((2.0, 0.0, 0.5), (2.0, 0.5, 0.25), (2.0, -0.5, 0.5), (0.0, 0.0, 0.5), (2.0, 0.5, 0.5), (2.0, np.nan, 0.5))
+    for v0, a0, a_max in cases:
         args = (s, np.full(n, 3.0), v0, a0, -np.ones(n), np.full(n, a_max), -np.ones(n), np.ones(n))
         out = _both_backends(monkeypatch, lambda: jf.jerk_filter(*args))
         assert_same_bits(out["c"], out["python"], f"v0={v0} a0={a0} a_max={a_max}")
