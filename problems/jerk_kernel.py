@@ -1,9 +1,9 @@
 """The jerk filter's passes as a small C kernel, built at install time (or once per machine).
 
 The jerk filter has two implementations of its passes: the reference, ``jerk_filter._pass``, a
-plain Python loop (about 1 ms at N = 300 for both passes), and this kernel, ``jerk_kernel.c``,
-the same loop written operation for operation in C (a few microseconds; tests check that the
-two agree bit for bit).
+plain Python loop (1-2 ms for both passes at N = 300), and this kernel, ``jerk_kernel.c``, the
+same loop written operation for operation in C (tens of microseconds with its caller's copies;
+tests check that the two agree bit for bit).
 
 :func:`load` loads it through :mod:`problems.native` (built at install time, or at run time into
 a verified per-user cache) and returns its ``jerk_passes`` function, or ``None`` when it can
