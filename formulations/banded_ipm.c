@@ -398,6 +398,21 @@ static void start_point(const Qp *P, Ipm *w, double *x, double *y, long loose)
     }
 }
 
+/* The rounding of row k's value (M x)_k: 8 ulps of its terms, 8 eps sum_t |c_kt x_(j+t)|. Below
+ * it a row's residual or violation is no information: a jerk row on a 1e-4 m segment has
+ * coefficients ~v / ds^2 ~ 5e7, terms ~2.5e9 with b ~ 25 and so ~5e-7 of rounding (in its
+ * own unit, m/s^3), which no step can reduce; asked to hold to tol * scale_b ~ 3e-8, such a
+ * row kept the LP from converging although its value was exact to the last bit. */
+static double row_rounding(const Rows *R, const double *x, long k)
+{
+    const long j = R->start[k];
+    const double *ck = R->coef + 3 * k;
+    double terms = fabs(ck[0] * x[j]);
+    if (ck[1] != 0.0) terms += fabs(ck[1] * x[j + 1]);
+    if (ck[2] != 0.0) terms += fabs(ck[2] * x[j + 2]);
+    return 8.0 * DBL_EPSILON * terms;
+}
+
 /* What an iterate is judged by. */
 typedef struct {
     double mu;       /* the mean complementarity */
@@ -413,8 +428,7 @@ typedef struct {
 static Measures measure(const Qp *P, Ipm *w, const double *x, const double *y)
 {
     const long n = P->R.n, m = P->R.m, nsoft = w->nsoft;
-    const long *start = P->R.start;
-    const double *coef = P->R.coef, *c = P->c, *wsoft = P->wsoft, *lr = P->lr, *ur = P->ur, *lx = P->lx, *ux = P->ux;
+    const double *c = P->c, *wsoft = P->wsoft, *lr = P->lr, *ur = P->ur, *lx = P->lx, *ux = P->ux;
     const unsigned char *hxl = w->hxl, *hxu = w->hxu, *fixed = w->fixed, *hsl = w->hsl, *hsu = w->hsu;
     const unsigned char *hp = w->hp, *hq = w->hq;
     double *xl = w->xl, *xu = w->xu, *sl = w->sl, *su = w->su, *grad = w->grad, *rdx = w->rdx, *rds = w->rds;
@@ -451,7 +465,11 @@ static Measures measure(const Qp *P, Ipm *w, const double *x, const double *y)
         rds[k] = y[k] - wl[k] + wu[k];
         rp[k] = ax[k] - s[k];
         if (fabs(rds[k]) > res_d) res_d = fabs(rds[k]);
-        if (!(nsoft && (hp[k] || hq[k])) && fabs(rp[k]) > res_p) res_p = fabs(rp[k]); /* hard rows must hold */
+        /* hard rows must hold, up to the rounding of their value (see row_rounding) */
+        if (!(nsoft && (hp[k] || hq[k])) && fabs(rp[k]) > res_p) {
+            const double excess = fabs(rp[k]) - row_rounding(&P->R, x, k);
+            if (excess > res_p) res_p = excess;
+        }
     }
     for (long k = 0; k < m && nsoft; ++k) {
         if (!(hp[k] || hq[k])) continue;
@@ -468,12 +486,7 @@ static Measures measure(const Qp *P, Ipm *w, const double *x, const double *y)
          * objective and keep the bound from certifying it (N = 10 000 on a 30 m road) */
         const double r = ax[k];
         const double viol = hq[k] && r < lr[k] ? lr[k] - r : (hp[k] && r > ur[k] ? r - ur[k] : 0.0);
-        const long j = start[k];
-        const double *ck = coef + 3 * k;
-        double terms = fabs(ck[0] * x[j]);
-        if (ck[1] != 0.0) terms += fabs(ck[1] * x[j + 1]);
-        if (ck[2] != 0.0) terms += fabs(ck[2] * x[j + 2]);
-        if (viol > 8.0 * DBL_EPSILON * terms) pen += wsoft[k] * viol;
+        if (viol > row_rounding(&P->R, x, k)) pen += wsoft[k] * viol;
     }
     const Measures out = {mu, res_p, res_d, pobj + pen, pobj, gx, quad};
     return out;
