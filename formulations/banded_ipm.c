@@ -377,19 +377,8 @@ static void start_point(const Qp *P, Ipm *w, double *x, double *y, long loose)
         else if (hsu[k] && v > ur[k] - 1.0) v = ur[k] - 1.0;
         w->s[k] = v;
         y[k] = 0.0;
-        /* a hard row's bound multipliers at 1 / max_t |c_kt|: the start a row scaled to unit
-         * coefficients would have (s - lr scales with the row, so the complementarity
-         * products do not depend on the row's unit). At 1 whatever the row, a jerk row on a
-         * 1e-5 m segment (coefficients ~1e10) started with a residual of 7e10 that Mehrotra's
-         * steps never closed (the LP: 2 of 6 failures on the degenerate grids). Soft rows
-         * keep 1: their slacks' start is tied to the weight (below). */
-        const double *ck = P->R.coef + 3 * k;
-        double rk = fabs(ck[0]);
-        if (fabs(ck[1]) > rk) rk = fabs(ck[1]);
-        if (fabs(ck[2]) > rk) rk = fabs(ck[2]);
-        const double w0 = rk > 0.0 && !(hp[k] || hq[k]) ? 1.0 / rk : 1.0;
-        w->wl[k] = hsl[k] ? w0 : 0.0;
-        w->wu[k] = hsu[k] ? w0 : 0.0;
+        w->wl[k] = hsl[k] ? 1.0 : 0.0;
+        w->wu[k] = hsu[k] ? 1.0 : 0.0;
         /* a soft row's slacks: multipliers at the weight (y = 0 is dual feasible for them);
          * the slacks at 1 / weight (a row expected to hold: it starts as a hard row would, and
          * the path to an optimum with p = q = 0 is short) or at 1 (``loose``: rows expected to
