@@ -146,3 +146,31 @@ def test_workspace_sizes_are_those_of_the_layout():
     for n, m in ((1, 0), (3, 4), (300, 598)):
         assert LIB["banded_lp_ipm_work"](n, m) == 20 * n + 41 * m
         assert LIB["banded_lp_ipm_flags"](n, m) == 3 * n + 5 * m
+
+
+@pytest.mark.parametrize("scale", [5e3, 5e7, 5e9])
+def test_a_row_is_held_to_its_rounding_not_below_it(scale):
+    """The convergence test's row residual (row_rounding): max x0 + x1 on [0, 24.6439] x [0, 30]
+    under |scale (x0 - x1)| <= 0.577..., a jerk row's coefficients on segments of 1e-2 .. 1e-5 m.
+    At scale 5e7 the row's terms are ~2.5e9 and its value carries ~5e-7 of rounding (8 ulps:
+    4.4e-6), which no step reduces: asked to hold to tol * scale_b = 3e-9 the solver ended with
+    "no direction" at 5e7 and 5e9. Counted beyond its rounding only, it converges, to the
+    optimum x1 = x0 + r / scale with the certified gap, and the row holds to its rounding."""
+    n, m, r = 2, 1, 0.5774858820
+    start = np.array([0], dtype=C_LONG)
+    coef = np.array([[scale, -scale, 0.0]])
+    c, z = np.array([-1.0, -1.0]), np.zeros(n)
+    lr, ur, lx, ux = np.array([-r]), np.array([r]), np.zeros(n), np.array([24.6439, 30.0])
+    work = np.zeros(LIB["banded_lp_ipm_work"](n, m))
+    flags = np.zeros(LIB["banded_lp_ipm_flags"](n, m), np.uint8)
+    x, y, cert = np.zeros(n), np.zeros(m), np.zeros(3)
+    status = LIB["banded_lp_ipm"](n, m, _ptr(start), _ptr(coef), _ptr(c), _ptr(z), _ptr(z), _ptr(z), None, 0,
+                                  _ptr(lr), _ptr(ur), _ptr(lx), _ptr(ux), 200, 1e-10, 1e-8, 0.0, _ptr(x), _ptr(y),
+                                  _ptr(cert), _ptr(work), _ptr(flags))
+    assert status >= 0, status
+    optimum = -(2 * 24.6439 + r / scale)
+    assert 0.0 <= cert[0] <= 1e-8 * cert[1]  # the certified gap, relative to the objective's size
+    assert abs(-(x[0] + x[1]) - optimum) <= 1e-8 * (1.0 + abs(optimum))
+    assert np.all(x >= lx) and np.all(x <= ux)
+    rounding = 8 * np.finfo(float).eps * scale * (abs(x[0]) + abs(x[1]))
+    assert -r - rounding <= scale * x[0] - scale * x[1] <= r + rounding
