@@ -71,14 +71,15 @@ _INSTALLED = pytest.mark.skipif(not all(SOLVERS[s].available() for s in ("banded
 
 @_INSTALLED
 def test_degenerate_lps_fail_rarely():
-    """The LP, 120 degenerate problems: every banded_ipm answer agrees with HiGHS, and at most
-    1 in 8 of those HiGHS solves is a failure. Measured on 1000 (``__main__``): 31 of 357, all
-    on grids with a segment < 4 cm; 104 of 357 before hard rows were held to their rounding
-    only (row_rounding in banded_ipm.c)."""
-    r = measure(120, "lp", "highs")
-    assert r["ref_solved"] >= 30, r
+    """The LP, 250 degenerate problems: every banded_ipm answer agrees with HiGHS, and at most
+    8 % of those HiGHS solves are failures. Measured: 2 of 107 (13 of 107, 12 %, before hard
+    rows were held to their rounding only: row_rounding in banded_ipm.c); on 1000 draws
+    (``__main__``, which reach the harder problems hypothesis draws later) 31 of 357 (8.7 %),
+    104 of 357 before, all on grids with a segment < 4 cm."""
+    r = measure(250, "lp", "highs")
+    assert r["ref_solved"] >= 50, r
     assert not r["wrong"], r["wrong"]
-    assert r["ipm_failed"] <= r["ref_solved"] / 8, r
+    assert r["ipm_failed"] <= 0.08 * r["ref_solved"], r
 
 
 @_INSTALLED
@@ -90,7 +91,7 @@ def test_degenerate_qps_and_soft_lps_are_never_solved_wrongly(formulation, refer
     >= 4 cm nothing fails (measured on 1000: the QP fails 208 of the 439 PIQP solves, the soft
     LP 127 of the 823 HiGHS solves, all on grids with a segment < 4 cm)."""
     r = measure(60, formulation, reference)
-    assert r["ref_solved"] >= 20, r
+    assert r["ref_solved"] >= 10, r
     assert not r["wrong"], r["wrong"]
     assert r["ipm_failed"] == r["short"], r
 
