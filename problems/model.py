@@ -264,7 +264,7 @@ def accel_state_bounds(problem: "Problem", a_end: str = "zero") -> tuple[np.ndar
     """Bounds of ``a`` from the blocks :data:`ACCELERATION`, :data:`INITIAL_ACCELERATION` and
     :data:`TERMINAL_ACCELERATION` (in that order: a boundary condition replaces the limits)."""
     lo, hi = problem.a_min.copy(), problem.a_max.copy()
-    ctx = Numbers(ceiling=problem.v_limit, weights=np.ones(problem.n), a_end=a_end)
+    ctx = Numbers(ceiling=None, weights=None, a_end=a_end)  # these blocks read a_end only
     for block, k in ((INITIAL_ACCELERATION, 0), (TERMINAL_ACCELERATION, -1)):
         given = block.bounds(problem, ctx)
         if given is not None:
@@ -429,13 +429,19 @@ class Transcription:
     p: ca.SX
     f: ca.SX
     g: ca.SX
-    # per block: its number of rows, (rows into x: block row index, x index), (into g: same)
-    targets: tuple[tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray], ...]
+    # per block: its number of rows, (rows into x: block row index, x index), (into g: same); each
+    # index a slice where it is a contiguous run
+    targets: tuple[tuple[int, Any, Any, Any, Any], ...]
     names: tuple[str, ...]
+    plan: tuple = ()
+    nx: int = 0
+    ng: int = 0
 
     def rows_of(self, name: str) -> np.ndarray:
         """Indices into ``g`` of the rows of the block ``name`` (e.g. the equalities of a baseline)."""
-        return np.concatenate([t[4] for t, b in zip(self.targets, self.names) if b == name] or [np.zeros(0, int)])
+        rows = [t[4] for t, b in zip(self.targets, self.names) if b == name]
+        return np.concatenate([np.arange(r.start, r.stop) if isinstance(r, slice) else r for r in rows]
+                              or [np.zeros(0, int)])
 
 
 @dataclass(frozen=True)
@@ -515,7 +521,10 @@ class Model:
                 size = e.shape[0]
                 kg, ig = list(range(e.shape[0])), list(range(len(rows), len(rows) + e.shape[0]))
                 rows.extend(ca.vertsplit(e))
-            targets.append((size, *(np.asarray(t, dtype=int) for t in (kx, ix, kg, ig))))
+            targets.append((size, *(_as_index(t) for t in (kx, ix, kg, ig))))
+        # what numbers() does per block: (block index, into g?, block rows, targets), the empty left out
+        plan = tuple((j, into_g, k, i) for j, (_, kx, ix, kg, ig) in enumerate(targets)
+                     for into_g, k, i in ((False, kx, ix), (True, kg, ig)) if not _empty(k))
         f = self.objective(G)
         for block in self.blocks:
             if block.cost is not None:
@@ -526,7 +535,8 @@ class Model:
         free = {str(s) for s in ca.symvar(ca.vertcat(f, g))} - {str(s) for s in ca.symvar(ca.vertcat(x, p))}
         if free:
             raise ValueError(f"the model uses symbols that are neither unknowns nor parameters: {sorted(free)[:3]}")
-        out = Transcription(n, G, x, p, f, g, tuple(targets), tuple(b.name for b in self.blocks))
+        out = Transcription(n, G, x, p, f, g, tuple(targets), tuple(b.name for b in self.blocks), plan,
+                            x.shape[0], g.shape[0])
         self._cache[n] = out
         return out
 
@@ -535,18 +545,18 @@ class Model:
         each block's bounds where its rows went, in block order (a later block replaces an earlier
         one's bounds on the same element); unbounded where no block bounds."""
         t = self.transcribe(problem.n)
-        nx, ng = t.x.shape[0], t.g.shape[0]
-        lbx, ubx = np.full(nx, -np.inf), np.full(nx, np.inf)
-        lbg, ubg = np.full(ng, -np.inf), np.full(ng, np.inf)
-        for block, (size, kx, ix, kg, ig) in zip(self.blocks, t.targets):
-            if block.bounds is None or (kx.size == 0 and kg.size == 0):
+        lbx, ubx = np.full(t.nx, -np.inf), np.full(t.nx, np.inf)
+        lbg, ubg = np.full(t.ng, -np.inf), np.full(t.ng, np.inf)
+        given: dict[int, Any] = {}
+        for j, into_g, k, i in t.plan:
+            if j not in given:
+                bounds = self.blocks[j].bounds
+                given[j] = None if bounds is None else bounds(problem, ctx)
+            if given[j] is None:  # no bounds, or none for these numbers (a free terminal acceleration)
                 continue
-            given = block.bounds(problem, ctx)
-            if given is None:  # this block poses nothing for these numbers (a free terminal acceleration)
-                continue
-            lo, hi = (np.broadcast_to(np.asarray(z, dtype=float), (size,)) for z in given)
-            lbx[ix], ubx[ix] = lo[kx], hi[kx]
-            lbg[ig], ubg[ig] = lo[kg], hi[kg]
+            for z, target in zip(given[j], (lbg, ubg) if into_g else (lbx, ubx)):
+                z = np.asarray(z, dtype=float)
+                target[i] = z if z.ndim == 0 else z[k]  # a scalar holds for every row
         values = {"ds": problem.ds, "w": ctx.weights, "v_ref": ctx.v_ref, "w_smooth": [float(ctx.w_smooth)],
                   "w_slack_v": ctx.w_slack[:1], "w_slack_a": ctx.w_slack[1:2], "w_slack_j": ctx.w_slack[2:]}
         pval = np.concatenate([np.asarray(values[name], dtype=float) for name in self.params])
@@ -565,6 +575,18 @@ class Model:
         at its smallest for the profile (e.g. :math:`\\psi` = the largest pseudo-jerk)."""
         f = -float(np.asarray(ctx.weights, dtype=float) @ profile.b)
         return f + sum(b.profile_cost(problem, profile, ctx) for b in self.blocks if b.profile_cost is not None)
+
+
+def _as_index(t: list) -> slice | np.ndarray:
+    """``t`` as a slice where it is a contiguous run (the common case: numbers() then copies views)."""
+    a = np.asarray(t, dtype=int)
+    if a.size and np.array_equal(a, np.arange(a[0], a[0] + a.size)):
+        return slice(int(a[0]), int(a[0]) + a.size)
+    return a
+
+
+def _empty(index: slice | np.ndarray) -> bool:
+    return (index.stop - index.start == 0) if isinstance(index, slice) else index.size == 0
 
 
 @lru_cache(maxsize=8)
