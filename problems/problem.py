@@ -23,9 +23,10 @@ naming the field.
 
 from __future__ import annotations
 
+import inspect
 import math
 from dataclasses import dataclass, field, fields, replace
-from typing import Any, Iterable, Optional, Sequence
+from typing import Any, Iterable, Mapping, Optional, Sequence
 
 import numpy as np
 
@@ -94,6 +95,61 @@ class Obstacle:
         return hash((self.s_in, self.t_in, self.t_out, self.v))
 
 
+_OBSTACLE_FIELDS = ("s_in", "t_in", "t_out", "v")
+_obstacle_dataclass_init = Obstacle.__init__
+
+
+def _obstacle_init(self, *args: Any, **kwargs: Any) -> None:
+    """:class:`Obstacle`'s constructor: a wrong, missing or repeated keyword is a one-line
+    :class:`~problems.errors.JerkplanError` naming it (not a ``TypeError``)."""
+    if len(args) > len(_OBSTACLE_FIELDS):
+        raise JerkplanError(f"Obstacle takes at most 4 arguments (s_in, t_in, t_out, v), got {len(args)}")
+    given = dict(zip(_OBSTACLE_FIELDS, args))
+    for key, value in kwargs.items():
+        if key not in _OBSTACLE_FIELDS:
+            raise JerkplanError(f"Obstacle has no field {key!r}: valid names are {', '.join(_OBSTACLE_FIELDS)}")
+        if key in given:
+            raise JerkplanError(f"Obstacle: {key!r} given twice")
+        given[key] = value
+    missing = [n for n in _OBSTACLE_FIELDS[:3] if n not in given]
+    if missing:
+        raise JerkplanError(f"Obstacle: missing {', '.join(missing)} (required: s_in, t_in, t_out; v defaults to 0)")
+    _obstacle_dataclass_init(self, **given)
+
+
+_obstacle_init.__signature__ = inspect.signature(_obstacle_dataclass_init)  # type: ignore[attr-defined]
+_obstacle_init.__doc__ = _obstacle_dataclass_init.__doc__
+Obstacle.__init__ = _obstacle_init  # type: ignore[method-assign]
+
+
+def _obstacles(value: Any) -> tuple[Obstacle, ...]:
+    """``Problem.obstacles`` as a tuple of :class:`Obstacle`: each an ``Obstacle`` or a mapping
+    with a scenario file's ``[[obstacles]]`` keys (``s_in, t_in, t_out`` and optionally ``v``)."""
+    if value is None:
+        return ()
+    if isinstance(value, (Obstacle, Mapping, str, bytes)) or not isinstance(value, Iterable):
+        raise ProblemError("obstacles", f"must be a sequence of Obstacle (one obstacle: (Obstacle(...),)), "
+                                        f"got {type(value).__name__}")
+    out = []
+    for k, obs in enumerate(value):
+        if isinstance(obs, Mapping):
+            extra = [str(key) for key in obs if key not in _OBSTACLE_FIELDS]
+            missing = [n for n in _OBSTACLE_FIELDS[:3] if n not in obs]
+            if extra or missing:
+                why = f"unknown key {extra[0]!r}" if extra else f"missing {', '.join(missing)}"
+                raise ProblemError(f"obstacles[{k}]", f"{why} (keys: s_in, t_in, t_out and optionally v)")
+            try:
+                obs = Obstacle(**obs)
+            except ProblemError as exc:  # obstacle.t_out -> obstacles[k].t_out
+                raise ProblemError(f"obstacles[{k}].{exc.field.split('.', 1)[-1]}",
+                                   str(exc).partition(": ")[2]) from None
+        elif not isinstance(obs, Obstacle):
+            raise ProblemError(f"obstacles[{k}]", f"must be an Obstacle or a mapping of its fields, "
+                                                  f"got {type(obs).__name__}")
+        out.append(obs)
+    return tuple(out)
+
+
 def _as_grid_array(name: str, value: Any, n: int) -> np.ndarray:
     """Broadcast a scalar or check a length-``n`` sequence; always finite floats, read-only."""
     try:
@@ -150,6 +206,9 @@ class Problem:
         Lateral-acceleration limit, m/s^2, ``> 0``; required when ``kappa`` is non-zero.
     obstacles : sequence of Obstacle
         Objects moving along the path (turned into a lower limit by the velocity-limit filter).
+        An item may also be a mapping with the file's ``[[obstacles]]`` keys
+        (``{"s_in": 8, "t_in": 2, "t_out": 7, "v": 2}``); ``None`` is no obstacle. Stored as a
+        tuple of :class:`Obstacle`.
     d_alpha, d_beta : float
         Distances of the velocity-limit filter, m, ``d_alpha >= d_beta > 0`` (Section III.A).
     name, description : str
@@ -246,11 +305,7 @@ class Problem:
         if self.d_alpha < self.d_beta:
             raise ProblemError("d_alpha", f"must be >= d_beta = {self.d_beta}, got {self.d_alpha}")
 
-        obstacles = tuple(self.obstacles)
-        for k, obs in enumerate(obstacles):
-            if not isinstance(obs, Obstacle):
-                raise ProblemError(f"obstacles[{k}]", f"must be an Obstacle, got {type(obs).__name__}")
-        set_("obstacles", obstacles)
+        set_("obstacles", _obstacles(self.obstacles))
 
         v_limit = self.v_max.copy()
         if self.kappa is not None and self.a_lat_max is not None:
@@ -295,14 +350,35 @@ class Problem:
 
     # ------------------------------------------------------------------ helpers
     def replace(self, **changes: Any) -> "Problem":
-        """A copy with some fields changed (validated again)."""
-        return replace(self, **changes)
+        """A copy with some fields changed, validated again.
+
+        The keywords are the constructor's (aliases and zone segments included): ``speed_zones``
+        lowers the current ``v_max`` further, ``curvature`` replaces the current ``kappa``. An
+        unknown keyword, or the derived ``v_limit``, is a :class:`~problems.errors.JerkplanError`
+        naming it.
+        """
+        given: dict[str, Any] = {}
+        for key, value in changes.items():
+            name = _keyword(key)
+            if name in given:
+                raise JerkplanError(f"Problem.replace: {name!r} given twice (once as {key!r})")
+            given[name] = value
+        current = {f.name: getattr(self, f.name) for f in fields(self) if f.init}
+        if "curvature" in given and "kappa" not in given:
+            current["kappa"] = None  # the segments are the new curvature, not added to the old
+        return Problem(**{**current, **given})
 
     @classmethod
-    def uniform(cls, ds: float, points: int, **kwargs: Any) -> "Problem":
+    def uniform(cls, ds: float, points: int, *args: Any, **kwargs: Any) -> "Problem":
         """A problem on the uniform grid ``s_i = i * ds``, ``i = 0 .. points-1`` (a scenario
-        file's ``[path] ds, points``). A grid too large for this machine's memory is refused
-        before it is allocated (``points``: :func:`problems.memory.check_points`)."""
+        file's ``[path] ds, points``); every other field by keyword. A grid too large for this
+        machine's memory is refused before it is allocated (``points``:
+        :func:`problems.memory.check_points`)."""
+        if args:
+            raise JerkplanError(f"Problem.uniform takes ds and points, then keywords only (v_max=..., v0=...), "
+                                f"got {len(args)} more positional argument(s)")
+        if "s" in kwargs:
+            raise JerkplanError("Problem.uniform: s is built from ds and points; give s to Problem(s=...) instead")
         ds = _as_scalar("ds", ds)
         if ds <= 0:
             raise ProblemError("ds", f"must be > 0, got {ds}")
@@ -342,11 +418,7 @@ def _problem_init(self, *args: Any, **kwargs: Any) -> None:
                             f"got {len(args)}")
     given: dict[str, Any] = dict(zip(names, args))
     for key, value in kwargs.items():
-        name = ALIASES.get(key, key)
-        if name not in names and name not in _SEGMENT_KEYWORDS:
-            valid = ", ".join([*names, *_SEGMENT_KEYWORDS])
-            raise JerkplanError(f"Problem has no field {key!r}: valid names are {valid} "
-                                f"(aliases: {', '.join(f'{a} = {b}' for a, b in ALIASES.items())})")
+        name = _keyword(key)
         if name in given:
             raise JerkplanError(f"Problem: {name!r} given twice (once as {key!r})")
         given[name] = value
@@ -370,6 +442,21 @@ def _problem_init(self, *args: Any, **kwargs: Any) -> None:
             base = _as_grid_array("v_max", given["v_max"], s.size)
             given["v_max"] = np.minimum(base, piecewise(s, np.inf, _segments("speed_zones", zones, "v_max", s)))
     _dataclass_init(self, **given)
+
+
+def _keyword(key: str) -> str:
+    """The field (or zone keyword) that keyword ``key`` sets: aliases resolved; an unknown name
+    or the derived ``v_limit`` is a one-line error naming it and the valid names."""
+    names = [f.name for f in fields(Problem) if f.init]
+    if key == "v_limit":
+        raise JerkplanError("Problem: v_limit is derived (min of v_max, the curve limit sqrt(a_lat_max / |kappa|) "
+                            "and v_terminal at the last point), not set; change v_max, kappa or v_terminal")
+    name = ALIASES.get(key, key)
+    if name not in names and name not in _SEGMENT_KEYWORDS:
+        valid = ", ".join([*names, *_SEGMENT_KEYWORDS])
+        raise JerkplanError(f"Problem has no field {key!r}: valid names are {valid} "
+                            f"(aliases: {', '.join(f'{a} = {b}' for a, b in ALIASES.items())})")
+    return name
 
 
 def _segments(field: str, segments: Any, key: str, s: np.ndarray) -> list[tuple[float, float, float]]:
@@ -400,8 +487,6 @@ def _segments(field: str, segments: Any, key: str, s: np.ndarray) -> list[tuple[
 
 def _signature():
     """The dataclass's signature plus the zone keywords (what ``help(Problem)`` and IDEs show)."""
-    import inspect
-
     sig = inspect.signature(_dataclass_init)
     extra = [inspect.Parameter(n, inspect.Parameter.KEYWORD_ONLY, default=None) for n in _SEGMENT_KEYWORDS]
     return sig.replace(parameters=[*sig.parameters.values(), *extra])

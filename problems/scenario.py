@@ -240,6 +240,9 @@ def load_scenario(name_or_path: str | Path) -> Problem:
     """
     if not isinstance(name_or_path, (str, Path)):
         raise ScenarioError(f"scenario must be a built-in name or a path, got {type(name_or_path).__name__}")
+    if isinstance(name_or_path, str) and not name_or_path.strip():  # Path("") is ".", the working folder
+        raise ScenarioError(f"scenario: empty name {name_or_path!r}; give a built-in name (`jerkplan scenarios`) "
+                            "or the path of a TOML file")
     text_path = Path(name_or_path)
     builtins = builtin_scenarios()
     if str(name_or_path) in builtins:

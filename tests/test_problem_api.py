@@ -59,3 +59,56 @@ def test_bad_segments_name_the_segment(kw, field):
     with pytest.raises(ProblemError) as e:
         Problem.uniform(0.1, 30, v_max=5.0, v0=0.5, **LIMITS, **kw)
     assert e.value.field == field and "\n" not in str(e.value)
+
+
+def test_replace_takes_the_constructors_keywords():
+    q = Problem.uniform(0.1, 30, v_max=5.0, v0=0.5, **LIMITS)
+    # an alias: dataclasses.replace passed every field, so terminal_v collided with v_terminal
+    assert q.replace(terminal_v=0.0).v_terminal == 0.0 and q.replace(terminal_v=0.0).v_limit[-1] == 0.0
+    with pytest.raises(JerkplanError, match="'vterminal'") as e:
+        q.replace(vterminal=0.0)
+    assert not isinstance(e.value, TypeError)
+    with pytest.raises(JerkplanError, match="v_limit is derived"):
+        q.replace(v_limit=1.0)
+    with pytest.raises(JerkplanError, match="given twice"):
+        q.replace(v0=1.0, initial_v=1.0)
+    # speed zones lower the current v_max; curvature segments replace the current kappa
+    z = q.replace(speed_zones=[(0.0, 1.0, 2.0)]).replace(speed_zones=[(0.5, 2.0, 3.0)])
+    np.testing.assert_array_equal(z.v_max, [2.0] * 10 + [3.0] * 10 + [5.0] * 10)
+    c = q.replace(curvature=[(0.0, 1.0, 0.5)], a_lat_max=0.5).replace(curvature=[(2.0, 3.0, 0.125)])
+    np.testing.assert_array_equal(c.kappa, [0.0] * 20 + [0.125] * 10)
+    assert c.v_limit[-1] == pytest.approx(2.0, abs=1e-15) and c.v_limit[0] == 5.0  # sqrt(0.5 / 0.125)
+
+
+def test_uniform_refuses_positional_fields_and_an_s():
+    with pytest.raises(JerkplanError, match="keywords only") as e:
+        Problem.uniform(0.1, 30, 5.0, v0=0.5, **LIMITS)
+    assert not isinstance(e.value, TypeError)
+    with pytest.raises(JerkplanError, match="s is built from ds and points"):
+        Problem.uniform(0.1, 30, s=[0.0, 1.0, 2.0], v_max=5.0, v0=0.5, **LIMITS)
+
+
+def test_obstacles_as_the_files_tables_and_wrong_obstacle_keywords():
+    toml = load_scenario("normal")  # one obstacle: s_in 8, t_in 2, t_out 7, v 2
+    py = Problem(s=toml.s, v_max=toml.v_max, v0=0.5, v_terminal=0.0, name=toml.name, description=toml.description,
+                 obstacles=[{"s_in": 8.0, "t_in": 2.0, "t_out": 7.0, "v": 2.0}], **LIMITS)
+    assert py == toml and isinstance(py.obstacles, tuple) and isinstance(py.obstacles[0], Obstacle)
+    assert Problem.uniform(0.1, 30, v_max=5.0, v0=0.5, obstacles=None, **LIMITS).obstacles == ()
+    assert Problem.uniform(0.1, 30, v_max=5.0, v0=0.5, obstacles=[{"s_in": 1, "t_in": 0, "t_out": 2}],
+                           **LIMITS).obstacles[0].v == 0.0  # v optional, as in the file
+    for obstacles, field in (([{"s_in": 8.0, "t_in": 2.0, "tout": 7.0}], "obstacles[0]"),
+                             ([{"s_in": 8.0, "t_in": 2.0}], "obstacles[0]"),
+                             ([Obstacle(1.0, 0.0, 2.0), {"s_in": 8.0, "t_in": 2.0, "t_out": 1.0}], "obstacles[1].t_out"),
+                             (Obstacle(1.0, 0.0, 2.0), "obstacles"),  # one obstacle, not in a sequence
+                             ([3.0], "obstacles[0]")):
+        with pytest.raises(ProblemError) as e:
+            Problem.uniform(0.1, 30, v_max=5.0, v0=0.5, obstacles=obstacles, **LIMITS)
+        assert e.value.field == field and "\n" not in str(e.value)
+    for call, needle in ((lambda: Obstacle(s_in=1.0, t_in=0.0, tout=2.0), "'tout'"),
+                         (lambda: Obstacle(1.0, 0.0), "missing t_out"),
+                         (lambda: Obstacle(1.0, 0.0, 2.0, s_in=1.0), "given twice"),
+                         (lambda: Obstacle(1.0, 0.0, 2.0, 1.0, 5.0), "at most 4")):
+        with pytest.raises(JerkplanError, match=needle) as e:
+            call()
+        assert not isinstance(e.value, TypeError)
+    assert Obstacle(1.0, 0.0, 2.0, 3.0) == Obstacle(s_in=1.0, t_in=0.0, t_out=2.0, v=3.0)

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from problems import load_scenario
+from problems.errors import ScenarioError
 from problems.scenario import describe_builtins
 
 from .conftest import BUILTINS, ONROAD
@@ -111,3 +112,19 @@ def test_onroad_scenarios_as_the_paper_describes_them(scenarios):
     # Cut-in: a vehicle enters the ego path ahead of the ego a few seconds in
     c = cutin.obstacles[0]
     assert c.t_in > 0 and c.v > 0 and cutin.v0 < np.max(cutin.v_limit)
+
+
+def test_every_builtin_round_trips_through_problem_to_dict(tmp_path):
+    from problems.scenario import builtin_scenarios, dump_scenario
+
+    for name in builtin_scenarios():
+        p = load_scenario(name)
+        back = load_scenario(dump_scenario(p, tmp_path / f"{name}.toml"))
+        assert back == p and back.obstacles == p.obstacles and len(p.obstacles) >= 1, name
+
+
+@pytest.mark.parametrize("text", ["", "   "])
+def test_an_empty_scenario_name_says_so(text):
+    # Path("") is ".", which said "is a directory": the name is what is wrong
+    with pytest.raises(ScenarioError, match="empty name"):
+        load_scenario(text)
