@@ -9,7 +9,9 @@ recovered, 1 planner failures not recovered, 3 a collision.
 from __future__ import annotations
 
 import argparse
+import math
 import os
+import re
 import sys
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
@@ -31,13 +33,23 @@ def _parse_value(text: str) -> Any:
     return {"true": True, "false": False, "none": None}.get(text.lower(), text)
 
 
-def _options(pairs: Sequence[str]) -> dict[str, Any]:
-    out = {}
+def _options(pairs: Sequence[str] | None) -> dict[str, Any]:
+    """``KEY=VALUE`` strings -> {key: value} (numbers and true/false/none parsed). A pair with no
+    ``=``, no key or no value, a NaN value (no option means anything by it) or a key given twice
+    is a one-line error naming it, before anything is solved."""
+    out: dict[str, Any] = {}
     for pair in pairs or ():
         key, sep, value = pair.partition("=")
         if not sep or not key:
             raise JerkplanError(f"--option {pair!r}: expected KEY=VALUE, e.g. w_smooth=20")
-        out[key] = _parse_value(value)
+        if not value:
+            raise JerkplanError(f"--option {pair!r}: no value after '=' (e.g. {key}=1e-6)")
+        parsed = _parse_value(value)
+        if isinstance(parsed, float) and math.isnan(parsed):
+            raise JerkplanError(f"--option {pair!r}: {key} is not a number (NaN); give a finite value")
+        if key in out:
+            raise JerkplanError(f"--option {key}: given twice ({key}={out[key]!r} and {pair}); give it once")
+        out[key] = parsed
     return out
 
 
@@ -70,21 +82,63 @@ def _split_options(formulation: str, pairs: Mapping[str, Any]) -> tuple[dict[str
 
 
 def _solve_cli(problem, formulation: str, solver: str | None, pairs: Mapping[str, Any], **limits):
-    """:func:`formulations.solve` with ``--option`` pairs routed (:func:`_split_options`); a
-    solver that rejects a passed-through key says so, with the formulation's own options."""
-    from formulations import get_formulation, solve
+    """:func:`formulations.solve` with ``--option`` pairs routed (:func:`_split_options`).
+
+    A passed-through key the solver rejects is a one-line :class:`JerkplanError` naming the keys
+    and the formulation's own options (exit 2), whether the solver refuses it when built (an
+    error), raises on it, or only when called (CasADi's HiGHS, CLP and FATROP read their
+    options in the call: a ``failed`` result whose message is a ``solver error``). Without
+    solver options of the user's a solver's error is not turned into bad input.
+    """
+    from formulations import SOLVERS, get_formulation, solve
     from formulations.base import COMMON_DEFAULTS
+    from formulations.conic import first_line
+    from formulations.solvers import LIMIT_OPTIONS
 
     form, solver_options = _split_options(formulation, pairs)
     limits = {k: v for k, v in limits.items() if v is not None}
-    try:
-        return solve(problem, formulation, solver=solver, solver_options=solver_options or None, **limits, **form)
-    except JerkplanError as exc:
-        if not solver_options:
-            raise
+    raw = {k: v for k, v in solver_options.items() if k not in LIMIT_OPTIONS}  # the user's, not jerkplan's limits
+
+    def rejected(cause: str) -> JerkplanError:
         valid = ", ".join(sorted({**COMMON_DEFAULTS, **get_formulation(formulation).defaults}))
-        raise JerkplanError(f"{exc} (--option keys that are not options of formulation {formulation!r} go to "
-                            f"the solver; its options are {valid})") from None
+        pairs = _flat(raw)
+        passed = ", ".join(f"{k}={v!r}" for k, v in pairs)
+        name = solver or get_formulation(formulation).default_solver
+        spec, flat = SOLVERS.get(name), [k for k, _ in pairs if "." not in k]
+        hint = ""  # CasADi's plugins (but qpOASES) take their own options in a dictionary under their name
+        if spec is not None and spec.interface in ("conic", "nlpsol") and name != "qpoases" and flat:
+            hint = f"; {name}'s own options are nested: e.g. {spec.plugin}.{flat[0]}=..."
+        return JerkplanError(f"{cause} (--option {passed}: not options of formulation {formulation!r}, so passed "
+                             f"to the solver{hint}; the formulation's own are {valid})")
+
+    try:
+        result = solve(problem, formulation, solver=solver, solver_options=solver_options or None, **limits, **form)
+    except JerkplanError as exc:
+        if raw and "option" in str(exc).lower():
+            raise rejected(str(exc)) from None
+        raise
+    except Exception as exc:  # noqa: BLE001 - a plugin that raises on an option it does not know (HPIPM, ProxQP)
+        if not raw:
+            raise
+        name = solver or get_formulation(formulation).default_solver
+        raise rejected(f"solver {name!r} raised on its options: {_cause(first_line(exc))}") from None
+    if raw and result.status == "failed" and "solver error:" in result.message:
+        cause = _cause(result.message.split("solver error:", 1)[1])
+        raise rejected(f"solver {result.solver!r} failed on its options: {cause}")
+    return result
+
+
+def _cause(text: str) -> str:
+    """A solver's error without CasADi's source location (``.../clp_interface.cpp:333: ``)."""
+    return re.sub(r"^\S*\.(?:cpp|hpp|cc|c|h):\d+:\s*", "", text.strip())
+
+
+def _flat(options: Mapping[str, Any], prefix: str = "") -> list[tuple[str, Any]]:
+    """Nested solver options as dotted ``(key, value)`` pairs, as they were given."""
+    out: list[tuple[str, Any]] = []
+    for k, v in options.items():
+        out += _flat(v, f"{prefix}{k}.") if isinstance(v, Mapping) else [(f"{prefix}{k}", v)]
+    return out
 
 
 def _scoped(pairs: Sequence[str] | None, flag: str, names: Sequence[str]) -> dict[str, list[str]]:
@@ -101,6 +155,8 @@ def _scoped(pairs: Sequence[str] | None, flag: str, names: Sequence[str]) -> dic
             if head not in out:
                 raise JerkplanError(f"{flag} {pair!r}: {head!r} is not one of the compared formulations "
                                     f"({', '.join(names)})")
+            if not rest.partition("=")[0] or "=" not in rest:
+                raise JerkplanError(f"{flag} {pair!r}: expected F:KEY=VALUE after {head}:, e.g. qp:w_smooth=20")
             out[head].append(rest)
             continue
         key = pair.partition("=")[0]
@@ -111,17 +167,24 @@ def _scoped(pairs: Sequence[str] | None, flag: str, names: Sequence[str]) -> dic
 
 
 def _solver_map(values: Sequence[str] | None, names: Sequence[str]) -> dict[str, str]:
-    """``--solver F=S`` (or one ``S`` for every formulation) -> {formulation: solver}."""
+    """``--solver F=S`` (or one ``S`` for every formulation) -> {formulation: solver}; an empty
+    name, a formulation not compared, or one given two solvers is a one-line error."""
     out: dict[str, str] = {}
     for value in values or ():
         f, sep, s = value.partition("=")
         if not sep:
-            out.update({n: value for n in names})
-        elif f not in names or not s:
+            if not value.strip():
+                raise JerkplanError(f"--solver {value!r}: empty; give SOLVER or FORMULATION=SOLVER, e.g. lp=highspy")
+            pairs = {n: value for n in names}
+        elif f not in names or not s.strip():
             raise JerkplanError(f"--solver {value!r}: expected FORMULATION=SOLVER with FORMULATION one of "
                                 f"{', '.join(names)}, e.g. lp=highspy")
         else:
-            out[f] = s
+            pairs = {f: s}
+        for n, s in pairs.items():
+            if n in out and out[n] != s:
+                raise JerkplanError(f"--solver: formulation {n!r} given two solvers ({out[n]} and {s}); give one")
+            out[n] = s
     return out
 
 
@@ -165,6 +228,13 @@ def _scenario_file(name: str) -> list[Path]:
     return [builtins[name]] if name in builtins else [Path(name)]
 
 
+def _path(text: str) -> Path:
+    """An argparse type: a path, never the empty string (``Path("")`` is the working folder)."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("empty path; give a file or folder name")
+    return Path(text)
+
+
 def _add_limits(p: argparse.ArgumentParser) -> None:
     """``--time-limit`` and ``--max-iter``: jerkplan's limits on each solver call."""
     p.add_argument("--time-limit", type=float, default=None, metavar="SECONDS",
@@ -175,7 +245,8 @@ def _add_limits(p: argparse.ArgumentParser) -> None:
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="jerkplan", description="Jerk-constrained velocity planning: exact NLP, pseudo-jerk QP, "
                                               "filtered LP.")
-    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser, metavar="COMMAND",
+                           help="what to do (jerkplan COMMAND --help for its arguments)")
 
     s = sub.add_parser("solve", help="solve one scenario with one formulation")
     s.add_argument("scenario", help="built-in scenario name (`jerkplan scenarios`) or path to a TOML file")
@@ -186,13 +257,13 @@ def build_parser() -> argparse.ArgumentParser:
                    help="formulation option, e.g. w_smooth=20, objective=normalized, init=paper; any other key goes "
                         "to the solver, e.g. tol=1e-6, ipopt.tol=1e-8 (dotted: nested)")
     _add_limits(s)
-    s.add_argument("--out", type=Path, help="write the profile CSV (s,v,a,jerk,t)")
-    s.add_argument("--metrics", type=Path, help="write the metrics JSON")
-    s.add_argument("--plot", type=Path, help="write a velocity/acceleration/jerk figure (PNG)")
+    s.add_argument("--out", type=_path, help="write the profile CSV (s,v,a,jerk,t)")
+    s.add_argument("--metrics", type=_path, help="write the metrics JSON")
+    s.add_argument("--plot", type=_path, help="write a velocity/acceleration/jerk figure (PNG)")
 
     c = sub.add_parser("compare", help="solve one scenario with nlp, qp and lp; write compare.png and metrics.csv")
     c.add_argument("scenario", help="built-in scenario name (`jerkplan scenarios`) or path to a TOML file")
-    c.add_argument("--out", type=Path, required=True, help="output folder")
+    c.add_argument("--out", type=_path, required=True, help="output folder")
     c.add_argument("--formulations", default="nlp,qp,lp", help="comma-separated (default: nlp,qp,lp)")
     c.add_argument("--solver", "-s", action="append", metavar="F=SOLVER",
                    help="solver of one formulation, e.g. lp=highspy (repeatable; a bare SOLVER: every formulation)")
@@ -216,7 +287,7 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--seed", type=int, default=0, help="seed of that noise (default 0)")
     m.add_argument("--horizon", type=float, default=None, help="planning horizon, m (default: the scenario's length)")
     m.add_argument("--duration", type=float, default=120.0, help="longest simulated time, s (default 120)")
-    m.add_argument("--out", type=Path, default=None, help="output folder for trace.csv and summary.json")
+    m.add_argument("--out", type=_path, default=None, help="output folder for trace.csv and summary.json")
     m.add_argument("--no-progress", action="store_true", help="no progress bar (off anyway when stderr is not a terminal)")
 
     w = sub.add_parser("sweep", help="generated scenarios x formulations x solvers, locally or on Dask; write "
@@ -231,13 +302,13 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--workers", type=int, default=None, help="local processes (default: the cores; 0: in process)")
     w.add_argument("--scheduler", default=None, help="Dask scheduler address, e.g. tcp://host:8786 (needs .[sweep])")
     w.add_argument("--write-scenarios", action="store_true", help="also write every scenario as DIR/scenarios/*.toml")
-    w.add_argument("--out", type=Path, required=True, help="output folder (a rerun into it resumes)")
+    w.add_argument("--out", type=_path, required=True, help="output folder (a rerun into it resumes)")
     w.add_argument("--no-progress", action="store_true", help="no progress bar (off anyway when stderr is not a terminal)")
 
     sc = sub.add_parser("scenarios", help="list the built-in scenarios, or write one as TOML to start from")
     sc.add_argument("--dump", metavar="NAME", default=None,
                     help="write built-in NAME as a scenario file (to stdout, or to --out)")
-    sc.add_argument("--out", type=Path, default=None, help="with --dump: the file to write (not an existing one)")
+    sc.add_argument("--out", type=_path, default=None, help="with --dump: the file to write (not an existing one)")
     sub.add_parser("solvers", help="list formulations and the solvers each accepts, with availability")
     from . import bench
     bench.add_parser(sub)
@@ -317,6 +388,9 @@ def _cmd_compare(args) -> int:
     names = [f.strip() for f in args.formulations.split(",") if f.strip()]
     if not names:
         raise JerkplanError("--formulations: give at least one, e.g. nlp,qp,lp")
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        raise JerkplanError(f"--formulations: {', '.join(twice)} given twice (one row each in metrics.csv)")
     from formulations import get_formulation
 
     for n in names:
@@ -353,12 +427,16 @@ def _cmd_simulate(args) -> int:
                    duration=args.duration, options=_options(args.option), progress=False if args.no_progress else None)
     s = sim.summary
     gap = "no obstacle ahead" if s["min_gap_m"] is None else f"min gap {s['min_gap_m']:.3f} m"
-    arrival = "did not arrive" if s["arrival_time_s"] is None else f"arrived at {s['arrival_time_s']:.2f} s"
+    # where the run ended, in words and metres (never an infinite arrival time)
+    end = f"arrived at {s['arrival_time_s']:.2f} s" if s["arrival_time_s"] is not None else (
+        f"stops at s = {s['final_s_m']:.3g} m, before the end of the path ({problem.s[-1]:g} m)"
+        if s["end"] == "stopped" else
+        f"did not arrive within {s['duration_s']:g} s (at s = {s['final_s_m']:.3g} m of {problem.s[-1]:g} m)")
     statuses = ", ".join(f"{n} {k}" for k, n in s["statuses"].items())
     solve_ms = "" if s["median_solve_ms"] is None else \
         f", solve median {s['median_solve_ms']:.2f} ms, max {s['max_solve_ms']:.2f} ms"
     print(f"{problem.name}: {sim.formulation} [{sim.solver}] closed loop, {s['cycles']} cycles at {s['rate_hz']:g} Hz "
-          f"({statuses}); end: {s['end']}, {arrival}")
+          f"({statuses}); {end}")
     print(f"  collisions {s['collisions']}, {gap}; experienced jerk in [{s['min_jerk']:.3f}, {s['max_jerk']:.3f}] "
           f"m/s^3 (limits [{s['j_min']:g}, {s['j_max']:g}]), max |a| {s['max_abs_a']:.3f} m/s^2, "
           f"v over limit by {s['max_v_violation']:.3g} m/s{solve_ms}")
@@ -376,6 +454,8 @@ def _cmd_sweep(args) -> int:
     from .sweep import sweep
 
     names = lambda text: [x.strip() for x in text.split(",") if x.strip()]  # noqa: E731
+    if args.solvers is not None and not names(args.solvers):
+        raise JerkplanError(f"--solvers {args.solvers!r}: give at least one solver, e.g. highs,piqp (or leave it out)")
     try:
         res = sweep(args.out, scenarios=args.scenarios, seed=args.seed, formulations=names(args.formulations),
                     solvers=None if args.solvers is None else names(args.solvers), options=_options(args.option),
@@ -420,23 +500,59 @@ def _cmd_scenarios(args) -> int:
     return 0
 
 
+def _extras() -> dict[str, str]:
+    """Python package -> the jerkplan extra that installs it (``pyproject.toml``'s optional
+    dependencies, read from the installed metadata); empty where it cannot be read."""
+    import importlib.metadata
+
+    try:
+        requires = importlib.metadata.requires("jerkplan") or []
+    except importlib.metadata.PackageNotFoundError:
+        return {}
+    out: dict[str, str] = {}
+    for req in requires:
+        m = re.match(r"\s*([A-Za-z0-9_.-]+).*;\s*extra\s*==\s*[\"']([^\"']+)[\"']", req)
+        if m and m.group(2) != "test":  # the test extra pulls in everything the tests need; name the real one
+            out.setdefault(m.group(1).lower(), m.group(2))
+    return out
+
+
+def _install_hint(package: str, extras: Mapping[str, str], fallback: str) -> str:
+    """How to get Python package ``package``: its jerkplan extra where it has one."""
+    extra = extras.get(package.lower())
+    return f"pip install -e '.[{extra}]' (or pip install {package})" if extra else fallback
+
+
 def _cmd_solvers(args) -> int:
+    import importlib.util
+
     from formulations import FORMULATIONS, SOLVERS
 
+    from .oracles import ORACLES
+
+    extras = _extras()
     print("formulations (the default solver is the first installed one of its list):")
     for name, f in FORMULATIONS.items():
         marks = [f"{s}{'' if SOLVERS[s].available() else ' (missing)'}" for s in f.solvers]
         print(f"  {name:11s} {f.description}\n              solvers: {', '.join(marks)} (default {f.default_solver})")
     print("solvers:")
     for name, spec in SOLVERS.items():
-        state = "installed" if spec.available() else f"MISSING: {spec.install}"
+        how = _install_hint(spec.plugin, extras, spec.install) if spec.interface == "python" else spec.install
+        state = "installed" if spec.available() else f"MISSING: {how}"
         print(f"  {name:14s} {'/'.join(sorted(spec.classes)):10s} {state}; {spec.note}")
     print("baselines (jerkplan bench only):")
-    for module, what in (("gurobipy", "Gurobi, LP and QP"), ("nlopt", "NLOPT SLSQP, NLP")):
-        import importlib.util
-
-        state = "installed" if importlib.util.find_spec(module) else "MISSING: pip install -e '.[baselines]'"
+    for module, package, what in (("gurobipy", "gurobipy", "Gurobi, LP and QP"), ("nlopt", "nlopt", "NLOPT SLSQP, NLP")):
+        state = "installed" if importlib.util.find_spec(module) else \
+            f"MISSING: {_install_hint(package, extras, f'pip install {package}')}"
         print(f"  {module:14s} {what}: {state}")
+    print("oracles (jerkplan bench: travel-time bounds and a peer):")
+    for name, (package, module, what) in ORACLES.items():
+        state = "installed" if importlib.util.find_spec(module) else \
+            f"MISSING: {_install_hint(package, extras, f'pip install {package}')}"
+        print(f"  {name:14s} {what}: {state}")
+    dask = "installed" if importlib.util.find_spec("distributed") else \
+        f"MISSING: {_install_hint('dask', extras, 'pip install dask[distributed]')}"
+    print(f"sweep on a Dask cluster (jerkplan sweep --scheduler): {dask}")
     return 0
 
 

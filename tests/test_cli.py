@@ -190,6 +190,7 @@ def test_every_positional_argument_has_help():
 
     parser = build_parser()
     sub = next(a for a in parser._actions if a.dest == "command")
+    assert sub.help and sub.metavar == "COMMAND"  # `jerkplan --help` said only {solve,compare,...}
     for name, p in sub.choices.items():
         for action in p._actions:
             if not action.option_strings:
@@ -205,3 +206,114 @@ def test_simulate_takes_a_time_limit_per_cycle(tmp_path, capsys):
     assert "time limit 1e-06 s reached" in summary["failures"][0]["message"]
     assert _rc(["simulate", "onroad_stop", "-o", "max_iter=0"]) == 2
     assert "max_iter must be a positive integer" in capsys.readouterr().err
+
+
+def _one_line_exit_2(argv, capsys, *needles):
+    rc = _rc(argv)
+    err = capsys.readouterr().err
+    assert rc == 2, (argv, err)
+    assert err.count("\n") == 1 and "Traceback" not in err, err
+    for needle in needles:
+        assert needle in err, (needle, err)
+    return err
+
+
+def _installed(*names):
+    from formulations import SOLVERS
+
+    missing = [n for n in names if not SOLVERS[n].available()]
+    if missing:
+        pytest.skip(f"{', '.join(missing)} not installed")
+
+
+@pytest.mark.parametrize("argv, needles", [
+    (["-o", "="], ["KEY=VALUE"]),
+    (["-o", "tol="], ["'tol='", "no value"]),
+    (["-o", "tol=nan"], ["NaN"]),
+    (["-f", "nlp", "-o", "ipopt.tol=nan"], ["ipopt.tol", "NaN"]),  # Ipopt took it and 'failed' (exit 1)
+    (["-o", "tol=1e-6", "-o", "tol=1e-7"], ["tol", "given twice"]),
+    (["-o", "foo=1"], ["'foo'", "warm_start"]),
+    (["-f", "nlp", "-o", "tol=1e-6"], ["Unknown option: tol", "ipopt.tol="]),  # the nested spelling named
+])
+def test_solver_options_are_validated_with_one_line(argv, needles, capsys):
+    _one_line_exit_2(["solve", "normal", *argv], capsys, *needles)
+
+
+@pytest.mark.parametrize("solver, formulation, option, was", [
+    ("highs", "lp", "highs.foo=1", "a failed solve, exit 1: CasADi's HiGHS reads its options in the call"),
+    ("clp", "lp", "clp.foo=1", "a failed solve, exit 1"),
+    ("fatrop", "qp", "fatrop.foo=1", "a failed solve, exit 1"),
+    ("hpipm", "qp", "hpipm.foo=1", "a RuntimeError traceback"),
+    ("proxqp", "qp", "foo=1", "an AttributeError traceback"),
+])
+def test_an_option_the_solver_rejects_only_when_called_is_bad_input(solver, formulation, option, was, capsys):
+    _installed(solver)
+    # named twice where the solver's words do (HPIPM's "Unknown option." does not): as given, and its cause
+    _one_line_exit_2(["solve", "normal", "-f", formulation, "-s", solver, "-o", option], capsys,
+                     f"solver {solver!r}", f"(--option {option}:", "option")
+
+
+def test_valid_solver_options_and_jerkplans_limits_still_solve_or_fail(capsys):
+    _installed("highs")
+    assert _rc(["solve", "normal", "-s", "highs", "-o", "highs.primal_feasibility_tolerance=1e-8"]) == 0
+    # a limit hit is a failed solve (exit 1), not an option the solver rejects
+    assert _rc(["solve", "normal", "-o", "time_limit=1e-9"]) == 1
+    assert "time limit 1e-09 s reached" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("argv, needles", [
+    (["--solver", "lp="], ["'lp='", "FORMULATION=SOLVER"]),
+    (["--solver", "x=highs"], ["'x=highs'"]),
+    (["--solver", ""], ["--solver ''", "empty"]),
+    (["--solver", "lp=highs", "--solver", "lp=clp"], ["'lp' given two solvers"]),
+    (["-o", "lp:"], ["'lp:'", "F:KEY=VALUE"]),
+    (["-o", "lp:=3"], ["'lp:=3'"]),
+    (["-o", "lp:tol=nan"], ["NaN"]),
+    (["--formulations", "lp,lp"], ["lp given twice"]),
+    (["--formulations", " , "], ["at least one"]),
+])
+def test_compare_refuses_hostile_solvers_and_options(argv, needles, tmp_path, capsys):
+    _one_line_exit_2(["compare", "normal", "--out", str(tmp_path), "--formulations", "qp,lp", *argv], capsys,
+                     *needles)
+    assert not (tmp_path / "metrics.csv").exists()  # refused before anything was solved or written
+
+
+@pytest.mark.parametrize("argv", [
+    ["compare", "normal", "--out", ""],
+    ["solve", "normal", "--metrics", " "],
+    ["simulate", "normal", "--out", ""],
+    ["sweep", "--out", "", "--scenarios", "1"],
+    ["scenarios", "--dump", "normal", "--out", ""],
+])
+def test_an_empty_output_path_is_refused(argv, tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # Path("") is the working folder: compare wrote compare.png there
+    _one_line_exit_2(argv, capsys, "empty path")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_sweep_refuses_an_empty_solver_list(tmp_path, capsys):
+    _one_line_exit_2(["sweep", "--out", str(tmp_path / "w"), "--scenarios", "1", "--solvers", ","], capsys,
+                     "--solvers", "at least one")
+
+
+def test_solvers_names_the_extra_that_installs_a_missing_package(capsys, monkeypatch):
+    from evaluation.oracles import ORACLES
+    from formulations import solvers as solvers_module
+
+    monkeypatch.setitem(solvers_module._AVAILABLE, ("python", "proxsuite"), False)  # as if it were missing
+    assert _rc(["solvers"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    line = next(ln for ln in lines if ln.split()[:1] == ["proxqp"])
+    assert "MISSING: pip install -e '.[peers]'" in line  # it said "a dependency of jerkplan", which it is not
+    for name in ORACLES:  # the oracles are listed with their state
+        assert any(ln.split()[:1] == [name] and ("installed" in ln or "[oracles]" in ln) for ln in lines), name
+    assert any(ln.startswith("sweep on a Dask cluster") for ln in lines)
+
+
+def test_simulate_says_where_the_vehicle_stops(capsys):
+    # the stop scenario: the vehicle comes to rest behind the static obstacle, short of the end
+    assert _rc(["simulate", "stop", "--duration", "30", "--no-progress"]) == 0
+    first = capsys.readouterr().out.splitlines()[0]
+    assert "stops at s = 12.5 m, before the end of the path (29.9 m)" in first and "inf s" not in first
+    assert _rc(["simulate", "normal", "--duration", "2", "--no-progress"]) == 0
+    assert "did not arrive within 2 s" in capsys.readouterr().out
