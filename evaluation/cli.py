@@ -43,7 +43,7 @@ def _options(pairs: Sequence[str] | None) -> dict[str, Any]:
         if not sep or not key:
             raise JerkplanError(f"--option {pair!r}: expected KEY=VALUE, e.g. w_smooth=20")
         if not value:
-            raise JerkplanError(f"--option {pair!r}: no value after '=' (e.g. {key}=1e-6)")
+            raise JerkplanError(f"--option {pair!r}: no value after '=' (give {key}=VALUE)")
         parsed = _parse_value(value)
         if isinstance(parsed, float) and math.isnan(parsed):
             raise JerkplanError(f"--option {pair!r}: {key} is not a number (NaN); give a finite value")
@@ -72,11 +72,16 @@ def _split_options(formulation: str, pairs: Mapping[str, Any]) -> tuple[dict[str
             form[key] = value
             continue
         *heads, last = key.split(".")
+        if not all(heads) or not last:
+            raise JerkplanError(f"--option {key}: a dotted key needs a name on both sides of every dot, e.g. ipopt.tol")
         node = solver
-        for h in heads:
-            if not h or not isinstance(node.setdefault(h, {}), dict):
-                raise JerkplanError(f"--option {key}: a dotted key needs a name before every dot, e.g. ipopt.tol")
+        for depth, h in enumerate(heads):
+            if not isinstance(node.setdefault(h, {}), dict):  # ipopt=1 given, then ipopt.tol
+                raise JerkplanError(f"--option {key}: {'.'.join(heads[:depth + 1])} is also given a value; "
+                                    "give the nested options or the value, not both")
             node = node[h]
+        if isinstance(node.get(last), dict):  # ipopt.tol given, then ipopt=1
+            raise JerkplanError(f"--option {key}: also given nested options ({key}.KEY); give one or the other")
         node[last] = value
     return form, solver
 
@@ -104,7 +109,8 @@ def _solve_cli(problem, formulation: str, solver: str | None, pairs: Mapping[str
         pairs = _flat(raw)
         passed = ", ".join(f"{k}={v!r}" for k, v in pairs)
         name = solver or get_formulation(formulation).default_solver
-        spec, flat = SOLVERS.get(name), [k for k, _ in pairs if "." not in k]
+        spec = SOLVERS.get(name)
+        flat = [k for k, _ in pairs if "." not in k and spec is not None and k != spec.plugin]
         hint = ""  # CasADi's plugins (but qpOASES) take their own options in a dictionary under their name
         if spec is not None and spec.interface in ("conic", "nlpsol") and name != "qpoases" and flat:
             hint = f"; {name}'s own options are nested: e.g. {spec.plugin}.{flat[0]}=..."

@@ -234,6 +234,9 @@ def _installed(*names):
     (["-o", "tol=1e-6", "-o", "tol=1e-7"], ["tol", "given twice"]),
     (["-o", "foo=1"], ["'foo'", "warm_start"]),
     (["-f", "nlp", "-o", "tol=1e-6"], ["Unknown option: tol", "ipopt.tol="]),  # the nested spelling named
+    (["-f", "nlp", "-o", "ipopt.=1"], ["ipopt.", "both sides of every dot"]),
+    (["-f", "nlp", "-o", "ipopt.tol=1e-8", "-o", "ipopt=1"], ["ipopt", "nested options"]),  # was: ipopt=1 won
+    (["-f", "nlp", "-o", "ipopt=1", "-o", "ipopt.tol=1e-8"], ["ipopt.tol", "also given a value"]),
 ])
 def test_solver_options_are_validated_with_one_line(argv, needles, capsys):
     _one_line_exit_2(["solve", "normal", *argv], capsys, *needles)
