@@ -102,6 +102,10 @@ def _solve_cli(problem, formulation: str, solver: str | None, pairs: Mapping[str
 
     form, solver_options = _split_options(formulation, pairs)
     limits = {k: v for k, v in limits.items() if v is not None}
+    both = [k for k in limits if k in solver_options]
+    if both:  # which would win is not obvious: refuse, as a key given twice
+        raise JerkplanError(f"--{both[0].replace('_', '-')} and --option {both[0]}: the same limit given twice; "
+                            "give one")
     raw = {k: v for k, v in solver_options.items() if k not in LIMIT_OPTIONS}  # the user's, not jerkplan's limits
 
     def rejected(cause: str) -> JerkplanError:
@@ -150,26 +154,30 @@ def _flat(options: Mapping[str, Any], prefix: str = "") -> list[tuple[str, Any]]
 def _scoped(pairs: Sequence[str] | None, flag: str, names: Sequence[str]) -> dict[str, list[str]]:
     """``[F:]KEY=VALUE`` (compare): per formulation, the pairs for it. An unscoped key that is an
     option of some of the formulations goes to those (``w_smooth``: the QP); any other unscoped
-    key to every formulation's solver (``time_limit=2``)."""
+    key to every formulation's solver (``time_limit=2``). A scoped pair overrides an unscoped
+    one of the same key, whatever their order (``-o obstacle_model=paper -o lp:obstacle_model=safe``);
+    a key given twice at one level is refused later, by :func:`_options`."""
     from formulations import get_formulation
     from formulations.base import COMMON_DEFAULTS
 
-    out: dict[str, list[str]] = {n: [] for n in names}
+    unscoped: dict[str, list[str]] = {n: [] for n in names}
+    scoped: dict[str, list[str]] = {n: [] for n in names}
     for pair in pairs or ():
         head, sep, rest = pair.partition(":")
         if sep and "=" not in head:
-            if head not in out:
+            if head not in scoped:
                 raise JerkplanError(f"{flag} {pair!r}: {head!r} is not one of the compared formulations "
                                     f"({', '.join(names)})")
             if not rest.partition("=")[0] or "=" not in rest:
                 raise JerkplanError(f"{flag} {pair!r}: expected F:KEY=VALUE after {head}:, e.g. qp:w_smooth=20")
-            out[head].append(rest)
+            scoped[head].append(rest)
             continue
         key = pair.partition("=")[0]
         having = [n for n in names if key in {**COMMON_DEFAULTS, **get_formulation(n).defaults}]
         for n in having or names:
-            out[n].append(pair)
-    return out
+            unscoped[n].append(pair)
+    key = lambda pair: pair.partition("=")[0]  # noqa: E731
+    return {n: [p for p in unscoped[n] if key(p) not in {key(q) for q in scoped[n]}] + scoped[n] for n in names}
 
 
 def _solver_map(values: Sequence[str] | None, names: Sequence[str]) -> dict[str, str]:

@@ -320,3 +320,25 @@ def test_simulate_says_where_the_vehicle_stops(capsys):
     assert "stops at s = 12.5 m, before the end of the path (29.9 m)" in first and "inf s" not in first
     assert _rc(["simulate", "normal", "--duration", "2", "--no-progress"]) == 0
     assert "did not arrive within 2 s" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("order", [("lp:obstacle_model=authors", "obstacle_model=safe"),
+                                   ("obstacle_model=safe", "lp:obstacle_model=authors")])
+def test_a_scoped_option_overrides_an_unscoped_one_in_any_order(order, tmp_path):
+    from formulations import solve
+    from problems.scenario import load_scenario
+
+    # the later pair won before: -o lp:X -o X ran the LP with the unscoped value
+    assert _rc(["compare", "stop", "--out", str(tmp_path), "--formulations", "qp,lp",
+                "-o", order[0], "-o", order[1]]) == 0
+    rows = {r["formulation"]: float(r["objective"]) for r in csv.DictReader((tmp_path / "metrics.csv").open())}
+    p = load_scenario("stop")
+    authors, safe = solve(p, "lp", obstacle_model="authors").objective, solve(p, "lp").objective
+    assert abs(authors - safe) > 0.5  # -584.3 vs -583.1: the two models differ here, so the test can tell
+    assert rows["lp"] == pytest.approx(authors, rel=1e-9)
+    assert rows["qp"] == pytest.approx(solve(p, "qp").objective, rel=1e-9)
+
+
+def test_a_limit_given_as_flag_and_option_is_refused(capsys):
+    _one_line_exit_2(["solve", "normal", "--time-limit", "3", "-o", "time_limit=2"], capsys,
+                     "--time-limit and --option time_limit")
