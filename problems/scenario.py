@@ -98,11 +98,26 @@ def _check_type(where: str, value: Any, expected: Any) -> None:
     raise ScenarioError(f"{where}: must be {want}, got {type(value).__name__} {value!r}")
 
 
+#: Where a :class:`Problem` keyword (or alias) goes in a file: the hint when one is written as a key.
+_FILE_PLACE = {
+    "v0": "[initial] v", "initial_v": "[initial] v", "a0": "[initial] a", "initial_a": "[initial] a",
+    "v_terminal": "[terminal] v", "terminal_v": "[terminal] v", "s": "[path] s", "ds": "[path] ds",
+    "points": "[path] points", "kappa": "[path] kappa_profile (or [[path.curvature]] zones)",
+    "kappa_profile": "[path] kappa_profile", "curvature": "[[path.curvature]]",
+    "speed_zones": "[[limits.speed_zone]]", "speed_zone": "[[limits.speed_zone]]",
+    "v_max": "[limits] v_max", "a_max": "[limits] a_max", "a_min": "[limits] a_min", "j_max": "[limits] j_max",
+    "j_min": "[limits] j_min", "a_lat_max": "[limits] a_lat_max", "d_alpha": "[obstacle_filter] d_alpha",
+    "d_beta": "[obstacle_filter] d_beta", "obstacle": "[[obstacles]]",
+}
+
+
 def _check_table(where: str, data: Mapping[str, Any], schema: Mapping[str, Any], required_key: str) -> None:
     for key in data:
         if key not in schema:
             known = ", ".join(sorted(schema))
-            raise ScenarioError(f"{where + '.' if where else ''}{key}: unknown key (known here: {known})")
+            place = _FILE_PLACE.get(key)
+            hint = f"; in a scenario file {key} is {place}" if place and not where.startswith("obstacles") else ""
+            raise ScenarioError(f"{where + '.' if where else ''}{key}: unknown key (known here: {known}{hint})")
     for key in _REQUIRED.get(required_key, ()):
         if key not in data:
             raise ScenarioError(f"{where + '.' if where else ''}{key}: required key is missing")

@@ -128,3 +128,25 @@ def test_an_empty_scenario_name_says_so(text):
     # Path("") is ".", which said "is a directory": the name is what is wrong
     with pytest.raises(ScenarioError, match="empty name"):
         load_scenario(text)
+
+
+_BASE = ('name = "x"\n[path]\nds = 0.1\npoints = 30\n[limits]\nv_max = 5.0\na_max = 1.0\na_min = -1.0\n'
+         'j_max = 0.8\nj_min = -0.8\n[initial]\nv = 0.5\n')
+
+
+@pytest.mark.parametrize("text, needles", [
+    ('v0 = 0.5\n' + _BASE, ["v0: unknown key (known here: description, initial, limits, name, obstacle_filter, "
+                            "obstacles, path, terminal; in a scenario file v0 is [initial] v)"]),
+    (_BASE.replace("[initial]", "v_terminal = 0.0\n[initial]"),
+     ["limits.v_terminal: unknown key", "in a scenario file v_terminal is [terminal] v"]),
+    (_BASE.replace("[initial]", "[[limits.speed_zones]]\ns_from = 0.0\ns_to = 1.0\nv_max = 1.0\n[initial]"),
+     ["limits.speed_zones: unknown key", "in a scenario file speed_zones is [[limits.speed_zone]]"]),
+])
+def test_a_python_name_in_a_file_says_where_it_goes(text, needles, tmp_path):
+    f = tmp_path / "x.toml"
+    f.write_text(text)
+    with pytest.raises(ScenarioError) as e:
+        load_scenario(f)
+    assert "\n" not in str(e.value)
+    for needle in needles:
+        assert needle in str(e.value)
