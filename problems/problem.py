@@ -461,7 +461,8 @@ def _keyword(key: str) -> str:
 
 def _segments(field: str, segments: Any, key: str, s: np.ndarray) -> list[tuple[float, float, float]]:
     """``(s_from, s_to, value)`` triples from tuples or mappings (a scenario file's tables),
-    each checked as the file's zones are: finite, ``s_to > s_from``, covering a grid point."""
+    each checked as the file's zones are: finite, ``s_to > s_from``, on the road
+    ``[s_0, s_{N-1} + (s_{N-1} - s_{N-2})]``, covering a grid point."""
     if isinstance(segments, (str, bytes, dict)) or not isinstance(segments, Iterable):
         raise ProblemError(field, f"must be a list of (s_from, s_to, {key}) segments, got {type(segments).__name__}")
     out = []
@@ -477,6 +478,9 @@ def _segments(field: str, segments: Any, key: str, s: np.ndarray) -> list[tuple[
         s_from, s_to, value = (_as_scalar(f"{where}.{n}", v) for n, v in zip(("s_from", "s_to", key), seg))
         if s_to <= s_from:
             raise ProblemError(where, f"s_to = {s_to:g} must be > s_from = {s_from:g}")
+        end = s[-1] + (s[-1] - s[-2])  # the last segment's end, as the file's zones are checked
+        if s_from < s[0] - 1e-9 or s_to > end + 1e-9:
+            raise ProblemError(where, f"[{s_from:g}, {s_to:g}) lies outside the road [{s[0]:g}, {end:g}]")
         if not ((s >= s_from - 1e-9) & (s < s_to - 1e-9)).any():
             raise ProblemError(where, f"[{s_from:g}, {s_to:g}) covers no grid point")
         if key == "v_max" and value < 0:

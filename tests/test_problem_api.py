@@ -50,6 +50,8 @@ def test_curvature_segments_match_the_file_form():
     ({"speed_zones": [(0.0, 1.0)]}, "speed_zones[0]"),
     ({"speed_zones": [(0.0, 1.0, -1.0)]}, "speed_zones[0].v_max"),
     ({"speed_zones": [(100.0, 200.0, 1.0)]}, "speed_zones[0]"),
+    ({"speed_zones": [(0.0, 100.0, 1.0)]}, "speed_zones[0]"),  # past the road's 3 m, as the file refuses
+    ({"curvature": [(-1.0, 1.0, 0.1)], "a_lat_max": 1.0}, "curvature[0]"),
     ({"speed_zones": "fast"}, "speed_zones"),
     ({"curvature": [{"s_from": 0.0, "s_to": 1.0, "k": 0.1}]}, "curvature[0]"),
     ({"curvature": [(0.0, 1.0, 0.1)], "kappa": 0.0, "a_lat_max": 1.0}, "curvature"),
@@ -112,3 +114,26 @@ def test_obstacles_as_the_files_tables_and_wrong_obstacle_keywords():
             call()
         assert not isinstance(e.value, TypeError)
     assert Obstacle(1.0, 0.0, 2.0, 3.0) == Obstacle(s_in=1.0, t_in=0.0, t_out=2.0, v=3.0)
+
+
+@pytest.mark.parametrize("zone", [(0.0, 3.0, 1.0), (0.0, 3.05, 1.0), (-0.05, 1.0, 1.0), (2.95, 3.0, 1.0),
+                                  (2.91, 2.95, 1.0), (1.0, 1.0, 1.0), (0.0, 1.0, -0.5), (0.0, 1.0, 0.0)])
+def test_python_and_file_zones_are_refused_alike(zone, tmp_path):
+    from problems.errors import ScenarioError
+
+    s_from, s_to, v = zone
+    f = tmp_path / "z.toml"
+    f.write_text(f'name = "z"\n[path]\nds = 0.1\npoints = 30\n[limits]\nv_max = 5.0\na_max = 1.0\na_min = -1.0\n'
+                 f'j_max = 0.8\nj_min = -0.8\n[[limits.speed_zone]]\ns_from = {s_from}\ns_to = {s_to}\nv_max = {v}\n'
+                 f'[initial]\nv = 0.0\n')
+    try:
+        from_file = load_scenario(f)
+    except ScenarioError:
+        from_file = None
+    try:
+        from_python = Problem.uniform(0.1, 30, v_max=5.0, v0=0.0, speed_zones=[zone], name="z", **LIMITS)
+    except ProblemError:
+        from_python = None
+    assert (from_file is None) == (from_python is None), (zone, from_file, from_python)
+    if from_file is not None:
+        assert from_file == from_python
