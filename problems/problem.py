@@ -406,13 +406,15 @@ class Problem:
 ALIASES = {"initial_v": "v0", "initial_a": "a0", "terminal_v": "v_terminal", "kappa_profile": "kappa",
            "speed_zone": "speed_zones"}
 _SEGMENT_KEYWORDS = ("curvature", "speed_zones")
+#: The constructor's field names, in order (positional arguments follow it).
+_INIT_NAMES = tuple(f.name for f in fields(Problem) if f.init)
 _dataclass_init = Problem.__init__
 
 
 def _problem_init(self, *args: Any, **kwargs: Any) -> None:
     """:class:`Problem`'s constructor: aliases resolved, unknown keywords refused by name, zone
     segments turned into per-point arrays, then the dataclass's own ``__init__``."""
-    names = [f.name for f in fields(Problem) if f.init]
+    names = _INIT_NAMES
     if len(args) > len(names):
         raise JerkplanError(f"Problem takes at most {len(names)} positional arguments ({', '.join(names)}), "
                             f"got {len(args)}")
@@ -447,7 +449,7 @@ def _problem_init(self, *args: Any, **kwargs: Any) -> None:
 def _keyword(key: str) -> str:
     """The field (or zone keyword) that keyword ``key`` sets: aliases resolved; an unknown name
     or the derived ``v_limit`` is a one-line error naming it and the valid names."""
-    names = [f.name for f in fields(Problem) if f.init]
+    names = _INIT_NAMES
     if key == "v_limit":
         raise JerkplanError("Problem: v_limit is derived (min of v_max, the curve limit sqrt(a_lat_max / |kappa|) "
                             "and v_terminal at the last point), not set; change v_max, kappa or v_terminal")
