@@ -336,6 +336,8 @@ def _cmd_solve(args) -> int:
 
     check_outputs(_scenario_file(args.scenario),
                   {k: v for k, v in (("--out", args.out), ("--metrics", args.metrics), ("--plot", args.plot)) if v})
+    if args.plot is not None:
+        _check_figure_format(args.plot)
     problem = load_scenario(args.scenario)
     result = _solve_cli(problem, args.formulation, args.solver, _options(args.option), time_limit=args.time_limit,
                         max_iter=args.max_iter)
@@ -359,6 +361,16 @@ def _cmd_solve(args) -> int:
         save_figure(plot_comparison([result], title=f"{problem.name}: {result.formulation} [{result.solver}]",
                                     st_panel=bool(problem.obstacles)), args.plot)
     return _exit_code([result])
+
+
+def _check_figure_format(path: Path) -> None:
+    """Refuse, before solving, a ``--plot`` suffix matplotlib cannot write (none: PNG)."""
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    fmt = path.suffix.lstrip(".").lower()
+    formats = FigureCanvasBase.get_supported_filetypes()
+    if fmt and fmt not in formats:
+        raise JerkplanError(f"--plot {path}: .{fmt} is not a figure format (one of {', '.join(sorted(formats))})")
 
 
 def _safety_line(result) -> str:

@@ -342,3 +342,11 @@ def test_a_scoped_option_overrides_an_unscoped_one_in_any_order(order, tmp_path)
 def test_a_limit_given_as_flag_and_option_is_refused(capsys):
     _one_line_exit_2(["solve", "normal", "--time-limit", "3", "-o", "time_limit=2"], capsys,
                      "--time-limit and --option time_limit")
+
+
+def test_a_plot_format_matplotlib_cannot_write_is_refused_before_solving(tmp_path, capsys):
+    # it was refused after the solve, with the solve's lines already printed
+    assert _rc(["solve", "normal", "--plot", str(tmp_path / "fig.txt")]) == 2
+    out, err = capsys.readouterr()
+    assert out == "" and "fig.txt: .txt is not a figure format" in err and err.count("\n") == 1
+    assert list(tmp_path.iterdir()) == []
