@@ -567,9 +567,9 @@ def _cmd_solvers(args) -> int:
         state = "installed" if spec.available() else f"MISSING: {how}"
         print(f"  {name:14s} {'/'.join(sorted(spec.classes)):10s} {state}; {spec.note}")
     print("baselines (jerkplan bench only):")
-    for module, package, what in (("gurobipy", "gurobipy", "Gurobi, LP and QP"), ("nlopt", "nlopt", "NLOPT SLSQP, NLP")):
+    for module, what in (("gurobipy", "Gurobi, LP and QP"), ("nlopt", "NLOPT SLSQP, NLP")):  # package = module
         state = "installed" if importlib.util.find_spec(module) else \
-            f"MISSING: {_install_hint(package, extras, f'pip install {package}')}"
+            f"MISSING: {_install_hint(module, extras, f'pip install {module}')}"
         print(f"  {module:14s} {what}: {state}")
     print("oracles (jerkplan bench: travel-time bounds and a peer):")
     for name, (package, module, what) in ORACLES.items():
