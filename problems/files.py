@@ -15,8 +15,11 @@ def atomic_write(path: str | Path, write: Callable[[Path], None]) -> Path:
     temporary suffix, which is why the suffix of ``path`` is preserved for format detection).
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=f".tmp{path.suffix}")
+    path.parent.mkdir(parents=True, exist_ok=True)  # its error names the folder: kept
+    try:
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=f".tmp{path.suffix}")
+    except OSError as exc:  # name the file asked for, not the temporary one (/proc/.x.k3j2.tmp.json)
+        raise _about(exc, path) from None
     os.close(fd)
     # mkstemp makes the file 0600; give it the mode any other tool would (0666 less the umask)
     umask = os.umask(0)
@@ -26,10 +29,20 @@ def atomic_write(path: str | Path, write: Callable[[Path], None]) -> Path:
     try:
         write(tmp_path)
         os.replace(tmp_path, path)
+    except OSError as exc:
+        tmp_path.unlink(missing_ok=True)
+        if exc.filename is not None and Path(exc.filename) == tmp_path:
+            raise _about(exc, path) from None
+        raise
     except BaseException:
         tmp_path.unlink(missing_ok=True)
         raise
     return path
+
+
+def _about(exc: OSError, path: Path) -> OSError:
+    """``exc`` (same type and errno) about ``path``: ``[Errno 13] Permission denied: 'out/x.csv'``."""
+    return type(exc)(exc.errno, exc.strerror or str(exc), str(path))
 
 
 def atomic_write_text(path: str | Path, text: str) -> Path:

@@ -350,3 +350,15 @@ def test_a_plot_format_matplotlib_cannot_write_is_refused_before_solving(tmp_pat
     out, err = capsys.readouterr()
     assert out == "" and "fig.txt: .txt is not a figure format" in err and err.count("\n") == 1
     assert list(tmp_path.iterdir()) == []
+
+
+def test_an_unwritable_output_is_named_as_given_not_as_its_temporary_file(tmp_path, capsys, monkeypatch):
+    import tempfile
+
+    def refuse(dir=None, prefix="", suffix=""):  # as an unwritable folder does (we may run as root)
+        raise PermissionError(13, "Permission denied", f"{dir}/{prefix}k3j2{suffix}")
+
+    monkeypatch.setattr(tempfile, "mkstemp", refuse)
+    target = tmp_path / "n.toml"
+    err = _one_line_exit_2(["scenarios", "--dump", "normal", "--out", str(target)], capsys)
+    assert f"Permission denied: '{target}'" in err and ".tmp" not in err
