@@ -499,6 +499,10 @@ def _signature():
 
 
 _problem_init.__signature__ = _signature()  # type: ignore[attr-defined]
+# help(Problem.uniform) without the *args that is there only to refuse extra positionals by name
+_uniform_sig = inspect.signature(Problem.uniform.__func__)
+Problem.uniform.__func__.__signature__ = _uniform_sig.replace(  # type: ignore[attr-defined]
+    parameters=[q for q in _uniform_sig.parameters.values() if q.kind is not inspect.Parameter.VAR_POSITIONAL])
 _problem_init.__doc__ = _dataclass_init.__doc__
 Problem.__init__ = _problem_init  # type: ignore[method-assign]
 
