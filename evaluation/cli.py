@@ -216,6 +216,15 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--seed", type=int, default=0, help="seed of that noise (default 0)")
     m.add_argument("--horizon", type=float, default=None, help="planning horizon, m (default: the scenario's length)")
     m.add_argument("--duration", type=float, default=120.0, help="longest simulated time, s (default 120)")
+    m.add_argument("--initial-state", choices=("plan", "measured"), default="plan",
+                   help="re-plan from the last plan's state where the vehicle is (default) or from the measured one")
+    m.add_argument("--replan-deviation", type=float, default=0.5,
+                   help="largest |v measured - v plan|, m/s, at which --initial-state plan starts from the plan (default 0.5)")
+    m.add_argument("--on-failure", choices=("last_plan", "lp_soft"), default="last_plan",
+                   help="a cycle not solved follows the last plan (default) or lp_soft's closest profile")
+    m.add_argument("--preview", type=float, default=None,
+                   help="the command takes the plan's acceleration this far ahead, s (default: --lag)")
+    m.add_argument("--no-jerk-limit", action="store_true", help="do not limit the command's rate to the jerk limits")
     m.add_argument("--out", type=Path, default=None, help="output folder for trace.csv and summary.json")
     m.add_argument("--no-progress", action="store_true", help="no progress bar (off anyway when stderr is not a terminal)")
 
@@ -350,7 +359,9 @@ def _cmd_simulate(args) -> int:
         check_out_dir(args.out)  # before a long run, not after it
     sim = simulate(problem, args.formulation, solver=args.solver, rate=args.rate, lag=args.lag,
                    speed_gain=args.speed_gain, noise=args.noise, seed=args.seed, horizon=args.horizon,
-                   duration=args.duration, options=_options(args.option), progress=False if args.no_progress else None)
+                   duration=args.duration, options=_options(args.option), initial_state=args.initial_state,
+                   replan_deviation=args.replan_deviation, on_failure=args.on_failure, preview=args.preview,
+                   jerk_limit=not args.no_jerk_limit, progress=False if args.no_progress else None)
     s = sim.summary
     gap = "no obstacle ahead" if s["min_gap_m"] is None else f"min gap {s['min_gap_m']:.3f} m"
     arrival = "did not arrive" if s["arrival_time_s"] is None else f"arrived at {s['arrival_time_s']:.2f} s"

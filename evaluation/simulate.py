@@ -2,9 +2,9 @@ r"""Closed loop: a receding-horizon planner driving a vehicle model among moving
 
 ``jerkplan simulate SCENARIO --formulation F`` (or :func:`simulate`) runs the planner in the loop:
 
-* **Cycles.** Every ``1 / rate`` seconds the planner re-plans from the vehicle's measured state
-  ``(s, v, a)`` with ``a_end="free"``, over a horizon that moves with the vehicle, with a fixed
-  number of points (``horizon / ds + 1``, ``ds`` the scenario's smallest spacing; ``horizon``
+* **Cycles.** Every ``1 / rate`` seconds the planner re-plans from the vehicle's position and a
+  speed and acceleration (see *Initial state*) with ``a_end="free"``, over a horizon that moves
+  with the vehicle, with a fixed number of points (``horizon / ds + 1``, ``ds`` the scenario's smallest spacing; ``horizon``
   defaults to the scenario's length), so that a formulation is compiled once per run. Its
   points are the vehicle's position, then the scenario's own grid points ahead (the first one
   at least a tenth of a spacing away), then, past the end of the path, points on its last
@@ -15,14 +15,22 @@ r"""Closed loop: a receding-horizon planner driving a vehicle model among moving
   from the previous cycle's basis (``warm_start=True``) where its solver keeps one
   (``banded_simplex``, ``highspy``); the other formulations start cold (the NLP from the LP's
   solution of the same cycle, its default).
-* **Measured state.** The planner starts from the vehicle's speed and acceleration (the latter
-  within the first point's limits). A vehicle over its speed limit (after its actuator lag) is
-  planned from where it is: the first point's limit is raised to its speed, as the
-  velocity-limit filter does, and the cycle counted in ``over_limit_cycles``. A vehicle whose
-  current deceleration brings it to rest within the first segment (``v^2 + 2 a ds_0 < 0``: the
-  last half metre of a stop) cannot be planned by the arc-length model, which holds ``a_0``
-  over the whole first segment: it brakes to rest at that deceleration without a plan (status
-  ``stopping``).
+* **Initial state.** With ``initial_state="plan"`` (the default; Autoware's velocity smoother
+  does the same) a re-plan starts from the last solved plan's own speed and acceleration at the
+  vehicle's position (:meth:`_Plan.state_at`) while the measured speed is within
+  ``replan_deviation`` (0.5 m/s) of it, and from the measured state otherwise (and before the
+  first plan). The measured state is one the actuator lag has put behind the plan: where the
+  plan brakes as hard as the limits allow, it is outside what the braking proofs accept, and
+  the re-plan is ``infeasible``; the plan's own state is on a plan that was feasible, and the
+  speed feedback brings the vehicle back to it. With ``"measured"`` every re-plan starts from
+  the vehicle's speed and acceleration (the latter within the first point's limits). A vehicle
+  over its speed limit (after its actuator lag) is counted in ``over_limit_cycles``, and a
+  start above the first point's limit is planned from where it is: that limit is raised to the
+  start's speed, as the velocity-limit filter does. A start whose deceleration brings it to
+  rest within the first segment (``v^2 + 2 a ds_0 < 0``: the last half metre of a stop) cannot
+  be planned by the arc-length model, which holds ``a_0`` over the whole first segment: the
+  vehicle brakes to rest without a plan (status ``stopping``), at that deceleration, or along
+  the last plan when it started from it.
 * **Obstacles** move on their own trajectories (:class:`problems.problem.Obstacle`); each cycle
   the planner sees them in the moving frame (:func:`moving_frame_obstacles`): ``t_in`` and
   ``t_out`` shifted by the current time, ``s_in`` by the vehicle's position; one already on the
@@ -35,21 +43,27 @@ r"""Closed loop: a receding-horizon planner driving a vehicle model among moving
 * **Vehicle.** A longitudinal point mass with a first-order actuator lag,
   :math:`\dot a = (a_{cmd} - a)/\tau` (``lag`` = :math:`\tau`; 0: the acceleration is the
   command), integrated with a fixed step of at most ``dt`` (1 ms; exact for the lag with the
-  command held over the step). The command is the plan's acceleration at the vehicle's
-  position (linear between grid points, so that its rate is the plan's jerk) plus
-  ``speed_gain`` times the plan's speed there minus the vehicle's, within ``[a_min, a_max]``;
-  from where the plan rests for good on, ``a_min`` (see :class:`_Plan`). Right after a
-  re-plan the feedback is zero (the plan starts at the vehicle's speed); it matters while the
-  vehicle follows an older plan. The vehicle does not reverse: at rest with a braking command
-  it stays at rest (acceleration 0). The plan is applied at the instant it was asked for:
-  solve time is measured, not simulated as a delay.
+  command held over the step). The command (:class:`_Plan`) is the plan's acceleration as the
+  model holds it (``a_i`` at each segment's midpoint, linear between) where the vehicle will be
+  ``preview`` seconds later (default: ``lag``), plus ``speed_gain`` times the plan's speed at
+  the vehicle minus the vehicle's, within ``[a_min, a_max]``, its rate within the jerk limits
+  (``jerk_limit=True``); from where the plan rests for good on, ``a_min``. Right after a re-plan
+  from the measured state the feedback is zero; it matters while the vehicle follows a plan it
+  lags behind. The vehicle does not reverse: at rest with a braking command it stays at rest
+  (acceleration 0). The plan is applied at the instant it was asked for: solve time is
+  measured, not simulated as a delay.
 * **Fallback.** When a cycle's plan is not ``solved`` (``infeasible``, ``failed``, ``unsafe``),
-  the vehicle keeps following the last solved plan (``last_plan``) as long as the rest of it,
-  from where the vehicle is, keeps clear of the obstacles as seen now (the verdict of
-  :func:`problems.metrics.clearance`); otherwise it brakes at ``a_min`` (``brake``), and
-  also when nothing has been solved yet (``no_plan``). Such a cycle is *recovered* when a later
-  cycle solves again; a ``no_plan`` cycle, or a failure that lasts to the end of the run, is
-  not (``unrecovered_failures``; the CLI then exits 1).
+  with ``on_failure="lp_soft"`` the same cycle is planned again by ``lp_soft`` (the closest
+  profile; the limits it had to exceed, per cycle, are ``soft_v``, ``soft_a``, ``soft_j`` in the
+  trace), and followed if that one is ``solved`` (``fallback`` = ``lp_soft``). Otherwise (and
+  by default, ``on_failure="last_plan"``) the vehicle keeps following the last solved plan
+  (``last_plan``) as long as the rest of it, from where the vehicle is, keeps clear of the
+  obstacles as seen now (the verdict of :func:`problems.metrics.clearance`); otherwise it brakes
+  at ``a_min`` (``brake``), and also when nothing has been solved yet (``no_plan``). Such a
+  cycle is *recovered* when a later cycle solves again; a ``no_plan`` cycle, or a failure that
+  lasts to the end of the run, is not (``unrecovered_failures``; the CLI then exits 1). A warm
+  LP (its basis kept) is solved by its solver alone; if that one fails, the cycle is solved
+  again cold with the formulation's fallback solvers.
 * **End.** The run ends when the vehicle passes the end of the path (``arrived``), when it is
   at rest with no acceleration at a cycle (``stopped``: the arc-length model cannot plan a
   start from ``v = a = 0``, see the README's standstill section), or after ``duration``
@@ -84,7 +98,7 @@ from problems.problem import Obstacle, Problem
 
 #: Columns of ``trace.csv``, in order.
 TRACE_COLUMNS = ("cycle", "t", "s", "v", "a", "jerk", "gap", "solve_ms", "status", "build_ms", "fallback",
-                 "obstacles_seen", "a_cmd", "v_limit")
+                 "obstacles_seen", "a_cmd", "v_limit", "initial_state", "soft_v", "soft_a", "soft_j")
 #: Keys every ``summary.json`` has.
 SUMMARY_KEYS = (
     "scenario", "formulation", "solver", "cycles", "statuses", "collisions", "min_gap_m", "obstacle_min_gaps_m",
@@ -93,6 +107,8 @@ SUMMARY_KEYS = (
     "planner_failures", "unrecovered_failures", "fallbacks", "over_limit_cycles", "stopping_cycles",
     "standstill_accel_jumps", "rate_hz", "lag_s", "speed_gain", "noise_mps", "seed", "horizon_m", "horizon_points",
     "dt_s", "duration_s", "warm_start", "options", "j_min", "j_max", "a_min", "a_max", "d_beta", "failures",
+    "initial_state", "replan_deviation_mps", "plan_state_cycles", "on_failure", "max_soft_violation", "preview_s",
+    "jerk_limit",
 )
 #: Velocity below which the vehicle counts as at rest, m/s (that of :mod:`problems.metrics`).
 V_REST = 1e-6
@@ -221,6 +237,11 @@ class _Road:
         i = bisect.bisect_right(self._s_list, x) - 1
         return self._v_list[min(max(i, 0), len(self._v_list) - 1)]
 
+    def j_at(self, x: float) -> tuple[float, float]:
+        """The jerk limits ``(j_min, j_max)`` at ``x`` (the command's rate limits)."""
+        i = min(max(bisect.bisect_right(self._s_list, x) - 1, 0), len(self._s_list) - 1)
+        return float(self.j_min[i]), float(self.j_max[i])
+
     def a_min_at(self, x: float) -> float:
         """The acceleration floor at ``x`` (the emergency brake's command)."""
         i = bisect.bisect_right(self._s_list, x) - 1
@@ -228,13 +249,21 @@ class _Road:
 
 
 class _Plan:
-    """A solved plan, placed in the scenario frame: the acceleration command at a position.
+    r"""A solved plan, placed in the scenario frame: the acceleration command at a position.
 
-    The command is the plan's acceleration at the vehicle's position (linear between grid
-    points, so that its rate is the plan's jerk) plus ``gain`` times the plan's speed there
-    minus the vehicle's (a speed feedback; with 0, re-plans are the only feedback), within
-    ``[a_min, a_max]``. Where the plan comes to rest for good (``rest_at``), along its last
-    segment the command is blended (linearly in s, so that it stays continuous) towards the
+    The model holds :math:`a_i` over the segment :math:`[s_i, s_{i+1}]`
+    (:math:`b_{i+1} = b_i + 2 a_i \Delta s_i`), so the plan's speed is
+    :math:`v(x) = \sqrt{b(x)}` with ``b`` linear between grid points. The *feed-forward* is
+    :math:`a_i` at each segment's midpoint, linear between midpoints: continuous, its rate in
+    s that of the plan's jerk rows, :math:`(a_{i+1} - a_i)/\Delta s`, and over each segment
+    about the model's :math:`a_i`, so that a vehicle that follows it keeps the plan's speed (a
+    feed-forward linear between grid points brakes too little where the plan's acceleration
+    changes fast: ahead of a stop it left 0.35 m/s at the stop point). The command is the
+    feed-forward at ``x + v preview`` (where the vehicle will be one actuator lag later: a
+    first-order lag follows a ramp ``preview`` late), plus ``gain`` times the plan's speed at
+    ``x`` minus the vehicle's (a speed feedback; with 0, re-plans are the only feedback),
+    within ``[a_min, a_max]``. Where the plan comes to rest for good (``rest_at``), along its
+    last segment the command is blended (linearly in s, so that it stays continuous) towards the
     constant deceleration that stops the vehicle there, ``-v^2 / (2 (rest_at - s))`` (the plan's
     own on that segment when the vehicle is on the plan), where that one brakes harder; from
     ``rest_at`` on it is ``a_min``. A vehicle that lags behind the plan's braking thus stops
@@ -242,15 +271,58 @@ class _Plan:
     """
 
     def __init__(self, s0: float, s: np.ndarray, v: np.ndarray, a: np.ndarray, rest_at: float | None,
-                 a_min: float, a_max: float, gain: float):
-        self._s = (np.asarray(s, dtype=float) + s0).tolist()
+                 a_min: float, a_max: float, gain: float, preview: float = 0.0):
+        s = np.asarray(s, dtype=float) + s0
+        a = np.asarray(a, dtype=float)
+        self._s = s.tolist()
         self._v = np.asarray(v, dtype=float).tolist()
-        self._a = np.asarray(a, dtype=float).tolist()
+        self._a = a.tolist()
+        self._b = (np.asarray(v, dtype=float) ** 2).tolist()
+        self._mid = (0.5 * (s[:-1] + s[1:])).tolist()  # a_i holds at the midpoint of segment i
+        self._a_seg = a[:-1].tolist()
         self.end = self._s[-1]
         self.rest_at = math.inf if rest_at is None else s0 + rest_at
         k = bisect.bisect_left(self._s, self.rest_at - 1e-9)  # the grid point where it rests
         self.last_from = self._s[k - 1] if 0 < k <= len(self._s) and math.isfinite(self.rest_at) else math.inf
-        self.a_min, self.a_max, self.gain = a_min, a_max, gain
+        self.a_min, self.a_max, self.gain, self.preview = a_min, a_max, gain, preview
+
+    def feed_forward(self, x: float) -> float:
+        """The plan's acceleration at ``x``: ``a_i`` at segment midpoints, linear between them."""
+        m = self._mid
+        k = bisect.bisect_right(m, x)
+        if k == 0:
+            return self._a_seg[0]
+        if k >= len(m):
+            return self._a_seg[-1]
+        w = (x - m[k - 1]) / (m[k] - m[k - 1])
+        return self._a_seg[k - 1] + w * (self._a_seg[k] - self._a_seg[k - 1])
+
+    def speed(self, x: float) -> float:
+        """The plan's speed at ``x`` (``b`` linear between grid points, as the model has it)."""
+        s = self._s
+        i = min(max(bisect.bisect_right(s, x) - 1, 0), len(s) - 2)
+        w = min(max((x - s[i]) / (s[i + 1] - s[i]), 0.0), 1.0)
+        return math.sqrt(max(self._b[i] + w * (self._b[i + 1] - self._b[i]), 0.0))
+
+    def state_at(self, x: float) -> tuple[float, float] | None:
+        r"""The plan's own state ``(v, a)`` at position ``x``; ``None`` past its end or its stop.
+
+        On the segment :math:`[s_i, s_{i+1}]` holding ``x``, ``a`` is linear between the grid
+        points, :math:`a = a_i + w (a_{i+1} - a_i)` (so that it is :math:`a_{i+1}` at
+        :math:`s_{i+1}`), and ``v`` the speed from which ``a``, held to :math:`s_{i+1}` as the model
+        holds it, reaches the plan's :math:`b_{i+1}`: :math:`v = \sqrt{\max(b_{i+1} - 2 a (s_{i+1}
+        - x), 0)}`. A re-plan from ``(x, v, a)`` on a grid through :math:`s_{i+1}` can take the rest
+        of this plan: its first jerk row, :math:`(a_{i+1} - a) v / (s_{i+1} - x) = (a_{i+1} - a_i) v /
+        \Delta s_i`, is this plan's up to the factor :math:`v / v_i` (below 1 while braking).
+        """
+        s = self._s
+        if x >= self.rest_at - 1e-9 or x > self.end + 1e-9:
+            return None
+        i = min(max(bisect.bisect_right(s, x) - 1, 0), len(s) - 2)
+        w = min(max((x - s[i]) / (s[i + 1] - s[i]), 0.0), 1.0)
+        a = self._a[i] + w * (self._a[i + 1] - self._a[i])
+        b = self._b[i + 1] - 2.0 * a * (s[i + 1] - max(x, s[i]))
+        return math.sqrt(max(b, 0.0)), a
 
     def keeps_clear(self, x: float, v: float, obstacles: Sequence[Obstacle], d_beta: float) -> bool:
         """Whether the rest of the plan, from the vehicle at ``x`` with speed ``v``, keeps a gap
@@ -273,19 +345,35 @@ class _Plan:
         profile = Profile(s=s, b=vs**2, v=vs, a=nan, jerk=nan, t=plan_times(s, vs))
         return all(clearance(rest, profile, k).safe for k in range(len(obstacles)))
 
-    def command(self, x: float, v: float) -> float | None:
-        """The command at position ``x`` and speed ``v``; ``None`` beyond the plan's end."""
+    def state_at(self, x: float) -> tuple[float, float] | None:
+        r"""The plan's own state ``(v, a)`` at position ``x``; ``None`` past its end or its stop.
+
+        On the segment :math:`[s_i, s_{i+1}]` holding ``x`` the acceleration is the command's,
+        linear in s, :math:`a(x) = a_i + w (a_{i+1} - a_i)`, and the speed the one that reaches
+        the plan's next point under the model's dynamics (``a`` held over a segment),
+        :math:`b(x) = b_{i+1} - 2 a(x) (s_{i+1} - x)`, :math:`v = \sqrt{\max(b, 0)}`: a re-plan from
+        ``(x, v, a)`` on a grid through :math:`s_{i+1}` can take the rest of this plan, and its first
+        jerk :math:`(a_{i+1} - a(x)) v / (s_{i+1} - x)` is this plan's up to the factor
+        :math:`v / v_i`.
+        """
         s = self._s
-        if x >= self.rest_at:
-            return self.a_min
-        if x > self.end + 1e-9:
+        if x >= self.rest_at - 1e-9 or x > self.end + 1e-9:
             return None
         i = min(max(bisect.bisect_right(s, x) - 1, 0), len(s) - 2)
         w = min(max((x - s[i]) / (s[i + 1] - s[i]), 0.0), 1.0)
         a = self._a[i] + w * (self._a[i + 1] - self._a[i])
+        b = self._b[i + 1] - 2.0 * a * (s[i + 1] - max(x, s[i]))
+        return math.sqrt(max(b, 0.0)), a
+
+    def command(self, x: float, v: float) -> float | None:
+        """The command at position ``x`` and speed ``v``; ``None`` beyond the plan's end."""
+        if x >= self.rest_at:
+            return self.a_min
+        if x > self.end + 1e-9:
+            return None
+        a = self.feed_forward(min(x + v * self.preview, self.end, self.rest_at))
         if self.gain:
-            v_plan = self._v[i] + w * (self._v[i + 1] - self._v[i])
-            a += self.gain * (v_plan - v)
+            a += self.gain * (self.speed(x) - v)
         if x >= self.last_from:  # the last segment before the plan's stop, blended in along it
             stop = -v * v / (2.0 * max(self.rest_at - x, 1e-12))
             a += (x - self.last_from) / (self.rest_at - self.last_from) * min(stop - a, 0.0)
@@ -359,6 +447,8 @@ def _grid_spacing(problem: Problem) -> float:
 def simulate(problem: Problem, formulation: str = "lp", solver: str | None = None, *, rate: float = 10.0,
              lag: float = 0.2, speed_gain: float = 1.0, noise: float = 0.0, seed: int = 0, horizon: float | None = None,
              duration: float = 120.0, dt: float = 1e-3, options: Mapping[str, Any] | None = None,
+             initial_state: str = "plan", replan_deviation: float = 0.5, on_failure: str = "last_plan",
+             preview: float | None = None, jerk_limit: bool = True,
              progress: bool | None = None) -> Simulation:
     """Drive ``problem``'s road in closed loop with a receding-horizon planner (module docstring).
 
@@ -389,6 +479,27 @@ def simulate(problem: Problem, formulation: str = "lp", solver: str | None = Non
         Largest integration step, s (the step is ``1 / rate`` divided evenly).
     options : mapping, optional
         Formulation options (e.g. ``{"obstacle_model": "paper"}``); ``a_end`` is always ``"free"``.
+    preview : float, optional
+        How far ahead in time the command takes the plan's acceleration, s (``>= 0``; default:
+        ``lag``, which a first-order lag delays a ramp by; 0: the plan's acceleration where the
+        vehicle is).
+    jerk_limit : bool
+        Limit the rate of the command that follows a plan to the scenario's jerk limits at the
+        vehicle (a first-order lag of such a command keeps them too); the emergency brake
+        (``a_min``) is not limited.
+    initial_state : {"plan", "measured"}
+        Where each re-plan starts: ``"plan"``, the last plan's own speed and acceleration at the
+        vehicle's position while the measured speed is within ``replan_deviation`` of it (the
+        measured state otherwise, and before the first plan); ``"measured"``, always the
+        vehicle's measured speed and acceleration.
+    replan_deviation : float
+        The largest ``|v_measured - v_plan|``, m/s (``>= 0``), at which ``initial_state="plan"``
+        still starts from the plan.
+    on_failure : {"lp_soft", "last_plan"}
+        What a cycle whose plan is not ``solved`` does: ``"lp_soft"`` re-plans the same cycle with
+        ``lp_soft`` (the closest profile; its violations per cycle in the trace) and follows that
+        plan if it is ``solved``, otherwise, like ``"last_plan"``, the last solved plan while it
+        keeps clear, else brakes.
     progress : bool, optional
         A progress bar on stderr (default: when stderr is a terminal).
 
@@ -412,6 +523,14 @@ def simulate(problem: Problem, formulation: str = "lp", solver: str | None = Non
     noise = _number("noise", noise, lo=0.0, lo_open=False)
     duration = _number("duration", duration, lo=0.0, lo_open=True)
     dt = _number("dt", dt, lo=0.0, lo_open=True)
+    replan_deviation = _number("replan_deviation", replan_deviation, lo=0.0, lo_open=False)
+    preview = lag if preview is None else _number("preview", preview, lo=0.0, lo_open=False)
+    if not isinstance(jerk_limit, (bool, np.bool_)):
+        raise SimulationError(f"jerk_limit: must be True or False, got {jerk_limit!r}")
+    if initial_state not in ("plan", "measured"):
+        raise SimulationError(f"initial_state: must be 'plan' or 'measured', got {initial_state!r}")
+    if on_failure not in ("lp_soft", "last_plan"):
+        raise SimulationError(f"on_failure: must be 'lp_soft' or 'last_plan', got {on_failure!r}")
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise SimulationError(f"seed: must be an integer >= 0, got {seed!r}")
     ds = _grid_spacing(problem)
@@ -430,6 +549,11 @@ def simulate(problem: Problem, formulation: str = "lp", solver: str | None = Non
     # unknown options fail before the first cycle; time_limit / max_iter bound each cycle's solver call
     check_limits(*(options.get(k) for k in LIMIT_OPTIONS))
     f.check_options({**{k: v for k, v in options.items() if k not in LIMIT_OPTIONS}, "a_end": "free"})
+    soft_on_failure = on_failure == "lp_soft" and f.name != "lp_soft"
+    soft_f = get_formulation("lp_soft")
+    # the options lp_soft shares with the formulation (obstacle model, objective, limits on the solver)
+    soft_keys = set(soft_f.check_options({})) | set(LIMIT_OPTIONS)
+    soft_options = {k: v for k, v in options.items() if k in soft_keys and k != "a_end"}
 
     period = 1.0 / rate
     steps = max(1, int(math.ceil(period / dt - 1e-9)))
@@ -448,7 +572,9 @@ def simulate(problem: Problem, formulation: str = "lp", solver: str | None = Non
     rows: list[dict[str, Any]] = []
     fine: dict[str, list[float]] = {k: [] for k in ("t", "s", "v", "a", "a_cmd", "v_limit")}
     statuses: dict[str, int] = {}
-    fallbacks = {"last_plan": 0, "brake": 0, "no_plan": 0}
+    fallbacks = {"lp_soft": 0, "last_plan": 0, "brake": 0, "no_plan": 0}
+    plan_state_cycles = 0
+    max_soft = {"v": 0.0, "a": 0.0, "j": 0.0}
     failures: list[dict[str, Any]] = []
     solve_ms: list[float] = []
     over_limit = 0
@@ -476,6 +602,7 @@ def simulate(problem: Problem, formulation: str = "lp", solver: str | None = Non
                 g = min(g, o.s_in + o.v * (t_ - o.t_in) - s_)
         return g
 
+    prev_cmd: float | None = None  # the last command (the jerk limiter's memory, across cycles)
     try:
         for cycle in range(max_cycles):
             # --- who is ahead: decided when each obstacle enters (the verdict's rule); those that
@@ -489,36 +616,65 @@ def simulate(problem: Problem, formulation: str = "lp", solver: str | None = Non
             # --- the planner's view
             speeds = [o.v + (rng.normal(0.0, noise) if noise > 0 else 0.0) for o in obstacles]
             seen = moving_frame_obstacles(obstacles, t, s_e, speeds)
-            v0 = v_e
-            if v0 > limits["v_max"][0] * (1 + 1e-9) + 1e-9:  # over its limit (lag, feedback): planned
-                over_limit += 1                                 # from where it is, the limit kept ahead
-            limits["v_max"] = limits["v_max"].copy()
+            # --- where the plan starts: the last plan's own state where the vehicle is, if the
+            # vehicle is within replan_deviation of it (the new plan then continues that one),
+            # else the measured state
+            v0, a0, start = v_e, acc, "measured"
+            if initial_state == "plan" and last_plan is not None:
+                state = last_plan.state_at(s_e)
+                if state is not None and abs(state[0] - v_e) <= replan_deviation:
+                    (v0, a0), start = state, "plan"
+                    plan_state_cycles += 1
+            if v_e > limits["v_max"][0] * (1 + 1e-9) + 1e-9:  # the vehicle over its limit (lag, feedback)
+                over_limit += 1
+            limits["v_max"] = limits["v_max"].copy()  # planned from v0, the limit kept ahead
             limits["v_max"][0] = max(limits["v_max"][0], v0)
-            a0 = min(max(acc, float(limits["a_min"][0])), float(limits["a_max"][0]))
-            fallback, ms, build_ms = "", None, None
+            a0 = min(max(a0, float(limits["a_min"][0])), float(limits["a_max"][0]))
+            fallback, ms, build_ms, soft = "", None, None, None
             if v0 > V_REST and v0 * v0 + 2.0 * a0 * (x[1] - x[0]) < 0.0:
-                # it comes to rest within one grid spacing at its current deceleration, which the
+                # it comes to rest within one grid spacing at this deceleration, which the
                 # arc-length model (a_0 held over the first segment) cannot plan: brake to rest
+                # (along the last plan, which ends in this stop, when it started from that plan)
                 status = "stopping"
-                command = _Hold(a0)
+                command = last_plan if start == "plan" else _Hold(a0)
             else:
                 planned = Problem(s=x - s_e, v0=v0, a0=a0, obstacles=seen, d_alpha=problem.d_alpha,
                                   d_beta=problem.d_beta, name=f"{problem.name}@{t:.2f}s", **limits)
                 t0 = time.perf_counter()
-                result = solve(planned, formulation, solver=solver, a_end="free", **options)
+                # warm: the named solver alone (the formulation's fallback solvers keep no basis);
+                # if it fails, the same cycle again cold, with the formulation's fallback solvers
+                result = solve(planned, formulation, solver=spec.name if warm else solver, a_end="free", **options)
+                if warm and solver is None and result.status == "failed":
+                    result = solve(planned, formulation, a_end="free", **{**options, "warm_start": False})
                 wall = time.perf_counter() - t0
                 ms, build_ms = max(wall - result.build_time, 0.0) * 1e3, result.build_time * 1e3
-                solve_ms.append(ms)
                 status = result.status
+                plan = result if result.solved else None
+                if plan is None and soft_on_failure:  # the closest profile, its violations reported
+                    t0 = time.perf_counter()
+                    retry = solve(planned, "lp_soft", a_end="free", **soft_options)
+                    wall = time.perf_counter() - t0
+                    ms += max(wall - retry.build_time, 0.0) * 1e3
+                    build_ms += retry.build_time * 1e3
+                    if retry.solved:
+                        plan = retry
+                        viol = retry.extras.get("violations", {})
+                        soft = {k: viol[k]["max"] if k in viol else 0.0 for k in ("v", "a", "j")}
+                        for k, x_ in soft.items():
+                            max_soft[k] = max(max_soft[k], x_)
+                solve_ms.append(ms)
+                if plan is not None:
+                    last_plan = _Plan(s_e, plan.s, plan.v, plan.a, plan.metrics.stalled_at_s,
+                                      float(limits["a_min"][0]), float(limits["a_max"][0]), speed_gain, preview)
+                    solver_used = result.solver if plan is result else solver_used
                 if result.solved:
-                    last_plan = _Plan(s_e, result.s, result.v, result.a, result.metrics.stalled_at_s,
-                                      float(limits["a_min"][0]), float(limits["a_max"][0]), speed_gain)
-                    solver_used = result.solver
                     failed_since = None
                 else:
                     if failed_since is None:
                         failed_since = cycle
-                    if last_plan is None:
+                    if plan is not None:
+                        fallback = "lp_soft"
+                    elif last_plan is None:
                         fallback = "no_plan"  # nothing solved yet: brake
                     elif last_plan.keeps_clear(s_e, v_e, seen, problem.d_beta):
                         fallback = "last_plan"
@@ -528,13 +684,15 @@ def simulate(problem: Problem, formulation: str = "lp", solver: str | None = Non
                     failed_cycles.append((cycle, fallback))
                     if len(failures) < MAX_FAILURES_KEPT:
                         failures.append({"cycle": cycle, "t": t, "status": status, "message": result.message})
-                command = last_plan if fallback in ("", "last_plan") else None
+                command = last_plan if fallback in ("", "last_plan", "lp_soft") else None
             statuses[status] = statuses.get(status, 0) + 1
             g0 = gap_now(t, s_e)
             row = {"cycle": cycle, "t": t, "s": s_e, "v": v_e, "a": acc, "jerk": None,
                    "gap": g0 if math.isfinite(g0) else None, "solve_ms": ms, "status": status,
                    "build_ms": build_ms, "fallback": fallback, "obstacles_seen": len(seen),
-                   "a_cmd": None, "v_limit": road.speed_limit_at(s_e)}
+                   "a_cmd": None, "v_limit": road.speed_limit_at(s_e), "initial_state": start,
+                   "soft_v": None if soft is None else soft["v"], "soft_a": None if soft is None else soft["a"],
+                   "soft_j": None if soft is None else soft["j"]}
             rows.append(row)
             if bar is not None:
                 bar.update(1)
@@ -548,6 +706,10 @@ def simulate(problem: Problem, formulation: str = "lp", solver: str | None = Non
                 cmd = command.command(s_e, v_e) if command is not None else None
                 if cmd is None:
                     cmd = road.a_min_at(s_e)  # no plan, past its end or where it rests: brake
+                elif jerk_limit and prev_cmd is not None:  # the command's rate within [j_min, j_max]
+                    j_lo, j_hi = road.j_at(s_e)
+                    cmd = min(max(cmd, prev_cmd + j_lo * h), prev_cmd + j_hi * h)
+                prev_cmd = cmd
                 if first_cmd is None:
                     first_cmd = cmd
                 cmds.append(cmd)
@@ -635,6 +797,9 @@ def simulate(problem: Problem, formulation: str = "lp", solver: str | None = Non
         "options": {k: v for k, v in options.items()},
         "j_min": j_min, "j_max": j_max, "a_min": float(np.min(problem.a_min)), "a_max": float(np.max(problem.a_max)),
         "d_beta": problem.d_beta, "failures": failures,
+        "initial_state": initial_state, "replan_deviation_mps": replan_deviation, "plan_state_cycles": plan_state_cycles,
+        "on_failure": on_failure if soft_on_failure else "last_plan", "max_soft_violation": max_soft,
+        "preview_s": preview, "jerk_limit": bool(jerk_limit),
     }
     return Simulation(problem, formulation, solver_used, rows, summary, fine_arrays)
 

@@ -23,11 +23,15 @@ from problems import Obstacle, load_scenario
 from .conftest import ONROAD
 
 FAST = dict(rate=5.0, horizon=30.0)
-#: Tolerance on the LP's experienced jerk, m/s^3, with the default actuator lag (0.2 s) and speed
-#: feedback (1/s): measured 0.05 beyond [j_min, j_max] on the three on-road scenarios (0.08 at
-#: lag 0.5 s). With lag -> 0 the plan's own limits hold to 0.02 (JERK_TOL_NO_LAG).
-JERK_TOL = 0.1
-JERK_TOL_NO_LAG = 0.03
+#: Tolerance on the experienced jerk, m/s^3: the command's rate is limited to [j_min, j_max] and
+#: the exact first-order lag of such a command changes at most as fast (each 1 ms step's change
+#: is a convex combination of the last one and the command's), so only rounding is left.
+JERK_TOL = 1e-6
+#: How far short of d_beta the vehicle may stop, m: measured 2.8 cm (lp) and 5.2 cm (nlp) at the
+#: default lag of 0.2 s, 1.5 and 2.4 cm without lag (the plan's own state does not absorb the
+#: vehicle's tracking error; see the README's closed-loop section).
+STOP_TOL = 0.06
+STOP_TOL_NO_LAG = 0.03
 
 _RUNS: dict = {}
 
@@ -103,23 +107,77 @@ def test_no_collision_on_the_onroad_scenarios(name, formulation):
 
 @pytest.mark.parametrize("name", ONROAD)
 def test_lp_experienced_jerk_within_its_limits(name):
-    s = run(name, "lp").summary
-    assert s["min_jerk"] >= s["j_min"] - JERK_TOL and s["max_jerk"] <= s["j_max"] + JERK_TOL, s
-    assert s["max_abs_a"] <= 1.0 + 1e-9 and s["max_a_violation"] <= 1e-9
-    ideal = run(name, "lp", lag=0.0).summary  # no actuator lag: the plan's own jerk limits
-    assert ideal["max_jerk_violation"] <= JERK_TOL_NO_LAG, ideal
+    for lag in (0.2, 0.0):
+        s = run(name, "lp", lag=lag).summary
+        assert s["min_jerk"] >= s["j_min"] - JERK_TOL and s["max_jerk"] <= s["j_max"] + JERK_TOL, (lag, s)
+        assert s["max_abs_a"] <= 1.0 + 1e-9 and s["max_a_violation"] <= 1e-9
 
 
-def test_the_static_obstacle_stop_ends_near_d_beta():
-    """The vehicle stops behind the static obstacle at the following distance d_beta = 2 m; the
-    actuator lag makes it brake later than planned, by at most about v0 * lag."""
+def test_without_the_jerk_limiter_the_command_jumps():
+    """What the limiter holds back: without lag, the command's jumps (at re-plans where the speed
+    is low, and to a_min where a plan rests) are the vehicle's; the lag smooths them to 0.4 m/s^3
+    beyond j_min (measured -0.878 on the stop at 0.2 s)."""
+    raw = run("onroad_stop", "lp", lag=0.0, jerk_limit=False).summary
+    assert raw["min_jerk"] < raw["j_min"] - 1.0 or raw["max_jerk"] > raw["j_max"] + 1.0, raw
+    lagged = run("onroad_stop", "lp", jerk_limit=False).summary
+    assert 0.2 < lagged["j_min"] - lagged["min_jerk"] < 0.6, lagged["min_jerk"]
+
+
+def test_the_static_obstacle_stop_ends_at_d_beta():
+    """The vehicle stops behind the static obstacle at the following distance d_beta = 2 m, a few
+    centimetres short of it (the lag: the vehicle that brakes behind a plan at a_min cannot catch
+    up); before the plan-state start, the lag-aware command and the limiter it stopped 0.40 (lp)
+    and 0.52 m (nlp) short."""
     for formulation in ("lp", "nlp"):
         sim = run("onroad_stop", formulation)
         s, p = sim.summary, sim.problem
         assert s["end"] == "stopped" and s["final_v"] == 0.0
-        assert p.d_beta - p.v0 * s["lag_s"] <= s["final_gap_m"] <= p.d_beta + 0.01, s["final_gap_m"]
+        assert p.d_beta - STOP_TOL <= s["final_gap_m"] <= p.d_beta + 0.01, (formulation, s["final_gap_m"])
         ideal = run("onroad_stop", formulation, lag=0.0).summary
-        assert ideal["final_gap_m"] == pytest.approx(p.d_beta, abs=0.02)
+        assert p.d_beta - STOP_TOL_NO_LAG <= ideal["final_gap_m"] <= p.d_beta + 0.01, (formulation, ideal["final_gap_m"])
+
+
+def test_re_planning_from_the_plans_state_keeps_the_planner_feasible():
+    """From the measured state, the lag puts the vehicle where the braking proofs refuse it (the
+    NLP's plans brake at exactly a_min and j_min); from the last plan's own state the LP solves
+    every cycle, and the NLP's stop fails in 12 of 68 cycles instead of 40."""
+    for name in ONROAD:
+        s = run(name, "lp").summary
+        assert s["initial_state"] == "plan" and s["planner_failures"] == 0, (name, s["statuses"])
+        assert s["plan_state_cycles"] >= s["cycles"] - 5  # the first cycle, and the last half metre
+    plan = run("onroad_stop", "nlp").summary["planner_failures"]
+    measured = run("onroad_stop", "nlp", initial_state="measured").summary["planner_failures"]
+    assert plan <= 15 and measured >= 2 * plan, (plan, measured)
+    # a vehicle further than replan_deviation from the plan is planned from where it is: with 0,
+    # only while it cruises exactly at the plan's speed (21 of 70 cycles; 66 at 0.5 m/s)
+    exact = run("onroad_stop", "lp", replan_deviation=0.0).summary["plan_state_cycles"]
+    assert exact < run("onroad_stop", "lp").summary["plan_state_cycles"] - 30, exact
+
+
+def test_plan_state_continues_the_plan():
+    s = np.arange(0.0, 3.01, 0.25)
+    a = np.minimum(0.0, -0.1 * (s - 0.5))  # braking harder along the plan
+    v = np.sqrt(np.maximum(16.0 + 2.0 * np.concatenate([[0.0], np.cumsum(a[:-1] * 0.25)]), 0.0))
+    plan = _Plan(10.0, s, v, a, 2.75, -0.5, 1.0, 1.0)
+    assert plan.state_at(11.0) == pytest.approx((v[4], a[4]))  # on a grid point: the plan's own
+    v_x, a_x = plan.state_at(11.1)
+    assert a_x == pytest.approx(a[4] + 0.4 * (a[5] - a[4]))
+    assert v_x**2 + 2.0 * a_x * 0.15 == pytest.approx(v[5] ** 2)  # held to the next point, it meets the plan
+    assert plan.state_at(12.75) is None and plan.state_at(13.5) is None  # at its stop, past its end
+    assert plan.feed_forward(10.125) == a[0] and plan.feed_forward(11.125) == pytest.approx(a[4])
+
+
+def test_an_infeasible_cycle_can_fall_back_to_lp_soft():
+    """on_failure="lp_soft": the closest profile is followed, its violations are in the trace."""
+    sim = simulate(load_scenario("onroad_stop"), "nlp", initial_state="measured", on_failure="lp_soft",
+                   duration=8.0, **FAST)
+    s = sim.summary
+    soft = [r for r in sim.rows if r["fallback"] == "lp_soft"]
+    assert s["fallbacks"]["lp_soft"] == len(soft) > 0 and s["fallbacks"]["last_plan"] == 0
+    assert all(r["status"] == "infeasible" and r["soft_v"] is not None for r in soft)
+    assert max(r["soft_v"] for r in soft) == s["max_soft_violation"]["v"] > 0.01  # it had to exceed a limit
+    assert all(r["soft_v"] is None for r in sim.rows if r["fallback"] != "lp_soft")
+    assert s["collisions"] == 0 and s["on_failure"] == "lp_soft"
 
 
 def test_several_obstacles_at_once():
@@ -174,6 +232,8 @@ def test_trace_and_summary_files(tmp_path):
     assert list(rows[0]) == list(TRACE_COLUMNS) and len(rows) == sim.summary["cycles"]
     assert rows[0]["gap"] == "" and rows[-1]["gap"] != ""  # the vehicle cuts in at t = 3 s
     assert float(rows[1]["t"]) == pytest.approx(0.2)
+    assert rows[0]["initial_state"] == "measured" and rows[1]["initial_state"] == "plan"  # no plan yet, then its own
+    assert rows[1]["soft_v"] == ""  # no lp_soft fallback
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
     assert set(summary) == set(SUMMARY_KEYS) and paths[1].name == "summary.json"
     assert {"collisions", "min_gap_m", "max_abs_jerk", "max_abs_a", "max_v_violation", "median_solve_ms",
@@ -209,6 +269,7 @@ def test_cli_simulate_exits_3_on_a_collision_and_1_on_planner_failures(tmp_path,
     (["--rate", "0"], "rate: must be"), (["--lag", "-0.1"], "lag: must be"), (["--seed", "-1"], "seed: must be"),
     (["--noise", "nan"], "noise: must be"), (["--horizon", "0.1"], "horizon: must be"),
     (["-o", "a_end=zero"], "a_end is always 'free'"), (["-f", "nope"], "unknown formulation"),
+    (["--replan-deviation", "-1"], "replan_deviation: must be"), (["--preview", "inf"], "preview: must be"),
 ])
 def test_cli_simulate_bad_input_is_one_line_and_exit_2(args, message, capsys):
     assert main(["simulate", "onroad_stop", *args]) == 2
@@ -218,8 +279,10 @@ def test_cli_simulate_bad_input_is_one_line_and_exit_2(args, message, capsys):
 
 def test_simulate_rejects_bad_settings():
     p = load_scenario("onroad_stop")
-    for kw in (dict(rate=float("inf")), dict(duration=-1.0), dict(dt=0.0), dict(seed=1.5), dict(speed_gain=-1.0)):
-        with pytest.raises(SimulationError):
+    for kw in (dict(rate=float("inf")), dict(duration=-1.0), dict(dt=0.0), dict(seed=1.5), dict(speed_gain=-1.0),
+               dict(initial_state="now"), dict(on_failure="lp"), dict(replan_deviation=-0.1), dict(preview=math.nan),
+               dict(jerk_limit="yes")):
+        with pytest.raises(SimulationError, match=next(iter(kw))):
             simulate(p, "lp", **kw)
 
 
