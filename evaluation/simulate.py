@@ -22,7 +22,10 @@ r"""Closed loop: a receding-horizon planner driving a vehicle model among moving
   first plan). The measured state is one the actuator lag has put behind the plan: where the
   plan brakes as hard as the limits allow, it is outside what the braking proofs accept, and
   the re-plan is ``infeasible``; the plan's own state is on a plan that was feasible, and the
-  speed feedback brings the vehicle back to it. With ``"measured"`` every re-plan starts from
+  speed feedback brings the vehicle back to it. A cycle whose plan from the plan's state is
+  not ``solved`` (the obstacles as seen now differ from those the last plan was made for) is
+  planned again from the measured state, and that plan is taken if it is ``solved``
+  (``measured_retries`` counts the second attempts). With ``"measured"`` every re-plan starts from
   the vehicle's speed and acceleration (the latter within the first point's limits). A vehicle
   over its speed limit (after its actuator lag) is counted in ``over_limit_cycles``, and a
   start above the first point's limit is planned from where it is: that limit is raised to the
@@ -108,7 +111,7 @@ SUMMARY_KEYS = (
     "standstill_accel_jumps", "rate_hz", "lag_s", "speed_gain", "noise_mps", "seed", "horizon_m", "horizon_points",
     "dt_s", "duration_s", "warm_start", "options", "j_min", "j_max", "a_min", "a_max", "d_beta", "failures",
     "initial_state", "replan_deviation_mps", "plan_state_cycles", "on_failure", "max_soft_violation", "preview_s",
-    "jerk_limit",
+    "jerk_limit", "measured_retries",
 )
 #: Velocity below which the vehicle counts as at rest, m/s (that of :mod:`problems.metrics`).
 V_REST = 1e-6
@@ -494,7 +497,8 @@ def simulate(problem: Problem, formulation: str = "lp", solver: str | None = Non
         vehicle's measured speed and acceleration.
     replan_deviation : float
         The largest ``|v_measured - v_plan|``, m/s (``>= 0``), at which ``initial_state="plan"``
-        still starts from the plan.
+        still starts from the plan (a cycle that this start leaves unsolved is planned again from
+        the measured state).
     on_failure : {"lp_soft", "last_plan"}
         What a cycle whose plan is not ``solved`` does: ``"lp_soft"`` re-plans the same cycle with
         ``lp_soft`` (the closest profile; its violations per cycle in the trace) and follows that
@@ -574,6 +578,7 @@ def simulate(problem: Problem, formulation: str = "lp", solver: str | None = Non
     statuses: dict[str, int] = {}
     fallbacks = {"lp_soft": 0, "last_plan": 0, "brake": 0, "no_plan": 0}
     plan_state_cycles = 0
+    measured_retries = 0
     max_soft = {"v": 0.0, "a": 0.0, "j": 0.0}
     failures: list[dict[str, Any]] = []
     solve_ms: list[float] = []
@@ -624,12 +629,25 @@ def simulate(problem: Problem, formulation: str = "lp", solver: str | None = Non
                 state = last_plan.state_at(s_e)
                 if state is not None and abs(state[0] - v_e) <= replan_deviation:
                     (v0, a0), start = state, "plan"
-                    plan_state_cycles += 1
             if v_e > limits["v_max"][0] * (1 + 1e-9) + 1e-9:  # the vehicle over its limit (lag, feedback)
                 over_limit += 1
-            limits["v_max"] = limits["v_max"].copy()  # planned from v0, the limit kept ahead
-            limits["v_max"][0] = max(limits["v_max"][0], v0)
-            a0 = min(max(a0, float(limits["a_min"][0])), float(limits["a_max"][0]))
+            a_lo, a_hi = float(limits["a_min"][0]), float(limits["a_max"][0])
+            a0 = min(max(a0, a_lo), a_hi)
+
+            def plan_from(v_start: float, a_start: float):
+                """The cycle's problem from ``(v_start, a_start)``, and the formulation's answer.
+                A start above the first point's limit is planned from where it is (that limit
+                raised to it, as the velocity-limit filter does); a warm LP is solved by its solver
+                alone (its fallback solvers keep no basis), and again cold with them if it fails."""
+                lim = dict(limits, v_max=limits["v_max"].copy())
+                lim["v_max"][0] = max(lim["v_max"][0], v_start)
+                pb = Problem(s=x - s_e, v0=v_start, a0=a_start, obstacles=seen, d_alpha=problem.d_alpha,
+                             d_beta=problem.d_beta, name=f"{problem.name}@{t:.2f}s", **lim)
+                res = solve(pb, formulation, solver=spec.name if warm else solver, a_end="free", **options)
+                if warm and solver is None and res.status == "failed":
+                    res = solve(pb, formulation, a_end="free", **{**options, "warm_start": False})
+                return pb, res
+
             fallback, ms, build_ms, soft = "", None, None, None
             if v0 > V_REST and v0 * v0 + 2.0 * a0 * (x[1] - x[0]) < 0.0:
                 # it comes to rest within one grid spacing at this deceleration, which the
@@ -638,16 +656,20 @@ def simulate(problem: Problem, formulation: str = "lp", solver: str | None = Non
                 status = "stopping"
                 command = last_plan if start == "plan" else _Hold(a0)
             else:
-                planned = Problem(s=x - s_e, v0=v0, a0=a0, obstacles=seen, d_alpha=problem.d_alpha,
-                                  d_beta=problem.d_beta, name=f"{problem.name}@{t:.2f}s", **limits)
                 t0 = time.perf_counter()
-                # warm: the named solver alone (the formulation's fallback solvers keep no basis);
-                # if it fails, the same cycle again cold, with the formulation's fallback solvers
-                result = solve(planned, formulation, solver=spec.name if warm else solver, a_end="free", **options)
-                if warm and solver is None and result.status == "failed":
-                    result = solve(planned, formulation, a_end="free", **{**options, "warm_start": False})
+                planned, result = plan_from(v0, a0)
+                build = result.build_time
+                a_meas = min(max(acc, a_lo), a_hi)
+                if not result.solved and start == "plan" and \
+                        v_e * v_e + 2.0 * a_meas * (x[1] - x[0]) >= 0.0:
+                    # the plan's own state cannot be planned on: the same cycle from the measured one
+                    retry_p, retry = plan_from(v_e, a_meas)
+                    build += retry.build_time
+                    measured_retries += 1
+                    if retry.solved:
+                        planned, result, start = retry_p, retry, "measured"
                 wall = time.perf_counter() - t0
-                ms, build_ms = max(wall - result.build_time, 0.0) * 1e3, result.build_time * 1e3
+                ms, build_ms = max(wall - build, 0.0) * 1e3, build * 1e3
                 status = result.status
                 plan = result if result.solved else None
                 if plan is None and soft_on_failure:  # the closest profile, its violations reported
@@ -686,6 +708,7 @@ def simulate(problem: Problem, formulation: str = "lp", solver: str | None = Non
                         failures.append({"cycle": cycle, "t": t, "status": status, "message": result.message})
                 command = last_plan if fallback in ("", "last_plan", "lp_soft") else None
             statuses[status] = statuses.get(status, 0) + 1
+            plan_state_cycles += start == "plan"
             g0 = gap_now(t, s_e)
             row = {"cycle": cycle, "t": t, "s": s_e, "v": v_e, "a": acc, "jerk": None,
                    "gap": g0 if math.isfinite(g0) else None, "solve_ms": ms, "status": status,
@@ -799,7 +822,7 @@ def simulate(problem: Problem, formulation: str = "lp", solver: str | None = Non
         "d_beta": problem.d_beta, "failures": failures,
         "initial_state": initial_state, "replan_deviation_mps": replan_deviation, "plan_state_cycles": plan_state_cycles,
         "on_failure": on_failure if soft_on_failure else "last_plan", "max_soft_violation": max_soft,
-        "preview_s": preview, "jerk_limit": bool(jerk_limit),
+        "preview_s": preview, "jerk_limit": bool(jerk_limit), "measured_retries": measured_retries,
     }
     return Simulation(problem, formulation, solver_used, rows, summary, fine_arrays)
 

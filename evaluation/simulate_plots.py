@@ -2,8 +2,8 @@
 
 One column of five panels sharing the time axis, one colour per run (LP blue, NLP red, as in
 :mod:`evaluation.plots`), limits black dashed, the following distance ``d_beta`` dashed on the
-gap panel; cycles whose plan was not ``solved`` (the vehicle then follows its last plan) are
-crosses on the solve-time panel. One legend below the axes.
+gap panel; cycles whose plan was not ``solved`` (the vehicle then follows its last plan, or
+``lp_soft``'s with ``on_failure="lp_soft"``) are crosses on the solve-time panel. One legend below the axes.
 
 This module does not select a matplotlib backend (so that a notebook keeps its inline one):
 it imports :mod:`matplotlib.pyplot` only when a figure is made.
@@ -71,8 +71,9 @@ def plot_closed_loop(sims: Sequence, *, title: str | None = None):
         ok = np.array([r["status"] == "solved" for r in sim.rows]) & called
         bad = called & ~ok
         ax_t.plot(ct[ok], ms[ok], ".", color=c, markersize=3)
+        then = "lp_soft's plan or its last plan" if s.get("on_failure") == "lp_soft" else "its last plan"
         ax_t.plot(ct[bad], ms[bad], "x", color=c, markersize=4, linewidth=0.8,
-                  label=f"{name}: not solved, follows its last plan ({int(np.count_nonzero(bad))} of "
+                  label=f"{name}: not solved, follows {then} ({int(np.count_nonzero(bad))} of "
                         f"{int(np.count_nonzero(called))} cycles)")
     for o in first.problem.obstacles:  # what the vehicle follows
         if o.v > 0:
@@ -103,7 +104,8 @@ def plot_closed_loop(sims: Sequence, *, title: str | None = None):
     ax_t.set_xlim(0.0, t_end)
     if title is None:
         title = (f"{p.name}: closed loop at {s0['rate_hz']:g} Hz, actuator lag {s0['lag_s']:g} s, speed feedback "
-                 f"{s0['speed_gain']:g} 1/s, horizon {s0['horizon_m']:g} m")
+                 f"{s0['speed_gain']:g} 1/s, horizon {s0['horizon_m']:g} m, re-planned from the "
+                 f"{s0.get('initial_state', 'measured')} state")
         title += "\n" + "; ".join(
             f"{sim.formulation.upper()}: min gap {_fmt(sim.summary['min_gap_m'])} m, jerk "
             f"[{sim.summary['min_jerk']:.2f}, {sim.summary['max_jerk']:.2f}], collisions {sim.summary['collisions']}"

@@ -27,10 +27,10 @@ FAST = dict(rate=5.0, horizon=30.0)
 #: the exact first-order lag of such a command changes at most as fast (each 1 ms step's change
 #: is a convex combination of the last one and the command's), so only rounding is left.
 JERK_TOL = 1e-6
-#: How far short of d_beta the vehicle may stop, m: measured 2.8 cm (lp) and 5.2 cm (nlp) at the
-#: default lag of 0.2 s, 1.5 and 2.4 cm without lag (the plan's own state does not absorb the
-#: vehicle's tracking error; see the README's closed-loop section).
-STOP_TOL = 0.06
+#: How far short of d_beta the vehicle may stop, m: measured 2.8 cm (lp) and 5.2 cm (nlp) here at
+#: the default lag of 0.2 s (3.4 and 6.5 cm at 10 Hz), 1.5 and 2.4 cm without lag (the plan's own
+#: state does not absorb the vehicle's tracking error; see the README's closed-loop section).
+STOP_TOL = 0.07
 STOP_TOL_NO_LAG = 0.03
 
 _RUNS: dict = {}
@@ -215,6 +215,9 @@ def test_a_last_plan_that_runs_into_an_obstacle_as_seen_now_is_not_followed():
     # with noisy speeds the plans trust wrong predictions; a stale one is dropped for braking
     s = run("onroad_follow", "lp", noise=0.3, seed=0).summary
     assert s["collisions"] == 0 and s["fallbacks"]["brake"] > 0, s["fallbacks"]
+    # a lead that now looks slower than the last plan assumed: its state is not plannable, the
+    # measured one sometimes is
+    assert s["measured_retries"] > s["planner_failures"] > 0, s
 
 
 def test_lp_re_plans_warm_where_its_solver_keeps_a_basis():
