@@ -103,9 +103,8 @@ def plot_closed_loop(sims: Sequence, *, title: str | None = None):
     ax_t.set_xlabel("time t (s)")
     ax_t.set_xlim(0.0, t_end)
     if title is None:
-        title = (f"{p.name}: closed loop at {s0['rate_hz']:g} Hz, actuator lag {s0['lag_s']:g} s, speed feedback "
-                 f"{s0['speed_gain']:g} 1/s, horizon {s0['horizon_m']:g} m, re-planned from the "
-                 f"{s0.get('initial_state', 'measured')} state")
+        title = (f"{p.name}: closed loop at {s0['rate_hz']:g} Hz, lag {s0['lag_s']:g} s, speed feedback "
+                 f"{s0['speed_gain']:g} 1/s, horizon {s0['horizon_m']:g} m, {s0.get('initial_state', 'measured')}-state start")
         title += "\n" + "; ".join(
             f"{sim.formulation.upper()}: min gap {_fmt(sim.summary['min_gap_m'])} m, jerk "
             f"[{sim.summary['min_jerk']:.2f}, {sim.summary['max_jerk']:.2f}], collisions {sim.summary['collisions']}"

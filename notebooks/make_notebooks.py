@@ -254,8 +254,10 @@ NB04 = [
              '                             min_gap_m=r.metrics.min_gap_m, travel_time_s=r.metrics.travel_time_s))\n'
              'display(Markdown(markdown_table(rows, list(rows[0]))))'),
     ("md", "## Closed loop, LP and NLP\n\nDefaults: actuator lag 0.2 s, speed feedback 1 /s (the plan's speed "
-           "minus the vehicle's, added to the plan's acceleration), no noise. A cycle whose plan is not `solved` "
-           "leaves the vehicle on its last solved plan (crosses on the solve-time panel)."),
+           "minus the vehicle's, added to the plan's acceleration, taken one lag ahead), the command's rate within "
+           "the jerk limits, no noise. Each re-plan starts from the last plan's own state where the vehicle is "
+           "(`initial_state=\"plan\"`). A cycle whose plan is not `solved` leaves the vehicle on its last solved "
+           "plan (crosses on the solve-time panel)."),
     ("code", 'sims = {name: [simulate(p, f, **FAST) for f in ("lp", "nlp")] for name, p in problems.items()}\n'
              'for name, pair in sims.items():\n'
              '    plot_closed_loop(pair)\n'
@@ -266,8 +268,8 @@ NB04 = [
              '        for name, pair in sims.items() for sim in pair]\n'
              'display(Markdown(markdown_table(rows, ["scenario", "formulation"] + keys)))'),
     ("md", "## What the actuator lag does\n\nThe LP on the stop and the following test, lag from 0 to 0.5 s. "
-           "Without lag the vehicle's jerk is the plan's, within its limits; the lag delays the braking "
-           "(the stop ends closer than `d_beta`, by up to about `v0 * lag`) and reshapes the jerk."),
+           "The jerk stays within its limits (the command's rate is limited); the lag flattens its peaks and, "
+           "beyond what the command's look-ahead compensates, leaves the stop short of `d_beta`."),
     ("code", 'rows = []\n'
              'for name in ("onroad_stop", "onroad_follow"):\n'
              '    for lag in (0.0, 0.1, 0.2, 0.5):\n'
