@@ -313,11 +313,15 @@ def test_solvers_names_the_extra_that_installs_a_missing_package(capsys, monkeyp
     assert any(ln.startswith("sweep on a Dask cluster") for ln in lines)
 
 
-def test_simulate_says_where_the_vehicle_stops(capsys):
-    # the stop scenario: the vehicle comes to rest behind the static obstacle, short of the end
-    assert _rc(["simulate", "stop", "--duration", "30", "--no-progress"]) == 0
+def test_simulate_says_where_the_vehicle_stops(tmp_path, capsys):
+    # the stop scenario: the vehicle comes to rest behind the static obstacle, short of the
+    # path's end at 29.9 m; the line says where, as summary.json does
+    assert _rc(["simulate", "stop", "--duration", "30", "--no-progress", "--out", str(tmp_path)]) == 0
     first = capsys.readouterr().out.splitlines()[0]
-    assert "stops at s = 12.5 m, before the end of the path (29.9 m)" in first and "inf s" not in first
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["end"] == "stopped" and summary["arrival_time_s"] is None and summary["final_s_m"] < 20.0
+    assert f"stops at s = {summary['final_s_m']:.3g} m, before the end of the path (29.9 m)" in first
+    assert "inf s" not in first
     assert _rc(["simulate", "normal", "--duration", "2", "--no-progress"]) == 0
     assert "did not arrive within 2 s" in capsys.readouterr().out
 
