@@ -98,11 +98,26 @@ def _check_type(where: str, value: Any, expected: Any) -> None:
     raise ScenarioError(f"{where}: must be {want}, got {type(value).__name__} {value!r}")
 
 
+#: Where a :class:`Problem` keyword (or alias) goes in a file: the hint when one is written as a key.
+_FILE_PLACE = {
+    "v0": "[initial] v", "initial_v": "[initial] v", "a0": "[initial] a", "initial_a": "[initial] a",
+    "v_terminal": "[terminal] v", "terminal_v": "[terminal] v", "s": "[path] s", "ds": "[path] ds",
+    "points": "[path] points", "kappa": "[path] kappa_profile (or [[path.curvature]] zones)",
+    "kappa_profile": "[path] kappa_profile", "curvature": "[[path.curvature]]",
+    "speed_zones": "[[limits.speed_zone]]", "speed_zone": "[[limits.speed_zone]]",
+    "v_max": "[limits] v_max", "a_max": "[limits] a_max", "a_min": "[limits] a_min", "j_max": "[limits] j_max",
+    "j_min": "[limits] j_min", "a_lat_max": "[limits] a_lat_max", "d_alpha": "[obstacle_filter] d_alpha",
+    "d_beta": "[obstacle_filter] d_beta", "obstacle": "[[obstacles]]",
+}
+
+
 def _check_table(where: str, data: Mapping[str, Any], schema: Mapping[str, Any], required_key: str) -> None:
     for key in data:
         if key not in schema:
             known = ", ".join(sorted(schema))
-            raise ScenarioError(f"{where + '.' if where else ''}{key}: unknown key (known here: {known})")
+            place = _FILE_PLACE.get(key)
+            hint = f"; in a scenario file {key} is {place}" if place and not where.startswith("obstacles") else ""
+            raise ScenarioError(f"{where + '.' if where else ''}{key}: unknown key (known here: {known}{hint})")
     for key in _REQUIRED.get(required_key, ()):
         if key not in data:
             raise ScenarioError(f"{where + '.' if where else ''}{key}: required key is missing")
@@ -240,6 +255,9 @@ def load_scenario(name_or_path: str | Path) -> Problem:
     """
     if not isinstance(name_or_path, (str, Path)):
         raise ScenarioError(f"scenario must be a built-in name or a path, got {type(name_or_path).__name__}")
+    if isinstance(name_or_path, str) and not name_or_path.strip():  # Path("") is ".", the working folder
+        raise ScenarioError(f"scenario: empty name {name_or_path!r}; give a built-in name (`jerkplan scenarios`) "
+                            "or the path of a TOML file")
     text_path = Path(name_or_path)
     builtins = builtin_scenarios()
     if str(name_or_path) in builtins:

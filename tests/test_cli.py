@@ -190,6 +190,7 @@ def test_every_positional_argument_has_help():
 
     parser = build_parser()
     sub = next(a for a in parser._actions if a.dest == "command")
+    assert sub.help and sub.metavar == "COMMAND"  # `jerkplan --help` said only {solve,compare,...}
     for name, p in sub.choices.items():
         for action in p._actions:
             if not action.option_strings:
@@ -205,3 +206,163 @@ def test_simulate_takes_a_time_limit_per_cycle(tmp_path, capsys):
     assert "time limit 1e-06 s reached" in summary["failures"][0]["message"]
     assert _rc(["simulate", "onroad_stop", "-o", "max_iter=0"]) == 2
     assert "max_iter must be a positive integer" in capsys.readouterr().err
+
+
+def _one_line_exit_2(argv, capsys, *needles):
+    rc = _rc(argv)
+    err = capsys.readouterr().err
+    assert rc == 2, (argv, err)
+    assert err.count("\n") == 1 and "Traceback" not in err, err
+    for needle in needles:
+        assert needle in err, (needle, err)
+    return err
+
+
+def _installed(*names):
+    from formulations import SOLVERS
+
+    missing = [n for n in names if not SOLVERS[n].available()]
+    if missing:
+        pytest.skip(f"{', '.join(missing)} not installed")
+
+
+@pytest.mark.parametrize("argv, needles", [
+    (["-o", "="], ["KEY=VALUE"]),
+    (["-o", "tol="], ["'tol='", "no value"]),
+    (["-o", "tol=nan"], ["NaN"]),
+    (["-f", "nlp", "-o", "ipopt.tol=nan"], ["ipopt.tol", "NaN"]),  # Ipopt took it and 'failed' (exit 1)
+    (["-o", "tol=1e-6", "-o", "tol=1e-7"], ["tol", "given twice"]),
+    (["-o", "foo=1"], ["'foo'", "warm_start"]),
+    (["-f", "nlp", "-o", "tol=1e-6"], ["Unknown option: tol", "ipopt.tol="]),  # the nested spelling named
+    (["-f", "nlp", "-o", "ipopt.=1"], ["ipopt.", "both sides of every dot"]),
+    (["-f", "nlp", "-o", "ipopt.tol=1e-8", "-o", "ipopt=1"], ["ipopt", "nested options"]),  # was: ipopt=1 won
+    (["-f", "nlp", "-o", "ipopt=1", "-o", "ipopt.tol=1e-8"], ["ipopt.tol", "also given a value"]),
+])
+def test_solver_options_are_validated_with_one_line(argv, needles, capsys):
+    _one_line_exit_2(["solve", "normal", *argv], capsys, *needles)
+
+
+@pytest.mark.parametrize("solver, formulation, option, was", [
+    ("highs", "lp", "highs.foo=1", "a failed solve, exit 1: CasADi's HiGHS reads its options in the call"),
+    ("clp", "lp", "clp.foo=1", "a failed solve, exit 1"),
+    ("fatrop", "qp", "fatrop.foo=1", "a failed solve, exit 1"),
+    ("hpipm", "qp", "hpipm.foo=1", "a RuntimeError traceback"),
+    ("proxqp", "qp", "foo=1", "an AttributeError traceback"),
+])
+def test_an_option_the_solver_rejects_only_when_called_is_bad_input(solver, formulation, option, was, capsys):
+    _installed(solver)
+    # named twice where the solver's words do (HPIPM's "Unknown option." does not): as given, and its cause
+    _one_line_exit_2(["solve", "normal", "-f", formulation, "-s", solver, "-o", option], capsys,
+                     f"solver {solver!r}", f"(--option {option}:", "option")
+
+
+def test_valid_solver_options_and_jerkplans_limits_still_solve_or_fail(capsys):
+    _installed("highs")
+    assert _rc(["solve", "normal", "-s", "highs", "-o", "highs.primal_feasibility_tolerance=1e-8"]) == 0
+    # a limit hit is a failed solve (exit 1), not an option the solver rejects
+    assert _rc(["solve", "normal", "-o", "time_limit=1e-9"]) == 1
+    assert "time limit 1e-09 s reached" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("argv, needles", [
+    (["--solver", "lp="], ["'lp='", "FORMULATION=SOLVER"]),
+    (["--solver", "x=highs"], ["'x=highs'"]),
+    (["--solver", ""], ["--solver ''", "empty"]),
+    (["--solver", "lp=highs", "--solver", "lp=clp"], ["'lp' given two solvers"]),
+    (["-o", "lp:"], ["'lp:'", "F:KEY=VALUE"]),
+    (["-o", "lp:=3"], ["'lp:=3'"]),
+    (["-o", "lp:tol=nan"], ["NaN"]),
+    (["--formulations", "lp,lp"], ["lp given twice"]),
+    (["--formulations", " , "], ["at least one"]),
+])
+def test_compare_refuses_hostile_solvers_and_options(argv, needles, tmp_path, capsys):
+    _one_line_exit_2(["compare", "normal", "--out", str(tmp_path), "--formulations", "qp,lp", *argv], capsys,
+                     *needles)
+    assert not (tmp_path / "metrics.csv").exists()  # refused before anything was solved or written
+
+
+@pytest.mark.parametrize("argv", [
+    ["compare", "normal", "--out", ""],
+    ["solve", "normal", "--metrics", " "],
+    ["simulate", "normal", "--out", ""],
+    ["sweep", "--out", "", "--scenarios", "1"],
+    ["scenarios", "--dump", "normal", "--out", ""],
+])
+def test_an_empty_output_path_is_refused(argv, tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # Path("") is the working folder: compare wrote compare.png there
+    _one_line_exit_2(argv, capsys, "empty path")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_sweep_refuses_an_empty_solver_list(tmp_path, capsys):
+    _one_line_exit_2(["sweep", "--out", str(tmp_path / "w"), "--scenarios", "1", "--solvers", ","], capsys,
+                     "--solvers", "at least one")
+
+
+def test_solvers_names_the_extra_that_installs_a_missing_package(capsys, monkeypatch):
+    from evaluation.oracles import ORACLES
+    from formulations import solvers as solvers_module
+
+    monkeypatch.setitem(solvers_module._AVAILABLE, ("python", "proxsuite"), False)  # as if it were missing
+    assert _rc(["solvers"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    line = next(ln for ln in lines if ln.split()[:1] == ["proxqp"])
+    assert "MISSING: pip install -e '.[peers]'" in line  # it said "a dependency of jerkplan", which it is not
+    for name in ORACLES:  # the oracles are listed with their state
+        assert any(ln.split()[:1] == [name] and ("installed" in ln or "[oracles]" in ln) for ln in lines), name
+    assert any(ln.startswith("sweep on a Dask cluster") for ln in lines)
+
+
+def test_simulate_says_where_the_vehicle_stops(tmp_path, capsys):
+    # the stop scenario: the vehicle comes to rest behind the static obstacle, short of the
+    # path's end at 29.9 m; the line says where, as summary.json does
+    assert _rc(["simulate", "stop", "--duration", "30", "--no-progress", "--out", str(tmp_path)]) == 0
+    first = capsys.readouterr().out.splitlines()[0]
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["end"] == "stopped" and summary["arrival_time_s"] is None and summary["final_s_m"] < 20.0
+    assert f"stops at s = {summary['final_s_m']:.3g} m, before the end of the path (29.9 m)" in first
+    assert "inf s" not in first
+    assert _rc(["simulate", "normal", "--duration", "2", "--no-progress"]) == 0
+    assert "did not arrive within 2 s" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("order", [("lp:obstacle_model=authors", "obstacle_model=safe"),
+                                   ("obstacle_model=safe", "lp:obstacle_model=authors")])
+def test_a_scoped_option_overrides_an_unscoped_one_in_any_order(order, tmp_path):
+    from formulations import solve
+    from problems.scenario import load_scenario
+
+    # the later pair won before: -o lp:X -o X ran the LP with the unscoped value
+    assert _rc(["compare", "stop", "--out", str(tmp_path), "--formulations", "qp,lp",
+                "-o", order[0], "-o", order[1]]) == 0
+    rows = {r["formulation"]: float(r["objective"]) for r in csv.DictReader((tmp_path / "metrics.csv").open())}
+    p = load_scenario("stop")
+    authors, safe = solve(p, "lp", obstacle_model="authors").objective, solve(p, "lp").objective
+    assert abs(authors - safe) > 0.5  # -584.3 vs -583.1: the two models differ here, so the test can tell
+    assert rows["lp"] == pytest.approx(authors, rel=1e-9)
+    assert rows["qp"] == pytest.approx(solve(p, "qp").objective, rel=1e-9)
+
+
+def test_a_limit_given_as_flag_and_option_is_refused(capsys):
+    _one_line_exit_2(["solve", "normal", "--time-limit", "3", "-o", "time_limit=2"], capsys,
+                     "--time-limit and --option time_limit")
+
+
+def test_a_plot_format_matplotlib_cannot_write_is_refused_before_solving(tmp_path, capsys):
+    # it was refused after the solve, with the solve's lines already printed
+    assert _rc(["solve", "normal", "--plot", str(tmp_path / "fig.txt")]) == 2
+    out, err = capsys.readouterr()
+    assert out == "" and "fig.txt: .txt is not a figure format" in err and err.count("\n") == 1
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_an_unwritable_output_is_named_as_given_not_as_its_temporary_file(tmp_path, capsys, monkeypatch):
+    import tempfile
+
+    def refuse(dir=None, prefix="", suffix=""):  # as an unwritable folder does (we may run as root)
+        raise PermissionError(13, "Permission denied", f"{dir}/{prefix}k3j2{suffix}")
+
+    monkeypatch.setattr(tempfile, "mkstemp", refuse)
+    target = tmp_path / "n.toml"
+    err = _one_line_exit_2(["scenarios", "--dump", "normal", "--out", str(target)], capsys)
+    assert f"Permission denied: '{target}'" in err and ".tmp" not in err
