@@ -104,7 +104,7 @@ def solve(problem: Problem, formulation: str = "lp", solver: str | None = None,
         runs into an obstacle is never ``solved``: its status is ``unsafe``.
     """
     if not isinstance(problem, Problem):
-        raise TypeError(f"problem must be a Problem, got {type(problem).__name__}")
+        raise JerkplanError(f"problem must be a Problem, got {type(problem).__name__} (solve(problem, formulation, ...))")
     return get_formulation(formulation).solve(problem, solver=solver, solver_options=solver_options,
                                               time_limit=time_limit, max_iter=max_iter, **options)
 
@@ -252,13 +252,18 @@ class Formulation(ABC):
             return result
         first = result
         for other in self._other_solvers(spec.name):
-            retry = self._solve_safely(problem, other, None, opts, limit)
+            retry = self._solve_safely(problem, other, None, self.options_for_other_solver(opts), limit)
             if retry.status == INFEASIBLE:
                 retry = self._confirm_infeasible(problem, other, False, opts, limit, retry, tried=(spec.name,))
             if retry.status != FAILED:
                 retry.extras["fallback_from"] = first.message
                 return replace(retry, message=f"{retry.message} (after {first.message})")
         return first
+
+    def options_for_other_solver(self, options: dict[str, Any]) -> dict[str, Any]:
+        """The options a fallback or confirming solver runs with: the user's, less those that belong
+        to the first solver's state (the LP's ``warm_start``: another solver has no basis to start from)."""
+        return options
 
     def _other_solvers(self, *skip: str, native_only: bool = False):
         """The formulation's other installed solvers, in order of preference (``native_only``:
@@ -291,7 +296,7 @@ class Formulation(ABC):
         if _certified(result):
             return result
         for other in self._other_solvers(spec.name, *tried, native_only=_confirm_native_only()):
-            second = self._solve_safely(problem, other, limits, opts, limit)
+            second = self._solve_safely(problem, other, limits, self.options_for_other_solver(opts), limit)
             if second.status == INFEASIBLE:
                 result.extras["confirmed_by"] = other.name
                 return replace(result, message=f"{result.message} (confirmed by {other.name})")

@@ -114,6 +114,10 @@ class FilteredLP(Formulation):
     model = MODEL
     hard = MODEL.hard
 
+    def options_for_other_solver(self, options: dict[str, Any]) -> dict[str, Any]:
+        """A fallback starts cold: a warm start is the first solver's basis, not the problem's."""
+        return {**options, "warm_start": False}
+
     def _compile(self, n: int, spec: SolverSpec, solver_options: Mapping[str, Any], a_end: str):
         if spec.plugin in STAGEWISE_PLUGINS:  # the same LP in the OCP form HPIPM and FATROP read
             return StagewiseProgram(n, spec, "lp", solver_options)

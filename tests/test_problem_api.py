@@ -137,3 +137,13 @@ def test_python_and_file_zones_are_refused_alike(zone, tmp_path):
     assert (from_file is None) == (from_python is None), (zone, from_file, from_python)
     if from_file is not None:
         assert from_file == from_python
+
+
+def test_solve_of_something_that_is_not_a_problem_names_it():
+    """``solve("paper")`` (a scenario name where a Problem belongs): one JerkplanError, not a TypeError."""
+    from formulations import solve
+    from problems.errors import JerkplanError
+
+    with pytest.raises(JerkplanError, match="problem must be a Problem, got str") as e:
+        solve("paper")
+    assert not isinstance(e.value, TypeError)

@@ -7,6 +7,7 @@ from formulations import FORMULATIONS, solve
 from formulations.base import braking_check
 from formulations.result import FAILED, INFEASIBLE, SOLVED
 from problems import Problem, load_scenario
+from problems.errors import JerkplanError
 
 LIMITS = dict(a_min=-1.0, a_max=1.0, j_min=-0.8, j_max=0.8)
 
@@ -117,6 +118,27 @@ def test_highs_iteration_limit_is_not_solved():
     r = solve(load_scenario("paper"), "lp", solver="highs",
               solver_options={"highs": {"simplex_iteration_limit": 1}})
     assert r.status != SOLVED and r.message.startswith("highs:")
+
+
+def test_warm_start_fallback_starts_cold(monkeypatch):
+    """Found by the closed loop: with ``warm_start=True`` and the default solver, a failed
+    banded_simplex call fell back to banded_ipm, which has no basis, and the LP raised
+    ``warm_start needs the solver ...`` out of solve(). The fallback now runs cold."""
+    form = FORMULATIONS["lp"]
+    p = load_scenario("paper")
+    real = form._solve_safely
+
+    def simplex_fails(problem, spec, solver_options, opts, limit):
+        return real(problem, spec, {"max_iter": 1} if spec.name == "banded_simplex" else solver_options, opts, limit)
+
+    monkeypatch.setattr(form, "_solve_safely", simplex_fails)
+    r = solve(p, "lp", warm_start=True)
+    assert r.solved and r.solver != "banded_simplex", r.message
+    assert "banded_simplex" in r.extras["fallback_from"]
+    cold = solve(p, "lp", solver=r.solver)
+    assert abs(r.objective - cold.objective) <= 1e-9 * (1 + abs(cold.objective))
+    with pytest.raises(JerkplanError, match="warm_start needs"):  # an explicit choice is still refused
+        solve(p, "lp", solver="banded_ipm", warm_start=True)
 
 
 def test_piqp_iteration_limit_is_not_solved():
