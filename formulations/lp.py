@@ -88,13 +88,6 @@ MODEL = Model(unknowns=("b",), blocks=(
     TERMINAL_ACCELERATION, LINEARISED_JERK))
 
 
-def lp_numbers(problem: Problem, v_f: np.ndarray, objective: str = "sum_b", a_end: str = "zero"):
-    """``(p, lbx, ubx, lbg, ubg)`` of the filtered LP (:data:`MODEL`) with the jerk-filtered ``v_f``
-    as ceiling and reference (:meth:`formulations.base.Formulation.numbers`); with ``a_end="free"``
-    the last jerk row gets the bounds its ``a_{N-2}`` row already implies (so it binds nothing),
-    and the last acceleration is chosen afterwards (:func:`problems.model.accel_of_b`)."""
-    return FORMULATIONS["lp"].numbers(problem, v_f, objective=objective, a_end=a_end)
-
 
 # the LP's own adapters (by plugin name; the rest go through CasADi's conic interface), and
 # those that keep a basis between solves for ``warm_start``

@@ -55,11 +55,6 @@ MODEL = Model(unknowns=("v", "a"), blocks=(
     FIRST_SPEED, TERMINAL_ACCELERATION))
 
 
-def nlp_numbers(problem: Problem, v_hat: np.ndarray, objective: str = "sum_b", a_end: str = "zero"):
-    """``(p, lbx, ubx, lbg, ubg)`` of the exact NLP (:data:`MODEL`) under the ceiling ``v_hat``
-    (equality rows have ``lbg == ubg``)."""
-    return FORMULATIONS["nlp"].numbers(problem, v_hat, objective=objective, a_end=a_end)
-
 
 class CompiledNLP:
     """An ``nlpsol`` built once for ``n`` grid points."""

@@ -136,7 +136,6 @@ from problems.problem import Obstacle, Problem
 from problems.symbolic import SymbolicGrid
 
 from .base import FORMULATIONS, Formulation, braking_check, clip_to_bounds, objective_weights, register
-from .nlp import nlp_numbers
 from .result import FAILED, INFEASIBLE, SOLVED, UNSAFE, Result, make_result
 from .conic import first_line, make_solver
 from .solvers import SolverSpec, limit_keywords, quiet_output, split_limits
@@ -636,10 +635,10 @@ class TimeWindowNLP(Formulation):
     # ------------------------------------------------------------------ one start of one branch
     def _solve_branch(self, problem: Problem, program: CompiledTimeNLP, spec: SolverSpec, w: Windows,
                       x0: np.ndarray, options: dict[str, Any], dt_max: float) -> Result:
-        """One Ipopt call: the exact NLP's numbers (:func:`formulations.nlp.nlp_numbers`, ceiling
+        """One Ipopt call: the exact NLP's numbers (:meth:`formulations.base.Formulation.numbers` of ``nlp``, ceiling
         the road limit) with the branch's windows, from ``x0 = [v, a, t]``."""
         n = problem.n
-        pval, lbx, ubx, lbg, ubg = nlp_numbers(problem, problem.v_limit, options["objective"], options["a_end"])
+        pval, lbx, ubx, lbg, ubg = FORMULATIONS["nlp"].numbers(problem, problem.v_limit, objective=options["objective"], a_end=options["a_end"])
         lbx[w.zero_v] = ubx[w.zero_v] = 0.0
         frozen = w.frozen
         r = np.where(frozen, 0.0, 2.0 * problem.ds)

@@ -45,11 +45,6 @@ MODEL = Model(unknowns=("b", "a"), params=("ds", "w", "w_smooth"), blocks=(
     TERMINAL_ACCELERATION, PSEUDO_JERK_PENALTY))
 
 
-def qp_numbers(problem: Problem, v_hat: np.ndarray, objective: str = "sum_b", w_smooth: float = 500.0,
-               a_end: str = "zero"):
-    """``(p, lbx, ubx, lbg, ubg)`` of the pseudo-jerk QP (:data:`MODEL`) under the ceiling ``v_hat``."""
-    return FORMULATIONS["qp"].numbers(problem, v_hat, objective=objective, w_smooth=w_smooth, a_end=a_end)
-
 
 @register
 class PseudoJerkQP(Formulation):

@@ -106,9 +106,11 @@ from problems.problem import Problem
 from problems.symbolic import SymbolicGrid
 
 from .banded_simplex import BandedSimplexProgram
-from .base import Formulation, clip_to_bounds, objective_weights, register, state_bounds
+from .base import FORMULATIONS, Formulation, clip_to_bounds, objective_weights, register, state_bounds
 from .highs_direct import HighsDirectProgram
-from .lp import accel_of_b, lp_numbers, prefilter
+from problems.model import accel_of_b
+
+from .lp import prefilter
 from .result import FAILED, INFEASIBLE, SOLVED, Result, make_result
 from .solvers import SolverSpec
 
@@ -311,7 +313,7 @@ class SequentialLP(Formulation):
         # pseudo-jerk row written twice, each copy bounded on one side), solved by this program so
         # that its basis starts the sequence
         v_f = np.asarray(jerk.v, dtype=float)
-        _, lbx0, ubx0, lbg_lp, ubg_lp = lp_numbers(problem, v_f, options["objective"], a_end)
+        _, lbx0, ubx0, lbg_lp, ubg_lp = FORMULATIONS["lp"].numbers(problem, v_f, objective=options["objective"], a_end=a_end)
         widest_lo = (lb_a[1:] - ub_a[:-1]) / problem.ds
         widest_hi = (ub_a[1:] - lb_a[:-1]) / problem.ds
         lo_pj, hi_pj = lbg_lp[n - 1:], ubg_lp[n - 1:]

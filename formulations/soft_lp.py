@@ -72,7 +72,9 @@ from problems.symbolic import SymbolicGrid
 from .base import Formulation, b_tolerance, register
 from .conic import ConicProgram
 from .banded_ipm import BandedIPMProgram
-from .lp import accel_of_b, prefilter
+from problems.model import accel_of_b
+
+from .lp import prefilter
 from .result import INFEASIBLE, SOLVED, Result, make_result
 from .verdict import OBJ_RTOL
 from .solvers import SolverSpec

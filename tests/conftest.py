@@ -27,10 +27,10 @@ def lp_program(problem, solver):
     """The filtered LP of ``problem`` compiled for ``solver`` and its numbers: ``(program, (p, lbg,
     ubg, lbx, ubx))``, for tests that call a solver adapter directly."""
     from formulations import FORMULATIONS
-    from formulations.lp import lp_numbers, prefilter
+    from formulations.lp import prefilter
 
     lp = FORMULATIONS["lp"]
     program, _ = lp.compiled(problem.n, lp.spec(solver), None)
     _, jf, _ = prefilter(problem)
-    pval, lbx, ubx, lbg, ubg = lp_numbers(problem, np.asarray(jf.v))
+    pval, lbx, ubx, lbg, ubg = lp.numbers(problem, np.asarray(jf.v))
     return program, (pval, lbg, ubg, lbx, ubx)

@@ -245,7 +245,8 @@ def test_their_nlp_is_a_poor_point_17_percent_from_the_exact_optimum(theirs, nor
     reaches from their start (b = obstacle-filtered limit squared, a = 0), from the LP's start, and
     from their point itself: a local solver does not stay there."""
     from formulations import FORMULATIONS
-    from formulations.nlp import _ipopt_call, nlp_numbers
+    from formulations import FORMULATIONS
+    from formulations.nlp import _ipopt_call
 
     opt = as_authors["nlp"]
     assert opt.status == "solved" and opt.extras["init"] == "paper", opt.message
@@ -267,7 +268,7 @@ def test_their_nlp_is_a_poor_point_17_percent_from_the_exact_optimum(theirs, nor
     nlp = FORMULATIONS["nlp"]
     spec = nlp.spec("ipopt")
     program, _ = nlp.compiled(normal.n, spec, None)
-    pval, lbx, ubx, lbg, ubg = nlp_numbers(normal, v_hat, "normalized_ref")
+    pval, lbx, ubx, lbg, ubg = FORMULATIONS["nlp"].numbers(normal, v_hat, objective="normalized_ref")
     x0 = np.clip(np.concatenate([v, a]), lbx, ubx)
     status, _, x, f, _ = _ipopt_call(program, spec, x0, pval, lbx, ubx, lbg, ubg, normal.n)
     assert status == "solved" and f == pytest.approx(opt.objective, rel=1e-9)

@@ -77,7 +77,7 @@ def test_proxqp_does_not_call_an_infeasible_problem_solved():
     this one first, so the compiled program is called directly."""
     _need("proxqp")
     from formulations import FORMULATIONS
-    from formulations.lp import lp_numbers
+    from formulations import FORMULATIONS
     from formulations.status import conic_status
 
     # 0.5 m to stop from 3 m/s with |a| <= 1: impossible (it needs 4.5 m)
@@ -86,6 +86,6 @@ def test_proxqp_does_not_call_an_infeasible_problem_solved():
     v_f[-1] = 0.0
     lp = FORMULATIONS["lp"]
     program, _ = lp.compiled(p.n, lp.spec("proxqp"), None)
-    pval, lbx, ubx, lbg, ubg = lp_numbers(p, v_f)
+    pval, lbx, ubx, lbg, ubg = FORMULATIONS["lp"].numbers(p, v_f)
     status, message = conic_status(SOLVERS["proxqp"], program.solve(pval, lbg, ubg, lbx, ubx))
     assert status in ("infeasible", "failed"), message

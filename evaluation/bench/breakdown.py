@@ -19,7 +19,7 @@ def time_breakdown(runs: int = 30, scenario: str = "normal") -> list[dict[str, A
     own linear algebra is the rest).
     """
     from formulations import FORMULATIONS, SOLVERS, solve
-    from formulations.lp import lp_numbers, prefilter
+    from formulations.lp import prefilter
     from problems.scenario import load_scenario
 
     problem = load_scenario(scenario)
@@ -35,7 +35,7 @@ def time_breakdown(runs: int = 30, scenario: str = "normal") -> list[dict[str, A
         lp = FORMULATIONS["lp"]
         program, _ = lp.compiled(problem.n, lp.spec(sname), None)
         _, jf, _ = prefilter(problem)
-        pval, lbx, ubx, lbg, ubg = lp_numbers(problem, np.asarray(jf.v))
+        pval, lbx, ubx, lbg, ubg = lp.numbers(problem, np.asarray(jf.v))
         cold, floor, iters = [], [], []
         for _ in range(runs + 1):
             o = program.solve(pval, lbg, ubg, lbx, ubx)
@@ -54,11 +54,11 @@ def time_breakdown(runs: int = 30, scenario: str = "normal") -> list[dict[str, A
             obst.append(ex["obstacle_filter_time_s"])
             jerk.append(ex["jerk_filter_time_s"])
             t0 = time.perf_counter()
-            lp_numbers(problem, np.asarray(jf.v))
+            FORMULATIONS["lp"].numbers(problem, np.asarray(jf.v))
             asm.append(time.perf_counter() - t0)
         part("lp", "obstacle filter", med(obst))
         part("lp", "jerk filter", med(jerk))
-        part("lp", "assembly (lp_numbers)", med(asm), "bounds and parameters of the LP")
+        part("lp", "assembly (lp.numbers)", med(asm), "bounds and parameters of the LP")
         k, cold, floor = simplex("highspy", "HiGHS", "the slack basis",
                                  "0 iterations: the fixed cost of a HiGHS call (bounds in, factorisation, solution out)")
         if k:
