@@ -42,10 +42,9 @@ import numpy as np
 from problems import native, native_api
 from problems.errors import JerkplanError, UnknownNameError
 
-from .conic import ConicOutput
+from .program import SolverOutput, extract, finish
 from .solvers import SolverSpec
 
-_NO_DUALS = np.empty(0)
 _C_LONG = f"i{ctypes.sizeof(ctypes.c_long)}"  # the C code's row starts are longs
 
 _FAILURES = {  # the C function's status codes (jerkplan_native.h, mirrored in problems.native_api)
@@ -87,12 +86,12 @@ def solver_options(solver: str, tol: float, max_iter: int, options: Mapping[str,
     return float(opts["tol"]), float(opts["gap_tol"]), limits.max_iter or int(max_iter), limits
 
 
-def row_windows(A: ca.SX, solver: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The nonzeros of the constraint Jacobian ``A`` (``rows, cols``, CasADi's triplet order) and
-    each row's first column (0 for an empty row), after checking that every row's nonzeros lie
-    within three consecutive columns: the banded form both banded solvers take."""
-    n_g, n_x = A.shape
-    rows, cols = (np.asarray(v, dtype=np.int64) for v in A.sparsity().get_triplet())
+def row_windows(pattern: ca.Sparsity, solver: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The nonzeros of the constraint Jacobian's sparsity ``pattern`` (``rows, cols``, CasADi's
+    triplet order) and each row's first column (0 for an empty row), after checking that every
+    row's nonzeros lie within three consecutive columns: the banded form both banded solvers take."""
+    n_g, n_x = pattern.shape
+    rows, cols = (np.asarray(v, dtype=np.int64) for v in pattern.get_triplet())
     first = np.full(n_g, n_x, dtype=np.int64)
     np.minimum.at(first, rows, cols)
     last = np.full(n_g, -1, dtype=np.int64)
@@ -117,55 +116,55 @@ class BandedIPMProgram:
     soft: row k with :math:`w_k > 0` adds :math:`w_k\\,\\mathrm{dist}(g_k, [lbg_k, ubg_k])` to the
     objective instead of constraining ``x`` (an L1 penalty; ``w_k = 0``: a hard row). Soft rows
     on fixed columns only are constants: dropped, their penalty added to the objective.
+
+    No multipliers are returned (``lam_x``, ``lam_g`` are ``None``): the C code keeps those of
+    the rows it was handed, not of the rows eliminated or dropped here.
     """
 
-    def __init__(self, x: ca.SX, p: ca.SX, f: ca.SX, g: ca.SX, spec: SolverSpec, klass: str,
+    warm_start = False
+
+    def __init__(self, x: ca.SX, p: ca.SX, f: ca.SX, g: ca.SX, spec: SolverSpec, problem_class: str,
                  options: Mapping[str, Any] | None = None, soft: ca.SX | None = None):
         t0 = time.perf_counter()
         self.tol, self.gap_tol, self.max_iter, self.limits = solver_options("banded_ipm", 1e-10, 200, options)
-        H = ca.hessian(f, x)[0]
-        A = ca.jacobian(g, x)
-        if ca.depends_on(H, x) or ca.depends_on(A, x):
-            raise ValueError("banded_ipm solves linear and convex quadratic programs only")
-        hr, hc = (np.asarray(v, dtype=np.int64) for v in H.sparsity().get_triplet())
+        self.data = extract(x, p, f, g, "banded_ipm")
+        hr, hc = (np.asarray(v, dtype=np.int64) for v in self.data.H_sparsity.get_triplet())
         if np.any(np.abs(hr - hc) > 2):
             raise ValueError("banded_ipm needs a Hessian within two diagonals of the main one")
         self._h_rows, self._h_cols = hr, hc
-        zero = ca.DM.zeros(x.shape)
-        grad0 = ca.substitute(ca.gradient(f, x), x, zero)
         if soft is None:
             soft = ca.DM.zeros(g.shape[0])
         if soft.shape[0] != g.shape[0] or ca.depends_on(ca.SX(soft), x):
             raise ValueError("banded_ipm's soft row weights are one per row and may depend on the parameters only")
-        self.data = ca.Function("lp_data", [p], [grad0, A, ca.substitute(g, x, zero), H, soft])
-        self.n_x, self.n_g = x.shape[0], g.shape[0]
-        rows, cols, first = row_windows(A, "banded_ipm")
+        self._soft_weights = ca.Function("soft_weights", [p], [soft])  # this solver's own input
+        self.n_x, self.n_g = self.data.n_x, self.data.n_g
+        rows, cols, first = row_windows(self.data.A_sparsity, "banded_ipm")
         self._nz_rows, self._first = rows, first
         self._offset = cols - first[rows]  # 0, 1 or 2: the slot of each nonzero in its row
         self._p: np.ndarray | None = None
         self._generation = 0  # counts the evaluations of the data (the workspace copies the latest)
-        self.spec, self.klass = spec, klass
+        self.spec, self.problem_class = spec, problem_class
         self.build_time = time.perf_counter() - t0
 
     def _evaluate(self, p: np.ndarray) -> None:
-        cost, A, g0, H, soft = self.data(p)
-        self._soft = np.asarray(soft, dtype=float).ravel()
-        self._cost = np.asarray(cost, dtype=float).ravel()
+        mats = self.data(p)
+        self._soft = np.asarray(self._soft_weights(p), dtype=float).ravel()
+        self._cost = np.array(mats.h)  # (the workspace may be this array: not the cached one)
         # H's bands: h[0] diagonal, h[1][j] = H[j, j-1], h[2][j] = H[j, j-2] (lower triangle)
         h = np.zeros((3, self.n_x))
         lower = self._h_rows >= self._h_cols
-        vals = np.asarray(ca.DM(H).nonzeros(), dtype=float)
+        vals = mats.h_values
         h[(self._h_rows - self._h_cols)[lower], self._h_rows[lower]] = vals[lower]
         self._hess = h
-        self._g0 = np.asarray(g0, dtype=float).ravel()
+        self._g0 = mats.g0
         coef = np.zeros((self.n_g, 3))
-        coef[self._nz_rows, self._offset] = _triplet_values(A)
+        coef[self._nz_rows, self._offset] = mats.a_values
         self._coef = coef
         self._p = np.array(p, dtype=float)
         self._generation += 1  # (not id(self._coef): a freed array's id comes back)
 
     def solve(self, p: np.ndarray, lbg: np.ndarray, ubg: np.ndarray, lbx: np.ndarray, ubx: np.ndarray,
-              x0: np.ndarray | None = None, warm: bool = False, loose: bool = False) -> ConicOutput:
+              x0: np.ndarray | None = None, warm: bool = False, loose: bool = False) -> SolverOutput:
         """Solve for parameters ``p`` and bounds (``x0``, ``warm``: ignored, an IPM starts inside).
 
         ``loose``: the soft rows are expected to be violated (lp_soft where the jerk filter
@@ -285,14 +284,6 @@ class BandedIPMProgram:
         offset = float(np.dot(self._soft[const], dist))
         return np.setdiff1d(keep, const, assume_unique=True), offset
 
-    def _output(self, x, text, iterations, t0, objective=float("nan")) -> ConicOutput:
+    def _output(self, x, text, iterations, t0, objective=float("nan")) -> SolverOutput:
         ok = text.startswith("optimal")
-        elapsed = time.perf_counter() - t0
-        return ConicOutput(x=x, objective=objective if ok else float("nan"), success=ok, return_status=text,
-                           iterations=iterations, solve_time=elapsed, lam_x=_NO_DUALS, lam_a=_NO_DUALS,
-                           limit_hit=self.limits.verdict(ok, text, elapsed))
-
-
-def _triplet_values(A) -> np.ndarray:
-    """Nonzeros of a CasADi matrix in the order of ``sparsity().get_triplet()`` (column-major)."""
-    return np.asarray(ca.DM(A).nonzeros(), dtype=float)
+        return finish(x, objective if ok else float("nan"), ok, text, iterations, t0, self.limits, self.build_time)

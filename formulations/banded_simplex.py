@@ -30,10 +30,9 @@ import numpy as np
 from problems import native, native_api
 
 from .banded_ipm import row_windows, solver_options
-from .conic import ConicOutput
+from .program import SolverOutput, extract, finish
 from .solvers import SolverSpec
 
-_NO_DUALS = np.empty(0)
 _C_LONG = f"i{ctypes.sizeof(ctypes.c_long)}"
 
 _FAILURES = {  # the C function's status codes (jerkplan_native.h, mirrored in problems.native_api)
@@ -66,40 +65,38 @@ class BandedSimplexProgram:
     Parameters are those of :class:`~formulations.conic.ConicProgram` (``f`` linear). Options:
     ``tol`` (constraint violation allowed, absolute; default 1e-9, as the HiGHS settings of
     :mod:`formulations.highs_direct`, so that both call the same problems infeasible), ``gap_tol`` (default 1e-8) and
-    ``max_iter`` (pivots; default ``10 N + 100``).
+    ``max_iter`` (pivots; default ``10 N + 100``). No multipliers are returned (``lam_x``,
+    ``lam_g`` are ``None``): the certificate is checked inside the C code.
     """
 
-    def __init__(self, x: ca.SX, p: ca.SX, f: ca.SX, g: ca.SX, spec: SolverSpec, klass: str,
+    warm_start = True
+
+    def __init__(self, x: ca.SX, p: ca.SX, f: ca.SX, g: ca.SX, spec: SolverSpec, problem_class: str,
                  options: Mapping[str, Any] | None = None):
         t0 = time.perf_counter()
         n = x.shape[0]
         self.tol, self.gap_tol, self.max_iter, self.limits = solver_options("banded_simplex", 1e-9, 10 * n + 100,
                                                                             options)
-        grad = ca.gradient(f, x)
-        A = ca.jacobian(g, x)
-        if ca.depends_on(grad, x) or ca.depends_on(A, x):
-            raise ValueError("banded_simplex solves linear programs only")
-        zero = ca.DM.zeros(x.shape)
-        self.data = ca.Function("lp_data", [p], [ca.substitute(grad, x, zero), A, ca.substitute(g, x, zero)])
-        self.n_x, self.n_g = n, g.shape[0]
-        rows, cols, first = row_windows(A, "banded_simplex")
+        self.data = extract(x, p, f, g, "banded_simplex", linear=True)
+        self.n_x, self.n_g = self.data.n_x, self.data.n_g
+        rows, cols, first = row_windows(self.data.A_sparsity, "banded_simplex")
         self._start = np.ascontiguousarray(np.minimum(first, max(n - 3, 0)), dtype=_C_LONG)
         self._rows, self._slot = rows, cols - self._start[rows]  # windows start at most at n-3: inside
         self._p: np.ndarray | None = None
         self._basis: np.ndarray | None = None  # the last optimal basis, for warm starts
-        self.spec, self.klass = spec, klass
+        self.spec, self.problem_class = spec, problem_class
         self.build_time = time.perf_counter() - t0
 
     def _evaluate(self, p: np.ndarray) -> None:
-        cost, A, g0 = self.data(p)
+        mats = self.data(p)
         lib = library()
         n, m = self.n_x, self.n_g
         coef = np.zeros((m, 3))
-        coef[self._rows, self._slot] = np.asarray(ca.DM(A).nonzeros(), dtype=float)
+        coef[self._rows, self._slot] = mats.a_values
         # the kept basis stays: the C code starts from it if it is still nonsingular for the new
         # numbers (a new grid or cost often leaves it so), flipping wrong-signed sides, else cold
-        self._g0 = np.asarray(g0, dtype=float).ravel()
-        ws = {"coef": np.ascontiguousarray(coef), "cost": np.ascontiguousarray(np.asarray(cost, dtype=float).ravel()), "lr": np.zeros(m), "ur": np.zeros(m),
+        self._g0 = mats.g0
+        ws = {"coef": np.ascontiguousarray(coef), "cost": np.array(mats.h), "lr": np.zeros(m), "ur": np.zeros(m),
               "lx": np.zeros(n), "ux": np.zeros(n), "x": np.zeros(n),
               "cert": np.zeros(3), "work": np.zeros(lib["banded_dual_simplex_work"](n, m)),
               "iwork": np.zeros(lib["banded_dual_simplex_iwork"](n, m), dtype=_C_LONG),
@@ -110,8 +107,9 @@ class BandedSimplexProgram:
         self._p = np.array(p, dtype=float)
 
     def solve(self, p: np.ndarray, lbg: np.ndarray, ubg: np.ndarray, lbx: np.ndarray, ubx: np.ndarray,
-              x0: np.ndarray | None = None, warm: bool = False) -> ConicOutput:
-        """Solve for parameters ``p`` and bounds; cold unless ``warm`` (module docstring)."""
+              x0: np.ndarray | None = None, warm: bool = False) -> SolverOutput:
+        """Solve for parameters ``p`` and bounds; cold unless ``warm`` (module docstring; ``x0``:
+        ignored, a simplex starts from a basis)."""
         t0 = time.perf_counter()
         if self._p is None or not np.array_equal(p, self._p):
             self._evaluate(p)
@@ -142,9 +140,6 @@ class BandedSimplexProgram:
             text += f": relative gap {gap / size:.1e} > gap_tol {self.gap_tol:g}"
         return self._output(np.full(self.n_x, np.nan), text, None, t0)
 
-    def _output(self, x, text, iterations, t0, objective=float("nan")) -> ConicOutput:
+    def _output(self, x, text, iterations, t0, objective=float("nan")) -> SolverOutput:
         ok = text.startswith("optimal")
-        elapsed = time.perf_counter() - t0
-        return ConicOutput(x=x, objective=objective if ok else float("nan"), success=ok, return_status=text,
-                           iterations=iterations, solve_time=elapsed, lam_x=_NO_DUALS, lam_a=_NO_DUALS,
-                           limit_hit=self.limits.verdict(ok, text, elapsed))
+        return finish(x, objective if ok else float("nan"), ok, text, iterations, t0, self.limits, self.build_time)

@@ -1,10 +1,12 @@
 """HiGHS through its own Python API (highspy), for LPs whose matrix depends on the grid only.
 
-The same symbolic data as :class:`~formulations.conic.ConicProgram` (a CasADi function
-``p -> (H, h, A, g0)``), but the model lives in one ``highspy.Highs`` object: a new solve on the
+The matrices come from :func:`formulations.program.extract`, as for every adapter (``H`` is
+empty: an LP), but the model lives in one ``highspy.Highs`` object: a new solve on the
 same grid only changes costs and bounds in place (``changeColsCost``, ``changeColsBounds``,
 ``changeRowsBounds``) instead of handing CasADi's plugin a whole new model. The matrix is passed
-again only when its numbers change (a new grid spacing).
+again only when its numbers change (a new grid spacing). This is solver ``highspy``; solver
+``highs`` is the same HiGHS through CasADi's ``conic`` plugin (:mod:`formulations.conic`), which
+builds the model anew on every call and also takes QPs.
 
 By default every solve is cold (the basis is cleared first), so that the same input always
 gives the same vertex bit for bit. ``warm=True`` keeps the previous optimal basis: the dual
@@ -22,35 +24,28 @@ import numpy as np
 
 from problems.errors import UnknownNameError
 
-from .conic import ConicOutput, first_line
+from .program import SolverOutput, extract, failed, finish, first_line
 from .solvers import SolverSpec, quiet_output
-
-
-_NO_DUALS = np.empty(0)
 
 
 class HighsDirectProgram:
     """An LP ``min h'x s.t. lbg <= A x + g0 <= ubg, lbx <= x <= ubx`` kept alive in highspy.
 
     Parameters are those of :class:`~formulations.conic.ConicProgram` (``f`` must be linear).
+    The multipliers are not collected (``lam_x``, ``lam_g`` are ``None``): converting them would
+    cost as much as a warm re-solve.
     """
 
-    def __init__(self, x: ca.SX, p: ca.SX, f: ca.SX, g: ca.SX, spec: SolverSpec, klass: str,
+    warm_start = True
+
+    def __init__(self, x: ca.SX, p: ca.SX, f: ca.SX, g: ca.SX, spec: SolverSpec, problem_class: str,
                  options: Mapping[str, Any] | None = None):
         import highspy
 
         t0 = time.perf_counter()
-        zero = ca.DM.zeros(x.shape)
-        grad = ca.gradient(f, x)
-        if ca.depends_on(grad, x):
-            raise ValueError("HighsDirectProgram solves linear programs only")
-        A = ca.jacobian(g, x)
-        if ca.depends_on(A, x):
-            raise ValueError("HighsDirectProgram needs linear constraints")
-        self.data = ca.Function("lp_data", [p], [ca.substitute(grad, x, zero), A, ca.substitute(g, x, zero)])
-        self.sparsity = A.sparsity()
-        self.n_x, self.n_g = x.shape[0], g.shape[0]
-        self.spec, self.klass = spec, klass
+        self.data = extract(x, p, f, g, "highspy", linear=True)
+        self.n_x, self.n_g = self.data.n_x, self.data.n_g
+        self.spec, self.problem_class = spec, problem_class
         self._hp = highspy
         with quiet_output():
             self.highs = highspy.Highs()
@@ -60,7 +55,7 @@ class HighsDirectProgram:
         opts = {"output_flag": False, "presolve": "off", "solver": "simplex",
                 "simplex_dual_edge_weight_strategy": 0,
                 "primal_feasibility_tolerance": 1e-9, "dual_feasibility_tolerance": 1e-9}
-        user, self.limits = spec.native_options(klass, options)  # time_limit, max_iter -> HiGHS's own
+        user, self.limits = spec.native_options(problem_class, options)  # time_limit, max_iter -> HiGHS's own
         opts.update(user)
         for key, value in opts.items():
             if isinstance(value, (dict, list, tuple)) or value is None:
@@ -82,24 +77,23 @@ class HighsDirectProgram:
         lp.col_cost_, lp.col_lower_, lp.col_upper_ = cost, lbx, ubx
         lp.row_lower_, lp.row_upper_ = lba, uba
         lp.a_matrix_.format_ = hp.MatrixFormat.kColwise
-        lp.a_matrix_.start_ = np.asarray(self.sparsity.colind(), dtype=np.int32)
-        lp.a_matrix_.index_ = np.asarray(self.sparsity.row(), dtype=np.int32)
+        lp.a_matrix_.start_ = np.asarray(self.data.A_sparsity.colind(), dtype=np.int32)
+        lp.a_matrix_.index_ = np.asarray(self.data.A_sparsity.row(), dtype=np.int32)
         lp.a_matrix_.value_ = a_values
         self.highs.passModel(lp)
         self._a_values = a_values.copy()
 
     def solve(self, p: np.ndarray, lbg: np.ndarray, ubg: np.ndarray, lbx: np.ndarray, ubx: np.ndarray,
-              x0: np.ndarray | None = None, warm: bool = False) -> ConicOutput:
-        """Solve for parameters ``p`` and bounds; cold unless ``warm`` (see the module docstring)."""
+              x0: np.ndarray | None = None, warm: bool = False) -> SolverOutput:
+        """Solve for parameters ``p`` and bounds; cold unless ``warm`` (see the module docstring;
+        ``x0``: ignored, a simplex starts from a basis)."""
         t0 = time.perf_counter()
         h = self.highs
         inf = self.inf
         same_p = self._p is not None and np.array_equal(p, self._p)
         if not same_p:  # new grid or weights: evaluate the symbolic data again
-            cost, A, g0 = self.data(p)
-            self._cost = np.asarray(cost, dtype=float).ravel()
-            self._g0 = np.asarray(g0, dtype=float).ravel()
-            a_values = np.asarray(A.nonzeros(), dtype=float)
+            m = self.data(p)
+            self._cost, self._g0, a_values = m.h, m.g0, m.a_values
             self._p = np.array(p, dtype=float)
         g0 = self._g0
         lba = np.where(np.isfinite(lbg), lbg - g0, -inf)
@@ -122,23 +116,9 @@ class HighsDirectProgram:
             sol = h.getSolution()
             info = h.getInfo()
         except Exception as exc:  # (MemoryError, a C++ exception through pybind11): a status, not a traceback
-            elapsed = time.perf_counter() - t0
-            nan = np.full(self.n_x, np.nan)
-            text = f"solver error: {first_line(exc)}"
-            return ConicOutput(nan, float("nan"), False, text, None, elapsed, _NO_DUALS, _NO_DUALS,
-                               self.limits.verdict(False, text, elapsed))
-        optimal = status == self._hp.HighsModelStatus.kOptimal
+            return failed(self.n_x, f"solver error: {first_line(exc)}", t0, self.limits, self.build_time)
+        optimal = bool(status == self._hp.HighsModelStatus.kOptimal)
         x = np.asarray(sol.col_value, dtype=float) if sol.value_valid else np.full(self.n_x, np.nan)
-        elapsed = time.perf_counter() - t0
-        return ConicOutput(
-            x=x,
-            objective=float(info.objective_function_value) if optimal else float("nan"),
-            success=bool(optimal),
-            return_status=text,
-            iterations=int(info.simplex_iteration_count),
-            solve_time=elapsed,
-            # multipliers are not collected: converting them would cost as much as a warm re-solve
-            lam_x=_NO_DUALS,
-            lam_a=_NO_DUALS,
-            limit_hit=self.limits.verdict(bool(optimal), text, elapsed),
-        )
+        objective = float(info.objective_function_value) if optimal else float("nan")
+        return finish(x, objective, optimal, text, int(info.simplex_iteration_count), t0, self.limits,
+                      self.build_time)

@@ -1,7 +1,6 @@
 """ProxQP (the ``proxsuite`` package, its sparse backend) on the LP and the QP, as a solver peer.
 
-The same symbolic data as :class:`~formulations.conic.ConicProgram` (a CasADi function
-``p -> (H, h, A, g0)``); the rows and the variable bounds go to ProxQP as one block of
+The matrices come from :func:`formulations.program.extract`, as for every adapter; the rows and the variable bounds go to ProxQP as one block of
 inequalities ``l <= [A; I] x <= u`` (its sparse API has no separate box). Every solve sets the
 problem up anew (``init``, no initial guess), so that the same input gives the same answer and
 the time is that of a cold solve, like the CasADi plugins'.
@@ -20,7 +19,7 @@ from typing import Any, Mapping
 import casadi as ca
 import numpy as np
 
-from .conic import ConicOutput
+from .program import SolverOutput, extract, failed, finish
 from .solvers import SolverSpec
 
 
@@ -28,21 +27,21 @@ class ProxsuiteProgram:
     """An LP/QP ``min f(x;p) s.t. lbg <= g(x;p) <= ubg, lbx <= x <= ubx`` solved by ProxQP.
 
     Parameters are those of :class:`~formulations.conic.ConicProgram`; ``options`` (over
-    ``spec.options``) are ProxQP settings by name (``eps_abs``, ``max_iter``, ...).
+    ``spec.options``) are ProxQP settings by name (``eps_abs``, ``max_iter``, ...). The
+    multipliers of the block ``[A; I]`` come back split into ``lam_g`` and ``lam_x``.
     """
 
-    def __init__(self, x: ca.SX, p: ca.SX, f: ca.SX, g: ca.SX, spec: SolverSpec, klass: str,
+    warm_start = False
+
+    def __init__(self, x: ca.SX, p: ca.SX, f: ca.SX, g: ca.SX, spec: SolverSpec, problem_class: str,
                  options: Mapping[str, Any] | None = None):
         import proxsuite  # noqa: F401  (fails here, not at the first solve, when missing)
 
         t0 = time.perf_counter()
-        zero = ca.DM.zeros(x.shape)
-        H, grad = ca.hessian(f, x)
-        A = ca.jacobian(g, x)
-        self.data = ca.Function("proxsuite_data", [p], [H, ca.substitute(grad, x, zero), A, ca.substitute(g, x, zero)])
-        self.n_x, self.n_g = x.shape[0], g.shape[0]
-        self.spec, self.klass = spec, klass
-        mapped, self.limits = spec.native_options(klass, options)
+        self.data = extract(x, p, f, g, "proxqp")
+        self.n_x, self.n_g = self.data.n_x, self.data.n_g
+        self.spec, self.problem_class = spec, problem_class
+        mapped, self.limits = spec.native_options(problem_class, options)
         self.settings = {**dict(spec.options), **mapped}
         self._last_p: np.ndarray | None = None
         self._mats: tuple | None = None
@@ -53,15 +52,15 @@ class ProxsuiteProgram:
 
         if self._last_p is None or not np.array_equal(p, self._last_p):
             H, h, A, g0 = self.data(p)
-            Hs = _csc(H)
             C = sp.vstack([_csc(A), sp.identity(self.n_x, format="csc")], format="csc")
-            self._mats = (Hs, np.asarray(h).ravel(), C, np.asarray(g0).ravel())
+            self._mats = (_csc(H), h, C, g0)
             self._last_p = np.array(p, dtype=float)
         return self._mats
 
     def solve(self, p: np.ndarray, lbg: np.ndarray, ubg: np.ndarray, lbx: np.ndarray, ubx: np.ndarray,
-              x0: np.ndarray | None = None) -> ConicOutput:
-        """Solve for parameter values ``p`` and bounds; never raises on solver failure."""
+              x0: np.ndarray | None = None, warm: bool = False) -> SolverOutput:
+        """Solve for parameter values ``p`` and bounds (``x0``, ``warm``: ignored, every solve is
+        set up anew); never raises on solver failure."""
         import proxsuite
 
         t0 = time.perf_counter()
@@ -83,15 +82,10 @@ class ProxsuiteProgram:
             success = status == "PROXQP_SOLVED"
             x = np.array(qp.results.x, dtype=float)
             z = np.array(qp.results.z, dtype=float)
-            out = ConicOutput(x=x, objective=float(info.objValue), success=success, return_status=status,
-                              iterations=int(info.iter), solve_time=0.0, lam_x=z[self.n_g:], lam_a=z[:self.n_g])
         except (RuntimeError, ValueError) as exc:
-            nan = np.full(self.n_x, np.nan)
-            out = ConicOutput(nan, float("nan"), False, f"solver error: {exc}".splitlines()[0], None, 0.0, nan,
-                              np.full(self.n_g, np.nan))
-        out.solve_time = time.perf_counter() - t0
-        out.limit_hit = self.limits.verdict(out.success, out.return_status, out.solve_time)
-        return out
+            return failed(self.n_x, f"solver error: {exc}".splitlines()[0], t0, self.limits, self.build_time)
+        return finish(x, float(info.objValue), success, status, int(info.iter), t0, self.limits, self.build_time,
+                      lam_x=z[self.n_g:], lam_g=z[:self.n_g])
 
 
 def _csc(m: ca.DM):

@@ -148,13 +148,13 @@ class _TangentHighs(HighsDirectProgram):
     lose the basis)."""
 
     def set_layout(self, n: int) -> None:
-        rows = np.asarray(self.sparsity.row(), dtype=np.int64)
-        cols = np.repeat(np.arange(self.n_x), np.diff(np.asarray(self.sparsity.colind())))
+        rows = np.asarray(self.data.A_sparsity.row(), dtype=np.int64)
+        cols = np.repeat(np.arange(self.n_x), np.diff(np.asarray(self.data.A_sparsity.colind())))
         self._entries = (rows, cols)
 
     def solve(self, p, lbg, ubg, lbx, ubx, x0=None, warm=False):
         if self._a_values is not None and self._p is not None and not np.array_equal(p, self._p):
-            a_values = np.asarray(self.data(p)[1].nonzeros(), dtype=float)
+            a_values = self.data(p).a_values
             rows, cols = self._entries
             for k in np.nonzero(a_values != self._a_values)[0]:
                 self.highs.changeCoeff(int(rows[k]), int(cols[k]), float(a_values[k]))
@@ -321,7 +321,7 @@ class SequentialLP(Formulation):
         pivots = [out.iterations]
         if not out.success:
             # the filtered LP is more conservative than eq. 5: its infeasibility proves nothing here
-            return give_up(FAILED, f"no exact-feasible start: the filtered LP (LP 0) is {out.return_status}",
+            return give_up(FAILED, f"no exact-feasible start: the filtered LP (LP 0) is {out.message}",
                            build, time.perf_counter() - t0)
         b = clip_to_bounds(out.x, lbx0, ubx0)
         objectives = [float(-w @ b)]
@@ -338,7 +338,7 @@ class SequentialLP(Formulation):
             out = program.solve(np.concatenate([head, c_up, c_lo]), lbg, ubg, lbx, ubx, warm=True)
             pivots.append(out.iterations)
             if not out.success:  # the last iterate is feasible for it, so this is a solver failure
-                message = f"LP {len(pivots) - 1} of the sequence: {out.return_status}"
+                message = f"LP {len(pivots) - 1} of the sequence: {out.message}"
                 break
             nb = clip_to_bounds(out.x, lbx, ubx)
             na = accel_of_b(problem, nb, a_end)

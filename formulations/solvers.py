@@ -1,9 +1,15 @@
-"""Solver adapters: jerkplan's solver names -> CasADi plugins, with their quirks and defaults.
+"""Solver specs: jerkplan's solver names -> the plugin or package behind each, its defaults and limits.
 
-Each entry says which problem classes the solver accepts, the CasADi plugin behind it, and the
-options that make it quiet, accurate and non-throwing (``error_on_fail = False``: a failure is
-a status on the result, not an exception). Availability is checked with
-:func:`casadi.has_conic` / :func:`casadi.has_nlpsol` at the first use.
+Each :class:`SolverSpec` says which problem classes the solver accepts, what runs it (a CasADi
+``conic``/``nlpsol`` plugin, a Python package, or jerkplan's own C code), and the options that
+make it quiet, accurate and non-throwing (``error_on_fail = False``: a failure is a status on the
+result, not an exception). Availability is checked at the first use (:func:`casadi.has_conic` /
+:func:`casadi.has_nlpsol`, the package's import spec, or the C library's build). The adapters
+that run a spec on an LP/QP (:mod:`formulations.program`: one program type in, one
+:class:`~formulations.program.SolverOutput` out) live in their own modules.
+
+Two names for HiGHS: ``highs`` is CasADi's ``conic`` plugin (LP and QP, a new model per call),
+``highspy`` the HiGHS Python package (LP only, its model kept between calls for warm starts).
 """
 
 from __future__ import annotations
@@ -84,7 +90,7 @@ def limit_keywords(options: Mapping[str, Any] | None, keys: tuple[str, ...] = ("
     return {k: v for k, v in dict(options or {}).items() if k in keys and v is not None}
 
 
-def _limit_map(name: str, klass: str, limits: Limits) -> dict[str, Any]:
+def _limit_map(name: str, limits: Limits) -> dict[str, Any]:
     """Solver ``name``'s own options for ``limits`` (CasADi option dictionaries)."""
     t, k = limits.time_limit, limits.max_iter
     if name == "ipopt":
@@ -116,14 +122,15 @@ def _limit_map(name: str, klass: str, limits: Limits) -> dict[str, Any]:
 
 @dataclass(frozen=True)
 class SolverSpec:
-    """How to run one solver through CasADi.
+    """How to run one solver: what runs it, on which problem classes, with which defaults.
 
     Attributes
     ----------
     name : str
         jerkplan's name for it (CLI ``--solver``).
     plugin : str
-        The CasADi plugin (``conic`` or ``nlpsol``).
+        The CasADi plugin (``conic`` or ``nlpsol``), the Python package (``python``) or the
+        module of jerkplan's C solver (``native``).
     interface : str
         ``"conic"`` (a CasADi LP/QP plugin), ``"nlpsol"`` (a CasADi NLP plugin), ``"python"``
         (a solver with its own Python package, e.g. highspy; ``plugin`` is the package name) or
@@ -153,28 +160,28 @@ class SolverSpec:
         return "bundled with CasADi: pip install --force-reinstall 'casadi>=3.6.5'"
 
     def available(self) -> bool:
-        """Whether the CasADi plugin loads on this machine."""
+        """Whether the plugin, package or C library loads on this machine."""
         return _has_plugin(self.interface, self.plugin)
 
-    def build_options(self, klass: str, user: Mapping[str, Any] | None = None) -> dict[str, Any]:
-        """Options for a problem of class ``klass``, user options last (they win); jerkplan's
+    def build_options(self, problem_class: str, user: Mapping[str, Any] | None = None) -> dict[str, Any]:
+        """Options for a problem of class ``problem_class``, user options last (they win); jerkplan's
         generic ``time_limit`` and ``max_iter`` (:class:`Limits`) become the solver's own."""
         user, limits = split_limits(user)
         opts: dict[str, Any] = {"error_on_fail": False}
         opts.update(_deep_copy(self.options))
-        if klass == "lp":
+        if problem_class == "lp":
             _merge(opts, self.lp_options)
         if limits:
-            _merge(opts, _limit_map(self.name, klass, limits))
+            _merge(opts, _limit_map(self.name, limits))
         if user:
             _merge(opts, user)
         return opts
 
-    def native_options(self, klass: str, user: Mapping[str, Any] | None = None) -> tuple[dict[str, Any], Limits]:
+    def native_options(self, problem_class: str, user: Mapping[str, Any] | None = None) -> tuple[dict[str, Any], Limits]:
         """For adapters that take flat options of their own (highspy, the C solvers): the user's
         options with the limits mapped in (user options win), and the limits."""
         user, limits = split_limits(user)
-        return {**_limit_map(self.name, klass, limits), **user}, limits
+        return {**_limit_map(self.name, limits), **user}, limits
 
 
 def _deep_copy(d: Mapping[str, Any]) -> dict[str, Any]:
@@ -324,22 +331,22 @@ SOLVERS: dict[str, SolverSpec] = {
 }
 
 
-def solver_spec(name: str, klass: str) -> SolverSpec:
-    """The adapter for solver ``name`` on a problem of class ``klass``.
+def solver_spec(name: str, problem_class: str) -> SolverSpec:
+    """The spec of solver ``name`` for a problem of class ``problem_class`` (``"lp"``, ``"qp"``, ``"nlp"``).
 
     Raises
     ------
     UnknownNameError
-        Unknown name, or a solver that does not accept ``klass``; the message lists valid ones.
+        Unknown name, or a solver that does not accept ``problem_class``; the message lists valid ones.
     SolverUnavailableError
         The plugin is not installed on this machine.
     """
-    valid = [n for n, s in SOLVERS.items() if klass in s.classes]
+    valid = [n for n, s in SOLVERS.items() if problem_class in s.classes]
     spec = SOLVERS.get(name)
-    if spec is None or klass not in spec.classes:
-        what = "unknown solver" if spec is None else f"solver {name!r} does not accept {klass.upper()} problems;"
+    if spec is None or problem_class not in spec.classes:
+        what = "unknown solver" if spec is None else f"solver {name!r} does not accept {problem_class.upper()} problems;"
         raise UnknownNameError(
-            f"{what} {name!r} for a {klass.upper()}: choose one of {', '.join(valid)}"
+            f"{what} {name!r} for a {problem_class.upper()}: choose one of {', '.join(valid)}"
             if spec is None else f"{what} choose one of {', '.join(valid)}"
         )
     if not spec.available():

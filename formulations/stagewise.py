@@ -31,7 +31,8 @@ from typing import Any, Mapping
 import casadi as ca
 import numpy as np
 
-from .conic import ConicOutput, _iterations, first_line
+from .conic import iterations_of
+from .program import SolverOutput, extract, failed, finish, first_line
 from .solvers import SolverSpec, quiet_output, split_limits
 
 #: CasADi plugins that need the stage-wise form
@@ -39,7 +40,7 @@ STAGEWISE_PLUGINS = ("hpipm", "fatrop")
 
 
 class StagewiseProgram:
-    """The LP (``klass="lp"``) or the QP (``"qp"``) on ``n`` points as a ``K = n - 1`` stage OCP.
+    """The LP (``problem_class="lp"``) or the QP (``"qp"``) on ``n`` points as a ``K = n - 1`` stage OCP.
 
     Parameters
     ----------
@@ -47,7 +48,7 @@ class StagewiseProgram:
         Grid points.
     spec : SolverSpec
         A solver in :data:`STAGEWISE_PLUGINS`.
-    klass : {"lp", "qp"}
+    problem_class : {"lp", "qp"}
     options : mapping, optional
         Extra CasADi options for the solver.
 
@@ -58,20 +59,25 @@ class StagewiseProgram:
     ``[ds, w, w_smooth]`` for the QP). A ``conic`` plugin (HPIPM) gets the matrices, evaluated
     once per parameter vector; an ``nlpsol`` plugin (FATROP) the expressions, with ``p`` as its
     parameter and its structure detected from them (``structure_detection="auto"``).
+
+    ``x`` comes back in the caller's layout; the multipliers are those of the stage-wise form,
+    whose rows are the gaps, not the caller's rows: not returned (``lam_x``, ``lam_g`` are ``None``).
     """
 
-    def __init__(self, n: int, spec: SolverSpec, klass: str, options: Mapping[str, Any] | None = None):
-        if klass not in ("lp", "qp"):
+    warm_start = False
+
+    def __init__(self, n: int, spec: SolverSpec, problem_class: str, options: Mapping[str, Any] | None = None):
+        if problem_class not in ("lp", "qp"):
             raise ValueError("StagewiseProgram poses the LP or the QP")
         t0 = time.perf_counter()
-        self.n, self.spec, self.klass = n, spec, klass
+        self.n, self.spec, self.problem_class = n, spec, problem_class
         K = n - 1
         z = ca.SX.sym("z", 3 * n - 1)
         b, a, u = z[0::3], z[1::3], z[2::3]
         ds, w = ca.SX.sym("ds", K), ca.SX.sym("w", n)
         p = [ds, w]
         f = -ca.dot(w, b)
-        if klass == "qp":
+        if problem_class == "qp":
             ws = ca.SX.sym("w_smooth")
             p.append(ws)
             f += ws * ca.sum1(ds * u**2)
@@ -83,7 +89,7 @@ class StagewiseProgram:
                 for k in range(K)]
         g = ca.vertcat(*gaps)
         p = ca.vertcat(*p)
-        opts = spec.build_options(klass, options)
+        opts = spec.build_options(problem_class, options)
         self.limits = split_limits(options)[1]  # time_limit: neither solver has one, judged after the call
         if self.nlp:  # every row is a gap (an equality): FATROP needs to know which rows are
             opts.setdefault("equality", [True] * (2 * K))
@@ -91,19 +97,16 @@ class StagewiseProgram:
             with quiet_output(spec.noisy):
                 self.solver = ca.nlpsol("solver", spec.plugin, {"x": z, "p": p, "f": f, "g": g}, opts)
         else:
-            zero = ca.DM.zeros(z.shape)
-            H, grad = ca.hessian(f, z)
-            h = ca.substitute(grad, z, zero)
-            A = ca.jacobian(g, z)
-            self.data = ca.Function("stagewise_data", [p], [H, h, A])
+            # the gaps have no constant term (g0 = 0): their bounds are zero as they are
+            self.data = extract(z, p, f, g, spec.name)
             # HPIPM's stage dimensions (nu and ng of length K + 1: the last stage has no control)
             for key, val in {"N": K, "nx": [2] * n, "nu": [1] * K + [0], "ng": [0] * n}.items():
                 opts.setdefault(key, val)
             with quiet_output(spec.noisy):
-                self.solver = ca.conic("solver", spec.plugin, {"h": H.sparsity(), "a": A.sparsity()}, opts)
-        self.n_g = 2 * K
-        self._last_p: np.ndarray | None = None
-        self._last_data: tuple | None = None
+                self.solver = ca.conic("solver", spec.plugin,
+                                       {"h": self.data.H_sparsity, "a": self.data.A_sparsity}, opts)
+        self.n_g = 2 * K  # (rows of the stage-wise form)
+        self.n_x = n if problem_class == "lp" else 2 * n  # (columns of the caller's layout)
         self.build_time = time.perf_counter() - t0
 
     # ------------------------------------------------------------------ layouts
@@ -111,7 +114,7 @@ class StagewiseProgram:
         """The formulation's bounds -> bounds on ``z``."""
         n = self.n
         lbz, ubz = np.full(3 * n - 1, -np.inf), np.full(3 * n - 1, np.inf)
-        if self.klass == "lp":  # x = b; rows: a_0..a_{N-2}, then the pseudo-jerk rows
+        if self.problem_class == "lp":  # x = b; rows: a_0..a_{N-2}, then the pseudo-jerk rows
             lbz[0::3], ubz[0::3] = lbx, ubx
             lbz[1:3 * n - 3:3], ubz[1:3 * n - 3:3] = lbg[:n - 1], ubg[:n - 1]
             lbz[3 * n - 2] = ubz[3 * n - 2] = 0.0  # a_{N-1} = 0, as accel_of_b's last row
@@ -122,12 +125,12 @@ class StagewiseProgram:
         return lbz, ubz
 
     def _x_of_z(self, z: np.ndarray) -> np.ndarray:
-        return z[0::3] if self.klass == "lp" else np.concatenate([z[0::3], z[1::3]])
+        return z[0::3] if self.problem_class == "lp" else np.concatenate([z[0::3], z[1::3]])
 
     def solve(self, p: np.ndarray, lbg: np.ndarray, ubg: np.ndarray, lbx: np.ndarray, ubx: np.ndarray,
-              x0: np.ndarray | None = None) -> ConicOutput:
-        """Solve with the formulation's parameters and bounds (its own layout); never raises on
-        solver failure. The multipliers are of the stage-wise form (not mapped back)."""
+              x0: np.ndarray | None = None, warm: bool = False) -> SolverOutput:
+        """Solve with the formulation's parameters and bounds (its own layout; ``x0``, ``warm``:
+        ignored); never raises on solver failure."""
         t0 = time.perf_counter()
         lbz, ubz = self._bounds(np.asarray(lbg, float), np.asarray(ubg, float), np.asarray(lbx, float),
                                 np.asarray(ubx, float))
@@ -135,10 +138,7 @@ class StagewiseProgram:
         if self.nlp:
             args = dict(p=p, lbg=zeros, ubg=zeros, lbx=lbz, ubx=ubz)
         else:
-            if self._last_p is None or not np.array_equal(p, self._last_p):
-                self._last_data = self.data(p)
-                self._last_p = np.array(p, dtype=float)
-            H, h, A = self._last_data
+            H, h, A, _ = self.data(p)
             args = dict(h=H, g=h, a=A, lba=zeros, uba=zeros, lbx=lbz, ubx=ubz)
         try:
             with quiet_output(self.spec.noisy):
@@ -147,17 +147,10 @@ class StagewiseProgram:
             success = bool(stats.get("success", False))
             status = _status_text(self.spec.name, stats)
         except RuntimeError as exc:
-            out, success, status, stats = None, False, f"solver error: {first_line(exc)}", {}
-        elapsed = time.perf_counter() - t0
-        hit = self.limits.verdict(success, status, elapsed)
-        if out is None:
-            nan = np.full(self.n if self.klass == "lp" else 2 * self.n, np.nan)
-            return ConicOutput(nan, float("nan"), False, status, None, elapsed, nan, np.full(self.n_g, np.nan), hit)
+            return failed(self.n_x, f"solver error: {first_line(exc)}", t0, self.limits, self.build_time)
         z = np.asarray(out["x"]).ravel()
-        return ConicOutput(x=self._x_of_z(z), objective=float(out["f" if self.nlp else "cost"]), success=success,
-                           return_status=status, iterations=_iterations(stats), solve_time=elapsed,
-                           lam_x=np.asarray(out["lam_x"]).ravel(),
-                           lam_a=np.asarray(out["lam_g" if self.nlp else "lam_a"]).ravel(), limit_hit=hit)
+        return finish(self._x_of_z(z), float(out["f" if self.nlp else "cost"]), success, status, iterations_of(stats),
+                      t0, self.limits, self.build_time)
 
 
 #: HPIPM's return codes (hpipm_common.h) and FATROP's return flags, as words: CasADi gives numbers.

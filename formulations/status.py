@@ -6,13 +6,13 @@ the message so nothing is hidden.
 
 from __future__ import annotations
 
-from typing import Any, Mapping
+from typing import TYPE_CHECKING, Any, Mapping
 
-import numpy as np
-
-from .conic import ConicOutput
 from .result import FAILED, INFEASIBLE, SOLVED
 from .solvers import Limits, SolverSpec
+
+if TYPE_CHECKING:  # (program.py classifies with this module's classify)
+    from .program import SolverOutput
 
 # Words in a solver's status text that mean "the problem has no feasible point".
 _INFEASIBLE_WORDS = ("infeasible", "infeas")
@@ -30,13 +30,13 @@ def classify(success: bool, text: str, finite: bool) -> str:
     return FAILED
 
 
-def conic_status(spec: SolverSpec, out: ConicOutput) -> tuple[str, str]:
-    """Status and message of a conic solve."""
-    if out.limit_hit:  # jerkplan's time_limit / max_iter: failed, whatever the solver returned
-        return FAILED, f"{spec.name}: {out.limit_hit} ({out.return_status})"
-    finite = bool(np.all(np.isfinite(out.x)))
-    status = classify(out.success, out.return_status, finite)
-    return status, f"{spec.name}: {out.return_status}"
+def conic_status(spec: SolverSpec, out: SolverOutput) -> tuple[str, str]:
+    """Status and message of an LP/QP adapter's solve (any :class:`~formulations.program.SolverOutput`):
+    its status (:func:`classify`, done by the adapter), and its message after the solver's name,
+    with the limit named first where one was hit (then ``failed``, whatever the solver returned)."""
+    if out.limit_hit:
+        return FAILED, f"{spec.name}: {out.limit_hit} ({out.message})"
+    return out.status, f"{spec.name}: {out.message}"
 
 
 def nlp_status(spec: SolverSpec, stats: Mapping[str, Any], finite: bool, limits: Limits | None = None,

@@ -170,7 +170,7 @@ def test_soft_lp_start_hint_does_not_change_the_answer():
         program, _ = FORMULATIONS["lp_soft"].compiled(p.n, SOLVERS["banded_ipm"], None)
         pval = np.concatenate([p.ds, jerk.v, objective_weights(p, "sum_b"), [1e5, 1e5, 1e5]])
         tight, loose = (program.solve(pval, *_banded_bounds(p, v_c), loose=flag) for flag in (False, True))
-        assert tight.success and loose.success, (tight.return_status, loose.return_status)
+        assert tight.success and loose.success, (tight.message, loose.message)
         assert abs(tight.objective - loose.objective) <= 2e-8 * (1 + abs(tight.objective))
 
 

@@ -76,12 +76,12 @@ def test_a_kept_basis_with_wrong_signed_multipliers_is_repaired_or_refused():
     reverse = pval.copy()
     reverse[p.n:] *= -1.0  # the weights w of -sum w b
     out = program.solve(reverse, lbg, ubg, lbx, ubx, warm=True)
-    assert out.success and "warm start" in out.return_status, out.return_status
+    assert out.success and "warm start" in out.message, out.message
     ref = ref_program.solve(reverse, lbg, ubg, lbx, ubx)
     np.testing.assert_allclose(out.objective, ref.objective, rtol=1e-10)
     program._basis[1] = program._basis[0]  # not n distinct constraints any more
     out = program.solve(pval, lbg, ubg, lbx, ubx, warm=True)
-    assert out.success and "cold start" in out.return_status, out.return_status
+    assert out.success and "cold start" in out.message, out.message
     # a slightly different grid keeps the basis usable: warm, and the cold optimum
     q = p.replace(s=p.s * 1.01)
     solve(p, "lp", solver="banded_simplex", warm_start=True)
@@ -161,7 +161,7 @@ _HEAP_REPRODUCER = textwrap.dedent("""
     program, numbers = lp_program(p, "banded_simplex")
     for _ in range(200):  # the adapter itself: no pre-check decides before the C code runs
         out = program.solve(*numbers)
-    print(out.return_status)
+    print(out.message)
     for _ in range(200):
         r = solve(p, "lp")
     print(r.status)

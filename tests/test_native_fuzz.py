@@ -137,7 +137,7 @@ def problems(count: int, seed: int) -> list[Problem]:
 def _adapter_status(out) -> str:
     if out.success:
         return "solved"
-    return "infeasible" if "infeasible" in out.return_status.lower() else "failed"
+    return "infeasible" if "infeasible" in out.message.lower() else "failed"
 
 
 def _record(status: str, objective: float, message: str) -> dict:
@@ -155,7 +155,7 @@ def native_results(problem: Problem) -> dict[str, dict]:
         program, numbers = lp_program(problem, solver)
         o = program.solve(*numbers, warm=warm)
         out[f"lp adapter {solver}{' warm' if warm else ''}"] = _record(_adapter_status(o), o.objective,
-                                                                       o.return_status)
+                                                                       o.message)
     for formulation, solver in (("lp", "banded_simplex"), ("lp", "banded_ipm"), ("qp", "banded_ipm"),
                                 ("lp_soft", "banded_ipm")):
         r = solve(problem, formulation, solver=solver)
@@ -181,7 +181,7 @@ def reference_results(problem: Problem) -> dict[str, dict]:
 
     program, numbers = lp_program(problem, "highspy")
     o = program.solve(*numbers)
-    out = {"lp adapter highspy": _record(_adapter_status(o), o.objective, o.return_status)}
+    out = {"lp adapter highspy": _record(_adapter_status(o), o.objective, o.message)}
     for formulation, solver in (("lp", "highspy"), ("qp", "piqp"), ("lp_soft", "highs")):
         r = solve(problem, formulation, solver=solver)
         out[f"{formulation} {solver}"] = _record(r.status, r.objective, r.message)
