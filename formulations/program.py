@@ -35,7 +35,7 @@ import casadi as ca
 import numpy as np
 
 from .result import FAILED
-from .solvers import Limits
+from .solvers import Limits, SolverSpec
 from .status import classify
 
 
@@ -210,7 +210,7 @@ class Adapter(Protocol):
     """The interface of every LP/QP adapter: built as ``Adapter(x, p, f, g, spec, problem_class,
     solver_options)`` (the stage-wise one from the grid size), solved as below."""
 
-    spec: object
+    spec: SolverSpec
     problem_class: str
     limits: Limits
     build_time: float

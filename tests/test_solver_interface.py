@@ -9,8 +9,10 @@ import pytest
 
 from formulations import FORMULATIONS
 from formulations.base import obstacle_limit
+from formulations.conic import ConicProgram
 from formulations.lp import lp_numbers, prefilter
 from formulations.program import ProgramData, SolverOutput, extract
+from formulations.proxsuite_direct import ProxsuiteProgram
 from formulations.qp import qp_numbers
 from formulations.solvers import SOLVERS
 from formulations.status import conic_status
@@ -120,16 +122,22 @@ LP_SOLVERS = FORMULATIONS["lp"].solvers
 QP_SOLVERS = FORMULATIONS["qp"].solvers
 
 
-def _check_output(out, program, spec, n_x, ref_objective):
+def _check_output(out, program, spec, n_x, ref_objective, solved=True):
     assert type(out) is SolverOutput
-    assert out.status == "solved" and out.success and not out.limit_hit, out.message
     assert isinstance(out.message, str) and out.message
     assert out.x.shape == (n_x,) and np.all(np.isfinite(out.x))
-    assert out.objective == pytest.approx(ref_objective, rel=1e-6)
     assert out.iterations is None or (isinstance(out.iterations, int) and out.iterations >= 0)
     assert 0.0 < out.solve_time < 60.0 and out.build_time == program.build_time > 0.0
-    assert conic_status(spec, out) == ("solved", f"{spec.name}: {out.message}")
+    assert conic_status(spec, out) == (out.status, f"{spec.name}: {out.message}")
+    if not solved:  # the solver's own "not quite" is a failure, with its point still returned
+        assert out.status == "failed" and not out.success, out.message
+        return
+    assert out.status == "solved" and out.success and not out.limit_hit, out.message
+    assert out.objective == pytest.approx(ref_objective, rel=1e-6)
+    # multipliers in the caller's layout from CasADi's plugins and ProxQP, none from the others
+    duals = isinstance(program, (ConicProgram, ProxsuiteProgram))
     for lam, size in ((out.lam_x, n_x), (out.lam_g, program.n_g)):
+        assert (lam is not None) == duals, spec.name
         assert lam is None or (isinstance(lam, np.ndarray) and lam.shape == (size,) and np.all(np.isfinite(lam)))
 
 
@@ -155,7 +163,7 @@ def test_every_lp_adapter_returns_a_solver_output(name):
     out = program.solve(*numbers)
     _check_output(out, program, SOLVERS[name], NORMAL.n, ref.objective)
     assert out.iterations is not None or name in ("piqp", "clp"), "the solver reports its iterations"
-    if out.lam_x is not None and out.lam_g is not None and hasattr(program, "data"):
+    if out.status == "solved" and out.lam_x is not None and out.lam_g is not None:
         assert _stationarity(program, numbers[0], out) < 1e-6, name
 
 
@@ -174,8 +182,9 @@ def test_every_qp_adapter_returns_a_solver_output(name):
     else:
         n_x = 2 * NORMAL.n
     out = program.solve(*numbers)
-    _check_output(out, program, SOLVERS[name], n_x, ref.objective)
-    if out.lam_x is not None and out.lam_g is not None and hasattr(program, "data"):
+    # OSQP stops "solved inaccurate" on normal's QP (as solve(NORMAL, "qp", solver="osqp") does)
+    _check_output(out, program, SOLVERS[name], n_x, ref.objective, solved=name != "osqp")
+    if out.status == "solved" and out.lam_x is not None and out.lam_g is not None:
         assert _stationarity(program, numbers[0], out) < 1e-6, name
 
 
