@@ -49,7 +49,7 @@ def _program(formulation: str, n: int):
     """The formulation's compiled program on a CasADi conic solver (its data function is the model)."""
     form = FORMULATIONS[formulation]
     name = next(s for s in form.solvers if SOLVERS[s].interface == "conic" and SOLVERS[s].available())
-    program, _ = form.compiled(n, solver_spec(name, form.klass), None)
+    program, _ = form.compiled(n, solver_spec(name, form.problem_class), None)
     return program
 
 

@@ -61,7 +61,7 @@ STOP_V = 1e-3
 class AutowareQP(Formulation):
     name = "autoware_qp"
     description = "Autoware's JerkFilteredSmoother: soft v/a/j limits, jerk as a cost with v_ref = mean v_f"
-    klass = "qp"
+    problem_class = "qp"
     # not HiGHS: its QP solver answers "Optimal" far from the optimum on the pseudo-jerk QP
     # (formulations/qp.py) and "Not Set" on this one's normal
     solvers = ("piqp", "qpoases", "osqp")

@@ -117,7 +117,7 @@ class Formulation(ABC):
     #: One-line description (CLI, tables).
     description: ClassVar[str]
     #: Problem class the solver sees: "lp", "qp" or "nlp".
-    klass: ClassVar[str]
+    problem_class: ClassVar[str]
     #: Solvers accepted, in order of preference; the first is the default.
     solvers: ClassVar[tuple[str, ...]]
     #: Formulation options and their defaults (:data:`COMMON_DEFAULTS` are added to them).
@@ -154,7 +154,7 @@ class Formulation(ABC):
                 f"formulation {self.name!r} does not accept solver {name!r}: choose one of "
                 f"{', '.join(self.solvers)} (`jerkplan solvers` shows which are installed)"
             )
-        return solver_spec(name, self.klass)
+        return solver_spec(name, self.problem_class)
 
     def check_options(self, options: Mapping[str, Any]) -> dict[str, Any]:
         """Options merged over the defaults; unknown names are rejected."""

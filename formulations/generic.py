@@ -39,7 +39,7 @@ class ModelFormulation(Formulation):
 
     def _compile(self, n: int, spec: SolverSpec, solver_options: Mapping[str, Any], a_end: str) -> ConicProgram:
         t = self.model.transcribe(n)  # a_end is in the bounds only
-        return ConicProgram(t.x, t.p, t.f, t.g, spec, self.klass, solver_options)
+        return ConicProgram(t.x, t.p, t.f, t.g, spec, self.problem_class, solver_options)
 
     def _solve(self, problem: Problem, spec: SolverSpec, solver_options: Mapping[str, Any] | None,
                options: dict[str, Any], obstacle: ObstacleFilterResult) -> Result:

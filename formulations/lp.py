@@ -100,7 +100,7 @@ _WARM = (HighsDirectProgram, BandedSimplexProgram)
 class FilteredLP(Formulation):
     name = "lp"
     description = "filtered LP (paper eq. 16): obstacle filter + jerk filter + linearised jerk"
-    klass = "lp"
+    problem_class = "lp"
     solvers = ("banded_simplex", "highspy", "banded_ipm", "highs", "piqp", "clp", "qpoases", "hpipm", "fatrop", "proxqp")
     defaults = {"objective": "sum_b", "warm_start": False}
 

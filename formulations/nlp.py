@@ -75,7 +75,7 @@ class CompiledNLP:
 class ExactNLP(Formulation):
     name = "nlp"
     description = "exact non-convex NLP (paper eq. 5): exact jerk (a[i+1]-a[i]) sqrt(b[i]) / ds"
-    klass = "nlp"
+    problem_class = "nlp"
     solvers = ("ipopt",)
     defaults = {"objective": "sum_b", "init": "lp", "init_solver": None}
 

@@ -602,7 +602,7 @@ class Variant:
 class TimeWindowNLP(Formulation):
     name = "nlp_time"
     description = "exact NLP with arrival-time windows (eq. 5 + eq. 4): pass or yield each obstacle, no filter"
-    klass = "nlp"
+    problem_class = "nlp"
     solvers = ("ipopt",)
     defaults = {"objective": "sum_b", "init": "nlp", "dt_max": 10.0, "max_branching": MAX_BRANCHING}
     uses_obstacle_filter = False

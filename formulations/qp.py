@@ -50,7 +50,7 @@ MODEL = Model(unknowns=("b", "a"), params=("ds", "w", "w_smooth"), blocks=(
 class PseudoJerkQP(Formulation):
     name = "qp"
     description = "pseudo-jerk QP (paper eq. 9): smoothness penalty on da/ds, no jerk constraint"
-    klass = "qp"
+    problem_class = "qp"
     # not HiGHS: its QP solver says "Optimal" at -0.0208 where six others agree on -4.2753 (a
     # 13-point grid with a 1e-5 m segment, tests/test_cross_solver.py; -0.0020 vs -2.2775 on another)
     solvers = ("piqp", "banded_ipm", "qpoases", "osqp", "hpipm", "fatrop", "proxqp")

@@ -39,7 +39,7 @@ MODEL = Model(unknowns=("b", "a", "psi"), params=("ds", "w", "w_smooth"), blocks
 class LinfPseudoJerk(ModelFormulation):
     name = "qp_linf"
     description = "L-infinity pseudo-jerk (Autoware's LinfPseudoJerkSmoother): one bound psi on |da/ds|, weighted"
-    klass = "lp"
+    problem_class = "lp"
     solvers = ("highs", "piqp", "clp", "qpoases")
     defaults = {"objective": "sum_b", "w_smooth": 200.0}
     model = MODEL

@@ -95,7 +95,7 @@ MODEL = Model(unknowns=("b", "a", "sv", "sa", "sj"), params=("ds", "v_ref", "w",
 class SoftLP(Formulation):
     name = "lp_soft"
     description = "filtered LP with L1 slacks on v, a, j (authors' soft LP / Autoware): the closest profile"
-    klass = "lp"
+    problem_class = "lp"
     # banded_ipm first: 1.4-1.9 ms at N = 300 on the built-ins (HiGHS 6-10 ms, PIQP 5-6.5 ms), the same
     # optimum to ~1e-9 (certified 1e-8) and O(N) per iteration; without a C compiler HiGHS is the default
     solvers = ("banded_ipm", "highs", "piqp", "clp", "qpoases")
