@@ -43,7 +43,8 @@ _FAILURES = {  # the C function's status codes (jerkplan_native.h, mirrored in p
     native_api.NO_COLD_START: "no cold start: a cost pushes a column towards an infinite bound",
     native_api.GAP_NOT_CERTIFIED: "the dual bound does not certify the gap",
     native_api.TIME_LIMIT: "time limit reached",
-    native_api.RAY_NOT_PROVEN: "a dual ray that rounding keeps from proving infeasibility (no verdict: another solver can tell)",
+    # (no word "infeasible" in it: the status is read from the words, and this is no verdict)
+    native_api.RAY_NOT_PROVEN: "a dual ray that rounding keeps from being a proof (no verdict either way: another solver can tell)",
 }
 
 

@@ -178,3 +178,22 @@ def test_no_leaving_row_no_longer_corrupts_the_heap():
     simplex, lp = done.stdout.split("\n")[:2]
     assert simplex.startswith("infeasible") and "Farkas" in simplex, simplex
     assert lp == "infeasible"
+
+
+def test_every_failure_message_classifies_as_its_code_means():
+    """The adapter's status is read from its words (formulations.status.classify): only the
+    Farkas certificate may read as infeasible, and no other message may look certified
+    (formulations.base._certified). The unproven dual ray read as 'infeasible' before."""
+    from formulations.banded_simplex import _FAILURES
+    from types import SimpleNamespace
+
+    from formulations.base import _certified
+    from formulations.result import FAILED, INFEASIBLE
+    from formulations.status import classify
+    from problems import native_api
+
+    for code, text in _FAILURES.items():
+        want = INFEASIBLE if code == native_api.INFEASIBLE else FAILED
+        assert classify(False, text, True) == want, (code, text)
+        said = SimpleNamespace(message=f"banded_simplex: {text}", extras={})  # what _certified reads
+        assert _certified(said) == (code == native_api.INFEASIBLE), (code, text)
