@@ -10,10 +10,9 @@ import pytest
 from formulations import FORMULATIONS
 from formulations.base import obstacle_limit
 from formulations.conic import ConicProgram
-from formulations.lp import lp_numbers, prefilter
+from formulations.lp import prefilter
 from formulations.program import ProgramData, SolverOutput, extract
 from formulations.proxsuite_direct import ProxsuiteProgram
-from formulations.qp import qp_numbers
 from formulations.solvers import SOLVERS
 from formulations.status import conic_status
 from problems.problem import Problem
@@ -32,14 +31,15 @@ def _lp(problem, solver):
     lp = FORMULATIONS["lp"]
     program, _ = lp.compiled(problem.n, lp.spec(solver), None)
     _, jf, _ = prefilter(problem)
-    pval, lbx, ubx, lbg, ubg = lp_numbers(problem, np.asarray(jf.v))
+    pval, lbx, ubx, lbg, ubg = FORMULATIONS["lp"].numbers(problem, np.asarray(jf.v))
     return program, (pval, lbg, ubg, lbx, ubx)
 
 
 def _qp(problem, solver):
     qp = FORMULATIONS["qp"]
     program, _ = qp.compiled(problem.n, qp.spec(solver), None)
-    pval, lbx, ubx, lbg, ubg = qp_numbers(problem, obstacle_limit(problem).v_limit, "sum_b", 500.0)
+    pval, lbx, ubx, lbg, ubg = FORMULATIONS["qp"].numbers(problem, obstacle_limit(problem).v_limit, objective="sum_b",
+                                                            w_smooth=500.0)
     return program, (pval, lbg, ubg, lbx, ubx)
 
 
@@ -198,7 +198,7 @@ def test_an_infeasible_lp_is_a_status_in_the_same_output(name):
     v_f[-1] = 0.0
     lp = FORMULATIONS["lp"]
     program, _ = lp.compiled(p.n, lp.spec(name), None)
-    pval, lbx, ubx, lbg, ubg = lp_numbers(p, v_f)
+    pval, lbx, ubx, lbg, ubg = FORMULATIONS["lp"].numbers(p, v_f)
     out = program.solve(pval, lbg, ubg, lbx, ubx)
     assert type(out) is SolverOutput and out.x.shape == (p.n,)
     assert out.status in ("infeasible", "failed") and out.message, out.message
