@@ -560,6 +560,16 @@ def braking_check(problem: Problem, v_ceiling: np.ndarray, *, jerk: bool = True)
                                   jerk=jerk)
     if diagnosis:
         return False, diagnosis
+    if jerk and problem.v0 > 0:
+        # the first exact jerk row has v_0 = v0 fixed, so it bounds a_1 to an exact interval
+        ds0, lo1, hi1 = problem.ds[0], problem.a_min[1], problem.a_max[1]
+        reach_lo = problem.a0 + problem.j_min[0] * ds0 / problem.v0
+        reach_hi = problem.a0 + problem.j_max[0] * ds0 / problem.v0
+        tol = 1e-9 * max(1.0, abs(lo1), abs(hi1))
+        if reach_hi < lo1 - tol or reach_lo > hi1 + tol:
+            return False, (f"the jerk limits [{problem.j_min[0]:g}, {problem.j_max[0]:g}] m/s^3 take a0 = "
+                           f"{problem.a0:g} m/s^2 at v0 = {problem.v0:g} m/s at most to [{reach_lo:.6g}, {reach_hi:.6g}] "
+                           f"m/s^2 at s = {problem.s[1]:g} m, outside its limits [{lo1:g}, {hi1:g}] m/s^2")
     if a[-1] > 1e-9:
         return False, (f"cannot bring the acceleration from a0 = {problem.a0:g} m/s^2 down to 0 at the last point "
                        f"s = {problem.s[-1]:g} m within the jerk limit j_min = {problem.j_min[0]:g} m/s^3")

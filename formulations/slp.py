@@ -106,7 +106,7 @@ from problems.problem import Problem
 from problems.symbolic import SymbolicGrid
 
 from .banded_simplex import BandedSimplexProgram
-from .base import FORMULATIONS, Formulation, clip_to_bounds, objective_weights, register, state_bounds
+from .base import FORMULATIONS, Formulation, braking_check, clip_to_bounds, objective_weights, register, state_bounds
 from .highs_direct import HighsDirectProgram
 from problems.model import accel_of_b
 
@@ -302,6 +302,9 @@ class SequentialLP(Formulation):
 
         if not jerk.feasible:  # the filter's verdict is braking_check's proof (same envelope)
             return give_up(INFEASIBLE, f"jerk filter: {jerk.diagnosis}")
+        feasible, diagnosis = braking_check(problem, v_hat, jerk=True)  # eq. 5's own proof, as the NLP's
+        if not feasible:
+            return give_up(INFEASIBLE, f"pre-check: {diagnosis}")
         program, build = self.compiled(n, spec, solver_options)
         build += extras["filter_build_time_s"]
         t0 = time.perf_counter()

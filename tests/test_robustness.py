@@ -222,3 +222,52 @@ def test_jerkplans_lp_solvers_on_a_thousand_points(solver, rtol, family):
     assert r.solved, r.message
     np.testing.assert_allclose(r.objective, ref.objective, rtol=rtol, err_msg=f"{solver} {family}")
     assert r.metrics.max_jerk_violation <= 1e-9
+
+
+def _first_segment_infeasible():
+    """a0 = -2 m/s^2 beyond the next point's a_min = -1 at v0 = 2 m/s, 0.25 m ahead: the exact
+    jerk row (v_0 = v0 fixed) allows a change of 1 x 0.25 / 2 = 0.125 m/s^2 only."""
+    s = np.concatenate([[0.0, 0.25], np.arange(1.25, 33.26, 1.0)])
+    return Problem(s=s, v_max=2.0, a_min=np.r_[-2.0, -np.ones(s.size - 1)], a_max=1.0, j_min=-1.0, j_max=1.0,
+                   v0=2.0, a0=-2.0)
+
+
+def test_a_first_segment_no_jerk_can_cross_is_proven_infeasible():
+    """Found by the simplex property (a clean clone's run): the LP's first jerk row had bounds
+    [4, 0.5] 1/s^2, which CasADi's solvers refused as ill-posed ('failed'), banded_simplex called
+    an unproven ray, and only highspy said infeasible, unconfirmed. The crossing is a proof: every
+    LP solver now says infeasible before it is called, and the exact formulations say so by their
+    own pre-check (the first exact jerk row has v_0 = v0 fixed), while the QP, without a jerk row,
+    solves it and says the exact problem is infeasible."""
+    p = _first_segment_infeasible()
+    for name in FORMULATIONS["lp"].solvers:
+        try:
+            r = solve(p, "lp", solver=name)
+        except JerkplanError:  # not installed here
+            continue
+        assert r.status == INFEASIBLE and r.message.startswith("pre-check: the jerk limits"), (name, r.message)
+        assert "[4, 0.5] 1/s^2" in r.message, r.message
+    for f in ("nlp", "slp", "nlp_time"):
+        r = solve(p, f)
+        assert r.status == INFEASIBLE and "at most to [-2.125, -1.875] m/s^2 at s = 0.25 m" in r.message, (f, r.message)
+    qp = solve(p, "qp")
+    assert qp.solved and "the exact problem is infeasible" in qp.message
+    still = p.replace(a0=-1.9)  # -1.9 + 0.125 = -1.775: still below a_min = -1
+    assert solve(still, "lp").status == INFEASIBLE
+    near = p.replace(a0=-1.125)  # exactly reachable: a_1 = -1.125 + 0.125 = -1
+    r = solve(near, "lp")
+    assert r.status != INFEASIBLE or not r.message.startswith("pre-check: the jerk limits"), r.message
+
+
+def test_crossing_within_round_off_is_closed_not_refused():
+    """A row whose bounds cross by round-off only (1e-12 relative) is set to one value, so that
+    CasADi's solvers, which refuse any lbg > ubg, still get a well-posed problem."""
+    from formulations.lp import CROSSING_RTOL, _crossed_rows
+
+    p = load_scenario("normal")
+    lbg, ubg = np.zeros(2 * (p.n - 1)), np.zeros(2 * (p.n - 1))
+    lbg[p.n + 3], ubg[p.n + 3] = 2.0 + 1e-12, 2.0
+    assert _crossed_rows(p, np.ones(p.n), lbg, ubg) == ""
+    assert lbg[p.n + 3] == ubg[p.n + 3] == 2.0 + 5e-13
+    lbg[p.n + 3] = 2.0 + 10 * CROSSING_RTOL * 2.0
+    assert "cannot take the acceleration" in _crossed_rows(p, np.ones(p.n), lbg, ubg)
