@@ -125,6 +125,13 @@ class Formulation(ABC):
     #: Whether the formulation keeps clear of obstacles through the velocity-limit filter's
     #: ceiling (``_solve`` then receives it); ``False`` for one that poses them itself.
     uses_obstacle_filter: ClassVar[bool] = True
+    #: Whether the braking pre-check (:func:`braking_check` with ``jerk=False``) decides
+    #: feasibility exactly: true of a formulation without jerk rows and with hard speed and
+    #: acceleration limits (braking at ``a_min`` is then the whole question, and any ``b`` path
+    #: above it can be met with ``a`` in its range), so a solver's uncertified ``infeasible``
+    #: after a passing pre-check is refuted without asking another solver (qpOASES and PIQP both
+    #: called a feasible QP infeasible on a grid with a 1e-5 m segment).
+    precheck_decides: ClassVar[bool] = False
     #: Limits the formulation imposes as hard constraints, checked on every returned profile
     #: (:mod:`formulations.verdict`): a subset of ``{"ceiling", "a", "j"}`` (``"j"``: the exact jerk);
     #: for a formulation with a ``model``, its blocks' limits (``model.hard``), which the verdict checks.
@@ -246,8 +253,10 @@ class Formulation(ABC):
         explicit = solver is not None or bool(solver_options)  # options are per solver
         result = self._solve_safely(problem, spec, solver_options, opts, limit)
         if result.status == INFEASIBLE:
-            return self._confirm_infeasible(problem, spec, explicit, opts, limit, result,
-                                            limits=_limits_only(solver_options))
+            result = self._confirm_infeasible(problem, spec, explicit, opts, limit, result,
+                                              limits=_limits_only(solver_options))
+            if not (result.status == FAILED and self.precheck_decides):  # else: refuted, fall back
+                return result
         if explicit or result.status != FAILED:
             return result
         first = result
@@ -295,6 +304,10 @@ class Formulation(ABC):
         """
         if _certified(result):
             return result
+        if self.precheck_decides:
+            return replace(result, status=FAILED, message=(
+                f"{result.message}, refuted: without a jerk row the braking pre-check decides feasibility "
+                f"(a_min down to every ceiling), and it passed"))
         for other in self._other_solvers(spec.name, *tried, native_only=_confirm_native_only()):
             second = self._solve_safely(problem, other, limits, self.options_for_other_solver(opts), limit)
             if second.status == INFEASIBLE:

@@ -55,6 +55,7 @@ class PseudoJerkQP(Formulation):
     # 13-point grid with a 1e-5 m segment, tests/test_cross_solver.py; -0.0020 vs -2.2775 on another)
     solvers = ("piqp", "banded_ipm", "qpoases", "osqp", "hpipm", "fatrop", "proxqp")
     defaults = {"objective": "sum_b", "w_smooth": 500.0}
+    precheck_decides = True  # no jerk row: the braking pre-check (jerk=False) is exact
     model = MODEL
     hard = MODEL.hard  # no jerk row: the exact jerk is only penalised
 

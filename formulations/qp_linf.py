@@ -42,5 +42,6 @@ class LinfPseudoJerk(ModelFormulation):
     problem_class = "lp"
     solvers = ("highs", "piqp", "clp", "qpoases")
     defaults = {"objective": "sum_b", "w_smooth": 200.0}
+    precheck_decides = True  # no jerk row: the braking pre-check (jerk=False) is exact
     model = MODEL
     hard = MODEL.hard  # no jerk row, as the QP

@@ -271,3 +271,19 @@ def test_crossing_within_round_off_is_closed_not_refused():
     assert lbg[p.n + 3] == ubg[p.n + 3] == 2.0 + 5e-13
     lbg[p.n + 3] = 2.0 + 10 * CROSSING_RTOL * 2.0
     assert "cannot take the acceleration" in _crossed_rows(p, np.ones(p.n), lbg, ubg)
+
+
+def test_a_qp_solver_calling_a_prechecked_qp_infeasible_is_refuted():
+    """Found by the 1000-example cross-solver run: qpOASES said infeasible and PIQP 'confirmed'
+    it, on a QP that banded_ipm solves (a 1e-5 m first segment). Without a jerk row the braking
+    pre-check decides feasibility exactly, so neither claim stands: each explicit solver's
+    'infeasible' is 'failed', and the default path falls back to a solver that solves it."""
+    p = Problem(s=[0.0, 1e-5, 1.00001, 2.00001], v_max=0.5, a_min=-1, a_max=3.1622776601683795, j_min=-1,
+                j_max=1, v0=0.25, a0=3.1622776601683795)
+    assert braking_check(p, p.v_limit, jerk=False)[0]
+    for name in ("qpoases", "piqp"):
+        r = solve(p, "qp", solver=name)
+        assert r.status == FAILED and "refuted: without a jerk row" in r.message, (name, r.status, r.message)
+    r = solve(p, "qp")
+    assert r.solved, r.message
+    assert r.metrics.max_v_violation <= 1e-6 and r.metrics.max_a_violation <= 1e-6
