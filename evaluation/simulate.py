@@ -300,11 +300,15 @@ class _Plan:
         w = (x - m[k - 1]) / (m[k] - m[k - 1])
         return self._a_seg[k - 1] + w * (self._a_seg[k] - self._a_seg[k - 1])
 
-    def speed(self, x: float) -> float:
-        """The plan's speed at ``x`` (``b`` linear between grid points, as the model has it)."""
+    def _segment(self, x: float) -> tuple[int, float]:
+        """The segment ``i`` holding ``x`` (clamped to the plan) and the share ``w`` of it before ``x``."""
         s = self._s
         i = min(max(bisect.bisect_right(s, x) - 1, 0), len(s) - 2)
-        w = min(max((x - s[i]) / (s[i + 1] - s[i]), 0.0), 1.0)
+        return i, min(max((x - s[i]) / (s[i + 1] - s[i]), 0.0), 1.0)
+
+    def speed(self, x: float) -> float:
+        """The plan's speed at ``x`` (``b`` linear between grid points, as the model has it)."""
+        i, w = self._segment(x)
         return math.sqrt(max(self._b[i] + w * (self._b[i + 1] - self._b[i]), 0.0))
 
     def state_at(self, x: float) -> tuple[float, float] | None:
@@ -321,8 +325,7 @@ class _Plan:
         s = self._s
         if x >= self.rest_at - 1e-9 or x > self.end + 1e-9:
             return None
-        i = min(max(bisect.bisect_right(s, x) - 1, 0), len(s) - 2)
-        w = min(max((x - s[i]) / (s[i + 1] - s[i]), 0.0), 1.0)
+        i, w = self._segment(x)
         a = self._a[i] + w * (self._a[i + 1] - self._a[i])
         b = self._b[i + 1] - 2.0 * a * (s[i + 1] - max(x, s[i]))
         return math.sqrt(max(b, 0.0)), a
@@ -347,26 +350,6 @@ class _Plan:
         nan = np.full(s.size, np.nan)
         profile = Profile(s=s, b=vs**2, v=vs, a=nan, jerk=nan, t=plan_times(s, vs))
         return all(clearance(rest, profile, k).safe for k in range(len(obstacles)))
-
-    def state_at(self, x: float) -> tuple[float, float] | None:
-        r"""The plan's own state ``(v, a)`` at position ``x``; ``None`` past its end or its stop.
-
-        On the segment :math:`[s_i, s_{i+1}]` holding ``x`` the acceleration is the command's,
-        linear in s, :math:`a(x) = a_i + w (a_{i+1} - a_i)`, and the speed the one that reaches
-        the plan's next point under the model's dynamics (``a`` held over a segment),
-        :math:`b(x) = b_{i+1} - 2 a(x) (s_{i+1} - x)`, :math:`v = \sqrt{\max(b, 0)}`: a re-plan from
-        ``(x, v, a)`` on a grid through :math:`s_{i+1}` can take the rest of this plan, and its first
-        jerk :math:`(a_{i+1} - a(x)) v / (s_{i+1} - x)` is this plan's up to the factor
-        :math:`v / v_i`.
-        """
-        s = self._s
-        if x >= self.rest_at - 1e-9 or x > self.end + 1e-9:
-            return None
-        i = min(max(bisect.bisect_right(s, x) - 1, 0), len(s) - 2)
-        w = min(max((x - s[i]) / (s[i + 1] - s[i]), 0.0), 1.0)
-        a = self._a[i] + w * (self._a[i + 1] - self._a[i])
-        b = self._b[i + 1] - 2.0 * a * (s[i + 1] - max(x, s[i]))
-        return math.sqrt(max(b, 0.0)), a
 
     def command(self, x: float, v: float) -> float | None:
         """The command at position ``x`` and speed ``v``; ``None`` beyond the plan's end."""
