@@ -45,7 +45,7 @@ from problems.problem import Problem
 from problems.model import (ACCELERATION, INITIAL_ACCELERATION, LINEARISED_JERK, TERMINAL_ACCELERATION, Model,
                             accel_of_b, dynamics, initial_speed, speed_ceiling)
 
-from .base import FORMULATIONS, Formulation, braking_check, clip_to_bounds, obstacle_limit, register
+from .base import Formulation, braking_check, clip_to_bounds, obstacle_limit, register
 from .banded_ipm import BandedIPMProgram
 from .banded_simplex import BandedSimplexProgram
 from .conic import ConicProgram
@@ -86,7 +86,6 @@ def prefilter(problem: Problem, obstacle: ObstacleFilterResult | None = None, ob
 MODEL = Model(unknowns=("b",), blocks=(
     dynamics(), speed_ceiling("b"), ACCELERATION, initial_speed("b"), INITIAL_ACCELERATION,
     TERMINAL_ACCELERATION, LINEARISED_JERK))
-
 
 
 #: Largest crossing of a row's bounds (relative to their size) taken as round-off: the two are

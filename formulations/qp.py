@@ -16,7 +16,6 @@ authors' code's :math:`(w_{smooth}/\Delta s)\sum (a_{i+1}-a_i)^2` written for an
 
 from __future__ import annotations
 
-import time
 from typing import Any, Mapping
 
 import casadi as ca
@@ -30,7 +29,7 @@ from problems.symbolic import SymbolicGrid
 from problems.errors import ProblemError
 
 from .banded_ipm import BandedIPMProgram
-from .base import FORMULATIONS, Formulation, braking_check, clip_to_bounds, register
+from .base import Formulation, braking_check, clip_to_bounds, register
 from .conic import ConicProgram
 from .proxsuite_direct import ProxsuiteProgram
 from .stagewise import STAGEWISE_PLUGINS, StagewiseProgram

@@ -101,6 +101,7 @@ import casadi as ca
 import numpy as np
 
 from problems.errors import ProblemError
+from problems.model import accel_of_b
 from problems.obstacle_filter import ObstacleFilterResult
 from problems.problem import Problem
 from problems.symbolic import SymbolicGrid
@@ -108,8 +109,6 @@ from problems.symbolic import SymbolicGrid
 from .banded_simplex import BandedSimplexProgram
 from .base import FORMULATIONS, Formulation, braking_check, clip_to_bounds, objective_weights, register, state_bounds
 from .highs_direct import HighsDirectProgram
-from problems.model import accel_of_b
-
 from .lp import prefilter
 from .result import FAILED, INFEASIBLE, SOLVED, Result, make_result
 from .solvers import SolverSpec

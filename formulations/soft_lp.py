@@ -66,14 +66,13 @@ from problems.obstacle_filter import ObstacleFilterResult
 from problems.problem import Problem
 from problems.metrics import profile_from
 from problems.model import (INITIAL_ACCELERATION, NONNEGATIVE_SPEED, SLACK_BOUNDS, SOFT_ACCELERATION, SOFT_JERK,
-                            SOFT_SPEED, TERMINAL_ACCELERATION, Model, Numbers, dynamics, initial_speed)
+                            SOFT_SPEED, TERMINAL_ACCELERATION, Model, Numbers, accel_of_b, dynamics,
+                            initial_speed)
 from problems.symbolic import SymbolicGrid
 
 from .base import Formulation, b_tolerance, register
 from .conic import ConicProgram
 from .banded_ipm import BandedIPMProgram
-from problems.model import accel_of_b
-
 from .lp import prefilter
 from .result import INFEASIBLE, SOLVED, Result, make_result
 from .verdict import OBJ_RTOL

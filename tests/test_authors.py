@@ -245,7 +245,6 @@ def test_their_nlp_is_a_poor_point_17_percent_from_the_exact_optimum(theirs, nor
     reaches from their start (b = obstacle-filtered limit squared, a = 0), from the LP's start, and
     from their point itself: a local solver does not stay there."""
     from formulations import FORMULATIONS
-    from formulations import FORMULATIONS
     from formulations.nlp import _ipopt_call
 
     opt = as_authors["nlp"]

@@ -77,7 +77,6 @@ def test_proxqp_does_not_call_an_infeasible_problem_solved():
     this one first, so the compiled program is called directly."""
     _need("proxqp")
     from formulations import FORMULATIONS
-    from formulations import FORMULATIONS
     from formulations.status import conic_status
 
     # 0.5 m to stop from 3 m/s with |a| <= 1: impossible (it needs 4.5 m)
