@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from functools import lru_cache
 from typing import TYPE_CHECKING, Any, Callable
 
 import casadi as ca
@@ -589,21 +588,17 @@ def _empty(index: slice | np.ndarray) -> bool:
     return (index.stop - index.start == 0) if isinstance(index, slice) else index.size == 0
 
 
-@lru_cache(maxsize=8)
-def _accel_function(n: int) -> ca.Function:
-    G = SymbolicGrid(n)
-    return ca.Function("accel_of_b", [G.b, G.ds], [G.accel_of_b()])
-
-
 def accel_of_b(problem: "Problem", b: np.ndarray, a_end: str = "zero") -> np.ndarray:
-    """``a`` from ``b`` through the dynamics: :meth:`SymbolicGrid.accel_of_b` evaluated (the one
-    definition the eliminated models are transcribed with).
+    r"""``a`` from ``b`` through the dynamics, :math:`a_i = (b_{i+1} - b_i) / (2 \Delta s_i)`:
+    :meth:`SymbolicGrid.accel_of_b`, the definition the eliminated models are transcribed with, in
+    numpy (bit for bit the same, ``tests/test_model.py``; a CasADi call costs 118 us here against
+    9 us, paid once per LP solve and once per sequential LP).
 
     ``a_{N-1}`` is 0 (``a_end="zero"``) or, free, the last segment's acceleration within the
     last point's limits (no jerk over the last segment where the limits allow it).
     """
     b = np.asarray(b, dtype=float)
-    a = np.asarray(_accel_function(b.size)(b, problem.ds)).ravel()
+    a = np.concatenate([np.diff(b) / (2.0 * problem.ds), [0.0]])
     if a_end == "free":
         a[-1] = min(max(a[-2], problem.a_min[-1]), problem.a_max[-1])
     return a

@@ -98,6 +98,9 @@ def test_accel_of_b_is_the_symbolic_expression_evaluated():
                 v0=1.0)
     b = rng.uniform(0.0, 50.0, 10)
     a = accel_of_b(p, b)
+    G = SymbolicGrid(p.n)  # the numeric form and the symbolic one the models are built from agree bit for bit
+    symbolic = np.asarray(ca.Function("a", [G.b, G.ds], [G.accel_of_b()])(b, p.ds)).ravel()
+    np.testing.assert_array_equal(a, symbolic)
     np.testing.assert_array_equal(a[:-1], np.diff(b) / (2.0 * p.ds))
     assert a[-1] == 0.0
 
