@@ -68,6 +68,11 @@ static double jp_wall_seconds(void)
 #define SIDE_U JP_SIDE_U
 #define SIDE_E JP_SIDE_E
 #define REFRESH 50 /* iterations between recomputations of x and the activities */
+/* Pricing keeps every constraint's violation score and, per block of BLOCK consecutive
+ * constraints, the largest one: a pivot changes the activities of only the ~100 constraints
+ * over B^-1 e_r's support, so it rescans the few blocks they fall in and then the block maxima
+ * (~40 at N = 300) instead of all n + m constraints (which was a third of the solver's time). */
+#define BLOCK 32
 
 /* Every constraint q as a window of three coefficients w[3q..3q+2] on the columns f[q] ..
  * f[q] + 2 starting at its first nonzero (zeros past column n-1: arrays are padded), with its
@@ -97,7 +102,9 @@ typedef struct {
     double *x, *rho, *d, *y, *res, *beta; /* over columns: n + PAD each, the padding zero */
     double *wv;                           /* 3 (n + m): the constraints' windows */
     double *lo, *hi, *nrm, *lo_t, *hi_t, *act; /* n + m each: bounds, norms, thresholds, activities */
+    double *score, *bmax;                 /* n + m: violation per unit norm; per block: its largest */
     long *W, *key, *fc, *byf, *fptr;      /* basis, sort keys, first columns, by first column */
+    long *barg, *dirty;                   /* per block: where its largest is (-1: none), blocks to rescan */
     Factor F;
 } Work;
 
@@ -105,7 +112,7 @@ typedef struct {
  * number of doubles (*nd) and longs (*ni) they take. */
 static void layout(const jp_dims *dims, double *work, long *iwork, Work *w, long *nd, long *ni)
 {
-    const long n = dims->n, np = n + PAD, nc = n + dims->m;
+    const long n = dims->n, np = n + PAD, nc = n + dims->m, nb = (nc + BLOCK - 1) / BLOCK;
     long od = 0, oi = 0;
 #define TAKE_D(field, len) (w->field = work != NULL ? work + od : NULL, od += (len))
 #define TAKE_L(field, len) (w->field = iwork != NULL ? iwork + oi : NULL, oi += (len))
@@ -113,7 +120,9 @@ static void layout(const jp_dims *dims, double *work, long *iwork, Work *w, long
     TAKE_D(wv, 3 * nc);
     TAKE_D(lo, nc), TAKE_D(hi, nc), TAKE_D(nrm, nc), TAKE_D(lo_t, nc), TAKE_D(hi_t, nc), TAKE_D(act, nc);
     TAKE_D(F.U, 7 * np), TAKE_D(F.L, 2 * np), TAKE_D(F.inv, np), TAKE_D(F.S, 8 * np), TAKE_D(F.ring, 21);
+    TAKE_D(score, nc), TAKE_D(bmax, nb);
     TAKE_L(F.piv, np), TAKE_L(W, np), TAKE_L(key, np), TAKE_L(fc, nc), TAKE_L(byf, nc), TAKE_L(fptr, n + 1);
+    TAKE_L(barg, nb), TAKE_L(dirty, nb);
 #undef TAKE_D
 #undef TAKE_L
     w->F.n = n;
@@ -321,6 +330,50 @@ static double activity(const LP *P, long q, const double *x)
     return w[0] * v[0] + w[1] * v[1] + w[2] * v[2];
 }
 
+/* The violation of constraint q beyond tol per unit of its row's norm: 0 when it is within tol
+ * (or NaN), and for a basic constraint (held with equality: its residual is rounding only). */
+static double score_of(const Work *w, const signed char *side, long q)
+{
+    if (side[q] != 0) return 0.0;
+    const double a = w->act[q];
+    if (a < w->lo_t[q]) return (w->lo[q] - a) / w->nrm[q];
+    if (a > w->hi_t[q]) return (a - w->hi[q]) / w->nrm[q];
+    return 0.0;
+}
+
+/* block b's largest score and where it is (the first on ties; -1 when every score is 0) */
+static void rescan(Work *w, long nc, long b)
+{
+    const long q1 = (b + 1) * BLOCK < nc ? (b + 1) * BLOCK : nc;
+    double best = 0.0;
+    long arg = -1;
+    for (long q = b * BLOCK; q < q1; ++q)
+        if (w->score[q] > best) {
+            best = w->score[q];
+            arg = q;
+        }
+    w->bmax[b] = best;
+    w->barg[b] = arg;
+}
+
+/* every score and block from scratch (after x and the activities were) */
+static void score_all(Work *w, const signed char *side, long nc)
+{
+    for (long q = 0; q < nc; ++q) w->score[q] = score_of(w, side, q);
+    for (long b = 0; b * BLOCK < nc; ++b) rescan(w, nc, b);
+}
+
+/* q's activity or side changed: its score anew, its block listed once for rescan() (barg -2) */
+static void rescore(Work *w, const signed char *side, long q, long *ndirty)
+{
+    w->score[q] = score_of(w, side, q);
+    const long b = q / BLOCK;
+    if (w->barg[b] != -2) {
+        w->barg[b] = -2;
+        w->dirty[(*ndirty)++] = b;
+    }
+}
+
 /* x = B^-1 beta and every constraint's activity, from scratch */
 static void primal(const LP *P, const long *W, const signed char *side, const Factor *F, double *beta, double *x,
                    double *act)
@@ -516,7 +569,7 @@ long banded_dual_simplex(long n, long m, const long *start, const double *coef, 
     long nd, ni;
     layout(&dims, work, iwork, &ws, &nd, &ni);
     double *x = ws.x, *rho = ws.rho, *d = ws.d, *y = ws.y, *res = ws.res, *beta = ws.beta;
-    double *wv = ws.wv, *lo = ws.lo, *hi = ws.hi, *nrm = ws.nrm, *lo_t = ws.lo_t, *hi_t = ws.hi_t, *act = ws.act;
+    double *wv = ws.wv, *lo = ws.lo, *hi = ws.hi, *lo_t = ws.lo_t, *act = ws.act;
     long *W = ws.W, *key = ws.key, *fc = ws.fc, *byf = ws.byf, *fptr = ws.fptr;
     Factor F = ws.F;
     clear(&dims, &ws);
@@ -576,32 +629,28 @@ long banded_dual_simplex(long n, long m, const long *start, const double *coef, 
     flags[0] = warm;
     for (long r = 0; r < n; ++r) key[r] = key_of(&P, W[r]);
     primal(&P, W, side, &F, beta, x, act);
+    score_all(&ws, side, nc);
+    const long nb = (nc + BLOCK - 1) / BLOCK;
 
     long it = 0, stale = 0; /* stale: iterations since x and the activities were recomputed */
     for (;;) {
-        /* pricing: the most violated constraint outside the basis, per unit of its row's norm */
+        /* pricing: the most violated constraint outside the basis, per unit of its row's norm
+         * (the first of equal ones), from the block maxima */
         long enter = -1;
-        int s = 0;
         double worst = 0.0;
-        for (long q = 0; q < nc; ++q) {
-            const double a = act[q];
-            if (a < lo_t[q] || a > hi_t[q]) { /* violated beyond tol (never true inside the basis) */
-                if (side[q] != 0) continue;
-                const int sq = a < lo_t[q] ? SIDE_L : SIDE_U;
-                const double v = sq == SIDE_L ? lo[q] - a : a - hi[q];
-                if (v > worst * nrm[q]) {
-                    worst = v / nrm[q];
-                    enter = q;
-                    s = sq;
-                }
+        for (long b = 0; b < nb; ++b)
+            if (ws.bmax[b] > worst) {
+                worst = ws.bmax[b];
+                enter = ws.barg[b];
             }
-        }
         if (enter < 0 || stale >= REFRESH) {
             if (stale == 0) break; /* primal feasible, judged on a fresh x: optimal */
             primal(&P, W, side, &F, beta, x, act);
+            score_all(&ws, side, nc);
             stale = 0;
             continue;
         }
+        const int s = act[enter] < lo_t[enter] ? SIDE_L : SIDE_U;
         if (it >= max_iter) {
             it = JP_ITERATION_LIMIT;
             goto out;
@@ -639,9 +688,11 @@ long banded_dual_simplex(long n, long m, const long *start, const double *coef, 
         solve(&F, d, &dlo, &dhi);
         const double theta = ((s == SIDE_L ? lo[enter] : hi[enter]) - act[enter]) / rho[leave];
         for (long j = dlo; j <= dhi; ++j) x[j] += theta * d[j];
+        long ndirty = 0;
         for (long i = fptr[dlo > 2 ? dlo - 2 : 0]; i < fptr[dhi + 1]; ++i) {
             const long q = byf[i];
             act[q] += theta * activity(&P, q, d);
+            rescore(&ws, side, q, &ndirty);
         }
         for (long j = dlo; j <= dhi; ++j) d[j] = 0.0;
         /* the multipliers move along the ray; the entering one is t s */
@@ -651,8 +702,12 @@ long banded_dual_simplex(long n, long m, const long *start, const double *coef, 
         }
 
         /* the basis change: W[leave] out, the entering constraint in, sorted in place */
-        side[W[leave]] = 0;
+        const long gone = W[leave];
+        side[gone] = 0;
         side[enter] = (signed char)s;
+        rescore(&ws, side, gone, &ndirty);
+        rescore(&ws, side, enter, &ndirty);
+        for (long k = 0; k < ndirty; ++k) rescan(&ws, nc, ws.dirty[k]);
         long r = leave;
         {
             const long ke = key_of(&P, enter);

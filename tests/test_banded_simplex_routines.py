@@ -360,5 +360,6 @@ def test_the_solver_refuses_rows_outside_the_columns_and_sizes_its_workspace():
                                         _ptr(cert), _ptr(work), _ptr(iwork), _ptr(flags))
     assert status == native_api.INVALID_INPUT and np.all(np.isnan(cert))
     for n, m in ((1, 0), (3, 4), (300, 598)):  # what layout() takes: exactly what the arrays need
-        assert LIB["banded_dual_simplex_work"](n, m) == 24 * (n + PAD) + 9 * (n + m) + 21
-        assert LIB["banded_dual_simplex_iwork"](n, m) == 3 * (n + PAD) + 2 * (n + m) + n + 1
+        blocks = -(-(n + m) // 32)  # the pricing's blocks of 32 constraints
+        assert LIB["banded_dual_simplex_work"](n, m) == 24 * (n + PAD) + 10 * (n + m) + blocks + 21
+        assert LIB["banded_dual_simplex_iwork"](n, m) == 3 * (n + PAD) + 2 * (n + m) + n + 1 + 2 * blocks
