@@ -71,7 +71,8 @@ static double jp_wall_seconds(void)
 /* Pricing keeps every constraint's violation score and, per block of BLOCK consecutive
  * constraints, the largest one: a pivot changes the activities of only the ~100 constraints
  * over B^-1 e_r's support, so it rescans the few blocks they fall in and then the block maxima
- * (~40 at N = 300) instead of all n + m constraints (which was a third of the solver's time). */
+ * (~40 at N = 300) instead of all n + m constraints (which was a third of the solver's time);
+ * most of those scores stay 0, and a block is rescanned only when its largest fell. */
 #define BLOCK 32
 
 /* Every constraint q as a window of three coefficients w[3q..3q+2] on the columns f[q] ..
@@ -332,7 +333,7 @@ static double activity(const LP *P, long q, const double *x)
 
 /* The violation of constraint q beyond tol per unit of its row's norm: 0 when it is within tol
  * (or NaN), and for a basic constraint (held with equality: its residual is rounding only). */
-static double score_of(const Work *w, const signed char *side, long q)
+static inline double score_of(const Work *w, const signed char *side, long q)
 {
     if (side[q] != 0) return 0.0;
     const double a = w->act[q];
@@ -363,12 +364,19 @@ static void score_all(Work *w, const signed char *side, long nc)
     for (long b = 0; b * BLOCK < nc; ++b) rescan(w, nc, b);
 }
 
-/* q's activity or side changed: its score anew, its block listed once for rescan() (barg -2) */
-static void rescore(Work *w, const signed char *side, long q, long *ndirty)
+/* q's activity or side changed: its score anew, and its block's largest where that can tell
+ * (a larger score, or an equal one further forward); only when the block's largest itself
+ * fell is the block listed, once, for rescan() (barg -2 marks it) */
+static inline void rescore(Work *w, const signed char *side, long q, long *ndirty)
 {
-    w->score[q] = score_of(w, side, q);
-    const long b = q / BLOCK;
-    if (w->barg[b] != -2) {
+    const double s = score_of(w, side, q);
+    w->score[q] = s;
+    const long b = q / BLOCK, arg = w->barg[b];
+    if (arg == -2) return; /* rescanned anyway */
+    if (s > w->bmax[b] || (s == w->bmax[b] && s > 0.0 && q < arg)) {
+        w->bmax[b] = s;
+        w->barg[b] = q;
+    } else if (q == arg && s < w->bmax[b]) {
         w->barg[b] = -2;
         w->dirty[(*ndirty)++] = b;
     }

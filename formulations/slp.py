@@ -177,7 +177,9 @@ def exact_jerk_excess(problem: Problem, b: np.ndarray, a: np.ndarray) -> float:
 class Linearisation:
     r"""The tangent jerk rows of one problem, re-linearised at each iterate (module docstring).
 
-    Everything that does not depend on the iterate is computed once here.
+    Everything that does not depend on the iterate is computed once here, so that a
+    re-linearisation (:meth:`tangents`) costs only the few array operations of its formulas: the
+    sequence makes one per LP, and at N = 300 each LP's warm re-solve takes tens of microseconds.
 
     Parameters
     ----------
@@ -192,24 +194,76 @@ class Linearisation:
     def __init__(self, problem: Problem, lb_b: np.ndarray, ub_b: np.ndarray, lb_a: np.ndarray, ub_a: np.ndarray,
                  a_end: str, b_floor: float):
         self.ds = ds = problem.ds
+        self.two_ds = 2.0 * ds
         self.a0, self.a_end, self.b_floor = problem.a0, a_end, b_floor
+        self.a_lo_end, self.a_hi_end = float(problem.a_min[-1]), float(problem.a_max[-1])
         self.jmax, self.jmin = problem.j_max[:-1], problem.j_min[:-1]
+        self.half_up, self.half_lo = 0.5 * self.jmax, 0.5 * self.jmin  # the tangent's slope and value factors
+        self.three_up, self.three_lo = 1.5 * self.jmax, 1.5 * self.jmin
         self.widest_hi = (ub_a[1:] - lb_a[:-1]) / ds  # what the acceleration bounds already allow
         self.widest_lo = (lb_a[1:] - ub_a[:-1]) / ds
         self.ub = ub_b[:-1]
         fixed = lb_b[:-1] == ub_b[:-1]
         self.free = ~fixed
+        self.fixed = np.flatnonzero(fixed)
         beta = np.maximum(lb_b[:-1], 0.0)
         pos = fixed & (beta > 0)  # a fixed b_i = beta > 0: the exact row is linear, j / sqrt(beta) on p_i
         root = np.sqrt(np.where(pos, beta, 1.0))
-        self.fixed_up = np.where(pos, self.jmax / root, np.inf)  # beta = 0: no row
-        self.fixed_lo = np.where(pos, self.jmin / root, -np.inf)
+        self.fixed_up = np.where(pos, self.jmax / root, np.inf)[self.fixed]  # beta = 0: no row
+        self.fixed_lo = np.where(pos, self.jmin / root, -np.inf)[self.fixed]
         self.lb_a, self.ub_a = lb_a, ub_a
+        # the bounds no tangent sets: those the acceleration bounds imply anyway, and with a free end
+        # the last row as the filtered LP's (it binds nothing; a_{N-1} is chosen afterwards)
+        self.lo_up, self.hi_lo = self.widest_lo.copy(), self.widest_hi.copy()
+        if a_end == "free":
+            self.lo_up[-1] = self.end_lo = -ub_a[-2] / ds[-1]
+            self.hi_lo[-1] = self.end_hi = -lb_a[-2] / ds[-1]
+        self._a = np.zeros(problem.n)  # the rows' own a (SymbolicGrid.accel_of_b): a_{N-1} = 0
+
+    def accel(self, b: np.ndarray) -> np.ndarray:
+        """The profile's ``a`` of ``b``: :func:`problems.model.accel_of_b` with the cached grid (the same
+        arithmetic, bit for bit) and ``a_0`` given."""
+        a = np.empty(b.size)
+        np.divide(np.diff(b), self.two_ds, out=a[:-1])
+        a[-1] = min(max(a[-2], self.a_lo_end), self.a_hi_end) if self.a_end == "free" else 0.0
+        a[0] = self.a0
+        return a
 
     def exact_excess(self, b: np.ndarray, a: np.ndarray) -> float:
         """:func:`exact_jerk_excess` with the cached grid (the same arithmetic)."""
         j = np.diff(a) * np.sqrt(np.maximum(b[:-1], 0.0)) / self.ds
         return float(max(0.0, np.max(j - self.jmax), np.max(self.jmin - j)))
+
+    def tangents(self, b: np.ndarray) -> tuple[np.ndarray, ...]:
+        r"""The part of the tangent rows that moves with the iterate ``b``: ``c_up, hi_up, c_lo, lo_lo``
+        (shape (N-1,) each; :meth:`rows` has the rest)."""
+        a = self._a
+        np.divide(np.diff(b), self.two_ds, out=a[:-1])  # a_0 is fixed by its row's bounds, not here
+        p = np.diff(a) / self.ds
+        e_up = np.maximum(b[:-1], 0.0)
+        e_lo = e_up
+        low = e_up < self.b_floor
+        if low.any():  # raise the expansion point, but not beyond what keeps the iterate feasible
+            bi, pl = e_up[low], p[low]
+            with np.errstate(divide="ignore"):
+                cap_up = np.where(pl > 0, (self.jmax[low] / np.where(pl > 0, pl, 1.0)) ** 2, np.inf)
+                cap_lo = np.where(pl < 0, (self.jmin[low] / np.where(pl < 0, pl, -1.0)) ** 2, np.inf)
+            e_lo = e_up.copy()
+            e_up[low] = np.maximum(bi, np.minimum(self.b_floor, cap_up))
+            e_lo[low] = np.maximum(bi, np.minimum(self.b_floor, cap_lo))
+        inv_up = 1.0 / np.sqrt(e_up)
+        inv_lo = inv_up if e_lo is e_up else 1.0 / np.sqrt(e_lo)
+        c_up = self.half_up * inv_up**3
+        c_lo = self.half_lo * inv_lo**3
+        r_up, r_lo = self.three_up * inv_up, self.three_lo * inv_lo
+        c_up[self.fixed] = c_lo[self.fixed] = 0.0  # b_i fixed: the exact row is linear
+        r_up[self.fixed], r_lo[self.fixed] = self.fixed_up, self.fixed_lo
+        hi_up = np.minimum(r_up, self.widest_hi + c_up * self.ub)
+        lo_lo = np.maximum(r_lo, self.widest_lo + c_lo * self.ub)
+        if self.a_end == "free":
+            c_up[-1] = c_lo[-1] = 0.0
+            hi_up[-1], lo_lo[-1] = self.end_hi, self.end_lo
+        return c_up, hi_up, c_lo, lo_lo
 
     def rows(self, b: np.ndarray) -> tuple[np.ndarray, ...]:
         r"""Coefficients and bounds of the two tangent rows at the iterate ``b``, shape (N-1,) each.
@@ -219,33 +273,8 @@ class Linearisation:
         The bounds no tangent sets are the ones the acceleration bounds imply anyway (``c_up >= 0 >=
         c_lo`` and ``0 <= b <= ub``), so every row is boxed and finite, as ``banded_simplex`` wants.
         """
-        a = np.empty(b.size)
-        a[:-1] = np.diff(b) / (2.0 * self.ds)
-        a[-1] = 0.0  # the rows' own a (SymbolicGrid.accel_of_b); a_0 is fixed by its row's bounds
-        p = np.diff(a) / self.ds
-        bi = np.maximum(b[:-1], 0.0)
-        e_up, e_lo = bi.copy(), bi.copy()
-        low = bi < self.b_floor
-        if low.any():  # raise the expansion point, but not beyond what keeps the iterate feasible
-            pl = p[low]
-            with np.errstate(divide="ignore"):
-                cap_up = np.where(pl > 0, (self.jmax[low] / np.where(pl > 0, pl, 1.0)) ** 2, np.inf)
-                cap_lo = np.where(pl < 0, (self.jmin[low] / np.where(pl < 0, pl, -1.0)) ** 2, np.inf)
-            e_up[low] = np.maximum(bi[low], np.minimum(self.b_floor, cap_up))
-            e_lo[low] = np.maximum(bi[low], np.minimum(self.b_floor, cap_lo))
-        inv_up, inv_lo = 1.0 / np.sqrt(e_up), 1.0 / np.sqrt(e_lo)
-        c_up = np.where(self.free, 0.5 * self.jmax * inv_up**3, 0.0)
-        c_lo = np.where(self.free, 0.5 * self.jmin * inv_lo**3, 0.0)
-        r_up = np.where(self.free, 1.5 * self.jmax * inv_up, self.fixed_up)
-        r_lo = np.where(self.free, 1.5 * self.jmin * inv_lo, self.fixed_lo)
-        hi_up = np.minimum(r_up, self.widest_hi + c_up * self.ub)
-        lo_lo = np.maximum(r_lo, self.widest_lo + c_lo * self.ub)
-        lo_up, hi_lo = self.widest_lo.copy(), self.widest_hi.copy()
-        if self.a_end == "free":  # as the filtered LP: the last row binds nothing, a_{N-1} is chosen afterwards
-            c_up[-1] = c_lo[-1] = 0.0
-            lo_up[-1] = lo_lo[-1] = -self.ub_a[-2] / self.ds[-1]
-            hi_up[-1] = hi_lo[-1] = -self.lb_a[-2] / self.ds[-1]
-        return c_up, lo_up, hi_up, c_lo, lo_lo, hi_lo
+        c_up, hi_up, c_lo, lo_lo = self.tangents(b)
+        return c_up, self.lo_up.copy(), hi_up, c_lo, lo_lo, self.hi_lo.copy()
 
 
 @register
@@ -329,25 +358,28 @@ class SequentialLP(Formulation):
                            build, time.perf_counter() - t0)
         b = clip_to_bounds(out.x, lbx0, ubx0)
         objectives = [float(-w @ b)]
-        iterates = [b.copy()]
+        iterates = [b]
         converged, message = False, ""
         lin = Linearisation(problem, lb_b, ub_b, lb_a, ub_a, a_end, b_floor)
+        # the LPs of the sequence differ only in the tangent rows: the rest of p, lbg and ubg is
+        # written once, the tangents into their slices (p = [ds, w, c_up, c_lo]; rows [a, up, lo])
+        m = n - 1
+        pv = np.concatenate([head, zero, zero])
+        lbg = np.concatenate([lb_a[:-1], lin.lo_up, zero])
+        ubg = np.concatenate([ub_a[:-1], zero, lin.hi_lo])
+        k_up = head.size
         for _ in range(max_lps):
-            c_up, lo_up, hi_up, c_lo, lo_lo, hi_lo = lin.rows(b)
-            lbg = np.concatenate([lb_a[:-1], lo_up, lo_lo])
-            ubg = np.concatenate([ub_a[:-1], hi_up, hi_lo])
+            pv[k_up:k_up + m], ubg[m:2 * m], pv[k_up + m:], lbg[2 * m:] = lin.tangents(b)
             lbx, ubx = lb_b, ub_b
             if math.isfinite(trust):
                 lbx, ubx = np.maximum(lb_b, b - trust), np.minimum(ub_b, b + trust)
-            out = program.solve(np.concatenate([head, c_up, c_lo]), lbg, ubg, lbx, ubx, warm=True)
+            out = program.solve(pv, lbg, ubg, lbx, ubx, warm=True)
             pivots.append(out.iterations)
             if not out.success:  # the last iterate is feasible for it, so this is a solver failure
                 message = f"LP {len(pivots) - 1} of the sequence: {out.message}"
                 break
             nb = clip_to_bounds(out.x, lbx, ubx)
-            na = accel_of_b(problem, nb, a_end)
-            na[0] = problem.a0
-            excess = lin.exact_excess(nb, na)
+            excess = lin.exact_excess(nb, lin.accel(nb))
             if excess > EXACT_TOL:  # round-off beyond the solver's tolerance: keep the last iterate
                 message = f"LP {len(pivots) - 1}: its point misses the exact jerk by {excess:.1e} m/s^3, not taken"
                 converged = True
@@ -356,7 +388,7 @@ class SequentialLP(Formulation):
             gain = objectives[-1] - f_new
             b = nb
             objectives.append(f_new)
-            iterates.append(b.copy())
+            iterates.append(b)
             if gain <= rtol * max(1.0, abs(f_new)):
                 converged = True
                 break

@@ -186,3 +186,21 @@ def test_tangent_rows_imply_the_exact_rows_for_every_speed(name):
         tol = 1e-9 * (1 + np.abs(hi_up))
         if it is not at_rest:  # at_rest is no iterate: its jerk is not within the limits
             assert np.all(row_up <= hi_up + tol) and np.all(row_lo >= lo_lo - 1e-9 * (1 + np.abs(lo_lo)))
+
+
+@pytest.mark.parametrize("a_end", ["zero", "free"])
+def test_cached_grid_arithmetic_is_the_models_bit_for_bit(a_end):
+    """The sequence judges each iterate with the Linearisation's cached grid: the same numbers as
+    problems.model.accel_of_b and exact_jerk_excess (which problems.metrics agrees with), exactly."""
+    from formulations.base import state_bounds
+    from formulations.slp import Linearisation
+
+    p = load_scenario("stop")
+    r = solve(p, "slp", a_end=a_end)
+    lb_b, ub_b, lb_a, ub_a = state_bounds(p, r.v_ceiling)
+    lin = Linearisation(p, lb_b, ub_b, lb_a, ub_a, a_end, 0.01)
+    for b in r.extras["iterates_b"]:
+        a = accel_of_b(p, b, a_end)
+        a[0] = p.a0
+        assert np.array_equal(lin.accel(b), a)
+        assert lin.exact_excess(b, a) == exact_jerk_excess(p, b, a)
