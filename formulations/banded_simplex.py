@@ -84,6 +84,7 @@ class BandedSimplexProgram:
         self._start = np.ascontiguousarray(np.minimum(first, max(n - 3, 0)), dtype=_C_LONG)
         self._rows, self._slot = rows, cols - self._start[rows]  # windows start at most at n-3: inside
         self._p: np.ndarray | None = None
+        self._p_key: bytes | None = None  # self._p's bytes: what a call's p is compared with
         self._basis: np.ndarray | None = None  # the last optimal basis, for warm starts
         self.spec, self.problem_class = spec, problem_class
         self.build_time = time.perf_counter() - t0
@@ -106,13 +107,17 @@ class BandedSimplexProgram:
         ws["addr"] = {k: v.ctypes.data for k, v in ws.items() if isinstance(v, np.ndarray)}
         self._ws = ws
         self._p = np.array(p, dtype=float)
+        self._p_key = self._p.tobytes()
 
     def solve(self, p: np.ndarray, lbg: np.ndarray, ubg: np.ndarray, lbx: np.ndarray, ubx: np.ndarray,
               x0: np.ndarray | None = None, warm: bool = False) -> SolverOutput:
         """Solve for parameters ``p`` and bounds; cold unless ``warm`` (module docstring; ``x0``:
         ignored, a simplex starts from a basis)."""
         t0 = time.perf_counter()
-        if self._p is None or not np.array_equal(p, self._p):
+        p = np.asarray(p, dtype=float)
+        # the same bytes are the same numbers (np.array_equal costs 6 us here, this 1 us); -0.0 for
+        # 0.0 only evaluates the data again
+        if self._p_key is None or p.tobytes() != self._p_key:
             self._evaluate(p)
         ws = self._ws
         np.subtract(lbg, self._g0, out=ws["lr"])

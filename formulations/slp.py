@@ -128,19 +128,19 @@ class _TangentSimplex(BandedSimplexProgram):
         """Where the tangent coefficients sit: rows ``N-1 + i`` and ``2(N-1) + i`` (i < N-1),
         column ``i``; the parameter tail ``[c_up, c_lo]`` holds their values."""
         m = n - 1
-        self._trow = np.concatenate([np.arange(m, 2 * m), np.arange(2 * m, 3 * m)])
-        self._tslot = np.concatenate([np.arange(m), np.arange(m)]) - self._start[self._trow]
+        trow = np.concatenate([np.arange(m, 2 * m), np.arange(2 * m, 3 * m)])
+        self._tflat = 3 * trow + np.concatenate([np.arange(m), np.arange(m)]) - self._start[trow]  # in coef (m, 3)
         self._tail = 2 * m
 
     def _evaluate(self, p: np.ndarray) -> None:
         head, tail = p[:-self._tail], p[-self._tail:]
-        if self._p is not None and np.array_equal(head, self._p[:-self._tail]):
-            coef = self._ws["coef"]
-            coef[self._trow, self._tslot] = self._base + tail
+        if self._p is not None and head.tobytes() == self._p_key[:head.nbytes]:
+            self._ws["coef"].reshape(-1)[self._tflat] = self._base + tail
             self._p = np.array(p, dtype=float)
+            self._p_key = self._p.tobytes()
             return
         super()._evaluate(p)
-        self._base = self._ws["coef"][self._trow, self._tslot] - tail
+        self._base = self._ws["coef"].reshape(-1)[self._tflat] - tail
 
 
 class _TangentHighs(HighsDirectProgram):
