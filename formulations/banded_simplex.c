@@ -460,29 +460,32 @@ static LP setup(const jp_dims *dims, const long *start, const double *coef, cons
                 const double *lx, const double *ux, double tol, Work *w)
 {
     const long n = dims->n, m = dims->m, nc = n + m;
-    double big = 0.0;
-    for (long q = 0; q < nc; ++q) {
+    double big = n > 0 ? 1.0 : 0.0;
+    for (long q = 0; q < n; ++q) { /* the bounds: window (1, 0, 0), norm 1 */
         double *wq = w->wv + 3 * q;
-        if (q < n) {
-            w->fc[q] = q;
-            wq[0] = 1.0;
-            wq[1] = wq[2] = 0.0;
-            w->lo[q] = lx != NULL ? lx[q] : 0.0;
-            w->hi[q] = ux != NULL ? ux[q] : 0.0;
-        } else {
-            const long k = q - n;
-            const double *c = coef + 3 * k;
-            const int o = c[0] != 0.0 ? 0 : c[1] != 0.0 ? 1 : c[2] != 0.0 ? 2 : 0;
-            w->fc[q] = start[k] + o;
-            for (int t = 0; t < 3; ++t) wq[t] = t + o < 3 ? c[t + o] : 0.0;
-            w->lo[q] = lr != NULL ? lr[k] : 0.0;
-            w->hi[q] = ur != NULL ? ur[k] : 0.0;
-        }
-        w->nrm[q] = sqrt(wq[0] * wq[0] + wq[1] * wq[1] + wq[2] * wq[2]);
-        if (w->nrm[q] == 0.0) w->nrm[q] = 1.0; /* an empty row: never violated by x */
+        w->fc[q] = q;
+        wq[0] = 1.0;
+        wq[1] = wq[2] = 0.0;
+        w->nrm[q] = 1.0;
+        w->lo[q] = lx != NULL ? lx[q] : 0.0;
+        w->hi[q] = ux != NULL ? ux[q] : 0.0;
+    }
+    for (long q = n; q < nc; ++q) {
+        double *wq = w->wv + 3 * q;
+        const long k = q - n;
+        const double *c = coef + 3 * k;
+        const int o = c[0] != 0.0 ? 0 : c[1] != 0.0 ? 1 : c[2] != 0.0 ? 2 : 0;
+        w->fc[q] = start[k] + o;
+        for (int t = 0; t < 3; ++t) wq[t] = t + o < 3 ? c[t + o] : 0.0;
+        w->lo[q] = lr != NULL ? lr[k] : 0.0;
+        w->hi[q] = ur != NULL ? ur[k] : 0.0;
+        const double nrm = sqrt(wq[0] * wq[0] + wq[1] * wq[1] + wq[2] * wq[2]);
+        w->nrm[q] = nrm != 0.0 ? nrm : 1.0; /* an empty row: never violated by x */
         for (int t = 0; t < 3; ++t)
             if (fabs(wq[t]) > big) big = fabs(wq[t]);
-        w->lo_t[q] = w->lo[q] - tol; /* the thresholds of a violation */
+    }
+    for (long q = 0; q < nc; ++q) { /* the thresholds of a violation */
+        w->lo_t[q] = w->lo[q] - tol;
         w->hi_t[q] = w->hi[q] + tol;
     }
     long *fptr = w->fptr;
@@ -748,7 +751,7 @@ long banded_dual_simplex(long n, long m, const long *start, const double *coef, 
      * multipliers (solved afresh: the updates drift) clamped to their signs: any such lambda
      * bounds the optimum from below */
     {
-        multipliers(&F, cost, y);
+        if (it > 0) multipliers(&F, cost, y); /* no pivot: y is still the fresh solve (B = I cold: cost) */
         memcpy(res, cost, sizeof(double) * (size_t)n);
         memset(res + n, 0, sizeof(double) * PAD);
         double dual = 0.0;
