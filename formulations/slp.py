@@ -224,22 +224,22 @@ class Linearisation:
         """The profile's ``a`` of ``b``: :func:`problems.model.accel_of_b` with the cached grid (the same
         arithmetic, bit for bit) and ``a_0`` given."""
         a = np.empty(b.size)
-        np.divide(np.diff(b), self.two_ds, out=a[:-1])
+        np.divide(b[1:] - b[:-1], self.two_ds, out=a[:-1])  # np.diff's arithmetic, without its 4 us of checks
         a[-1] = min(max(a[-2], self.a_lo_end), self.a_hi_end) if self.a_end == "free" else 0.0
         a[0] = self.a0
         return a
 
     def exact_excess(self, b: np.ndarray, a: np.ndarray) -> float:
         """:func:`exact_jerk_excess` with the cached grid (the same arithmetic)."""
-        j = np.diff(a) * np.sqrt(np.maximum(b[:-1], 0.0)) / self.ds
-        return float(max(0.0, np.max(j - self.jmax), np.max(self.jmin - j)))
+        j = (a[1:] - a[:-1]) * np.sqrt(np.maximum(b[:-1], 0.0)) / self.ds
+        return max(0.0, float((j - self.jmax).max()), float((self.jmin - j).max()))
 
     def tangents(self, b: np.ndarray) -> tuple[np.ndarray, ...]:
         r"""The part of the tangent rows that moves with the iterate ``b``: ``c_up, hi_up, c_lo, lo_lo``
         (shape (N-1,) each; :meth:`rows` has the rest)."""
         a = self._a
-        np.divide(np.diff(b), self.two_ds, out=a[:-1])  # a_0 is fixed by its row's bounds, not here
-        p = np.diff(a) / self.ds
+        np.divide(b[1:] - b[:-1], self.two_ds, out=a[:-1])  # a_0 is fixed by its row's bounds, not here
+        p = (a[1:] - a[:-1]) / self.ds
         e_up = np.maximum(b[:-1], 0.0)
         e_lo = e_up
         low = e_up < self.b_floor
@@ -253,8 +253,8 @@ class Linearisation:
             e_lo[low] = np.maximum(bi, np.minimum(self.b_floor, cap_lo))
         inv_up = 1.0 / np.sqrt(e_up)
         inv_lo = inv_up if e_lo is e_up else 1.0 / np.sqrt(e_lo)
-        c_up = self.half_up * inv_up**3
-        c_lo = self.half_lo * inv_lo**3
+        c_up = self.half_up * (inv_up * inv_up * inv_up)  # (** 3 is pow(): 10 us)
+        c_lo = self.half_lo * (inv_lo * inv_lo * inv_lo)
         r_up, r_lo = self.three_up * inv_up, self.three_lo * inv_lo
         c_up[self.fixed] = c_lo[self.fixed] = 0.0  # b_i fixed: the exact row is linear
         r_up[self.fixed], r_lo[self.fixed] = self.fixed_up, self.fixed_lo
