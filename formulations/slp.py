@@ -62,6 +62,18 @@ the bang-bang profiles here are), the tangent rows are Newton's linearisation of
 jerk rows: on the built-ins LP 1 needs ~20-200 pivots from LP 0's basis, the later ones 0-4 (the
 basis stays, the vertex moves), and the objective's gap to Ipopt falls like 1e-3, 1e-6, 1e-10.
 
+**The stop rule** (``stop``). ``"gain"``: only the rule above, so the last LP is always one that
+confirms convergence by improving less than ``rtol``. ``"newton"`` (the default) also stops after LP
+:math:`k` when LPs :math:`k-1` and :math:`k` both kept the basis (0 pivots: Newton's method on a
+fixed active set, :math:`e_{k+1} \approx C e_k^2` for the objective's error), the gains
+:math:`g_k = f_{k-1} - f_k` shrink superlinearly (:math:`r = g_k / g_{k-1} \le 0.01`) and the next
+gain this predicts, :math:`g_{k+1} \approx g_k^3 / g_{k-1}^2 = g_k r^2`, is below a tenth of the
+``rtol`` threshold. That saves the confirming LP (a warm re-solve and a re-linearisation, ~0.1 ms at
+N = 300) where the rate is evidently quadratic; every iterate is exact-feasible either way. Measured
+(212 solved problems: the built-ins and 300 of ``tests/test_slp.py``'s random ones): it stops one
+LP earlier on 89, and its objective is at most 5.7e-11 (relative) above the ``"gain"`` rule's
+(``normal``: predicted 1.7e-11, the confirming LP's actual gain 5.7e-11).
+
 Optional trust region (``trust_region``, m^2/s^2, default ``inf``: none): :math:`|b_i - b^{(k)}_i|
 \le \Delta` at every free point. It is not needed for feasibility (the tangent rows hold
 globally) and, measured on ``normal``, ``stop`` and ``wait``, it does not help: the same optimum,
@@ -283,7 +295,8 @@ class SequentialLP(Formulation):
     description = "exact NLP (eq. 5) by sequential conservative LPs: tangent rows of 1/sqrt(b), from the filtered LP"
     problem_class = "lp"
     solvers = ("banded_simplex", "highspy")
-    defaults = {"objective": "sum_b", "max_lps": 30, "rtol": 1e-9, "b_floor": 0.01, "trust_region": math.inf}
+    defaults = {"objective": "sum_b", "max_lps": 30, "rtol": 1e-9, "b_floor": 0.01, "trust_region": math.inf,
+                "stop": "newton"}
 
     def profile_objective(self, result: Result, options: Mapping[str, Any]) -> float:
         """:math:`-\\sum_i w_i b_i` of the profile, as the NLP's (reference: the obstacle-filtered ceiling)."""
@@ -301,7 +314,7 @@ class SequentialLP(Formulation):
         program.set_layout(n)
         return program
 
-    def _options(self, options: dict[str, Any]) -> tuple[int, float, float, float]:
+    def _options(self, options: dict[str, Any]) -> tuple[int, float, float, float, bool]:
         def number(key, low, integer=False):
             x = options[key]
             ok = not isinstance(x, bool) and isinstance(x, (int,) if integer else (int, float))
@@ -312,11 +325,13 @@ class SequentialLP(Formulation):
         rtol, b_floor, tr = number("rtol", 0.0), number("b_floor", 1e-12), number("trust_region", 0.0)
         if not math.isfinite(b_floor) or not math.isfinite(rtol):
             raise ProblemError("b_floor" if not math.isfinite(b_floor) else "rtol", "must be finite")
-        return int(max_lps), float(rtol), float(b_floor), float(tr)
+        if options["stop"] not in ("newton", "gain"):
+            raise ProblemError("stop", f"must be 'newton' or 'gain', got {options['stop']!r}")
+        return int(max_lps), float(rtol), float(b_floor), float(tr), options["stop"] == "newton"
 
     def _solve(self, problem: Problem, spec: SolverSpec, solver_options: Mapping[str, Any] | None,
                options: dict[str, Any], obstacle: ObstacleFilterResult) -> Result:
-        max_lps, rtol, b_floor, trust = self._options(options)
+        max_lps, rtol, b_floor, trust, newton = self._options(options)
         n, a_end = problem.n, options["a_end"]
         v_hat = np.asarray(obstacle.v_limit, dtype=float)
         obstacle, jerk, extras = prefilter(problem, obstacle)
@@ -389,9 +404,18 @@ class SequentialLP(Formulation):
             b = nb
             objectives.append(f_new)
             iterates.append(b)
-            if gain <= rtol * max(1.0, abs(f_new)):
+            tol = rtol * max(1.0, abs(f_new))
+            if gain <= tol:
                 converged = True
                 break
+            if newton and pivots[-1] == pivots[-2] == 0 and len(objectives) >= 3:
+                # the last two LPs kept the basis: Newton's method on its active rows, whose gains
+                # square (e_{k+1} ~ C e_k^2, so gain_{k+1} ~ gain_k^3 / gain_{k-1}^2); stop when the
+                # next LP would bring less than a tenth of rtol and the rate is evidently superlinear
+                rate = gain / (objectives[-3] - objectives[-2])
+                if 0.0 < rate <= 0.01 and gain * rate * rate <= 0.1 * tol:
+                    converged, message = True, f"the next LP's gain, extrapolated quadratically, is {gain * rate * rate / max(1.0, abs(f_new)):.0e} (relative)"
+                    break
         solve_time = time.perf_counter() - t0
         if message.startswith("LP") and not converged:
             return give_up(FAILED, message, build, solve_time)

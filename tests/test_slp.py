@@ -137,7 +137,7 @@ def test_highspy_gives_the_same_optimum():
 def test_options_are_validated():
     p = load_scenario("normal")
     for key, bad in (("max_lps", -1), ("max_lps", 1.5), ("rtol", float("nan")), ("b_floor", 0.0),
-                     ("trust_region", -1.0)):
+                     ("trust_region", -1.0), ("stop", "fast")):
         with pytest.raises(ProblemError, match=key):
             solve(p, "slp", **{key: bad})
 
@@ -204,3 +204,25 @@ def test_cached_grid_arithmetic_is_the_models_bit_for_bit(a_end):
         a[0] = p.a0
         assert np.array_equal(lin.accel(b), a)
         assert lin.exact_excess(b, a) == exact_jerk_excess(p, b, a)
+
+
+@pytest.mark.parametrize("name", ["normal", "stop", "zero_maximum"])
+def test_newton_stop_saves_only_the_confirming_lp(name):
+    """stop="gain" ends with an LP that improves by less than rtol; stop="newton" (the default) may
+    stop one LP before it, where two LPs kept the basis and the gains square, and then loses at most
+    what that LP would have brought: measured 5.7e-11 (relative) on `normal`, 1e-10 is the bar (the
+    rule's own promise is a tenth of rtol = 1e-10 on its prediction, which is 3.4x low on `normal`;
+    one Newton step more would be 3e-6)."""
+    p = load_scenario(name)
+    g, nt = solve(p, "slp", stop="gain"), solve(p, "slp")
+    assert g.solved and nt.solved and g.extras["converged"] and nt.extras["converged"]
+    og, on = g.extras["objectives"], nt.extras["objectives"]
+    assert og[-2] - og[-1] <= 1e-9 * max(1.0, abs(og[-1]))  # the confirming LP
+    assert on == og[:len(on)]  # the same sequence, cut short or not
+    assert len(og) - len(on) in (0, 1)
+    if len(on) < len(og):
+        assert "extrapolated" in nt.message and nt.extras["pivots"][-2:] == [0, 0]
+    assert 0.0 <= (nt.objective - g.objective) / abs(g.objective) <= 1e-10
+    assert nt.metrics.max_jerk_violation <= EXACT
+    if name in ("normal", "stop"):  # measured: the rule applies here (and not on zero_maximum, by a hair)
+        assert len(on) == len(og) - 1
