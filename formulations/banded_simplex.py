@@ -104,7 +104,14 @@ class BandedSimplexProgram:
               "iwork": np.zeros(lib["banded_dual_simplex_iwork"](n, m), dtype=_C_LONG),
               "basis": np.full(n, -1, dtype=_C_LONG), "side": np.zeros(n + m, dtype=np.int8),
               "flags": np.zeros(2, dtype=_C_LONG), "start": self._start}
-        ws["addr"] = {k: v.ctypes.data for k, v in ws.items() if isinstance(v, np.ndarray)}
+        ws["addr"] = a = {k: v.ctypes.data for k, v in ws.items() if isinstance(v, np.ndarray)}
+        # the call's arguments as ctypes objects, made once per workspace: converting 20 Python
+        # numbers at every call cost ~6 us of a warm re-solve's ~35
+        long_, double, ptr = ctypes.c_long, ctypes.c_double, ctypes.c_void_p
+        self._args = (long_(n), long_(m), *(ptr(a[k]) for k in ("start", "coef", "cost", "lr", "ur", "lx", "ux")),
+                      long_(self.max_iter), double(self.tol), double(self.gap_tol),
+                      double(self.limits.time_limit or 0.0),
+                      *(ptr(a[k]) for k in ("basis", "side", "x", "cert", "work", "iwork", "flags")))
         self._ws = ws
         self._p = np.array(p, dtype=float)
         self._p_key = self._p.tobytes()
@@ -129,11 +136,7 @@ class BandedSimplexProgram:
             ws["side"][:] = self._side
         else:
             ws["basis"][0] = -1
-        a = ws["addr"]
-        it = library()["banded_dual_simplex"](
-            self.n_x, self.n_g, a["start"], a["coef"], a["cost"], a["lr"], a["ur"], a["lx"], a["ux"],
-            self.max_iter, self.tol, self.gap_tol, self.limits.time_limit or 0.0, a["basis"], a["side"], a["x"], a["cert"],
-            a["work"], a["iwork"], a["flags"])
+        it = library()["banded_dual_simplex"](*self._args)
         gap, size, objective = ws["cert"].tolist()
         if it >= 0:
             self._basis, self._side = ws["basis"].copy(), ws["side"].copy()
