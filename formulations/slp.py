@@ -178,6 +178,14 @@ class _TangentHighs(HighsDirectProgram):
 _PROGRAMS = {"banded_simplex": _TangentSimplex, "highspy": _TangentHighs}
 
 
+def _onto_bounds(x: np.ndarray, lbx: np.ndarray, ubx: np.ndarray) -> np.ndarray:
+    """:func:`formulations.base.clip_to_bounds` of a solver's fresh ``x``, which is returned itself
+    where nothing lies outside the bounds (the simplex's vertices mostly: 3 us instead of 12)."""
+    if (x < lbx).any() or (x > ubx).any():
+        return clip_to_bounds(x, lbx, ubx)
+    return x
+
+
 def exact_jerk_excess(problem: Problem, b: np.ndarray, a: np.ndarray) -> float:
     r"""Largest excess of the exact jerk :math:`(a_{i+1}-a_i)\sqrt{\max(b_i,0)}/\Delta s_i` over its
     limits, m/s^3 (0 when within), computed as :func:`problems.metrics.profile_from` does."""
@@ -371,7 +379,7 @@ class SequentialLP(Formulation):
             # the filtered LP is more conservative than eq. 5: its infeasibility proves nothing here
             return give_up(FAILED, f"no exact-feasible start: the filtered LP (LP 0) is {out.message}",
                            build, time.perf_counter() - t0)
-        b = clip_to_bounds(out.x, lbx0, ubx0)
+        b = _onto_bounds(out.x, lbx0, ubx0)
         objectives = [float(-w @ b)]
         iterates = [b]
         converged, message = False, ""
@@ -393,7 +401,7 @@ class SequentialLP(Formulation):
             if not out.success:  # the last iterate is feasible for it, so this is a solver failure
                 message = f"LP {len(pivots) - 1} of the sequence: {out.message}"
                 break
-            nb = clip_to_bounds(out.x, lbx, ubx)
+            nb = _onto_bounds(out.x, lbx, ubx)
             excess = lin.exact_excess(nb, lin.accel(nb))
             if excess > EXACT_TOL:  # round-off beyond the solver's tolerance: keep the last iterate
                 message = f"LP {len(pivots) - 1}: its point misses the exact jerk by {excess:.1e} m/s^3, not taken"
