@@ -74,6 +74,11 @@ static double jp_wall_seconds(void)
  * (~40 at N = 300) instead of all n + m constraints (which was a third of the solver's time);
  * most of those scores stay 0, and a block is rescanned only when its largest fell. */
 #define BLOCK 32
+/* The dual ray's relative drop tolerance (solve_t): 1000 times below the ratio test's pivot
+ * tolerance (1e-9 of the ray's largest entry), so no entry it drops could have left the basis;
+ * the multipliers it moves by at most 1e-12 of the step are solved afresh for the certificate,
+ * and the Farkas check charges the ray's residual, so neither verdict rests on the dropped tails. */
+#define RAY_DROP 1e-12
 
 /* Every constraint q as a window of three coefficients w[3q..3q+2] on the columns f[q] ..
  * f[q] + 2 starting at its first nonzero (zeros past column n-1: arrays are padded), with its
@@ -253,13 +258,23 @@ static void solve(const Factor *F, double *v, long *lo, long *hi)
     *hi = top;
 }
 
-/* B' v = rhs in place, rhs zero outside [lo, hi]; the support of the result in [*lo, *hi] */
-static void solve_t(const Factor *F, double *v, long *lo, long *hi)
+/* B' v = rhs in place, rhs zero outside [lo, hi]; the support of the result in [*lo, *hi].
+ * drop > 0: values below drop times the largest so far are set to 0 instead of carried on. Where
+ * the basis rows couple the plan over long stretches, B^-T a_q decays only slowly away from a_q
+ * (measured on `wait`: entries above 1e-12 of the largest span 57 of 200; on `normal` 28 of 103),
+ * and those tails cost every sweep, ratio test and multiplier update their full length. */
+static void solve_t(const Factor *F, double *v, long *lo, long *hi, double drop)
 {
     const long n = F->n;
     long top = *hi;
+    double vmax = 0.0;
     for (long j = *lo; j <= top && j < n; ++j) { /* U' w = rhs, by columns of U' */
-        const double t = v[j] * F->inv[j];
+        double t = v[j] * F->inv[j];
+        if (drop > 0.0) {
+            const double at = fabs(t);
+            if (at > vmax) vmax = at;
+            else if (at < drop * vmax) t = 0.0;
+        }
         v[j] = t;
         if (t != 0.0) {
             const double *u = F->U + 7 * j + 3;
@@ -279,7 +294,12 @@ static void solve_t(const Factor *F, double *v, long *lo, long *hi)
     long low = top, high = top;
     for (long j = top; j >= 0; --j) { /* L', then the row swaps, backwards */
         if (j < *lo && v[j] == 0.0 && v[j + 1] == 0.0 && v[j + 2] == 0.0) break; /* zero from here down */
-        const double t = v[j] - F->L[2 * j + 1] * v[j + 2] - F->L[2 * j] * v[j + 1];
+        double t = v[j] - F->L[2 * j + 1] * v[j + 2] - F->L[2 * j] * v[j + 1];
+        if (drop > 0.0) {
+            const double at = fabs(t);
+            if (at > vmax) vmax = at;
+            else if (at < drop * vmax) t = 0.0;
+        }
         const long p = F->piv[j];
         v[j] = v[p];
         v[p] = t;
@@ -405,7 +425,7 @@ static void multipliers(const Factor *F, const double *cost, double *y)
     memcpy(y, cost, sizeof(double) * (size_t)n);
     memset(y + n, 0, sizeof(double) * PAD);
     long lo = 0, hi = n - 1;
-    solve_t(F, y, &lo, &hi);
+    solve_t(F, y, &lo, &hi, 0.0);
 }
 
 /* Does rho (a_q = B' rho, the ray of the violated constraint q entering at side s) prove
@@ -679,7 +699,7 @@ long banded_dual_simplex(long n, long m, const long *start, const double *coef, 
             rho[rlo + 1] = w[1];
             rho[rlo + 2] = w[2];
         }
-        solve_t(&F, rho, &rlo, &rhi);
+        solve_t(&F, rho, &rlo, &rhi, RAY_DROP);
         /* ratio test (Harris): lambda_r(t) = lambda_r - t s rho_r keeps its sign for t <= t_r */
         double step;
         const long leave = ratio_test(W, side, rho, y, rlo, rhi, s, dtol, &step);
@@ -840,7 +860,7 @@ long jp_simplex_factor_solve(long n, long m, const long *start, const double *co
         if (first >= 0 && factorise(&P, ws.W, &ws.F, first >= 2 ? first - 2 : 0, last - 1) != 0) return JP_SINGULAR;
     }
     if (vlo >= 0 && vlo <= vhi && vhi < n) solve(&ws.F, v, &vlo, &vhi);
-    if (wlo >= 0 && wlo <= whi && whi < n) solve_t(&ws.F, w, &wlo, &whi);
+    if (wlo >= 0 && wlo <= whi && whi < n) solve_t(&ws.F, w, &wlo, &whi, 0.0);
     return 0;
 }
 
@@ -865,6 +885,6 @@ long jp_simplex_farkas(long n, long m, const long *start, const double *coef, co
     if (factorise(&P, ws.W, &ws.F, 0, n + 1) != 0) return JP_SINGULAR;
     long rlo = ws.fc[q], rhi = ws.fc[q] + 2;
     for (int t = 0; t < 3; ++t) ws.rho[rlo + t] = ws.wv[3 * q + t];
-    solve_t(&ws.F, ws.rho, &rlo, &rhi);
+    solve_t(&ws.F, ws.rho, &rlo, &rhi, 0.0);
     return farkas(&P, ws.W, &ws.F, ws.rho, rlo, rhi, q, (int)s, lx, ux, ws.res, tol);
 }
