@@ -257,13 +257,13 @@ class Linearisation:
     def tangents(self, b: np.ndarray) -> tuple[np.ndarray, ...]:
         r"""The part of the tangent rows that moves with the iterate ``b``: ``c_up, hi_up, c_lo, lo_lo``
         (shape (N-1,) each; :meth:`rows` has the rest)."""
-        a = self._a
-        np.divide(b[1:] - b[:-1], self.two_ds, out=a[:-1])  # a_0 is fixed by its row's bounds, not here
-        p = (a[1:] - a[:-1]) / self.ds
         e_up = np.maximum(b[:-1], 0.0)
         e_lo = e_up
         low = e_up < self.b_floor
         if low.any():  # raise the expansion point, but not beyond what keeps the iterate feasible
+            a = self._a  # the iterate's pseudo-jerk p, from the rows' own a (a_0 is fixed by its row's bounds)
+            np.divide(b[1:] - b[:-1], self.two_ds, out=a[:-1])
+            p = (a[1:] - a[:-1]) / self.ds
             bi, pl = e_up[low], p[low]
             with np.errstate(divide="ignore"):
                 cap_up = np.where(pl > 0, (self.jmax[low] / np.where(pl > 0, pl, 1.0)) ** 2, np.inf)
@@ -272,9 +272,13 @@ class Linearisation:
             e_up[low] = np.maximum(bi, np.minimum(self.b_floor, cap_up))
             e_lo[low] = np.maximum(bi, np.minimum(self.b_floor, cap_lo))
         inv_up = 1.0 / np.sqrt(e_up)
-        inv_lo = inv_up if e_lo is e_up else 1.0 / np.sqrt(e_lo)
-        c_up = self.half_up * (inv_up * inv_up * inv_up)  # (** 3 is pow(): 10 us)
-        c_lo = self.half_lo * (inv_lo * inv_lo * inv_lo)
+        cube_up = inv_up * inv_up * inv_up  # (** 3 is pow(): 10 us)
+        if e_lo is e_up:
+            inv_lo, cube_lo = inv_up, cube_up
+        else:
+            inv_lo = 1.0 / np.sqrt(e_lo)
+            cube_lo = inv_lo * inv_lo * inv_lo
+        c_up, c_lo = self.half_up * cube_up, self.half_lo * cube_lo
         r_up, r_lo = self.three_up * inv_up, self.three_lo * inv_lo
         c_up[self.fixed] = c_lo[self.fixed] = 0.0  # b_i fixed: the exact row is linear
         r_up[self.fixed], r_lo[self.fixed] = self.fixed_up, self.fixed_lo
