@@ -387,9 +387,8 @@ static void score_all(Work *w, const signed char *side, long nc)
 /* q's activity or side changed: its score anew, and its block's largest where that can tell
  * (a larger score, or an equal one further forward); only when the block's largest itself
  * fell is the block listed, once, for rescan() (barg -2 marks it) */
-static inline void rescore(Work *w, const signed char *side, long q, long *ndirty)
+static inline void set_score(Work *w, long q, double s, long *ndirty)
 {
-    const double s = score_of(w, side, q);
     w->score[q] = s;
     const long b = q / BLOCK, arg = w->barg[b];
     if (arg == -2) return; /* rescanned anyway */
@@ -400,6 +399,11 @@ static inline void rescore(Work *w, const signed char *side, long q, long *ndirt
         w->barg[b] = -2;
         w->dirty[(*ndirty)++] = b;
     }
+}
+
+static inline void rescore(Work *w, const signed char *side, long q, long *ndirty)
+{
+    set_score(w, q, score_of(w, side, q), ndirty);
 }
 
 /* x = B^-1 beta and every constraint's activity, from scratch */
@@ -723,7 +727,8 @@ long banded_dual_simplex(long n, long m, const long *start, const double *coef, 
         for (long i = fptr[dlo > 2 ? dlo - 2 : 0]; i < fptr[dhi + 1]; ++i) {
             const long q = byf[i];
             act[q] += theta * activity(&P, q, d);
-            rescore(&ws, side, q, &ndirty);
+            const double sc = score_of(&ws, side, q);
+            if (sc != 0.0 || ws.score[q] != 0.0) set_score(&ws, q, sc, &ndirty); /* most stay 0 */
         }
         for (long j = dlo; j <= dhi; ++j) d[j] = 0.0;
         /* the multipliers move along the ray; the entering one is t s */
