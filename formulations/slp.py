@@ -113,13 +113,13 @@ import casadi as ca
 import numpy as np
 
 from problems.errors import ProblemError
-from problems.model import accel_of_b
+from problems.model import accel_of_b, pseudo_jerk_bounds
 from problems.obstacle_filter import ObstacleFilterResult
 from problems.problem import Problem
 from problems.symbolic import SymbolicGrid
 
 from .banded_simplex import BandedSimplexProgram
-from .base import FORMULATIONS, Formulation, braking_check, clip_to_bounds, objective_weights, register, state_bounds
+from .base import Formulation, braking_check, clip_to_bounds, objective_weights, register, state_bounds
 from .highs_direct import HighsDirectProgram
 from .lp import prefilter
 from .result import FAILED, INFEASIBLE, SOLVED, Result, make_result
@@ -213,6 +213,7 @@ class Linearisation:
 
     def __init__(self, problem: Problem, lb_b: np.ndarray, ub_b: np.ndarray, lb_a: np.ndarray, ub_a: np.ndarray,
                  a_end: str, b_floor: float):
+        self.problem = problem
         self.ds = ds = problem.ds
         self.two_ds = 2.0 * ds
         self.a0, self.a_end, self.b_floor = problem.a0, a_end, b_floor
@@ -239,6 +240,18 @@ class Linearisation:
             self.lo_up[-1] = self.end_lo = -ub_a[-2] / ds[-1]
             self.hi_lo[-1] = self.end_hi = -lb_a[-2] / ds[-1]
         self._a = np.zeros(problem.n)  # the rows' own a (SymbolicGrid.accel_of_b): a_{N-1} = 0
+
+    def filtered_lp(self, v_f: np.ndarray) -> tuple[np.ndarray, ...]:
+        r"""The filtered LP's bounds under the jerk-filtered ``v_f`` (LP 0): ``lbx, ubx`` of ``b`` (``0 <=
+        b <= v_f^2``, ``b_0 = v_0^2``) and ``lo, hi`` of its pseudo-jerk rows (``j / v_f`` clipped to what
+        the acceleration bounds allow; with a free end the last row binds nothing). The same functions
+        of :mod:`problems.model` that :meth:`formulations.lp.FilteredLP.numbers` composes, called
+        directly (its generic block loop costs ~80 us here); ``tests/test_slp.py`` holds the two equal."""
+        lbx, ubx, _, _ = state_bounds(self.problem, v_f)
+        lo, hi = pseudo_jerk_bounds(self.problem, v_f, self.lb_a, self.ub_a)
+        if self.a_end == "free":
+            lo[-1], hi[-1] = self.end_lo, self.end_hi
+        return lbx, ubx, lo, hi
 
     def accel(self, b: np.ndarray) -> np.ndarray:
         """The profile's ``a`` of ``b``: :func:`problems.model.accel_of_b` with the cached grid (the same
@@ -371,12 +384,10 @@ class SequentialLP(Formulation):
         # pseudo-jerk row written twice, each copy bounded on one side), solved by this program so
         # that its basis starts the sequence
         v_f = np.asarray(jerk.v, dtype=float)
-        _, lbx0, ubx0, lbg_lp, ubg_lp = FORMULATIONS["lp"].numbers(problem, v_f, objective=options["objective"], a_end=a_end)
-        widest_lo = (lb_a[1:] - ub_a[:-1]) / problem.ds
-        widest_hi = (ub_a[1:] - lb_a[:-1]) / problem.ds
-        lo_pj, hi_pj = lbg_lp[n - 1:], ubg_lp[n - 1:]
-        lbg = np.concatenate([lb_a[:-1], np.minimum(widest_lo, lo_pj), lo_pj])
-        ubg = np.concatenate([ub_a[:-1], hi_pj, np.maximum(widest_hi, hi_pj)])
+        lin = Linearisation(problem, lb_b, ub_b, lb_a, ub_a, a_end, b_floor)
+        lbx0, ubx0, lo_pj, hi_pj = lin.filtered_lp(v_f)
+        lbg = np.concatenate([lb_a[:-1], np.minimum(lin.widest_lo, lo_pj), lo_pj])
+        ubg = np.concatenate([ub_a[:-1], hi_pj, np.maximum(lin.widest_hi, hi_pj)])
         out = program.solve(np.concatenate([head, zero, zero]), lbg, ubg, lbx0, ubx0, warm=False)
         pivots = [out.iterations]
         if not out.success:
@@ -387,7 +398,6 @@ class SequentialLP(Formulation):
         objectives = [float(-w @ b)]
         iterates = [b]
         converged, message = False, ""
-        lin = Linearisation(problem, lb_b, ub_b, lb_a, ub_a, a_end, b_floor)
         # the LPs of the sequence differ only in the tangent rows: the rest of p, lbg and ubg is
         # written once, the tangents into their slices (p = [ds, w, c_up, c_lo]; rows [a, up, lo])
         m = n - 1

@@ -226,3 +226,29 @@ def test_newton_stop_saves_only_the_confirming_lp(name):
     assert nt.metrics.max_jerk_violation <= EXACT
     if name in ("normal", "stop"):  # measured: the rule applies here (and not on zero_maximum, by a hair)
         assert len(on) == len(og) - 1
+
+
+@pytest.mark.parametrize("a_end", ["zero", "free"])
+def test_lp0_is_the_filtered_lps_numbers(a_end):
+    """LP 0's bounds come from problems.model's functions called directly (Linearisation.filtered_lp):
+    exactly what the lp formulation's model assembles, on every built-in and a few random problems."""
+    from formulations import FORMULATIONS
+    from formulations.base import state_bounds
+    from formulations.slp import Linearisation
+
+    rng = np.random.default_rng(5)
+    problems = [load_scenario(name) for name in BUILTINS] + [_random_problem(rng) for _ in range(10)]
+    compared = 0
+    for p in problems:
+        lp = solve(p, "lp", a_end=a_end)
+        if lp.v_filtered is None or not np.all(np.isfinite(lp.v_filtered)):
+            continue
+        v_f = np.asarray(lp.v_filtered, dtype=float)
+        _, lbx, ubx, lbg, ubg = FORMULATIONS["lp"].numbers(p, v_f, objective="sum_b", a_end=a_end)
+        lb_b, ub_b, lb_a, ub_a = state_bounds(p, lp.v_obstacle)
+        got = Linearisation(p, lb_b, ub_b, lb_a, ub_a, a_end, 0.01).filtered_lp(v_f)
+        for x, y in zip(got, (lbx, ubx, lbg[p.n - 1:], ubg[p.n - 1:])):
+            assert np.array_equal(x, y)
+        assert np.array_equal(lbg[:p.n - 1], lb_a[:-1]) and np.array_equal(ubg[:p.n - 1], ub_a[:-1])
+        compared += 1
+    assert compared >= len(BUILTINS)
