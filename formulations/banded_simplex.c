@@ -19,7 +19,9 @@
  * pivoting (LAPACK's dgbtrf scheme) costs O(n). And it is sparse in a useful way: where the
  * plan runs at a limit, B's rows are bounds and the factors decouple, so B^-1 e_r and
  * B^-T a_q have short supports (~35 of 300 entries on the built-in scenarios). An iteration
- * therefore solves only over those supports (the sweeps stop where the values are exactly 0),
+ * therefore solves only over those supports (the sweeps stop where the values are exactly 0, and
+ * the dual ray's also where they fall below RAY_DROP of its largest; the pricing rescans only the
+ * blocks of constraints whose activities moved, see BLOCK),
  * updates x and the row activities there, and refactorises from just before the changed
  * rows until the elimination's state is again the old one (exact comparison of snapshots).
  * x and the activities are recomputed from scratch every REFRESH iterations and before

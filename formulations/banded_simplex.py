@@ -7,7 +7,7 @@ feasible and a dual simplex needs only the few pivots that restore primal feasib
 does the same from its kept basis, but a call costs ~0.3 ms before its first pivot; this
 solver's basis matrix is banded (its rows sorted by first column: two diagonals each side, see
 ``banded_simplex.c``), so a factorisation costs O(N), and its pivots work only where B^-1 is
-nonzero: ~1.7 us per pivot at N = 300, 0.035 ms for a call that needs none.
+nonzero: ~1.3-1.7 us per pivot at N = 300, ~0.03 ms for a call that needs none.
 
 ``solve(..., warm=True)`` starts from the basis of the previous optimal solve, if there is one
 and it is still nonsingular for the new numbers; constraints whose multipliers have the wrong
