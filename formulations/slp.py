@@ -224,14 +224,12 @@ class Linearisation:
         self.widest_hi = (ub_a[1:] - lb_a[:-1]) / ds  # what the acceleration bounds already allow
         self.widest_lo = (lb_a[1:] - ub_a[:-1]) / ds
         self.ub = ub_b[:-1]
-        fixed = lb_b[:-1] == ub_b[:-1]
-        self.free = ~fixed
-        self.fixed = np.flatnonzero(fixed)
-        beta = np.maximum(lb_b[:-1], 0.0)
-        pos = fixed & (beta > 0)  # a fixed b_i = beta > 0: the exact row is linear, j / sqrt(beta) on p_i
+        self.fixed = fixed = np.flatnonzero(lb_b[:-1] == ub_b[:-1])
+        beta = np.maximum(lb_b[fixed], 0.0)
+        pos = beta > 0  # a fixed b_i = beta > 0: the exact row is linear, j / sqrt(beta) on p_i
         root = np.sqrt(np.where(pos, beta, 1.0))
-        self.fixed_up = np.where(pos, self.jmax / root, np.inf)[self.fixed]  # beta = 0: no row
-        self.fixed_lo = np.where(pos, self.jmin / root, -np.inf)[self.fixed]
+        self.fixed_up = np.where(pos, self.jmax[fixed] / root, np.inf)  # beta = 0: no row
+        self.fixed_lo = np.where(pos, self.jmin[fixed] / root, -np.inf)
         self.lb_a, self.ub_a = lb_a, ub_a
         # the bounds no tangent sets: those the acceleration bounds imply anyway, and with a free end
         # the last row as the filtered LP's (it binds nothing; a_{N-1} is chosen afterwards)
@@ -271,6 +269,7 @@ class Linearisation:
         r"""The part of the tangent rows that moves with the iterate ``b``: ``c_up, hi_up, c_lo, lo_lo``
         (shape (N-1,) each; :meth:`rows` has the rest)."""
         e_up = np.maximum(b[:-1], 0.0)
+        e_up[self.fixed] = np.inf  # their rows are set below, not from a tangent (inf: no 1/0, no raising)
         e_lo = e_up
         low = e_up < self.b_floor
         if low.any():  # raise the expansion point, but not beyond what keeps the iterate feasible
