@@ -25,11 +25,11 @@ from problems.errors import JerkplanError, UnknownNameError
 from problems.obstacle_filter import (OBSTACLE_MODELS, ObstacleFilterResult, earliest_times, plan_times,
                                       velocity_limit_along, velocity_limit_filter)
 from problems.metrics import profile_from
-from problems.model import Model, Numbers, accel_state_bounds
+from problems.model import CrossedBounds, Model, Numbers, accel_state_bounds
 from problems.problem import Problem
 
 from .memory import check_memory
-from .result import FAILED, INFEASIBLE, SOLVED, UNSAFE, Result
+from .result import FAILED, INFEASIBLE, SOLVED, UNSAFE, Result, make_result
 from .solvers import SolverSpec, check_limits, solver_spec
 from .verdict import judge_profile
 
@@ -409,8 +409,24 @@ class Formulation(ABC):
 
     def _verified(self, problem: Problem, spec: SolverSpec, solver_options: Mapping[str, Any] | None,
                   opts: dict[str, Any], limit: ObstacleFilterResult | None) -> Result:
-        """One ``_solve`` and the verdict on its profile (:func:`formulations.verdict.judge_profile`)."""
-        return judge_profile(self, self._solve(problem, spec, solver_options, opts, limit), opts)
+        """One ``_solve`` and the verdict on its profile (:func:`formulations.verdict.judge_profile`).
+
+        Bounds that cross on its own model (:class:`problems.model.CrossedBounds`, raised by
+        :meth:`problems.model.Model.numbers` before any solver is called) are a proof: the status
+        is ``infeasible``, ``"pre-check: ..."`` naming the block and the place. Crossed numbers
+        of another formulation's model it builds on prove nothing about its own: ``failed``."""
+        try:
+            result = self._solve(problem, spec, solver_options, opts, limit)
+        except CrossedBounds as proof:
+            own = self.model is not None and proof.model is self.model
+            ceiling = problem.v_limit if limit is None else limit.v_limit
+            nan = np.full(problem.n, np.nan)
+            result = make_result(problem, self.name, spec.name, INFEASIBLE if own else FAILED,
+                                 f"pre-check: {proof}" if own else f"the numbers of a model it builds on: {proof}",
+                                 nan, nan, objective=float("nan"), iterations=None, build_time=0.0, solve_time=0.0,
+                                 v_ceiling=ceiling, v_obstacle=ceiling,
+                                 extras={"filter_time_s": 0.0, "objective_kind": opts.get("objective")})
+        return judge_profile(self, result, opts)
 
     @abstractmethod
     def _compile(self, n: int, spec: SolverSpec, solver_options: Mapping[str, Any], a_end: str) -> Any:

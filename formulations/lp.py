@@ -42,8 +42,8 @@ from problems.errors import UnknownNameError
 from problems.jerk_filter import ensure_compiled, jerk_filter_problem
 from problems.obstacle_filter import ObstacleFilterResult
 from problems.problem import Problem
-from problems.model import (ACCELERATION, INITIAL_ACCELERATION, LINEARISED_JERK, TERMINAL_ACCELERATION, Model,
-                            accel_of_b, dynamics, initial_speed, speed_ceiling)
+from problems.model import (ACCELERATION, INITIAL_ACCELERATION, LINEARISED_JERK, TERMINAL_ACCELERATION, CrossedBounds,
+                            Model, accel_of_b, dynamics, initial_speed, speed_ceiling)
 
 from .base import Formulation, braking_check, clip_to_bounds, obstacle_limit, register
 from .banded_ipm import BandedIPMProgram
@@ -86,38 +86,6 @@ def prefilter(problem: Problem, obstacle: ObstacleFilterResult | None = None, ob
 MODEL = Model(unknowns=("b",), blocks=(
     dynamics(), speed_ceiling("b"), ACCELERATION, initial_speed("b"), INITIAL_ACCELERATION,
     TERMINAL_ACCELERATION, LINEARISED_JERK))
-
-
-#: Largest crossing of a row's bounds (relative to their size) taken as round-off: the two are
-#: set equal; beyond it the crossing proves the LP infeasible.
-CROSSING_RTOL = 1e-9
-
-
-def _crossed_rows(problem: Problem, v_f: np.ndarray, lbg: np.ndarray, ubg: np.ndarray) -> str:
-    """Why no ``b`` can meet the LP's rows ``lbg <= g <= ubg`` (rows ``a_0 .. a_{N-2}``, then the
-    pseudo-jerk rows), when some row's lower bound is above its upper one; ``""`` otherwise.
-
-    The pseudo-jerk row ``i`` is bounded by the jerk limits at ``v_f`` and by what the acceleration
-    bounds at ``i`` and ``i+1`` allow: a start beyond the next point's acceleration range that the
-    jerk limit cannot bring back within one segment crosses them (e.g. ``a0 = -2`` towards
-    ``a_min = -1`` at 2 m/s, 0.25 m, jerk 1: at most 0.125 m/s^2 of change). Crossings within
-    round-off (:data:`CROSSING_RTOL`) are closed in place (``lbg``, ``ubg`` are modified), since
-    CasADi's solvers refuse any ``lbg > ubg``."""
-    gap = lbg - ubg
-    scale = CROSSING_RTOL * np.maximum(1.0, np.maximum(np.abs(lbg), np.abs(ubg)))
-    tiny = (gap > 0) & (gap <= scale)
-    if tiny.any():
-        lbg[tiny] = ubg[tiny] = 0.5 * (lbg[tiny] + ubg[tiny])
-    bad = np.flatnonzero(gap > scale)
-    if bad.size == 0:
-        return ""
-    k, m = int(bad[0]), problem.n - 1
-    if k < m:
-        return f"the acceleration bounds at s = {problem.s[k]:g} m are empty ([{lbg[k]:g}, {ubg[k]:g}] m/s^2)"
-    i = k - m
-    return (f"the jerk limits [{problem.j_min[i]:g}, {problem.j_max[i]:g}] m/s^3 at v_f = {v_f[i]:.4g} m/s cannot take "
-            f"the acceleration from its range at s = {problem.s[i]:g} m into the range at s = {problem.s[i + 1]:g} m "
-            f"(the jerk row needs (a[{i + 1}] - a[{i}]) / ds in [{lbg[k]:.6g}, {ubg[k]:.6g}] 1/s^2)")
 
 
 # the LP's own adapters (by plugin name; the rest go through CasADi's conic interface), and
@@ -165,11 +133,11 @@ class FilteredLP(Formulation):
         build += extras["filter_build_time_s"]
         v_f = np.asarray(jerk.v)
         ctx = self.context(problem, v_f, options)
-        pval, lbx, ubx, lbg, ubg = MODEL.numbers(problem, ctx)
-        crossed = _crossed_rows(problem, v_f, lbg, ubg)
-        if crossed:  # a row no point can meet is a proof; the solvers would refuse it as ill-posed
+        try:
+            pval, lbx, ubx, lbg, ubg = MODEL.numbers(problem, ctx)
+        except CrossedBounds as proof:  # a row no point can meet is a proof; the solvers would refuse it
             nan = np.full(n, np.nan)
-            return make_result(problem, self.name, spec.name, INFEASIBLE, f"pre-check: {crossed}", nan, nan,
+            return make_result(problem, self.name, spec.name, INFEASIBLE, f"pre-check: {proof}", nan, nan,
                                objective=float("nan"), iterations=None, build_time=build, solve_time=0.0,
                                v_ceiling=v_f, **common)
         warm = bool(options.get("warm_start", False))

@@ -36,6 +36,7 @@ from typing import TYPE_CHECKING, Any, Callable
 import casadi as ca
 import numpy as np
 
+from .errors import JerkplanError
 from .jerk_filter import B_TOL
 from .symbolic import SymbolicGrid
 
@@ -55,6 +56,9 @@ J_TOL = 1e-6
 #: the square root turns it into up to 3.3e-5 m/s (an honest interior point, Ipopt or ProxQP,
 #: leaves 0.6-2.7e-5 m/s there); a residual of 3.7e-9 on a 5 cm segment (6.1e-5 m/s) is not one.
 B_ROUNDOFF = B_TOL
+#: Largest crossing of a row's or a bound's two sides (relative to their size, ``max(1, |lo|, |hi|)``)
+#: taken as round-off: the two are set equal; beyond it the crossing proves the model infeasible.
+CROSSING_RTOL = 1e-9
 
 
 @dataclass(frozen=True)
@@ -112,6 +116,9 @@ class Block:
     ``profile_cost(problem, profile, ctx)`` for a penalty; ``limit`` the name of the hard limit it
     poses (``"ceiling"``, ``"a"``, ``"j"``: :attr:`formulations.base.Formulation.hard`).
     ``defines_a``: its rows are the dynamics, which eliminating ``a`` solves (then it has no rows).
+    ``explain(problem, ctx, k, lo, hi) -> str``: why its row ``k`` (the element ``k`` of ``on``
+    with ``at=None``) cannot hold when its bounds cross, ``lo > hi`` (:meth:`Model.crossing`;
+    without it the message gives the two numbers).
     """
 
     name: str
@@ -124,6 +131,7 @@ class Block:
     profile_cost: Callable[["Problem", "Profile", Numbers], float] | None = None
     limit: str | None = None
     defines_a: bool = False
+    explain: Callable[["Problem", Numbers, int, float, float], str] | None = None
 
 
 # ---------------------------------------------------------------------------- the checks' numbers
@@ -195,9 +203,13 @@ def _accel_breach(problem, profile, ctx):
                        "acceleration limit", "m/s^2"))
 
 
+def _accel_empty(problem, ctx, k, lo, hi) -> str:
+    return f"the acceleration bounds at s = {problem.s[k]:g} m are empty ([{lo:g}, {hi:g}] m/s^2)"
+
+
 #: :math:`a_{\min,i} \le a_i \le a_{\max,i}`.
 ACCELERATION = Block("acceleration", on="a", bounds=lambda p, c: (p.a_min.copy(), p.a_max.copy()),
-                     breach=_accel_breach, limit="a")
+                     breach=_accel_breach, limit="a", explain=_accel_empty)
 
 
 def _exact_jerk_check(problem, profile) -> Breach | None:
@@ -335,12 +347,22 @@ def _linearised_breach(problem, profile, ctx):
     return _some(_exact_jerk_check(problem, profile), linear_jerk_breach(problem, profile.b, profile.a, lo, hi))
 
 
+def _linearised_crossed(problem, ctx, i, lo, hi) -> str:
+    # row i is bounded by the jerk limits at v_ref and by what the acceleration bounds at i and
+    # i+1 allow: a start beyond the next point's range that the jerk limit cannot bring back
+    # within one segment crosses them (a0 = -2 towards a_min = -1 at 2 m/s, 0.25 m, jerk 1)
+    v = np.asarray(ctx.v_ref, dtype=float)[i]
+    return (f"the jerk limits [{problem.j_min[i]:g}, {problem.j_max[i]:g}] m/s^3 at v_f = {v:.4g} m/s cannot take "
+            f"the acceleration from its range at s = {problem.s[i]:g} m into the range at s = {problem.s[i + 1]:g} m "
+            f"(the jerk row needs (a[{i + 1}] - a[{i}]) / ds in [{lo:.6g}, {hi:.6g}] 1/s^2)")
+
+
 #: The LP's linearised jerk (eq. 15) posed as pseudo-jerk bounds
 #: :math:`j_{\min,i}/v_{ref,i} \le (a_{i+1}-a_i)/\Delta s_i \le j_{\max,i}/v_{ref,i}` (rows of O(1)
 #: whose matrix depends on the grid only; :func:`pseudo_jerk_bounds`). Checked as those rows and
 #: as the exact jerk, which they imply for :math:`\sqrt{b} \le v_{ref}` (eq. 17).
 LINEARISED_JERK = Block("linearised jerk", rows=lambda G: G.pseudo_jerk(), bounds=_linearised_bounds,
-                        breach=_linearised_breach, limit="j")
+                        breach=_linearised_breach, limit="j", explain=_linearised_crossed)
 
 #: The pseudo-jerk penalty :math:`w_{smooth}\sum_i (a_{i+1}-a_i)^2/\Delta s_i` (the QP's, eq. 9).
 PSEUDO_JERK_PENALTY = Block(
@@ -419,6 +441,34 @@ CHECK_ORDER = ("initial speed v0", "initial acceleration a0", "dynamics b' = 2a"
 
 # ---------------------------------------------------------------------------- transcription
 @dataclass(frozen=True)
+class Crossing:
+    """Rows (or bounds) of one block whose lower side is above the upper one: a proof that the
+    model has no feasible point (:meth:`Model.crossing`)."""
+
+    block: str
+    kind: str      # "rows" (of g) or "bounds" (of x)
+    row: int       # the block's row (its element, for a block on one variable)
+    s: float       # where (m): the first grid point the row involves
+    lower: float
+    upper: float
+    why: str       # the block's own explanation, or the two numbers
+
+    def describe(self) -> str:
+        return f"the {self.kind} of block '{self.block}' cannot hold at s = {self.s:g} m: {self.why}"
+
+
+class CrossedBounds(JerkplanError):
+    """:meth:`Model.numbers` of a problem on which some block's lower bound is above its upper
+    one (beyond :data:`CROSSING_RTOL`): no point meets them, and every solver refuses such a
+    program. A formulation turns it into the status ``infeasible``, ``"pre-check: ..."``
+    (:meth:`formulations.base.Formulation._verified`); a direct caller gets this one-line error."""
+
+    def __init__(self, crossing: Crossing, model: "Model"):
+        self.crossing, self.model = crossing, model
+        super().__init__(crossing.describe())
+
+
+@dataclass(frozen=True)
 class Transcription:
     """A :class:`Model` on ``n`` grid points: ``x, p, f, g`` and where each block's rows went."""
 
@@ -435,6 +485,7 @@ class Transcription:
     plan: tuple = ()
     nx: int = 0
     ng: int = 0
+    offsets: tuple[tuple[str, int, int], ...] = ()  # per unknown: (name, first index in x, size)
 
     def rows_of(self, name: str) -> np.ndarray:
         """Indices into ``g`` of the rows of the block ``name`` (e.g. the equalities of a baseline)."""
@@ -535,7 +586,7 @@ class Model:
         if free:
             raise ValueError(f"the model uses symbols that are neither unknowns nor parameters: {sorted(free)[:3]}")
         out = Transcription(n, G, x, p, f, g, tuple(targets), tuple(b.name for b in self.blocks), plan,
-                            x.shape[0], g.shape[0])
+                            x.shape[0], g.shape[0], tuple((u, offset[u], sizes[u]) for u in self.unknowns))
         self._cache[n] = out
         return out
 
@@ -559,7 +610,56 @@ class Model:
         values = {"ds": problem.ds, "w": ctx.weights, "v_ref": ctx.v_ref, "w_smooth": [float(ctx.w_smooth)],
                   "w_slack_v": ctx.w_slack[:1], "w_slack_a": ctx.w_slack[1:2], "w_slack_j": ctx.w_slack[2:]}
         pval = np.concatenate([np.asarray(values[name], dtype=float) for name in self.params])
+        crossed = self.crossing(problem, ctx, lbx, ubx, lbg, ubg)
+        if crossed is not None:
+            raise CrossedBounds(crossed, self)
         return pval, lbx, ubx, lbg, ubg
+
+    def crossing(self, problem: "Problem", ctx: Numbers, lbx: np.ndarray, ubx: np.ndarray, lbg: np.ndarray,
+                 ubg: np.ndarray) -> Crossing | None:
+        r"""The first row, then bound, whose lower side is above its upper one, or ``None``.
+
+        A crossing :math:`lo - hi \le` :data:`CROSSING_RTOL` :math:`\max(1, |lo|, |hi|)` is round-off
+        of the blocks' arithmetic: both sides are set to their mean, in place (CasADi's solvers
+        refuse any ``lbg > ubg``). A larger one proves that no point meets the block's rows; it is
+        named by the block whose bounds the row holds (the later block where two bound one
+        element), the row's place (the first grid point its expression involves) and the block's
+        :attr:`Block.explain` (e.g. the LP's first jerk row, which ``a0`` far below the next
+        point's ``a_min`` crosses at a low speed).
+        """
+        for into_g, lo, hi in ((True, lbg, ubg), (False, lbx, ubx)):
+            if not (lo > hi).any():  # the common case: one comparison per side
+                continue
+            gap = lo - hi
+            scale = CROSSING_RTOL * np.maximum(1.0, np.maximum(np.abs(lo), np.abs(hi)))
+            tiny = (gap > 0) & (gap <= scale)
+            if tiny.any():
+                lo[tiny] = hi[tiny] = 0.5 * (lo[tiny] + hi[tiny])
+            bad = np.flatnonzero(gap > scale)
+            if bad.size:
+                return self._crossing_at(problem, ctx, self.transcribe(problem.n), into_g, int(bad[0]),
+                                         float(lo[bad[0]]), float(hi[bad[0]]))
+        return None
+
+    def _crossing_at(self, problem, ctx, t: Transcription, into_g: bool, r: int, lo: float, hi: float) -> Crossing:
+        """The :class:`Crossing` of row ``r`` of ``g`` (``into_g``) or element ``r`` of ``x``."""
+        j, k = len(self.blocks) - 1, r
+        for j, plan_g, rows, targets in reversed(t.plan):  # the last block that set it (numbers' order)
+            bounds = self.blocks[j].bounds
+            if plan_g != into_g or bounds is None or bounds(problem, ctx) is None:
+                continue
+            hit = np.flatnonzero(np.arange(t.ng if into_g else t.nx)[targets] == r)
+            if hit.size:
+                k = int(np.arange(t.targets[j][0])[rows][hit[0]])
+                break
+        # the first grid point the row (or element) involves: its columns' elements of the unknowns
+        cols = np.asarray(ca.jacobian(t.g[r], t.x).sparsity().get_col()) if into_g else np.array([r])
+        points = [c - first for c in cols for _, first, size in t.offsets if first <= c < first + size and size > 1]
+        s = float(problem.s[min(points)]) if points else float(problem.s[0])
+        block = self.blocks[j]
+        why = block.explain(problem, ctx, k, lo, hi) if block.explain is not None else \
+            f"lower {lo:.6g} > upper {hi:.6g}"
+        return Crossing(block.name, "rows" if into_g else "bounds", k, s, lo, hi, why)
 
     def breaches(self, problem: "Problem", profile: "Profile", ctx: Numbers) -> list[Breach]:
         """Every block's check that ``profile`` fails, in :data:`CHECK_ORDER` (empty: it passes)."""

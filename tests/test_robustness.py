@@ -245,7 +245,8 @@ def test_a_first_segment_no_jerk_can_cross_is_proven_infeasible():
             r = solve(p, "lp", solver=name)
         except JerkplanError:  # not installed here
             continue
-        assert r.status == INFEASIBLE and r.message.startswith("pre-check: the jerk limits"), (name, r.message)
+        assert r.status == INFEASIBLE and r.message.startswith(
+            "pre-check: the rows of block 'linearised jerk' cannot hold at s = 0 m: the jerk limits"), (name, r.message)
         assert "[4, 0.5] 1/s^2" in r.message, r.message
     for f in ("nlp", "slp", "nlp_time"):
         r = solve(p, f)
@@ -256,21 +257,26 @@ def test_a_first_segment_no_jerk_can_cross_is_proven_infeasible():
     assert solve(still, "lp").status == INFEASIBLE
     near = p.replace(a0=-1.125)  # exactly reachable: a_1 = -1.125 + 0.125 = -1
     r = solve(near, "lp")
-    assert r.status != INFEASIBLE or not r.message.startswith("pre-check: the jerk limits"), r.message
+    assert r.status != INFEASIBLE or "block 'linearised jerk'" not in r.message, r.message
 
 
 def test_crossing_within_round_off_is_closed_not_refused():
-    """A row whose bounds cross by round-off only (1e-12 relative) is set to one value, so that
-    CasADi's solvers, which refuse any lbg > ubg, still get a well-posed problem."""
-    from formulations.lp import CROSSING_RTOL, _crossed_rows
+    """1e-12 relative is the blocks' round-off: both sides set to their mean, in place (CasADi's
+    solvers refuse any lbg > ubg); 10 CROSSING_RTOL is a proof."""
+    from problems.model import CROSSING_RTOL, Numbers
 
     p = load_scenario("normal")
+    model = FORMULATIONS["lp"].model
+    ctx = Numbers(ceiling=p.v_limit, weights=np.ones(p.n), v_ref=p.v_limit)
+    lbx, ubx = np.zeros(p.n), np.ones(p.n)
     lbg, ubg = np.zeros(2 * (p.n - 1)), np.zeros(2 * (p.n - 1))
     lbg[p.n + 3], ubg[p.n + 3] = 2.0 + 1e-12, 2.0
-    assert _crossed_rows(p, np.ones(p.n), lbg, ubg) == ""
+    assert model.crossing(p, ctx, lbx, ubx, lbg, ubg) is None
     assert lbg[p.n + 3] == ubg[p.n + 3] == 2.0 + 5e-13
     lbg[p.n + 3] = 2.0 + 10 * CROSSING_RTOL * 2.0
-    assert "cannot take the acceleration" in _crossed_rows(p, np.ones(p.n), lbg, ubg)
+    c = model.crossing(p, ctx, lbx, ubx, lbg, ubg)
+    assert c.block == "linearised jerk" and c.row == 4 and c.s == float(p.s[4])
+    assert "cannot take the acceleration" in c.why
 
 
 def test_a_qp_solver_calling_a_prechecked_qp_infeasible_is_refuted():
