@@ -29,6 +29,14 @@ judged on the exact constraints (``metrics``), which is what this formulation is
 Weights: ``weights="default"`` (the smoother's parameter file: jerk 10, over_v 1e5, over_a 5000,
 over_j 2000) or ``"launch"`` (the production override: 0.1, 1e4, 500, 200), or each one given
 as ``w_jerk``, ``w_over_v``, ``w_over_a``, ``w_over_j``.
+
+As blocks (:mod:`problems.model`): the dynamics, :data:`~problems.model.STOP_POINTS`, the initial
+state and the terminal condition, :data:`~problems.model.MEAN_JERK_COST` and the three soft limits
+with squared slacks (``QUADRATIC_SOFT_SPEED``, ``_ACCELERATION``, ``_JERK``); the block numbers
+(:class:`problems.model.Numbers`) carry Autoware's progress weights as ``weights``, ``w_jerk`` as
+``w_smooth``, the three slack weights as ``w_slack`` and :math:`v_f` as ``v_ref`` (its mean over
+a segment is the parameter ``v_mid``). The program and numbers are those of the hand-written form
+these blocks replaced, bit for bit (``tests/test_autoware_blocks.py``).
 """
 
 from __future__ import annotations
@@ -36,13 +44,14 @@ from __future__ import annotations
 import math
 from typing import Any, Mapping
 
-import casadi as ca
 import numpy as np
 
 from problems.errors import ProblemError, UnknownNameError
+from problems.model import (INITIAL_ACCELERATION, MEAN_JERK_COST, QUADRATIC_SOFT_ACCELERATION, QUADRATIC_SOFT_JERK,
+                            QUADRATIC_SOFT_SPEED, STOP_POINTS, TERMINAL_ACCELERATION, Model, Numbers, dynamics,
+                            initial_speed)
 from problems.obstacle_filter import ObstacleFilterResult
 from problems.problem import Problem
-from problems.symbolic import SymbolicGrid
 
 from .base import Formulation, register
 from .conic import ConicProgram
@@ -53,8 +62,15 @@ from .status import conic_status
 
 #: Autoware's weights: the smoother's parameter file and the production launch override.
 WEIGHTS = {"default": (10.0, 1e5, 5000.0, 2000.0), "launch": (0.1, 1e4, 500.0, 200.0)}
-#: Below this ceiling (m/s) a point is a stop point: its acceleration is fixed to 0.
-STOP_V = 1e-3
+
+#: Autoware's QP as blocks: unknowns [b, a, sv, sa, sj]; rows the dynamics (= 0), then the soft
+#: speed (b - sv in [0, v_hat^2]), acceleration and jerk rows; the rest are bounds (b_0, a_0, the
+#: stop points' a = 0, a_{N-1} = 0 with a_end="zero"). The costs in the hand-written order: the
+#: jerk, then the slacks of v, a and j.
+MODEL = Model(unknowns=("b", "a", "sv", "sa", "sj"),
+              params=("ds", "w", "v_mid", "w_smooth", "w_slack_v", "w_slack_a", "w_slack_j"),
+              blocks=(dynamics(), STOP_POINTS, initial_speed("b"), INITIAL_ACCELERATION, TERMINAL_ACCELERATION,
+                      MEAN_JERK_COST, QUADRATIC_SOFT_SPEED, QUADRATIC_SOFT_ACCELERATION, QUADRATIC_SOFT_JERK))
 
 
 @register
@@ -68,38 +84,25 @@ class AutowareQP(Formulation):
     # (its objective is its own: the "objective" option only says so)
     defaults = {"objective": "sum_b", "weights": "default", "w_jerk": None, "w_over_v": None, "w_over_a": None,
                 "w_over_j": None}
-    hard = frozenset()  # v, a and j are softened, as Autoware's smoother does
+    model = MODEL
+    hard = MODEL.hard  # none: v, a and j are softened, as Autoware's smoother does
 
-    def profile_objective(self, result: Result, options: Mapping[str, Any]) -> float:
-        """Autoware's objective of the profile, each slack at the smallest value its row needs."""
-        p = result.problem
-        ds = p.ds
-        b, a = result.b, result.a
-        wjk, wv, wa, wj = self.weights(options)
-        v_hat = np.asarray(result.v_obstacle, dtype=float)
-        v_f = np.asarray(result.v_filtered, dtype=float)
-        w_b = np.concatenate([ds, ds[-1:]]) / np.maximum(v_hat, 0.1) ** 2
-        vr = 0.5 * (v_f[:-1] + v_f[1:])
-        da = np.diff(a)
-        sv = b - np.clip(b, 0.0, v_hat**2)
-        sa = a - np.clip(a, p.a_min, p.a_max)
-        jr = da * vr
-        sj = (jr - np.clip(jr, p.j_min[:-1] * ds, p.j_max[:-1] * ds)) / ds
-        return float(-w_b @ b + wjk * np.sum(jr**2 / ds) + wv * np.sum(sv**2) + wa * np.sum(sa**2)
-                     + wj * np.sum(sj**2))
+    def context(self, problem: Problem, ceiling: np.ndarray, options: Mapping[str, Any],
+                v_ref: np.ndarray | None = None) -> Numbers:
+        """The blocks' numbers under the obstacle-filtered ``ceiling`` :math:`\\hat v_{\\max}` with the
+        jerk reference ``v_ref`` (:math:`v_f`; default the ceiling): Autoware's progress weights
+        :math:`\\Delta s_i / \\max(\\hat v_{\\max,i}, 0.1)^2` (the last point weighed by the last
+        segment), ``w_jerk`` as ``w_smooth`` and ``(w_over_v, w_over_a, w_over_j)`` as ``w_slack``."""
+        ceiling = np.asarray(ceiling, dtype=float)
+        ds = problem.ds
+        w_jerk, *w_slack = self.weights({**self.defaults, **options})
+        return Numbers(ceiling=ceiling, weights=np.concatenate([ds, ds[-1:]]) / np.maximum(ceiling, 0.1) ** 2,
+                       v_ref=ceiling if v_ref is None else np.asarray(v_ref, dtype=float), w_smooth=w_jerk,
+                       a_end=options.get("a_end", "zero"), w_slack=tuple(w_slack))
 
     def _compile(self, n: int, spec: SolverSpec, solver_options: Mapping[str, Any], a_end: str):
-        G = SymbolicGrid(n)
-        sv, sa, sj = ca.SX.sym("sv", n), ca.SX.sym("sa", n), ca.SX.sym("sj", n - 1)
-        vr = ca.SX.sym("v_ref_mid", n - 1)
-        wj, wv, wa, wjk = (ca.SX.sym(k) for k in ("w_jerk", "w_over_v", "w_over_a", "w_over_j"))
-        x = ca.vertcat(G.b, G.a, sv, sa, sj)
-        p = ca.vertcat(G.ds, G.w, vr, wj, wv, wa, wjk)
-        da = G.a[1:] - G.a[:-1]
-        f = (G.progress() + wj * ca.sum1((da * vr) ** 2 / G.ds)
-             + wv * ca.sumsqr(sv) + wa * ca.sumsqr(sa) + wjk * ca.sumsqr(sj))
-        g = ca.vertcat(G.dynamics(), G.b - sv, G.a - sa, da * vr - sj * G.ds)
-        return ConicProgram(x, p, f, g, spec, "qp", solver_options)
+        t = MODEL.transcribe(n)  # a_end is in the bounds only
+        return ConicProgram(t.x, t.p, t.f, t.g, spec, "qp", solver_options)
 
     def weights(self, options: Mapping[str, Any]) -> tuple[float, float, float, float]:
         """``(w_jerk, w_over_v, w_over_a, w_over_j)`` from the options (validated)."""
@@ -131,24 +134,7 @@ class AutowareQP(Formulation):
                                **common)
         program, build = self.compiled(n, spec, solver_options)
         build += extras["filter_build_time_s"]
-        # Autoware weighs b_i by the arc length it stands for and the inverse squared ceiling
-        w_b = np.concatenate([ds, ds[-1:]]) / np.maximum(v_hat, 0.1) ** 2
-        v_ref_mid = 0.5 * (v_f[:-1] + v_f[1:])
-        pval = np.concatenate([ds, w_b, v_ref_mid, w])
-        inf_n, inf_m = np.full(n, np.inf), np.full(n - 1, np.inf)
-        lb_b, ub_b = -inf_n.copy(), inf_n.copy()
-        lb_b[0] = ub_b[0] = problem.v0**2
-        lb_a, ub_a = -inf_n.copy(), inf_n.copy()
-        stop = v_hat < STOP_V
-        lb_a[stop] = ub_a[stop] = 0.0
-        lb_a[0] = ub_a[0] = problem.a0
-        if options["a_end"] == "zero":
-            lb_a[-1] = ub_a[-1] = 0.0
-        free = np.concatenate([inf_n, inf_n, inf_m])
-        lbx = np.concatenate([lb_b, lb_a, -free])
-        ubx = np.concatenate([ub_b, ub_a, free])
-        lbg = np.concatenate([np.zeros(n - 1), np.zeros(n), problem.a_min, problem.j_min[:-1] * ds])
-        ubg = np.concatenate([np.zeros(n - 1), v_hat**2, problem.a_max, problem.j_max[:-1] * ds])
+        pval, lbx, ubx, lbg, ubg = MODEL.numbers(problem, self.context(problem, v_hat, options, v_f))
         out = program.solve(pval, lbg, ubg, lbx, ubx)
         status, message = conic_status(spec, out)
         if status == INFEASIBLE:

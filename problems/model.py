@@ -134,6 +134,15 @@ class Block:
     explain: Callable[["Problem", Numbers, int, float, float], str] | None = None
 
 
+class ModelGrid(SymbolicGrid):
+    """:class:`~problems.symbolic.SymbolicGrid` with the symbols only some models use:
+    ``v_mid`` (N-1), a reference speed per segment (Autoware's mean of the jerk-filtered speed)."""
+
+    def __init__(self, n: int):
+        super().__init__(n)
+        self.v_mid = ca.SX.sym("v_ref_mid", n - 1)
+
+
 # ---------------------------------------------------------------------------- the checks' numbers
 def speed_excess(v: np.ndarray, ceiling: np.ndarray) -> np.ndarray:
     """:math:`v_i - v_{ceiling,i}`, m/s (> 0: over)."""
@@ -429,6 +438,72 @@ SOFT_SPEED = Block(
         prof.b - np.asarray(c.ceiling, dtype=float) ** 2, 0.0))))
 
 
+#: Below this ceiling (m/s) a point is a stop point of Autoware's smoother: its acceleration is fixed to 0.
+STOP_V = 1e-3
+
+
+def _stop_bounds(problem, ctx):
+    lo, hi = np.full(problem.n, -np.inf), np.full(problem.n, np.inf)
+    stop = np.asarray(ctx.ceiling, dtype=float) < STOP_V
+    lo[stop] = hi[stop] = 0.0
+    return lo, hi
+
+
+#: Autoware's stop points: :math:`a_i = 0` where :math:`v_{ceiling,i} <` :data:`STOP_V`, nothing
+#: elsewhere (its acceleration limits are soft rows); a boundary condition after it replaces it.
+STOP_POINTS = Block("stop points", on="a", bounds=_stop_bounds)
+
+
+def _mean_reference(ctx) -> np.ndarray:
+    """:math:`(v_{ref,i} + v_{ref,i+1})/2`, shape (N-1,): Autoware's jerk reference over a segment."""
+    v = np.asarray(ctx.v_ref, dtype=float)
+    return 0.5 * (v[:-1] + v[1:])
+
+
+def _mean_jerk_rows(problem, profile, ctx) -> np.ndarray:
+    return np.diff(profile.a) * _mean_reference(ctx)
+
+
+#: Autoware's jerk cost :math:`w_{smooth} \sum_i ((a_{i+1}-a_i)\, \bar v_i)^2 / \Delta s_i`,
+#: :math:`\bar v_i` the mean of the jerk-filtered speed over the segment (parameter ``v_mid``):
+#: the linearised jerk squared, times :math:`\Delta s_i`.
+MEAN_JERK_COST = Block(
+    "jerk cost", cost=lambda G: G.w_smooth * ca.sum1((G.da * G.v_mid) ** 2 / G.ds),
+    profile_cost=lambda p, prof, c: float(c.w_smooth) * float(np.sum(_mean_jerk_rows(p, prof, c) ** 2 / p.ds)))
+
+
+#: Autoware's soft speed ceiling: :math:`0 \le b_i - \sigma^v_i \le v_{ceiling,i}^2` (``b`` may
+#: dip below 0, by the slack), cost :math:`w^v \sum_i (\sigma^v_i)^2`.
+QUADRATIC_SOFT_SPEED = Block(
+    "soft speed ceiling (squared slack)", rows=lambda G: G.b - G.sv,
+    bounds=lambda p, c: (0.0, np.asarray(c.ceiling, dtype=float) ** 2),
+    cost=lambda G: G.w_slack_v * ca.sumsqr(G.sv),
+    profile_cost=lambda p, prof, c: float(c.w_slack[0]) * float(np.sum(
+        (prof.b - np.clip(prof.b, 0.0, np.asarray(c.ceiling, dtype=float) ** 2)) ** 2)))
+
+#: Autoware's soft acceleration: :math:`a_{\min,i} \le a_i - \sigma^a_i \le a_{\max,i}`, cost
+#: :math:`w^a \sum_i (\sigma^a_i)^2`.
+QUADRATIC_SOFT_ACCELERATION = Block(
+    "soft acceleration (squared slack)", rows=lambda G: G.a - G.sa, bounds=lambda p, c: (p.a_min, p.a_max),
+    cost=lambda G: G.w_slack_a * ca.sumsqr(G.sa),
+    profile_cost=lambda p, prof, c: float(c.w_slack[1]) * float(np.sum(
+        (prof.a - np.clip(prof.a, p.a_min, p.a_max)) ** 2)))
+
+
+def _mean_jerk_slack(problem, profile, ctx) -> np.ndarray:
+    jr, ds = _mean_jerk_rows(problem, profile, ctx), problem.ds
+    return (jr - np.clip(jr, problem.j_min[:-1] * ds, problem.j_max[:-1] * ds)) / ds
+
+
+#: Autoware's soft jerk: :math:`j_{\min,i}\Delta s_i \le (a_{i+1}-a_i)\,\bar v_i - \sigma^j_i\Delta s_i
+#: \le j_{\max,i}\Delta s_i` (:math:`\bar v` as in :data:`MEAN_JERK_COST`), cost :math:`w^j \sum_i (\sigma^j_i)^2`.
+QUADRATIC_SOFT_JERK = Block(
+    "soft jerk (squared slack)", rows=lambda G: G.da * G.v_mid - G.sj * G.ds,
+    bounds=lambda p, c: (p.j_min[:-1] * p.ds, p.j_max[:-1] * p.ds),
+    cost=lambda G: G.w_slack_j * ca.sumsqr(G.sj),
+    profile_cost=lambda p, prof, c: float(c.w_slack[2]) * float(np.sum(_mean_jerk_slack(p, prof, c) ** 2)))
+
+
 def _some(*found: Breach | None) -> list[Breach]:
     return [x for x in found if x is not None]
 
@@ -505,8 +580,9 @@ class Model:
         ``"psi"`` and the slacks ``"sv"``, ``"sa"``, ``"sj"``.
     blocks : tuple of Block
     params : tuple of str
-        Grid parameters in the order of ``p``: from ``"ds"``, ``"v_ref"``, ``"w"``, ``"w_smooth"``,
-        ``"w_slack_v"``, ``"w_slack_a"``, ``"w_slack_j"``.
+        Grid parameters in the order of ``p``: from ``"ds"``, ``"v_ref"``, ``"v_mid"`` (the mean of
+        ``v_ref`` over each segment), ``"w"``, ``"w_smooth"``, ``"w_slack_v"``, ``"w_slack_a"``,
+        ``"w_slack_j"``.
     objective : callable, optional
         ``G -> SX``; default the progress :math:`-\sum_i w_i b_i`. The blocks' costs are added.
     """
@@ -534,7 +610,7 @@ class Model:
         """``(x, p, f, g)`` on ``n`` points and the blocks' row targets (cached per ``n``)."""
         if n in self._cache:
             return self._cache[n]
-        G = SymbolicGrid(n)
+        G = ModelGrid(n)
         sizes = {"b": n, "a": n, "v": n, "psi": 1, "sv": n, "sa": n, "sj": n - 1}
         offset, k = {}, 0
         for u in self.unknowns:
@@ -608,6 +684,7 @@ class Model:
                 z = np.asarray(z, dtype=float)
                 target[i] = z if z.ndim == 0 else z[k]  # a scalar holds for every row
         values = {"ds": problem.ds, "w": ctx.weights, "v_ref": ctx.v_ref, "w_smooth": [float(ctx.w_smooth)],
+                  "v_mid": _mean_reference(ctx) if "v_mid" in self.params else None,
                   "w_slack_v": ctx.w_slack[:1], "w_slack_a": ctx.w_slack[1:2], "w_slack_j": ctx.w_slack[2:]}
         pval = np.concatenate([np.asarray(values[name], dtype=float) for name in self.params])
         crossed = self.crossing(problem, ctx, lbx, ubx, lbg, ubg)
