@@ -131,11 +131,13 @@ import numpy as np
 
 from problems.metrics import V_REST
 from problems.errors import ProblemError, UnknownNameError
+from problems.model import (ACCELERATION, ARRIVAL_WINDOWS, EXACT_JERK, FIRST_SPEED, INITIAL_ACCELERATION, SEGMENT_TIME,
+                            TERMINAL_ACCELERATION, TIME_STEP, WINDOW_INTERPOLATION, YIELD_TANGENT, CrossedBounds, Model,
+                            Numbers, dynamics, initial_speed, speed_ceiling)
 from problems.obstacle_filter import ObstacleFilterResult
 from problems.problem import Obstacle, Problem
-from problems.symbolic import SymbolicGrid
 
-from .base import FORMULATIONS, Formulation, braking_check, clip_to_bounds, objective_weights, register
+from .base import FORMULATIONS, Formulation, braking_check, clip_to_bounds, register
 from .result import FAILED, INFEASIBLE, SOLVED, UNSAFE, Result, make_result
 from .conic import first_line, make_solver
 from .solvers import SolverSpec, limit_keywords, quiet_output, split_limits
@@ -163,8 +165,20 @@ INIT_OPTIONS = ("nlp", "lp", "wait")
 
 
 # ---------------------------------------------------------------------------- the compiled NLP
+#: The time-window NLP as blocks: the exact NLP's (:data:`formulations.nlp.MODEL`: unknowns
+#: [v, a], b = v^2 eliminated, the dynamics from the second segment on, the exact jerk) with the
+#: arrival times ``t`` as unknowns too, and the time blocks of :mod:`problems.model`: the segment
+#: time (= 0), the time step (in [0, dt_max]), the yield tangent and the window interpolation rows
+#: (free where a branch does not use them), the windows' bounds on ``t``. A branch is numbers only:
+#: its windows in ``Numbers.windows``, its stops as a ceiling of 0 (:meth:`TimeWindowNLP.branch_numbers`).
+MODEL = Model(unknowns=("v", "a", "t"), params=("ds", "w", "r", "sigma", "c", "mu"), blocks=(
+    dynamics(first=1), speed_ceiling("v"), ACCELERATION, EXACT_JERK, initial_speed("v"), INITIAL_ACCELERATION,
+    FIRST_SPEED, TERMINAL_ACCELERATION, SEGMENT_TIME, TIME_STEP, YIELD_TANGENT, WINDOW_INTERPOLATION,
+    ARRIVAL_WINDOWS))
+
+
 class CompiledTimeNLP:
-    r"""An Ipopt ``nlpsol`` of the time-window NLP, built once for ``n`` grid points.
+    r"""An Ipopt ``nlpsol`` of the time-window NLP (:data:`MODEL`), built once for ``n`` grid points.
 
     Unknowns ``x = [v (N), a (N), t (N)]``; parameters ``p = [ds, w, r, sigma, c, mu]``
     (``r``, ``sigma``, ``c``, ``mu``: one per segment); rows, in order:
@@ -185,25 +199,11 @@ class CompiledTimeNLP:
     """
 
     def __init__(self, n: int, spec: SolverSpec, solver_options: Mapping[str, Any]):
-        G = SymbolicGrid(n)
+        t = MODEL.transcribe(n)
         self.n = n
-        t = ca.SX.sym("t", n)
-        r, sigma, c, mu = (ca.SX.sym(name, n - 1) for name in ("r", "sigma", "c", "mu"))
-        x = ca.vertcat(G.v, G.a, t)
-        p = ca.vertcat(G.ds, G.w, r, sigma, c, mu)
-        dt = t[1:] - t[:-1]
-        rows = [
-            G.in_velocity(G.dynamics())[1:],
-            G.jerk_exact_rows(),
-            dt * (G.v[:-1] + G.v[1:] + sigma) - r,
-            dt,
-            G.v[:-1] * (c - t[:-1]),
-            t[:-1] + mu * dt,
-        ]
-        f = G.in_velocity(G.progress())
         self.limits = split_limits(solver_options)[1]
         self.solver = make_solver(spec, lambda: ca.nlpsol(
-            "time_window_nlp", spec.plugin, {"x": x, "p": p, "f": f, "g": ca.vertcat(*rows)},
+            "time_window_nlp", spec.plugin, {"x": t.x, "p": t.p, "f": t.f, "g": t.g},
             spec.build_options("nlp", solver_options)))
 
 
@@ -606,10 +606,8 @@ class TimeWindowNLP(Formulation):
     solvers = ("ipopt",)
     defaults = {"objective": "sum_b", "init": "nlp", "dt_max": 10.0, "max_branching": MAX_BRANCHING}
     uses_obstacle_filter = False
-
-    def profile_objective(self, result: Result, options: Mapping[str, Any]) -> float:
-        """:math:`-\\sum_i w_i b_i` of the profile (reference: the road limit)."""
-        return float(-objective_weights(result.problem, options["objective"], result.problem.v_limit) @ result.b)
+    model = MODEL
+    hard = MODEL.hard  # the exact limits; the windows are judged by the safety verdict
 
     def _compile(self, n: int, spec: SolverSpec, solver_options: Mapping[str, Any], a_end: str) -> CompiledTimeNLP:
         user = dict(solver_options)
@@ -633,24 +631,31 @@ class TimeWindowNLP(Formulation):
         return init, float(dt_max), int(k)
 
     # ------------------------------------------------------------------ one start of one branch
+    def branch_numbers(self, problem: Problem, w: Windows, options: Mapping[str, Any], dt_max: float
+                       ) -> tuple[np.ndarray, ...]:
+        """``(p, lbx, ubx, lbg, ubg)`` of branch ``w``: :data:`MODEL`'s numbers under the road limit
+        (the objective's reference too), with the branch's windows and ``dt_max`` in the blocks'
+        :class:`~problems.model.Numbers` and its points at rest (``w.zero_v``) as a ceiling of 0.
+        Raises :class:`problems.model.CrossedBounds` where the branch's bounds cross."""
+        base = self.context(problem, problem.v_limit, options)
+        ceiling = base.ceiling.copy()
+        ceiling[w.zero_v] = 0.0  # speed 0 there: the ceiling block's [0, 0] (v_1's block clips into it)
+        ctx = Numbers(ceiling=ceiling, weights=base.weights, v_ref=base.v_ref, a_end=base.a_end, windows=w,
+                      dt_max=float(dt_max))
+        return MODEL.numbers(problem, ctx)
+
     def _solve_branch(self, problem: Problem, program: CompiledTimeNLP, spec: SolverSpec, w: Windows,
                       x0: np.ndarray, options: dict[str, Any], dt_max: float) -> Result:
-        """One Ipopt call: the exact NLP's numbers (:meth:`formulations.base.Formulation.numbers` of ``nlp``, ceiling
-        the road limit) with the branch's windows, from ``x0 = [v, a, t]``."""
+        """One Ipopt call on the numbers of branch ``w`` (:meth:`branch_numbers`) from ``x0 = [v, a, t]``;
+        a branch whose bounds cross is ``infeasible`` without a call."""
         n = problem.n
-        pval, lbx, ubx, lbg, ubg = FORMULATIONS["nlp"].numbers(problem, problem.v_limit, objective=options["objective"], a_end=options["a_end"])
-        lbx[w.zero_v] = ubx[w.zero_v] = 0.0
-        frozen = w.frozen
-        r = np.where(frozen, 0.0, 2.0 * problem.ds)
-        c = np.where(np.isfinite(w.tangent), w.tangent, 0.0)
-        pval = np.concatenate([pval, r, frozen.astype(float), c, w.pass_mu])
-        lbx = np.concatenate([lbx, w.lb_t])
-        ubx = np.concatenate([ubx, w.ub_t])
-        m = n - 1
-        free = np.full(m, -np.inf)
-        lbg = np.concatenate([lbg, np.zeros(m), np.zeros(m), free, w.pass_l])
-        ubg = np.concatenate([ubg, np.zeros(m), np.full(m, dt_max),
-                              np.where(np.isfinite(w.tangent), w.tangent_len, np.inf), w.pass_u])
+        try:
+            pval, lbx, ubx, lbg, ubg = self.branch_numbers(problem, w, options, dt_max)
+        except CrossedBounds as proof:  # this branch has no point; the others may
+            nan = np.full(n, np.nan)
+            return make_result(problem, self.name, spec.name, INFEASIBLE, f"pre-check: {proof}", nan, nan,
+                               objective=float("nan"), iterations=None, build_time=0.0, solve_time=0.0,
+                               v_ceiling=problem.v_limit, v_obstacle=problem.v_limit, extras={})
         x0 = np.clip(x0, lbx, ubx)
         t0 = time.perf_counter()
         try:

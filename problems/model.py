@@ -95,7 +95,10 @@ class Numbers:
     ``ceiling``: its speed ceiling (N,), m/s; ``weights``: ``w`` of the progress ``-sum w_i b_i``;
     ``v_ref``: the reference speed of a linearised jerk (the LP's :math:`v_f`), or ``None``;
     ``w_smooth``: the weight of a pseudo-jerk penalty; ``a_end``: ``"zero"`` or ``"free"``;
-    ``w_slack``: the weights of the soft limits' slacks (speed, acceleration, jerk).
+    ``w_slack``: the weights of the soft limits' slacks (speed, acceleration, jerk); ``windows``:
+    the arrival-time windows of one branch of ``nlp_time`` (its ``Windows``: ``lb_t``, ``ub_t``,
+    ``tangent``, ``tangent_len``, ``pass_mu``, ``pass_l``, ``pass_u``, ``frozen``) and ``dt_max``
+    the longest segment time, s, which its time blocks read.
     """
 
     ceiling: np.ndarray
@@ -104,6 +107,8 @@ class Numbers:
     w_smooth: float = 0.0
     a_end: str = "zero"
     w_slack: tuple[float, float, float] = (0.0, 0.0, 0.0)  # of the speed, acceleration, jerk slacks
+    windows: Any = None
+    dt_max: float = math.inf
 
 
 @dataclass(frozen=True)
@@ -136,11 +141,18 @@ class Block:
 
 class ModelGrid(SymbolicGrid):
     """:class:`~problems.symbolic.SymbolicGrid` with the symbols only some models use:
-    ``v_mid`` (N-1), a reference speed per segment (Autoware's mean of the jerk-filtered speed)."""
+    ``v_mid`` (N-1), a reference speed per segment (Autoware's mean of the jerk-filtered speed);
+    the arrival times ``t`` (N) and, per segment, the time blocks' parameters ``r``, ``sigma``,
+    ``c``, ``mu`` (N-1 each; :data:`SEGMENT_TIME`, :data:`YIELD_TANGENT`, :data:`WINDOW_INTERPOLATION`)."""
 
     def __init__(self, n: int):
         super().__init__(n)
         self.v_mid = ca.SX.sym("v_ref_mid", n - 1)
+        self.t = ca.SX.sym("t", n)
+        self.r, self.sigma, self.c, self.mu = (ca.SX.sym(name, n - 1) for name in ("r", "sigma", "c", "mu"))
+        # the segment times t_{i+1} - t_i, one expression shared by the rows that use them (as the
+        # hand-written NLP shared it: its derivatives then sum in the same order, to the bit)
+        self.dt = self.t[1:] - self.t[:-1]
 
 
 # ---------------------------------------------------------------------------- the checks' numbers
@@ -504,6 +516,40 @@ QUADRATIC_SOFT_JERK = Block(
     profile_cost=lambda p, prof, c: float(c.w_slack[2]) * float(np.sum(_mean_jerk_slack(p, prof, c) ** 2)))
 
 
+# ---------------------------------------------------------------------------- arrival times (nlp_time)
+#: The time of a segment of constant acceleration multiplied out,
+#: :math:`(t_{i+1} - t_i)(v_i + v_{i+1} + \sigma_i) - r_i = 0`: with :math:`r_i = 2\Delta s_i`,
+#: :math:`\sigma_i = 0` the exact :math:`2\Delta s_i/(v_i + v_{i+1})` (nothing divides by a speed); with
+#: :math:`r_i = 0`, :math:`\sigma_i = 1` a frozen segment at rest (its time 0, the row still regular).
+SEGMENT_TIME = Block("segment time", rows=lambda G: G.dt * (G.v[:-1] + G.v[1:] + G.sigma) - G.r,
+                     bounds=lambda p, c: (0.0, 0.0))
+
+#: :math:`0 \le t_{i+1} - t_i \le \Delta t_{\max}` (``ctx.dt_max``): bounds every segment's mean speed
+#: from below by :math:`2\Delta s_i/\Delta t_{\max}`, so that the plan does not rest before its horizon.
+TIME_STEP = Block("time step", rows=lambda G: G.dt, bounds=lambda p, c: (0.0, c.dt_max))
+
+
+def _tangent_bounds(problem, ctx):
+    w = ctx.windows
+    return -np.inf, np.where(np.isfinite(w.tangent), w.tangent_len, np.inf)
+
+
+#: A yield window between grid points: :math:`v_i (c_i - t_i) \le \ell_i` (``windows.tangent``,
+#: ``tangent_len``; free where no window needs it): the arrival time's tangent at :math:`s_i` stays
+#: above the obstacle's line over the segment.
+YIELD_TANGENT = Block("yield tangent", rows=lambda G: G.v[:-1] * (G.c - G.t[:-1]), bounds=_tangent_bounds)
+
+#: The arrival time inside a segment, :math:`l_i \le t_i + \mu_i (t_{i+1} - t_i) \le u_i`
+#: (``windows.pass_mu``, ``pass_l``, ``pass_u``): a pass (:math:`\mu = \sqrt\theta`), or the end of a yield
+#: window inside the segment; free where neither is.
+WINDOW_INTERPOLATION = Block("window interpolation", rows=lambda G: G.t[:-1] + G.mu * G.dt,
+                             bounds=lambda p, c: (c.windows.pass_l, c.windows.pass_u))
+
+#: The arrival times' bounds of a branch, ``windows.lb_t <= t <= windows.ub_t`` (:math:`t_0 = 0`,
+#: a yield's earliest arrivals).
+ARRIVAL_WINDOWS = Block("arrival windows", on="t", bounds=lambda p, c: (c.windows.lb_t, c.windows.ub_t))
+
+
 def _some(*found: Breach | None) -> list[Breach]:
     return [x for x in found if x is not None]
 
@@ -611,19 +657,22 @@ class Model:
         if n in self._cache:
             return self._cache[n]
         G = ModelGrid(n)
-        sizes = {"b": n, "a": n, "v": n, "psi": 1, "sv": n, "sa": n, "sj": n - 1}
+        sizes = {"b": n, "a": n, "v": n, "t": n, "psi": 1, "sv": n, "sa": n, "sj": n - 1}
         offset, k = {}, 0
         for u in self.unknowns:
             offset[u], k = k, k + sizes[u]
         x = ca.vertcat(*(getattr(G, u) for u in self.unknowns))
         old, new = [], []  # the elimination of the grid variables that are not unknowns
         if "a" not in offset:
-            old.append(G.a), new.append(G.accel_of_b())
+            old.append(G.a), new.append(G.accel_of_b)
         if "b" not in offset and "v" in offset:
-            old.append(G.b), new.append(G.v**2)
+            old.append(G.b), new.append(lambda: G.v**2)
 
         def sub(e: ca.SX) -> ca.SX:
-            return ca.substitute([e], old, new)[0] if old else e
+            # each call its own expressions of the eliminated variables, as a hand-written form
+            # substitutes per expression: a node shared by f and g would sum the Lagrangian's
+            # second derivatives in another order (a last-bit difference for Ipopt)
+            return ca.substitute([e], old, [make() for make in new])[0] if old else e
 
         rows: list[ca.SX] = []
         keyed: dict[tuple[str, int], int] = {}
@@ -683,10 +732,7 @@ class Model:
             for z, target in zip(given[j], (lbg, ubg) if into_g else (lbx, ubx)):
                 z = np.asarray(z, dtype=float)
                 target[i] = z if z.ndim == 0 else z[k]  # a scalar holds for every row
-        values = {"ds": problem.ds, "w": ctx.weights, "v_ref": ctx.v_ref, "w_smooth": [float(ctx.w_smooth)],
-                  "v_mid": _mean_reference(ctx) if "v_mid" in self.params else None,
-                  "w_slack_v": ctx.w_slack[:1], "w_slack_a": ctx.w_slack[1:2], "w_slack_j": ctx.w_slack[2:]}
-        pval = np.concatenate([np.asarray(values[name], dtype=float) for name in self.params])
+        pval = np.concatenate([np.asarray(_param_value(name, problem, ctx), dtype=float) for name in self.params])
         crossed = self.crossing(problem, ctx, lbx, ubx, lbg, ubg)
         if crossed is not None:
             raise CrossedBounds(crossed, self)
@@ -751,6 +797,31 @@ class Model:
         at its smallest for the profile (e.g. :math:`\\psi` = the largest pseudo-jerk)."""
         f = -float(np.asarray(ctx.weights, dtype=float) @ profile.b)
         return f + sum(b.profile_cost(problem, profile, ctx) for b in self.blocks if b.profile_cost is not None)
+
+
+def _param_value(name: str, problem: "Problem", ctx: Numbers) -> Any:
+    """The numbers of the grid parameter ``name`` (:attr:`Model.params`) for ``problem``."""
+    if name == "ds":
+        return problem.ds
+    if name in ("w", "v_ref"):
+        return ctx.weights if name == "w" else ctx.v_ref
+    if name == "w_smooth":
+        return [float(ctx.w_smooth)]
+    if name.startswith("w_slack_"):
+        k = "vaj".index(name[-1])
+        return ctx.w_slack[k:k + 1]
+    if name == "v_mid":
+        return _mean_reference(ctx)
+    w = ctx.windows  # the time blocks' numbers of one branch
+    if name == "r":  # a frozen segment (at rest, beyond the horizon) has r = 0, sigma = 1
+        return np.where(w.frozen, 0.0, 2.0 * problem.ds)
+    if name == "sigma":
+        return w.frozen.astype(float)
+    if name == "c":
+        return np.where(np.isfinite(w.tangent), w.tangent, 0.0)
+    if name == "mu":
+        return w.pass_mu
+    raise ValueError(f"unknown model parameter {name!r}")
 
 
 def _as_index(t: list) -> slice | np.ndarray:

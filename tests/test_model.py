@@ -67,9 +67,14 @@ def test_blocks_transcribe_to_the_hand_written_program(form):
     assert [str(s) for s in ca.vertsplit(t.p)] == [str(s) for s in ca.vertsplit(p)]
     rng = np.random.default_rng(3)
     xv, pv = rng.uniform(0.1, 2.0, x.shape[0]), rng.uniform(0.1, 2.0, p.shape[0])
-    mine = ca.Function("m", [t.x, t.p], [t.f, t.g, ca.jacobian(t.g, t.x), ca.hessian(t.f, t.x)[0]])
-    ref = ca.Function("r", [x, p], [f, g, ca.jacobian(g, x), ca.hessian(f, x)[0]])
-    (f_mine, *rest_mine), (f_ref, *rest_ref) = mine(xv, pv), ref(xv, pv)
+    # and the Hessian of the Lagrangian, Ipopt's: f and g share no node of an eliminated variable
+    lam_m, lam_r = ca.SX.sym("l", t.g.shape[0]), ca.SX.sym("l", g.shape[0])
+    lv = rng.normal(size=g.shape[0])
+    mine = ca.Function("m", [t.x, t.p, lam_m], [t.f, t.g, ca.jacobian(t.g, t.x), ca.hessian(t.f, t.x)[0],
+                                                ca.hessian(t.f + ca.dot(lam_m, t.g), t.x)[0]])
+    ref = ca.Function("r", [x, p, lam_r], [f, g, ca.jacobian(g, x), ca.hessian(f, x)[0],
+                                           ca.hessian(f + ca.dot(lam_r, g), x)[0]])
+    (f_mine, *rest_mine), (f_ref, *rest_ref) = mine(xv, pv, lv), ref(xv, pv, lv)
     assert float(f_mine) == pytest.approx(float(f_ref), rel=1e-14)
     for a, b in zip(rest_mine, rest_ref):
         np.testing.assert_array_equal(np.asarray(ca.DM(a).full()), np.asarray(ca.DM(b).full()))
