@@ -21,7 +21,10 @@ without ``b``, :math:`b = v^2`. An element row on an unknown becomes a bound of 
 element row on an eliminated variable becomes a row of its expression (dropped where that is a
 constant, e.g. :math:`a_{N-1} = 0`); the same element named by two blocks is one row or bound,
 the later block's bounds replacing the earlier's (a boundary condition fixes a value inside its
-limits). The remaining rows follow in block order.
+limits). The remaining rows follow in block order. Numbers whose lower side is above the upper
+one (beyond :data:`CROSSING_RTOL`) prove the model infeasible: :meth:`Model.numbers` raises
+:class:`CrossedBounds`, naming the block and the place, which a formulation reports as
+``infeasible`` without calling a solver.
 
 Tolerances of the checks (:data:`V_TOL`, :data:`A_TOL`, :data:`J_TOL`) are ``1e-6`` in their
 unit, times ``max(1, |limit|)`` for the limits.
@@ -718,7 +721,10 @@ class Model:
     def numbers(self, problem: "Problem", ctx: Numbers) -> tuple[np.ndarray, ...]:
         """``(p, lbx, ubx, lbg, ubg)`` of ``problem`` for the transcription on ``problem.n`` points:
         each block's bounds where its rows went, in block order (a later block replaces an earlier
-        one's bounds on the same element); unbounded where no block bounds."""
+        one's bounds on the same element); unbounded where no block bounds.
+
+        Raises :class:`CrossedBounds` where a lower bound is above its upper one beyond round-off
+        (:meth:`crossing`, which closes the round-off ones in place)."""
         t = self.transcribe(problem.n)
         lbx, ubx = np.full(t.nx, -np.inf), np.full(t.nx, np.inf)
         lbg, ubg = np.full(t.ng, -np.inf), np.full(t.ng, np.inf)
