@@ -97,14 +97,13 @@ import math
 import time
 from typing import Any, Mapping
 
-import casadi as ca
 import numpy as np
 
 from problems.errors import ProblemError
-from problems.model import accel_of_b
+from problems.model import (ACCELERATION, INITIAL_ACCELERATION, TANGENT_JERK, TERMINAL_ACCELERATION, Model, accel_of_b,
+                            dynamics, initial_speed, speed_ceiling)
 from problems.obstacle_filter import ObstacleFilterResult
 from problems.problem import Problem
-from problems.symbolic import SymbolicGrid
 
 from .banded_simplex import BandedSimplexProgram
 from .base import FORMULATIONS, Formulation, braking_check, clip_to_bounds, objective_weights, register, state_bounds
@@ -248,6 +247,17 @@ class Linearisation:
         return c_up, lo_up, hi_up, c_lo, lo_lo, hi_lo
 
 
+#: The sequence's LPs as blocks: ``b`` alone is unknown (``a`` from the dynamics), the exact speed
+#: and acceleration rows (``a_0`` fixed, ``a_{N-1} = 0`` eliminated), then the two tangent jerk rows
+#: (:data:`problems.model.TANGENT_JERK`, parameters ``c_up``, ``c_lo``). ``Model.numbers`` with
+#: ``Numbers.expansion = b^{(k)}`` and the ceiling ``v_hat`` gives LP k+1's numbers, without it (ceiling
+#: and ``v_ref`` ``v_f``) LP 0's; the loop writes the same numbers in place (:class:`Linearisation`).
+#: The verdict checks a returned plan on these blocks: the exact jerk, not the tangent rows.
+MODEL = Model(unknowns=("b",), params=("ds", "w", "c_up", "c_lo"), blocks=(
+    dynamics(), speed_ceiling("b"), ACCELERATION, initial_speed("b"), INITIAL_ACCELERATION,
+    TERMINAL_ACCELERATION, TANGENT_JERK))
+
+
 @register
 class SequentialLP(Formulation):
     name = "slp"
@@ -256,19 +266,18 @@ class SequentialLP(Formulation):
     solvers = ("banded_simplex", "highspy")
     defaults = {"objective": "sum_b", "max_lps": 30, "rtol": 1e-9, "b_floor": 0.01, "trust_region": math.inf}
 
+    model = MODEL
+    hard = MODEL.hard
+
     def profile_objective(self, result: Result, options: Mapping[str, Any]) -> float:
         """:math:`-\\sum_i w_i b_i` of the profile, as the NLP's (reference: the obstacle-filtered ceiling)."""
         return float(-objective_weights(result.problem, options["objective"], result.v_obstacle) @ result.b)
 
     def _compile(self, n: int, spec: SolverSpec, solver_options: Mapping[str, Any], a_end: str):
-        G = SymbolicGrid(n)
-        c_up, c_lo = ca.SX.sym("c_up", n - 1), ca.SX.sym("c_lo", n - 1)
-        a = G.accel_of_b()
-        pj = (a[1:] - a[:-1]) / G.ds
-        b = G.b[:-1]
-        g = ca.vertcat(a[:-1], pj + c_up * b, pj + c_lo * b)
-        p = ca.vertcat(G.ds, G.w, c_up, c_lo)
-        program = _PROGRAMS[spec.plugin](G.b, p, G.progress(), g, spec, "lp", solver_options)
+        # x = b; rows [a_0 .. a_{N-2}, p + c_up b, p + c_lo b]; p = [ds, w, c_up, c_lo]: the layout
+        # the loop writes into by slices and set_layout assumes (a_end is in the bounds only)
+        t = MODEL.transcribe(n)
+        program = _PROGRAMS[spec.plugin](t.x, t.p, t.f, t.g, spec, "lp", solver_options)
         program.set_layout(n)
         return program
 

@@ -101,7 +101,10 @@ class Numbers:
     ``w_slack``: the weights of the soft limits' slacks (speed, acceleration, jerk); ``windows``:
     the arrival-time windows of one branch of ``nlp_time`` (its ``Windows``: ``lb_t``, ``ub_t``,
     ``tangent``, ``tangent_len``, ``pass_mu``, ``pass_l``, ``pass_u``, ``frozen``) and ``dt_max``
-    the longest segment time, s, which its time blocks read.
+    the longest segment time, s, which its time blocks read. ``expansion``: the point :math:`b^{(k)}`
+    (N,) at which ``slp``'s tangent jerk rows are linearised (``None``: its LP 0, the filtered LP's
+    pseudo-jerk bounds at ``v_ref``), ``b_floor`` the smallest expansion point near rest, m^2/s^2
+    (:data:`TANGENT_JERK`).
     """
 
     ceiling: np.ndarray
@@ -112,6 +115,8 @@ class Numbers:
     w_slack: tuple[float, float, float] = (0.0, 0.0, 0.0)  # of the speed, acceleration, jerk slacks
     windows: Any = None
     dt_max: float = math.inf
+    expansion: np.ndarray | None = None
+    b_floor: float = 0.01
 
 
 @dataclass(frozen=True)
@@ -146,7 +151,8 @@ class ModelGrid(SymbolicGrid):
     """:class:`~problems.symbolic.SymbolicGrid` with the symbols only some models use:
     ``v_mid`` (N-1), a reference speed per segment (Autoware's mean of the jerk-filtered speed);
     the arrival times ``t`` (N) and, per segment, the time blocks' parameters ``r``, ``sigma``,
-    ``c``, ``mu`` (N-1 each; :data:`SEGMENT_TIME`, :data:`YIELD_TANGENT`, :data:`WINDOW_INTERPOLATION`)."""
+    ``c``, ``mu`` (N-1 each; :data:`SEGMENT_TIME`, :data:`YIELD_TANGENT`, :data:`WINDOW_INTERPOLATION`);
+    ``c_up``, ``c_lo`` (N-1 each), the tangent coefficients of ``slp``'s jerk rows (:data:`TANGENT_JERK`)."""
 
     def __init__(self, n: int):
         super().__init__(n)
@@ -156,6 +162,7 @@ class ModelGrid(SymbolicGrid):
         # the segment times t_{i+1} - t_i, one expression shared by the rows that use them (as the
         # hand-written NLP shared it: its derivatives then sum in the same order, to the bit)
         self.dt = self.t[1:] - self.t[:-1]
+        self.c_up, self.c_lo = ca.SX.sym("c_up", n - 1), ca.SX.sym("c_lo", n - 1)
 
 
 # ---------------------------------------------------------------------------- the checks' numbers
@@ -387,6 +394,98 @@ def _linearised_crossed(problem, ctx, i, lo, hi) -> str:
 #: as the exact jerk, which they imply for :math:`\sqrt{b} \le v_{ref}` (eq. 17).
 LINEARISED_JERK = Block("linearised jerk", rows=lambda G: G.pseudo_jerk(), bounds=_linearised_bounds,
                         breach=_linearised_breach, limit="j", explain=_linearised_crossed)
+
+def tangent_jerk_rows(problem: "Problem", ctx: Numbers) -> tuple[np.ndarray, ...]:
+    r"""Coefficients and bounds of ``slp``'s two tangent jerk rows, shape (N-1,) each.
+
+    Returns ``c_up, lo_up, hi_up, c_lo, lo_lo, hi_lo``: row ``i`` of the upper side is
+    ``lo_up <= p_i + c_up b_i <= hi_up``, of the lower side ``lo_lo <= p_i + c_lo b_i <= hi_lo``,
+    :math:`p_i = (a_{i+1}-a_i)/\Delta s_i` the pseudo-jerk.
+
+    At an expansion point ``ctx.expansion`` :math:`= b^{(k)}` (a free :math:`b_i`: its
+    ceiling above 0 and :math:`i > 0`), the tangent of :math:`\varphi(b) = b^{-1/2}` at
+    :math:`\bar b_i`, which lies below :math:`\varphi` for every :math:`b > 0`:
+
+    .. math::
+
+        p_i + \tfrac12 j_{\max,i} \bar b_i^{-3/2} b_i \le \tfrac32 j_{\max,i} \bar b_i^{-1/2},
+        \qquad p_i + \tfrac12 j_{\min,i} \bar b_i^{-3/2} b_i \ge \tfrac32 j_{\min,i} \bar b_i^{-1/2},
+
+    so each implies the exact row :math:`j_{\min,i} \le p_i \sqrt{b_i} \le j_{\max,i}`. The expansion
+    point is :math:`\bar b_i = \max(b_i, 0)`, raised where it is below ``ctx.b_floor`` to
+    :math:`\max(b_i, \min(b_{floor}, (j_{\max,i}/p_i)^2))` (the last term only where
+    :math:`p_i > 0`, the lower side alike with :math:`j_{\min}`, :math:`p_i < 0`): ``b^{(k)}`` stays
+    feasible and the coefficient bounded at rest. A fixed :math:`b_i = \beta` (:math:`b_0 = v_0^2`,
+    a zero ceiling) gives the exact linear row :math:`j/\sqrt\beta` (none for :math:`\beta = 0`), with
+    coefficient 0. The side no tangent sets is what the acceleration bounds allow anyway
+    (:math:`(a_{\min,i+1} - a_{\max,i})/\Delta s_i` and :math:`(a_{\max,i+1} - a_{\min,i})/\Delta s_i`,
+    plus :math:`c\, v_{ceiling,i}^2` for the side a coefficient shifts), so every row is finite.
+
+    Without an expansion point (``None``): LP 0 of the sequence, the filtered LP posed in these
+    rows: coefficients 0, the linearised jerk bounds at ``ctx.v_ref`` (:data:`LINEARISED_JERK`'s)
+    on both copies of :math:`p_i`, each copy bounded on one side.
+
+    With ``a_end="free"`` the last row binds nothing beyond the acceleration bounds of
+    :math:`a_{N-2}` (as the filtered LP's). ``slp``'s loop writes these numbers in place
+    (``formulations.slp.Linearisation.rows``); ``tests/test_slp_blocks.py`` holds the two equal
+    to the bit.
+    """
+    ds, m = problem.ds, problem.n - 1
+    lb_a, ub_a = accel_state_bounds(problem, "zero")
+    widest_hi = (ub_a[1:] - lb_a[:-1]) / ds
+    widest_lo = (lb_a[1:] - ub_a[:-1]) / ds
+    if ctx.expansion is None:  # LP 0: the pseudo-jerk row twice, at v_ref
+        lo, hi = _linearised_bounds(problem, ctx)
+        return np.zeros(m), np.minimum(widest_lo, lo), hi, np.zeros(m), lo, np.maximum(widest_hi, hi)
+    jmax, jmin, floor = problem.j_max[:-1], problem.j_min[:-1], float(ctx.b_floor)
+    # the b bounds of the blocks speed_ceiling("b") and initial_speed("b")
+    lb_b, ub_b = np.zeros(problem.n), np.asarray(ctx.ceiling, dtype=float) ** 2
+    lb_b[0] = ub_b[0] = problem.v0**2
+    ub, free = ub_b[:-1], lb_b[:-1] != ub_b[:-1]
+    b = np.asarray(ctx.expansion, dtype=float)
+    p = np.diff(accel_of_b(problem, b, "zero")) / ds  # the rows' a: a_{N-1} = 0, a_0 from b
+    bi = np.maximum(b[:-1], 0.0)
+    low = bi < floor
+    with np.errstate(divide="ignore", over="ignore"):
+        # how far the expansion point may rise before the iterate leaves the tangent row
+        cap_up = np.where(p > 0, (jmax / np.where(p > 0, p, 1.0)) ** 2, np.inf)
+        cap_lo = np.where(p < 0, (jmin / np.where(p < 0, p, -1.0)) ** 2, np.inf)
+        e_up = np.where(low, np.maximum(bi, np.minimum(floor, cap_up)), bi)
+        e_lo = np.where(low, np.maximum(bi, np.minimum(floor, cap_lo)), bi)
+        inv_up, inv_lo = 1.0 / np.sqrt(e_up), 1.0 / np.sqrt(e_lo)
+    beta = np.maximum(lb_b[:-1], 0.0)
+    pos = ~free & (beta > 0)
+    root = np.sqrt(np.where(pos, beta, 1.0))
+    c_up = np.where(free, 0.5 * jmax * inv_up**3, 0.0)
+    c_lo = np.where(free, 0.5 * jmin * inv_lo**3, 0.0)
+    r_up = np.where(free, 1.5 * jmax * inv_up, np.where(pos, jmax / root, np.inf))
+    r_lo = np.where(free, 1.5 * jmin * inv_lo, np.where(pos, jmin / root, -np.inf))
+    hi_up = np.minimum(r_up, widest_hi + c_up * ub)
+    lo_lo = np.maximum(r_lo, widest_lo + c_lo * ub)
+    lo_up, hi_lo = widest_lo, widest_hi
+    if ctx.a_end == "free":  # the row is (0 - a_{N-2}) / ds: no tangent, the bounds of a_{N-2}
+        c_up[-1] = c_lo[-1] = 0.0
+        lo_up[-1] = lo_lo[-1] = -ub_a[-2] / ds[-1]
+        hi_up[-1] = hi_lo[-1] = -lb_a[-2] / ds[-1]
+    return c_up, lo_up, hi_up, c_lo, lo_lo, hi_lo
+
+
+def _tangent_jerk_bounds(problem, ctx):
+    _, lo_up, hi_up, _, lo_lo, hi_lo = tangent_jerk_rows(problem, ctx)
+    return np.concatenate([lo_up, lo_lo]), np.concatenate([hi_up, hi_lo])
+
+
+def _tangent_jerk_expressions(G) -> ca.SX:
+    pj, b = G.pseudo_jerk(), G.b[:-1]  # one pseudo-jerk for both sides
+    return ca.vertcat(pj + G.c_up * b, pj + G.c_lo * b)
+
+
+#: ``slp``'s tangent jerk rows :math:`p_i + c_{up,i} b_i` and :math:`p_i + c_{lo,i} b_i` (parameters
+#: ``c_up``, ``c_lo``; coefficients and bounds from the expansion point ``ctx.expansion``,
+#: :func:`tangent_jerk_rows`): an inner approximation of the exact jerk rows, which is what a
+#: returned profile is checked on (the expansion point is the solver's, not the profile's).
+TANGENT_JERK = Block("tangent jerk", rows=_tangent_jerk_expressions, bounds=_tangent_jerk_bounds,
+                     breach=lambda p, prof, c: _some(_exact_jerk_check(p, prof)), limit="j")
 
 #: The pseudo-jerk penalty :math:`w_{smooth}\sum_i (a_{i+1}-a_i)^2/\Delta s_i` (the QP's, eq. 9).
 PSEUDO_JERK_PENALTY = Block(
@@ -631,7 +730,8 @@ class Model:
     params : tuple of str
         Grid parameters in the order of ``p``: from ``"ds"``, ``"v_ref"``, ``"v_mid"`` (the mean of
         ``v_ref`` over each segment), ``"w"``, ``"w_smooth"``, ``"w_slack_v"``, ``"w_slack_a"``,
-        ``"w_slack_j"``.
+        ``"w_slack_j"``, the time blocks' ``"r"``, ``"sigma"``, ``"c"``, ``"mu"`` and the tangent
+        coefficients ``"c_up"``, ``"c_lo"``.
     objective : callable, optional
         ``G -> SX``; default the progress :math:`-\sum_i w_i b_i`. The blocks' costs are added.
     """
@@ -818,6 +918,9 @@ def _param_value(name: str, problem: "Problem", ctx: Numbers) -> Any:
         return ctx.w_slack[k:k + 1]
     if name == "v_mid":
         return _mean_reference(ctx)
+    if name in ("c_up", "c_lo"):
+        c_up, _, _, c_lo, _, _ = tangent_jerk_rows(problem, ctx)
+        return c_up if name == "c_up" else c_lo
     w = ctx.windows  # the time blocks' numbers of one branch
     if name == "r":  # a frozen segment (at rest, beyond the horizon) has r = 0, sigma = 1
         return np.where(w.frozen, 0.0, 2.0 * problem.ds)
