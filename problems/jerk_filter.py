@@ -76,10 +76,13 @@ from __future__ import annotations
 
 import math
 import time
+import weakref
 from dataclasses import dataclass
 
 import numpy as np
 
+from . import jerk_kernel
+from .errors import ProblemError
 from .problem import Problem
 
 _V_EPS = 1e-6
@@ -209,8 +212,7 @@ def braking_envelope(ds: np.ndarray, v0: float, a0: float, a_min: np.ndarray, j_
     return b_out, a_out
 
 
-def _first_overrun(ds: np.ndarray, v: np.ndarray, settle: np.ndarray, start: int, b: float, a: float,
-                   a_min: np.ndarray, j_min: np.ndarray, tol_b: float) -> int:
+def _first_overrun(grid: "_Grid", v: np.ndarray, start: int, b: float, a: float) -> int:
     r"""Where the LP's hardest braking under the ceiling and jerk reference ``v`` first ends above
     ``v`` (beyond the tolerance), or -1.
 
@@ -218,14 +220,24 @@ def _first_overrun(ds: np.ndarray, v: np.ndarray, settle: np.ndarray, start: int
     that the jerk term's speed is :math:`\max(v_i, \sqrt{b_i})`: the LP's jerk rows use ``v``
     (the reference is never below the speed, so this envelope lies above the exact one, and
     above the LP's own wherever it is below ``v``). It stops once :math:`a_i \le 0` and
-    :math:`b_i \le settle_i^2` with ``settle`` the suffix minimum of ``v``: from there on it
-    cannot rise again.
+    :math:`b_i \le \min_{j \ge i} v_j^2`: from there on it cannot rise again.
     """
     n, i, chunk = len(v), start, 8
+    tol_b, head = grid.tol_b, len(grid.ds_head)
     while i < n - 1:  # in chunks of Python floats (it usually stops within a few points)
         hi = min(i + chunk, n - 1)
-        hs, vs, jms = ds[i:hi].tolist(), v[i : hi + 1].tolist(), j_min[i:hi].tolist()
-        ams, sts = a_min[i + 1 : hi + 1].tolist(), settle[i + 1 : hi + 1].tolist()
+        if hi < head:  # the grid's first points as Python floats, kept (most rollouts end there)
+            hs, jms, ams = grid.ds_head[i:hi], grid.j_min_head[i:hi], grid.a_min_head[i + 1 : hi + 1]
+        else:
+            hs, jms, ams = grid.ds[i:hi].tolist(), grid.j_min[i:hi].tolist(), grid.a_min[i + 1 : hi + 1].tolist()
+        vs = v[i : hi + 1].tolist()
+        # the suffix minima of v over this chunk, min_{j >= k} v_j (NaN as np.minimum has it)
+        low = float(v[hi:].min())
+        sts = [0.0] * (hi - i)
+        for k in range(hi - i - 1, -1, -1):
+            x = vs[k + 1]
+            low = x if (x < low or x != x) else low
+            sts[k] = low
         for k in range(hi - i):
             h = hs[k]
             b_next = max(b + 2.0 * a * h, 0.0)
@@ -269,78 +281,121 @@ def braking_violation(s: np.ndarray, b: np.ndarray, ceiling: np.ndarray, v0: flo
             f"is {c[i - 1]:g} m/s")
 
 
-class _NativePasses:
-    """The two passes of :func:`_reference_passes` through the C kernel of
-    :mod:`problems.jerk_kernel` (the same bits).
+class _Grid:
+    """What the jerk filter computes from its grid and limits alone, once per problem.
 
-    Inputs and outputs go through one preallocated block whose row addresses are taken once
-    (taking a numpy array's address costs about 1 us, the whole kernel a few).
+    A :class:`~problems.problem.Problem` is immutable (read-only arrays that it owns), so these
+    are constants of it (:func:`_grid_of` keeps them for the last :data:`_GRIDS_KEPT` problems):
+    ``ds``, the tolerance on ``b``, the merge's first points as Python floats and, for the C
+    kernel, one block with the rows ``ds, a_min, a_max, j_min, j_max`` and the cube roots
+    :math:`(6 \\Delta s_i / j_{\\max,i})^{1/3}`, :math:`(6 \\Delta s_i / -j_{\\min,i+1})^{1/3}`
+    (computed by numpy's power on the whole array, as :func:`_pass` does), with its address.
+    Nothing here depends on the speed limit or the initial state.
     """
 
-    _ROWS = ("ds", "v_lim", "a_min", "a_max", "j_min", "j_max", "rest_fw", "rest_bw", "v_fw", "a_fw", "v_bw", "a_bw")
+    #: Points of the merge's rollout kept as Python floats (it usually ends within a few).
+    HEAD = 64
 
-    def __init__(self, n: int, kernel):
-        self.n = n
-        self.kernel = kernel
-        self._block = np.zeros((len(self._ROWS), n))
-        base, stride = self._block.ctypes.data, self._block.strides[0]
-        self._ptr = [base + k * stride for k in range(len(self._ROWS))]
-        self._rest_of = b""  # bytes of (ds, j_min, j_max) the cube roots were computed for
+    def __init__(self, s: np.ndarray, a_min: np.ndarray, a_max: np.ndarray, j_min: np.ndarray,
+                 j_max: np.ndarray):
+        self.n = n = len(s)
+        self.s = s
+        self.ds = ds = s[1:] - s[:-1]  # np.diff's operation (the same bits), without its overhead
+        self.a_min, self.a_max, self.j_min, self.j_max = a_min, a_max, j_min, j_max
+        self.tol_b = b_tolerance(ds)
+        self.ds0 = float(ds[0])
+        self.ds_head = ds[: self.HEAD].tolist()
+        self.j_min_head = j_min[: self.HEAD].tolist()
+        self.a_min_head = a_min[: self.HEAD + 1].tolist()
+        self._block: np.ndarray | None = None
+        self._address = 0
 
-    def __call__(self, ds, v_limit, v0, a0, a_min, a_max, j_min, j_max):
-        blk, n = self._block, self.n
-        blk[0, :-1] = ds
-        blk[1] = v_limit
-        blk[2] = a_min
-        blk[3] = a_max
-        blk[4] = j_min
-        blk[5] = j_max
-        key = blk[[0, 4, 5]].tobytes()
-        if key != self._rest_of:  # they depend on the grid and the jerk limits only
-            np.power(6.0 * blk[0, :-1] / blk[5, :-1], 1.0 / 3.0, out=blk[6, :-1])
-            np.power(6.0 * blk[0, :-1] / -blk[4, 1:], 1.0 / 3.0, out=blk[7, :-1])
-            self._rest_of = key
-        p = self._ptr
-        self.kernel(n, p[0], p[1], v0, a0, p[2], p[3], p[4], p[5], p[6], p[7], p[8], p[9], p[10], p[11])
-        return blk[8].copy(), blk[9].copy(), blk[10].copy(), blk[11].copy()
+    def native(self) -> tuple[np.ndarray, int]:
+        """The kernel's constant rows (7 x N: ds, a_min, a_max, j_min, j_max, rest_fw, rest_bw)
+        and their address, built on first use."""
+        if self._block is None:
+            blk = np.zeros((7, self.n))
+            blk[0, :-1] = self.ds
+            blk[1], blk[2], blk[3], blk[4] = self.a_min, self.a_max, self.j_min, self.j_max
+            np.power(6.0 * blk[0, :-1] / blk[4, :-1], 1.0 / 3.0, out=blk[5, :-1])
+            np.power(6.0 * blk[0, :-1] / -blk[3, 1:], 1.0 / 3.0, out=blk[6, :-1])
+            blk.setflags(write=False)
+            self._address, self._block = blk.ctypes.data, blk
+        return self._block, self._address
+
+    def passes(self, kernel, v_limit: np.ndarray, v0: float, a0: float) -> np.ndarray:
+        """Both passes by the C kernel: a new read-only 5 x N block ``(v_limit, v_fw, a_fw,
+        v_bw, a_bw)`` (its own buffer per call: no state shared between calls or threads)."""
+        _, const = self.native()
+        n, row = self.n, 8 * self.n
+        out = np.empty((5, n))
+        out[0] = v_limit
+        p = out.ctypes.data
+        kernel(n, const, p, v0, a0, const + row, const + 2 * row, const + 3 * row, const + 4 * row,
+               const + 5 * row, const + 6 * row, p + row, p + 2 * row, p + 3 * row, p + 4 * row)
+        out.setflags(write=False)
+        return out
 
 
-_COMPILED: dict[int, _NativePasses] = {}
+#: How many problems' constants :func:`_grid_of` keeps (a few KB each at N = 300).
+_GRIDS_KEPT = 32
+_GRIDS: dict[int, tuple[weakref.ref, _Grid]] = {}
 
 
-def _program(n: int) -> tuple[_NativePasses | None, bool]:
-    """The C passes for ``n`` points (``None`` without the kernel), and whether they were set up
-    just now."""
-    from . import jerk_kernel
+def _grid_of(problem: Problem) -> _Grid:
+    """The :class:`_Grid` of ``problem``: kept for the last :data:`_GRIDS_KEPT` problems, by
+    identity (a weak reference: a new problem at a recycled address is not taken for the old)."""
+    hit = _GRIDS.get(id(problem))
+    if hit is not None and hit[0]() is problem:
+        return hit[1]
+    grid = _Grid(problem.s, problem.a_min, problem.a_max, problem.j_min, problem.j_max)
+    _GRIDS[id(problem)] = (weakref.ref(problem), grid)
+    if len(_GRIDS) > _GRIDS_KEPT:  # the oldest goes (insertion order)
+        _GRIDS.pop(next(iter(_GRIDS)), None)
+    return grid
 
-    kernel = jerk_kernel.load()  # compiles the C source the first time on this machine
-    if kernel is None:
-        return None, False
-    prog = _COMPILED.get(n)
-    if prog is not None and prog.kernel is kernel:
-        return prog, False
-    prog = _COMPILED[n] = _NativePasses(n, kernel)
-    return prog, True
+
+def _grid_of_arrays(s, a_min, a_max, j_min, j_max, v_limit) -> tuple[_Grid, np.ndarray]:
+    """A :class:`_Grid` of the arguments of :func:`jerk_filter` (checked: every array of the
+    grid's N points, N >= 2) and ``v_limit`` as a float array."""
+    s = np.ascontiguousarray(s, dtype=float)
+    if s.ndim != 1 or s.size < 2:
+        raise ProblemError("s", f"must be a 1-D grid of at least 2 points, got shape {s.shape}")
+    arrays = {}
+    for name, x in (("v_limit", v_limit), ("a_min", a_min), ("a_max", a_max), ("j_min", j_min), ("j_max", j_max)):
+        arrays[name] = x = np.ascontiguousarray(x, dtype=float)
+        if x.shape != s.shape:
+            raise ProblemError(name, f"must have shape {s.shape} like s, got shape {x.shape}")
+    return _Grid(s, arrays["a_min"], arrays["a_max"], arrays["j_min"], arrays["j_max"]), arrays["v_limit"]
+
+
+def _program(n: int) -> tuple[object | None, bool]:
+    """The C kernel (``None`` without it, or with ``JERKPLAN_JERK_KERNEL=python``) and whether
+    it was loaded just now (``n``, the number of points, needs nothing of its own)."""
+    kernel, fresh = jerk_kernel.load_once()  # compiles the C source the first time on this machine
+    return kernel, fresh and kernel is not None
 
 
 def ensure_compiled(n: int) -> float:
-    """Load (compiling if need be) the C kernel and set up its buffers for ``n`` points; the
-    seconds it took (0 when done before, or without a kernel: the reference needs nothing).
+    """Load (compiling if need be) the C kernel; the seconds it took (0 when done before, or
+    without a kernel: the reference needs nothing).
 
     Lets callers count the one-off compilation as build time, apart from the filter's run time.
     """
     t0 = time.perf_counter()
-    _, built = _program(n)
-    return time.perf_counter() - t0 if built else 0.0
+    _, loaded = _program(n)
+    return time.perf_counter() - t0 if loaded else 0.0
 
 
-def _passes(ds, v_limit, v0, a0, a_min, a_max, j_min, j_max):
-    """Forward and backward passes: the C kernel (:class:`_NativePasses`) where it loads, else
-    the reference :func:`_reference_passes` (the same bits)."""
-    prog, _ = _program(len(v_limit))
-    args = (ds, v_limit, float(v0), float(a0), np.asarray(a_min, dtype=float), np.asarray(a_max, dtype=float),
-            np.asarray(j_min, dtype=float), np.asarray(j_max, dtype=float))
-    return _reference_passes(*args) if prog is None else prog(*args)
+def _passes(grid: _Grid, v_limit: np.ndarray, v0: float, a0: float):
+    """Forward and backward passes ``(v_fw, a_fw, v_bw, a_bw)``: the C kernel where it loads,
+    else the reference :func:`_reference_passes` (the same bits)."""
+    kernel, _ = _program(grid.n)
+    if kernel is None:
+        return _reference_passes(grid.ds, v_limit, float(v0), float(a0), grid.a_min, grid.a_max, grid.j_min,
+                                 grid.j_max)
+    out = grid.passes(kernel, v_limit, float(v0), float(a0))
+    return out[1], out[2], out[3], out[4]
 
 
 def jerk_filter(s: np.ndarray, v_limit: np.ndarray, v0: float, a0: float, a_min: np.ndarray,
@@ -350,7 +405,7 @@ def jerk_filter(s: np.ndarray, v_limit: np.ndarray, v0: float, a0: float, a_min:
     Parameters
     ----------
     s : ndarray, shape (N,)
-        Arc-length grid.
+        Arc-length grid, N >= 2.
     v_limit : ndarray, shape (N,)
         Speed limit to filter (typically the obstacle-filtered limit).
     v0, a0 : float
@@ -361,56 +416,69 @@ def jerk_filter(s: np.ndarray, v_limit: np.ndarray, v0: float, a0: float, a_min:
     Returns
     -------
     JerkFilterResult
+
+    Raises
+    ------
+    ProblemError
+        An array that is not of the grid's shape (N,), named.
     """
-    s = np.asarray(s, dtype=float)
-    v_limit = np.asarray(v_limit, dtype=float)
-    ds = np.diff(s)
-    a_min, j_min = np.asarray(a_min, dtype=float), np.asarray(j_min, dtype=float)
+    grid, v_limit = _grid_of_arrays(s, a_min, a_max, j_min, j_max, v_limit)
+    return _filter(grid, v_limit, v0, a0)
+
+
+def _filter(grid: _Grid, v_limit: np.ndarray, v0: float, a0: float) -> JerkFilterResult:
+    """:func:`jerk_filter` on the constants ``grid`` (``v_limit`` a float array of its N points)."""
+    ds = grid.ds
     # Forward pass, and backward = the same pass on the reversed limit, reversed back with the
     # accelerations negated (_reference_passes; in C where the kernel loads)
-    v_fw, a_fw, v_bw, a_bw = _passes(ds, v_limit, v0, a0, a_min, a_max, j_min, j_max)
+    v_fw, a_fw, v_bw, a_bw = _passes(grid, v_limit, v0, a0)
     v = np.minimum(v_fw, v_bw)
     v[0] = v0
     # Can the LP, whose jerk reference is v, brake below v from (v0, a0)? Where it cannot, v
     # becomes the exact hardest braking E on the prefix up to there (the LP can then follow it
     # exactly: E is its hardest braking under that reference), and the check resumes after it.
-    tol_b = b_tolerance(ds)
+    tol_b = grid.tol_b
     diagnosis, b_env, a_env = "", None, None
     i, b, a = 0, v0**2, float(a0)
     # (a0 reversing the vehicle on the first segment is clipped away by the rollout: asked apart)
-    reverses = b + 2.0 * a * ds[0] < -tol_b * max(1.0, b)
-    settle = np.minimum.accumulate(v[::-1])[::-1]  # min of v_j over j >= i
-    while reverses or (k := _first_overrun(ds, v, settle, i, b, a, a_min, j_min, tol_b)) >= 0:
+    reverses = b + 2.0 * a * grid.ds0 < -tol_b * max(1.0, b)
+    while reverses or (k := _first_overrun(grid, v, i, b, a)) >= 0:
         if b_env is None:
-            b_env, a_env = braking_envelope(ds, v0, a0, a_min, j_min)
-            diagnosis = braking_violation(s, b_env, v_limit, v0, a0, a_min, j_min)
+            b_env, a_env = braking_envelope(ds, v0, a0, grid.a_min, grid.j_min)
+            diagnosis = braking_violation(grid.s, b_env, v_limit, v0, a0, grid.a_min, grid.j_min)
             if diagnosis:  # no trajectory of the exact model stays below the limit
                 over = np.flatnonzero(b_env[1:] > v_limit[1:] ** 2 * (1 + 1e-9) + tol_b)
                 k = int(over[0]) + 1 if over.size else 1
                 v[1 : k + 1] = np.sqrt(b_env[1 : k + 1])
                 break
         v[i + 1 : k + 1] = np.sqrt(b_env[i + 1 : k + 1])
-        settle = np.minimum.accumulate(v[::-1])[::-1]
         i, b, a = k, float(b_env[k]), float(a_env[k])
     np.minimum(v[1:], v_limit[1:], out=v[1:])
     feasible = diagnosis == ""
-    for arr in (v, v_fw, a_fw, v_bw, a_bw):
+    for arr in (v, v_fw, a_fw, v_bw, a_bw):  # (views of the kernel's read-only block: no-ops)
         arr.setflags(write=False)
     return JerkFilterResult(v, v_fw, a_fw, v_bw, a_bw, feasible, diagnosis)
 
 
+def _problem_limit(problem: Problem, v_limit) -> np.ndarray:
+    if v_limit is None:
+        return problem.v_limit
+    v_limit = np.asarray(v_limit, dtype=float)
+    if v_limit.shape != problem.s.shape:
+        raise ProblemError("v_limit", f"must have shape {problem.s.shape} like the problem's s, got {v_limit.shape}")
+    return v_limit
+
+
 def jerk_filter_problem(problem: Problem, v_limit: np.ndarray | None = None) -> JerkFilterResult:
-    """:func:`jerk_filter` with the limits and initial state of ``problem``."""
-    return jerk_filter(problem.s, problem.v_limit if v_limit is None else v_limit, problem.v0, problem.a0,
-                       problem.a_min, problem.a_max, problem.j_min, problem.j_max)
+    """:func:`jerk_filter` with the limits and initial state of ``problem`` (and its constants,
+    :class:`_Grid`, computed once per problem)."""
+    return _filter(_grid_of(problem), _problem_limit(problem, v_limit), problem.v0, problem.a0)
 
 
 def forward_pass_problem(problem: Problem, v_limit: np.ndarray | None = None) -> np.ndarray:
     """The forward pass of :func:`jerk_filter_problem` alone (its ``v_forward``, same bits),
     without the merge: for callers that need only the fastest profile (``earliest_times``)."""
-    limit = problem.v_limit if v_limit is None else np.asarray(v_limit, dtype=float)
-    v_fw, _, _, _ = _passes(problem.ds, limit, problem.v0, problem.a0, problem.a_min, problem.a_max,
-                            problem.j_min, problem.j_max)
+    v_fw, _, _, _ = _passes(_grid_of(problem), _problem_limit(problem, v_limit), problem.v0, problem.a0)
     return v_fw
 
 

@@ -21,7 +21,7 @@
 #define PY_MIN(x, y) ((y) < (x) ? (y) : (x))
 #define PY_MAX(x, y) ((y) > (x) ? (y) : (x))
 
-#define STEP(h, jm, al, vc, rest)                          \
+#define STEP(v, a, h, jm, al, vc, rest)                    \
     do {                                                   \
         double dt = PY_MIN((h) / PY_MAX(v, 1e-6), (rest)); \
         double j = PY_MIN((jm), ((al) - a) / dt);          \
@@ -36,26 +36,28 @@
         }                                                  \
     } while (0)
 
+/* The two passes are independent chains of dependent divisions (latency-bound): run in one
+ * loop, step i of the forward pass beside step n-2-i of the backward pass, the processor
+ * overlaps them (about twice as fast as one after the other). Each chain's operations and
+ * their order are unchanged, so are the bits. */
 void jerk_passes(long n, const double *ds, const double *v_lim, double v0, double a0,
                  const double *a_min, const double *a_max, const double *j_min, const double *j_max,
                  const double *rest_fw, const double *rest_bw,
                  double *v_fw, double *a_fw, double *v_bw, double *a_bw)
 {
-    double v = v0, a = a0;
-    v_fw[0] = v;
-    a_fw[0] = a;
-    for (long i = 0; i < n - 1; ++i) {
-        STEP(ds[i], j_max[i], a_max[i + 1], v_lim[i + 1], rest_fw[i]);
-        v_fw[i + 1] = v;
-        a_fw[i + 1] = a;
-    }
-    v = v_lim[n - 1];
-    a = 0.0;
-    v_bw[n - 1] = v;
-    a_bw[n - 1] = -a;
-    for (long i = n - 2; i >= 0; --i) {
-        STEP(ds[i], -j_min[i + 1], -a_min[i], v_lim[i], rest_bw[i]);
-        v_bw[i] = v;
-        a_bw[i] = -a;
+    if (n < 1) return;
+    double vf = v0, af = a0;
+    double vb = v_lim[n - 1], ab = 0.0;
+    v_fw[0] = vf;
+    a_fw[0] = af;
+    v_bw[n - 1] = vb;
+    a_bw[n - 1] = -ab;
+    for (long i = 0, k = n - 2; i < n - 1; ++i, --k) {
+        STEP(vf, af, ds[i], j_max[i], a_max[i + 1], v_lim[i + 1], rest_fw[i]);
+        STEP(vb, ab, ds[k], -j_min[k + 1], -a_min[k], v_lim[k], rest_bw[k]);
+        v_fw[i + 1] = vf;
+        a_fw[i + 1] = af;
+        v_bw[k] = vb;
+        a_bw[k] = -ab;
     }
 }

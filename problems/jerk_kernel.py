@@ -40,11 +40,17 @@ def library_path() -> Path:
 
 def load():
     """The kernel's ``jerk_passes`` C function, or ``None`` (see the module docstring)."""
+    return load_once()[0]
+
+
+def load_once() -> tuple[object, bool]:
+    """:func:`load`, and whether this call loaded it (the first for this setting of the variable)."""
     choice = os.environ.get("JERKPLAN_JERK_KERNEL", "auto")
-    if choice in _loaded:  # one answer per setting of the variable
-        return _loaded[choice]
+    fn = _loaded.get(choice, _loaded)  # (the dict itself: not loaded yet)
+    if fn is not _loaded:  # one answer per setting of the variable
+        return fn, False
     _loaded[choice] = fn = _load() if backend() != "python" else None
-    return fn
+    return fn, True
 
 
 def _load():
