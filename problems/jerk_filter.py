@@ -74,6 +74,7 @@ function for both: it usually stops within a few points.
 
 from __future__ import annotations
 
+import ctypes
 import math
 import time
 import weakref
@@ -212,7 +213,7 @@ def braking_envelope(ds: np.ndarray, v0: float, a0: float, a_min: np.ndarray, j_
     return b_out, a_out
 
 
-def _first_overrun(grid: "_Grid", v: np.ndarray, start: int, b: float, a: float) -> int:
+def _first_overrun_reference(grid: "_Grid", v: np.ndarray, start: int, b: float, a: float) -> int:
     r"""Where the LP's hardest braking under the ceiling and jerk reference ``v`` first ends above
     ``v`` (beyond the tolerance), or -1.
 
@@ -221,6 +222,9 @@ def _first_overrun(grid: "_Grid", v: np.ndarray, start: int, b: float, a: float)
     (the reference is never below the speed, so this envelope lies above the exact one, and
     above the LP's own wherever it is below ``v``). It stops once :math:`a_i \le 0` and
     :math:`b_i \le \min_{j \ge i} v_j^2`: from there on it cannot rise again.
+
+    The specification of the C loop ``jerk_overrun`` (``jerk_kernel.c``, the same operations in
+    the same order), and what runs without it.
     """
     n, i, chunk = len(v), start, 8
     tol_b, head = grid.tol_b, len(grid.ds_head)
@@ -309,6 +313,8 @@ class _Grid:
         self.a_min_head = a_min[: self.HEAD + 1].tolist()
         self._block: np.ndarray | None = None
         self._address = 0
+        #: the obstacle filter's packed obstacles (problems.obstacle_filter._obstacles_of)
+        self.obstacles = None
 
     def native(self) -> tuple[np.ndarray, int]:
         """The kernel's constant rows (7 x N: ds, a_min, a_max, j_min, j_max, rest_fw, rest_bw)
@@ -323,18 +329,28 @@ class _Grid:
             self._address, self._block = blk.ctypes.data, blk
         return self._block, self._address
 
-    def passes(self, kernel, v_limit: np.ndarray, v0: float, a0: float) -> np.ndarray:
-        """Both passes by the C kernel: a new read-only 5 x N block ``(v_limit, v_fw, a_fw,
-        v_bw, a_bw)`` (its own buffer per call: no state shared between calls or threads)."""
+    def passes(self, kernel, v_limit: np.ndarray, v0: float, a0: float) -> tuple[np.ndarray, int]:
+        """Both passes by the C kernel: a new 7 x N block ``(v_limit, v_fw, a_fw, v_bw, a_bw,
+        free, free)`` and its address (its own buffer per call: no state shared between calls
+        or threads; the free rows are the merge's)."""
         _, const = self.native()
         n, row = self.n, 8 * self.n
-        out = np.empty((5, n))
+        flat, p = new_buffer(7 * n)
+        out = flat.reshape(7, n)
         out[0] = v_limit
-        p = out.ctypes.data
         kernel(n, const, p, v0, a0, const + row, const + 2 * row, const + 3 * row, const + 4 * row,
                const + 5 * row, const + 6 * row, p + row, p + 2 * row, p + 3 * row, p + 4 * row)
-        out.setflags(write=False)
-        return out
+        return out, p
+
+
+def new_buffer(size: int) -> tuple[np.ndarray, int]:
+    """A new (zeroed) float array of ``size`` elements for a C kernel, and its address.
+
+    Its memory is a ctypes array, whose address costs ~0.1 us where a numpy array's
+    (``.ctypes.data``) costs ~2 us: a kernel's outputs and inputs share one such buffer per call.
+    """
+    raw = (ctypes.c_double * size)()
+    return np.frombuffer(raw, dtype=float), ctypes.addressof(raw)
 
 
 #: How many problems' constants :func:`_grid_of` keeps (a few KB each at N = 300).
@@ -369,11 +385,11 @@ def _grid_of_arrays(s, a_min, a_max, j_min, j_max, v_limit) -> tuple[_Grid, np.n
     return _Grid(s, arrays["a_min"], arrays["a_max"], arrays["j_min"], arrays["j_max"]), arrays["v_limit"]
 
 
-def _program(n: int) -> tuple[object | None, bool]:
-    """The C kernel (``None`` without it, or with ``JERKPLAN_JERK_KERNEL=python``) and whether
-    it was loaded just now (``n``, the number of points, needs nothing of its own)."""
-    kernel, fresh = jerk_kernel.load_once()  # compiles the C source the first time on this machine
-    return kernel, fresh and kernel is not None
+def _program(n: int) -> tuple[dict | None, bool]:
+    """The C kernel's functions (``None`` without it, or with ``JERKPLAN_JERK_KERNEL=python``)
+    and whether they were loaded just now (``n``, the number of points, needs nothing of its own)."""
+    fns, fresh = jerk_kernel.load_once()  # compiles the C source the first time on this machine
+    return fns, fresh and fns is not None
 
 
 def ensure_compiled(n: int) -> float:
@@ -387,15 +403,15 @@ def ensure_compiled(n: int) -> float:
     return time.perf_counter() - t0 if loaded else 0.0
 
 
-def _passes(grid: _Grid, v_limit: np.ndarray, v0: float, a0: float):
-    """Forward and backward passes ``(v_fw, a_fw, v_bw, a_bw)``: the C kernel where it loads,
-    else the reference :func:`_reference_passes` (the same bits)."""
-    kernel, _ = _program(grid.n)
-    if kernel is None:
-        return _reference_passes(grid.ds, v_limit, float(v0), float(a0), grid.a_min, grid.a_max, grid.j_min,
-                                 grid.j_max)
-    out = grid.passes(kernel, v_limit, float(v0), float(a0))
-    return out[1], out[2], out[3], out[4]
+def _passes(grid: _Grid, v_limit: np.ndarray, v0: float, a0: float, fns: dict | None):
+    """Forward and backward passes ``(v_fw, a_fw, v_bw, a_bw)`` by the C kernel ``fns`` (the
+    block of :meth:`_Grid.passes` and its address follow), else by the reference
+    :func:`_reference_passes` (the same bits; ``None, 0`` follow)."""
+    if fns is None:
+        return (*_reference_passes(grid.ds, v_limit, float(v0), float(a0), grid.a_min, grid.a_max, grid.j_min,
+                                   grid.j_max), None, 0)
+    out, p = grid.passes(fns["jerk_passes"], v_limit, float(v0), float(a0))
+    return out[1], out[2], out[3], out[4], out, p
 
 
 def jerk_filter(s: np.ndarray, v_limit: np.ndarray, v0: float, a0: float, a_min: np.ndarray,
@@ -428,11 +444,22 @@ def jerk_filter(s: np.ndarray, v_limit: np.ndarray, v0: float, a0: float, a_min:
 
 def _filter(grid: _Grid, v_limit: np.ndarray, v0: float, a0: float) -> JerkFilterResult:
     """:func:`jerk_filter` on the constants ``grid`` (``v_limit`` a float array of its N points)."""
-    ds = grid.ds
+    ds, n = grid.ds, grid.n
+    fns, _ = _program(n)
     # Forward pass, and backward = the same pass on the reversed limit, reversed back with the
     # accelerations negated (_reference_passes; in C where the kernel loads)
-    v_fw, a_fw, v_bw, a_bw = _passes(grid, v_limit, v0, a0)
-    v = np.minimum(v_fw, v_bw)
+    v_fw, a_fw, v_bw, a_bw, block, p = _passes(grid, v_limit, v0, a0, fns)
+    if fns is None:
+        v = np.minimum(v_fw, v_bw)
+
+        def overrun(i, b, a):
+            return _first_overrun_reference(grid, v, i, b, a)
+    else:  # v and the rollout's workspace in the kernel's block, the rollout in C
+        v = np.minimum(v_fw, v_bw, out=block[5])
+        kernel, const, row = fns["jerk_overrun"], grid.native()[1], 8 * n
+
+        def overrun(i, b, a):
+            return kernel(n, const, p + 5 * row, const + row, const + 3 * row, i, b, a, grid.tol_b, p + 6 * row)
     v[0] = v0
     # Can the LP, whose jerk reference is v, brake below v from (v0, a0)? Where it cannot, v
     # becomes the exact hardest braking E on the prefix up to there (the LP can then follow it
@@ -442,7 +469,7 @@ def _filter(grid: _Grid, v_limit: np.ndarray, v0: float, a0: float) -> JerkFilte
     i, b, a = 0, v0**2, float(a0)
     # (a0 reversing the vehicle on the first segment is clipped away by the rollout: asked apart)
     reverses = b + 2.0 * a * grid.ds0 < -tol_b * max(1.0, b)
-    while reverses or (k := _first_overrun(grid, v, i, b, a)) >= 0:
+    while reverses or (k := overrun(i, b, a)) >= 0:
         if b_env is None:
             b_env, a_env = braking_envelope(ds, v0, a0, grid.a_min, grid.j_min)
             diagnosis = braking_violation(grid.s, b_env, v_limit, v0, a0, grid.a_min, grid.j_min)
@@ -455,7 +482,7 @@ def _filter(grid: _Grid, v_limit: np.ndarray, v0: float, a0: float) -> JerkFilte
         i, b, a = k, float(b_env[k]), float(a_env[k])
     np.minimum(v[1:], v_limit[1:], out=v[1:])
     feasible = diagnosis == ""
-    for arr in (v, v_fw, a_fw, v_bw, a_bw):  # (views of the kernel's read-only block: no-ops)
+    for arr in (v, v_fw, a_fw, v_bw, a_bw):
         arr.setflags(write=False)
     return JerkFilterResult(v, v_fw, a_fw, v_bw, a_bw, feasible, diagnosis)
 
@@ -478,7 +505,8 @@ def jerk_filter_problem(problem: Problem, v_limit: np.ndarray | None = None) -> 
 def forward_pass_problem(problem: Problem, v_limit: np.ndarray | None = None) -> np.ndarray:
     """The forward pass of :func:`jerk_filter_problem` alone (its ``v_forward``, same bits),
     without the merge: for callers that need only the fastest profile (``earliest_times``)."""
-    v_fw, _, _, _ = _passes(_grid_of(problem), _problem_limit(problem, v_limit), problem.v0, problem.a0)
+    grid = _grid_of(problem)
+    v_fw = _passes(grid, _problem_limit(problem, v_limit), problem.v0, problem.a0, _program(grid.n)[0])[0]
     return v_fw
 
 

@@ -61,3 +61,40 @@ void jerk_passes(long n, const double *ds, const double *v_lim, double v0, doubl
         a_bw[k] = -ab;
     }
 }
+
+/* The merge's rollout: exactly problems.jerk_filter._first_overrun_reference (Python's max, its
+ * float ** 2 through the C library's pow, math.sqrt), from the state (b, a) at point start: the
+ * first point where the LP's hardest braking under the ceiling and jerk reference v ends above
+ * v^2 (1 + 1e-9) + tol_b, or -1 once a <= 0 and b <= min_{j >= k} v_j^2 (it cannot rise again)
+ * or at the end. settle (n) is workspace: its points after start get the suffix minima of v
+ * (NaN as np.minimum propagates it). */
+static double square(double x)
+{
+    static volatile double two = 2.0; /* pow(x, 2.0) itself: the compiler would make it x * x */
+    return pow(x, two);
+}
+
+long jerk_overrun(long n, const double *ds, const double *v, const double *a_min, const double *j_min,
+                  long start, double b, double a, double tol_b, double *settle)
+{
+    if (start < 0 || start >= n - 1) return -1;
+    double low = v[n - 1];
+    settle[n - 1] = low;
+    for (long k = n - 2; k > start; --k) {
+        const double x = v[k];
+        if (x < low || isnan(x)) low = x;
+        settle[k] = low;
+    }
+    for (long i = start; i < n - 1; ++i) {
+        const double h = ds[i];
+        const double b_next = PY_MAX(b + 2.0 * a * h, 0.0);
+        const double ref = PY_MAX(v[i], sqrt(PY_MAX(b, 0.0)));
+        double a_next = a_min[i + 1];
+        if (ref > 0.0) a_next = PY_MAX(a_next, a + j_min[i] * h / ref);
+        b = b_next;
+        a = a_next;
+        if (b > square(v[i + 1]) * (1 + 1e-9) + tol_b) return i + 1;
+        if (a <= 0.0 && b <= square(settle[i + 1])) return -1;
+    }
+    return -1;
+}

@@ -6,7 +6,7 @@ same loop written operation for operation in C (tens of microseconds with its ca
 tests check that the two agree bit for bit).
 
 :func:`load` loads it through :mod:`problems.native` (built at install time, or at run time into
-a verified per-user cache) and returns its ``jerk_passes`` function, or ``None`` when it can
+a verified per-user cache) and returns its ``jerk_passes`` function (:func:`load_once`: with ``jerk_overrun``), or ``None`` when it can
 neither be loaded nor built (no C compiler), or ``JERKPLAN_JERK_KERNEL=python`` asks for the
 reference: the filter then runs the Python loop, with the same results.
 """
@@ -40,17 +40,19 @@ def library_path() -> Path:
 
 def load():
     """The kernel's ``jerk_passes`` C function, or ``None`` (see the module docstring)."""
-    return load_once()[0]
+    fns, _ = load_once()
+    return None if fns is None else fns["jerk_passes"]
 
 
-def load_once() -> tuple[object, bool]:
-    """:func:`load`, and whether this call loaded it (the first for this setting of the variable)."""
+def load_once() -> tuple[dict | None, bool]:
+    """The kernel's C functions (``jerk_passes``, ``jerk_overrun``) or ``None``, as :func:`load`
+    decides, and whether this call loaded them (the first for this setting of the variable)."""
     choice = os.environ.get("JERKPLAN_JERK_KERNEL", "auto")
-    fn = _loaded.get(choice, _loaded)  # (the dict itself: not loaded yet)
-    if fn is not _loaded:  # one answer per setting of the variable
-        return fn, False
-    _loaded[choice] = fn = _load() if backend() != "python" else None
-    return fn, True
+    fns = _loaded.get(choice, _loaded)  # (the dict itself: not loaded yet)
+    if fns is not _loaded:  # one answer per setting of the variable
+        return fns, False
+    _loaded[choice] = fns = _load() if backend() != "python" else None
+    return fns, True
 
 
 def _load():
@@ -58,4 +60,4 @@ def _load():
     if fns is None and backend() == "c":
         raise SolverUnavailableError("JERKPLAN_JERK_KERNEL=c but the C jerk kernel could not be compiled or loaded: "
                                      + native.ORIGIN.get("jerk_kernel", "unknown reason").splitlines()[0])
-    return None if fns is None else fns["jerk_passes"]
+    return fns

@@ -13,7 +13,7 @@
 #define JERKPLAN_NATIVE_H
 
 /* Bumped whenever a prototype, a status code or a workspace size changes. */
-#define JP_API_VERSION 3
+#define JP_API_VERSION 4
 
 /* Status codes of the solvers: a return value >= 0 is the iteration count of a success. */
 #define JP_ITERATION_LIMIT (-1)  /* both: the iteration limit was reached */
@@ -95,14 +95,22 @@ long jp_ipm_normal_solve(long n, long m, const long *start, const double *coef, 
                          const double *ss, const unsigned char *fixed, const double *h0, const double *h1,
                          const double *h2, double *r, long extended);
 
-/* ---- problems/jerk_kernel.c: the jerk filter's forward and backward passes ---- */
+/* ---- problems/jerk_kernel.c: the jerk filter's forward and backward passes, and its merge's
+ * rollout (the first point after start where it ends above v, or -1; settle: n of workspace) ---- */
 void jerk_passes(long n, const double *ds, const double *v_lim, double v0, double a0, const double *a_min,
                  const double *a_max, const double *j_min, const double *j_max, const double *rest_fw,
                  const double *rest_bw, double *v_fw, double *a_fw, double *v_bw, double *a_bw);
+long jerk_overrun(long n, const double *ds, const double *v, const double *a_min, const double *j_min,
+                  long start, double b, double a, double tol_b, double *settle);
 
-/* ---- problems/obstacle_kernel.c: the velocity-limit filter's reference loop ---- */
+/* ---- problems/obstacle_kernel.c: the velocity-limit filter's reference loop, the arrival times
+ * of a profile and the filter's rule along given times (the safe obstacle model) ---- */
 void obstacle_filter(long n, const double *s, const double *v_road, long m, const double *s_in,
                      const double *t_in, const double *t_out, const double *s_out, const double *vo,
                      double d_alpha, double d_beta, double *v_hat, double *t, long *relevant, double *ev);
+void plan_times(long n, const double *s, const double *v, double *t);
+void obstacle_along(long n, const double *s, const double *t, long m, const double *s_in,
+                    const double *t_in, const double *t_out, const double *s_out, const double *vo,
+                    const double *relevant, double d_alpha, double d_beta, double *v_hat, double *ev);
 
 #endif

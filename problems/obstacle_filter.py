@@ -36,7 +36,9 @@ from pathlib import Path
 
 import numpy as np
 
-from . import native
+from . import native, native_api
+from .jerk_filter import _grid_of, forward_pass_problem, new_buffer
+from .errors import ProblemError
 from .problem import Obstacle, Problem
 
 
@@ -98,13 +100,58 @@ def _segment_time(ds: float, v_here: float, v_next: float) -> float:
 
 _KERNEL_SOURCE = Path(__file__).with_name("obstacle_kernel.c")
 _P, _D, _L = ctypes.c_void_p, ctypes.c_double, ctypes.c_long
-_KERNEL_SIGNATURE = {"obstacle_filter": ([_L, _P, _P, _L, _P, _P, _P, _P, _P, _D, _D, _P, _P, _P, _P], None)}
+_KERNEL_SIGNATURE = {"obstacle_filter": ([_L, _P, _P, _L, _P, _P, _P, _P, _P, _D, _D, _P, _P, _P, _P], None),
+                     "plan_times": ([_L, _P, _P, _P], None),
+                     "obstacle_along": ([_L, _P, _P, _L, _P, _P, _P, _P, _P, _P, _D, _D, _P, _P], None)}
+_signature_checked = False
+
+
+def _kernels() -> dict | None:
+    """The C functions of ``obstacle_kernel.c`` (:mod:`problems.native`), or ``None`` without a
+    compiler. (By the library's name, and :data:`_KERNEL_SIGNATURE` checked against the API on
+    the first call only: looking a library up by its source path costs ~10 us.)"""
+    global _signature_checked
+    fns = native.functions(native_api.library_of(_KERNEL_SOURCE) if not _signature_checked else "obstacle_kernel",
+                           None if _signature_checked else _KERNEL_SIGNATURE)
+    _signature_checked = True
+    return fns
 
 
 def _kernel():
     """The C loop (``obstacle_kernel.c``, :mod:`problems.native`), or ``None`` without a compiler."""
-    fns = native.functions(_KERNEL_SOURCE, _KERNEL_SIGNATURE)
+    fns = _kernels()
     return None if fns is None else fns["obstacle_filter"]
+
+
+def _native_fns() -> dict | None:
+    """:func:`_kernels` where :func:`_kernel` is there (tests take it away to run the references)."""
+    return None if _kernel() is None else _kernels()
+
+
+class _Obstacles:
+    """A problem's obstacles packed for the kernels (rows s_in, t_in, t_out, s_out, v; one
+    column per obstacle) with the addresses of the rows and of ``s``: constants of the immutable
+    problem, kept with its jerk-filter constants (:func:`problems.jerk_filter._grid_of`)."""
+
+    def __init__(self, problem: Problem):
+        obstacles = problem.obstacles
+        self.m = m = len(obstacles)
+        data = np.array([[o.s_in, o.t_in, o.t_out, o.s_out, o.v] for o in obstacles], dtype=float).T.copy() \
+            if m else np.zeros((5, 1))
+        data.setflags(write=False)
+        self.data = data
+        base, row = data.ctypes.data, data.strides[0]
+        self.rows = tuple(base + k * row for k in range(5))
+        # (the problem's own read-only arrays: they live as long as it)
+        self.s, self.v_limit = problem.s, problem.v_limit
+        self.s_address, self.v_limit_address = problem.s.ctypes.data, problem.v_limit.ctypes.data
+
+
+def _obstacles_of(problem: Problem) -> _Obstacles:
+    grid = _grid_of(problem)
+    if grid.obstacles is None:
+        grid.obstacles = _Obstacles(problem)
+    return grid.obstacles
 
 
 def velocity_limit_filter(problem: Problem) -> ObstacleFilterResult:
@@ -131,19 +178,16 @@ def velocity_limit_filter(problem: Problem) -> ObstacleFilterResult:
 
 def _native_filter(problem: Problem, kernel) -> ObstacleFilterResult:
     """:func:`_reference_loop` run by the C kernel (the same operations in the same order)."""
-    s, v_road = problem.s, problem.v_limit
-    n, obstacles = len(s), problem.obstacles
-    m = len(obstacles)
-    data = np.array([[o.s_in, o.t_in, o.t_out, o.s_out, o.v] for o in obstacles], dtype=float).T.copy() \
-        if m else np.zeros((5, 1))
-    v_hat, t = np.empty(n), np.empty(n)
-    relevant = np.empty(max(m, 1), dtype=f"i{ctypes.sizeof(ctypes.c_long)}")  # C long
-    ev = np.empty((max(m, 1), 6))
-    s_c, v_c = np.ascontiguousarray(s, dtype=float), np.ascontiguousarray(v_road, dtype=float)
-    base, row = data.ctypes.data, data.strides[0]
-    kernel(n, s_c.ctypes.data, v_c.ctypes.data, m, base, base + row, base + 2 * row, base + 3 * row,
-           base + 4 * row, float(problem.d_alpha), float(problem.d_beta), v_hat.ctypes.data, t.ctypes.data,
-           relevant.ctypes.data, ev.ctypes.data)
+    n, obstacles = problem.n, problem.obstacles
+    packed = _obstacles_of(problem)
+    m = packed.m
+    # one buffer for every output (one address to take): v_hat, t, ev (m x 6), relevant (C longs)
+    out, p = new_buffer(2 * n + 7 * max(m, 1))
+    v_hat, t = out[:n], out[n : 2 * n]
+    ev = out[2 * n : 2 * n + 6 * max(m, 1)].reshape(max(m, 1), 6)
+    relevant = out[2 * n + 6 * max(m, 1) :].view(f"i{ctypes.sizeof(ctypes.c_long)}")  # C long, as wide as a double
+    kernel(n, packed.s_address, packed.v_limit_address, m, *packed.rows, float(problem.d_alpha),
+           float(problem.d_beta), p, p + 8 * n, p + 8 * (2 * n + 6 * max(m, 1)), p + 16 * n)
     rel = relevant.tolist()
     # Python floats, and None where the kernel wrote NaN (the loop's "not reached"); the fields
     # are s_alpha, t_alpha, v_alpha, s_beta, t_beta, then v_beta (the obstacle's speed once
@@ -265,7 +309,24 @@ GAP_TOL = 1e-6
 
 def plan_times(s: np.ndarray, v: np.ndarray) -> np.ndarray:
     """Arrival times of a profile with the exact segment time ``2 ds / (v_i + v_{i+1})``
-    (constant acceleration over a segment); ``inf`` from the first segment at rest on."""
+    (constant acceleration over a segment); ``inf`` from the first segment at rest on.
+
+    The C loop ``plan_times`` (``obstacle_kernel.c``) where it loads, else
+    :func:`_plan_times_reference`: the same bits.
+    """
+    s, v = np.asarray(s, dtype=float), np.asarray(v, dtype=float)
+    fns = _native_fns()
+    if fns is None or s.ndim != 1 or s.shape != v.shape or s.size < 1:  # (its errors are numpy's)
+        return _plan_times_reference(s, v)
+    n = s.size
+    buf, p = new_buffer(3 * n)  # s, v and t in one buffer: one address
+    buf[:n], buf[n : 2 * n] = s, v
+    fns["plan_times"](n, p, p + 8 * n, p + 16 * n)
+    return buf[2 * n :]
+
+
+def _plan_times_reference(s: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """:func:`plan_times` in numpy: the specification of the C loop and what runs without it."""
     ds = np.diff(np.asarray(s, dtype=float))
     v = np.asarray(v, dtype=float)
     vsum = v[:-1] + v[1:]
@@ -282,10 +343,14 @@ def earliest_times(problem: Problem) -> np.ndarray:
     plan without jerk limit, such as the QP's, it is a good guess, no bound: the safe model's
     verification covers it). Its exact segment times give each point's earliest arrival.
     """
-    from .jerk_filter import forward_pass_problem  # the jerk filter imports nothing from here
-
-    v = np.minimum(forward_pass_problem(problem), problem.v_limit)
-    return plan_times(problem.s, v)
+    fns = _native_fns()
+    if fns is None:
+        return plan_times(problem.s, np.minimum(forward_pass_problem(problem), problem.v_limit))
+    n = problem.n
+    buf, p = new_buffer(2 * n)  # the profile and its times (one address)
+    np.minimum(forward_pass_problem(problem), problem.v_limit, out=buf[:n])
+    fns["plan_times"](n, _obstacles_of(problem).s_address, p, p + 8 * n)
+    return buf[n:]
 
 
 def velocity_limit_along(problem: Problem, t_ref: np.ndarray, ceiling: np.ndarray | None = None
@@ -318,7 +383,65 @@ def velocity_limit_along(problem: Problem, t_ref: np.ndarray, ceiling: np.ndarra
     ObstacleFilterResult
         The lowered limit (never below ``v0`` at the first point), ``t_ref`` and one event per
         obstacle.
+
+    Raises
+    ------
+    ProblemError
+        ``t_ref`` or ``ceiling`` not of shape (N,), named.
+
+    The C loop ``obstacle_along`` (``obstacle_kernel.c``) where it loads, else
+    :func:`_along_reference`, with the same bits; which obstacles are ignored (the reference's
+    position when they enter, by :func:`numpy.interp`) is decided here for both.
     """
+    s = problem.s
+    t = np.asarray(t_ref, dtype=float)
+    if t.shape != s.shape:
+        raise ProblemError("t_ref", f"must have shape {s.shape} like the problem's s, got {t.shape}")
+    if ceiling is not None and np.shape(ceiling) != s.shape:
+        raise ProblemError("ceiling", f"must have shape {s.shape} like the problem's s, got {np.shape(ceiling)}")
+    fns = _native_fns()
+    if fns is None or not problem.obstacles:
+        return _along_reference(problem, t_ref, ceiling)
+    n, packed = problem.n, _obstacles_of(problem)
+    m = packed.m
+    # one buffer (one address to take): t, v_hat, whether each obstacle counts, its events (m x 6)
+    buf, p = new_buffer(2 * n + 7 * m)
+    buf[:n] = t
+    v_hat = buf[n : 2 * n]
+    v_hat[:] = problem.v_limit if ceiling is None else ceiling
+    rel = buf[2 * n : 2 * n + m]
+    finite = np.isfinite(t)
+    all_finite = bool(finite.all())
+    tf, sf = (t, s) if all_finite else (t[finite], s[finite])
+    for k, obs in enumerate(problem.obstacles):
+        rel[k] = _counts(obs, tf, sf, all_finite)
+    fns["obstacle_along"](n, packed.s_address, p, m, *packed.rows, p + 16 * n, float(problem.d_alpha),
+                          float(problem.d_beta), p + 8 * n, p + 8 * (2 * n + m))
+    events = []
+    for obs, counts, f in zip(problem.obstacles, rel.tolist(), buf[2 * n + m :].reshape(m, 6).tolist()):
+        if not counts:
+            events.append(ObstacleEvent(obs, True))
+            continue
+        f = [None if x != x else x for x in f]  # NaN: that stage was not reached
+        events.append(ObstacleEvent(obs, False, *f[:5], obs.v if f[3] is not None else None, f[5]))
+    v_hat[0] = max(v_hat[0], problem.v0)  # the vehicle is already there at that speed
+    v_hat.setflags(write=False)
+    return ObstacleFilterResult(v_hat, t, tuple(events))
+
+
+def _counts(obs: Obstacle, tf: np.ndarray, sf: np.ndarray, all_finite: bool) -> bool:
+    """Whether the reference (finite times ``tf`` at ``sf``) is behind ``obs`` when it enters:
+    interpolated, or its last finite point once it rests for good; not if it left the path
+    before ``t_in``."""
+    if obs.t_in > tf[-1] and all_finite:
+        return False
+    return not float(np.interp(obs.t_in, tf, sf)) > obs.s_in + GAP_TOL  # the verdict's rule (metrics.clearance)
+
+
+def _along_reference(problem: Problem, t_ref: np.ndarray, ceiling: np.ndarray | None = None
+                     ) -> ObstacleFilterResult:
+    """:func:`velocity_limit_along` in numpy: the specification of the C loop ``obstacle_along``
+    and what runs without it. Inputs and output as there."""
     s = problem.s
     t = np.asarray(t_ref, dtype=float)
     v_hat = np.array(problem.v_limit if ceiling is None else ceiling, dtype=float)

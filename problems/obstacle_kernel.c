@@ -11,6 +11,9 @@
 
 #include "jerkplan_native.h"
 
+/* Python's max(x, y) (and np.maximum of two numbers that are not NaN): x unless y > x */
+#define PY_MAX(x, y) ((y) > (x) ? (y) : (x))
+
 static double segment_time(double ds, double v_here, double v_next)
 {
     if (v_here > 0) return ds / v_here;
@@ -75,6 +78,87 @@ void obstacle_filter(long n, const double *s, const double *v_road, long m, cons
         if (stop_now) {
             stopped = 1; /* waiting for a static obstacle: the plan ends in a stop */
             v_hat[i] = 0.0;
+        }
+    }
+}
+
+/* Arrival times of a profile v with the exact segment time 2 ds / (v_i + v_{i+1}): exactly
+ * problems.obstacle_filter._plan_times_reference (np.diff, the where of a non-positive or NaN
+ * sum to inf, np.cumsum: sequential sums). n >= 1 points. */
+void plan_times(long n, const double *s, const double *v, double *t)
+{
+    if (n < 1) return;
+    t[0] = 0.0;
+    for (long i = 0; i + 1 < n; ++i) {
+        const double vsum = v[i] + v[i + 1];
+        const double seg = vsum > 0 ? 2.0 * (s[i + 1] - s[i]) / vsum : HUGE_VAL;
+        t[i + 1] = i == 0 ? seg : t[i] + seg; /* (cumsum starts at seg, not at 0 + seg: -0.0) */
+    }
+}
+
+/* The rule of velocity_limit_along along given times: exactly
+ * problems.obstacle_filter._along_reference for the obstacles it did not ignore, obstacle after
+ * obstacle. n points s, t (the times: any values; a point is in an obstacle's window when t is
+ * finite and <= t_out); m obstacles as in obstacle_filter; relevant[k] != 0 for those the caller
+ * found ahead of the reference when they enter (the others are skipped). Lowers v_hat (n) in
+ * place; writes ev (m x 6, as obstacle_filter: s_alpha, t_alpha, v_alpha, s_beta, t_beta,
+ * stop_at; NaN where not reached). */
+static double np_minimum(double x, double y)
+{
+    if (isnan(x)) return x;
+    if (isnan(y)) return y;
+    return y < x ? y : x;
+}
+
+static double gap_at(double s_i, double t_i, double s_in, double t_in, double vo)
+{
+    const double t_w = PY_MAX(t_i, t_in); /* np.maximum of two finite values */
+    return s_in + vo * (t_w - t_in) - s_i;
+}
+
+void obstacle_along(long n, const double *s, const double *t, long m, const double *s_in,
+                    const double *t_in, const double *t_out, const double *s_out, const double *vo,
+                    const double *relevant, double d_alpha, double d_beta, double *v_hat, double *ev)
+{
+    for (long k = 0; k < m; ++k) {
+        double *e = ev + 6 * k;
+        for (int q = 0; q < 6; ++q) e[q] = NAN;
+        if (relevant[k] == 0.0) continue;
+        long first_alpha = -1, first_beta = -1;
+        for (long i = 0; i < n; ++i) {
+            if (!(isfinite(t[i]) && t[i] <= t_out[k])) continue;
+            const double gap = gap_at(s[i], t[i], s_in[k], t_in[k], vo[k]);
+            if (gap <= d_beta) {
+                if (first_beta < 0) first_beta = i;
+            } else if (gap <= d_alpha && first_alpha < 0) {
+                first_alpha = i;
+            }
+        }
+        if (first_alpha >= 0) {
+            const long i = first_alpha;
+            const double v_alpha = t[i] < t_out[k] ? (s_out[k] - s[i]) / (t_out[k] - t[i]) : HUGE_VAL;
+            for (long j = i; j < n; ++j) {
+                if (!(isfinite(t[j]) && t[j] <= t_out[k])) continue;
+                const double gap = gap_at(s[j], t[j], s_in[k], t_in[k], vo[k]);
+                if (gap > d_beta && gap <= d_alpha) v_hat[j] = np_minimum(v_hat[j], v_alpha);
+            }
+            e[0] = s[i];
+            e[1] = t[i];
+            e[2] = v_alpha;
+        }
+        if (first_beta >= 0) {
+            const long i = first_beta;
+            e[3] = s[i];
+            e[4] = t[i];
+            if (vo[k] <= 0.0) {
+                for (long j = i; j < n; ++j) v_hat[j] = 0.0; /* wait behind it: the plan ends in a stop */
+                e[5] = s[i];
+            } else {
+                for (long j = i; j < n; ++j) {
+                    if (!(isfinite(t[j]) && t[j] <= t_out[k])) continue;
+                    if (gap_at(s[j], t[j], s_in[k], t_in[k], vo[k]) <= d_beta) v_hat[j] = np_minimum(v_hat[j], vo[k]);
+                }
+            }
         }
     }
 }
