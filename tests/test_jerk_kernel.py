@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from problems import jerk_kernel, native
-from problems.errors import SolverUnavailableError, UnknownNameError
+from problems.errors import ProblemError, SolverUnavailableError, UnknownNameError
 from problems.obstacle_filter import velocity_limit_filter
 from problems.scenario import builtin_scenarios, load_scenario
 
@@ -231,3 +231,63 @@ def test_kernel_is_compiled_once_into_the_cache(monkeypatch, tmp_path):
     assert jerk_kernel.load() is not None
     name = jerk_kernel.library_path().name
     assert sorted(f.name for f in tmp_path.iterdir()) == [name, name + ".sha256"]
+
+
+# ------------------------------------------------------------------------------ constants per problem
+def test_constants_are_kept_per_problem_and_only_for_it(monkeypatch):
+    """The grid's constants (ds, cube roots, tolerance) are computed once per problem, never
+    taken for another one (a replaced jerk limit, a new grid), and the filter on them is the
+    filter on the raw arrays; the number kept is bounded."""
+    p = load_scenario("normal")
+    g = jf._grid_of(p)
+    assert jf._grid_of(p) is g
+    for q in (p.replace(j_max=0.5), p.replace(j_min=-0.3), p.replace(s=p.s * 1.5)):
+        assert jf._grid_of(q) is not g
+        v_lim = velocity_limit_filter(q).v_limit
+        for backend in ("c", "python"):
+            monkeypatch.setenv("JERKPLAN_JERK_KERNEL", backend)
+            assert_same_bits(jf.jerk_filter_problem(q, v_lim),
+                             jf.jerk_filter(q.s, v_lim, q.v0, q.a0, q.a_min, q.a_max, q.j_min, q.j_max), backend)
+    for k in range(jf._GRIDS_KEPT + 8):
+        jf.jerk_filter_problem(p.replace(v0=0.01 * k))
+    assert len(jf._GRIDS) <= jf._GRIDS_KEPT
+
+
+def test_arrays_of_another_shape_are_refused_by_name():
+    p = load_scenario("normal")
+    args = [p.s, p.v_limit, p.v0, p.a0, p.a_min, p.a_max, p.j_min, p.j_max]
+    for k, name in ((1, "v_limit"), (4, "a_min"), (7, "j_max")):
+        bad = list(args)
+        bad[k] = args[k][:-1]
+        with pytest.raises(ProblemError, match=rf"^{name}: must have shape \(300,\) like s, got shape \(299,\)"):
+            jf.jerk_filter(*bad)
+    with pytest.raises(ProblemError, match=r"^s: must be a 1-D grid of at least 2 points"):
+        jf.jerk_filter(p.s[:1], p.v_limit[:1], 0.0, 0.0, p.a_min[:1], p.a_max[:1], p.j_min[:1], p.j_max[:1])
+    with pytest.raises(ProblemError, match=r"^v_limit: must have shape \(300,\)"):
+        jf.jerk_filter_problem(p, np.ones(5))
+
+
+@NO_KERNEL
+def test_calls_from_several_threads_share_no_buffer(monkeypatch):
+    """Each call has its own kernel buffer: the same problem filtered from 4 threads at once
+    gives what one thread gives."""
+    import threading
+
+    monkeypatch.setenv("JERKPLAN_JERK_KERNEL", "c")
+    p = load_scenario("normal")
+    limits = [p.v_limit * f for f in np.linspace(0.3, 1.0, 8)]
+    expect = [jf.jerk_filter_problem(p, v).v.tobytes() for v in limits]
+    bad = []
+
+    def work():
+        for _ in range(30):
+            for v, e in zip(limits, expect):
+                if jf.jerk_filter_problem(p, v).v.tobytes() != e:
+                    bad.append(1)
+
+    threads = [threading.Thread(target=work) for _ in range(4)]
+    for th in threads:
+        th.start()
+    for th in threads:
+        th.join()
+    assert not bad

@@ -2,11 +2,13 @@
 reference (``obstacle_filter._reference_loop``), which runs where there is no compiler."""
 
 import dataclasses
+import warnings
 
 import numpy as np
 import pytest
 
 from problems import Obstacle, Problem, load_scenario, native
+from problems.errors import ProblemError
 from problems import obstacle_filter as of
 from problems.obstacle_filter import _reference_filter, reference_times, velocity_limit_filter
 
@@ -211,3 +213,150 @@ def test_without_the_kernel_the_reference_loop_runs(monkeypatch):
         assert calls[-1] is q
         _assert_same(r, _reference_filter(q))
     assert velocity_limit_filter(fast_start).v_limit[1] == 0.0
+
+
+# ------------------------------------------------------------------ the safe model's kernels
+def _profiles(rng, n):
+    """Speed profiles for plan_times: positive, with stops (zeros), crawling (1e-300: segment
+    times overflow to inf), a NaN, and (not a speed) negative values."""
+    v = 10.0 ** rng.uniform(-3, 1.5, n)
+    kind = int(rng.integers(6))
+    if kind == 0:
+        v[int(rng.integers(0, n)):] = 0.0  # at rest for good
+    elif kind == 1:
+        v[rng.integers(0, n, 3)] = 0.0  # isolated zeros
+    elif kind == 2:
+        v[rng.integers(0, n, 2)] = 1e-300
+    elif kind == 3:
+        v[int(rng.integers(0, n))] = np.nan
+    elif kind == 4:
+        v[rng.integers(0, n, 2)] = -v[rng.integers(0, n, 2)]
+    return v
+
+
+def _times(rng, p):
+    """Reference times for velocity_limit_along: the earliest arrivals, a random plan's (stops:
+    inf from there on), and times it never gets from the formulations (decreasing, NaN, -0.0)."""
+    kind = int(rng.integers(5))
+    if kind == 0:
+        return of.earliest_times(p)
+    t = of._plan_times_reference(p.s, _profiles(rng, p.n))
+    if kind == 3:
+        t = t[rng.permutation(p.n)]
+    elif kind == 4:
+        t = np.where(rng.random(p.n) < 0.1, np.nan, t)
+        t[0] = -0.0
+    return t
+
+
+def _assert_along_same(p, t, ceiling, where):
+    try:
+        fast = of.velocity_limit_along(p, t, ceiling)
+        with np.errstate(invalid="ignore"):  # (NaN times: the reference's comparisons)
+            ref = of._along_reference(p, t, ceiling)
+        _assert_same(fast, ref)
+        assert fast.t_ref is ref.t_ref or fast.t_ref.tobytes() == ref.t_ref.tobytes()
+        assert not fast.v_limit.flags.writeable
+    except AssertionError as exc:
+        raise AssertionError(f"{where}: {exc}") from None
+
+
+@NO_KERNEL
+@pytest.mark.parametrize("block", range(4))
+def test_plan_times_kernel_matches_its_reference(block):
+    """The C loop against numpy's diff / where / cumsum, bit for bit, without a warning."""
+    assert of._native_fns() is not None
+    for seed in range(block * 500, (block + 1) * 500):
+        rng = np.random.default_rng(seed)
+        s = _grid(rng)
+        v = _profiles(rng, s.size)
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            fast = of.plan_times(s, v)
+        ref = of._plan_times_reference(s, v)
+        assert fast.dtype == ref.dtype and fast.shape == ref.shape, seed
+        assert fast.tobytes() == ref.tobytes(), (seed, np.flatnonzero(fast.view(np.uint64) != ref.view(np.uint64))[:5])
+    # degenerate inputs are the reference's (its results, or numpy's errors)
+    assert of.plan_times([0.0], [1.0]).tolist() == [0.0]
+    assert of.plan_times(np.zeros(0), np.zeros(0)).tolist() == of._plan_times_reference(np.zeros(0), np.zeros(0)).tolist()
+    with pytest.raises(ValueError):
+        of.plan_times(np.arange(3.0), np.ones(4))
+
+
+@NO_KERNEL
+@pytest.mark.parametrize("block", range(4))
+def test_safe_model_kernel_matches_its_reference(block):
+    """velocity_limit_along's C loop against the numpy rule: lowered limits and events (types
+    included), on the random problems along several kinds of times, under the road limit and
+    under random ceilings."""
+    for seed in range(block * 400, (block + 1) * 400):
+        p = random_problem(seed)
+        rng = np.random.default_rng(seed + 10**6)
+        t = _times(rng, p)
+        _assert_along_same(p, t, None, f"seed {seed}")
+        ceiling = p.v_limit * rng.uniform(0.2, 1.0, p.n)
+        _assert_along_same(p, t, ceiling, f"seed {seed}, ceiling")
+
+
+def test_safe_model_cases_are_hit():
+    """The random problems and times of the test above reach every branch of the rule."""
+    seen = dict(ignored=0, alpha=0, beta=0, stop=0, inf_times=0)
+    for seed in range(1600):
+        p = random_problem(seed)
+        t = _times(np.random.default_rng(seed + 10**6), p)
+        r = of._along_reference(p, t) if np.isfinite(t).any() else None
+        if r is None:
+            continue
+        seen["inf_times"] += bool(np.isinf(t).any())
+        for e in r.events:
+            seen["ignored"] += e.ignored
+            seen["alpha"] += e.s_alpha is not None
+            seen["beta"] += e.s_beta is not None
+            seen["stop"] += e.stop_at is not None
+    assert all(v >= 10 for v in seen.values()), seen
+
+
+@NO_KERNEL
+def test_safe_model_at_the_cut_out_time_itself():
+    """The first point within d_alpha reached exactly at t_out: v_alpha = inf (the obstacle is
+    leaving), in both implementations: the limit stays."""
+    p = Problem.uniform(1.0, 30, v_max=3.0, a_min=-1.0, a_max=1.0, j_min=-0.8, j_max=0.8, v0=1.0)
+    t = np.arange(30) * 1.0  # 1 m/s; gaps 3.5, then 2.5 at t = t_out (d_beta 1 < 2.5 <= d_alpha 3)
+    for s_in, v_obs in ((12.5, 0.0), (7.6, 0.5)):  # (moving: gaps 3.1, then 2.6)
+        q = p.replace(obstacles=(Obstacle(s_in=s_in, t_in=0.0, t_out=10.0, v=v_obs),))
+        r = of.velocity_limit_along(q, t)
+        _assert_along_same(q, t, None, f"v_obs {v_obs}")
+        assert r.events[0].s_alpha == 10.0 and r.events[0].v_alpha == np.inf
+        assert r.v_limit.tolist() == [3.0] * 30
+
+
+@NO_KERNEL
+def test_safe_model_on_the_builtins_matches_its_reference():
+    from formulations.base import obstacle_limit
+
+    for name in BUILTINS:
+        p = load_scenario(name)
+        fast = obstacle_limit(p)
+        ref = of._along_reference(p, of.plan_times(p.s, np.minimum(of.forward_pass_problem(p), p.v_limit)))
+        _assert_same(fast, ref)
+        assert of.earliest_times(p).tobytes() == of._plan_times_reference(
+            p.s, np.minimum(of.forward_pass_problem(p), p.v_limit)).tobytes()
+
+
+def test_safe_model_refuses_arrays_of_another_shape():
+    p = load_scenario("normal")
+    t = of.earliest_times(p)
+    with pytest.raises(ProblemError, match=r"^t_ref: must have shape \(300,\)"):
+        of.velocity_limit_along(p, t[:-1])
+    with pytest.raises(ProblemError, match=r"^ceiling: must have shape \(300,\)"):
+        of.velocity_limit_along(p, t, np.ones(7))
+
+
+def test_safe_model_without_the_kernel_runs_the_reference(monkeypatch):
+    p = load_scenario("normal")
+    t = of.earliest_times(p)
+    fast = of.velocity_limit_along(p, t)
+    monkeypatch.setattr(of, "_kernel", lambda: None)
+    assert of._native_fns() is None
+    _assert_same(of.velocity_limit_along(p, t), fast)
+    assert of.earliest_times(p).tobytes() == t.tobytes()
