@@ -66,10 +66,13 @@ can have just before a stop, where the LP must ease off its braking to reach
 ``infeasible`` where the exact NLP solves (README, "jerk_filter"). Since :math:`\sqrt{b_i} \le v_{f,i}` is one of the LP's own rows, its exact jerk stays within
 the limits whatever :math:`v_f` is.
 
-The passes have two implementations that give the same bits: the reference :func:`_pass`, a
-plain loop over the points, and the same loop in C (:mod:`problems.jerk_kernel`), which runs
-wherever it could be built (the reference runs without a C compiler). The merge is one Python
-function for both: it usually stops within a few points.
+The passes and the merge's rollout have two implementations that give the same bits: the
+references :func:`_pass` and :func:`_first_overrun_reference`, plain loops over Python floats,
+and the same loops in C (:mod:`problems.jerk_kernel`: ``jerk_passes``, ``jerk_overrun``), which
+run wherever they could be built (the references run without a C compiler, or with
+``JERKPLAN_JERK_KERNEL=python``). What depends only on the grid and the limits (``ds``, the cube
+roots, the tolerance on ``b``) is computed once per problem (:class:`_Grid`); each call has its
+own kernel buffer, so calls share no state (threads included).
 """
 
 from __future__ import annotations
@@ -291,9 +294,10 @@ class _Grid:
     A :class:`~problems.problem.Problem` is immutable (read-only arrays that it owns), so these
     are constants of it (:func:`_grid_of` keeps them for the last :data:`_GRIDS_KEPT` problems):
     ``ds``, the tolerance on ``b``, the merge's first points as Python floats and, for the C
-    kernel, one block with the rows ``ds, a_min, a_max, j_min, j_max`` and the cube roots
+    kernels, one block with the rows ``ds, a_min, a_max, j_min, j_max``, the cube roots
     :math:`(6 \\Delta s_i / j_{\\max,i})^{1/3}`, :math:`(6 \\Delta s_i / -j_{\\min,i+1})^{1/3}`
-    (computed by numpy's power on the whole array, as :func:`_pass` does), with its address.
+    (computed by numpy's power on the whole array, as :func:`_pass` does) and ``s``, with its
+    address.
     Nothing here depends on the speed limit or the initial state.
     """
 
@@ -317,16 +321,17 @@ class _Grid:
         self.obstacles = None
 
     def native(self) -> tuple[np.ndarray, int]:
-        """The kernel's constant rows (7 x N: ds, a_min, a_max, j_min, j_max, rest_fw, rest_bw)
-        and their address, built on first use."""
+        """The kernels' constant rows (8 x N: ds, a_min, a_max, j_min, j_max, rest_fw, rest_bw,
+        s) and their address, built on first use."""
         if self._block is None:
-            blk = np.zeros((7, self.n))
+            flat, address = new_buffer(8 * self.n)
+            blk = flat.reshape(8, self.n)
             blk[0, :-1] = self.ds
-            blk[1], blk[2], blk[3], blk[4] = self.a_min, self.a_max, self.j_min, self.j_max
+            blk[1], blk[2], blk[3], blk[4], blk[7] = self.a_min, self.a_max, self.j_min, self.j_max, self.s
             np.power(6.0 * blk[0, :-1] / blk[4, :-1], 1.0 / 3.0, out=blk[5, :-1])
             np.power(6.0 * blk[0, :-1] / -blk[3, 1:], 1.0 / 3.0, out=blk[6, :-1])
             blk.setflags(write=False)
-            self._address, self._block = blk.ctypes.data, blk
+            self._address, self._block = address, blk
         return self._block, self._address
 
     def passes(self, kernel, v_limit: np.ndarray, v0: float, a0: float) -> tuple[np.ndarray, int]:

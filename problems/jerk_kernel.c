@@ -1,4 +1,5 @@
-/* The jerk filter's two passes in C: exactly problems.jerk_filter._pass, step for step.
+/* The jerk filter's two passes in C: exactly problems.jerk_filter._pass, step for step (and,
+ * at the end, its merge's rollout: exactly _first_overrun_reference).
  *
  * Same IEEE operations in the same order as the Python reference (compiled without
  * -ffast-math and with -ffp-contract=off, so no fused multiply-add changes a bit), and its

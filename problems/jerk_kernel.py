@@ -1,14 +1,16 @@
 """The jerk filter's passes as a small C kernel, built at install time (or once per machine).
 
-The jerk filter has two implementations of its passes: the reference, ``jerk_filter._pass``, a
-plain Python loop (1-2 ms for both passes at N = 300), and this kernel, ``jerk_kernel.c``, the
-same loop written operation for operation in C (tens of microseconds with its caller's copies;
-tests check that the two agree bit for bit).
+The jerk filter has two implementations of its passes and of its merge's rollout: the
+references, ``jerk_filter._pass`` and ``jerk_filter._first_overrun_reference``, plain Python
+loops (1-2 ms for both passes at N = 300), and this kernel, ``jerk_kernel.c``, the same loops
+written operation for operation in C (``jerk_passes``: about 6 us of C for both passes at
+N = 300; ``jerk_overrun``; tests check that the two agree bit for bit).
 
 :func:`load` loads it through :mod:`problems.native` (built at install time, or at run time into
-a verified per-user cache) and returns its ``jerk_passes`` function (:func:`load_once`: with ``jerk_overrun``), or ``None`` when it can
-neither be loaded nor built (no C compiler), or ``JERKPLAN_JERK_KERNEL=python`` asks for the
-reference: the filter then runs the Python loop, with the same results.
+a verified per-user cache) and returns its ``jerk_passes`` function (:func:`load_once`: both
+functions), or ``None`` when it can neither be loaded nor built (no C compiler), or
+``JERKPLAN_JERK_KERNEL=python`` asks for the reference: the filter then runs the Python loops,
+with the same results.
 """
 
 from __future__ import annotations

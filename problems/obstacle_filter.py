@@ -130,27 +130,30 @@ def _native_fns() -> dict | None:
 
 class _Obstacles:
     """A problem's obstacles packed for the kernels (rows s_in, t_in, t_out, s_out, v; one
-    column per obstacle) with the addresses of the rows and of ``s``: constants of the immutable
-    problem, kept with its jerk-filter constants (:func:`problems.jerk_filter._grid_of`)."""
+    column per obstacle) and its road limit, with their addresses and that of ``s``: constants
+    of the immutable problem, kept with its jerk-filter constants
+    (:func:`problems.jerk_filter._grid_of`, whose block holds ``s``)."""
 
-    def __init__(self, problem: Problem):
+    def __init__(self, problem: Problem, grid):
         obstacles = problem.obstacles
         self.m = m = len(obstacles)
-        data = np.array([[o.s_in, o.t_in, o.t_out, o.s_out, o.v] for o in obstacles], dtype=float).T.copy() \
-            if m else np.zeros((5, 1))
-        data.setflags(write=False)
+        k, n = max(m, 1), problem.n
+        flat, base = new_buffer(5 * k + n)
+        data = flat[: 5 * k].reshape(5, k)
+        for j, o in enumerate(obstacles):
+            data[:, j] = o.s_in, o.t_in, o.t_out, o.s_out, o.v
+        flat[5 * k :] = problem.v_limit
+        flat.setflags(write=False)
         self.data = data
-        base, row = data.ctypes.data, data.strides[0]
-        self.rows = tuple(base + k * row for k in range(5))
-        # (the problem's own read-only arrays: they live as long as it)
-        self.s, self.v_limit = problem.s, problem.v_limit
-        self.s_address, self.v_limit_address = problem.s.ctypes.data, problem.v_limit.ctypes.data
+        self.rows = tuple(base + 8 * k * r for r in range(5))
+        self.v_limit_address = base + 8 * 5 * k
+        self.s_address = grid.native()[1] + 8 * 7 * n
 
 
 def _obstacles_of(problem: Problem) -> _Obstacles:
     grid = _grid_of(problem)
     if grid.obstacles is None:
-        grid.obstacles = _Obstacles(problem)
+        grid.obstacles = _Obstacles(problem, grid)
     return grid.obstacles
 
 

@@ -1,6 +1,7 @@
 /* The velocity-limit filter in C: exactly problems.obstacle_filter._reference_loop, point by
  * point (the specification; same IEEE operations in the same order, compiled without fast-math
- * and fused multiply-add).
+ * and fused multiply-add); below it, the safe obstacle model's two steps, plan_times and
+ * obstacle_along, exactly their numpy references (_plan_times_reference, _along_reference).
  *
  * n points s, v_road; m obstacles given by s_in, t_in, t_out, s_out, v (s_out computed by the
  * caller as Obstacle.s_out). Writes v_hat and t (n each), relevant (m: -1 undecided, 0 cut in
