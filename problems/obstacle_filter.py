@@ -37,8 +37,8 @@ from pathlib import Path
 import numpy as np
 
 from . import native, native_api
-from .jerk_filter import _grid_of, forward_pass_problem, new_buffer
 from .errors import ProblemError
+from .jerk_filter import _grid_of, forward_pass_problem, new_buffer
 from .problem import Obstacle, Problem
 
 
