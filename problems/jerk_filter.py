@@ -306,7 +306,7 @@ class _Grid:
 
     def __init__(self, s: np.ndarray, a_min: np.ndarray, a_max: np.ndarray, j_min: np.ndarray,
                  j_max: np.ndarray):
-        self.n = n = len(s)
+        self.n = len(s)
         self.s = s
         self.ds = ds = s[1:] - s[:-1]  # np.diff's operation (the same bits), without its overhead
         self.a_min, self.a_max, self.j_min, self.j_max = a_min, a_max, j_min, j_max
@@ -346,6 +346,23 @@ class _Grid:
         kernel(n, const, p, v0, a0, const + row, const + 2 * row, const + 3 * row, const + 4 * row,
                const + 5 * row, const + 6 * row, p + row, p + 2 * row, p + 3 * row, p + 4 * row)
         return out, p
+
+
+def earliest_times_problem(problem: Problem) -> np.ndarray | None:
+    """The safe obstacle model's earliest arrivals by the C kernel (``jerk_earliest_times``),
+    or ``None`` without it: exactly ``plan_times(s, np.minimum(forward_pass_problem(problem),
+    v_limit))`` (:func:`problems.obstacle_filter.earliest_times`), in one loop."""
+    grid = _grid_of(problem)
+    fns, _ = _program(grid.n)
+    if fns is None:
+        return None
+    _, const = grid.native()
+    n, row = grid.n, 8 * grid.n
+    buf, p = new_buffer(2 * n)
+    buf[:n] = problem.v_limit
+    fns["jerk_earliest_times"](n, const, p, problem.v0, problem.a0, const + 2 * row, const + 4 * row,
+                               const + 5 * row, p + 8 * n)
+    return buf[n:]
 
 
 def new_buffer(size: int) -> tuple[np.ndarray, int]:

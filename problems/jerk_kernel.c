@@ -1,5 +1,6 @@
 /* The jerk filter's two passes in C: exactly problems.jerk_filter._pass, step for step (and,
- * at the end, its merge's rollout: exactly _first_overrun_reference).
+ * at the end, its merge's rollout, exactly _first_overrun_reference, and the safe obstacle
+ * model's earliest arrivals, the forward pass with problems.obstacle_filter.plan_times).
  *
  * Same IEEE operations in the same order as the Python reference (compiled without
  * -ffast-math and with -ffp-contract=off, so no fused multiply-add changes a bit), and its
@@ -98,4 +99,34 @@ long jerk_overrun(long n, const double *ds, const double *v, const double *a_min
         if (a <= 0.0 && b <= square(settle[i + 1])) return -1;
     }
     return -1;
+}
+
+/* The safe obstacle model's earliest arrivals: the forward pass of jerk_passes under v_lim,
+ * met with v_lim (np.minimum), and the arrival times of problems.obstacle_filter.plan_times
+ * along it, in one loop: exactly
+ * plan_times(s, np.minimum(forward_pass_problem(problem), v_limit)). (Which zero np.minimum
+ * keeps of -0.0 and 0.0 cannot show: a sum of speeds that is zero is not > 0 either way.)
+ * t has n points. */
+static double np_minimum(double x, double y)
+{
+    if (isnan(x)) return x;
+    if (isnan(y)) return y;
+    return y < x ? y : x;
+}
+
+void jerk_earliest_times(long n, const double *ds, const double *v_lim, double v0, double a0,
+                         const double *a_max, const double *j_max, const double *rest_fw, double *t)
+{
+    if (n < 1) return;
+    double v = v0, a = a0;
+    double here = np_minimum(v0, v_lim[0]);
+    t[0] = 0.0;
+    for (long i = 0; i < n - 1; ++i) {
+        STEP(v, a, ds[i], j_max[i], a_max[i + 1], v_lim[i + 1], rest_fw[i]);
+        const double next = np_minimum(v, v_lim[i + 1]);
+        const double vsum = here + next;
+        const double seg = vsum > 0 ? 2.0 * ds[i] / vsum : HUGE_VAL;
+        t[i + 1] = i == 0 ? seg : t[i] + seg; /* (as np.cumsum: the first is seg itself) */
+        here = next;
+    }
 }

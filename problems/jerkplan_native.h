@@ -102,6 +102,9 @@ void jerk_passes(long n, const double *ds, const double *v_lim, double v0, doubl
                  const double *rest_bw, double *v_fw, double *a_fw, double *v_bw, double *a_bw);
 long jerk_overrun(long n, const double *ds, const double *v, const double *a_min, const double *j_min,
                   long start, double b, double a, double tol_b, double *settle);
+/* and the safe obstacle model's earliest arrival times t (n): the forward pass met with v_lim */
+void jerk_earliest_times(long n, const double *ds, const double *v_lim, double v0, double a0,
+                         const double *a_max, const double *j_max, const double *rest_fw, double *t);
 
 /* ---- problems/obstacle_kernel.c: the velocity-limit filter's reference loop, the arrival times
  * of a profile and the filter's rule along given times (the safe obstacle model) ---- */

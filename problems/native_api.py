@@ -66,6 +66,7 @@ LIBRARIES: dict[str, Library] = {
     "jerk_kernel": Library("problems/jerk_kernel.c", {
         "jerk_passes": ("void", [_L, _CD, _CD, _D, _D, _CD, _CD, _CD, _CD, _CD, _CD, _PD, _PD, _PD, _PD]),
         "jerk_overrun": (_L, [_L, _CD, _CD, _CD, _CD, _L, _D, _D, _D, _PD]),
+        "jerk_earliest_times": ("void", [_L, _CD, _CD, _D, _D, _CD, _CD, _CD, _PD]),
     }),
     "obstacle_kernel": Library("problems/obstacle_kernel.c", {
         "obstacle_filter": ("void", [_L, _CD, _CD, _L, _CD, _CD, _CD, _CD, _CD, _D, _D, _PD, _PD, _PL, _PD]),

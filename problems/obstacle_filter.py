@@ -38,7 +38,7 @@ import numpy as np
 
 from . import native, native_api
 from .errors import ProblemError
-from .jerk_filter import _grid_of, forward_pass_problem, new_buffer
+from .jerk_filter import _grid_of, earliest_times_problem, forward_pass_problem, new_buffer
 from .problem import Obstacle, Problem
 
 
@@ -346,14 +346,11 @@ def earliest_times(problem: Problem) -> np.ndarray:
     plan without jerk limit, such as the QP's, it is a good guess, no bound: the safe model's
     verification covers it). Its exact segment times give each point's earliest arrival.
     """
-    fns = _native_fns()
-    if fns is None:
-        return plan_times(problem.s, np.minimum(forward_pass_problem(problem), problem.v_limit))
-    n = problem.n
-    buf, p = new_buffer(2 * n)  # the profile and its times (one address)
-    np.minimum(forward_pass_problem(problem), problem.v_limit, out=buf[:n])
-    fns["plan_times"](n, _obstacles_of(problem).s_address, p, p + 8 * n)
-    return buf[n:]
+    if _native_fns() is not None:  # the three steps below in one C loop (the same bits)
+        t = earliest_times_problem(problem)
+        if t is not None:
+            return t
+    return plan_times(problem.s, np.minimum(forward_pass_problem(problem), problem.v_limit))
 
 
 def velocity_limit_along(problem: Problem, t_ref: np.ndarray, ceiling: np.ndarray | None = None

@@ -2,6 +2,7 @@
 reference (``obstacle_filter._reference_loop``), which runs where there is no compiler."""
 
 import dataclasses
+import importlib
 import warnings
 
 import numpy as np
@@ -278,7 +279,8 @@ def test_plan_times_kernel_matches_its_reference(block):
         assert fast.tobytes() == ref.tobytes(), (seed, np.flatnonzero(fast.view(np.uint64) != ref.view(np.uint64))[:5])
     # degenerate inputs are the reference's (its results, or numpy's errors)
     assert of.plan_times([0.0], [1.0]).tolist() == [0.0]
-    assert of.plan_times(np.zeros(0), np.zeros(0)).tolist() == of._plan_times_reference(np.zeros(0), np.zeros(0)).tolist()
+    empty = np.zeros(0)
+    assert of.plan_times(empty, empty).tolist() == of._plan_times_reference(empty, empty).tolist()
     with pytest.raises(ValueError):
         of.plan_times(np.arange(3.0), np.ones(4))
 
@@ -360,3 +362,21 @@ def test_safe_model_without_the_kernel_runs_the_reference(monkeypatch):
     assert of._native_fns() is None
     _assert_same(of.velocity_limit_along(p, t), fast)
     assert of.earliest_times(p).tobytes() == t.tobytes()
+
+
+@NO_KERNEL
+def test_earliest_arrivals_kernel_matches_its_reference(monkeypatch):
+    """jerk_earliest_times (forward pass, np.minimum with the limit and the arrival times in one
+    C loop) against the three steps by the references, on the random problems and the built-ins
+    (and from a start of -0.0 m/s: which zero the minimum keeps cannot show in the times)."""
+    jf = importlib.import_module("problems.jerk_filter")  # (problems.jerk_filter is the function)
+    problems = [random_problem(seed) for seed in range(1500)] + [load_scenario(n) for n in BUILTINS]
+    problems.append(load_scenario("normal").replace(v0=-0.0))
+    fast = [of.earliest_times(p) for p in problems]
+    assert jf.earliest_times_problem(problems[0]) is not None  # the kernel ran
+    monkeypatch.setenv("JERKPLAN_JERK_KERNEL", "python")
+    monkeypatch.setattr(of, "_kernel", lambda: None)
+    for k, (p, t) in enumerate(zip(problems, fast)):
+        ref = of._plan_times_reference(p.s, np.minimum(jf.forward_pass_problem(p), p.v_limit))
+        assert of.earliest_times(p).tobytes() == ref.tobytes(), k
+        assert t.tobytes() == ref.tobytes(), (k, np.flatnonzero(t.view(np.uint64) != ref.view(np.uint64))[:5])
