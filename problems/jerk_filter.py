@@ -79,6 +79,7 @@ from __future__ import annotations
 
 import ctypes
 import math
+import threading
 import time
 import weakref
 from dataclasses import dataclass
@@ -315,15 +316,15 @@ class _Grid:
         self.ds_head = ds[: self.HEAD].tolist()
         self.j_min_head = j_min[: self.HEAD].tolist()
         self.a_min_head = a_min[: self.HEAD + 1].tolist()
-        self._block: np.ndarray | None = None
-        self._address = 0
+        self._native: tuple[np.ndarray, int] | None = None
         #: the obstacle filter's packed obstacles (problems.obstacle_filter._obstacles_of)
         self.obstacles = None
 
     def native(self) -> tuple[np.ndarray, int]:
         """The kernels' constant rows (8 x N: ds, a_min, a_max, j_min, j_max, rest_fw, rest_bw,
-        s) and their address, built on first use."""
-        if self._block is None:
+        s) and their address, built on first use and never replaced (callers keep the address
+        only: another thread's block must not replace, and free, the one they use)."""
+        if self._native is None:
             flat, address = new_buffer(8 * self.n)
             blk = flat.reshape(8, self.n)
             blk[0, :-1] = self.ds
@@ -331,8 +332,10 @@ class _Grid:
             np.power(6.0 * blk[0, :-1] / blk[4, :-1], 1.0 / 3.0, out=blk[5, :-1])
             np.power(6.0 * blk[0, :-1] / -blk[3, 1:], 1.0 / 3.0, out=blk[6, :-1])
             blk.setflags(write=False)
-            self._address, self._block = address, blk
-        return self._block, self._address
+            with _NATIVE_LOCK:
+                if self._native is None:
+                    self._native = (blk, address)
+        return self._native
 
     def passes(self, kernel, v_limit: np.ndarray, v0: float, a0: float) -> tuple[np.ndarray, int]:
         """Both passes by the C kernel: a new 7 x N block ``(v_limit, v_fw, a_fw, v_bw, a_bw,
@@ -363,6 +366,9 @@ def earliest_times_problem(problem: Problem) -> np.ndarray | None:
     fns["jerk_earliest_times"](n, const, p, problem.v0, problem.a0, const + 2 * row, const + 4 * row,
                                const + 5 * row, p + 8 * n)
     return buf[n:]
+
+
+_NATIVE_LOCK = threading.Lock()
 
 
 def new_buffer(size: int) -> tuple[np.ndarray, int]:

@@ -147,7 +147,8 @@ class _Obstacles:
         self.data = data
         self.rows = tuple(base + 8 * k * r for r in range(5))
         self.v_limit_address = base + 8 * 5 * k
-        self.s_address = grid.native()[1] + 8 * 7 * n
+        self._grid_block, address = grid.native()  # (held: its address is used beyond the grid's life)
+        self.s_address = address + 8 * 7 * n
 
 
 def _obstacles_of(problem: Problem) -> _Obstacles:
