@@ -393,7 +393,11 @@ def _grid_of(problem: Problem) -> _Grid:
     if hit is not None and hit[0]() is problem:
         return hit[1]
     grid = _Grid(problem.s, problem.a_min, problem.a_max, problem.j_min, problem.j_max)
-    _GRIDS[id(problem)] = (weakref.ref(problem), grid)
+    try:
+        ref = weakref.ref(problem)
+    except TypeError:  # (a stand-in for a Problem that takes no weak reference: not kept)
+        return grid
+    _GRIDS[id(problem)] = (ref, grid)
     if len(_GRIDS) > _GRIDS_KEPT:  # the oldest goes (insertion order)
         _GRIDS.pop(next(iter(_GRIDS)), None)
     return grid
