@@ -6,8 +6,13 @@ The problem families themselves (:func:`problems.families.scaling_problem`,
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any, Sequence
+
+from problems.errors import JerkplanError
+
+from .timing import Caps
 
 #: LP solvers that keep their basis between solves (``warm_start=True``), timed on re-plans
 WARM_SOLVERS = ("banded_simplex", "highspy")
@@ -21,6 +26,12 @@ SLOW_IN_QUICK = {("autoware_qp", "qpoases"): "one solve takes ~130 s (4226 worki
 #: Grid sizes of the scaling families, full run and ``--quick``.
 SIZES = (100, 300, 1000, 3000, 10000)
 QUICK_SIZES = (100, 300, 1000)
+#: Wall-time cap of one configuration, s (``--case-budget``): its probe, untimed and timed calls.
+CASE_BUDGET_S = 5.0
+#: Hard limit on one call, s (``--solve-limit``): the call is killed and its row says ``timeout``.
+SOLVE_LIMIT_S = 10.0
+#: The NLOPT baseline's own hard limit, s: one SLSQP solve on ``normal`` takes ~20 s here.
+NLOPT_LIMIT_S = 120.0
 
 
 @dataclass(frozen=True)
@@ -42,6 +53,9 @@ class Cases:
         Scenarios re-planned after :func:`problems.families.perturbed` (all but ``paper``).
     sizes : tuple of int
         Grid sizes of the scaling families.
+    caps : Caps
+        The case budget and the hard limit on one call (:class:`~evaluation.bench.timing.Caps`;
+        :data:`CASE_BUDGET_S`, :data:`SOLVE_LIMIT_S`).
     """
 
     quick: bool
@@ -50,6 +64,7 @@ class Cases:
     names: tuple[str, ...]
     replan_names: tuple[str, ...]
     sizes: tuple[int, ...]
+    caps: Caps = Caps(CASE_BUDGET_S, SOLVE_LIMIT_S)
 
     @property
     def scaling_reference(self) -> str:
@@ -57,14 +72,23 @@ class Cases:
         return "paper" if "paper" in self.names else self.names[0]
 
 
-def cases(quick: bool = False, runs: int | None = None, sizes: Sequence[int] | None = None) -> Cases:
-    """The :class:`Cases` of a full or ``--quick`` run (``runs``, ``sizes``: overrides)."""
+def cases(quick: bool = False, runs: int | None = None, sizes: Sequence[int] | None = None,
+          case_budget_s: float | None = CASE_BUDGET_S, solve_limit_s: float | None = SOLVE_LIMIT_S) -> Cases:
+    """The :class:`Cases` of a full or ``--quick`` run (``runs``, ``sizes``, the caps: overrides;
+    a cap of ``None`` is no cap). A cap that is not a positive finite number of seconds is a
+    one-line :class:`~problems.errors.JerkplanError` naming it."""
     from problems.scenario import builtin_scenarios
 
+    for field, v in (("case_budget_s", case_budget_s), ("solve_limit_s", solve_limit_s)):
+        if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v)
+                              or v <= 0):
+            raise JerkplanError(f"{field} must be a positive finite number of seconds, got {v!r}")
     names = ("normal",) if quick else tuple(n for n in builtin_scenarios() if not n.startswith("onroad_"))
     return Cases(quick=quick, runs=runs or (5 if quick else 30), budget_s=0.4 if quick else 2.0, names=names,
                  replan_names=("normal",) if quick else tuple(n for n in names if n != "paper"),
-                 sizes=tuple(sizes or (QUICK_SIZES if quick else SIZES)))
+                 sizes=tuple(sizes or (QUICK_SIZES if quick else SIZES)),
+                 caps=Caps(None if case_budget_s is None else float(case_budget_s),
+                           None if solve_limit_s is None else float(solve_limit_s)))
 
 
 def oracle_problems(names: Sequence[str], quick: bool = False) -> dict[str, Any]:

@@ -6,6 +6,8 @@ import argparse
 from pathlib import Path
 from typing import Sequence
 
+from .cases import CASE_BUDGET_S, SOLVE_LIMIT_S
+
 
 def _arguments(b: argparse.ArgumentParser) -> argparse.ArgumentParser:
     b.add_argument("--quick", action="store_true", help="one scenario, few runs, small scaling (< 1 min)")
@@ -13,7 +15,15 @@ def _arguments(b: argparse.ArgumentParser) -> argparse.ArgumentParser:
     b.add_argument("--runs", type=int, default=None, help="timed runs per configuration (default 30; quick 5)")
     b.add_argument("--figure", type=Path, default=None,
                    help="scaling figure (default: figures/bench_scaling.png; quick: <out>/bench_scaling.png)")
+    b.add_argument("--case-budget", type=float, default=CASE_BUDGET_S, metavar="S",
+                   help=f"wall-time cap of one configuration in s: its repeats stop there, and one whose first call "
+                        f"cannot be repeated within it is reported from that call (default {CASE_BUDGET_S:g})")
+    b.add_argument("--solve-limit", type=float, default=SOLVE_LIMIT_S, metavar="S",
+                   help=f"hard limit on one call in s: it is killed and its row says 'timeout after S s' "
+                        f"(default {SOLVE_LIMIT_S:g})")
     b.add_argument("--no-progress", action="store_true", help="no progress bar")
+    b.add_argument("--render", action="store_true",
+                   help="measure nothing: re-draw report.md and the figure from a finished run in --out (run.json)")
     b.set_defaults(handler=_cmd_bench)
     return b
 
@@ -25,9 +35,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def _cmd_bench(args) -> int:
-    from .runner import run
+    from .runner import render, run
 
-    paths = run(quick=args.quick, out=args.out, runs=args.runs, figure=args.figure, progress=not args.no_progress)
+    paths = render(args.out, args.figure) if args.render else run(quick=args.quick, out=args.out, runs=args.runs, figure=args.figure, progress=not args.no_progress,
+                case_budget_s=args.case_budget, solve_limit_s=args.solve_limit)
     for p in paths:
         print(f"wrote {p}")
     return 0

@@ -125,15 +125,67 @@ def _oracle_section(oracle_rows, excess_rows) -> list[str]:
                                                        "max_jerk_violation", *[f"vs {o}" for o in onames]]), ""]
 
 
+def _load(x) -> str:
+    return "unknown" if not x else " / ".join(f"{v:.2f}" for v in x)
+
+
+def timed_out(rows) -> list[dict[str, Any]]:
+    """The rows whose single call was killed at the hard limit."""
+    return [r for r in rows if r["status"] == "timeout"]
+
+
+def capped(rows) -> list[dict[str, Any]]:
+    """The rows the case budget left with fewer timed runs than planned (their note says so)."""
+    return [r for r in rows if any(x.startswith("capped") for x in (r["note"] or "").split("; "))]
+
+
+def run_lines(info: dict[str, Any] | None, rows=()) -> list[str]:
+    """The run's own conditions: wall time, the machine's load (1 / 5 / 15 min averages at the
+    start and the end, the 1-min range after each task), the caps and how many rows they cut."""
+    if not info:
+        return []
+    fmt = lambda v: "none" if v is None else f"{v:g} s"  # noqa: E731
+    wall = info.get("wall_s")
+    lr = info.get("load_1min_range")
+    cores = info.get("cores")
+    lines = [f"- Wall time of the run: {wall / 60:.1f} min ({wall:.0f} s)" if wall is not None else
+             "- Wall time of the run: not measured",
+             f"- Machine load (1 / 5 / 15 min averages; {cores} logical cores): start {_load(info.get('load_start'))}, "
+             f"end {_load(info.get('load_end'))}"
+             + (f"; 1-min average after each task {lr[0]:.2f}-{lr[1]:.2f}" if lr else "")
+             + (" (a load above the core count means other processes shared the cores: times are inflated)"
+                if lr and cores and lr[1] > cores else ""),
+             f"- Caps: case budget {fmt(info.get('case_budget_s'))} per configuration (`--case-budget`), hard limit "
+             f"{fmt(info.get('solve_limit_s'))} per call (`--solve-limit`; the first call of each configuration runs "
+             f"in a child process killed there); {len(timed_out(rows))} rows timed out, {len(capped(rows))} rows have "
+             f"fewer timed runs than planned (their `runs` and `note` say so; section \"Rows cut by the caps\")"]
+    slow = info.get("slowest_tasks") or []
+    if slow:
+        lines.append("- Slowest tasks: " + ", ".join(f"{label} {t:.0f} s" for label, t in slow))
+    return lines
+
+
+def _cut_rows(rows) -> list[str]:
+    cut = [*timed_out(rows), *capped(rows)]
+    if not cut:
+        return []
+    return ["## Rows cut by the caps (timeouts: no time; capped: fewer runs, `runs` says how many)", "",
+            markdown_table(cut, ["scenario", "n", "formulation", "solver", "mode", "status", "median_ms", "runs",
+                                 "note"]), ""]
+
+
 def report_markdown(rows, exponents, has, quick: bool, runs: int, breakdown: Sequence[dict[str, Any]] = (),
-                    oracle_rows: Sequence[dict[str, Any]] = (), excess_rows: Sequence[dict[str, Any]] = ()) -> str:
-    """The report's text: machine and versions, targets, where the time goes, SLP beside Ipopt,
-    ratios to the baselines, peers, oracles, all configurations at N = 300, re-plans, scaling."""
+                    oracle_rows: Sequence[dict[str, Any]] = (), excess_rows: Sequence[dict[str, Any]] = (),
+                    run_info: dict[str, Any] | None = None) -> str:
+    """The report's text: machine, load, wall time and caps, versions, targets, where the time
+    goes, SLP beside Ipopt, ratios to the baselines, peers, oracles, all configurations at
+    N = 300, re-plans, scaling, and the rows the caps cut."""
     lines = ["# jerkplan benchmark", ""]
     if quick:
         lines += ["**Quick run** (`--quick`): one scenario, few runs, N <= 1000; not the full benchmark.", ""]
     lines += [f"- Machine: {machine()}", f"- Timed runs per configuration: up to {runs} after one warm-up "
-              "(fewer for slow configurations, within a time budget); medians in ms of filters + solve.", ""]
+              "(fewer for slow configurations, within a time budget); medians in ms of filters + solve.",
+              *run_lines(run_info, rows), ""]
     lines += ["## Versions", "", markdown_table([{"package": k, "version": v} for k, v in versions(has).items()],
                                                  ["package", "version"]), ""]
     lines += ["## Targets (medians, N = 300, scenario `normal` unless noted)", "",
@@ -175,6 +227,7 @@ def report_markdown(rows, exponents, has, quick: bool, runs: int, breakdown: Seq
               markdown_table([{"family": f, "formulation": k, "solver": s, "exponent": e}
                               for (f, k, s), e in sorted(exponents.items())],
                              ["family", "formulation", "solver", "exponent"]), ""]
+    lines += _cut_rows(rows)
     return "\n".join(lines) + "\n"
 
 

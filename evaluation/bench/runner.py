@@ -11,6 +11,7 @@ solver per formulation), so the order matters.
 from __future__ import annotations
 
 import functools
+import json
 import math
 import time
 from dataclasses import dataclass, field
@@ -19,13 +20,16 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
+from problems.errors import JerkplanError
 from problems.families import perturbed, scaling_problem
+from problems.files import atomic_write_text
 
 from .breakdown import time_breakdown
-from .cases import NATIVE_SOLVERS, SLOW_IN_QUICK, WARM_SOLVERS, Cases, cases, oracle_problems
+from .cases import CASE_BUDGET_S, NATIVE_SOLVERS, NLOPT_LIMIT_S, SOLVE_LIMIT_S, SLOW_IN_QUICK, WARM_SOLVERS, Cases, cases, oracle_problems
 from .report import NOT_INSTALLED, scaling_figure, write_report
 from .targets import best
-from .timing import finite, stats, time_fn, time_interleaved, time_solve
+from .timing import TIMEOUT, Caps, call_limited, error_row, finite, stats, time_fn, time_interleaved, time_solve, \
+    timeout_row
 
 COLUMNS = ("scenario", "n", "formulation", "solver", "mode", "median_ms", "min_ms", "max_ms", "runs", "build_ms",
            "objective", "travel_time_s", "max_jerk_violation", "status", "call_ms", "solver_ms", "iterations", "note")
@@ -41,11 +45,28 @@ class Session:
     breakdown: list[dict[str, Any]] = field(default_factory=list)
     oracle_rows: list[dict[str, Any]] = field(default_factory=list)
     excess_rows: list[dict[str, Any]] = field(default_factory=list)
+    load: dict[str, Any] = field(default_factory=dict)  # load averages at the start, after each task, at the end
+    task_s: list[tuple[str, float]] = field(default_factory=list)  # each task's wall time
+    wall_s: float | None = None
 
     def add(self, scenario: str, n: int, formulation: str, solver: str, mode: str = "cold", **columns) -> None:
         """Append one row (the :data:`COLUMNS`; the missing ones empty)."""
         row = {"scenario": scenario, "n": n, "formulation": formulation, "solver": solver, "mode": mode, **columns}
         self.rows.append({k: row.get(k) for k in COLUMNS})
+
+    def add_fn(self, scenario: str, n: int, formulation: str, solver: str, timed: dict[str, Any],
+               out: tuple | None, columns: Callable[[tuple], dict[str, Any]], mode: str = "cold") -> None:
+        """Append the row of a :func:`time_fn` measurement: ``columns(out)`` (status, objective,
+        ...) beside the timing columns, the notes of both joined; a first call that timed out
+        or raised (``out`` is ``None``) keeps its own status and says why."""
+        timed = dict(timed)
+        cap = timed.pop("note", "")
+        if out is None:
+            self.add(scenario, n, formulation, solver, mode, **timed, note=cap)
+            return
+        cols = columns(out)
+        note = "; ".join(x for x in (cap, cols.pop("note", "")) if x)
+        self.add(scenario, n, formulation, solver, mode, **timed, **cols, note=note)
 
 
 def importable(module: str) -> bool:
@@ -82,8 +103,8 @@ def time_filters(s: Session, name: str, problem) -> None:
         jerk_filter_problem(problem, o.v_limit)
         return ("solved", float("nan"), None, 0.0, time.perf_counter() - t0, t1 - t0)
 
-    st, _ = time_fn(fn, max(s.cases.runs, 100), s.cases.budget_s)
-    s.add(name, problem.n, "filters", "obstacle+jerk", **st, status="solved", build_ms=None)
+    st, out = time_fn(fn, max(s.cases.runs, 100), s.cases.budget_s, s.cases.caps)
+    s.add_fn(name, problem.n, "filters", "obstacle+jerk", st, out, lambda o: {"status": "solved", "build_ms": None})
 
 
 def time_configuration(s: Session, name: str, problem, formulation: str, solver: str) -> None:
@@ -97,7 +118,7 @@ def time_configuration(s: Session, name: str, problem, formulation: str, solver:
               note=f"skipped in --quick: {SLOW_IN_QUICK[formulation, solver]}")
     else:
         s.add(name, problem.n, formulation, solver, **time_solve(problem, formulation, solver, s.cases.runs,
-                                                                s.cases.budget_s))
+                                                                s.cases.budget_s, s.cases.caps))
 
 
 def time_gurobi(s: Session, name: str, problem, formulation: str) -> None:
@@ -117,12 +138,14 @@ def time_gurobi(s: Session, name: str, problem, formulation: str) -> None:
         st, obj, x, solver_s, runtime_s = baselines.gurobi_solve(d)
         return st, obj, x, d.filter_time, assembly + solver_s, runtime_s
 
-    st, o = time_fn(fn, s.cases.runs, s.cases.budget_s)
-    status = o[0] if o[0] in ("solved", "infeasible") else "failed"
-    note = (f"median_ms = filters + assembly + gurobipy model build + optimize; optimize() alone "
-            f"(Gurobi Runtime, last run) {o[5] * 1e3:.3g} ms") if status == "solved" else o[0][:120]
-    s.add(name, problem.n, formulation, "gurobi", **st, objective=finite(o[1]), **measure_x(problem, o[2]),
-          status=status, note=note)
+    def columns(o):
+        status = o[0] if o[0] in ("solved", "infeasible") else "failed"
+        note = (f"median_ms = filters + assembly + gurobipy model build + optimize; optimize() alone "
+                f"(Gurobi Runtime, last run) {o[5] * 1e3:.3g} ms") if status == "solved" else o[0][:120]
+        return {"objective": finite(o[1]), **measure_x(problem, o[2]), "status": status, "note": note}
+
+    st, o = time_fn(fn, s.cases.runs, s.cases.budget_s, s.cases.caps)
+    s.add_fn(name, problem.n, formulation, "gurobi", st, o, columns)
 
 
 def time_nlopt(s: Session, name: str, problem) -> None:
@@ -137,9 +160,14 @@ def time_nlopt(s: Session, name: str, problem) -> None:
         s.add(name, n, "nlp", "nlopt_slsqp", status="skipped", note="skipped in --quick (tens of seconds per solve)")
         return
     slsqp = baselines.NloptSLSQP(n)
-    t0 = time.perf_counter()
-    o = slsqp.solve(problem)
-    wall = time.perf_counter() - t0
+    limit = None if s.cases.caps.limit_s is None else max(s.cases.caps.limit_s, NLOPT_LIMIT_S)
+    kind, o, wall = call_limited(lambda: slsqp.solve(problem), limit)  # in a child: bounded, as every first call
+    if kind == TIMEOUT:
+        s.add(name, n, "nlp", "nlopt_slsqp", **timeout_row(limit, "nlopt_slsqp"))
+        return
+    if kind != "ok":
+        s.add(name, n, "nlp", "nlopt_slsqp", **error_row(o))
+        return
     s.add(name, n, "nlp", "nlopt_slsqp", **stats([o[3] + o[4]]), call_ms=wall * 1e3, solver_ms=o[4] * 1e3,
           objective=finite(o[1]), **measure_x(problem, o[2]), status=o[0],
           note=f"one run (no warm-up): nlopt result {o[5]['nlopt_result']}, {o[5]['evaluations']} evaluations")
@@ -197,17 +225,22 @@ def time_replans(s: Session, name: str, problem) -> None:
     nxt, n, c = perturbed(problem), problem.n, s.cases
     for fname, form in FORMULATIONS.items():
         sname = form.default_solver
-        timed = time_solve(nxt, fname, sname, c.runs, c.budget_s)
-        s.add(name, n, fname, sname, "cold", **{**timed, "note": "re-plan after a small change, cold"})
+        timed = time_solve(nxt, fname, sname, c.runs, c.budget_s, c.caps)
+        s.add(name, n, fname, sname, "cold",
+              **{**timed, "note": "; ".join(x for x in ("re-plan after a small change, cold", timed["note"]) if x)})
     for sname in WARM_SOLVERS:
         if not SOLVERS[sname].available():
             s.add(name, n, "lp", sname, "warm", status=NOT_INSTALLED)
             continue
         for mode in ("cold", "warm"):
-            st, o = time_fn(functools.partial(_replan_once, problem, nxt, sname, mode == "warm"), c.runs, c.budget_s)
-            s.add(name, n, "lp", sname, mode, **st, objective=finite(o[1]), **measure_x(nxt, o[2]), status=o[0],
-                  iterations=o[5],
-                  note="re-plan after a small change" + (" from the previous basis" if mode == "warm" else ""))
+            st, o = time_fn(functools.partial(_replan_once, problem, nxt, sname, mode == "warm"), c.runs, c.budget_s,
+                            c.caps)
+            what = "re-plan after a small change" + (" from the previous basis" if mode == "warm" else "")
+            if o is None:  # timed out or raised: still a re-plan row
+                st = {**st, "note": f"{what}; {st.get('note', '')}"}
+            s.add_fn(name, n, "lp", sname, st, o, lambda o: {"objective": finite(o[1]), **measure_x(nxt, o[2]),
+                                                             "status": o[0], "iterations": o[5], "note": what},
+                     mode=mode)
 
 
 def _replan_once(problem, nxt, solver: str, warm: bool) -> tuple:
@@ -239,9 +272,20 @@ def time_scaling(s: Session, family: str, formulation: str) -> None:
     """One formulation on a scaling family, each of its :func:`scaling_solvers` over all sizes, interleaved."""
     problems = {n: scaling_problem(n, family) for n in s.cases.sizes}
     for solver in scaling_solvers(s, formulation):
-        timed = time_interleaved(problems, formulation, solver, s.cases.runs, s.cases.budget_s)
+        timed = time_interleaved(problems, formulation, solver, s.cases.runs, s.cases.budget_s, caps=s.cases.caps)
         for n in s.cases.sizes:
             s.add(f"scaling_{family}", n, formulation, solver, **timed[n])
+
+
+def run_info(s: Session) -> dict[str, Any]:
+    """What the report says about the run itself: wall time, machine load, caps, slowest tasks."""
+    import os
+
+    during = [x[0] for x in s.load.get("during", []) if x]
+    return {"wall_s": s.wall_s, "load_start": s.load.get("start"), "load_end": s.load.get("end"),
+            "load_1min_range": [min(during), max(during)] if during else None,
+            "case_budget_s": s.cases.caps.case_s, "solve_limit_s": s.cases.caps.limit_s,
+            "slowest_tasks": sorted(s.task_s, key=lambda t: -t[1])[:5], "cores": os.cpu_count()}
 
 
 def plan(s: Session) -> list[tuple[str, Callable[[], None]]]:
@@ -269,8 +313,19 @@ def plan(s: Session) -> list[tuple[str, Callable[[], None]]]:
     return tasks
 
 
+def loadavg() -> tuple[float, float, float] | None:
+    """The 1, 5 and 15 minute load averages (``None`` where the OS has none)."""
+    import os
+
+    try:
+        return tuple(round(x, 2) for x in os.getloadavg())
+    except (AttributeError, OSError):
+        return None
+
+
 def run(quick: bool = False, out: str | Path = "bench", runs: int | None = None, figure: str | Path | None = None,
-        progress: bool = True, sizes: Sequence[int] | None = None) -> list[Path]:
+        progress: bool = True, sizes: Sequence[int] | None = None, case_budget_s: float | None = CASE_BUDGET_S,
+        solve_limit_s: float | None = SOLVE_LIMIT_S) -> list[Path]:
     """Run the benchmark; returns the written paths ``[results.csv, report.md, figure]``.
 
     Parameters
@@ -287,23 +342,61 @@ def run(quick: bool = False, out: str | Path = "bench", runs: int | None = None,
         A progress bar on stderr.
     sizes : sequence of int, optional
         Grid sizes of the scaling families instead of the run's own.
+    case_budget_s, solve_limit_s : float or None
+        The caps (:class:`~evaluation.bench.timing.Caps`): wall time of one configuration, and
+        of one call before it is killed (``timeout``); ``None``: uncapped.
     """
     from tqdm import tqdm
 
     from ..report import write_csv
 
-    s = Session(cases=cases(quick, runs, sizes), has={m: importable(m) for m in ("gurobipy", "nlopt", "highspy")})
+    s = Session(cases=cases(quick, runs, sizes, case_budget_s, solve_limit_s),
+                has={m: importable(m) for m in ("gurobipy", "nlopt", "highspy")})
+    s.load["start"] = loadavg()
+    t_start = time.perf_counter()
     bar = tqdm(plan(s), desc="bench", unit="case", disable=not progress)
     for label, task in bar:
         bar.set_postfix_str(label[:40])
+        t0 = time.perf_counter()
         task()
+        s.task_s.append((label, time.perf_counter() - t0))
+        s.load.setdefault("during", []).append(loadavg())
     bar.close()
+    s.load["end"] = loadavg()
+    s.wall_s = time.perf_counter() - t_start
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     csv_path = write_csv(s.rows, out / "results.csv", COLUMNS)
+    atomic_write_text(out / RUN_FILE, json.dumps(
+        {"rows": s.rows, "breakdown": s.breakdown, "oracle_rows": s.oracle_rows, "excess_rows": s.excess_rows,
+         "has": s.has, "quick": quick, "runs": s.cases.runs, "run_info": run_info(s)}, default=_json_default))
+    return [csv_path, *render(out, figure)]
+
+
+#: Everything a report is drawn from, beside results.csv: ``render`` re-draws the report from it.
+RUN_FILE = "run.json"
+
+
+def _json_default(x):
+    if isinstance(x, np.generic):
+        return x.item()
+    raise TypeError(f"not JSON: {type(x).__name__}")
+
+
+def render(out: str | Path = "bench", figure: str | Path | None = None) -> list[Path]:
+    """Draw ``report.md`` and the scaling figure from a finished run's ``<out>/run.json`` (what
+    :func:`run` does last; ``jerkplan bench --render`` re-draws them after a change of the
+    targets or the report, without measuring again). Returns ``[report.md, figure]``."""
+    out = Path(out)
+    try:
+        d = json.loads((out / RUN_FILE).read_text())
+    except (OSError, ValueError) as e:
+        raise JerkplanError(f"--render: no finished run in {out} ({RUN_FILE}: {e})") from None
+    quick = d["quick"]
     fig_path = Path(figure) if figure else (out / "bench_scaling.png" if quick else Path("figures/bench_scaling.png"))
-    exponents = scaling_figure(s.rows, fig_path)
-    md_path = write_report(s.rows, out / "report.md", exponents, s.has, quick, s.cases.runs, breakdown=s.breakdown,
-                           oracle_rows=s.oracle_rows, excess_rows=s.excess_rows)
-    return [csv_path, md_path, fig_path]
+    exponents = scaling_figure(d["rows"], fig_path)
+    md_path = write_report(d["rows"], out / "report.md", exponents, d["has"], quick, d["runs"],
+                           breakdown=d["breakdown"], oracle_rows=d["oracle_rows"], excess_rows=d["excess_rows"],
+                           run_info=d["run_info"])
+    return [md_path, fig_path]
