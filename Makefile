@@ -55,11 +55,15 @@ figures: $(STAMP)
 notebooks: $(STAMP)
 	$(BIN)/python -m evaluation.notebooks --out out/notebooks
 
-# the paper's baselines (Gurobi's pip licence is size-limited, enough for N = 300; NLOPT) come
-# from the package registry; without them the report says how to get them
+# the paper's baselines (Gurobi's pip licence is size-limited: enough for the LP at N = 300, not for
+# the QP, whose rows say "Model too large for size-limited license"; NLOPT) come
+# from the package registry; without them the report says how to get them. Every configuration
+# is capped (a call killed after --solve-limit, repeats stopped at --case-budget), e.g.
+# make bench BENCH_ARGS="--case-budget 10 --solve-limit 60"
+BENCH_ARGS ?=
 bench: $(STAMP)
 	$(BIN)/python -m pip install --quiet -e '.[baselines]' || echo "bench: the baselines did not install; their rows say 'not installed'"
-	$(BIN)/jerkplan bench
+	$(BIN)/jerkplan bench $(BENCH_ARGS)
 
 # 1000 generated scenarios x lp/qp/nlp on the local cores into out/sweep (a rerun resumes)
 sweep: $(STAMP)

@@ -39,7 +39,7 @@ def test_header_and_statuses(quick_rows):
     header, rows, report = quick_rows
     assert header[: len(REQUIRED)] == REQUIRED
     assert rows
-    allowed = {"solved", "infeasible", "failed", "not installed", "skipped"}
+    allowed = {"solved", "infeasible", "failed", "not installed", "skipped", "timeout"}
     assert {r["status"] for r in rows} <= allowed
     assert {r["mode"] for r in rows} <= {"cold", "warm"}
     names = {(r["formulation"], r["solver"]) for r in rows}
@@ -49,6 +49,9 @@ def test_header_and_statuses(quick_rows):
         if r["status"] == "solved":
             assert float(r["median_ms"]) > 0 and float(r["min_ms"]) <= float(r["median_ms"]) <= float(r["max_ms"])
             assert int(r["runs"]) >= 1
+        if r["status"] == "timeout":  # killed at the hard limit: no time, no answer, and the note says so
+            assert (r["runs"], r["median_ms"], r["objective"]) == ("0", "", "")
+            assert r["note"].startswith("timeout after 10 s")
     assert "PASS" in report or "MISS" in report
 
 

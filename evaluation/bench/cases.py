@@ -30,8 +30,11 @@ QUICK_SIZES = (100, 300, 1000)
 CASE_BUDGET_S = 5.0
 #: Hard limit on one call, s (``--solve-limit``): the call is killed and its row says ``timeout``.
 SOLVE_LIMIT_S = 10.0
-#: The NLOPT baseline's own hard limit, s: one SLSQP solve on ``normal`` takes ~20 s here.
+#: The NLOPT baseline's own hard limit, s: one SLSQP solve on ``normal`` took 20-46 s here.
 NLOPT_LIMIT_S = 120.0
+#: The scaling families' hard limit over ``--solve-limit``: their grids reach 33 times N = 300,
+#: and Ipopt's first call at N = 10 000 (build 4.5 s included) took 18 s here under a load of 7.
+SCALING_LIMIT_FACTOR = 6.0
 
 
 @dataclass(frozen=True)
@@ -65,6 +68,13 @@ class Cases:
     replan_names: tuple[str, ...]
     sizes: tuple[int, ...]
     caps: Caps = Caps(CASE_BUDGET_S, SOLVE_LIMIT_S)
+
+    @property
+    def scaling_caps(self) -> Caps:
+        """The caps of the scaling families: the case budget, the hard limit times
+        :data:`SCALING_LIMIT_FACTOR`."""
+        limit = self.caps.limit_s
+        return Caps(self.caps.case_s, None if limit is None else limit * SCALING_LIMIT_FACTOR)
 
     @property
     def scaling_reference(self) -> str:

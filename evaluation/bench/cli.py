@@ -3,10 +3,23 @@
 from __future__ import annotations
 
 import argparse
+import math
+import sys
 from pathlib import Path
 from typing import Sequence
 
 from .cases import CASE_BUDGET_S, SOLVE_LIMIT_S
+
+
+def _seconds(text: str) -> float:
+    """A cap's value: a positive finite number of seconds (argparse names the flag)."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number of seconds: {text!r}") from None
+    if not math.isfinite(v) or v <= 0:
+        raise argparse.ArgumentTypeError(f"must be a positive finite number of seconds, got {text!r}")
+    return v
 
 
 def _arguments(b: argparse.ArgumentParser) -> argparse.ArgumentParser:
@@ -15,10 +28,10 @@ def _arguments(b: argparse.ArgumentParser) -> argparse.ArgumentParser:
     b.add_argument("--runs", type=int, default=None, help="timed runs per configuration (default 30; quick 5)")
     b.add_argument("--figure", type=Path, default=None,
                    help="scaling figure (default: figures/bench_scaling.png; quick: <out>/bench_scaling.png)")
-    b.add_argument("--case-budget", type=float, default=CASE_BUDGET_S, metavar="S",
+    b.add_argument("--case-budget", type=_seconds, default=CASE_BUDGET_S, metavar="S",
                    help=f"wall-time cap of one configuration in s: its repeats stop there, and one whose first call "
                         f"cannot be repeated within it is reported from that call (default {CASE_BUDGET_S:g})")
-    b.add_argument("--solve-limit", type=float, default=SOLVE_LIMIT_S, metavar="S",
+    b.add_argument("--solve-limit", type=_seconds, default=SOLVE_LIMIT_S, metavar="S",
                    help=f"hard limit on one call in s: it is killed and its row says 'timeout after S s' "
                         f"(default {SOLVE_LIMIT_S:g})")
     b.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -50,4 +63,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                                                 description="benchmark formulations x solvers against the "
                                                             "paper's baselines"))
     args = parser.parse_args(argv)
-    return args.handler(args)
+    from problems.errors import JerkplanError
+
+    try:
+        return args.handler(args)
+    except JerkplanError as exc:  # one line, as jerkplan bench says it
+        print(f"python -m evaluation.bench: error: {exc}", file=sys.stderr)
+        return 2

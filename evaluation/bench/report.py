@@ -10,7 +10,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from ..report import markdown_table
-from .targets import baseline_ratios, peer_rows, slp_vs_ipopt, targets
+from .targets import baseline_ratios, baselines_left_out, peer_rows, slp_vs_ipopt, targets
 
 NOT_INSTALLED = "not installed"
 #: How to get the paper's baselines (Gurobi with its size-limited pip licence, NLOPT); make bench runs it.
@@ -56,10 +56,10 @@ def scaling_figure(rows, path: Path) -> dict[tuple[str, str, str], float]:
                 continue
             ns, ts = [r["n"] for r in rs], [r["median_ms"] for r in rs]
             k = fit_exponent(ns, ts)
-            failed = sorted(r["n"] for r in series if r["status"] != "solved")
+            failed = sorted((r["n"], r["status"]) for r in series if r["status"] != "solved")
             if failed:
                 ax.loglog(ns, ts, "o--", alpha=0.6, color=colour[(fname, sname)],
-                          label=f"{fname} [{sname}]: failed at N = {', '.join(map(str, failed))}")
+                          label=f"{fname} [{sname}]: " + ", ".join(f"{st} at N = {n}" for n, st in failed))
                 continue
             exps[(family, fname, sname)] = k
             ax.loglog(ns, ts, "o-", color=colour[(fname, sname)], label=f"{fname} [{sname}]: N^{k:.2f}")
@@ -156,7 +156,9 @@ def run_lines(info: dict[str, Any] | None, rows=()) -> list[str]:
              + (" (a load above the core count means other processes shared the cores: times are inflated)"
                 if lr and cores and lr[1] > cores else ""),
              f"- Caps: case budget {fmt(info.get('case_budget_s'))} per configuration (`--case-budget`), hard limit "
-             f"{fmt(info.get('solve_limit_s'))} per call (`--solve-limit`; the first call of each configuration runs "
+             f"{fmt(info.get('solve_limit_s'))} per call (`--solve-limit`"
+             + (f"; the scaling families {fmt(info['scaling_limit_s'])}" if "scaling_limit_s" in info else "")
+             + f"; the first call of each configuration runs "
              f"in a child process killed there); {len(timed_out(rows))} rows timed out, {len(capped(rows))} rows have "
              f"fewer timed runs than planned (their `runs` and `note` say so; section \"Rows cut by the caps\")"]
     slow = info.get("slowest_tasks") or []
@@ -204,6 +206,10 @@ def report_markdown(rows, exponents, has, quick: bool, runs: int, breakdown: Seq
               markdown_table(ratio_rows, ["scenario", "formulation", "solver", "median_ms", "baseline", "baseline_ms",
                                           "speed-up", "objective rel. diff"]) if ratio_rows
               else f"No baseline measured (not installed, or failed): {BASELINES_HINT}.\n", ""]
+    left = baselines_left_out(rows)
+    if left:  # a ratio that is missing says why, here rather than by its absence
+        lines += ["No ratio where the baseline did not solve:", "",
+                  markdown_table(left, ["formulation", "baseline", "status", "scenarios", "why"]), ""]
     peers = peer_rows(rows)
     lines += ["## Solver peers: banded_ipm against HPIPM, FATROP, ProxQP, PIQP, HiGHS, OSQP (N = 300, same run)", "",
               "Medians of filters + solve; `peer / banded_ipm` > 1 means banded_ipm is faster. HPIPM and FATROP "
@@ -214,8 +220,14 @@ def report_markdown(rows, exponents, has, quick: bool, runs: int, breakdown: Seq
     if oracle_rows:
         lines += _oracle_section(oracle_rows, excess_rows)
     cols = ["scenario", "formulation", "solver", "status", "median_ms", "min_ms", "max_ms", "runs", "build_ms",
-            "call_ms", "objective", "travel_time_s", "max_jerk_violation", "note"]
-    lines += ["## All formulations x solvers at N = 300", "", markdown_table(_not_replan_n300(rows), cols), ""]
+            "call_ms", "objective", "travel_time_s", "max_v_violation", "max_a_violation", "max_jerk_violation",
+            "min_gap_m", "note"]
+    lines += ["## All formulations x solvers at N = 300", "",
+              "Every plan measured on the exact model (speed over the problem's own limit in m/s, acceleration in "
+              "m/s^2, jerk in m/s^3, smallest obstacle gap in m); `solved` has passed jerkplan's verdict on the "
+              "limits its formulation imposes (the QPs impose no jerk limit), the baselines' `solved` the same "
+              "checks (`runner.baseline_verdict`). `runs`: the timed runs the medians are of.", "",
+              markdown_table(_not_replan_n300(rows), cols), ""]
     rh = [r for r in rows if "re-plan" in (r["note"] or "") or r["mode"] == "warm"]
     lines += ["## Receding horizon: re-solve after a small change of v0, a0 and the limits", "",
               markdown_table(rh, ["scenario", "formulation", "solver", "mode", "status", "median_ms", "min_ms",
@@ -223,7 +235,8 @@ def report_markdown(rows, exponents, has, quick: bool, runs: int, breakdown: Seq
     sc = [r for r in rows if r["scenario"].startswith("scaling")]
     lines += ["## Scaling (figure: `bench_scaling.png`)", "",
               markdown_table(sc, ["scenario", "n", "formulation", "solver", "status", "median_ms", "runs",
-                                  "iterations", "build_ms", "max_jerk_violation"]), "",
+                                  "iterations", "build_ms", "max_v_violation", "max_a_violation",
+                                  "max_jerk_violation", "note"]), "",
               markdown_table([{"family": f, "formulation": k, "solver": s, "exponent": e}
                               for (f, k, s), e in sorted(exponents.items())],
                              ["family", "formulation", "solver", "exponent"]), ""]

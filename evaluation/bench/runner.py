@@ -32,7 +32,12 @@ from .timing import TIMEOUT, Caps, call_limited, error_row, finite, stats, time_
     timeout_row
 
 COLUMNS = ("scenario", "n", "formulation", "solver", "mode", "median_ms", "min_ms", "max_ms", "runs", "build_ms",
-           "objective", "travel_time_s", "max_jerk_violation", "status", "call_ms", "solver_ms", "iterations", "note")
+           "objective", "travel_time_s", "max_jerk_violation", "status", "call_ms", "solver_ms", "iterations", "note",
+           "max_v_violation", "max_a_violation", "min_gap_m")
+#: The exact limits a baseline's plan is held to (the problem's own speed limit, not a filter's
+#: ceiling; the pseudo-jerk QP has no jerk row), as jerkplan's verdict holds its own plans.
+BASELINE_HARD = {"lp": frozenset({"ceiling", "a", "j"}), "qp": frozenset({"ceiling", "a"}),
+                 "nlp": frozenset({"ceiling", "a", "j"})}
 
 
 @dataclass
@@ -76,18 +81,49 @@ def importable(module: str) -> bool:
     return importlib.util.find_spec(module) is not None
 
 
-def measure_x(problem, x: np.ndarray) -> dict[str, Any]:
-    """Travel time and exact jerk violation of a baseline's solution ``x`` (``b``, or ``b`` then ``a``)."""
+def measure_x(problem, x: np.ndarray | None) -> dict[str, Any]:
+    """Travel time and exact violations (speed over the problem's limit, acceleration, jerk,
+    smallest obstacle gap) of a baseline's solution ``x`` (``b``, or ``b`` then ``a``)."""
+    m = _metrics_x(problem, x)[1]
+    if m is None:
+        return {"travel_time_s": None, "max_jerk_violation": None}
+    return {"travel_time_s": finite(m.travel_time_s), "max_jerk_violation": finite(m.max_jerk_violation),
+            "max_v_violation": finite(m.max_v_violation), "max_a_violation": finite(m.max_a_violation),
+            "min_gap_m": finite(m.min_gap_m) if m.min_gap_m is not None else None}
+
+
+def _metrics_x(problem, x):
     from formulations.lp import accel_of_b
     from problems.metrics import measure
 
     n = problem.n
-    if not np.all(np.isfinite(x)):
-        return {"travel_time_s": None, "max_jerk_violation": None}
+    if x is None or not np.all(np.isfinite(x)):
+        return None, None
     b = np.maximum(x[:n], 0.0)
     a = accel_of_b(problem, b) if len(x) == n else x[n:2 * n]  # the LP's unknown is b alone
-    _, m = measure(problem, b, a)
-    return {"travel_time_s": finite(m.travel_time_s), "max_jerk_violation": finite(m.max_jerk_violation)}
+    return measure(problem, b, a)
+
+
+def baseline_verdict(problem, formulation: str, x: np.ndarray | None, status: str) -> tuple[str, str]:
+    """A baseline's ``solved`` checked on the exact model as jerkplan's verdict checks its own
+    (:func:`formulations.verdict.profile_breaches`: initial state, dynamics, the terminal
+    acceleration, :data:`BASELINE_HARD`, each to 1e-6 in its unit times the limit) and against
+    the obstacles: ``(status, why)``, ``("failed", ...)`` / ``("unsafe", ...)`` when it breaks one,
+    else unchanged with ``""``. Its own word is all a ratio to it would otherwise rest on."""
+    from formulations.verdict import profile_breaches
+
+    if status != "solved":
+        return status, ""
+    p, m = _metrics_x(problem, x)
+    if m is None:
+        return "failed", "said solved without a finite solution"
+    found = profile_breaches(problem, p, problem.v_limit, BASELINE_HARD[formulation], "zero")
+    if found:
+        more = f" (and {len(found) - 1} more)" if len(found) > 1 else ""
+        return "failed", f"not solved on the exact model: the plan {found[0].describe()}{more}"
+    if not m.safe:
+        return "unsafe", "the plan runs into an obstacle (exact model)"
+    return status, ""
 
 
 # ----------------------------------------------------------------------------- the tasks
@@ -142,7 +178,9 @@ def time_gurobi(s: Session, name: str, problem, formulation: str) -> None:
         status = o[0] if o[0] in ("solved", "infeasible") else "failed"
         note = (f"median_ms = filters + assembly + gurobipy model build + optimize; optimize() alone "
                 f"(Gurobi Runtime, last run) {o[5] * 1e3:.3g} ms") if status == "solved" else o[0][:120]
-        return {"objective": finite(o[1]), **measure_x(problem, o[2]), "status": status, "note": note}
+        status, why = baseline_verdict(problem, formulation, o[2], status)
+        return {"objective": finite(o[1]), **measure_x(problem, o[2]), "status": status,
+                "note": f"{why}; Gurobi said optimal" if why else note}
 
     st, o = time_fn(fn, s.cases.runs, s.cases.budget_s, s.cases.caps)
     s.add_fn(name, problem.n, formulation, "gurobi", st, o, columns)
@@ -168,9 +206,11 @@ def time_nlopt(s: Session, name: str, problem) -> None:
     if kind != "ok":
         s.add(name, n, "nlp", "nlopt_slsqp", **error_row(o))
         return
+    status, why = baseline_verdict(problem, "nlp", o[2], o[0])
     s.add(name, n, "nlp", "nlopt_slsqp", **stats([o[3] + o[4]]), call_ms=wall * 1e3, solver_ms=o[4] * 1e3,
-          objective=finite(o[1]), **measure_x(problem, o[2]), status=o[0],
-          note=f"one run (no warm-up): nlopt result {o[5]['nlopt_result']}, {o[5]['evaluations']} evaluations")
+          objective=finite(o[1]), **measure_x(problem, o[2]), status=status,
+          note="; ".join(x for x in (why, f"one run (no warm-up): nlopt result {o[5]['nlopt_result']}, "
+                                          f"{o[5]['evaluations']} evaluations") if x))
 
 
 def time_parts(s: Session) -> None:
@@ -272,7 +312,8 @@ def time_scaling(s: Session, family: str, formulation: str) -> None:
     """One formulation on a scaling family, each of its :func:`scaling_solvers` over all sizes, interleaved."""
     problems = {n: scaling_problem(n, family) for n in s.cases.sizes}
     for solver in scaling_solvers(s, formulation):
-        timed = time_interleaved(problems, formulation, solver, s.cases.runs, s.cases.budget_s, caps=s.cases.caps)
+        timed = time_interleaved(problems, formulation, solver, s.cases.runs, s.cases.budget_s,
+                                 caps=s.cases.scaling_caps)
         for n in s.cases.sizes:
             s.add(f"scaling_{family}", n, formulation, solver, **timed[n])
 
@@ -285,6 +326,7 @@ def run_info(s: Session) -> dict[str, Any]:
     return {"wall_s": s.wall_s, "load_start": s.load.get("start"), "load_end": s.load.get("end"),
             "load_1min_range": [min(during), max(during)] if during else None,
             "case_budget_s": s.cases.caps.case_s, "solve_limit_s": s.cases.caps.limit_s,
+            "scaling_limit_s": s.cases.scaling_caps.limit_s,
             "slowest_tasks": sorted(s.task_s, key=lambda t: -t[1])[:5], "cores": os.cpu_count()}
 
 

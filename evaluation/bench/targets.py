@@ -46,10 +46,8 @@ def rel(a, b) -> float | None:
     return abs(a - b) / max(abs(b), 1e-12)
 
 
-def slp_vs_ipopt(rows) -> list[dict[str, Any]]:
-    """Per N = 300 built-in scenario where both solved: the SLP (its default solver) beside Ipopt,
-    from the same run: medians, speed-up, relative objective gap ``(slp - ipopt) / |ipopt|``
-    (negative: the SLP is better), iterations and the SLP's exact jerk violation."""
+def _slp_pairs(rows):
+    """``(slp_row, ipopt_row or None)`` per N = 300 built-in scenario with an SLP row (default solver)."""
     from formulations import FORMULATIONS
 
     if "slp" not in FORMULATIONS:
@@ -58,11 +56,33 @@ def slp_vs_ipopt(rows) -> list[dict[str, Any]]:
     out = []
     for r in rows:
         if r["formulation"] != "slp" or r["solver"] != sname or r["n"] != 300 or r["mode"] != "cold" \
-                or r["status"] != "solved" or _replan(r) or r["scenario"].startswith("scaling"):
+                or _replan(r) or r["scenario"].startswith("scaling"):
             continue
         ip = next((q for q in rows if q["scenario"] == r["scenario"] and q["formulation"] == "nlp"
                    and q["solver"] == "ipopt" and q["n"] == 300 and q["mode"] == "cold" and not _replan(q)), None)
-        if not ip or ip["status"] != "solved" or not ip["median_ms"] or r["objective"] is None:
+        out.append((r, ip))
+    return out
+
+
+def slp_left_out(rows) -> list[str]:
+    """The scenarios :func:`slp_vs_ipopt` leaves out, each with why (SLP or Ipopt not solved)."""
+    out = []
+    for r, ip in _slp_pairs(rows):
+        if r["status"] != "solved" or r["objective"] is None:
+            out.append(f"{r['scenario']} (slp {r['status']})")
+        elif not ip or ip["status"] != "solved" or not ip["median_ms"]:
+            out.append(f"{r['scenario']} (ipopt {ip['status'] if ip else 'no row'})")
+    return out
+
+
+def slp_vs_ipopt(rows) -> list[dict[str, Any]]:
+    """Per N = 300 built-in scenario where both solved: the SLP (its default solver) beside Ipopt,
+    from the same run: medians, speed-up, relative objective gap ``(slp - ipopt) / |ipopt|``
+    (negative: the SLP is better), iterations and the SLP's exact jerk violation."""
+    out = []
+    for r, ip in _slp_pairs(rows):
+        if r["status"] != "solved" or r["objective"] is None or not ip or ip["status"] != "solved" \
+                or not ip["median_ms"]:
             continue
         out.append({"scenario": r["scenario"], "slp_ms": r["median_ms"], "ipopt_ms": ip["median_ms"],
                     "speed-up": ip["median_ms"] / r["median_ms"], "iterations": r["iterations"],
@@ -103,28 +123,34 @@ def _speed_targets(rows, sc: str) -> list[dict[str, Any]]:
     # Ipopt not solved: "not measured", a MISS (never a PASS at a measured 0 ms)
     out.append(check("NLP Ipopt", ip["median_ms"] if ok_ip else None, 30.0))
     sl = find(rows, scenario=sc, formulation="nlp", solver="nlopt_slsqp")
-    if ok_ip and sl and sl["median_ms"] is not None:
+    # a ratio only of two solved runs: a failed or killed SLSQP run's time is not SLSQP's time to solve
+    if ok_ip and sl and sl["status"] == "solved" and sl["median_ms"] is not None:
         out.append(check("NLOPT SLSQP / Ipopt", sl["median_ms"] / ip["median_ms"], 100, unit="x", cmp=">=",
                          detail=f"SLSQP {sl['median_ms']:.4g} ms ({sl['status']}) vs Ipopt {ip['median_ms']:.3g} ms"))
     else:
         out.append(check("NLOPT SLSQP / Ipopt", None, 100, unit="x", cmp=">=",
-                         detail=f"SLSQP: {sl['status'] if sl else 'no row'}"))
+                         detail=f"SLSQP: {sl['status'] if sl else 'no row'} {sl and sl.get('note') or ''}".strip()
+                         if ok_ip else f"Ipopt: {ip['status'] if ip else 'no row'}"))
     return out
 
 
 def _slp_targets(rows) -> list[dict[str, Any]]:
     """Issue 14: the exact problem at LP speed, measured beside Ipopt in this run."""
     cmp = slp_vs_ipopt(rows)
+    left = slp_left_out(rows)
+    # a scenario the SLP did not solve is no speed figure, but it is named: a median over the
+    # rest must not read as a median over all
+    note = f"; left out: {', '.join(left)}" if left else ""
     if not cmp:
         return [check("SLP filters + solve, median over the N = 300 built-ins", None, 2.0,
-                      detail="slp or ipopt not solved")]
+                      detail="slp or ipopt not solved" + note)]
     med = float(np.median([c["slp_ms"] for c in cmp]))
     slow = min(cmp, key=lambda c: c["speed-up"])
     far = max(cmp, key=lambda c: c["gap"])
     bad = max(cmp, key=lambda c: c["max_jerk_violation"])
     return [
         check("SLP filters + solve, median over the N = 300 built-ins", med, 2.0,
-              detail=", ".join(f"{c['scenario']} {c['slp_ms']:.3g}" for c in cmp)),
+              detail=", ".join(f"{c['scenario']} {c['slp_ms']:.3g}" for c in cmp) + note),
         check("Ipopt / SLP on the same problem (smallest)", slow["speed-up"], 10.0, unit="x", cmp=">=",
               detail=f"{slow['scenario']}: Ipopt {slow['ipopt_ms']:.3g} ms vs SLP {slow['slp_ms']:.3g} ms; median "
                      f"{float(np.median([c['speed-up'] for c in cmp])):.3g}x"),
@@ -135,28 +161,42 @@ def _slp_targets(rows) -> list[dict[str, Any]]:
     ]
 
 
-def _growth_targets(exponents: dict[tuple[str, str, str], float]) -> list[dict[str, Any]]:
-    """Per family x formulation: met with the solver that grows slowest; all are listed."""
+def _growth_targets(exponents: dict[tuple[str, str, str], float], rows=()) -> list[dict[str, Any]]:
+    """Per family x formulation: met with the solver that grows slowest; all are listed, and so
+    are the series that have no exponent (not solved at some N: which status at which N).
+    A formulation timed on a family with no complete series is ``not measured``, a MISS."""
     out = []
-    for family, fname in dict.fromkeys((f, n) for f, n, _ in sorted(exponents)):
+    timed = {(r["scenario"][len("scaling_"):], r["formulation"]) for r in rows if r["scenario"].startswith("scaling_")}
+    for family, fname in sorted(timed | {(f, n) for f, n, _ in exponents}):
         per_solver = {s: k for (f, n, s), k in exponents.items() if (f, n) == (family, fname)}
-        best_s = min(per_solver, key=per_solver.get)
-        detail = ", ".join(f"{s} {k:.2f}" for s, k in sorted(per_solver.items()))
-        out.append(check(f"growth exponent {fname}, {family}", per_solver[best_s], 1.2, unit="", detail=detail))
+        broken = {}
+        for r in rows:
+            if r["scenario"] == f"scaling_{family}" and r["formulation"] == fname and r["status"] != "solved":
+                broken.setdefault(r["solver"], []).append(f"{r['status']} at N = {r['n']}")
+        detail = ", ".join([f"{s} {k:.2f}" for s, k in sorted(per_solver.items())]
+                           + [f"{s} none ({'; '.join(w)})" for s, w in sorted(broken.items()) if s not in per_solver])
+        k = min(per_solver.values()) if per_solver else None
+        out.append(check(f"growth exponent {fname}, {family}", k, 1.2, unit="", detail=detail))
     return out
 
 
 def _warm_target(rows) -> dict[str, Any]:
     """Per warm-starting solver its worst scenario; the target is met with the best solver."""
     worst_warm: dict[str, dict] = {}
+    unsolved: dict[str, list[str]] = {}
     for r in rows:
-        if r["mode"] == "warm" and r["formulation"] == "lp" and r["status"] == "solved":
+        if r["mode"] == "warm" and r["formulation"] == "lp" and r["status"] != "solved":
+            unsolved.setdefault(r["solver"], []).append(f"{r['scenario']} {r['status']}")
+    for r in rows:
+        # a solver's "worst scenario" only counts if it solved them all: the worst is then a bound
+        if r["mode"] == "warm" and r["formulation"] == "lp" and r["status"] == "solved" and r["solver"] not in unsolved:
             if r["solver"] not in worst_warm or r["median_ms"] > worst_warm[r["solver"]]["median_ms"]:
                 worst_warm[r["solver"]] = r
     wr = min(worst_warm.values(), key=lambda r: r["median_ms"]) if worst_warm else None
-    others = ", ".join(f"{s} {r['median_ms']:.3g} ms on {r['scenario']}" for s, r in sorted(worst_warm.items()))
+    others = ", ".join([f"{s} {r['median_ms']:.3g} ms on {r['scenario']}" for s, r in sorted(worst_warm.items())]
+                       + [f"{s} not solved on {', '.join(w)}" for s, w in sorted(unsolved.items())])
     return check("warm LP re-solve (worst scenario)", wr and wr["median_ms"], 0.3,
-                 detail=wr and f"{wr['solver']} on {wr['scenario']} (worst per solver: {others})" or "")
+                 detail=f"{wr['solver']} on {wr['scenario']} (worst per solver: {others})" if wr else others)
 
 
 def targets(rows, exponents: dict[tuple[str, str, str], float]) -> list[dict[str, Any]]:
@@ -175,7 +215,7 @@ def targets(rows, exponents: dict[tuple[str, str, str], float]) -> list[dict[str
     worst = max(fl, key=lambda r: r["median_ms"]) if fl else None
     out.append(check("filters (obstacle + jerk), worst scenario", worst and worst["median_ms"], 0.1,
                      detail=worst and f"on {worst['scenario']}" or ""))
-    out += _growth_targets(exponents)
+    out += _growth_targets(exponents, rows)
     out.append(_warm_target(rows))
     builds = [r for r in rows if r["n"] == 300 and r["build_ms"] is not None and r["status"] == "solved"
               and not r["scenario"].startswith("scaling")]  # compiled once: the first scenario pays
@@ -202,6 +242,18 @@ def baseline_ratios(rows) -> list[dict[str, Any]]:
                         "speed-up": b["median_ms"] / r["median_ms"],
                         "objective rel. diff": rel(r["objective"], b["objective"])})
     return out
+
+
+def baselines_left_out(rows) -> list[dict[str, Any]]:
+    """Why the ratio table has no row for a formulation on a scenario: the baseline's row is
+    not ``solved`` (not installed, skipped, failed, timed out), grouped by what it said."""
+    groups: dict[tuple, list[str]] = {}
+    for b in rows:
+        if b["solver"] in ("gurobi", "nlopt_slsqp") and b["n"] == 300 and b["status"] != "solved":
+            why = b["note"] or ""
+            groups.setdefault((b["formulation"], b["solver"], b["status"], why), []).append(b["scenario"])
+    return [{"formulation": f, "baseline": s, "status": st, "scenarios": ", ".join(sc), "why": why}
+            for (f, s, st, why), sc in groups.items()]
 
 
 def peer_rows(rows, peers: Sequence[str] = PEER_SOLVERS) -> list[dict[str, Any]]:

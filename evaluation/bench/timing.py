@@ -120,9 +120,12 @@ def error_row(text: str) -> dict[str, Any]:
     return {"runs": 0, "status": "failed", "note": f"the call raised: {text}"[:160]}
 
 
-def affordable(spent_s: float, first_s: float, caps: Caps, calls: int = 3) -> bool:
-    """Whether ``calls`` more calls of ``first_s`` seconds fit the case budget after ``spent_s``."""
-    return caps.case_s is None or spent_s + calls * first_s <= caps.case_s
+def affordable(spent_s: float, first_s: float, caps: Caps, build_s: float = 0.0) -> bool:
+    """Whether this process's three calls fit the case budget after ``spent_s``: the first
+    (which compiles again, ``first_s``), one untimed and one timed (``first_s - build_s`` each:
+    at N = 10 000 the build is seconds of a first call, not of the repeats)."""
+    repeat = max(first_s - build_s, 0.0)
+    return caps.case_s is None or spent_s + first_s + 2 * repeat <= caps.case_s
 
 
 def cap_note(k_planned: int, k_done: int, caps: Caps) -> str:
@@ -166,14 +169,17 @@ def timed_row(totals, calls, solver_only, build_s: float, r) -> dict[str, Any]:
     return {**stats(totals), "build_ms": build_s * 1e3, "call_ms": float(np.median(calls) * 1e3),
             "solver_ms": float(np.median(solver_only) * 1e3), "objective": finite(r.objective),
             "travel_time_s": finite(m.travel_time_s), "max_jerk_violation": finite(m.max_jerk_violation),
+            "max_v_violation": finite(m.max_v_violation), "max_a_violation": finite(m.max_a_violation),
+            "min_gap_m": finite(m.min_gap_m) if m.min_gap_m is not None else None,
             "status": r.status, "iterations": r.iterations, "note": "" if r.solved else r.message[:120]}
 
 
 def probe_row(r, first_s: float, caps: Caps) -> dict[str, Any]:
     """The row of a configuration too slow for its case budget: its first (cold) call alone."""
     row = timed_row([r.total_time], [first_s], [r.solve_time], r.build_time, r)
-    return {**row, "note": _join(f"capped: one cold run (the first call took {first_s:.3g} s; three more do not "
-                                 f"fit the case budget {caps.case_s:g} s)", row["note"])}
+    return {**row, "note": _join(f"capped: one cold run (the first call took {first_s:.3g} s, {r.build_time:.3g} s of "
+                                 f"it the build; three more do not fit the case budget {caps.case_s:g} s)",
+                                 row["note"])}
 
 
 def _join(*notes: str) -> str:
@@ -197,7 +203,7 @@ def probe(call: Callable[[], Any], caps: Caps, row_of: Callable[[Any, float], di
         return timeout_row(caps.limit_s, solver), spent
     if kind != "ok":
         return error_row(value), spent
-    if not affordable(spent, first_s, caps):
+    if not affordable(spent, first_s, caps, getattr(value, "build_time", 0.0) or 0.0):
         return row_of(value, first_s), spent
     return None, spent
 
