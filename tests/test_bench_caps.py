@@ -206,6 +206,8 @@ def test_render_redraws_the_report_of_a_finished_run(tmp_path):
     from problems.errors import JerkplanError
 
     rows = [_row("lp", "banded_simplex", 0.5), _row("filters", "obstacle+jerk", 0.05)]
+    rows += [_row("lp", "banded_simplex", 0.01 * n, scenario=f"scaling_{fam}", n=n) for n in (100, 300)
+             for fam in ("fixed_road", "fixed_ds")]
     (tmp_path / RUN_FILE).write_text(json.dumps({
         "rows": rows, "breakdown": [], "oracle_rows": [], "excess_rows": [], "has": {}, "quick": True, "runs": 5,
         "run_info": {"wall_s": 60.0, "load_start": None, "load_end": None, "load_1min_range": None,
@@ -213,7 +215,8 @@ def test_render_redraws_the_report_of_a_finished_run(tmp_path):
     md, fig = render(tmp_path)
     text = md.read_text()
     assert "| LP filters + solve (best solver) | 0.5 ms | <= 1 ms | PASS | banded_simplex |" in text
-    assert "start unknown, end unknown" in text and fig.exists()
+    assert "start unknown, end unknown" in text and fig.read_bytes()[:4] == b"\x89PNG"
+    assert "| fixed_road | lp | banded_simplex | 1 |" in text  # the exponent, fitted again from the rows
     with pytest.raises(JerkplanError, match="--render: no finished run in"):
         render(tmp_path / "empty")
 
