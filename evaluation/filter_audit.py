@@ -1,13 +1,14 @@
 """Audit of the jerk filter's infeasibility verdicts against the exact NLP.
 
-Generates random problems (the property tests' hypothesis strategy ``tests.test_properties.problems``,
-derandomized, plus a numpy generator of straight roads with speed zones whose initial
+Generates random problems (the property tests' sampler :func:`problems.generator.property_problem`,
+drawn here from seeded numpy streams, :func:`problems.generator.property_problems`; the tests
+draw it through hypothesis), plus a numpy generator of straight roads with speed zones whose initial
 acceleration is drawn over the whole ``[a_min, a_max]``), solves each with ``lp`` and ``nlp``
 and counts how often the LP says ``infeasible`` while the NLP solves, split by who said it
 (the jerk filter, or the LP solver under the filter's ceiling) and checked against the shared
 rigorous pre-check :func:`formulations.base.braking_check` on the obstacle-filtered limit.
 
-    python -m evaluation.filter_audit --hypothesis 2000 --random 2000 [--out audit.json]
+    python -m evaluation.filter_audit --property 2000 --random 2000 [--seed 0] [--out audit.json]
 """
 
 from __future__ import annotations
@@ -23,25 +24,8 @@ import numpy as np
 
 from formulations import solve
 from formulations.base import braking_check
+from problems.generator import property_problems
 from problems.problem import Problem, piecewise
-
-
-def hypothesis_problems(count: int) -> list[Problem]:
-    """``count`` problems from the property tests' strategy (derandomized, no shrinking)."""
-    from hypothesis import HealthCheck, Phase, given, settings
-
-    from tests.test_properties import problems
-
-    out: list[Problem] = []
-
-    @settings(max_examples=count, derandomize=True, database=None, deadline=None, phases=[Phase.generate],
-              suppress_health_check=list(HealthCheck))
-    @given(problems())
-    def collect(p):
-        out.append(p)
-
-    collect()
-    return out
 
 
 def random_problems(count: int, seed: int = 0) -> list[Problem]:
@@ -110,15 +94,16 @@ def audit(problems: list[Problem], verbose: bool = False) -> dict:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--hypothesis", type=int, default=2000)
+    ap.add_argument("--property", "--hypothesis", dest="property", type=int, default=2000,
+                    help="problems of the property tests' sampler (problems.generator.property_problems)")
     ap.add_argument("--random", type=int, default=2000)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out")
     ap.add_argument("-v", "--verbose", action="store_true")
     args = ap.parse_args(argv)
     report = {}
-    if args.hypothesis:
-        report["hypothesis"] = audit(hypothesis_problems(args.hypothesis), args.verbose)
+    if args.property:
+        report["property"] = audit(property_problems(args.property, args.seed), args.verbose)
     if args.random:
         report["random"] = audit(random_problems(args.random, args.seed), args.verbose)
     text = json.dumps(report, indent=1)

@@ -31,7 +31,7 @@ the sweep records it so.
 from __future__ import annotations
 
 import re
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -202,3 +202,117 @@ def _draw(seed: int, index: int) -> tuple[Problem, dict[str, Any]]:
                       v_terminal=v_terminal, kappa=kappa, a_lat_max=a_lat, obstacles=tuple(obstacles),
                       d_alpha=d_alpha, d_beta=d_beta, name=name, description=description)
     return problem, f
+
+
+# ---------------------------------------------------------------------------- the property sampler
+class Draws(Protocol):
+    """Where :func:`property_problem` takes its random choices from: :class:`NumpyDraws` (a
+    seeded numpy stream) or the tests' hypothesis adapter (``tests/strategies.py``), which maps
+    each call to a hypothesis strategy so that its examples shrink."""
+
+    def integer(self, lo: int, hi: int) -> int:
+        """An integer in ``[lo, hi]``."""
+
+    def boolean(self) -> bool:
+        """``True`` or ``False``."""
+
+    def uniform(self, lo: float, hi: float) -> float:
+        """A finite float in ``[lo, hi]``."""
+
+    def uniforms(self, lo: float, hi: float, size: int) -> np.ndarray:
+        """``size`` floats in ``[lo, hi]``."""
+
+    def one_of(self, *options: Any) -> Any:
+        """One of ``options``, each ``None``, a number (itself) or ``(lo, hi)`` (a float in it)."""
+
+
+class NumpyDraws:
+    """:class:`Draws` from a numpy generator: uniform over each range, each option of
+    :meth:`one_of` equally likely."""
+
+    def __init__(self, rng: np.random.Generator):
+        self.rng = rng
+
+    def integer(self, lo: int, hi: int) -> int:
+        return int(self.rng.integers(lo, hi + 1))
+
+    def boolean(self) -> bool:
+        return bool(self.rng.random() < 0.5)
+
+    def uniform(self, lo: float, hi: float) -> float:
+        return float(self.rng.uniform(lo, hi))
+
+    def uniforms(self, lo: float, hi: float, size: int) -> np.ndarray:
+        return self.rng.uniform(lo, hi, size)
+
+    def one_of(self, *options: Any) -> Any:
+        o = options[int(self.rng.integers(len(options)))]
+        return self.uniform(*o) if isinstance(o, tuple) else o
+
+
+def property_problem(draw: Draws, max_points: int = 60) -> Problem:
+    """A random valid problem of the kind the property tests draw (``tests/test_properties.py``).
+
+    A grid of 10..``max_points`` points (uniform, or segments of 0.05-1 m), a base limit of
+    0.5-10 m/s with up to three zones (a stop, or 1e-3 m/s up to the base), scalar or per-point
+    limits (``a`` in [-3, -0.2] x [0.2, 3], ``j`` likewise), curves half of the time, a free, stop
+    or slow end, up to two obstacles, and a valid initial state (``v0`` below the start's limit,
+    ``a0`` zero or within its limits). Nothing guarantees feasibility.
+    """
+    n = draw.integer(10, max_points)
+    if draw.boolean():
+        ds = draw.uniform(0.05, 1.0)
+        s = np.arange(n) * ds
+    else:
+        steps = draw.uniforms(0.05, 1.0, n - 1)
+        s = np.concatenate([[0.0], np.cumsum(steps)])
+    length = float(s[-1])
+    base = draw.uniform(0.5, 10.0)
+    zones = []
+    for _ in range(draw.integer(0, 3)):
+        a = draw.uniform(0.0, length)
+        b = draw.uniform(0.0, length)
+        lo, hi = min(a, b), max(a, b) + 1e-3
+        # a zone stops (0) or slows down to a physical speed (a limit of 1e-308 m/s makes
+        # times overflow to inf, which is right but warns)
+        zones.append((lo, hi, draw.one_of(0.0, (1e-3, base))))
+    v_max = piecewise(s, base, zones)
+    scalar_limits = draw.boolean()
+
+    def limit(lo, hi):
+        return draw.uniform(lo, hi) if scalar_limits else np.asarray(draw.uniforms(lo, hi, n))
+
+    a_min, a_max = limit(-3.0, -0.2), limit(0.2, 3.0)
+    j_min, j_max = limit(-3.0, -0.2), limit(0.2, 3.0)
+    kappa, a_lat = None, None
+    if draw.boolean():
+        curves = []
+        for _ in range(draw.integer(1, 2)):
+            c0 = draw.uniform(0.0, length)
+            curves.append((c0, c0 + draw.uniform(0.5, 20.0), draw.uniform(-0.5, 0.5)))
+        kappa = piecewise(s, 0.0, curves, combine=None)
+        a_lat = draw.uniform(0.3, 3.0)
+    v_terminal = draw.one_of(None, 0.0, (0.0, 1.0))
+    obstacles = []
+    for _ in range(draw.integer(0, 2)):
+        t_in = draw.uniform(0.0, 10.0)
+        obstacles.append(Obstacle(s_in=draw.uniform(0.0, length), t_in=t_in, t_out=t_in + draw.uniform(0.5, 10.0),
+                                  v=draw.one_of(0.0, (0.0, 5.0))))
+    # The initial state must be valid: below the limit at the start, within [a_min, a_max].
+    probe = Problem(s=s, v_max=v_max, a_min=a_min, a_max=a_max, j_min=j_min, j_max=j_max, v0=0.0, kappa=kappa,
+                    a_lat_max=a_lat)
+    v_start = float(probe.v_limit[0])
+    if v_terminal is not None:
+        v_terminal = min(v_terminal, float(probe.v_limit[-1]))
+    v0 = draw.uniform(0.0, 1.0) * v_start
+    a0 = draw.one_of(0.0, (float(probe.a_min[0]), float(probe.a_max[0])))
+    return Problem(s=s, v_max=v_max, a_min=a_min, a_max=a_max, j_min=j_min, j_max=j_max, v0=v0, a0=a0,
+                   v_terminal=v_terminal, kappa=kappa, a_lat_max=a_lat, obstacles=tuple(obstacles),
+                   name="fuzz")
+
+
+def property_problems(count: int, seed: int = 0, max_points: int = 60) -> list[Problem]:
+    """``count`` problems of :func:`property_problem`, problem ``i`` from its own stream
+    :func:`rng_for` ``(seed, i)`` (so the same on every call, whatever ``count``)."""
+    count = _check_int("count", count)
+    return [property_problem(NumpyDraws(rng_for(seed, i)), max_points) for i in range(count)]

@@ -20,8 +20,9 @@ from problems import native
 from formulations.base import b_tolerance
 from problems.jerk_filter import braking_envelope, braking_violation, jerk_filter_problem
 from problems.obstacle_filter import GAP_TOL, velocity_limit_filter
-from problems.problem import Obstacle, Problem, piecewise
+from problems.problem import Problem
 from problems.scenario import problem_from_dict, problem_to_dict
+from tests import strategies
 
 EXAMPLES = int(os.environ.get("JERKPLAN_FUZZ_EXAMPLES", "200"))
 PROPS = settings(max_examples=EXAMPLES, deadline=None, derandomize=True, database=None, print_blob=True,
@@ -36,62 +37,9 @@ NATIVE = pytest.mark.skipif(not (SOLVERS["banded_simplex"].available() and SOLVE
 finite = dict(allow_nan=False, allow_infinity=False, allow_subnormal=False)
 
 
-@st.composite
-def problems(draw, max_points=60):
-    n = draw(st.integers(10, max_points))
-    if draw(st.booleans()):
-        ds = draw(st.floats(0.05, 1.0, **finite))
-        s = np.arange(n) * ds
-    else:
-        steps = draw(st.lists(st.floats(0.05, 1.0, **finite), min_size=n - 1, max_size=n - 1))
-        s = np.concatenate([[0.0], np.cumsum(steps)])
-    length = float(s[-1])
-    base = draw(st.floats(0.5, 10.0, **finite))
-    zones = []
-    for _ in range(draw(st.integers(0, 3))):
-        a = draw(st.floats(0.0, length, **finite))
-        b = draw(st.floats(0.0, length, **finite))
-        lo, hi = min(a, b), max(a, b) + 1e-3
-        # a zone stops (0) or slows down to a physical speed (a limit of 1e-308 m/s makes
-        # times overflow to inf, which is right but warns)
-        value = draw(st.one_of(st.just(0.0), st.floats(1e-3, base, **finite)))
-        zones.append((lo, hi, value))
-    v_max = piecewise(s, base, zones)
-    scalar_limits = draw(st.booleans())
-
-    def limit(lo, hi):
-        if scalar_limits:
-            return draw(st.floats(lo, hi, **finite))
-        return np.asarray(draw(st.lists(st.floats(lo, hi, **finite), min_size=n, max_size=n)))
-
-    a_min, a_max = limit(-3.0, -0.2), limit(0.2, 3.0)
-    j_min, j_max = limit(-3.0, -0.2), limit(0.2, 3.0)
-    kappa, a_lat = None, None
-    if draw(st.booleans()):
-        curves = []
-        for _ in range(draw(st.integers(1, 2))):
-            c0 = draw(st.floats(0.0, length, **finite))
-            curves.append((c0, c0 + draw(st.floats(0.5, 20.0, **finite)), draw(st.floats(-0.5, 0.5, **finite))))
-        kappa = piecewise(s, 0.0, curves, combine=None)
-        a_lat = draw(st.floats(0.3, 3.0, **finite))
-    v_terminal = draw(st.one_of(st.none(), st.just(0.0), st.floats(0.0, 1.0, **finite)))
-    obstacles = []
-    for _ in range(draw(st.integers(0, 2))):
-        t_in = draw(st.floats(0.0, 10.0, **finite))
-        obstacles.append(Obstacle(s_in=draw(st.floats(0.0, length, **finite)), t_in=t_in,
-                                  t_out=t_in + draw(st.floats(0.5, 10.0, **finite)),
-                                  v=draw(st.one_of(st.just(0.0), st.floats(0.0, 5.0, **finite)))))
-    # The initial state must be valid: below the limit at the start, within [a_min, a_max].
-    probe = Problem(s=s, v_max=v_max, a_min=a_min, a_max=a_max, j_min=j_min, j_max=j_max, v0=0.0, kappa=kappa,
-                    a_lat_max=a_lat)
-    v_start = float(probe.v_limit[0])
-    if v_terminal is not None:
-        v_terminal = min(v_terminal, float(probe.v_limit[-1]))
-    v0 = draw(st.floats(0.0, 1.0, **finite)) * v_start
-    a0 = draw(st.one_of(st.just(0.0), st.floats(float(probe.a_min[0]), float(probe.a_max[0]), **finite)))
-    return Problem(s=s, v_max=v_max, a_min=a_min, a_max=a_max, j_min=j_min, j_max=j_max, v0=v0, a0=a0,
-                   v_terminal=v_terminal, kappa=kappa, a_lat_max=a_lat, obstacles=tuple(obstacles),
-                   name="fuzz")
+# the problems every property draws: problems.generator.property_problem through hypothesis
+# (tests/strategies.py), the sampler evaluation/filter_audit.py draws from numpy
+problems = strategies.problems
 
 
 def _solve(problem, formulation, **kw):
