@@ -255,7 +255,7 @@ class Formulation(ABC):
         if result.status == INFEASIBLE:
             result = self._confirm_infeasible(problem, spec, explicit, opts, limit, result,
                                               limits=_limits_only(solver_options))
-            if not (result.status == FAILED and self.precheck_decides):  # else: refuted, fall back
+            if not (result.status == FAILED and result.extras.get("refuted")):  # else: fall back
                 return result
         if explicit or result.status != FAILED:
             return result
@@ -290,29 +290,49 @@ class Formulation(ABC):
     def _confirm_infeasible(self, problem: Problem, spec: SolverSpec, explicit: bool, opts: dict[str, Any],
                             limit: ObstacleFilterResult | None, result: Result, tried: tuple[str, ...] = (),
                             limits: Mapping[str, Any] | None = None) -> Result:
-        """A solver's ``infeasible`` is final only when proven or confirmed.
+        """A solver's ``infeasible`` is final only when proven; otherwise it is ``failed``.
 
-        Proven: by the rigorous pre-check (:func:`braking_check`, which the LP's jerk filter
-        runs as its first step: messages ``pre-check:`` / ``jerk filter:``) or by a Farkas
-        certificate (``banded_simplex``). Otherwise the formulation's next installed solver
-        is asked. If it says infeasible too, the verdict stands (``extras["confirmed_by"]``);
-        if it solves the problem, the first verdict was wrong: with the default solver the
-        other's result is returned (``extras["fallback_from"]``), with an explicitly chosen
-        one the status becomes ``failed`` and the message says who solved it. If no other
-        solver answers, the verdict stands and the message says it is not confirmed. ``limits``
-        (the caller's ``time_limit`` / ``max_iter``, no other solver option) bound the second solver too.
+        Proofs, in order:
+
+        1. the result's own (:func:`_certified`): the rigorous pre-check (:func:`braking_check`,
+           the LP's jerk filter and crossed rows: messages ``pre-check:`` / ``jerk filter:``) or
+           ``banded_simplex``'s Farkas certificate (its dual ray checked in interval sums in C);
+        2. an exact argument that the formulation has a point (:meth:`proven_feasible`): then
+           the verdict is refuted (``failed``) and the default path falls back to the next solver;
+        3. the feasibility problem of the formulation's own rows (:meth:`certificate`): a dual
+           ray checked by :func:`formulations.program.farkas_gap` certifies the verdict
+           (``extras["certificate"]``); a point checked within the solvers' tolerance refutes it;
+        4. the formulation's other installed solvers: one that solves the problem refutes the
+           verdict (the default solver's result is then replaced by it, ``extras["fallback_from"]``;
+           an explicitly chosen one becomes ``failed`` naming who solved it); one that says
+           infeasible *with* a proof of kind 1 confirms it (``extras["confirmed_by"]``). Another
+           uncertified solver's ``infeasible`` confirms nothing (qpOASES and PIQP both called one
+           feasible QP infeasible): then the status is ``failed``, "unconfirmed: <solver> says
+           infeasible, no certificate".
+
+        ``limits`` (the caller's ``time_limit`` / ``max_iter``, no other solver option) bound the
+        second solver too. A refuted result carries ``extras["refuted"] = True``.
         """
         if _certified(result):
             return result
-        if self.precheck_decides:
-            return replace(result, status=FAILED, message=(
-                f"{result.message}, refuted: without a jerk row the braking pre-check decides feasibility "
-                f"(a_min down to every ceiling), and it passed"))
+        why = self.proven_feasible(problem, result, opts)
+        if why:
+            result.extras["refuted"] = True
+            return replace(result, status=FAILED, message=f"{result.message}, refuted: {why}")
+        cert = self.certificate(problem, result, opts)
+        if cert is not None and cert.verdict == "infeasible":
+            result.extras["certificate"] = cert.text
+            return replace(result, message=f"{result.message} (certified: {cert.text})")
+        if cert is not None and cert.verdict == "feasible":
+            result.extras["refuted"] = True
+            return replace(result, status=FAILED, message=f"{result.message}, refuted: {cert.text}")
+        others = []
         for other in self._other_solvers(spec.name, *tried, native_only=_confirm_native_only()):
             second = self._solve_safely(problem, other, limits, self.options_for_other_solver(opts), limit)
-            if second.status == INFEASIBLE:
+            if second.status == INFEASIBLE and _certified(second):
                 result.extras["confirmed_by"] = other.name
-                return replace(result, message=f"{result.message} (confirmed by {other.name})")
+                result.extras["certificate"] = second.message
+                return replace(result, message=f"{result.message} (confirmed by {second.message})")
             if second.status in (SOLVED, UNSAFE):
                 if explicit:
                     return replace(result, status=FAILED, message=(
@@ -320,8 +340,44 @@ class Formulation(ABC):
                         f"{second.objective:.6g}, {second.status})"))
                 second.extras["fallback_from"] = result.message
                 return replace(second, message=f"{second.message} (after {result.message}, which another solver refutes)")
+            others.append(f"{other.name} {'also says infeasible' if second.status == INFEASIBLE else 'fails'}")
         result.extras["confirmed_by"] = None
-        return replace(result, message=f"{result.message} (not confirmed: no other installed solver answered)")
+        detail = f"; {', '.join(others)}" if others else ""
+        if cert is not None and cert.text:
+            detail += f"; {cert.text}"
+        return replace(result, status=FAILED, message=(
+            f"{result.message}, unconfirmed: {spec.name} says infeasible, no certificate{detail}"))
+
+    def proven_feasible(self, problem: Problem, result: Result, options: Mapping[str, Any]) -> str:
+        """Why the formulation has a feasible point on ``problem``, by an exact argument, or ``""``.
+
+        Asked only after a solver said infeasible and the formulation's own pre-checks passed.
+        Default: where :attr:`precheck_decides`, the braking pre-check without jerk (which has
+        passed) decides feasibility exactly; otherwise no argument."""
+        if self.precheck_decides:
+            return ("without a jerk row the braking pre-check decides feasibility (a_min down to every "
+                    "ceiling), and it passed")
+        return ""
+
+    def certificate(self, problem: Problem, result: Result, options: Mapping[str, Any]):
+        """:func:`formulations.program.certify` on the rows and bounds of the formulation's model
+        under ``result``'s ceiling and reference (:meth:`result_context`): a verified dual ray or
+        a verified point, or ``None`` for a formulation that is no LP/QP model. For an exact
+        formulation (``problem_class`` ``"nlp"`` with the exact jerk among its hard limits:
+        ``nlp``, ``nlp_time``), whose jerk rows are nonlinear, a linear *relaxation* is certified
+        instead (:func:`exact_relaxation_certificate`): its dual ray proves the exact problem
+        infeasible, its point proves nothing.
+
+        The model's form is checked, whatever form the solver saw (``banded_ipm``'s b-only
+        rows, the stage-wise form): the sets are the same."""
+        if self.problem_class == "nlp" and "j" in self.hard:
+            return exact_relaxation_certificate(problem, result.v_ceiling, options.get("a_end", "zero"))
+        if self.model is None or self.problem_class not in ("lp", "qp"):
+            return None
+        from .program import certify
+
+        p, lbx, ubx, lbg, ubg = self.model.numbers(problem, self.result_context(result, options))
+        return certify(_extracted(self.model, problem.n), p, lbg, ubg, lbx, ubx)
 
     def _solve_safely(self, problem: Problem, spec: SolverSpec, solver_options: Mapping[str, Any] | None,
                       opts: dict[str, Any], limit: ObstacleFilterResult | None) -> Result:
@@ -450,10 +506,64 @@ def _limits_only(solver_options: Mapping[str, Any] | None) -> dict[str, Any] | N
     return kept or None
 
 
+def _extracted(model: Model, n: int):
+    """The model's matrices on ``n`` points (:func:`formulations.program.extract`), cached per model and ``n``."""
+    from .program import extract
+
+    key = (id(model), n)
+    if key not in _EXTRACTED:
+        t = model.transcribe(n)
+        _EXTRACTED[key] = (model, extract(t.x, t.p, t.f, t.g, "certificate"))  # (the model kept: its id stays)
+    return _EXTRACTED[key][1]
+
+
+_EXTRACTED: dict[tuple[int, int], tuple[Model, Any]] = {}
+
+
+def exact_relaxation_certificate(problem: Problem, v_ceiling: np.ndarray, a_end: str = "zero"):
+    r"""A verified proof that the *exact* problem under ``v_ceiling`` has no point, or none.
+
+    Every feasible trajectory of the exact model has :math:`b_i \ge \underline b_i`, the braking
+    envelope (:func:`problems.jerk_filter.braking_envelope`), so :math:`v_i \ge \underline v_i =
+    \sqrt{\underline b_i}` and, where :math:`\underline v_i > 0`, its exact jerk row
+    :math:`j_{\min} \Delta s_i \le (a_{i+1} - a_i) v_i \le j_{\max} \Delta s_i` implies the linear
+    :math:`j_{\min}/\underline v_i \le (a_{i+1} - a_i)/\Delta s_i \le j_{\max}/\underline v_i`
+    (:math:`j_{\min} < 0 < j_{\max}`). The filtered LP's blocks with reference :math:`\underline v`
+    instead of :math:`v_f`, the ceiling ``v_ceiling`` and ``b >= b_lo`` are therefore a
+    relaxation of the exact problem (it drops no feasible point; ``b_lo`` is lowered by
+    :math:`10^{-9}(1 + \underline b)` against the rounding of the envelope's recursion). A dual ray
+    of it, checked by :func:`formulations.program.certify`, proves the exact problem infeasible;
+    a point of it proves nothing (its verdict is then ``""``).
+    """
+    from problems.jerk_filter import braking_envelope
+
+    from .program import Certificate, certify
+
+    lp = FORMULATIONS["lp"]
+    b_lo, _ = braking_envelope(problem.ds, problem.v0, problem.a0, problem.a_min, problem.j_min, jerk=True)
+    b_lo = np.maximum(b_lo - 1e-9 * (1.0 + b_lo), 0.0)
+    ctx = lp.context(problem, np.asarray(v_ceiling, dtype=float), {"a_end": a_end}, np.sqrt(b_lo))
+    p, lbx, ubx, lbg, ubg = lp.model.numbers(problem, ctx)
+    # b >= b_lo (b_0 stays fixed; where the ceiling is below b_lo the bound stops at it: the rows
+    # then carry the contradiction, and lbx <= ubx keeps the box well-posed for HiGHS)
+    lbx = np.maximum(lbx, np.minimum(b_lo, ubx))
+    cert = certify(_extracted(lp.model, problem.n), p, lbg, ubg, lbx, ubx)
+    if cert.verdict == "infeasible":
+        return Certificate("infeasible", f"the exact problem's linear relaxation (jerk rows at the braking "
+                                         f"envelope's speed): {cert.text}", cert.gap, cert.margin)
+    return Certificate("", "its linear relaxation (jerk rows at the braking envelope's speed) has a point, "
+                           "which proves nothing" if cert.verdict == "feasible" else cert.text)
+
+
 def _certified(result: Result) -> bool:
-    """Whether an ``infeasible`` carries its own proof (see :meth:`Formulation._confirm_infeasible`)."""
+    """Whether an ``infeasible`` carries its own proof (see :meth:`Formulation._confirm_infeasible`):
+    the formulation's exact pre-check said it (the message *starts* with ``pre-check:`` or
+    ``jerk filter:``; a message that quotes one further on, e.g. one branch of ``nlp_time``, is
+    no proof for the whole), ``banded_simplex`` found a Farkas certificate, or one was verified
+    (``extras["certificate"]``)."""
     m = result.message
-    return "pre-check:" in m or "jerk filter:" in m or "Farkas certificate" in m or bool(result.extras.get("certificate"))
+    return (m.startswith(("pre-check:", "jerk filter:")) or (m.startswith("banded_simplex:") and "Farkas certificate" in m)
+            or bool(result.extras.get("certificate")))
 
 
 def _judge(result: Result, passes: int | None = None) -> Result:

@@ -230,3 +230,160 @@ def first_line(exc: BaseException) -> str:
     lines = [ln.strip() for ln in str(exc).splitlines() if ln.strip()]
     text = lines[-1] if lines else ""
     return f"{type(exc).__name__}: {text}" if text and not isinstance(exc, RuntimeError) else (text or type(exc).__name__)
+
+
+# ---------------------------------------------------------------------------- infeasibility certificates
+#: The feasibility tolerance a certificate must beat, per row and per bound (the solvers' own,
+#: :mod:`formulations.solvers`: HiGHS and the banded solvers meet rows to 1e-9). A ray proves
+#: that no point meets every row and bound within it; a point refutes an ``infeasible`` only if
+#: it meets every row and bound within it.
+CERTIFICATE_TOL = 1e-9
+
+
+@dataclass(frozen=True)
+class Certificate:
+    """The outcome of :func:`certify`: a verified Farkas ray, a verified point, or neither.
+
+    Attributes
+    ----------
+    verdict : {"infeasible", "feasible", ""}
+        ``"infeasible"``: a row combination ``y`` whose range over the rows misses its range over
+        the box by ``gap > margin``; ``"feasible"``: a point within :data:`CERTIFICATE_TOL` of
+        every row and bound (its largest violation is ``gap``); ``""``: no proof either way.
+    text : str
+        One line saying which (for the result's message).
+    gap, margin : float
+        The contradiction (or the violation) and what it had to beat.
+    """
+
+    verdict: str
+    text: str
+    gap: float = float("nan")
+    margin: float = float("nan")
+
+
+def farkas_gap(A: ca.DM, lba: np.ndarray, uba: np.ndarray, lbx: np.ndarray, ubx: np.ndarray,
+               y: np.ndarray, tol: float = CERTIFICATE_TOL) -> tuple[float, float]:
+    r"""How far the row combination ``y`` proves ``lba <= A x <= uba, lbx <= x <= ubx`` empty.
+
+    For every ``x`` of the box, :math:`y^T A x = c^T x` with :math:`c = A^T y`, so it lies in
+    :math:`X = [\sum_j \min(c_j l_j, c_j u_j), \sum_j \max(\cdot)]`; for every ``x`` meeting the rows
+    it lies in :math:`R = [\sum_i \min(y_i\,lba_i, y_i\,uba_i), \sum_i \max(\cdot)]`. A feasible
+    point needs :math:`X \cap R \ne \emptyset`: the gap :math:`\max(R_{lo} - X_{hi}, X_{lo} - R_{hi})`
+    is the contradiction (``-inf`` where a nonzero coefficient meets an infinite bound). A point
+    within :math:`\delta` of every row and bound moves the two ranges by at most
+    :math:`\delta(\|y\|_1 + \|c\|_1)`; floating-point sums of ``k`` terms err by at most
+    :math:`\gamma_k = k\epsilon/(1 - k\epsilon)` times the sum of their magnitudes (``c`` itself
+    by :math:`\gamma_k |A|^T|y|`, charged at the box's largest ``|x|``). The margin is both: a gap
+    beyond it proves that no point meets the constraints within ``tol``, whatever the rounding.
+
+    Returns ``(gap, margin)``; ``gap > margin`` is the proof.
+    """
+    y = np.asarray(y, dtype=float)
+    rows, cols = (np.asarray(v, dtype=np.int64) for v in A.sparsity().get_triplet())
+    vals = np.asarray(A.nonzeros(), dtype=float)
+    n_x = A.size2()
+    c = np.zeros(n_x)
+    np.add.at(c, cols, vals * y[rows])
+    c_abs = np.zeros(n_x)
+    np.add.at(c_abs, cols, np.abs(vals * y[rows]))
+
+    def interval(coef, lo, hi):
+        with np.errstate(invalid="ignore"):
+            tl, th = coef * lo, coef * hi
+        tl[coef == 0.0] = th[coef == 0.0] = 0.0  # 0 * inf: the bound plays no part
+        low, high = np.minimum(tl, th), np.maximum(tl, th)  # low in [-inf, .), high in (., inf]
+        terms = np.abs(np.concatenate([low, high]))
+        return float(np.sum(low)), float(np.sum(high)), float(np.sum(terms[np.isfinite(terms)]))
+
+    r_lo, r_hi, r_mag = interval(y, np.asarray(lba, float), np.asarray(uba, float))
+    x_lo, x_hi, x_mag = interval(c, np.asarray(lbx, float), np.asarray(ubx, float))
+    gap = max(r_lo - x_hi, x_lo - r_hi)  # -inf where an infinite bound meets a nonzero coefficient
+    unbounded = ~(np.isfinite(lbx) & np.isfinite(ubx))
+    k = max(A.size1(), n_x) + 2
+    eps = np.finfo(float).eps
+    gamma = k * eps / (1.0 - k * eps)
+    if np.any(unbounded & (c_abs > 0.0) & (np.abs(c) <= gamma * c_abs)):
+        gap = -np.inf  # a coefficient of an unbounded column that rounding may have cancelled: no proof
+    x_big = np.maximum(np.abs(np.where(np.isfinite(lbx), lbx, 0.0)), np.abs(np.where(np.isfinite(ubx), ubx, 0.0)))
+    margin = tol * float(np.sum(np.abs(y)) + np.sum(np.abs(c))) + gamma * (r_mag + x_mag + float(c_abs @ x_big))
+    return float(gap), float(margin)
+
+
+def max_violation(A: ca.DM, g0: np.ndarray, lbg: np.ndarray, ubg: np.ndarray, lbx: np.ndarray,
+                  ubx: np.ndarray, x: np.ndarray) -> float:
+    """The largest amount by which ``x`` leaves a row ``lbg <= A x + g0 <= ubg`` or a bound
+    (absolute; ``inf`` for a non-finite ``x``)."""
+    x = np.asarray(x, dtype=float)
+    if not np.all(np.isfinite(x)):
+        return float("inf")
+    g = np.asarray(A @ ca.DM(x), dtype=float).ravel() + g0
+    parts = [lbg - g, g - ubg, lbx - x, x - ubx]
+    return float(max(0.0, *(float(np.max(v, initial=0.0)) for v in parts)))
+
+
+def certify(data: ProgramData, p: np.ndarray, lbg: np.ndarray, ubg: np.ndarray, lbx: np.ndarray,
+            ubx: np.ndarray, tol: float = CERTIFICATE_TOL) -> Certificate:
+    """Decide the feasibility of the rows and bounds of ``data`` at ``p``, with a proof checked here.
+
+    The feasibility problem (the rows and bounds, zero cost) goes to HiGHS's dual simplex
+    (highspy, presolve off so that an infeasible model comes with a dual ray). Its answer is not
+    taken on its word: a dual ray is a proof only if :func:`farkas_gap` finds the contradiction
+    beyond round-off and ``tol``; a point only if it meets every row and bound within ``tol``
+    (:func:`max_violation`). Anything else (highspy missing, a ray too weak, a point off by more)
+    is no proof (verdict ``""``).
+    """
+    try:
+        import highspy
+    except ImportError:
+        return Certificate("", "highspy is not installed: no certificate")
+    from .solvers import quiet_output
+
+    mats = data(p)
+    A, g0 = mats.A, mats.g0
+    lba, uba = np.asarray(lbg, float) - g0, np.asarray(ubg, float) - g0
+    with quiet_output():
+        h = highspy.Highs()
+    inf = h.getInfinity()
+    for key, value in (("output_flag", False), ("presolve", "off"), ("solver", "simplex"),
+                       ("primal_feasibility_tolerance", tol), ("dual_feasibility_tolerance", tol)):
+        h.setOptionValue(key, value)
+    lp = highspy.HighsLp()
+    lp.num_col_, lp.num_row_ = data.n_x, data.n_g
+    lp.col_cost_ = np.zeros(data.n_x)
+    lp.col_lower_ = np.where(np.isfinite(lbx), lbx, -inf)
+    lp.col_upper_ = np.where(np.isfinite(ubx), ubx, inf)
+    lp.row_lower_ = np.where(np.isfinite(lba), lba, -inf)
+    lp.row_upper_ = np.where(np.isfinite(uba), uba, inf)
+    lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
+    lp.a_matrix_.start_ = np.asarray(data.A_sparsity.colind(), dtype=np.int32)
+    lp.a_matrix_.index_ = np.asarray(data.A_sparsity.row(), dtype=np.int32)
+    lp.a_matrix_.value_ = mats.a_values
+    try:
+        h.passModel(lp)
+        h.run()
+        status = h.getModelStatus()
+        if status == highspy.HighsModelStatus.kInfeasible:
+            _, has_ray, ray = h.getDualRay()
+            if not has_ray:
+                return Certificate("", "HiGHS says infeasible but gives no dual ray: no certificate")
+            y = np.asarray(ray, dtype=float)
+            gap, margin = farkas_gap(A, lba, uba, lbx, ubx, y, tol)
+            if not gap > margin:  # HiGHS's ray carries round-off nonzeros on unbounded rows: drop them
+                y = np.where(np.abs(y) > 1e-12 * np.max(np.abs(y), initial=0.0), y, 0.0)
+                gap, margin = farkas_gap(A, lba, uba, lbx, ubx, y, tol)
+            if gap > margin:
+                return Certificate("infeasible", f"HiGHS's dual ray, checked: y'Ax misses its bounds by {gap:.3g} "
+                                                 f"> {margin:.3g} (tolerance {tol:g} and round-off)", gap, margin)
+            return Certificate("", f"HiGHS's dual ray misses by {gap:.3g}, within {margin:.3g} "
+                                   f"(tolerance and round-off): no certificate", gap, margin)
+        if status == highspy.HighsModelStatus.kOptimal:
+            x = np.asarray(h.getSolution().col_value, dtype=float)
+            worst = max_violation(A, g0, np.asarray(lbg, float), np.asarray(ubg, float), lbx, ubx, x)
+            if worst <= tol:
+                return Certificate("feasible", f"HiGHS finds a point within {worst:.1e} of every row and bound "
+                                               f"(checked)", worst, tol)
+            return Certificate("", f"HiGHS's point leaves a row by {worst:.3g} > {tol:g}: no proof", worst, tol)
+        return Certificate("", f"HiGHS on the feasibility problem: {h.modelStatusToString(status)}")
+    except Exception as exc:  # a C++ exception through pybind11: no proof, not a traceback
+        return Certificate("", f"HiGHS on the feasibility problem: {first_line(exc)}")

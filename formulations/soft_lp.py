@@ -103,6 +103,17 @@ class SoftLP(Formulation):
     hard = MODEL.hard  # none: v, a and j are softened, what they needed is in the message and extras
     weights_reference = "v_ref"  # "normalized_ref" weighs with v_f, the ceiling is min(v_f, v_hat)
 
+    def proven_feasible(self, problem: Problem, result: Result, options: Mapping[str, Any]) -> str:
+        r"""Only ``b_0``, ``a_0``, ``a_{N-1}`` and ``b >= 0`` are hard: with
+        :math:`b_1 = v_0^2 + 2 a_0 \Delta s_0 \ge 0` the point ``a_i = 0`` for ``i >= 1`` (``b``
+        constant from ``b_1`` on) meets them, and every softened limit has its slack; so a
+        solver's ``infeasible`` past that is a solver failure (formulations.base)."""
+        b1 = problem.v0**2 + 2.0 * problem.a0 * problem.ds[0]
+        if b1 >= 0.0:
+            return (f"the soft LP has a point whenever b_1 = v0^2 + 2 a0 ds_0 >= 0 (here {b1:.6g} m^2/s^2): "
+                    f"a = 0 after the first segment, a slack for every limit")
+        return ""
+
     def _compile(self, n: int, spec: SolverSpec, solver_options: Mapping[str, Any], a_end: str):
         if spec.interface == "native":
             return self._compile_banded(n, spec, solver_options, a_end)
