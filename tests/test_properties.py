@@ -361,3 +361,20 @@ def test_toml_round_trip(tmp_path_factory, problem):
 
 def test_examples_setting():
     assert EXAMPLES >= 1 and math.isfinite(EXAMPLES)
+
+
+def test_the_numpy_sampler_is_seeded_and_evaluation_needs_no_tests():
+    """evaluation/filter_audit.py draws the properties' problems from problems.generator (each
+    problem from its own stream: the same whatever the count), and imports nothing of tests/."""
+    import subprocess
+    import sys
+
+    from problems.generator import property_problems
+
+    few, many = property_problems(5, seed=3), property_problems(12, seed=3)
+    assert [problem_to_dict(p) for p in few] == [problem_to_dict(p) for p in many[:5]]
+    assert problem_to_dict(property_problems(1, seed=4)[0]) != problem_to_dict(few[0])
+    assert all(10 <= p.n <= 60 and 0.0 <= p.v0 <= p.v_limit[0] for p in many)
+    code = ("import sys, evaluation.filter_audit as a; a.audit(a.property_problems(2)); "
+            "sys.exit(any(m == 'tests' or m.startswith('tests.') for m in sys.modules))")
+    assert subprocess.run([sys.executable, "-c", code], capture_output=True).returncode == 0
