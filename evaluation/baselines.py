@@ -24,7 +24,8 @@ import numpy as np
 
 from formulations import FORMULATIONS
 from formulations.nlp import MODEL as NLP_MODEL
-from formulations.solvers import SOLVERS, solver_spec
+from formulations.program import SolverOutput, failed, finish, first_line
+from formulations.solvers import SOLVERS, Limits, solver_spec
 from problems.jerk_filter import jerk_filter_problem
 from formulations.base import obstacle_limit
 from problems.problem import Problem
@@ -109,19 +110,32 @@ def _gurobi_env():
     return _GRB_ENV
 
 
-def gurobi_solve(data: ConicData) -> tuple[str, float, np.ndarray, float, float]:
+#: Gurobi's status codes (``GRB.Status``) in words, for the one classifier
+#: (:func:`formulations.program.finish`): only OPTIMAL is success.
+_GUROBI_STATUS = {1: "loaded", 2: "optimal", 3: "infeasible", 4: "infeasible or unbounded", 5: "unbounded",
+                  6: "cutoff", 7: "iteration limit", 8: "node limit", 9: "time limit", 10: "solution limit",
+                  11: "interrupted", 12: "numeric trouble", 13: "suboptimal", 14: "in progress",
+                  15: "user objective limit", 16: "work limit", 17: "memory limit"}
+
+
+def gurobi_solve(data: ConicData) -> SolverOutput:
     """Build a Gurobi model from ``data`` and optimise it.
 
-    Returns ``(status, objective, x, solver_s, runtime_s)``: ``solver_s`` is model construction
-    + ``optimize()`` (the caller adds the filters and the matrix assembly), ``runtime_s``
-    Gurobi's own ``Runtime`` of ``optimize()`` alone.
+    Returns the :class:`~formulations.program.SolverOutput` every adapter returns: the status
+    from the one classifier on Gurobi's status in words (``INF_OR_UNBD`` reads as infeasible
+    where every column is boxed, since such a model cannot be unbounded), ``x``, the objective,
+    simplex plus barrier iterations, ``solve_time`` = model construction + ``optimize()`` (the
+    caller adds the filters and the matrix assembly) and ``extras["runtime_s"]``, Gurobi's own
+    ``Runtime`` of ``optimize()`` alone. A Gurobi error (e.g. the size-limited licence) is
+    ``failed`` with its text.
     """
     import gurobipy as gp
     from gurobipy import GRB
 
     t0 = time.perf_counter()
+    n_x, none = len(data.h), Limits()
     m = gp.Model(env=_gurobi_env())
-    x = m.addMVar(len(data.h), lb=data.lbx, ub=data.ubx)
+    x = m.addMVar(n_x, lb=data.lbx, ub=data.ubx)
     Q = 0.5 * data.H if data.H.nnz else None
     m.setMObjective(Q, data.h, 0.0, sense=GRB.MINIMIZE)
     A = data.A.tocsr()
@@ -133,13 +147,15 @@ def gurobi_solve(data: ConicData) -> tuple[str, float, np.ndarray, float, float]
         m.addMConstr(A[~eq], x, "<", data.uba[~eq])
     try:
         m.optimize()
-    except gp.GurobiError as exc:  # e.g. the size-limited licence
-        return f"failed: {exc}", float("nan"), np.full(len(data.h), np.nan), time.perf_counter() - t0, float("nan")
-    elapsed = time.perf_counter() - t0
-    if m.Status == GRB.OPTIMAL:
-        return "solved", float(m.ObjVal), np.asarray(x.X), elapsed, float(m.Runtime)
-    status = "infeasible" if m.Status in (GRB.INFEASIBLE, GRB.INF_OR_UNBD) else "failed"
-    return status, float("nan"), np.full(len(data.h), np.nan), elapsed, float(m.Runtime)
+    except gp.GurobiError as exc:
+        return failed(n_x, f"solver error: {exc}", t0, none, 0.0, extras={"runtime_s": float("nan")})
+    text = _GUROBI_STATUS.get(int(m.Status), f"status {int(m.Status)}")
+    if m.Status == GRB.INF_OR_UNBD and np.all(np.isfinite(data.lbx)) and np.all(np.isfinite(data.ubx)):
+        text = "infeasible (Gurobi: infeasible or unbounded; every column is boxed)"
+    optimal = m.Status == GRB.OPTIMAL
+    iterations = int(m.IterCount) + int(m.BarIterCount)
+    return finish(np.asarray(x.X) if optimal else np.full(n_x, np.nan), float(m.ObjVal) if optimal else float("nan"),
+                  optimal, text, iterations, t0, none, 0.0, extras={"runtime_s": float(m.Runtime)})
 
 
 # ------------------------------------------------------------------------------------ NLOPT
@@ -176,8 +192,8 @@ class NloptSLSQP:
 
     def solve(self, problem: Problem, xtol_rel: float = 1e-5, maxtime: float = 300.0,
               objective: str = "sum_b", obstacle_model: str = "safe", init: str = "lp",
-              constraint_tol: float = 1e-8) -> tuple[str, float, np.ndarray, float, float, dict]:
-        """``(status, objective, x, filter_s, solve_s, info)``.
+              constraint_tol: float = 1e-8) -> SolverOutput:
+        """The :class:`~formulations.program.SolverOutput` of one SLSQP run.
 
         By default the same problem and guess as jerkplan's NLP (the first obstacle-filtered
         limit of the safe model, the LP's solution as start). ``obstacle_model``, ``init``
@@ -185,8 +201,13 @@ class NloptSLSQP:
         ``objective`` are the NLP's options of the same names; ``constraint_tol`` is NLOPT's
         tolerance on every row (the authors' code: 1e-5, with ``xtol_rel = 1e-5``).
 
-        ``x`` is ``[b, a, v]``, ``b = v^2`` rebuilt from the solver's ``[v, a]``; ``info`` has the
-        NLOPT result code, the number of objective evaluations and the time in the callbacks.
+        ``x`` is ``[b, a, v]``, ``b = v^2`` rebuilt from the solver's ``[v, a]``. The status comes
+        from the one classifier on NLOPT's result in words (:data:`_NLOPT_RESULTS`: success only
+        for SUCCESS, STOPVAL, FTOL and XTOL; MAXTIME is the time limit ``maxtime`` hit); an NLOPT
+        exception (RoundoffLimited, ...) is ``failed`` with its text. ``solve_time`` is NLOPT's
+        call, ``iterations`` ``None`` (NLOPT counts evaluations, not SLSQP iterations);
+        ``extras`` holds ``nlopt_result`` (the code, or the exception's text), ``evaluations``,
+        ``callback_s`` (the time in the callbacks) and ``filter_time_s`` (the obstacle filter's).
         """
         import nlopt
 
@@ -238,16 +259,28 @@ class NloptSLSQP:
         opt.add_inequality_mconstraint(fineq, np.full(2 * (n - 1), constraint_tol))
         opt.set_xtol_rel(xtol_rel)
         opt.set_maxtime(maxtime)
+        limits = Limits(time_limit=float(maxtime))
         t1 = time.perf_counter()
         try:
-            x = opt.optimize(np.clip(x0, lbx, ubx))
-            code = opt.last_optimize_result()
-            status = "solved" if code > 0 and code != nlopt.MAXTIME_REACHED else "failed"
+            x = np.asarray(opt.optimize(np.clip(x0, lbx, ubx)))
+            code = int(opt.last_optimize_result())
             obj = float(opt.last_optimum_value())
-        except Exception as exc:  # nlopt raises RoundoffLimited etc.
-            x, obj, status, code = np.full(self.n_x, np.nan), float("nan"), "failed", str(exc)
-        solve_time = time.perf_counter() - t1
-        x = np.asarray(x)
+        except Exception as exc:  # nlopt raises RoundoffLimited etc.: a status, not a traceback
+            out = failed(3 * n, f"solver error: {first_line(exc)}", t1, limits, 0.0)
+            out.extras.update(nlopt_result=str(exc), evaluations=opt.get_numevals(), callback_s=callback_s[0],
+                              filter_time_s=filter_time)
+            return out
         x = np.concatenate([x[:n] ** 2, x[n:], x[:n]])
-        return status, obj, x, filter_time, solve_time, {"nlopt_result": code, "evaluations": opt.get_numevals(),
-                                                         "callback_s": callback_s[0]}
+        return finish(x, obj, code in _NLOPT_SUCCESS, _NLOPT_RESULTS.get(code, f"result {code}"), None, t1, limits,
+                      0.0, extras={"nlopt_result": code, "evaluations": opt.get_numevals(),
+                                   "callback_s": callback_s[0], "filter_time_s": filter_time})
+
+
+#: NLOPT's result codes in words (nlopt.h); the MAXTIME one names the time limit, which
+#: :class:`formulations.solvers.Limits` reads.
+_NLOPT_RESULTS = {1: "success", 2: "stopval reached", 3: "ftol reached", 4: "xtol reached",
+                  5: "maxeval reached (evaluation limit)", 6: "time limit reached (nlopt maxtime)",
+                  -1: "failure", -2: "invalid arguments", -3: "out of memory", -4: "roundoff limited",
+                  -5: "forced stop"}
+#: The codes that mean a converged point.
+_NLOPT_SUCCESS = (1, 2, 3, 4)

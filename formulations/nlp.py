@@ -44,7 +44,8 @@ from .base import FORMULATIONS, Formulation, braking_check, clip_to_bounds, regi
 from .result import INFEASIBLE, SOLVED, Result, make_result
 from .conic import first_line, make_solver
 from .solvers import SolverSpec, limit_keywords, quiet_output, split_limits
-from .status import nlp_status
+from .program import SolverOutput, failed, finish
+from .status import conic_status
 
 
 #: The exact NLP as blocks: unknowns [v, a] (b = v^2 eliminated); rows: the dynamics from the
@@ -132,7 +133,9 @@ class ExactNLP(Formulation):
 
         pval, lbx, ubx, lbg, ubg = self.numbers(problem, v_hat, **options)
         t2 = time.perf_counter()
-        status, message, x, objective, stats = _ipopt_call(program, spec, x0, pval, lbx, ubx, lbg, ubg, n)
+        out = _ipopt_call(program, spec, x0, pval, lbx, ubx, lbg, ubg, n)
+        status, message = conic_status(spec, out)
+        x, objective = out.x, out.objective
         # the start on the NLP's own objective (with "normalized_ref" the LP's weights are not the NLP's)
         init_objective = float(-np.dot(pval[n - 1:], x0[:n] ** 2)) if init_info.get("init") == "lp" else None
         if status == SOLVED and spec.plugin == "ipopt" and init_info.get("init") == "lp" \
@@ -146,9 +149,10 @@ class ExactNLP(Formulation):
             program2, build2 = self.compiled(n, spec, retry_options)
             build += build2
             again = _ipopt_call(program2, spec, x0, pval, lbx, ubx, lbg, ubg, n)
-            if again[0] == SOLVED and again[3] < objective:
+            if again.status == SOLVED and again.objective < objective:
                 first = objective
-                status, message, x, objective, stats = again
+                out = again
+                (status, message), x, objective = conic_status(spec, out), out.x, out.objective
                 message += (f" (re-solved with bound_push = bound_frac = 1e-8: the first point, {first:.6g}, "
                             f"was worse than the LP start, {init_objective:.6g})")
         solve_time = time.perf_counter() - t2
@@ -160,22 +164,24 @@ class ExactNLP(Formulation):
         if finite:
             b[0] = problem.v0**2  # bit-exact (v0**2 can differ from sqrt(v0**2)**2 in the last bit)
         return make_result(problem, self.name, spec.name, status, message, b, x[n:],
-                           objective=objective, iterations=stats.get("iter_count"), build_time=build,
+                           objective=objective, iterations=out.iterations, build_time=build,
                            solve_time=solve_time, v_ceiling=v_hat, v_obstacle=v_hat, extras=extras)
 
 
-def _ipopt_call(program, spec: SolverSpec, x0, pval, lbx, ubx, lbg, ubg, n: int):
-    """One nlpsol call: ``(status, message, x, objective, stats)``; a solver exception is a status."""
+def _ipopt_call(program, spec: SolverSpec, x0, pval, lbx, ubx, lbg, ubg, n: int) -> SolverOutput:
+    """One nlpsol call as a :class:`~formulations.program.SolverOutput`, as every LP/QP adapter
+    returns: the status from the one classifier (:func:`formulations.program.finish`: Ipopt's
+    ``return_status`` and ``success``, the limits of ``program.limits``), its text as the message,
+    ``x = [v, a]``, the objective, Ipopt's ``iter_count``, the call's wall time and the
+    multipliers (CasADi's convention). A solver exception is a status, never a traceback."""
     t0 = time.perf_counter()
     try:
         with quiet_output(spec.noisy):
             sol = program.solver(x0=x0, p=pval, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
         stats = program.solver.stats()
-        x = np.asarray(sol["x"]).ravel()
-        objective = float(sol["f"])
     except Exception as exc:  # (MemoryError, a C++ exception): a status, never a traceback
-        stats = {"return_status": f"solver error: {first_line(exc)}", "success": False}
-        x, objective = np.full(2 * n, np.nan), float("nan")
-    status, message = nlp_status(spec, stats, bool(np.all(np.isfinite(x))), program.limits,
-                                 time.perf_counter() - t0)
-    return status, message, x, objective, stats
+        return failed(2 * n, f"solver error: {first_line(exc)}", t0, program.limits, 0.0)
+    iterations = stats.get("iter_count")
+    return finish(np.asarray(sol["x"]).ravel(), float(sol["f"]), bool(stats.get("success", False)),
+                  str(stats.get("return_status", "unknown")), None if iterations is None else int(iterations), t0,
+                  program.limits, 0.0, lam_x=np.asarray(sol["lam_x"]).ravel(), lam_g=np.asarray(sol["lam_g"]).ravel())

@@ -28,7 +28,7 @@ the primal point, the multipliers where the solver gives them, objective, iterat
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import NamedTuple, Protocol
 
 import casadi as ca
@@ -175,6 +175,9 @@ class SolverOutput:
         The solver's own claim of success (before the finiteness and limit checks of ``status``).
     limit_hit : str
         Which of jerkplan's limits (:class:`~formulations.solvers.Limits`) the call hit, ``""`` if none.
+    extras : dict
+        What a solver reports beyond these (Gurobi's own ``Runtime``, NLOPT's result code and
+        evaluations, the filters' time of a baseline that runs them); empty for most.
     """
 
     status: str
@@ -188,22 +191,25 @@ class SolverOutput:
     lam_g: np.ndarray | None = None
     success: bool = False
     limit_hit: str = ""
+    extras: dict = field(default_factory=dict)
 
 
 def finish(x: np.ndarray, objective: float, success: bool, message: str, iterations: int | None, t0: float,
            limits: Limits, build_time: float, lam_x: np.ndarray | None = None,
-           lam_g: np.ndarray | None = None) -> SolverOutput:
+           lam_g: np.ndarray | None = None, extras: dict | None = None) -> SolverOutput:
     """The :class:`SolverOutput` of a call that started at ``time.perf_counter() == t0``: its
     time measured now, judged against ``limits`` and classified."""
     elapsed = time.perf_counter() - t0
     hit = limits.verdict(success, message, elapsed)
     status = FAILED if hit else classify(success, message, bool(np.all(np.isfinite(x))))
-    return SolverOutput(status, message, x, objective, iterations, elapsed, build_time, lam_x, lam_g, success, hit)
+    return SolverOutput(status, message, x, objective, iterations, elapsed, build_time, lam_x, lam_g, success, hit,
+                        dict(extras or {}))
 
 
-def failed(n_x: int, message: str, t0: float, limits: Limits, build_time: float) -> SolverOutput:
+def failed(n_x: int, message: str, t0: float, limits: Limits, build_time: float,
+           extras: dict | None = None) -> SolverOutput:
     """The output of a call that gave no point (an exception, a refused input): NaN, ``message``."""
-    return finish(np.full(n_x, np.nan), float("nan"), False, message, None, t0, limits, build_time)
+    return finish(np.full(n_x, np.nan), float("nan"), False, message, None, t0, limits, build_time, extras=extras)
 
 
 class Adapter(Protocol):

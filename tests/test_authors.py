@@ -269,9 +269,9 @@ def test_their_nlp_is_a_poor_point_17_percent_from_the_exact_optimum(theirs, nor
     program, _ = nlp.compiled(normal.n, spec, None)
     pval, lbx, ubx, lbg, ubg = FORMULATIONS["nlp"].numbers(normal, v_hat, objective="normalized_ref")
     x0 = np.clip(np.concatenate([v, a]), lbx, ubx)
-    status, _, x, f, _ = _ipopt_call(program, spec, x0, pval, lbx, ubx, lbg, ubg, normal.n)
-    assert status == "solved" and f == pytest.approx(opt.objective, rel=1e-9)
-    np.testing.assert_allclose(x[:normal.n], opt.v, atol=1e-6)
+    out = _ipopt_call(program, spec, x0, pval, lbx, ubx, lbg, ubg, normal.n)
+    assert out.status == "solved" and out.objective == pytest.approx(opt.objective, rel=1e-9), out.message
+    np.testing.assert_allclose(out.x[:normal.n], opt.v, atol=1e-6)
 
 
 @pytest.mark.slow
@@ -282,9 +282,10 @@ def test_slsqp_from_their_start_reaches_the_optimum(theirs, normal, as_authors):
     pytest.importorskip("nlopt", reason="nlopt is not installed: pip install -e '.[baselines]' (or pip install nlopt)")
     from evaluation.baselines import NloptSLSQP
 
-    status, objective, x, _, solve_s, info = NloptSLSQP(normal.n).solve(
+    out = NloptSLSQP(normal.n).solve(
         normal, xtol_rel=1e-5, objective="normalized_ref", obstacle_model="authors", init="paper", constraint_tol=1e-5)
-    assert status == "solved", info
+    status, objective, x, info = out.status, out.objective, out.x, out.extras
+    assert status == "solved", (out.message, info)
     opt = as_authors["nlp"]
     assert abs(objective - opt.objective) <= 1e-6 * abs(opt.objective), (objective, opt.objective)
     n = normal.n

@@ -280,15 +280,18 @@ def test_baseline_rows_without_the_baselines_installed(monkeypatch):
 
     p = load_scenario("normal")
     lp, nlp = solve(p, "lp", solver="highspy"), solve(p, "nlp")
-    monkeypatch.setattr(baselines, "gurobi_solve", lambda d: ("solved", lp.objective, lp.b.copy(), 1e-3, 4e-4))
+    from formulations.program import SolverOutput
+
+    monkeypatch.setattr(baselines, "gurobi_solve", lambda d: SolverOutput(
+        "solved", "optimal", lp.b.copy(), lp.objective, 3, 1e-3, 0.0, success=True, extras={"runtime_s": 4e-4}))
 
     class FakeSLSQP:
         def __init__(self, n):
             assert n == p.n
 
         def solve(self, problem):
-            return "solved", nlp.objective, np.concatenate([nlp.b, nlp.a]), 2e-3, 5e-2, \
-                {"nlopt_result": 4, "evaluations": 77}
+            return SolverOutput("solved", "xtol reached", np.concatenate([nlp.b, nlp.a]), nlp.objective, None, 5e-2,
+                                0.0, success=True, extras={"nlopt_result": 4, "evaluations": 77, "filter_time_s": 2e-3})
 
     monkeypatch.setattr(baselines, "NloptSLSQP", FakeSLSQP)
     s = Session(cases=cases(False, runs=2), has={"gurobipy": True, "nlopt": True})

@@ -114,13 +114,14 @@ def time_gurobi(s: Session, name: str, problem, formulation: str) -> None:
         t0 = time.perf_counter()
         d = data_fn(problem)  # time the assembly apart from the filters
         assembly = time.perf_counter() - t0 - d.filter_time
-        st, obj, x, solver_s, runtime_s = baselines.gurobi_solve(d)
-        return st, obj, x, d.filter_time, assembly + solver_s, runtime_s
+        out = baselines.gurobi_solve(d)
+        return out.status, out.objective, out.x, d.filter_time, assembly + out.solve_time, out.extras["runtime_s"], \
+            out.message
 
     st, o = time_fn(fn, s.cases.runs, s.cases.budget_s)
-    status = o[0] if o[0] in ("solved", "infeasible") else "failed"
+    status = o[0]
     note = (f"median_ms = filters + assembly + gurobipy model build + optimize; optimize() alone "
-            f"(Gurobi Runtime, last run) {o[5] * 1e3:.3g} ms") if status == "solved" else o[0][:120]
+            f"(Gurobi Runtime, last run) {o[5] * 1e3:.3g} ms") if status == "solved" else f"{o[0]}: {o[6]}"[:120]
     s.add(name, problem.n, formulation, "gurobi", **st, objective=finite(o[1]), **measure_x(problem, o[2]),
           status=status, note=note)
 
@@ -140,9 +141,9 @@ def time_nlopt(s: Session, name: str, problem) -> None:
     t0 = time.perf_counter()
     o = slsqp.solve(problem)
     wall = time.perf_counter() - t0
-    s.add(name, n, "nlp", "nlopt_slsqp", **stats([o[3] + o[4]]), call_ms=wall * 1e3, solver_ms=o[4] * 1e3,
-          objective=finite(o[1]), **measure_x(problem, o[2]), status=o[0],
-          note=f"one run (no warm-up): nlopt result {o[5]['nlopt_result']}, {o[5]['evaluations']} evaluations")
+    s.add(name, n, "nlp", "nlopt_slsqp", **stats([o.extras["filter_time_s"] + o.solve_time]), call_ms=wall * 1e3,
+          solver_ms=o.solve_time * 1e3, objective=finite(o.objective), **measure_x(problem, o.x), status=o.status,
+          note=f"one run (no warm-up): nlopt result {o.extras['nlopt_result']}, {o.extras['evaluations']} evaluations")
 
 
 def time_parts(s: Session) -> None:
