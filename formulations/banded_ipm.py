@@ -287,3 +287,27 @@ class BandedIPMProgram:
     def _output(self, x, text, iterations, t0, objective=float("nan")) -> SolverOutput:
         ok = text.startswith("optimal")
         return finish(x, objective if ok else float("nan"), ok, text, iterations, t0, self.limits, self.build_time)
+
+
+def acceleration_eliminated(t, a_end: str = "zero") -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
+    r"""A ``[b, a]`` model's transcription (:meth:`problems.model.Model.transcribe`) posed in ``b`` alone.
+
+    Its dynamics rows :math:`b_{i+1} - b_i = 2 a_i \Delta s_i` are its only rows (checked); they
+    are solved for the acceleration, :math:`a_i = (b_{i+1} - b_i)/(2\Delta s_i)`
+    (:meth:`problems.symbolic.SymbolicGrid.accel_of_b`: :math:`a_{N-1} = 0`, or with
+    ``a_end="free"`` :math:`a_{N-1} = a_{N-2}`, which costs no last pseudo-jerk term), and that
+    is substituted into the model's objective. What were bounds on ``a_0 .. a_{N-2}`` become
+    rows (in that order; their bounds are the model's ``lbx[n:2n-1]``, ``ubx[n:2n-1]``), each
+    within three consecutive ``b``: the banded form this solver takes, with the pseudo-jerk
+    penalty pentadiagonal in ``b``. Returns ``(x, p, f, g)`` for :class:`BandedIPMProgram`.
+    """
+    G, n = t.grid, t.n
+    if t.x.shape[0] != 2 * n or not ca.is_equal(t.x, ca.vertcat(G.b, G.a)):
+        raise ValueError("acceleration_eliminated needs a model with the unknowns [b, a]")
+    others = [name for name in t.names if name != "dynamics" and t.rows_of(name).size]
+    if others or t.rows_of("dynamics").size != t.g.shape[0]:
+        raise ValueError(f"acceleration_eliminated needs the dynamics as the only rows (also: {', '.join(others)})")
+    a = G.accel_of_b()
+    if a_end == "free":
+        a = ca.vertcat(a[:-1], a[-2])
+    return G.b, t.p, ca.substitute(t.f, G.a, a), a[:-1]

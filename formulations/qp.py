@@ -18,17 +18,15 @@ from __future__ import annotations
 
 from typing import Any, Mapping
 
-import casadi as ca
 import numpy as np
 
 from problems.obstacle_filter import ObstacleFilterResult
 from problems.problem import Problem
 from problems.model import (ACCELERATION, INITIAL_ACCELERATION, PSEUDO_JERK_PENALTY, TERMINAL_ACCELERATION, Model,
                             accel_of_b, dynamics, initial_speed, speed_ceiling)
-from problems.symbolic import SymbolicGrid
 from problems.errors import ProblemError
 
-from .banded_ipm import BandedIPMProgram
+from .banded_ipm import BandedIPMProgram, acceleration_eliminated
 from .base import Formulation, braking_check, clip_to_bounds, register
 from .conic import ConicProgram
 from .proxsuite_direct import ProxsuiteProgram
@@ -60,15 +58,9 @@ class PseudoJerkQP(Formulation):
 
     def _compile(self, n: int, spec: SolverSpec, solver_options: Mapping[str, Any], a_end: str):
         if spec.interface == "native":
-            # banded_ipm: the same QP in b alone (a from the dynamics, as the LP), whose
-            # pseudo-jerk penalty is then pentadiagonal in b and its rows the a_i bounds; a
-            # free last acceleration is best set equal to the one before (no last penalty term)
-            G = SymbolicGrid(n)
-            p, f = ca.vertcat(G.ds, G.w, G.w_smooth), G.progress() + G.smoothness()
-            a = G.accel_of_b()
-            if a_end == "free":
-                a = ca.vertcat(a[:-1], a[-2])
-            return BandedIPMProgram(G.b, p, ca.substitute(f, G.a, a), a[:-1], spec, "qp", solver_options)
+            # banded_ipm: the model in b alone (a from the dynamics, as the LP), whose pseudo-jerk
+            # penalty is then pentadiagonal in b and its rows the a_i bounds (banded_ipm.acceleration_eliminated)
+            return BandedIPMProgram(*acceleration_eliminated(MODEL.transcribe(n), a_end), spec, "qp", solver_options)
         if spec.plugin in STAGEWISE_PLUGINS:  # the same QP in the OCP form HPIPM and FATROP read
             return StagewiseProgram(n, spec, "qp", solver_options)
         t = MODEL.transcribe(n)  # x = [b, a], the dynamics rows

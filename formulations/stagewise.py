@@ -105,6 +105,15 @@ class StagewiseProgram:
             with quiet_output(spec.noisy):
                 self.solver = ca.conic("solver", spec.plugin,
                                        {"h": self.data.H_sparsity, "a": self.data.A_sparsity}, opts)
+        if problem_class == "lp":  # where the LP's rows a_k and u_k are, from its blocks (not assumed)
+            from problems.model import ACCELERATION, LINEARISED_JERK
+
+            from .lp import MODEL as LP_MODEL
+
+            t = LP_MODEL.transcribe(n)
+            self._a_rows, self._u_rows = t.rows_of(ACCELERATION.name), t.rows_of(LINEARISED_JERK.name)
+            if self._a_rows.size != K or self._u_rows.size != K or t.g.shape[0] != 2 * K:
+                raise ValueError("the stage-wise LP needs the LP's rows to be a_0 .. a_{N-2} and its N-1 jerk rows")
         self.n_g = 2 * K  # (rows of the stage-wise form)
         self.n_x = n if problem_class == "lp" else 2 * n  # (columns of the caller's layout)
         self.build_time = time.perf_counter() - t0
@@ -114,11 +123,11 @@ class StagewiseProgram:
         """The formulation's bounds -> bounds on ``z``."""
         n = self.n
         lbz, ubz = np.full(3 * n - 1, -np.inf), np.full(3 * n - 1, np.inf)
-        if self.problem_class == "lp":  # x = b; rows: a_0..a_{N-2}, then the pseudo-jerk rows
+        if self.problem_class == "lp":  # x = b; rows: the acceleration a_0..a_{N-2}, the pseudo-jerk rows
             lbz[0::3], ubz[0::3] = lbx, ubx
-            lbz[1:3 * n - 3:3], ubz[1:3 * n - 3:3] = lbg[:n - 1], ubg[:n - 1]
+            lbz[1:3 * n - 3:3], ubz[1:3 * n - 3:3] = lbg[self._a_rows], ubg[self._a_rows]
             lbz[3 * n - 2] = ubz[3 * n - 2] = 0.0  # a_{N-1} = 0, as accel_of_b's last row
-            lbz[2::3], ubz[2::3] = lbg[n - 1:], ubg[n - 1:]
+            lbz[2::3], ubz[2::3] = lbg[self._u_rows], ubg[self._u_rows]
         else:  # x = [b, a]; the rows are the dynamics (equalities, in the gaps here)
             lbz[0::3], ubz[0::3] = lbx[:n], ubx[:n]
             lbz[1::3], ubz[1::3] = lbx[n:], ubx[n:]

@@ -6,7 +6,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from formulations import SOLVERS, solve
+from formulations import FORMULATIONS, SOLVERS, solve
 from formulations.banded_ipm import BandedIPMProgram
 from problems import native
 from problems.errors import SolverUnavailableError, UnknownNameError
@@ -207,3 +207,50 @@ def test_soft_rows_must_have_one_weight_per_row():
     G = SymbolicGrid(5)
     with pytest.raises(ValueError, match="one per row"):
         BandedIPMProgram(G.b, G.w, G.progress(), G.b[1:] - G.b[:-1], SOLVERS["banded_ipm"], "lp", soft=G.w)
+
+
+@pytest.mark.parametrize("a_end", ["zero", "free"])
+def test_the_qps_b_only_form_from_its_model_is_bit_identical(a_end):
+    """banded_ipm's QP in b alone is now derived from the QP's blocks
+    (banded_ipm.acceleration_eliminated); its matrices and answers are bit for bit those of the
+    expressions qp.py stated itself before (restated here)."""
+    import casadi as ca
+
+    from formulations.banded_ipm import BandedIPMProgram, acceleration_eliminated
+    from formulations.program import extract
+    from formulations.qp import MODEL as QP_MODEL
+    from problems.symbolic import SymbolicGrid
+
+    rng = np.random.default_rng(5)
+    for n in (3, 8, 300):
+        G = SymbolicGrid(n)
+        p, f = ca.vertcat(G.ds, G.w, G.w_smooth), G.progress() + G.smoothness()
+        a = G.accel_of_b()
+        if a_end == "free":
+            a = ca.vertcat(a[:-1], a[-2])
+        old = extract(G.b, p, ca.substitute(f, G.a, a), a[:-1], "old")
+        new = extract(*acceleration_eliminated(QP_MODEL.transcribe(n), a_end), "new")
+        assert old.H_sparsity == new.H_sparsity and old.A_sparsity == new.A_sparsity
+        for _ in range(5):
+            pv = np.concatenate([rng.uniform(1e-5, 2.0, n - 1), rng.uniform(0.0, 3.0, n), [rng.uniform(0, 1e3)]])
+            mo, mn = old(pv), new(pv)
+            for x, y in ((mo.h_values, mn.h_values), (mo.h, mn.h), (mo.a_values, mn.a_values), (mo.g0, mn.g0)):
+                np.testing.assert_array_equal(x, y)
+    qp = FORMULATIONS["qp"]
+    for name in ("normal", "stop"):
+        prob = load_scenario(name)
+        spec = qp.spec("banded_ipm")
+        G = SymbolicGrid(prob.n)
+        p, f = ca.vertcat(G.ds, G.w, G.w_smooth), G.progress() + G.smoothness()
+        a = G.accel_of_b()
+        if a_end == "free":
+            a = ca.vertcat(a[:-1], a[-2])
+        before = BandedIPMProgram(G.b, p, ca.substitute(f, G.a, a), a[:-1], spec, "qp")
+        now, _ = qp.compiled(prob.n, spec, None, a_end)
+        pv, lbx, ubx, lbg, ubg = qp.numbers(prob, prob.v_limit, a_end=a_end)
+        n = prob.n
+        args = (pv, lbx[n:2 * n - 1], ubx[n:2 * n - 1], lbx[:n], ubx[:n])
+        o1, o2 = before.solve(*args), now.solve(*args)
+        assert o1.status == o2.status == "solved", (o1.message, o2.message)
+        np.testing.assert_array_equal(o1.x, o2.x)
+        assert o1.objective == o2.objective and o1.iterations == o2.iterations and o1.message == o2.message

@@ -88,3 +88,23 @@ def test_proxqp_does_not_call_an_infeasible_problem_solved():
     pval, lbx, ubx, lbg, ubg = FORMULATIONS["lp"].numbers(p, v_f)
     status, message = conic_status(SOLVERS["proxqp"], program.solve(pval, lbg, ubg, lbx, ubx))
     assert status in ("infeasible", "failed"), message
+
+
+def test_the_stagewise_lp_takes_its_rows_where_the_lps_blocks_put_them():
+    """The stage-wise form finds the LP's a_k and pseudo-jerk rows by block name; the bounds it
+    gives z are bit for bit those of the layout it assumed before (rows a_0 .. a_{N-2}, then the
+    jerk rows), on grids of 3, 8 and 300 points."""
+    _need("hpipm")
+    from formulations.solvers import solver_spec
+    from formulations.stagewise import StagewiseProgram
+
+    rng = np.random.default_rng(3)
+    for n in (3, 8, 300):
+        prog = StagewiseProgram(n, solver_spec("hpipm", "lp"), "lp")
+        lbg, ubg = -rng.random(2 * (n - 1)), rng.random(2 * (n - 1))
+        lbx, ubx = -rng.random(n), rng.random(n)
+        lbz, ubz = prog._bounds(lbg, ubg, lbx, ubx)
+        np.testing.assert_array_equal(lbz[1:3 * n - 3:3], lbg[:n - 1])
+        np.testing.assert_array_equal(ubz[2::3], ubg[n - 1:])
+        np.testing.assert_array_equal(lbz[0::3], lbx)
+        assert lbz[3 * n - 2] == ubz[3 * n - 2] == 0.0
