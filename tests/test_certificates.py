@@ -187,3 +187,22 @@ def test_an_lp_solvers_infeasible_is_certified_by_the_checked_ray():
             in r.message, (name, r.message)
     r = solve(p, "lp", solver="banded_simplex")
     assert r.status == INFEASIBLE and "Farkas certificate" in r.message and "certified:" not in r.message
+
+
+def test_qpoases_infeasible_on_a_soft_lp_is_refuted_by_construction():
+    """Found by the cross-solver generator: qpOASES calls this soft LP infeasible; with
+    b_1 = 0.25 - 2 x 0.001 >= 0 it has a point whatever its limits, so that is a solver failure,
+    and the default solver solves it (every limit met but the jerk, bought by its slack)."""
+    p = Problem(s=[0.0, 0.001, 0.126], v_max=0.5, a_min=-1.0, a_max=1.0, j_min=-1.0, j_max=1.0, v0=0.5, a0=-1.0)
+    r = solve(p, "lp_soft", solver="qpoases")
+    assert r.status == FAILED and "refuted: the soft LP has a point whenever b_1" in r.message, r.message
+    assert "(here 0.248 m^2/s^2)" in r.message
+    r = solve(p, "lp_soft")
+    assert r.solved and r.extras["violations"].keys() == {"j"}, r.message
+
+
+def test_qpoases_infeasible_on_a_four_point_lp_is_refuted_by_a_checked_point():
+    p = Problem(s=[0.0, 0.25, 0.5, 0.50001], v_max=1.0, a_min=-1.0, a_max=1.0, j_min=-1.0, j_max=1.0, v0=0.0, a0=0.0)
+    r = solve(p, "lp", solver="qpoases")
+    assert r.status == FAILED and "refuted: HiGHS finds a point within" in r.message, r.message
+    assert solve(p, "lp", solver="highs").solved and solve(p, "lp").solved
