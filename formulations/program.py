@@ -22,7 +22,13 @@ the grid only. What is left to an adapter is its solver's own layout (CSC for hi
 three coefficients per row for the banded solvers, sparsity patterns for CasADi) and quirks.
 
 Each ``solve`` returns a :class:`SolverOutput`: jerkplan's status word, the solver's own message,
-the primal point, the multipliers where the solver gives them, objective, iterations and times.
+the primal point, the multipliers where the solver gives them, objective, iterations and times
+(Ipopt's call in :mod:`formulations.nlp` and the paper's baselines return it too).
+
+:func:`certify` decides the feasibility of the same rows with a proof checked here, whichever
+solver said what: a HiGHS dual ray verified by :func:`farkas_gap` beyond the solvers' tolerance
+and the rounding, or a point verified by :func:`max_violation` (what
+:meth:`formulations.base.Formulation._confirm_infeasible` asks before it believes an ``infeasible``).
 """
 
 from __future__ import annotations
