@@ -28,7 +28,7 @@ from .breakdown import time_breakdown
 from .cases import CASE_BUDGET_S, NATIVE_SOLVERS, NLOPT_LIMIT_S, SOLVE_LIMIT_S, SLOW_IN_QUICK, WARM_SOLVERS, Cases, cases, oracle_problems
 from .report import NOT_INSTALLED, scaling_figure, write_report
 from .targets import best
-from .timing import TIMEOUT, Caps, call_limited, error_row, finite, stats, time_fn, time_interleaved, time_solve, \
+from .timing import TIMEOUT, call_limited, error_row, finite, stats, time_fn, time_interleaved, time_solve, \
     timeout_row
 
 COLUMNS = ("scenario", "n", "formulation", "solver", "mode", "median_ms", "min_ms", "max_ms", "runs", "build_ms",
@@ -171,13 +171,14 @@ def time_gurobi(s: Session, name: str, problem, formulation: str) -> None:
         t0 = time.perf_counter()
         d = data_fn(problem)  # time the assembly apart from the filters
         assembly = time.perf_counter() - t0 - d.filter_time
-        st, obj, x, solver_s, runtime_s = baselines.gurobi_solve(d)
-        return st, obj, x, d.filter_time, assembly + solver_s, runtime_s
+        out = baselines.gurobi_solve(d)
+        return out.status, out.objective, out.x, d.filter_time, assembly + out.solve_time, out.extras["runtime_s"], \
+            out.message
 
     def columns(o):
         status = o[0] if o[0] in ("solved", "infeasible") else "failed"
         note = (f"median_ms = filters + assembly + gurobipy model build + optimize; optimize() alone "
-                f"(Gurobi Runtime, last run) {o[5] * 1e3:.3g} ms") if status == "solved" else o[0][:120]
+                f"(Gurobi Runtime, last run) {o[5] * 1e3:.3g} ms") if status == "solved" else f"{o[0]}: {o[6]}"[:120]
         status, why = baseline_verdict(problem, formulation, o[2], status)
         return {"objective": finite(o[1]), **measure_x(problem, o[2]), "status": status,
                 "note": f"{why}; Gurobi said optimal" if why else note}
@@ -206,11 +207,11 @@ def time_nlopt(s: Session, name: str, problem) -> None:
     if kind != "ok":
         s.add(name, n, "nlp", "nlopt_slsqp", **error_row(o))
         return
-    status, why = baseline_verdict(problem, "nlp", o[2], o[0])
-    s.add(name, n, "nlp", "nlopt_slsqp", **stats([o[3] + o[4]]), call_ms=wall * 1e3, solver_ms=o[4] * 1e3,
-          objective=finite(o[1]), **measure_x(problem, o[2]), status=status,
-          note="; ".join(x for x in (why, f"one run (no warm-up): nlopt result {o[5]['nlopt_result']}, "
-                                          f"{o[5]['evaluations']} evaluations") if x))
+    status, why = baseline_verdict(problem, "nlp", o.x, o.status)
+    s.add(name, n, "nlp", "nlopt_slsqp", **stats([o.extras["filter_time_s"] + o.solve_time]), call_ms=wall * 1e3,
+          solver_ms=o.solve_time * 1e3, objective=finite(o.objective), **measure_x(problem, o.x), status=status,
+          note="; ".join(x for x in (why, f"one run (no warm-up): nlopt result {o.extras['nlopt_result']}, "
+                                          f"{o.extras['evaluations']} evaluations") if x))
 
 
 def time_parts(s: Session) -> None:
