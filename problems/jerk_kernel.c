@@ -1,4 +1,6 @@
-/* The jerk filter's two passes in C: exactly problems.jerk_filter._pass, step for step.
+/* The jerk filter's two passes in C: exactly problems.jerk_filter._pass, step for step (and,
+ * at the end, its merge's rollout, exactly _first_overrun_reference, and the safe obstacle
+ * model's earliest arrivals, the forward pass with problems.obstacle_filter.plan_times).
  *
  * Same IEEE operations in the same order as the Python reference (compiled without
  * -ffast-math and with -ffp-contract=off, so no fused multiply-add changes a bit), and its
@@ -21,7 +23,7 @@
 #define PY_MIN(x, y) ((y) < (x) ? (y) : (x))
 #define PY_MAX(x, y) ((y) > (x) ? (y) : (x))
 
-#define STEP(h, jm, al, vc, rest)                          \
+#define STEP(v, a, h, jm, al, vc, rest)                    \
     do {                                                   \
         double dt = PY_MIN((h) / PY_MAX(v, 1e-6), (rest)); \
         double j = PY_MIN((jm), ((al) - a) / dt);          \
@@ -36,26 +38,95 @@
         }                                                  \
     } while (0)
 
+/* The two passes are independent chains of dependent divisions (latency-bound): run in one
+ * loop, step i of the forward pass beside step n-2-i of the backward pass, the processor
+ * overlaps them (about twice as fast as one after the other). Each chain's operations and
+ * their order are unchanged, so are the bits. */
 void jerk_passes(long n, const double *ds, const double *v_lim, double v0, double a0,
                  const double *a_min, const double *a_max, const double *j_min, const double *j_max,
                  const double *rest_fw, const double *rest_bw,
                  double *v_fw, double *a_fw, double *v_bw, double *a_bw)
 {
-    double v = v0, a = a0;
-    v_fw[0] = v;
-    a_fw[0] = a;
-    for (long i = 0; i < n - 1; ++i) {
-        STEP(ds[i], j_max[i], a_max[i + 1], v_lim[i + 1], rest_fw[i]);
-        v_fw[i + 1] = v;
-        a_fw[i + 1] = a;
+    if (n < 1) return;
+    double vf = v0, af = a0;
+    double vb = v_lim[n - 1], ab = 0.0;
+    v_fw[0] = vf;
+    a_fw[0] = af;
+    v_bw[n - 1] = vb;
+    a_bw[n - 1] = -ab;
+    for (long i = 0, k = n - 2; i < n - 1; ++i, --k) {
+        STEP(vf, af, ds[i], j_max[i], a_max[i + 1], v_lim[i + 1], rest_fw[i]);
+        STEP(vb, ab, ds[k], -j_min[k + 1], -a_min[k], v_lim[k], rest_bw[k]);
+        v_fw[i + 1] = vf;
+        a_fw[i + 1] = af;
+        v_bw[k] = vb;
+        a_bw[k] = -ab;
     }
-    v = v_lim[n - 1];
-    a = 0.0;
-    v_bw[n - 1] = v;
-    a_bw[n - 1] = -a;
-    for (long i = n - 2; i >= 0; --i) {
-        STEP(ds[i], -j_min[i + 1], -a_min[i], v_lim[i], rest_bw[i]);
-        v_bw[i] = v;
-        a_bw[i] = -a;
+}
+
+/* The merge's rollout: exactly problems.jerk_filter._first_overrun_reference (Python's max, its
+ * float ** 2 through the C library's pow, math.sqrt), from the state (b, a) at point start: the
+ * first point where the LP's hardest braking under the ceiling and jerk reference v ends above
+ * v^2 (1 + 1e-9) + tol_b, or -1 once a <= 0 and b <= min_{j >= k} v_j^2 (it cannot rise again)
+ * or at the end. settle (n) is workspace: its points after start get the suffix minima of v
+ * (NaN as np.minimum propagates it). */
+static double square(double x)
+{
+    static volatile double two = 2.0; /* pow(x, 2.0) itself: the compiler would make it x * x */
+    return pow(x, two);
+}
+
+long jerk_overrun(long n, const double *ds, const double *v, const double *a_min, const double *j_min,
+                  long start, double b, double a, double tol_b, double *settle)
+{
+    if (start < 0 || start >= n - 1) return -1;
+    double low = v[n - 1];
+    settle[n - 1] = low;
+    for (long k = n - 2; k > start; --k) {
+        const double x = v[k];
+        if (x < low || isnan(x)) low = x;
+        settle[k] = low;
+    }
+    for (long i = start; i < n - 1; ++i) {
+        const double h = ds[i];
+        const double b_next = PY_MAX(b + 2.0 * a * h, 0.0);
+        const double ref = PY_MAX(v[i], sqrt(PY_MAX(b, 0.0)));
+        double a_next = a_min[i + 1];
+        if (ref > 0.0) a_next = PY_MAX(a_next, a + j_min[i] * h / ref);
+        b = b_next;
+        a = a_next;
+        if (b > square(v[i + 1]) * (1 + 1e-9) + tol_b) return i + 1;
+        if (a <= 0.0 && b <= square(settle[i + 1])) return -1;
+    }
+    return -1;
+}
+
+/* The safe obstacle model's earliest arrivals: the forward pass of jerk_passes under v_lim,
+ * met with v_lim (np.minimum), and the arrival times of problems.obstacle_filter.plan_times
+ * along it, in one loop: exactly
+ * plan_times(s, np.minimum(forward_pass_problem(problem), v_limit)). (Which zero np.minimum
+ * keeps of -0.0 and 0.0 cannot show: a sum of speeds that is zero is not > 0 either way.)
+ * t has n points. */
+static double np_minimum(double x, double y)
+{
+    if (isnan(x)) return x;
+    if (isnan(y)) return y;
+    return y < x ? y : x;
+}
+
+void jerk_earliest_times(long n, const double *ds, const double *v_lim, double v0, double a0,
+                         const double *a_max, const double *j_max, const double *rest_fw, double *t)
+{
+    if (n < 1) return;
+    double v = v0, a = a0;
+    double here = np_minimum(v0, v_lim[0]);
+    t[0] = 0.0;
+    for (long i = 0; i < n - 1; ++i) {
+        STEP(v, a, ds[i], j_max[i], a_max[i + 1], v_lim[i + 1], rest_fw[i]);
+        const double next = np_minimum(v, v_lim[i + 1]);
+        const double vsum = here + next;
+        const double seg = vsum > 0 ? 2.0 * ds[i] / vsum : HUGE_VAL;
+        t[i + 1] = i == 0 ? seg : t[i] + seg; /* (as np.cumsum: the first is seg itself) */
+        here = next;
     }
 }
