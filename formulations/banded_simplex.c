@@ -19,7 +19,9 @@
  * pivoting (LAPACK's dgbtrf scheme) costs O(n). And it is sparse in a useful way: where the
  * plan runs at a limit, B's rows are bounds and the factors decouple, so B^-1 e_r and
  * B^-T a_q have short supports (~35 of 300 entries on the built-in scenarios). An iteration
- * therefore solves only over those supports (the sweeps stop where the values are exactly 0),
+ * therefore solves only over those supports (the sweeps stop where the values are exactly 0, and
+ * the dual ray's also where they fall below RAY_DROP of its largest; the pricing rescans only the
+ * blocks of constraints whose activities moved, see BLOCK),
  * updates x and the row activities there, and refactorises from just before the changed
  * rows until the elimination's state is again the old one (exact comparison of snapshots).
  * x and the activities are recomputed from scratch every REFRESH iterations and before
@@ -68,6 +70,17 @@ static double jp_wall_seconds(void)
 #define SIDE_U JP_SIDE_U
 #define SIDE_E JP_SIDE_E
 #define REFRESH 50 /* iterations between recomputations of x and the activities */
+/* Pricing keeps every constraint's violation score and, per block of BLOCK consecutive
+ * constraints, the largest one: a pivot changes the activities of only the ~100 constraints
+ * over B^-1 e_r's support, so it rescans the few blocks they fall in and then the block maxima
+ * (~40 at N = 300) instead of all n + m constraints (which was a third of the solver's time);
+ * most of those scores stay 0, and a block is rescanned only when its largest fell. */
+#define BLOCK 32
+/* The dual ray's relative drop tolerance (solve_t): 1000 times below the ratio test's pivot
+ * tolerance (1e-9 of the ray's largest entry), so no entry it drops could have left the basis;
+ * the multipliers it moves by at most 1e-12 of the step are solved afresh for the certificate,
+ * and the Farkas check charges the ray's residual, so neither verdict rests on the dropped tails. */
+#define RAY_DROP 1e-12
 
 /* Every constraint q as a window of three coefficients w[3q..3q+2] on the columns f[q] ..
  * f[q] + 2 starting at its first nonzero (zeros past column n-1: arrays are padded), with its
@@ -97,7 +110,9 @@ typedef struct {
     double *x, *rho, *d, *y, *res, *beta; /* over columns: n + PAD each, the padding zero */
     double *wv;                           /* 3 (n + m): the constraints' windows */
     double *lo, *hi, *nrm, *lo_t, *hi_t, *act; /* n + m each: bounds, norms, thresholds, activities */
+    double *score, *bmax;                 /* n + m: violation per unit norm; per block: its largest */
     long *W, *key, *fc, *byf, *fptr;      /* basis, sort keys, first columns, by first column */
+    long *barg, *dirty;                   /* per block: where its largest is (-1: none), blocks to rescan */
     Factor F;
 } Work;
 
@@ -105,7 +120,7 @@ typedef struct {
  * number of doubles (*nd) and longs (*ni) they take. */
 static void layout(const jp_dims *dims, double *work, long *iwork, Work *w, long *nd, long *ni)
 {
-    const long n = dims->n, np = n + PAD, nc = n + dims->m;
+    const long n = dims->n, np = n + PAD, nc = n + dims->m, nb = (nc + BLOCK - 1) / BLOCK;
     long od = 0, oi = 0;
 #define TAKE_D(field, len) (w->field = work != NULL ? work + od : NULL, od += (len))
 #define TAKE_L(field, len) (w->field = iwork != NULL ? iwork + oi : NULL, oi += (len))
@@ -113,7 +128,9 @@ static void layout(const jp_dims *dims, double *work, long *iwork, Work *w, long
     TAKE_D(wv, 3 * nc);
     TAKE_D(lo, nc), TAKE_D(hi, nc), TAKE_D(nrm, nc), TAKE_D(lo_t, nc), TAKE_D(hi_t, nc), TAKE_D(act, nc);
     TAKE_D(F.U, 7 * np), TAKE_D(F.L, 2 * np), TAKE_D(F.inv, np), TAKE_D(F.S, 8 * np), TAKE_D(F.ring, 21);
+    TAKE_D(score, nc), TAKE_D(bmax, nb);
     TAKE_L(F.piv, np), TAKE_L(W, np), TAKE_L(key, np), TAKE_L(fc, nc), TAKE_L(byf, nc), TAKE_L(fptr, n + 1);
+    TAKE_L(barg, nb), TAKE_L(dirty, nb);
 #undef TAKE_D
 #undef TAKE_L
     w->F.n = n;
@@ -243,13 +260,23 @@ static void solve(const Factor *F, double *v, long *lo, long *hi)
     *hi = top;
 }
 
-/* B' v = rhs in place, rhs zero outside [lo, hi]; the support of the result in [*lo, *hi] */
-static void solve_t(const Factor *F, double *v, long *lo, long *hi)
+/* B' v = rhs in place, rhs zero outside [lo, hi]; the support of the result in [*lo, *hi].
+ * drop > 0: values below drop times the largest so far are set to 0 instead of carried on. Where
+ * the basis rows couple the plan over long stretches, B^-T a_q decays only slowly away from a_q
+ * (measured on `wait`: entries above 1e-12 of the largest span 57 of 200; on `normal` 28 of 103),
+ * and those tails cost every sweep, ratio test and multiplier update their full length. */
+static void solve_t(const Factor *F, double *v, long *lo, long *hi, double drop)
 {
     const long n = F->n;
     long top = *hi;
+    double vmax = 0.0;
     for (long j = *lo; j <= top && j < n; ++j) { /* U' w = rhs, by columns of U' */
-        const double t = v[j] * F->inv[j];
+        double t = v[j] * F->inv[j];
+        if (drop > 0.0) {
+            const double at = fabs(t);
+            if (at > vmax) vmax = at;
+            else if (at < drop * vmax) t = 0.0;
+        }
         v[j] = t;
         if (t != 0.0) {
             const double *u = F->U + 7 * j + 3;
@@ -269,7 +296,12 @@ static void solve_t(const Factor *F, double *v, long *lo, long *hi)
     long low = top, high = top;
     for (long j = top; j >= 0; --j) { /* L', then the row swaps, backwards */
         if (j < *lo && v[j] == 0.0 && v[j + 1] == 0.0 && v[j + 2] == 0.0) break; /* zero from here down */
-        const double t = v[j] - F->L[2 * j + 1] * v[j + 2] - F->L[2 * j] * v[j + 1];
+        double t = v[j] - F->L[2 * j + 1] * v[j + 2] - F->L[2 * j] * v[j + 1];
+        if (drop > 0.0) {
+            const double at = fabs(t);
+            if (at > vmax) vmax = at;
+            else if (at < drop * vmax) t = 0.0;
+        }
         const long p = F->piv[j];
         v[j] = v[p];
         v[p] = t;
@@ -321,6 +353,61 @@ static double activity(const LP *P, long q, const double *x)
     return w[0] * v[0] + w[1] * v[1] + w[2] * v[2];
 }
 
+/* The violation of constraint q beyond tol per unit of its row's norm: 0 when it is within tol
+ * (or NaN), and for a basic constraint (held with equality: its residual is rounding only). */
+static inline double score_of(const Work *w, const signed char *side, long q)
+{
+    if (side[q] != 0) return 0.0;
+    const double a = w->act[q];
+    if (a < w->lo_t[q]) return (w->lo[q] - a) / w->nrm[q];
+    if (a > w->hi_t[q]) return (a - w->hi[q]) / w->nrm[q];
+    return 0.0;
+}
+
+/* block b's largest score and where it is (the first on ties; -1 when every score is 0) */
+static void rescan(Work *w, long nc, long b)
+{
+    const long q1 = (b + 1) * BLOCK < nc ? (b + 1) * BLOCK : nc;
+    double best = 0.0;
+    long arg = -1;
+    for (long q = b * BLOCK; q < q1; ++q)
+        if (w->score[q] > best) {
+            best = w->score[q];
+            arg = q;
+        }
+    w->bmax[b] = best;
+    w->barg[b] = arg;
+}
+
+/* every score and block from scratch (after x and the activities were) */
+static void score_all(Work *w, const signed char *side, long nc)
+{
+    for (long q = 0; q < nc; ++q) w->score[q] = score_of(w, side, q);
+    for (long b = 0; b * BLOCK < nc; ++b) rescan(w, nc, b);
+}
+
+/* q's activity or side changed: its score anew, and its block's largest where that can tell
+ * (a larger score, or an equal one further forward); only when the block's largest itself
+ * fell is the block listed, once, for rescan() (barg -2 marks it) */
+static inline void set_score(Work *w, long q, double s, long *ndirty)
+{
+    w->score[q] = s;
+    const long b = q / BLOCK, arg = w->barg[b];
+    if (arg == -2) return; /* rescanned anyway */
+    if (s > w->bmax[b] || (s == w->bmax[b] && s > 0.0 && q < arg)) {
+        w->bmax[b] = s;
+        w->barg[b] = q;
+    } else if (q == arg && s < w->bmax[b]) {
+        w->barg[b] = -2;
+        w->dirty[(*ndirty)++] = b;
+    }
+}
+
+static inline void rescore(Work *w, const signed char *side, long q, long *ndirty)
+{
+    set_score(w, q, score_of(w, side, q), ndirty);
+}
+
 /* x = B^-1 beta and every constraint's activity, from scratch */
 static void primal(const LP *P, const long *W, const signed char *side, const Factor *F, double *beta, double *x,
                    double *act)
@@ -344,7 +431,7 @@ static void multipliers(const Factor *F, const double *cost, double *y)
     memcpy(y, cost, sizeof(double) * (size_t)n);
     memset(y + n, 0, sizeof(double) * PAD);
     long lo = 0, hi = n - 1;
-    solve_t(F, y, &lo, &hi);
+    solve_t(F, y, &lo, &hi, 0.0);
 }
 
 /* Does rho (a_q = B' rho, the ray of the violated constraint q entering at side s) prove
@@ -399,29 +486,32 @@ static LP setup(const jp_dims *dims, const long *start, const double *coef, cons
                 const double *lx, const double *ux, double tol, Work *w)
 {
     const long n = dims->n, m = dims->m, nc = n + m;
-    double big = 0.0;
-    for (long q = 0; q < nc; ++q) {
+    double big = n > 0 ? 1.0 : 0.0;
+    for (long q = 0; q < n; ++q) { /* the bounds: window (1, 0, 0), norm 1 */
         double *wq = w->wv + 3 * q;
-        if (q < n) {
-            w->fc[q] = q;
-            wq[0] = 1.0;
-            wq[1] = wq[2] = 0.0;
-            w->lo[q] = lx != NULL ? lx[q] : 0.0;
-            w->hi[q] = ux != NULL ? ux[q] : 0.0;
-        } else {
-            const long k = q - n;
-            const double *c = coef + 3 * k;
-            const int o = c[0] != 0.0 ? 0 : c[1] != 0.0 ? 1 : c[2] != 0.0 ? 2 : 0;
-            w->fc[q] = start[k] + o;
-            for (int t = 0; t < 3; ++t) wq[t] = t + o < 3 ? c[t + o] : 0.0;
-            w->lo[q] = lr != NULL ? lr[k] : 0.0;
-            w->hi[q] = ur != NULL ? ur[k] : 0.0;
-        }
-        w->nrm[q] = sqrt(wq[0] * wq[0] + wq[1] * wq[1] + wq[2] * wq[2]);
-        if (w->nrm[q] == 0.0) w->nrm[q] = 1.0; /* an empty row: never violated by x */
+        w->fc[q] = q;
+        wq[0] = 1.0;
+        wq[1] = wq[2] = 0.0;
+        w->nrm[q] = 1.0;
+        w->lo[q] = lx != NULL ? lx[q] : 0.0;
+        w->hi[q] = ux != NULL ? ux[q] : 0.0;
+    }
+    for (long q = n; q < nc; ++q) {
+        double *wq = w->wv + 3 * q;
+        const long k = q - n;
+        const double *c = coef + 3 * k;
+        const int o = c[0] != 0.0 ? 0 : c[1] != 0.0 ? 1 : c[2] != 0.0 ? 2 : 0;
+        w->fc[q] = start[k] + o;
+        for (int t = 0; t < 3; ++t) wq[t] = t + o < 3 ? c[t + o] : 0.0;
+        w->lo[q] = lr != NULL ? lr[k] : 0.0;
+        w->hi[q] = ur != NULL ? ur[k] : 0.0;
+        const double nrm = sqrt(wq[0] * wq[0] + wq[1] * wq[1] + wq[2] * wq[2]);
+        w->nrm[q] = nrm != 0.0 ? nrm : 1.0; /* an empty row: never violated by x */
         for (int t = 0; t < 3; ++t)
             if (fabs(wq[t]) > big) big = fabs(wq[t]);
-        w->lo_t[q] = w->lo[q] - tol; /* the thresholds of a violation */
+    }
+    for (long q = 0; q < nc; ++q) { /* the thresholds of a violation */
+        w->lo_t[q] = w->lo[q] - tol;
         w->hi_t[q] = w->hi[q] + tol;
     }
     long *fptr = w->fptr;
@@ -516,7 +606,7 @@ long banded_dual_simplex(long n, long m, const long *start, const double *coef, 
     long nd, ni;
     layout(&dims, work, iwork, &ws, &nd, &ni);
     double *x = ws.x, *rho = ws.rho, *d = ws.d, *y = ws.y, *res = ws.res, *beta = ws.beta;
-    double *wv = ws.wv, *lo = ws.lo, *hi = ws.hi, *nrm = ws.nrm, *lo_t = ws.lo_t, *hi_t = ws.hi_t, *act = ws.act;
+    double *wv = ws.wv, *lo = ws.lo, *hi = ws.hi, *lo_t = ws.lo_t, *act = ws.act;
     long *W = ws.W, *key = ws.key, *fc = ws.fc, *byf = ws.byf, *fptr = ws.fptr;
     Factor F = ws.F;
     clear(&dims, &ws);
@@ -576,32 +666,28 @@ long banded_dual_simplex(long n, long m, const long *start, const double *coef, 
     flags[0] = warm;
     for (long r = 0; r < n; ++r) key[r] = key_of(&P, W[r]);
     primal(&P, W, side, &F, beta, x, act);
+    score_all(&ws, side, nc);
+    const long nb = (nc + BLOCK - 1) / BLOCK;
 
     long it = 0, stale = 0; /* stale: iterations since x and the activities were recomputed */
     for (;;) {
-        /* pricing: the most violated constraint outside the basis, per unit of its row's norm */
+        /* pricing: the most violated constraint outside the basis, per unit of its row's norm
+         * (the first of equal ones), from the block maxima */
         long enter = -1;
-        int s = 0;
         double worst = 0.0;
-        for (long q = 0; q < nc; ++q) {
-            const double a = act[q];
-            if (a < lo_t[q] || a > hi_t[q]) { /* violated beyond tol (never true inside the basis) */
-                if (side[q] != 0) continue;
-                const int sq = a < lo_t[q] ? SIDE_L : SIDE_U;
-                const double v = sq == SIDE_L ? lo[q] - a : a - hi[q];
-                if (v > worst * nrm[q]) {
-                    worst = v / nrm[q];
-                    enter = q;
-                    s = sq;
-                }
+        for (long b = 0; b < nb; ++b)
+            if (ws.bmax[b] > worst) {
+                worst = ws.bmax[b];
+                enter = ws.barg[b];
             }
-        }
         if (enter < 0 || stale >= REFRESH) {
             if (stale == 0) break; /* primal feasible, judged on a fresh x: optimal */
             primal(&P, W, side, &F, beta, x, act);
+            score_all(&ws, side, nc);
             stale = 0;
             continue;
         }
+        const int s = act[enter] < lo_t[enter] ? SIDE_L : SIDE_U;
         if (it >= max_iter) {
             it = JP_ITERATION_LIMIT;
             goto out;
@@ -619,7 +705,7 @@ long banded_dual_simplex(long n, long m, const long *start, const double *coef, 
             rho[rlo + 1] = w[1];
             rho[rlo + 2] = w[2];
         }
-        solve_t(&F, rho, &rlo, &rhi);
+        solve_t(&F, rho, &rlo, &rhi, RAY_DROP);
         /* ratio test (Harris): lambda_r(t) = lambda_r - t s rho_r keeps its sign for t <= t_r */
         double step;
         const long leave = ratio_test(W, side, rho, y, rlo, rhi, s, dtol, &step);
@@ -639,9 +725,12 @@ long banded_dual_simplex(long n, long m, const long *start, const double *coef, 
         solve(&F, d, &dlo, &dhi);
         const double theta = ((s == SIDE_L ? lo[enter] : hi[enter]) - act[enter]) / rho[leave];
         for (long j = dlo; j <= dhi; ++j) x[j] += theta * d[j];
+        long ndirty = 0;
         for (long i = fptr[dlo > 2 ? dlo - 2 : 0]; i < fptr[dhi + 1]; ++i) {
             const long q = byf[i];
             act[q] += theta * activity(&P, q, d);
+            const double sc = score_of(&ws, side, q);
+            if (sc != 0.0 || ws.score[q] != 0.0) set_score(&ws, q, sc, &ndirty); /* most stay 0 */
         }
         for (long j = dlo; j <= dhi; ++j) d[j] = 0.0;
         /* the multipliers move along the ray; the entering one is t s */
@@ -651,8 +740,12 @@ long banded_dual_simplex(long n, long m, const long *start, const double *coef, 
         }
 
         /* the basis change: W[leave] out, the entering constraint in, sorted in place */
-        side[W[leave]] = 0;
+        const long gone = W[leave];
+        side[gone] = 0;
         side[enter] = (signed char)s;
+        rescore(&ws, side, gone, &ndirty);
+        rescore(&ws, side, enter, &ndirty);
+        for (long k = 0; k < ndirty; ++k) rescan(&ws, nc, ws.dirty[k]);
         long r = leave;
         {
             const long ke = key_of(&P, enter);
@@ -685,7 +778,7 @@ long banded_dual_simplex(long n, long m, const long *start, const double *coef, 
      * multipliers (solved afresh: the updates drift) clamped to their signs: any such lambda
      * bounds the optimum from below */
     {
-        multipliers(&F, cost, y);
+        if (it > 0) multipliers(&F, cost, y); /* no pivot: y is still the fresh solve (B = I cold: cost) */
         memcpy(res, cost, sizeof(double) * (size_t)n);
         memset(res + n, 0, sizeof(double) * PAD);
         double dual = 0.0;
@@ -774,7 +867,7 @@ long jp_simplex_factor_solve(long n, long m, const long *start, const double *co
         if (first >= 0 && factorise(&P, ws.W, &ws.F, first >= 2 ? first - 2 : 0, last - 1) != 0) return JP_SINGULAR;
     }
     if (vlo >= 0 && vlo <= vhi && vhi < n) solve(&ws.F, v, &vlo, &vhi);
-    if (wlo >= 0 && wlo <= whi && whi < n) solve_t(&ws.F, w, &wlo, &whi);
+    if (wlo >= 0 && wlo <= whi && whi < n) solve_t(&ws.F, w, &wlo, &whi, 0.0);
     return 0;
 }
 
@@ -799,6 +892,6 @@ long jp_simplex_farkas(long n, long m, const long *start, const double *coef, co
     if (factorise(&P, ws.W, &ws.F, 0, n + 1) != 0) return JP_SINGULAR;
     long rlo = ws.fc[q], rhi = ws.fc[q] + 2;
     for (int t = 0; t < 3; ++t) ws.rho[rlo + t] = ws.wv[3 * q + t];
-    solve_t(&ws.F, ws.rho, &rlo, &rhi);
+    solve_t(&ws.F, ws.rho, &rlo, &rhi, 0.0);
     return farkas(&P, ws.W, &ws.F, ws.rho, rlo, rhi, q, (int)s, lx, ux, ws.res, tol);
 }

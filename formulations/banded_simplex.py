@@ -7,7 +7,7 @@ feasible and a dual simplex needs only the few pivots that restore primal feasib
 does the same from its kept basis, but a call costs ~0.3 ms before its first pivot; this
 solver's basis matrix is banded (its rows sorted by first column: two diagonals each side, see
 ``banded_simplex.c``), so a factorisation costs O(N), and its pivots work only where B^-1 is
-nonzero: ~1.7 us per pivot at N = 300, 0.035 ms for a call that needs none.
+nonzero: ~1.3-1.7 us per pivot at N = 300, ~0.03 ms for a call that needs none.
 
 ``solve(..., warm=True)`` starts from the basis of the previous optimal solve, if there is one
 and it is still nonsingular for the new numbers; constraints whose multipliers have the wrong
@@ -84,6 +84,7 @@ class BandedSimplexProgram:
         self._start = np.ascontiguousarray(np.minimum(first, max(n - 3, 0)), dtype=_C_LONG)
         self._rows, self._slot = rows, cols - self._start[rows]  # windows start at most at n-3: inside
         self._p: np.ndarray | None = None
+        self._p_key: bytes | None = None  # self._p's bytes: what a call's p is compared with
         self._basis: np.ndarray | None = None  # the last optimal basis, for warm starts
         self.spec, self.problem_class = spec, problem_class
         self.build_time = time.perf_counter() - t0
@@ -103,16 +104,27 @@ class BandedSimplexProgram:
               "iwork": np.zeros(lib["banded_dual_simplex_iwork"](n, m), dtype=_C_LONG),
               "basis": np.full(n, -1, dtype=_C_LONG), "side": np.zeros(n + m, dtype=np.int8),
               "flags": np.zeros(2, dtype=_C_LONG), "start": self._start}
-        ws["addr"] = {k: v.ctypes.data for k, v in ws.items() if isinstance(v, np.ndarray)}
+        ws["addr"] = a = {k: v.ctypes.data for k, v in ws.items() if isinstance(v, np.ndarray)}
+        # the call's arguments as ctypes objects, made once per workspace: converting 20 Python
+        # numbers at every call cost ~6 us of a warm re-solve's ~35
+        long_, double, ptr = ctypes.c_long, ctypes.c_double, ctypes.c_void_p
+        self._args = (long_(n), long_(m), *(ptr(a[k]) for k in ("start", "coef", "cost", "lr", "ur", "lx", "ux")),
+                      long_(self.max_iter), double(self.tol), double(self.gap_tol),
+                      double(self.limits.time_limit or 0.0),
+                      *(ptr(a[k]) for k in ("basis", "side", "x", "cert", "work", "iwork", "flags")))
         self._ws = ws
         self._p = np.array(p, dtype=float)
+        self._p_key = self._p.tobytes()
 
     def solve(self, p: np.ndarray, lbg: np.ndarray, ubg: np.ndarray, lbx: np.ndarray, ubx: np.ndarray,
               x0: np.ndarray | None = None, warm: bool = False) -> SolverOutput:
         """Solve for parameters ``p`` and bounds; cold unless ``warm`` (module docstring; ``x0``:
         ignored, a simplex starts from a basis)."""
         t0 = time.perf_counter()
-        if self._p is None or not np.array_equal(p, self._p):
+        p = np.asarray(p, dtype=float)
+        # the same bytes are the same numbers (np.array_equal costs 6 us here, this 1 us); -0.0 for
+        # 0.0 only evaluates the data again
+        if self._p_key is None or p.tobytes() != self._p_key:
             self._evaluate(p)
         ws = self._ws
         np.subtract(lbg, self._g0, out=ws["lr"])
@@ -124,11 +136,7 @@ class BandedSimplexProgram:
             ws["side"][:] = self._side
         else:
             ws["basis"][0] = -1
-        a = ws["addr"]
-        it = library()["banded_dual_simplex"](
-            self.n_x, self.n_g, a["start"], a["coef"], a["cost"], a["lr"], a["ur"], a["lx"], a["ux"],
-            self.max_iter, self.tol, self.gap_tol, self.limits.time_limit or 0.0, a["basis"], a["side"], a["x"], a["cert"],
-            a["work"], a["iwork"], a["flags"])
+        it = library()["banded_dual_simplex"](*self._args)
         gap, size, objective = ws["cert"].tolist()
         if it >= 0:
             self._basis, self._side = ws["basis"].copy(), ws["side"].copy()

@@ -62,6 +62,18 @@ the bang-bang profiles here are), the tangent rows are Newton's linearisation of
 jerk rows: on the built-ins LP 1 needs ~20-200 pivots from LP 0's basis, the later ones 0-4 (the
 basis stays, the vertex moves), and the objective's gap to Ipopt falls like 1e-3, 1e-6, 1e-10.
 
+**The stop rule** (``stop``). ``"gain"``: only the rule above, so the last LP is always one that
+confirms convergence by improving less than ``rtol``. ``"newton"`` (the default) also stops after LP
+:math:`k` when LPs :math:`k-1` and :math:`k` both kept the basis (0 pivots: Newton's method on a
+fixed active set, :math:`e_{k+1} \approx C e_k^2` for the objective's error), the gains
+:math:`g_k = f_{k-1} - f_k` shrink superlinearly (:math:`r = g_k / g_{k-1} \le 0.01`) and the next
+gain this predicts, :math:`g_{k+1} \approx g_k^3 / g_{k-1}^2 = g_k r^2`, is below a tenth of the
+``rtol`` threshold. That saves the confirming LP (a warm re-solve and a re-linearisation, ~0.1 ms at
+N = 300) where the rate is evidently quadratic; every iterate is exact-feasible either way. Measured
+(212 solved problems: the built-ins and 300 of ``tests/test_slp.py``'s random ones): it stops one
+LP earlier on 89, and its objective is at most 5.7e-11 (relative) above the ``"gain"`` rule's
+(``normal``: predicted 1.7e-11, the confirming LP's actual gain 5.7e-11).
+
 Optional trust region (``trust_region``, m^2/s^2, default ``inf``: none): :math:`|b_i - b^{(k)}_i|
 \le \Delta` at every free point. It is not needed for feasibility (the tangent rows hold
 globally) and, measured on ``normal``, ``stop`` and ``wait``, it does not help: the same optimum,
@@ -101,12 +113,12 @@ import numpy as np
 
 from problems.errors import ProblemError
 from problems.model import (ACCELERATION, INITIAL_ACCELERATION, TANGENT_JERK, TERMINAL_ACCELERATION, Model, accel_of_b,
-                            dynamics, initial_speed, speed_ceiling)
+                            dynamics, initial_speed, pseudo_jerk_bounds, speed_ceiling)
 from problems.obstacle_filter import ObstacleFilterResult
 from problems.problem import Problem
 
 from .banded_simplex import BandedSimplexProgram
-from .base import FORMULATIONS, Formulation, braking_check, clip_to_bounds, objective_weights, register, state_bounds
+from .base import Formulation, braking_check, clip_to_bounds, objective_weights, register, state_bounds
 from .highs_direct import HighsDirectProgram
 from .lp import prefilter
 from .result import FAILED, INFEASIBLE, SOLVED, Result, make_result
@@ -127,19 +139,19 @@ class _TangentSimplex(BandedSimplexProgram):
         """Where the tangent coefficients sit: rows ``N-1 + i`` and ``2(N-1) + i`` (i < N-1),
         column ``i``; the parameter tail ``[c_up, c_lo]`` holds their values."""
         m = n - 1
-        self._trow = np.concatenate([np.arange(m, 2 * m), np.arange(2 * m, 3 * m)])
-        self._tslot = np.concatenate([np.arange(m), np.arange(m)]) - self._start[self._trow]
+        trow = np.concatenate([np.arange(m, 2 * m), np.arange(2 * m, 3 * m)])
+        self._tflat = 3 * trow + np.concatenate([np.arange(m), np.arange(m)]) - self._start[trow]  # in coef (m, 3)
         self._tail = 2 * m
 
     def _evaluate(self, p: np.ndarray) -> None:
         head, tail = p[:-self._tail], p[-self._tail:]
-        if self._p is not None and np.array_equal(head, self._p[:-self._tail]):
-            coef = self._ws["coef"]
-            coef[self._trow, self._tslot] = self._base + tail
+        if self._p is not None and head.tobytes() == self._p_key[:head.nbytes]:
+            self._ws["coef"].reshape(-1)[self._tflat] = self._base + tail
             self._p = np.array(p, dtype=float)
+            self._p_key = self._p.tobytes()
             return
         super()._evaluate(p)
-        self._base = self._ws["coef"][self._trow, self._tslot] - tail
+        self._base = self._ws["coef"].reshape(-1)[self._tflat] - tail
 
 
 class _TangentHighs(HighsDirectProgram):
@@ -165,6 +177,14 @@ class _TangentHighs(HighsDirectProgram):
 _PROGRAMS = {"banded_simplex": _TangentSimplex, "highspy": _TangentHighs}
 
 
+def _onto_bounds(x: np.ndarray, lbx: np.ndarray, ubx: np.ndarray) -> np.ndarray:
+    """:func:`formulations.base.clip_to_bounds` of a solver's fresh ``x``, which is returned itself
+    where nothing lies outside the bounds (the simplex's vertices mostly: 3 us instead of 12)."""
+    if (x < lbx).any() or (x > ubx).any():
+        return clip_to_bounds(x, lbx, ubx)
+    return x
+
+
 def exact_jerk_excess(problem: Problem, b: np.ndarray, a: np.ndarray) -> float:
     r"""Largest excess of the exact jerk :math:`(a_{i+1}-a_i)\sqrt{\max(b_i,0)}/\Delta s_i` over its
     limits, m/s^3 (0 when within), computed as :func:`problems.metrics.profile_from` does."""
@@ -176,7 +196,9 @@ def exact_jerk_excess(problem: Problem, b: np.ndarray, a: np.ndarray) -> float:
 class Linearisation:
     r"""The tangent jerk rows of one problem, re-linearised at each iterate (module docstring).
 
-    Everything that does not depend on the iterate is computed once here.
+    Everything that does not depend on the iterate is computed once here, so that a
+    re-linearisation (:meth:`tangents`) costs only the few array operations of its formulas: the
+    sequence makes one per LP, and at N = 300 each LP's warm re-solve takes tens of microseconds.
 
     Parameters
     ----------
@@ -190,25 +212,96 @@ class Linearisation:
 
     def __init__(self, problem: Problem, lb_b: np.ndarray, ub_b: np.ndarray, lb_a: np.ndarray, ub_a: np.ndarray,
                  a_end: str, b_floor: float):
+        self.problem = problem
         self.ds = ds = problem.ds
+        self.two_ds = 2.0 * ds
         self.a0, self.a_end, self.b_floor = problem.a0, a_end, b_floor
+        self.a_lo_end, self.a_hi_end = float(problem.a_min[-1]), float(problem.a_max[-1])
         self.jmax, self.jmin = problem.j_max[:-1], problem.j_min[:-1]
+        self.half_up, self.half_lo = 0.5 * self.jmax, 0.5 * self.jmin  # the tangent's slope and value factors
+        self.three_up, self.three_lo = 1.5 * self.jmax, 1.5 * self.jmin
         self.widest_hi = (ub_a[1:] - lb_a[:-1]) / ds  # what the acceleration bounds already allow
         self.widest_lo = (lb_a[1:] - ub_a[:-1]) / ds
         self.ub = ub_b[:-1]
-        fixed = lb_b[:-1] == ub_b[:-1]
-        self.free = ~fixed
-        beta = np.maximum(lb_b[:-1], 0.0)
-        pos = fixed & (beta > 0)  # a fixed b_i = beta > 0: the exact row is linear, j / sqrt(beta) on p_i
+        self.fixed = fixed = np.flatnonzero(lb_b[:-1] == ub_b[:-1])
+        beta = np.maximum(lb_b[fixed], 0.0)
+        pos = beta > 0  # a fixed b_i = beta > 0: the exact row is linear, j / sqrt(beta) on p_i
         root = np.sqrt(np.where(pos, beta, 1.0))
-        self.fixed_up = np.where(pos, self.jmax / root, np.inf)  # beta = 0: no row
-        self.fixed_lo = np.where(pos, self.jmin / root, -np.inf)
+        self.fixed_up = np.where(pos, self.jmax[fixed] / root, np.inf)  # beta = 0: no row
+        self.fixed_lo = np.where(pos, self.jmin[fixed] / root, -np.inf)
         self.lb_a, self.ub_a = lb_a, ub_a
+        # the bounds no tangent sets: those the acceleration bounds imply anyway, and with a free end
+        # the last row as the filtered LP's (it binds nothing; a_{N-1} is chosen afterwards)
+        self.lo_up, self.hi_lo = self.widest_lo.copy(), self.widest_hi.copy()
+        if a_end == "free":
+            self.lo_up[-1] = self.end_lo = -ub_a[-2] / ds[-1]
+            self.hi_lo[-1] = self.end_hi = -lb_a[-2] / ds[-1]
+        self._a = np.zeros(problem.n)  # the rows' own a (SymbolicGrid.accel_of_b): a_{N-1} = 0
+
+    def filtered_lp(self, v_f: np.ndarray) -> tuple[np.ndarray, ...]:
+        r"""The filtered LP's bounds under the jerk-filtered ``v_f`` (LP 0): ``lbx, ubx`` of ``b`` (``0 <=
+        b <= v_f^2``, ``b_0 = v_0^2``) and ``lo, hi`` of its pseudo-jerk rows (``j / v_f`` clipped to what
+        the acceleration bounds allow; with a free end the last row binds nothing). The same functions
+        of :mod:`problems.model` that :meth:`formulations.lp.FilteredLP.numbers` composes, called
+        directly (its generic block loop costs ~80 us here); ``tests/test_slp.py`` holds the two equal."""
+        lbx, ubx, _, _ = state_bounds(self.problem, v_f)
+        lo, hi = pseudo_jerk_bounds(self.problem, v_f, self.lb_a, self.ub_a)
+        if self.a_end == "free":
+            lo[-1], hi[-1] = self.end_lo, self.end_hi
+        return lbx, ubx, lo, hi
+
+    def accel(self, b: np.ndarray) -> np.ndarray:
+        """The profile's ``a`` of ``b``: :func:`problems.model.accel_of_b` with the cached grid (the same
+        arithmetic, bit for bit) and ``a_0`` given."""
+        a = np.empty(b.size)
+        np.divide(b[1:] - b[:-1], self.two_ds, out=a[:-1])  # np.diff's arithmetic, without its 4 us of checks
+        a[-1] = min(max(a[-2], self.a_lo_end), self.a_hi_end) if self.a_end == "free" else 0.0
+        a[0] = self.a0
+        return a
 
     def exact_excess(self, b: np.ndarray, a: np.ndarray) -> float:
         """:func:`exact_jerk_excess` with the cached grid (the same arithmetic)."""
-        j = np.diff(a) * np.sqrt(np.maximum(b[:-1], 0.0)) / self.ds
-        return float(max(0.0, np.max(j - self.jmax), np.max(self.jmin - j)))
+        j = (a[1:] - a[:-1]) * np.sqrt(np.maximum(b[:-1], 0.0)) / self.ds
+        return max(0.0, float((j - self.jmax).max()), float((self.jmin - j).max()))
+
+    def tangents(self, b: np.ndarray) -> tuple[np.ndarray, ...]:
+        r"""The part of the tangent rows that moves with the iterate ``b``: ``c_up, hi_up, c_lo, lo_lo``
+        (shape (N-1,) each; :meth:`rows` has the rest)."""
+        e_up = np.maximum(b[:-1], 0.0)
+        e_up[self.fixed] = np.inf  # their rows are set below, not from a tangent (inf: no 1/0, no raising)
+        e_lo = e_up
+        low = e_up < self.b_floor
+        if low.any():  # raise the expansion point, but not beyond what keeps the iterate feasible
+            a = self._a  # the iterate's pseudo-jerk p, from the rows' own a (a_0 is fixed by its row's bounds)
+            np.divide(b[1:] - b[:-1], self.two_ds, out=a[:-1])
+            p = (a[1:] - a[:-1]) / self.ds
+            bi, pl = e_up[low], p[low]
+            with np.errstate(divide="ignore"):
+                cap_up = np.where(pl > 0, (self.jmax[low] / np.where(pl > 0, pl, 1.0)) ** 2, np.inf)
+                cap_lo = np.where(pl < 0, (self.jmin[low] / np.where(pl < 0, pl, -1.0)) ** 2, np.inf)
+            e_lo = e_up.copy()
+            e_up[low] = np.maximum(bi, np.minimum(self.b_floor, cap_up))
+            e_lo[low] = np.maximum(bi, np.minimum(self.b_floor, cap_lo))
+        inv_up = 1.0 / np.sqrt(e_up)
+        # bbar^-1.5 as ** 3 (pow(), ~9 us; two products would differ by an ulp from the model's
+        # TANGENT_JERK block, which tests/test_slp_blocks.py holds equal to these rows to the bit),
+        # once where both sides share the expansion point
+        cube_up = inv_up**3
+        if e_lo is e_up:
+            inv_lo, cube_lo = inv_up, cube_up
+        else:
+            inv_lo = 1.0 / np.sqrt(e_lo)
+            cube_lo = inv_lo**3
+        c_up, c_lo = self.half_up * cube_up, self.half_lo * cube_lo
+        r_up, r_lo = self.three_up * inv_up, self.three_lo * inv_lo
+        c_up[self.fixed] = c_lo[self.fixed] = 0.0  # b_i fixed: the exact row is linear
+        r_up[self.fixed], r_lo[self.fixed] = self.fixed_up, self.fixed_lo
+        hi_up = np.minimum(r_up, self.widest_hi + c_up * self.ub)
+        lo_lo = np.maximum(r_lo, self.widest_lo + c_lo * self.ub)
+        if self.a_end == "free":
+            c_up[-1] = c_lo[-1] = 0.0
+            hi_up[-1], lo_lo[-1] = self.end_hi, self.end_lo
+        return c_up, hi_up, c_lo, lo_lo
 
     def rows(self, b: np.ndarray) -> tuple[np.ndarray, ...]:
         r"""Coefficients and bounds of the two tangent rows at the iterate ``b``, shape (N-1,) each.
@@ -218,33 +311,8 @@ class Linearisation:
         The bounds no tangent sets are the ones the acceleration bounds imply anyway (``c_up >= 0 >=
         c_lo`` and ``0 <= b <= ub``), so every row is boxed and finite, as ``banded_simplex`` wants.
         """
-        a = np.empty(b.size)
-        a[:-1] = np.diff(b) / (2.0 * self.ds)
-        a[-1] = 0.0  # the rows' own a (SymbolicGrid.accel_of_b); a_0 is fixed by its row's bounds
-        p = np.diff(a) / self.ds
-        bi = np.maximum(b[:-1], 0.0)
-        e_up, e_lo = bi.copy(), bi.copy()
-        low = bi < self.b_floor
-        if low.any():  # raise the expansion point, but not beyond what keeps the iterate feasible
-            pl = p[low]
-            with np.errstate(divide="ignore"):
-                cap_up = np.where(pl > 0, (self.jmax[low] / np.where(pl > 0, pl, 1.0)) ** 2, np.inf)
-                cap_lo = np.where(pl < 0, (self.jmin[low] / np.where(pl < 0, pl, -1.0)) ** 2, np.inf)
-            e_up[low] = np.maximum(bi[low], np.minimum(self.b_floor, cap_up))
-            e_lo[low] = np.maximum(bi[low], np.minimum(self.b_floor, cap_lo))
-        inv_up, inv_lo = 1.0 / np.sqrt(e_up), 1.0 / np.sqrt(e_lo)
-        c_up = np.where(self.free, 0.5 * self.jmax * inv_up**3, 0.0)
-        c_lo = np.where(self.free, 0.5 * self.jmin * inv_lo**3, 0.0)
-        r_up = np.where(self.free, 1.5 * self.jmax * inv_up, self.fixed_up)
-        r_lo = np.where(self.free, 1.5 * self.jmin * inv_lo, self.fixed_lo)
-        hi_up = np.minimum(r_up, self.widest_hi + c_up * self.ub)
-        lo_lo = np.maximum(r_lo, self.widest_lo + c_lo * self.ub)
-        lo_up, hi_lo = self.widest_lo.copy(), self.widest_hi.copy()
-        if self.a_end == "free":  # as the filtered LP: the last row binds nothing, a_{N-1} is chosen afterwards
-            c_up[-1] = c_lo[-1] = 0.0
-            lo_up[-1] = lo_lo[-1] = -self.ub_a[-2] / self.ds[-1]
-            hi_up[-1] = hi_lo[-1] = -self.lb_a[-2] / self.ds[-1]
-        return c_up, lo_up, hi_up, c_lo, lo_lo, hi_lo
+        c_up, hi_up, c_lo, lo_lo = self.tangents(b)
+        return c_up, self.lo_up.copy(), hi_up, c_lo, lo_lo, self.hi_lo.copy()
 
 
 #: The sequence's LPs as blocks: ``b`` alone is unknown (``a`` from the dynamics), the exact speed
@@ -264,7 +332,8 @@ class SequentialLP(Formulation):
     description = "exact NLP (eq. 5) by sequential conservative LPs: tangent rows of 1/sqrt(b), from the filtered LP"
     problem_class = "lp"
     solvers = ("banded_simplex", "highspy")
-    defaults = {"objective": "sum_b", "max_lps": 30, "rtol": 1e-9, "b_floor": 0.01, "trust_region": math.inf}
+    defaults = {"objective": "sum_b", "max_lps": 30, "rtol": 1e-9, "b_floor": 0.01, "trust_region": math.inf,
+                "stop": "newton"}
 
     model = MODEL
     hard = MODEL.hard
@@ -281,7 +350,7 @@ class SequentialLP(Formulation):
         program.set_layout(n)
         return program
 
-    def _options(self, options: dict[str, Any]) -> tuple[int, float, float, float]:
+    def _options(self, options: dict[str, Any]) -> tuple[int, float, float, float, bool]:
         def number(key, low, integer=False):
             x = options[key]
             ok = not isinstance(x, bool) and isinstance(x, (int,) if integer else (int, float))
@@ -292,11 +361,13 @@ class SequentialLP(Formulation):
         rtol, b_floor, tr = number("rtol", 0.0), number("b_floor", 1e-12), number("trust_region", 0.0)
         if not math.isfinite(b_floor) or not math.isfinite(rtol):
             raise ProblemError("b_floor" if not math.isfinite(b_floor) else "rtol", "must be finite")
-        return int(max_lps), float(rtol), float(b_floor), float(tr)
+        if options["stop"] not in ("newton", "gain"):
+            raise ProblemError("stop", f"must be 'newton' or 'gain', got {options['stop']!r}")
+        return int(max_lps), float(rtol), float(b_floor), float(tr), options["stop"] == "newton"
 
     def _solve(self, problem: Problem, spec: SolverSpec, solver_options: Mapping[str, Any] | None,
                options: dict[str, Any], obstacle: ObstacleFilterResult) -> Result:
-        max_lps, rtol, b_floor, trust = self._options(options)
+        max_lps, rtol, b_floor, trust, newton = self._options(options)
         n, a_end = problem.n, options["a_end"]
         v_hat = np.asarray(obstacle.v_limit, dtype=float)
         obstacle, jerk, extras = prefilter(problem, obstacle)
@@ -324,39 +395,39 @@ class SequentialLP(Formulation):
         # pseudo-jerk row written twice, each copy bounded on one side), solved by this program so
         # that its basis starts the sequence
         v_f = np.asarray(jerk.v, dtype=float)
-        _, lbx0, ubx0, lbg_lp, ubg_lp = FORMULATIONS["lp"].numbers(problem, v_f, objective=options["objective"], a_end=a_end)
-        widest_lo = (lb_a[1:] - ub_a[:-1]) / problem.ds
-        widest_hi = (ub_a[1:] - lb_a[:-1]) / problem.ds
-        lo_pj, hi_pj = lbg_lp[n - 1:], ubg_lp[n - 1:]
-        lbg = np.concatenate([lb_a[:-1], np.minimum(widest_lo, lo_pj), lo_pj])
-        ubg = np.concatenate([ub_a[:-1], hi_pj, np.maximum(widest_hi, hi_pj)])
+        lin = Linearisation(problem, lb_b, ub_b, lb_a, ub_a, a_end, b_floor)
+        lbx0, ubx0, lo_pj, hi_pj = lin.filtered_lp(v_f)
+        lbg = np.concatenate([lb_a[:-1], np.minimum(lin.widest_lo, lo_pj), lo_pj])
+        ubg = np.concatenate([ub_a[:-1], hi_pj, np.maximum(lin.widest_hi, hi_pj)])
         out = program.solve(np.concatenate([head, zero, zero]), lbg, ubg, lbx0, ubx0, warm=False)
         pivots = [out.iterations]
         if not out.success:
             # the filtered LP is more conservative than eq. 5: its infeasibility proves nothing here
             return give_up(FAILED, f"no exact-feasible start: the filtered LP (LP 0) is {out.message}",
                            build, time.perf_counter() - t0)
-        b = clip_to_bounds(out.x, lbx0, ubx0)
+        b = _onto_bounds(out.x, lbx0, ubx0)
         objectives = [float(-w @ b)]
-        iterates = [b.copy()]
+        iterates = [b]
         converged, message = False, ""
-        lin = Linearisation(problem, lb_b, ub_b, lb_a, ub_a, a_end, b_floor)
+        # the LPs of the sequence differ only in the tangent rows: the rest of p, lbg and ubg is
+        # written once, the tangents into their slices (p = [ds, w, c_up, c_lo]; rows [a, up, lo])
+        m = n - 1
+        pv = np.concatenate([head, zero, zero])
+        lbg = np.concatenate([lb_a[:-1], lin.lo_up, zero])
+        ubg = np.concatenate([ub_a[:-1], zero, lin.hi_lo])
+        k_up = head.size
         for _ in range(max_lps):
-            c_up, lo_up, hi_up, c_lo, lo_lo, hi_lo = lin.rows(b)
-            lbg = np.concatenate([lb_a[:-1], lo_up, lo_lo])
-            ubg = np.concatenate([ub_a[:-1], hi_up, hi_lo])
+            pv[k_up:k_up + m], ubg[m:2 * m], pv[k_up + m:], lbg[2 * m:] = lin.tangents(b)
             lbx, ubx = lb_b, ub_b
             if math.isfinite(trust):
                 lbx, ubx = np.maximum(lb_b, b - trust), np.minimum(ub_b, b + trust)
-            out = program.solve(np.concatenate([head, c_up, c_lo]), lbg, ubg, lbx, ubx, warm=True)
+            out = program.solve(pv, lbg, ubg, lbx, ubx, warm=True)
             pivots.append(out.iterations)
             if not out.success:  # the last iterate is feasible for it, so this is a solver failure
                 message = f"LP {len(pivots) - 1} of the sequence: {out.message}"
                 break
-            nb = clip_to_bounds(out.x, lbx, ubx)
-            na = accel_of_b(problem, nb, a_end)
-            na[0] = problem.a0
-            excess = lin.exact_excess(nb, na)
+            nb = _onto_bounds(out.x, lbx, ubx)
+            excess = lin.exact_excess(nb, lin.accel(nb))
             if excess > EXACT_TOL:  # round-off beyond the solver's tolerance: keep the last iterate
                 message = f"LP {len(pivots) - 1}: its point misses the exact jerk by {excess:.1e} m/s^3, not taken"
                 converged = True
@@ -365,10 +436,19 @@ class SequentialLP(Formulation):
             gain = objectives[-1] - f_new
             b = nb
             objectives.append(f_new)
-            iterates.append(b.copy())
-            if gain <= rtol * max(1.0, abs(f_new)):
+            iterates.append(b)
+            tol = rtol * max(1.0, abs(f_new))
+            if gain <= tol:
                 converged = True
                 break
+            if newton and pivots[-1] == pivots[-2] == 0 and len(objectives) >= 3:
+                # the last two LPs kept the basis: Newton's method on its active rows, whose gains
+                # square (e_{k+1} ~ C e_k^2, so gain_{k+1} ~ gain_k^3 / gain_{k-1}^2); stop when the
+                # next LP would bring less than a tenth of rtol and the rate is evidently superlinear
+                rate = gain / (objectives[-3] - objectives[-2])
+                if 0.0 < rate <= 0.01 and gain * rate * rate <= 0.1 * tol:
+                    converged, message = True, f"the next LP's gain, extrapolated quadratically, is {gain * rate * rate / max(1.0, abs(f_new)):.0e} (relative)"
+                    break
         solve_time = time.perf_counter() - t0
         if message.startswith("LP") and not converged:
             return give_up(FAILED, message, build, solve_time)

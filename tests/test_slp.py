@@ -137,7 +137,7 @@ def test_highspy_gives_the_same_optimum():
 def test_options_are_validated():
     p = load_scenario("normal")
     for key, bad in (("max_lps", -1), ("max_lps", 1.5), ("rtol", float("nan")), ("b_floor", 0.0),
-                     ("trust_region", -1.0)):
+                     ("trust_region", -1.0), ("stop", "fast")):
         with pytest.raises(ProblemError, match=key):
             solve(p, "slp", **{key: bad})
 
@@ -186,3 +186,69 @@ def test_tangent_rows_imply_the_exact_rows_for_every_speed(name):
         tol = 1e-9 * (1 + np.abs(hi_up))
         if it is not at_rest:  # at_rest is no iterate: its jerk is not within the limits
             assert np.all(row_up <= hi_up + tol) and np.all(row_lo >= lo_lo - 1e-9 * (1 + np.abs(lo_lo)))
+
+
+@pytest.mark.parametrize("a_end", ["zero", "free"])
+def test_cached_grid_arithmetic_is_the_models_bit_for_bit(a_end):
+    """The sequence judges each iterate with the Linearisation's cached grid: the same numbers as
+    problems.model.accel_of_b and exact_jerk_excess (which problems.metrics agrees with), exactly."""
+    from formulations.base import state_bounds
+    from formulations.slp import Linearisation
+
+    p = load_scenario("stop")
+    r = solve(p, "slp", a_end=a_end)
+    lb_b, ub_b, lb_a, ub_a = state_bounds(p, r.v_ceiling)
+    lin = Linearisation(p, lb_b, ub_b, lb_a, ub_a, a_end, 0.01)
+    for b in r.extras["iterates_b"]:
+        a = accel_of_b(p, b, a_end)
+        a[0] = p.a0
+        assert np.array_equal(lin.accel(b), a)
+        assert lin.exact_excess(b, a) == exact_jerk_excess(p, b, a)
+
+
+@pytest.mark.parametrize("name", ["normal", "stop", "zero_maximum"])
+def test_newton_stop_saves_only_the_confirming_lp(name):
+    """stop="gain" ends with an LP that improves by less than rtol; stop="newton" (the default) may
+    stop one LP before it, where two LPs kept the basis and the gains square, and then loses at most
+    what that LP would have brought: measured 5.7e-11 (relative) on `normal`, 1e-10 is the bar (the
+    rule's own promise is a tenth of rtol = 1e-10 on its prediction, which is 3.4x low on `normal`;
+    one Newton step more would be 3e-6)."""
+    p = load_scenario(name)
+    g, nt = solve(p, "slp", stop="gain"), solve(p, "slp")
+    assert g.solved and nt.solved and g.extras["converged"] and nt.extras["converged"]
+    og, on = g.extras["objectives"], nt.extras["objectives"]
+    assert og[-2] - og[-1] <= 1e-9 * max(1.0, abs(og[-1]))  # the confirming LP
+    assert on == og[:len(on)]  # the same sequence, cut short or not
+    assert len(og) - len(on) in (0, 1)
+    if len(on) < len(og):
+        assert "extrapolated" in nt.message and nt.extras["pivots"][-2:] == [0, 0]
+    assert 0.0 <= (nt.objective - g.objective) / abs(g.objective) <= 1e-10
+    assert nt.metrics.max_jerk_violation <= EXACT
+    if name in ("normal", "stop"):  # measured: the rule applies here (and not on zero_maximum, by a hair)
+        assert len(on) == len(og) - 1
+
+
+@pytest.mark.parametrize("a_end", ["zero", "free"])
+def test_lp0_is_the_filtered_lps_numbers(a_end):
+    """LP 0's bounds come from problems.model's functions called directly (Linearisation.filtered_lp):
+    exactly what the lp formulation's model assembles, on every built-in and a few random problems."""
+    from formulations import FORMULATIONS
+    from formulations.base import state_bounds
+    from formulations.slp import Linearisation
+
+    rng = np.random.default_rng(5)
+    problems = [load_scenario(name) for name in BUILTINS] + [_random_problem(rng) for _ in range(10)]
+    compared = 0
+    for p in problems:
+        lp = solve(p, "lp", a_end=a_end)
+        if lp.v_filtered is None or not np.all(np.isfinite(lp.v_filtered)):
+            continue
+        v_f = np.asarray(lp.v_filtered, dtype=float)
+        _, lbx, ubx, lbg, ubg = FORMULATIONS["lp"].numbers(p, v_f, objective="sum_b", a_end=a_end)
+        lb_b, ub_b, lb_a, ub_a = state_bounds(p, lp.v_obstacle)
+        got = Linearisation(p, lb_b, ub_b, lb_a, ub_a, a_end, 0.01).filtered_lp(v_f)
+        for x, y in zip(got, (lbx, ubx, lbg[p.n - 1:], ubg[p.n - 1:])):
+            assert np.array_equal(x, y)
+        assert np.array_equal(lbg[:p.n - 1], lb_a[:-1]) and np.array_equal(ubg[:p.n - 1], ub_a[:-1])
+        compared += 1
+    assert compared >= len(BUILTINS)
