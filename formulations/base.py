@@ -12,6 +12,7 @@ the class with :func:`register` (README, "Add a formulation").
 from __future__ import annotations
 
 import os
+import re
 import time
 from dataclasses import replace
 from abc import ABC, abstractmethod
@@ -315,6 +316,10 @@ class Formulation(ABC):
         """
         if _certified(result):
             return result
+        proof = self.envelope_proof(problem, result)
+        if proof:
+            result.extras["certificate"] = proof
+            return replace(result, message=f"{result.message} (certified: {proof})")
         why = self.proven_feasible(problem, result, opts)
         if why:
             result.extras["refuted"] = True
@@ -348,16 +353,48 @@ class Formulation(ABC):
         return replace(result, status=FAILED, message=(
             f"{result.message}, unconfirmed: {spec.name} says infeasible, no certificate{detail}"))
 
+    def envelope_proof(self, problem: Problem, result: Result) -> str:
+        r"""An exact proof of infeasibility from the braking envelope, or ``""``.
+
+        The pre-check (:func:`braking_check`) lets the envelope :math:`\underline b` exceed the
+        ceiling by the solvers' tolerance on ``b`` (:func:`b_tolerance`), so that it never calls
+        infeasible what the solvers would solve within theirs. Once a solver has said infeasible,
+        an excess inside that band is still a proof: :math:`\underline b` is a lower bound of every
+        trajectory with the exact dynamics and :math:`a \ge a_{\min}` (and, for an exact
+        formulation, its jerk rows), computed in a few floating-point operations per point, so an
+        excess beyond ``1e-12`` relative is no round-off. Only where the ceiling and the
+        acceleration are hard limits (not ``lp_soft`` or ``autoware_qp``)."""
+        if not {"ceiling", "a"} <= set(self.hard):
+            return ""
+        exact = "j" in self.hard and self.problem_class == "nlp"
+        b, _ = braking_envelope(problem.ds, problem.v0, problem.a0, problem.a_min, problem.j_min, jerk=exact)
+        cap = np.asarray(result.v_ceiling, dtype=float)[1:] ** 2
+        over = b[1:] - cap - 1e-12 * np.maximum(1.0, cap)
+        if not np.any(over > 0.0):
+            return ""
+        k = int(np.argmax(over)) + 1
+        return (f"the braking envelope from v0 = {problem.v0:g} m/s, a0 = {problem.a0:g} m/s^2 reaches "
+                f"b = {b[k]:.6g} m^2/s^2 at s = {problem.s[k]:g} m, above the ceiling's {cap[k - 1]:.6g} "
+                f"(within the pre-check's tolerance, but exact)")
+
     def proven_feasible(self, problem: Problem, result: Result, options: Mapping[str, Any]) -> str:
         """Why the formulation has a feasible point on ``problem``, by an exact argument, or ``""``.
 
         Asked only after a solver said infeasible and the formulation's own pre-checks passed.
-        Default: where :attr:`precheck_decides`, the braking pre-check without jerk (which has
-        passed) decides feasibility exactly; otherwise no argument."""
-        if self.precheck_decides:
-            return ("without a jerk row the braking pre-check decides feasibility (a_min down to every "
-                    "ceiling), and it passed")
-        return ""
+        Default: where :attr:`precheck_decides`, the braking envelope without jerk decides
+        feasibility exactly, but the pre-check passed it within the solvers' tolerance on ``b``
+        (:func:`b_tolerance`); so it refutes only where the envelope stays under the ceiling
+        *without* that tolerance. In between (v0 = 0, a0 = 1e-8 held over 0.125 m: b_1 = 2.5e-9
+        over a zero ceiling, within the 3e-9 allowed) the solvers' ``infeasible`` is neither
+        refuted nor proven by it; the certificate or the other solvers decide. Otherwise no argument."""
+        if not self.precheck_decides:
+            return ""
+        b, _ = braking_envelope(problem.ds, problem.v0, problem.a0, problem.a_min, problem.j_min, jerk=False)
+        ceiling = np.asarray(result.v_ceiling, dtype=float)
+        if problem.v0**2 + 2.0 * problem.a0 * problem.ds[0] < 0.0 or np.any(b[1:] > ceiling[1:] ** 2):
+            return ""
+        return ("without a jerk row the braking envelope decides feasibility (a_min down to every ceiling), "
+                "and it stays under the ceiling")
 
     def certificate(self, problem: Problem, result: Result, options: Mapping[str, Any]):
         """:func:`formulations.program.certify` on the rows and bounds of the formulation's model
@@ -571,13 +608,19 @@ def exact_relaxation_certificate(problem: Problem, v_ceiling: np.ndarray, a_end:
                            "which proves nothing" if cert.verdict == "feasible" else cert.text)
 
 
+#: The prefix of a later obstacle pass's message (:meth:`Formulation._solve_safely`): its pre-check
+#: proves the problem under that pass's ceiling, as the first pass's does under the first ceiling.
+_OBSTACLE_PASS = re.compile(r"^obstacle pass \d+: ")
+
+
 def _certified(result: Result) -> bool:
     """Whether an ``infeasible`` carries its own proof (see :meth:`Formulation._confirm_infeasible`):
     the formulation's exact pre-check said it (the message *starts* with ``pre-check:`` or
-    ``jerk filter:``; a message that quotes one further on, e.g. one branch of ``nlp_time``, is
-    no proof for the whole), ``banded_simplex`` found a Farkas certificate, or one was verified
+    ``jerk filter:``, after an ``obstacle pass N:`` prefix where a later pass's lowered ceiling was
+    proven infeasible, as the lp's jerk filter and the nlp's pre-check say it; a message that
+    quotes one further on, e.g. one branch of ``nlp_time``, is no proof for the whole), ``banded_simplex`` found a Farkas certificate, or one was verified
     (``extras["certificate"]``)."""
-    m = result.message
+    m = _OBSTACLE_PASS.sub("", result.message, count=1)
     return (m.startswith(("pre-check:", "jerk filter:")) or (m.startswith("banded_simplex:") and "Farkas certificate" in m)
             or bool(result.extras.get("certificate")))
 
@@ -702,8 +745,9 @@ def braking_check(problem: Problem, v_ceiling: np.ndarray, *, jerk: bool = True)
     if jerk and problem.v0 > 0:
         # the first exact jerk row has v_0 = v0 fixed, so it bounds a_1 to an exact interval
         ds0, lo1, hi1 = problem.ds[0], problem.a_min[1], problem.a_max[1]
-        reach_lo = problem.a0 + problem.j_min[0] * ds0 / problem.v0
-        reach_hi = problem.a0 + problem.j_max[0] * ds0 / problem.v0
+        with np.errstate(over="ignore"):  # v0 near 1e-308: the reach is unbounded (+-inf), as it is at rest
+            reach_lo = problem.a0 + problem.j_min[0] * ds0 / problem.v0
+            reach_hi = problem.a0 + problem.j_max[0] * ds0 / problem.v0
         tol = 1e-9 * max(1.0, abs(lo1), abs(hi1))
         if reach_hi < lo1 - tol or reach_lo > hi1 + tol:
             return False, (f"the jerk limits [{problem.j_min[0]:g}, {problem.j_max[0]:g}] m/s^3 take a0 = "

@@ -206,3 +206,54 @@ def test_qpoases_infeasible_on_a_four_point_lp_is_refuted_by_a_checked_point():
     r = solve(p, "lp", solver="qpoases")
     assert r.status == FAILED and "refuted: HiGHS finds a point within" in r.message, r.message
     assert solve(p, "lp", solver="highs").solved and solve(p, "lp").solved
+
+
+# ---------------------------------------------- three finds of a full-suite run (session 7)
+def test_a_later_obstacle_pass_keeps_its_pre_check_proof():
+    """The safe obstacle model's second pass lowers the ceiling to 0 at s = 1 m, where v0 = 0.5
+    m/s cannot stop: lp and nlp said infeasible ("obstacle pass 2: jerk filter/pre-check: ..."),
+    while qp and qp_linf, whose certificate test did not see the prefix, called their identical
+    pre-check proof refuted by the pre-check it had just failed."""
+    from problems import Obstacle
+
+    s, one = np.arange(48.0), np.ones(48)
+    p = Problem(s=s, v_max=one, a_min=-one, a_max=one, j_min=-one, j_max=one, v0=0.5, a0=0.0,
+                obstacles=(Obstacle(s_in=0.5, t_in=1.0, t_out=2.0, v=0.0),), d_alpha=3.0, d_beta=1.0)
+    for f in ("lp", "qp", "qp_linf", "nlp"):
+        r = solve(p, f)
+        assert r.status == INFEASIBLE and r.message.startswith("obstacle pass 2: "), (f, r.status, r.message)
+        assert "refuted" not in r.message, (f, r.message)
+
+
+def test_an_envelope_excess_within_the_pre_checks_tolerance_still_proves_infeasible():
+    """v0 = 0, a0 = 1e-8 held over a 0.125 m first segment: b_1 = 2.5e-9 above a zero ceiling,
+    inside the pre-check's 3e-9 but exact. Every QP solver says infeasible or fails; the QP's
+    refutation ('the pre-check decides it, and it passed') was false, and no solver could give a
+    ray beyond its tolerance. The exact envelope certifies it, for every hard formulation."""
+    s = np.concatenate([[0.0], 0.125 + np.arange(35.0)])
+    one = np.ones(s.size)
+    p = Problem(s=s, v_max=np.where(s <= 2.0, 0.0, 1.0), a_min=-one, a_max=one, j_min=-one, j_max=one, v0=0.0,
+                a0=1.0151946815403286e-08)
+    for f in ("lp", "qp", "qp_linf"):
+        r = solve(p, f)
+        assert r.status == INFEASIBLE, (f, r.status, r.message)
+    q = solve(p, "qp", solver="banded_ipm")
+    assert q.status == INFEASIBLE and "braking envelope" in q.extras["certificate"], q.message
+    # the soft LP, whose ceiling is soft, gets no such proof
+    assert FORMULATIONS["lp_soft"].envelope_proof(p, q) == ""
+
+
+def test_a_start_near_the_smallest_double_is_no_overflow():
+    """v0 = 1.1e-308: the first jerk row's reach j ds / v0 overflows to -inf (no bound, as at
+    rest) instead of raising a RuntimeWarning from the pre-check."""
+    import warnings
+
+    s, one = np.arange(48.0), np.ones(48)
+    v_max = one.copy()
+    v_max[:2] = (0.5, 0.0)
+    p = Problem(s=s, v_max=v_max, a_min=-one, a_max=one, j_min=-2 * one, j_max=one, v0=1.1125369292536007e-308,
+                a0=0.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        for f in ("lp", "qp", "nlp", "slp"):
+            assert solve(p, f).status == SOLVED, f

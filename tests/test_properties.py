@@ -11,7 +11,7 @@ import warnings
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from formulations import SOLVERS, solve
@@ -20,6 +20,7 @@ from problems import native
 from formulations.base import b_tolerance
 from problems.jerk_filter import braking_envelope, braking_violation, jerk_filter_problem
 from problems.obstacle_filter import GAP_TOL, velocity_limit_filter
+from problems.model import dynamics_speed_residual
 from problems.problem import Problem
 from problems.scenario import problem_from_dict, problem_to_dict
 from tests import strategies
@@ -101,8 +102,18 @@ def test_no_obstacle_model_reports_an_overlap_as_solved(problem):
             assert c.min_gap_m < -GAP_TOL and f"overlap {-c.min_gap_m:.3g} m" in r.message, r.message
 
 
+def _tiny_start_before_a_zero_ceiling() -> Problem:
+    """Found by a full-suite run: v0 = 4e-6 m/s, a0 = 0 held over the first 0.5 m, ceiling 0 after."""
+    one = np.ones(10)
+    v_max = np.zeros(10)
+    v_max[0] = v_max[-1] = 4.0
+    return Problem(s=np.arange(10) * 0.5, v_max=v_max, a_min=-one, a_max=one, j_min=-one, j_max=one, v0=4e-6,
+                   a0=0.0, name="fuzz")
+
+
 @PROPS
 @given(problems())
+@example(_tiny_start_before_a_zero_ceiling())
 def test_lp_solution_satisfies_the_exact_constraints(problem):
     r = _solve(problem, "lp")
     if not r.solved:
@@ -122,8 +133,17 @@ def test_lp_solution_satisfies_the_exact_constraints(problem):
     # tolerance lets pass: v0 = 5e-6 forces b_1 = 2.5e-11 under a zero ceiling, which the hard
     # LP clips to 0 and the soft LP charges 1e5 * 2.5e-11 (found by a 5000-example run); so the
     # comparison is at the hard profile with b_1 as the dynamics fix it.
+    # The hard LP's verdict lets its dynamics miss by round-off in m/s (B_ROUNDOFF); the soft LP,
+    # which has no such tolerance on its speed slack, reports that same amount as softened (v0 =
+    # 4e-6, a0 = 0 before a zero ceiling: b_1 = 1.6e-11 is 4e-6 m/s, which the hard LP clips to 0):
+    # so the soft LP may exceed the ceiling only at the points, and by no more than, the hard LP's
+    # dynamics miss there.
     soft = _solve(problem, "lp_soft")
-    assert soft.solved and not soft.extras["softened"], soft.message
+    assert soft.solved, soft.message
+    if soft.extras["softened"]:
+        miss = np.concatenate([[0.0], dynamics_speed_residual(problem, r.b, r.a)])
+        assert set(soft.extras["violations"]) == {"v"}, soft.message
+        assert np.all(soft.extras["slack_v"] <= miss + 1e-12), (soft.message, soft.extras["slack_v"], miss)
     b_h = r.b.copy()
     b_h[1] = problem.v0**2 + 2.0 * problem.a0 * problem.ds[0]
     a_h = np.concatenate([np.diff(b_h) / (2.0 * problem.ds), [0.0]])
