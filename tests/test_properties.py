@@ -20,6 +20,7 @@ from problems import native
 from formulations.base import b_tolerance
 from problems.jerk_filter import braking_envelope, braking_violation, jerk_filter_problem
 from problems.obstacle_filter import GAP_TOL, velocity_limit_filter
+from formulations.soft_lp import SLACK_TOL
 from problems.model import dynamics_speed_residual
 from problems.problem import Problem
 from problems.scenario import problem_from_dict, problem_to_dict
@@ -143,7 +144,9 @@ def test_lp_solution_satisfies_the_exact_constraints(problem):
     if soft.extras["softened"]:
         miss = np.concatenate([[0.0], dynamics_speed_residual(problem, r.b, r.a)])
         assert set(soft.extras["violations"]) == {"v"}, soft.message
-        assert np.all(soft.extras["slack_v"] <= miss + 1e-12), (soft.message, soft.extras["slack_v"], miss)
+        slack = soft.extras["slack_v"]
+        counted = slack > SLACK_TOL  # what "softened" counts (below it: the interior point's residue)
+        assert np.all(slack[counted] <= miss[counted] + 1e-12), (soft.message, slack, miss)
     b_h = r.b.copy()
     b_h[1] = problem.v0**2 + 2.0 * problem.a0 * problem.ds[0]
     a_h = np.concatenate([np.diff(b_h) / (2.0 * problem.ds), [0.0]])
