@@ -65,9 +65,9 @@ def lp_data(problem: Problem, objective: str = "sum_b", sparse: bool = True) -> 
     obstacle-filtered limit of the default (safe) obstacle model, as jerkplan's LP starts."""
     t0 = time.perf_counter()
     obstacle = obstacle_limit(problem)
-    jerk = jerk_filter_problem(problem, obstacle.v_limit)
+    jerk = jerk_filter_problem(problem, obstacle.v_hat)
     filter_time = time.perf_counter() - t0
-    pval, lbx, ubx, lbg, ubg = FORMULATIONS["lp"].numbers(problem, np.asarray(jerk.v), objective=objective)
+    pval, lbx, ubx, lbg, ubg = FORMULATIONS["lp"].numbers(problem, np.asarray(jerk.v_f), objective=objective)
     return _assemble(_program("lp", problem.n), pval, lbg, ubg, lbx, ubx, filter_time, problem.n, sparse)
 
 
@@ -76,7 +76,7 @@ def qp_data(problem: Problem, objective: str = "sum_b", w_smooth: float = 500.0,
     t0 = time.perf_counter()
     obstacle = obstacle_limit(problem)
     filter_time = time.perf_counter() - t0
-    pval, lbx, ubx, lbg, ubg = FORMULATIONS["qp"].numbers(problem, obstacle.v_limit, objective=objective,
+    pval, lbx, ubx, lbg, ubg = FORMULATIONS["qp"].numbers(problem, obstacle.v_hat, objective=objective,
                                                           w_smooth=w_smooth)
     return _assemble(_program("qp", problem.n), pval, lbg, ubg, lbx, ubx, filter_time, problem.n, sparse)
 
@@ -215,7 +215,7 @@ class NloptSLSQP:
         t0 = time.perf_counter()
         obstacle = obstacle_limit(problem, obstacle_model)
         filter_time = time.perf_counter() - t0
-        v_hat = np.asarray(obstacle.v_limit)
+        v_hat = np.asarray(obstacle.v_hat)
         nlp = FORMULATIONS["nlp"]
         options = nlp.check_options({"objective": objective, "obstacle_model": obstacle_model, "init": init})
         x0, _ = nlp.initial_guess(problem, v_hat, options, obstacle)

@@ -80,7 +80,7 @@ def audit(problems: list[Problem], verbose: bool = False) -> dict:
                               "lp": lp.message, "nlp_objective": nlp.objective, "nlp_exact": exact})
             if by_filter:
                 limit = lp.extras.get("obstacle_limit")
-                ceiling = p.v_limit if limit is None else limit.v_limit
+                ceiling = p.v_limit if limit is None else limit.v_hat
                 proven, _ = braking_check(p, ceiling, jerk=True)
                 counts["filter infeasible, braking_check proves it" if not proven
                        else "filter infeasible, braking_check does not prove it"] += 1

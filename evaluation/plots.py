@@ -124,16 +124,16 @@ def plot_profiles(results: Sequence, axes=None, *, title: str | None = None, sho
         # the safe obstacle model's passes can end at a different ceiling for each formulation
         drawn: list = []
         for r in results:
-            v_obs = r.v_obstacle
-            if v_obs is None or np.array_equal(v_obs, problem.v_limit) or any(np.array_equal(v_obs, d) for d in drawn):
+            v_hat = r.v_hat
+            if v_hat is None or np.array_equal(v_hat, problem.v_limit) or any(np.array_equal(v_hat, d) for d in drawn):
                 continue
             style = dict(OBSTACLE_STYLE)
             if drawn:  # a second ceiling: in the colour of the formulation it belongs to
                 style["color"] = color_of(r)
             label = "obstacle-filtered limit $\\hat v_{\\max}$" + ("" if not drawn else f" ({r.formulation})")
-            ax_v.plot(s, v_obs, label=label, **style)
-            drawn.append(v_obs)
-        v_f = next((r.v_filtered for r in results if r.v_filtered is not None), None)
+            ax_v.plot(s, v_hat, label=label, **style)
+            drawn.append(v_hat)
+        v_f = next((r.v_f for r in results if r.v_f is not None), None)
         if v_f is not None:
             ax_v.plot(s, v_f, label="jerk-filtered velocity $v_f$", **FILTERED_STYLE)
     for r in results:

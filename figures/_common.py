@@ -30,7 +30,7 @@ def filtered(scenario: str):
     from problems.scenario import load_scenario
 
     problem = load_scenario(scenario)
-    v_hat = obstacle_limit(problem).v_limit
+    v_hat = obstacle_limit(problem).v_hat
     return problem, v_hat, jerk_filter_problem(problem, v_hat)
 
 

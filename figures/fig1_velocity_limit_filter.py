@@ -65,7 +65,7 @@ def main(out_dir: str | Path | None = None) -> list[Path]:
     ax.legend(loc="lower right", fontsize=7)
 
     ax_v.plot(s, problem.v_limit, label="original limit $v_{\\max}$", **LIMIT_STYLE)
-    ax_v.plot(s, filt.v_limit, label="lowered limit $\\hat v_{\\max}$", **OBSTACLE_STYLE)
+    ax_v.plot(s, filt.v_hat, label="lowered limit $\\hat v_{\\max}$", **OBSTACLE_STYLE)
     for tag, s_at, color in (("alpha", ev.s_alpha, "tab:orange"), ("beta", ev.s_beta, "tab:brown")):
         if s_at is not None:
             ax_v.axvline(s_at, color=color, linewidth=0.9, linestyle="--", label=f"$s_\\{tag}$")

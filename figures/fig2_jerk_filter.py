@@ -33,7 +33,7 @@ def main(out_dir: str | Path | None = None) -> list[Path]:
         ax_v.plot(s, v_hat, label="obstacle-filtered limit $\\hat v_{\\max}$ (input)", **OBSTACLE_STYLE)
         if col == 1:
             ax_v.plot(s, jf.v_forward, color="tab:blue", linewidth=1.0, alpha=0.45, label="forward pass")
-            ax_v.plot(s, jf.v, label="jerk-filtered $v_f$ (LP ceiling)", **FILTERED_STYLE)
+            ax_v.plot(s, jf.v_f, label="jerk-filtered $v_f$ (LP ceiling)", **FILTERED_STYLE)
         ax_v.plot(s, v, color=color, linewidth=1.8, label=name.split(" (")[0])
         ax_a.plot(s, a, color=color, linewidth=1.6)
         ax_a.plot(s, problem.a_max, label="acceleration limits", **LIMIT_STYLE)

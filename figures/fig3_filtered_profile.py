@@ -25,7 +25,7 @@ def main(out_dir: str | Path | None = None) -> list[Path]:
     fig, ax = plt.subplots(figsize=(7.5, 4.0), layout="constrained")
     ax.plot(s, problem.v_limit, label="original limit $v_{\\max}$", **LIMIT_STYLE)
     ax.plot(s, v_hat, label="obstacle-filtered limit $\\hat v_{\\max}$", **{**OBSTACLE_STYLE, "linewidth": 1.6})
-    ax.plot(s, jf.v, label="jerk-filtered limit $v_f$ = min(forward, backward)",
+    ax.plot(s, jf.v_f, label="jerk-filtered limit $v_f$ = min(forward, backward)",
             **{**FILTERED_STYLE, "linestyle": "-", "linewidth": 2.0})
     ax.set_xlim(s[0], s[-1])
     ax.set_ylim(0, float(np.max(problem.v_limit)) * 1.12)

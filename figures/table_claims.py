@@ -196,7 +196,7 @@ def claims(quick: bool = False) -> list[dict[str, str]]:
     exact = ", ".join(f"{f.upper()} {r.metrics.travel_time_s:.2f} s" for f, r in auth.items())
     try:
         b_nc, _ = _their_nlp(p)
-        nc_gap = (authors_objective(b_nc, auth["nlp"].v_obstacle) - auth["nlp"].objective) / abs(auth["nlp"].objective)
+        nc_gap = (authors_objective(b_nc, auth["nlp"].v_hat) - auth["nlp"].objective) / abs(auth["nlp"].objective)
         nc_text = f"; their NLP point is {_pct(nc_gap)} worse than Ipopt's optimum on their own objective"
     except OSError:  # a clone without ../shared/authors
         nc_text = " (their committed NLP column is not here: ../shared/authors is missing)"

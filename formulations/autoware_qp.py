@@ -34,7 +34,7 @@ As blocks (:mod:`problems.model`): the dynamics, :data:`~problems.model.STOP_POI
 state and the terminal condition, :data:`~problems.model.MEAN_JERK_COST` and the three soft limits
 with squared slacks (``QUADRATIC_SOFT_SPEED``, ``_ACCELERATION``, ``_JERK``); the block numbers
 (:class:`problems.model.Numbers`) carry Autoware's progress weights as ``weights``, ``w_jerk`` as
-``w_smooth``, the three slack weights as ``w_slack`` and :math:`v_f` as ``v_ref`` (its mean over
+``w_smooth``, the three slack weights as ``w_slack`` and :math:`v_f` as ``v_f`` (its mean over
 a segment is the parameter ``v_mid``). The program and numbers are those of the hand-written form
 these blocks replaced, bit for bit (``tests/test_autoware_blocks.py``).
 """
@@ -88,16 +88,16 @@ class AutowareQP(Formulation):
     hard = MODEL.hard  # none: v, a and j are softened, as Autoware's smoother does
 
     def context(self, problem: Problem, ceiling: np.ndarray, options: Mapping[str, Any],
-                v_ref: np.ndarray | None = None) -> Numbers:
+                v_f: np.ndarray | None = None) -> Numbers:
         """The blocks' numbers under the obstacle-filtered ``ceiling`` :math:`\\hat v_{\\max}` with the
-        jerk reference ``v_ref`` (:math:`v_f`; default the ceiling): Autoware's progress weights
+        jerk reference ``v_f`` (:math:`v_f`; default the ceiling): Autoware's progress weights
         :math:`\\Delta s_i / \\max(\\hat v_{\\max,i}, 0.1)^2` (the last point weighed by the last
         segment), ``w_jerk`` as ``w_smooth`` and ``(w_over_v, w_over_a, w_over_j)`` as ``w_slack``."""
         ceiling = np.asarray(ceiling, dtype=float)
         ds = problem.ds
         w_jerk, *w_slack = self.weights({**self.defaults, **options})
         return Numbers(ceiling=ceiling, weights=np.concatenate([ds, ds[-1:]]) / np.maximum(ceiling, 0.1) ** 2,
-                       v_ref=ceiling if v_ref is None else np.asarray(v_ref, dtype=float), w_smooth=w_jerk,
+                       v_f=ceiling if v_f is None else np.asarray(v_f, dtype=float), w_smooth=w_jerk,
                        a_end=options.get("a_end", "zero"), w_slack=tuple(w_slack))
 
     def _compile(self, n: int, spec: SolverSpec, solver_options: Mapping[str, Any], a_end: str):
@@ -122,10 +122,10 @@ class AutowareQP(Formulation):
         w = self.weights(options)
         n, ds = problem.n, problem.ds
         obstacle, jerk, extras = prefilter(problem, obstacle)
-        v_hat = np.asarray(obstacle.v_limit, dtype=float)
-        v_f = np.asarray(jerk.v, dtype=float)
+        v_hat = np.asarray(obstacle.v_hat, dtype=float)
+        v_f = np.asarray(jerk.v_f, dtype=float)
         extras.update({"objective_kind": "autoware", "weights": w})
-        common = dict(v_ceiling=v_hat, v_obstacle=v_hat, v_filtered=v_f, extras=extras)
+        common = dict(v_ceiling=v_hat, v_hat=v_hat, v_f=v_f, extras=extras)
         if problem.v0**2 + 2.0 * problem.a0 * ds[0] < 0:  # no slack moves b_1: a0 is held over it
             nan = np.full(n, np.nan)
             return make_result(problem, self.name, spec.name, INFEASIBLE,

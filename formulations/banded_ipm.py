@@ -216,7 +216,7 @@ class BandedIPMProgram:
     def _workspace(self, keep: np.ndarray) -> dict:
         """Arrays handed to the C solver for the rows ``keep``, and their addresses (taking an
         address costs ~1 us, the whole solve a few hundred). New parameters with the same rows
-        kept (lp_soft's jerk rows carry v_ref in the matrix) are copied into the same arrays."""
+        kept (lp_soft's jerk rows carry v_f in the matrix) are copied into the same arrays."""
         key = keep.tobytes()
         ws = getattr(self, "_ws", None)
         if ws is not None and ws["key"] == key:

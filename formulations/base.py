@@ -141,7 +141,7 @@ class Formulation(ABC):
     #: that states its rows itself (then ``hard`` and ``own_breaches`` say what the verdict checks).
     model: ClassVar[Model | None] = None
     #: The reference speed of the objective weights "normalized_ref": the formulation's
-    #: ``"ceiling"`` or its linearisation reference ``"v_ref"`` (the soft LP's :math:`v_f`).
+    #: ``"ceiling"`` or its linearisation reference ``"v_f"`` (the soft LP's :math:`v_f`).
     weights_reference: ClassVar[str] = "ceiling"
 
     def __init__(self) -> None:
@@ -241,8 +241,8 @@ class Formulation(ABC):
         """Solve ``problem`` under a given obstacle-filtered limit, in one pass (no obstacle
         model; the plan is still judged against the obstacles). For formulations that start
         from another's solution (the NLP's LP start) and for experiments with own limits."""
-        if not isinstance(limit, ObstacleFilterResult) or np.shape(limit.v_limit) != (problem.n,):
-            raise JerkplanError(f"limit must be an ObstacleFilterResult with a v_limit of shape ({problem.n},)")
+        if not isinstance(limit, ObstacleFilterResult) or np.shape(limit.v_hat) != (problem.n,):
+            raise JerkplanError(f"limit must be an ObstacleFilterResult with a v_hat of shape ({problem.n},)")
         solver_options = with_limits(solver_options, time_limit, max_iter)
         check_memory(problem, self, solver)
         return self._run(problem, solver, solver_options, options, limit)
@@ -432,9 +432,9 @@ class Formulation(ABC):
         while model == "safe" and result.status == SOLVED and not result.metrics.safe \
                 and passes < MAX_OBSTACLE_PASSES:
             t0 = time.perf_counter()
-            lowered = velocity_limit_along(problem, result.t, ceiling=limit.v_limit)
+            lowered = velocity_limit_along(problem, result.t, ceiling=limit.v_hat)
             obstacle_time += time.perf_counter() - t0
-            if np.array_equal(lowered.v_limit, limit.v_limit):
+            if np.array_equal(lowered.v_hat, limit.v_hat):
                 break  # the plan's own times lower nothing more: no safe plan from this model
             limit = lowered
             previous = result
@@ -459,18 +459,18 @@ class Formulation(ABC):
         return _judge(result, passes if model == "safe" else None)
 
     def context(self, problem: Problem, ceiling: np.ndarray, options: Mapping[str, Any],
-                v_ref: np.ndarray | None = None) -> Numbers:
+                v_f: np.ndarray | None = None) -> Numbers:
         """The numbers the blocks read (:class:`problems.model.Numbers`) under the formulation's
-        ``ceiling``: the linearisation reference ``v_ref`` (default: the ceiling), the objective
+        ``ceiling``: the linearisation reference ``v_f`` (default: the ceiling), the objective
         weights with the ceiling as their reference (the LP's :math:`v_f`, the obstacle-filtered
-        limit of the others; ``v_ref`` where :attr:`weights_reference` says so), ``w_smooth``,
+        limit of the others; ``v_f`` where :attr:`weights_reference` says so), ``w_smooth``,
         the slack weights ``w_slack_v/a/j`` and ``a_end`` from ``options``."""
         ceiling = np.asarray(ceiling, dtype=float)
-        v_ref = ceiling if v_ref is None else np.asarray(v_ref, dtype=float)
-        reference = v_ref if self.weights_reference == "v_ref" else ceiling
+        v_f = ceiling if v_f is None else np.asarray(v_f, dtype=float)
+        reference = v_f if self.weights_reference == "v_f" else ceiling
         w_smooth = options.get("w_smooth", 0.0)
         return Numbers(ceiling=ceiling, weights=objective_weights(problem, options.get("objective", "sum_b"), reference),
-                       v_ref=v_ref, w_smooth=float(w_smooth) if w_smooth is not None else 0.0,
+                       v_f=v_f, w_smooth=float(w_smooth) if w_smooth is not None else 0.0,
                        a_end=options.get("a_end", "zero"),
                        w_slack=tuple(float(options.get(k, 0.0)) for k in ("w_slack_v", "w_slack_a", "w_slack_j")))
 
@@ -481,7 +481,7 @@ class Formulation(ABC):
 
     def result_context(self, result: Result, options: Mapping[str, Any]) -> Numbers:
         """:meth:`context` of a result: its ceiling and its jerk-filtered reference, if any."""
-        return self.context(result.problem, result.v_ceiling, options, result.v_filtered)
+        return self.context(result.problem, result.v_ceiling, options, result.v_f)
 
     def profile_objective(self, result: Result, options: Mapping[str, Any]) -> float | None:
         """The formulation's objective evaluated on ``result``'s returned profile (numpy, from
@@ -512,12 +512,12 @@ class Formulation(ABC):
             result = self._solve(problem, spec, solver_options, opts, limit)
         except CrossedBounds as proof:
             own = self.model is not None and proof.model is self.model
-            ceiling = problem.v_limit if limit is None else limit.v_limit
+            ceiling = problem.v_limit if limit is None else limit.v_hat
             nan = np.full(problem.n, np.nan)
             result = make_result(problem, self.name, spec.name, INFEASIBLE if own else FAILED,
                                  f"pre-check: {proof}" if own else f"the numbers of a model it builds on: {proof}",
                                  nan, nan, objective=float("nan"), iterations=None, build_time=0.0, solve_time=0.0,
-                                 v_ceiling=ceiling, v_obstacle=ceiling,
+                                 v_ceiling=ceiling, v_hat=ceiling,
                                  extras={"filter_time_s": 0.0, "objective_kind": opts.get("objective")})
         return judge_profile(self, result, opts)
 
@@ -528,7 +528,7 @@ class Formulation(ABC):
     @abstractmethod
     def _solve(self, problem: Problem, spec: SolverSpec, solver_options: Mapping[str, Any] | None,
                options: dict[str, Any], obstacle: ObstacleFilterResult | None) -> Result:
-        """Solve one problem under the obstacle-filtered limit ``obstacle.v_limit``.
+        """Solve one problem under the obstacle-filtered limit ``obstacle.v_hat``.
 
         ``extras["filter_time_s"]`` holds the formulation's own filters' time (the jerk
         filter's); the obstacle filter is timed by the caller."""

@@ -51,8 +51,8 @@ class ModelFormulation(Formulation):
                     raise ProblemError(key, f"must be a finite number >= 0, got {w!r}")
                 extras[key] = float(w)
         n = problem.n
-        v_hat = np.asarray(obstacle.v_limit, dtype=float)
-        common = dict(v_ceiling=v_hat, v_obstacle=v_hat, extras=extras)
+        v_hat = np.asarray(obstacle.v_hat, dtype=float)
+        common = dict(v_ceiling=v_hat, v_hat=v_hat, extras=extras)
         feasible, diagnosis = braking_check(problem, v_hat, jerk="j" in self.hard)
         if not feasible:
             nan = np.full(n, np.nan)

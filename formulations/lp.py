@@ -73,7 +73,7 @@ def prefilter(problem: Problem, obstacle: ObstacleFilterResult | None = None, ob
     if obstacle is None:
         obstacle = obstacle_limit(problem, obstacle_model)
     t1 = time.perf_counter()
-    jerk = jerk_filter_problem(problem, obstacle.v_limit)
+    jerk = jerk_filter_problem(problem, obstacle.v_hat)
     t2 = time.perf_counter()
     extras: dict[str, Any] = {"obstacle_filter_time_s": t1 - t0, "jerk_filter_time_s": t2 - t1,
                               "filter_time_s": t2 - t0, "obstacle_events": obstacle.events, "jerk_filter": jerk,
@@ -122,16 +122,16 @@ class FilteredLP(Formulation):
         n = problem.n
         obstacle, jerk, extras = prefilter(problem, obstacle)
         extras["objective_kind"] = options["objective"]
-        common = dict(v_obstacle=obstacle.v_limit, v_filtered=jerk.v, extras=extras)
+        common = dict(v_hat=obstacle.v_hat, v_f=jerk.v_f, extras=extras)
         if not jerk.feasible:
             nan = np.full(n, np.nan)
             return make_result(problem, self.name, spec.name, INFEASIBLE, f"jerk filter: {jerk.diagnosis}", nan, nan,
                                objective=float("nan"), iterations=None, build_time=0.0, solve_time=0.0,
-                               v_ceiling=jerk.v, **common)
+                               v_ceiling=jerk.v_f, **common)
 
         program, build = self.compiled(n, spec, solver_options)  # a_end is in the bounds only
         build += extras["filter_build_time_s"]
-        v_f = np.asarray(jerk.v)
+        v_f = np.asarray(jerk.v_f)
         ctx = self.context(problem, v_f, options)
         try:
             pval, lbx, ubx, lbg, ubg = MODEL.numbers(problem, ctx)

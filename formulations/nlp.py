@@ -120,14 +120,14 @@ class ExactNLP(Formulation):
     def _solve(self, problem: Problem, spec: SolverSpec, solver_options: Mapping[str, Any] | None,
                options: dict[str, Any], obstacle: ObstacleFilterResult) -> Result:
         n = problem.n
-        v_hat = np.asarray(obstacle.v_limit)
+        v_hat = np.asarray(obstacle.v_hat)
         feasible, diagnosis = braking_check(problem, v_hat, jerk=True)
         if not feasible:  # proven infeasible: no initial guess, no Ipopt call
             nan = np.full(n, np.nan)
             extras = {"filter_time_s": 0.0, "objective_kind": options["objective"]}
             return make_result(problem, self.name, spec.name, INFEASIBLE, f"pre-check: {diagnosis}", nan, nan,
                                objective=float("nan"), iterations=None, build_time=0.0, solve_time=0.0,
-                               v_ceiling=v_hat, v_obstacle=v_hat, extras=extras)
+                               v_ceiling=v_hat, v_hat=v_hat, extras=extras)
         x0, init_info = self.initial_guess(problem, v_hat, options, obstacle, limit_keywords(solver_options))
         program, build = self.compiled(n, spec, solver_options)  # a_end is in the bounds only
 
@@ -165,7 +165,7 @@ class ExactNLP(Formulation):
             b[0] = problem.v0**2  # bit-exact (v0**2 can differ from sqrt(v0**2)**2 in the last bit)
         return make_result(problem, self.name, spec.name, status, message, b, x[n:],
                            objective=objective, iterations=out.iterations, build_time=build,
-                           solve_time=solve_time, v_ceiling=v_hat, v_obstacle=v_hat, extras=extras)
+                           solve_time=solve_time, v_ceiling=v_hat, v_hat=v_hat, extras=extras)
 
 
 def _ipopt_call(program, spec: SolverSpec, x0, pval, lbx, ubx, lbg, ubg, n: int) -> SolverOutput:

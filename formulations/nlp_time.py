@@ -523,7 +523,7 @@ def repaired_plan(problem: Problem, plan: Result, w: Windows) -> tuple[np.ndarra
     stopped = limit.copy()
     stopped[q] = 0.0
     v = np.array(plan.v, dtype=float)
-    v[q:] = np.minimum(jerk_filter_problem(problem, stopped).v, limit)[q:]
+    v[q:] = np.minimum(jerk_filter_problem(problem, stopped).v_f, limit)[q:]
     a = _accelerations(problem, v)
     a[:q] = plan.a[:q]
     return v, a
@@ -548,7 +548,7 @@ def wait_profile(problem: Problem, w: Windows, dt_max: float) -> tuple[np.ndarra
     n, ds = problem.n, problem.ds
     limit = np.array(problem.v_limit, dtype=float)
     limit[w.zero_v] = 0.0
-    v = np.minimum(jerk_filter_problem(problem, limit).v, limit)
+    v = np.minimum(jerk_filter_problem(problem, limit).v_f, limit)
     v[0] = problem.v0
     h = w.horizon
     late = np.flatnonzero(w.lb_t[: h + 1] > guess_times(problem, v, w, dt_max)[: h + 1] + 1e-9)
@@ -560,7 +560,7 @@ def wait_profile(problem: Problem, w: Windows, dt_max: float) -> tuple[np.ndarra
         q = min(max(q, 2), h)
         stopped = limit.copy()
         stopped[q] = 0.0
-        v = np.minimum(jerk_filter_problem(problem, stopped).v, limit)
+        v = np.minimum(jerk_filter_problem(problem, stopped).v_f, limit)
         v[0] = problem.v0
         t = guess_times(problem, v, w, dt_max)
         wait = float(np.max(w.lb_t[q: h + 1] - t[q: h + 1], initial=0.0))
@@ -640,7 +640,7 @@ class TimeWindowNLP(Formulation):
         base = self.context(problem, problem.v_limit, options)
         ceiling = base.ceiling.copy()
         ceiling[w.zero_v] = 0.0  # speed 0 there: the ceiling block's [0, 0] (v_1's block clips into it)
-        ctx = Numbers(ceiling=ceiling, weights=base.weights, v_ref=base.v_ref, a_end=base.a_end, windows=w,
+        ctx = Numbers(ceiling=ceiling, weights=base.weights, v_f=base.v_ref, a_end=base.a_end, windows=w,
                       dt_max=float(dt_max))
         return MODEL.numbers(problem, ctx)
 
@@ -655,7 +655,7 @@ class TimeWindowNLP(Formulation):
             nan = np.full(n, np.nan)
             return make_result(problem, self.name, spec.name, INFEASIBLE, f"pre-check: {proof}", nan, nan,
                                objective=float("nan"), iterations=None, build_time=0.0, solve_time=0.0,
-                               v_ceiling=problem.v_limit, v_obstacle=problem.v_limit, extras={})
+                               v_ceiling=problem.v_limit, v_hat=problem.v_limit, extras={})
         x0 = np.clip(x0, lbx, ubx)
         t0 = time.perf_counter()
         try:
@@ -677,7 +677,7 @@ class TimeWindowNLP(Formulation):
             b[0] = problem.v0**2
         return make_result(problem, self.name, spec.name, status, message, b, x[n:2 * n], objective=objective,
                            iterations=stats.get("iter_count"), build_time=0.0, solve_time=solve_time,
-                           v_ceiling=problem.v_limit, v_obstacle=problem.v_limit, extras={})
+                           v_ceiling=problem.v_limit, v_hat=problem.v_limit, extras={})
 
     # ------------------------------------------------------------------ the branch search
     def _search(self, problem: Problem, program: CompiledTimeNLP, spec: SolverSpec, options: dict[str, Any],
@@ -726,7 +726,7 @@ class TimeWindowNLP(Formulation):
                     # ends worse than it started cannot make the branch worse than the filtered plan
                     starts.append((f"{plan.formulation} (as it is)", None))
                 if feasible_plan and not w.active and init == "nlp" \
-                        and np.array_equal(plan.v_obstacle, problem.v_limit):
+                        and np.array_equal(plan.v_hat, problem.v_limit):
                     # the filter lowered nothing: the plan is the plain exact NLP's optimum, and it
                     # is feasible here, so it is this branch's optimum already (no Ipopt call)
                     starts = [("nlp (already optimal)", None)]
@@ -762,7 +762,7 @@ class TimeWindowNLP(Formulation):
         def empty(status: str, message: str, solve_time: float = 0.0, build: float = 0.0) -> Result:
             return make_result(problem, self.name, spec.name, status, message, nan, nan, objective=float("nan"),
                                iterations=None, build_time=build, solve_time=solve_time,
-                               v_ceiling=problem.v_limit, v_obstacle=problem.v_limit, extras=extras)
+                               v_ceiling=problem.v_limit, v_hat=problem.v_limit, extras=extras)
 
         feasible, diagnosis = braking_check(problem, problem.v_limit, jerk=True)
         if not feasible:
@@ -825,4 +825,4 @@ class TimeWindowNLP(Formulation):
                       message=f"{result.message} (branch {label}, {how})",
                       profile=result.profile, metrics=result.metrics, objective=result.objective,
                       iterations=result.iterations, build_time=build, solve_time=solve_time,
-                      v_ceiling=problem.v_limit, v_obstacle=problem.v_limit, extras=extras)
+                      v_ceiling=problem.v_limit, v_hat=problem.v_limit, extras=extras)

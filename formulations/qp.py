@@ -76,8 +76,8 @@ class PseudoJerkQP(Formulation):
         n = problem.n
         # The QP has no jerk row: it is infeasible exactly when the acceleration limits cannot
         # slow the vehicle down in time; the exact problem may be infeasible on its jerk alone.
-        feasible, diagnosis = braking_check(problem, obstacle.v_limit, jerk=False)
-        exact_feasible, exact_diagnosis = braking_check(problem, obstacle.v_limit, jerk=True) if feasible \
+        feasible, diagnosis = braking_check(problem, obstacle.v_hat, jerk=False)
+        exact_feasible, exact_diagnosis = braking_check(problem, obstacle.v_hat, jerk=True) if feasible \
             else (False, diagnosis)
         extras = {"filter_time_s": 0.0, "w_smooth": float(w_smooth),
                   "obstacle_events": obstacle.events, "objective_kind": options["objective"],
@@ -86,10 +86,10 @@ class PseudoJerkQP(Formulation):
             nan = np.full(n, np.nan)
             return make_result(problem, self.name, spec.name, INFEASIBLE, f"pre-check: {diagnosis}", nan, nan,
                                objective=float("nan"), iterations=None, build_time=0.0, solve_time=0.0,
-                               v_ceiling=obstacle.v_limit, v_obstacle=obstacle.v_limit, extras=extras)
+                               v_ceiling=obstacle.v_hat, v_hat=obstacle.v_hat, extras=extras)
         a_end = options["a_end"]
         program, build = self.compiled(n, spec, solver_options, a_end if spec.interface == "native" else "zero")
-        pval, lbx, ubx, lbg, ubg = self.numbers(problem, obstacle.v_limit, **options)
+        pval, lbx, ubx, lbg, ubg = self.numbers(problem, obstacle.v_hat, **options)
         if isinstance(program, BandedIPMProgram):  # unknown b, rows a_0 .. a_{N-2}
             lbg, ubg, lbx, ubx = lbx[n:2 * n - 1], ubx[n:2 * n - 1], lbx[:n], ubx[:n]
         out = program.solve(pval, lbg, ubg, lbx, ubx)
@@ -105,5 +105,5 @@ class PseudoJerkQP(Formulation):
             message += f" (the QP has no jerk constraint; the exact problem is infeasible: {exact_diagnosis})"
         return make_result(problem, self.name, spec.name, status, message, x[:n], x[n:],
                            objective=out.objective, iterations=out.iterations, build_time=build,
-                           solve_time=out.solve_time, v_ceiling=obstacle.v_limit, v_obstacle=obstacle.v_limit,
+                           solve_time=out.solve_time, v_ceiling=obstacle.v_hat, v_hat=obstacle.v_hat,
                            extras=extras)

@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 
+from problems.deprecated import renamed
 from problems.metrics import Metrics, Profile, measure
 from problems.problem import Problem
 
@@ -47,9 +48,9 @@ class Result:
         (data evaluation + solver call); the filters are timed in ``extras``.
     v_ceiling : ndarray, shape (N,)
         The speed ceiling the formulation imposed (obstacle-filtered or jerk-filtered limit).
-    v_obstacle : ndarray, shape (N,)
+    v_hat : ndarray, shape (N,)
         The obstacle-filtered speed limit.
-    v_filtered : ndarray or None
+    v_f : ndarray or None
         The jerk-filtered velocity (LP and soft LP only).
     extras : dict
         Formulation-specific information (filter times, initial guess, options, ...).
@@ -67,8 +68,8 @@ class Result:
     build_time: float
     solve_time: float
     v_ceiling: np.ndarray
-    v_obstacle: np.ndarray
-    v_filtered: np.ndarray | None = None
+    v_hat: np.ndarray
+    v_f: np.ndarray | None = None
     extras: dict[str, Any] = field(default_factory=dict)
 
     # convenient views of the profile
@@ -111,6 +112,10 @@ class Result:
         out.update(m)
         out["min_obstacle_gap_m"] = gaps
         return out
+
+    # old names (issue 13), read-only and warning
+    v_obstacle = renamed("Result", "v_obstacle", "v_hat")
+    v_filtered = renamed("Result", "v_filtered", "v_f")
 
 
 def _num(x: float) -> float | None:

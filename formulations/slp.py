@@ -340,7 +340,7 @@ class SequentialLP(Formulation):
 
     def profile_objective(self, result: Result, options: Mapping[str, Any]) -> float:
         """:math:`-\\sum_i w_i b_i` of the profile, as the NLP's (reference: the obstacle-filtered ceiling)."""
-        return float(-objective_weights(result.problem, options["objective"], result.v_obstacle) @ result.b)
+        return float(-objective_weights(result.problem, options["objective"], result.v_hat) @ result.b)
 
     def _compile(self, n: int, spec: SolverSpec, solver_options: Mapping[str, Any], a_end: str):
         # x = b; rows [a_0 .. a_{N-2}, p + c_up b, p + c_lo b]; p = [ds, w, c_up, c_lo]: the layout
@@ -369,10 +369,10 @@ class SequentialLP(Formulation):
                options: dict[str, Any], obstacle: ObstacleFilterResult) -> Result:
         max_lps, rtol, b_floor, trust, newton = self._options(options)
         n, a_end = problem.n, options["a_end"]
-        v_hat = np.asarray(obstacle.v_limit, dtype=float)
+        v_hat = np.asarray(obstacle.v_hat, dtype=float)
         obstacle, jerk, extras = prefilter(problem, obstacle)
         extras["objective_kind"] = options["objective"]
-        common = dict(v_ceiling=v_hat, v_obstacle=v_hat, v_filtered=jerk.v, extras=extras)
+        common = dict(v_ceiling=v_hat, v_hat=v_hat, v_f=jerk.v_f, extras=extras)
         nan = np.full(n, np.nan)
 
         def give_up(status, message, build=0.0, solve_time=0.0):
@@ -394,7 +394,7 @@ class SequentialLP(Formulation):
         # LP 0: the filtered LP itself (tangent coefficients 0, v_f as ceiling and reference; the
         # pseudo-jerk row written twice, each copy bounded on one side), solved by this program so
         # that its basis starts the sequence
-        v_f = np.asarray(jerk.v, dtype=float)
+        v_f = np.asarray(jerk.v_f, dtype=float)
         lin = Linearisation(problem, lb_b, ub_b, lb_a, ub_a, a_end, b_floor)
         lbx0, ubx0, lo_pj, hi_pj = lin.filtered_lp(v_f)
         lbg = np.concatenate([lb_a[:-1], np.minimum(lin.widest_lo, lo_pj), lo_pj])

@@ -85,7 +85,7 @@ SLACK_TOL = 1e-7
 
 #: The soft LP's ``[b, a, sv, sa, sj]`` form as blocks: rows the dynamics (= 0), the soft jerk
 #: (<= j_max ds, >= j_min ds), the soft acceleration (<= a_max, >= a_min), the soft speed (<= v_c^2).
-MODEL = Model(unknowns=("b", "a", "sv", "sa", "sj"), params=("ds", "v_ref", "w", "w_slack_v", "w_slack_a", "w_slack_j"),
+MODEL = Model(unknowns=("b", "a", "sv", "sa", "sj"), params=("ds", "v_f", "w", "w_slack_v", "w_slack_a", "w_slack_j"),
               blocks=(dynamics(), NONNEGATIVE_SPEED, initial_speed("b"), INITIAL_ACCELERATION, TERMINAL_ACCELERATION,
                       SOFT_JERK, SOFT_ACCELERATION, SOFT_SPEED) + SLACK_BOUNDS)
 
@@ -101,7 +101,7 @@ class SoftLP(Formulation):
     defaults = {"objective": "sum_b", "w_slack_v": 1e5, "w_slack_a": 1e5, "w_slack_j": 1e5}
     model = MODEL
     hard = MODEL.hard  # none: v, a and j are softened, what they needed is in the message and extras
-    weights_reference = "v_ref"  # "normalized_ref" weighs with v_f, the ceiling is min(v_f, v_hat)
+    weights_reference = "v_f"  # "normalized_ref" weighs with v_f, the ceiling is min(v_f, v_hat)
 
     def proven_feasible(self, problem: Problem, result: Result, options: Mapping[str, Any]) -> str:
         r"""Only ``b_0``, ``a_0``, ``a_{N-1}`` and ``b >= 0`` are hard: with
@@ -126,14 +126,14 @@ class SoftLP(Formulation):
         """The b-only form with soft rows (module docstring); rows in the order of :func:`_banded_bounds`."""
         G = SymbolicGrid(n)
         wv, wa, wj = ca.SX.sym("wv"), ca.SX.sym("wa"), ca.SX.sym("wj")
-        p = ca.vertcat(G.ds, G.v_ref, G.w, wv, wa, wj)
+        p = ca.vertcat(G.ds, G.v_f, G.w, wv, wa, wj)
         a = G.accel_of_b()  # a_{N-1} = 0: its soft row is a constant
         if a_end == "free":  # a_{N-1} = a_{N-2}: no jerk over the last segment
             a = ca.vertcat(a[:-1], a[-2])
         g = ca.vertcat(
             a[0],                                            # = a0, hard (fixes b_1)
             a,                                               # in [a_min, a_max], soft
-            (a[1:] - a[:-1]) * G.v_ref[:-1] / G.ds,          # in [j_min, j_max], soft
+            (a[1:] - a[:-1]) * G.v_f[:-1] / G.ds,            # in [j_min, j_max], soft
             G.b,                                             # <= v_c^2, soft (b >= 0 is a bound)
         )
         soft = ca.vertcat(0, ca.repmat(wa, n, 1), ca.repmat(wj, n - 1, 1), ca.repmat(wv, n, 1))
@@ -149,13 +149,13 @@ class SoftLP(Formulation):
             weights.append(float(w))
         n = problem.n
         obstacle, jerk, extras = prefilter(problem, obstacle)
-        v_ref = np.asarray(jerk.v, dtype=float)
-        v_c = np.minimum(v_ref, obstacle.v_limit)
+        v_f = np.asarray(jerk.v_f, dtype=float)
+        v_c = np.minimum(v_f, obstacle.v_hat)
         extras.update({
             "objective_kind": options["objective"],
             "w_slack": tuple(weights),
         })
-        common = dict(v_ceiling=v_c, v_obstacle=obstacle.v_limit, v_filtered=jerk.v, extras=extras)
+        common = dict(v_ceiling=v_c, v_hat=obstacle.v_hat, v_f=jerk.v_f, extras=extras)
         ds = problem.ds
         if problem.v0**2 + 2.0 * problem.a0 * ds[0] < -b_tolerance(problem):  # as braking_check
             nan = np.full(n, np.nan)
@@ -167,7 +167,7 @@ class SoftLP(Formulation):
         a_end = options["a_end"]
         program, build = self.compiled(n, spec, solver_options, a_end if spec.interface == "native" else "zero")
         build += extras["filter_build_time_s"]
-        ctx = self.context(problem, v_c, options, v_ref)
+        ctx = self.context(problem, v_c, options, v_f)
         pval, lbx, ubx, lbg, ubg = MODEL.numbers(problem, ctx)
         if isinstance(program, BandedIPMProgram):
             # where the jerk filter found no feasible profile, slacks will be needed: start them loose

@@ -68,8 +68,8 @@ NB01 = [
     ("md", "## Jerk filter (Section III.B, Figs. 2 and 3)\n\nA forward pass under `a_max`, `j_max` and a "
            "backward pass under `a_min`, `j_min`; their minimum `v_f` is the LP's ceiling and the reference "
            "velocity of its linearised jerk constraint."),
-    ("code", 'jf = jerk_filter_problem(problem, obstacle_filter.v_limit)\n'
-             'print("feasible:", jf.feasible, "| max v_f =", round(float(jf.v.max()), 3), "m/s")\n'
+    ("code", 'jf = jerk_filter_problem(problem, obstacle_filter.v_hat)\n'
+             'print("feasible:", jf.feasible, "| max v_f =", round(float(jf.v_f.max()), 3), "m/s")\n'
              'from figures import fig2_jerk_filter, fig3_filtered_profile\n'
              'display(Image(filename=str(fig2_jerk_filter.main(out_dir=OUT)[0])))\n'
              'display(Image(filename=str(fig3_filtered_profile.main(out_dir=OUT)[0])))'),

@@ -87,6 +87,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import jerk_kernel
+from .deprecated import renamed
 from .errors import ProblemError
 from .problem import Problem
 
@@ -99,7 +100,7 @@ class JerkFilterResult:
 
     Attributes
     ----------
-    v : ndarray
+    v_f : ndarray
         Merged filtered velocity :math:`v_f` (the LP's ceiling and jerk reference): ``v0`` at the
         first point, never above ``v_limit`` after it.
     v_forward, a_forward : ndarray
@@ -113,13 +114,16 @@ class JerkFilterResult:
         Empty when feasible; otherwise which limit is violated and where.
     """
 
-    v: np.ndarray
+    v_f: np.ndarray
     v_forward: np.ndarray
     a_forward: np.ndarray
     v_backward: np.ndarray
     a_backward: np.ndarray
     feasible: bool
     diagnosis: str = ""
+
+    # old names (issue 13), read-only and warning
+    v = renamed("JerkFilterResult", "v", "v_f")
 
 
 def _pass(ds: np.ndarray, v_ceiling: np.ndarray, v_start: float, a_start: float,

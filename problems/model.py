@@ -96,20 +96,20 @@ class Numbers:
     """A formulation's own numbers for one problem, which the blocks' bounds and checks read.
 
     ``ceiling``: its speed ceiling (N,), m/s; ``weights``: ``w`` of the progress ``-sum w_i b_i``;
-    ``v_ref``: the reference speed of a linearised jerk (the LP's :math:`v_f`), or ``None``;
+    ``v_f``: the reference speed of a linearised jerk (the LP's :math:`v_f`), or ``None``;
     ``w_smooth``: the weight of a pseudo-jerk penalty; ``a_end``: ``"zero"`` or ``"free"``;
     ``w_slack``: the weights of the soft limits' slacks (speed, acceleration, jerk); ``windows``:
     the arrival-time windows of one branch of ``nlp_time`` (its ``Windows``: ``lb_t``, ``ub_t``,
     ``tangent``, ``tangent_len``, ``pass_mu``, ``pass_l``, ``pass_u``, ``frozen``) and ``dt_max``
     the longest segment time, s, which its time blocks read. ``expansion``: the point :math:`b^{(k)}`
     (N,) at which ``slp``'s tangent jerk rows are linearised (``None``: its LP 0, the filtered LP's
-    pseudo-jerk bounds at ``v_ref``), ``b_floor`` the smallest expansion point near rest, m^2/s^2
+    pseudo-jerk bounds at ``v_f``), ``b_floor`` the smallest expansion point near rest, m^2/s^2
     (:data:`TANGENT_JERK`).
     """
 
     ceiling: np.ndarray
     weights: np.ndarray
-    v_ref: np.ndarray | None = None
+    v_f: np.ndarray | None = None
     w_smooth: float = 0.0
     a_end: str = "zero"
     w_slack: tuple[float, float, float] = (0.0, 0.0, 0.0)  # of the speed, acceleration, jerk slacks
@@ -314,19 +314,19 @@ def accel_state_bounds(problem: "Problem", a_end: str = "zero") -> tuple[np.ndar
     return lo, hi
 
 
-def pseudo_jerk_bounds(problem: "Problem", v_ref: np.ndarray, lb_a: np.ndarray, ub_a: np.ndarray
+def pseudo_jerk_bounds(problem: "Problem", v_f: np.ndarray, lb_a: np.ndarray, ub_a: np.ndarray
                        ) -> tuple[np.ndarray, np.ndarray]:
-    r"""Bounds of :math:`(a_{i+1} - a_i)/\Delta s_i` equivalent to the linearised jerk rows with ``v_ref``.
+    r"""Bounds of :math:`(a_{i+1} - a_i)/\Delta s_i` equivalent to the linearised jerk rows with ``v_f``.
 
-    :math:`j_i / v_{ref,i}`, clipped to what the acceleration bounds allow anyway
+    :math:`j_i / v_{f,i}`, clipped to what the acceleration bounds allow anyway
     (``(ub_a[i+1] - lb_a[i]) / ds`` and ``(lb_a[i+1] - ub_a[i]) / ds``), which also covers
-    ``v_ref = 0``.
+    ``v_f = 0``.
     """
     ds = problem.ds
-    v = np.asarray(v_ref, dtype=float)[:-1]
+    v = np.asarray(v_f, dtype=float)[:-1]
     widest_hi = (ub_a[1:] - lb_a[:-1]) / ds
     widest_lo = (lb_a[1:] - ub_a[:-1]) / ds
-    with np.errstate(divide="ignore", over="ignore"):  # v_ref = 1e-309: inf, clipped below
+    with np.errstate(divide="ignore", over="ignore"):  # v_f = 1e-309: inf, clipped below
         hi = np.where(v > 0, problem.j_max[:-1] / np.where(v > 0, v, 1.0), np.inf)
         lo = np.where(v > 0, problem.j_min[:-1] / np.where(v > 0, v, 1.0), -np.inf)
     return np.maximum(lo, widest_lo), np.minimum(hi, widest_hi)
@@ -334,7 +334,7 @@ def pseudo_jerk_bounds(problem: "Problem", v_ref: np.ndarray, lb_a: np.ndarray, 
 
 def _linearised_bounds(problem, ctx):
     lb_a, ub_a = accel_state_bounds(problem, "zero")
-    lo, hi = pseudo_jerk_bounds(problem, ctx.v_ref, lb_a, ub_a)
+    lo, hi = pseudo_jerk_bounds(problem, ctx.v_f, lb_a, ub_a)
     if ctx.a_end == "free":  # the row is (0 - a_{N-2}) / ds: within these bounds for every feasible a_{N-2}
         lo[-1], hi[-1] = -ub_a[-2] / problem.ds[-1], -lb_a[-2] / problem.ds[-1]
     return lo, hi
@@ -379,19 +379,19 @@ def _linearised_breach(problem, profile, ctx):
 
 
 def _linearised_crossed(problem, ctx, i, lo, hi) -> str:
-    # row i is bounded by the jerk limits at v_ref and by what the acceleration bounds at i and
+    # row i is bounded by the jerk limits at v_f and by what the acceleration bounds at i and
     # i+1 allow: a start beyond the next point's range that the jerk limit cannot bring back
     # within one segment crosses them (a0 = -2 towards a_min = -1 at 2 m/s, 0.25 m, jerk 1)
-    v = np.asarray(ctx.v_ref, dtype=float)[i]
+    v = np.asarray(ctx.v_f, dtype=float)[i]
     return (f"the jerk limits [{problem.j_min[i]:g}, {problem.j_max[i]:g}] m/s^3 at v_f = {v:.4g} m/s cannot take "
             f"the acceleration from its range at s = {problem.s[i]:g} m into the range at s = {problem.s[i + 1]:g} m "
             f"(the jerk row needs (a[{i + 1}] - a[{i}]) / ds in [{lo:.6g}, {hi:.6g}] 1/s^2)")
 
 
 #: The LP's linearised jerk (eq. 15) posed as pseudo-jerk bounds
-#: :math:`j_{\min,i}/v_{ref,i} \le (a_{i+1}-a_i)/\Delta s_i \le j_{\max,i}/v_{ref,i}` (rows of O(1)
+#: :math:`j_{\min,i}/v_{f,i} \le (a_{i+1}-a_i)/\Delta s_i \le j_{\max,i}/v_{f,i}` (rows of O(1)
 #: whose matrix depends on the grid only; :func:`pseudo_jerk_bounds`). Checked as those rows and
-#: as the exact jerk, which they imply for :math:`\sqrt{b} \le v_{ref}` (eq. 17).
+#: as the exact jerk, which they imply for :math:`\sqrt{b} \le v_{f}` (eq. 17).
 LINEARISED_JERK = Block("linearised jerk", rows=lambda G: G.pseudo_jerk(), bounds=_linearised_bounds,
                         breach=_linearised_breach, limit="j", explain=_linearised_crossed)
 
@@ -422,7 +422,7 @@ def tangent_jerk_rows(problem: "Problem", ctx: Numbers) -> tuple[np.ndarray, ...
     plus :math:`c\, v_{ceiling,i}^2` for the side a coefficient shifts), so every row is finite.
 
     Without an expansion point (``None``): LP 0 of the sequence, the filtered LP posed in these
-    rows: coefficients 0, the linearised jerk bounds at ``ctx.v_ref`` (:data:`LINEARISED_JERK`'s)
+    rows: coefficients 0, the linearised jerk bounds at ``ctx.v_f`` (:data:`LINEARISED_JERK`'s)
     on both copies of :math:`p_i`, each copy bounded on one side.
 
     With ``a_end="free"`` the last row binds nothing beyond the acceleration bounds of
@@ -434,7 +434,7 @@ def tangent_jerk_rows(problem: "Problem", ctx: Numbers) -> tuple[np.ndarray, ...
     lb_a, ub_a = accel_state_bounds(problem, "zero")
     widest_hi = (ub_a[1:] - lb_a[:-1]) / ds
     widest_lo = (lb_a[1:] - ub_a[:-1]) / ds
-    if ctx.expansion is None:  # LP 0: the pseudo-jerk row twice, at v_ref
+    if ctx.expansion is None:  # LP 0: the pseudo-jerk row twice, at v_f
         lo, hi = _linearised_bounds(problem, ctx)
         return np.zeros(m), np.minimum(widest_lo, lo), hi, np.zeros(m), lo, np.maximum(widest_hi, hi)
     jmax, jmin, floor = problem.j_max[:-1], problem.j_min[:-1], float(ctx.b_floor)
@@ -521,10 +521,10 @@ SLACK_BOUNDS = tuple(_slack_bound(k) for k in ("sv", "sa", "sj"))
 
 
 def _linearised_rows_value(problem, profile, ctx):
-    return np.diff(profile.a) * np.asarray(ctx.v_ref, dtype=float)[:-1] / problem.ds
+    return np.diff(profile.a) * np.asarray(ctx.v_f, dtype=float)[:-1] / problem.ds
 
 
-#: Soft linearised jerk: :math:`(j_{\min,i} - \sigma^j_i)\Delta s_i \le (a_{i+1}-a_i) v_{ref,i}
+#: Soft linearised jerk: :math:`(j_{\min,i} - \sigma^j_i)\Delta s_i \le (a_{i+1}-a_i) v_{f,i}
 #: \le (j_{\max,i} + \sigma^j_i)\Delta s_i`, cost :math:`w^j \sum_i \sigma^j_i` (on a profile: each
 #: slack the row's violation, in m/s^3 at the reference speed).
 SOFT_JERK = Block(
@@ -569,8 +569,8 @@ STOP_POINTS = Block("stop points", on="a", bounds=_stop_bounds)
 
 
 def _mean_reference(ctx) -> np.ndarray:
-    """:math:`(v_{ref,i} + v_{ref,i+1})/2`, shape (N-1,): Autoware's jerk reference over a segment."""
-    v = np.asarray(ctx.v_ref, dtype=float)
+    """:math:`(v_{f,i} + v_{f,i+1})/2`, shape (N-1,): Autoware's jerk reference over a segment."""
+    v = np.asarray(ctx.v_f, dtype=float)
     return 0.5 * (v[:-1] + v[1:])
 
 
@@ -728,8 +728,8 @@ class Model:
         ``"psi"`` and the slacks ``"sv"``, ``"sa"``, ``"sj"``.
     blocks : tuple of Block
     params : tuple of str
-        Grid parameters in the order of ``p``: from ``"ds"``, ``"v_ref"``, ``"v_mid"`` (the mean of
-        ``v_ref`` over each segment), ``"w"``, ``"w_smooth"``, ``"w_slack_v"``, ``"w_slack_a"``,
+        Grid parameters in the order of ``p``: from ``"ds"``, ``"v_f"``, ``"v_mid"`` (the mean of
+        ``v_f`` over each segment), ``"w"``, ``"w_smooth"``, ``"w_slack_v"``, ``"w_slack_a"``,
         ``"w_slack_j"``, the time blocks' ``"r"``, ``"sigma"``, ``"c"``, ``"mu"`` and the tangent
         coefficients ``"c_up"``, ``"c_lo"``.
     objective : callable, optional
@@ -909,8 +909,8 @@ def _param_value(name: str, problem: "Problem", ctx: Numbers) -> Any:
     """The numbers of the grid parameter ``name`` (:attr:`Model.params`) for ``problem``."""
     if name == "ds":
         return problem.ds
-    if name in ("w", "v_ref"):
-        return ctx.weights if name == "w" else ctx.v_ref
+    if name in ("w", "v_f"):
+        return ctx.weights if name == "w" else ctx.v_f
     if name == "w_smooth":
         return [float(ctx.w_smooth)]
     if name.startswith("w_slack_"):

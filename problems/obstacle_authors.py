@@ -369,7 +369,7 @@ def authors_velocity_limit_filter(problem: Problem) -> ObstacleFilterResult:
     Returns
     -------
     ObstacleFilterResult
-        ``v_limit``: the lowered limit (read-only); ``t_ref``: the reference times along it
+        ``v_hat``: the lowered limit (read-only); ``t_ref``: the reference times along it
         (``inf`` after a stop for good); ``events``: one per obstacle, ``ignored`` when the
         obstacle does not act (their class *ignore*, or no meeting point with the reference),
         ``s_alpha``/``t_alpha``/``v_alpha`` where stage 2 starts, ``s_beta``/``t_beta``/``v_beta``
@@ -379,7 +379,7 @@ def authors_velocity_limit_filter(problem: Problem) -> ObstacleFilterResult:
     --------
     >>> from problems import load_scenario
     >>> r = authors_velocity_limit_filter(load_scenario("normal"))
-    >>> [round(float(x), 6) for x in (r.events[0].v_alpha, r.v_limit[60], r.v_limit[150], r.t_ref[-1])]
+    >>> [round(float(x), 6) for x in (r.events[0].v_alpha, r.v_hat[60], r.v_hat[150], r.t_ref[-1])]
     [2.4375, 2.4375, 2.0, 10.076026]
     """
     s_arr = problem.s

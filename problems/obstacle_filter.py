@@ -37,6 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from . import native, native_api
+from .deprecated import renamed
 from .errors import ProblemError
 from .jerk_filter import _grid_of, earliest_times_problem, forward_pass_problem, new_buffer
 from .problem import Obstacle, Problem
@@ -68,7 +69,7 @@ class ObstacleFilterResult:
 
     Attributes
     ----------
-    v_limit : ndarray, shape (N,)
+    v_hat : ndarray, shape (N,)
         The lowered speed limit :math:`\\hat v_{\\max}`.
     t_ref : ndarray, shape (N,)
         Reference times along it (``inf`` after a stop for good).
@@ -76,9 +77,12 @@ class ObstacleFilterResult:
         One per obstacle, in the problem's order.
     """
 
-    v_limit: np.ndarray
+    v_hat: np.ndarray
     t_ref: np.ndarray
     events: tuple[ObstacleEvent, ...]
+
+    # old names (issue 13), read-only and warning
+    v_limit = renamed("ObstacleFilterResult", "v_limit", "v_hat")
 
 
 def reference_times(s: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -207,9 +211,9 @@ def _native_filter(problem: Problem, kernel) -> ObstacleFilterResult:
 
 
 def _keep_initial_speed(problem: Problem, result: ObstacleFilterResult) -> ObstacleFilterResult:
-    if result.v_limit[0] >= problem.v0:
+    if result.v_hat[0] >= problem.v0:
         return result
-    v = np.array(result.v_limit, dtype=float)
+    v = np.array(result.v_hat, dtype=float)
     v[0] = problem.v0
     v.setflags(write=False)
     return ObstacleFilterResult(v, result.t_ref, result.events)

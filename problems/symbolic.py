@@ -16,7 +16,7 @@ CasADi expressions over an N-point arc-length grid. Decision variables:
 Parameters (numbers given at solve time, so that a compiled formulation is reused):
 
 * :math:`\Delta s \in \mathbb{R}^{N-1}`: segment lengths;
-* :math:`v_{ref} \in \mathbb{R}^N`: reference velocity of the linearised jerk (the LP's
+* :math:`v_{f} \in \mathbb{R}^N`: reference velocity of the linearised jerk (the LP's
   jerk-filtered velocity :math:`v_f`);
 * :math:`w \in \mathbb{R}^N`: weights of the progress objective :math:`-\sum_i w_i b_i`;
 * :math:`w_{smooth}`: weight of the pseudo-jerk penalty.
@@ -47,7 +47,7 @@ class SymbolicGrid:
         self.a = ca.SX.sym("a", n)
         self.v = ca.SX.sym("v", n)
         self.ds = ca.SX.sym("ds", n - 1)
-        self.v_ref = ca.SX.sym("v_ref", n)
+        self.v_f = ca.SX.sym("v_f", n)
         self.w = ca.SX.sym("w", n)
         self.w_smooth = ca.SX.sym("w_smooth")
         self.psi = ca.SX.sym("psi")  # a bound on every |pseudo-jerk| (the L-infinity form's unknown)
@@ -98,12 +98,12 @@ class SymbolicGrid:
         return self.da / self.ds
 
     def jerk_linearized(self) -> ca.SX:
-        """Linearised jerk :math:`(a_{i+1}-a_i) v_{ref,i} / \\Delta s_i` (eq. 15), shape (N-1,)."""
-        return self.da * self.v_ref[:-1] / self.ds
+        """Linearised jerk :math:`(a_{i+1}-a_i) v_{f,i} / \\Delta s_i` (eq. 15), shape (N-1,)."""
+        return self.da * self.v_f[:-1] / self.ds
 
     def jerk_linearized_rows(self) -> ca.SX:
         """Linearised jerk times :math:`\\Delta s_i` (linear in ``a``)."""
-        return self.da * self.v_ref[:-1]
+        return self.da * self.v_f[:-1]
 
     def passing_time(self) -> ca.SX:
         """Arrival time at each point, shape (N,): segments take :math:`2\\Delta s/(v_i+v_{i+1})`.

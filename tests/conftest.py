@@ -32,5 +32,5 @@ def lp_program(problem, solver):
     lp = FORMULATIONS["lp"]
     program, _ = lp.compiled(problem.n, lp.spec(solver), None)
     _, jf, _ = prefilter(problem)
-    pval, lbx, ubx, lbg, ubg = lp.numbers(problem, np.asarray(jf.v))
+    pval, lbx, ubx, lbg, ubg = lp.numbers(problem, np.asarray(jf.v_f))
     return program, (pval, lbg, ubg, lbx, ubx)

@@ -60,12 +60,12 @@ def test_reference_times_along_the_road_limit_are_theirs(theirs, normal):
     """Without obstacles the variant's times are their max_time: t_{i+1} = t_i + ds / v_max,i."""
     r = authors_velocity_limit_filter(normal.replace(obstacles=()))
     np.testing.assert_allclose(r.t_ref, theirs["max_time"], **PRINTED)
-    np.testing.assert_array_equal(r.v_limit, normal.v_limit)
+    np.testing.assert_array_equal(r.v_hat, normal.v_limit)
 
 
 def test_authors_obstacle_filter_reproduces_their_obs_filtered_limit_and_times(theirs, normal):
     r = authors_velocity_limit_filter(normal)
-    np.testing.assert_allclose(r.v_limit, theirs["obs_filtered_velocity"], **PRINTED)
+    np.testing.assert_allclose(r.v_hat, theirs["obs_filtered_velocity"], **PRINTED)
     assert np.isfinite(r.t_ref).all()  # defined everywhere on normal (their last point is the stop)
     np.testing.assert_allclose(r.t_ref, theirs["obs_filtered_time"], **PRINTED)
     (ev,) = r.events
@@ -81,12 +81,12 @@ def test_authors_obstacle_filter_reproduces_their_obs_filtered_limit_and_times(t
 def test_jerk_filter_reproduces_their_jerk_filtered_limit(theirs, normal):
     """jerkplan's jerk filter, fed their obstacle-filtered limit or the variant's, gives theirs."""
     from_their_limit = jerk_filter_problem(normal, theirs["obs_filtered_velocity"])
-    from_the_variant = jerk_filter_problem(normal, authors_velocity_limit_filter(normal).v_limit)
+    from_the_variant = jerk_filter_problem(normal, authors_velocity_limit_filter(normal).v_hat)
     for jf in (from_their_limit, from_the_variant):
         assert jf.feasible
-        np.testing.assert_allclose(jf.v, theirs["jerk_filtered_velocity"], **PRINTED)
+        np.testing.assert_allclose(jf.v_f, theirs["jerk_filtered_velocity"], **PRINTED)
     # their jerk_filtered_time is the arrival-time convention applied to it
-    np.testing.assert_allclose(authors_arrival_times(normal.s, from_the_variant.v), theirs["jerk_filtered_time"],
+    np.testing.assert_allclose(authors_arrival_times(normal.s, from_the_variant.v_f), theirs["jerk_filtered_time"],
                                **PRINTED)
 
 
@@ -149,12 +149,12 @@ def test_normalized_ref_divides_by_each_formulations_own_ceiling(normal, as_auth
         return 1.0 / np.maximum(v, 0.1) ** 2
 
     lp, qp, nlp = as_authors["lp"], as_authors["qp"], as_authors["nlp"]
-    assert lp.objective == pytest.approx(-np.dot(w(lp.v_filtered), lp.b), rel=1e-9)
+    assert lp.objective == pytest.approx(-np.dot(w(lp.v_f), lp.b), rel=1e-9)
     smooth = 20.0 * np.sum(np.diff(qp.a) ** 2 / normal.ds)
-    assert qp.objective == pytest.approx(-np.dot(w(qp.v_obstacle), qp.b) + smooth, rel=1e-7)
-    assert nlp.objective == pytest.approx(-np.dot(w(nlp.v_obstacle), nlp.b), rel=1e-9)
+    assert qp.objective == pytest.approx(-np.dot(w(qp.v_hat), qp.b) + smooth, rel=1e-7)
+    assert nlp.objective == pytest.approx(-np.dot(w(nlp.v_hat), nlp.b), rel=1e-9)
     soft = solve(normal, "lp_soft", obstacle_model="authors", objective="normalized_ref")
-    slacks = soft.objective + np.dot(w(soft.v_filtered), soft.b)  # the rest is the slack penalty, 0 here
+    slacks = soft.objective + np.dot(w(soft.v_f), soft.b)  # the rest is the slack penalty, 0 here
     assert abs(slacks) <= 1e-6 * abs(soft.objective)
     # "normalized" still divides by the road limit: another problem, another optimum
     road = solve(normal, "qp", obstacle_model="authors", objective="normalized", w_smooth=20.0)
@@ -175,7 +175,7 @@ def test_nlp_from_the_lp_compares_on_its_own_objective(normal, as_authors):
     r = solve_as_authors(normal, "nlp", init="lp")
     assert r.status == "solved" and "re-solved" not in r.message
     assert r.objective == pytest.approx(as_authors["nlp"].objective, rel=1e-9)
-    start = -np.dot(1.0 / np.maximum(r.v_obstacle, 0.1) ** 2, as_authors["lp"].b)
+    start = -np.dot(1.0 / np.maximum(r.v_hat, 0.1) ** 2, as_authors["lp"].b)
     assert r.objective < start < r.extras["init_objective"] + 100.0  # the LP's own value is another number
     assert r.extras["init_objective"] == pytest.approx(as_authors["lp"].objective)
 
@@ -185,7 +185,7 @@ def test_lp_reproduces_their_lp_profile(theirs, as_authors):
 
     r = as_authors["lp"]
     assert r.status == "solved", r.message
-    np.testing.assert_allclose(r.v_filtered, theirs["jerk_filtered_velocity"], **PRINTED)  # the same ceiling
+    np.testing.assert_allclose(r.v_f, theirs["jerk_filtered_velocity"], **PRINTED)  # the same ceiling
     dv = np.abs(r.v - theirs["lp_velocity"])
     da = np.abs(r.a - theirs["lp_acceleration"])
     assert dv.max() <= V_TOL, (dv.max(), int(dv.argmax()))
@@ -197,7 +197,7 @@ def test_lp_reproduces_their_lp_profile(theirs, as_authors):
     # scores within Gurobi's 1e-4 of the optimum (5.8e-5 better: 8e-5 m^2/s^2 over the ceiling);
     # it is 5.4e-4 worse than the optimum of -sum b / v_max^2 and 4.6e-3 worse than that of -sum b.
     b = theirs["lp_velocity"] ** 2
-    weights = {"normalized_ref": 1.0 / np.maximum(r.v_filtered, 0.1) ** 2, "sum_b": np.ones(b.size),
+    weights = {"normalized_ref": 1.0 / np.maximum(r.v_f, 0.1) ** 2, "sum_b": np.ones(b.size),
                "normalized": 1.0 / np.maximum(r.problem.v_limit, 0.1) ** 2}
     assert abs(-weights["normalized_ref"] @ b - r.objective) <= 1e-4
     for other in ("normalized", "sum_b"):
@@ -250,7 +250,7 @@ def test_their_nlp_is_a_poor_point_17_percent_from_the_exact_optimum(theirs, nor
     opt = as_authors["nlp"]
     assert opt.status == "solved" and opt.extras["init"] == "paper", opt.message
     assert opt.metrics.max_jerk_violation <= 1e-6 and opt.metrics.max_v_violation <= 1e-9
-    v_hat = opt.v_obstacle
+    v_hat = opt.v_hat
     np.testing.assert_allclose(v_hat, theirs["obs_filtered_velocity"], **PRINTED)
     # their point is feasible for the same problem, to their printed digits
     v, a = theirs["nc_velocity"], theirs["nc_acceleration"]
@@ -291,7 +291,7 @@ def test_slsqp_from_their_start_reaches_the_optimum(theirs, normal, as_authors):
     n = normal.n
     np.testing.assert_allclose(x[2 * n:], opt.v, atol=1e-5)
     assert info["evaluations"] <= 25, info
-    assert objective < _nlp_point_objective(theirs, opt.v_obstacle) - 0.15 * abs(opt.objective)
+    assert objective < _nlp_point_objective(theirs, opt.v_hat) - 0.15 * abs(opt.objective)
 
 
 def test_gurobi_with_their_tolerances_lands_as_far_as_their_column(theirs, normal, as_authors):
@@ -300,7 +300,7 @@ def test_gurobi_with_their_tolerances_lands_as_far_as_their_column(theirs, norma
     at 1e-6 on it. Skipped without gurobipy (its size-limited licence holds this LP)."""
     gp = pytest.importorskip("gurobipy", reason="gurobipy is not installed: pip install -e '.[baselines]'")
     lp = as_authors["lp"]
-    n, ds, vf = normal.n, normal.ds, np.asarray(lp.v_filtered)
+    n, ds, vf = normal.n, normal.ds, np.asarray(lp.v_f)
     w = 1.0 / np.maximum(vf, 0.1) ** 2
 
     def gurobi(method, tol):
@@ -355,18 +355,18 @@ def test_arrival_times_by_hand():
 
 def _check_result(p, r):
     n = p.n
-    assert r.v_limit.shape == (n,) and r.t_ref.shape == (n,)
+    assert r.v_hat.shape == (n,) and r.t_ref.shape == (n,)
     assert len(r.events) == len(p.obstacles)
-    assert not r.v_limit.flags.writeable and not r.t_ref.flags.writeable
-    assert (r.v_limit >= 0).all() and (r.v_limit[1:] <= p.v_limit[1:] + 1e-12).all()
-    assert r.v_limit[0] >= p.v0
+    assert not r.v_hat.flags.writeable and not r.t_ref.flags.writeable
+    assert (r.v_hat >= 0).all() and (r.v_hat[1:] <= p.v_limit[1:] + 1e-12).all()
+    assert r.v_hat[0] >= p.v0
     assert r.t_ref[0] == 0.0 and not np.isnan(r.t_ref).any()
     finite = np.isfinite(r.t_ref)
     assert (np.diff(r.t_ref[finite]) > 0).all()
     if not finite.all():  # inf only as a tail, after a stop for good
         first_inf = int(np.argmin(finite))
         assert not finite[first_inf:].any()
-        assert r.v_limit[first_inf - 1] == 0.0 or first_inf == 1  # (the first point keeps v0)
+        assert r.v_hat[first_inf - 1] == 0.0 or first_inf == 1  # (the first point keeps v0)
 
 
 def test_no_obstacle_keeps_the_road_limit_with_zeros_from_the_first_on():
@@ -376,8 +376,8 @@ def test_no_obstacle_keeps_the_road_limit_with_zeros_from_the_first_on():
     r = authors_velocity_limit_filter(p)
     _check_result(p, r)
     assert r.events == ()
-    np.testing.assert_array_equal(r.v_limit[:150], 3.0)
-    np.testing.assert_array_equal(r.v_limit[150:], 0.0)
+    np.testing.assert_array_equal(r.v_hat[:150], 3.0)
+    np.testing.assert_array_equal(r.v_hat[150:], 0.0)
     assert math.isfinite(r.t_ref[150]) and np.isinf(r.t_ref[151:]).all()
     np.testing.assert_allclose(r.t_ref[150], 15.0 / 3.0)
 
@@ -386,17 +386,17 @@ def test_zero_limits_everywhere_and_at_the_end():
     p = road(v_max=0.0, v0=0.0, obstacles=(Obstacle(8.0, 2.0, 7.0, 2.0),))
     r = authors_velocity_limit_filter(p)
     _check_result(p, r)
-    assert (r.v_limit == 0).all() and r.events[0].ignored
+    assert (r.v_hat == 0).all() and r.events[0].ignored
     p = road(v_terminal=0.0, obstacles=(Obstacle(8.0, 2.0, 7.0, 2.0),))  # only the last point at 0
     r = authors_velocity_limit_filter(p)
     _check_result(p, r)
-    assert r.v_limit[-1] == 0.0 and np.isfinite(r.t_ref).all()
+    assert r.v_hat[-1] == 0.0 and np.isfinite(r.t_ref).all()
 
 
 def test_last_point_keeps_the_problems_own_limit():
     """Their code writes 0 at the last point always; the variant keeps the problem's limit there."""
     r = authors_velocity_limit_filter(road())
-    assert r.v_limit[-1] == 3.0
+    assert r.v_hat[-1] == 3.0
 
 
 def test_static_obstacle_stops_the_plan_for_good(scenarios):
@@ -407,12 +407,12 @@ def test_static_obstacle_stops_the_plan_for_good(scenarios):
     # the first point whose successor is within d_beta = 1 m of 15 m, and from there 0
     assert ev.stop_at == pytest.approx(14.0) and ev.v_beta == 0.0
     i = int(np.flatnonzero(np.isclose(p.s, 14.0))[0])
-    assert (r.v_limit[i:] == 0).all() and (r.v_limit[:i] > 0).all()
+    assert (r.v_hat[i:] == 0).all() and (r.v_hat[:i] > 0).all()
     assert math.isfinite(r.t_ref[i]) and np.isinf(r.t_ref[i + 1:]).all()
     # a static obstacle counts from t = 0 (its line is extended back): the same at t_in = 8 s,
     # though the vehicle at the road limit would have passed 15 m by then
     late = p.replace(obstacles=(Obstacle(15.0, 8.0, 13.0, 0.0),))
-    np.testing.assert_array_equal(authors_velocity_limit_filter(late).v_limit, r.v_limit)
+    np.testing.assert_array_equal(authors_velocity_limit_filter(late).v_hat, r.v_hat)
 
 
 @pytest.mark.parametrize("v", [0.0, 1.0])
@@ -421,9 +421,9 @@ def test_obstacle_at_the_start(v):
     r = authors_velocity_limit_filter(p)
     _check_result(p, r)
     if v == 0.0:  # a stop from the first point, which keeps v0: the vehicle is already there
-        assert r.v_limit[0] == p.v0 and (r.v_limit[1:] == 0).all()
+        assert r.v_hat[0] == p.v0 and (r.v_hat[1:] == 0).all()
     else:
-        assert r.v_limit[0] == r.v_limit[1] == 1.0 and r.v_limit.max() == 3.0  # follow it, then the road
+        assert r.v_hat[0] == r.v_hat[1] == 1.0 and r.v_hat.max() == 3.0  # follow it, then the road
 
 
 def test_obstacle_that_the_reference_never_reaches_is_ignored():
@@ -431,7 +431,7 @@ def test_obstacle_that_the_reference_never_reaches_is_ignored():
     r = authors_velocity_limit_filter(p)
     _check_result(p, r)
     assert all(ev.ignored for ev in r.events)
-    np.testing.assert_array_equal(r.v_limit, p.v_limit)
+    np.testing.assert_array_equal(r.v_hat, p.v_limit)
 
 
 def test_obstacle_behind_the_reference_is_not_ignored():
@@ -441,7 +441,7 @@ def test_obstacle_behind_the_reference_is_not_ignored():
     r = authors_velocity_limit_filter(p)
     _check_result(p, r)
     assert not r.events[0].ignored
-    assert r.v_limit[1] == 1.0
+    assert r.v_hat[1] == 1.0
 
 
 def test_two_obstacles_take_the_minimum_of_each_rule():
@@ -451,17 +451,17 @@ def test_two_obstacles_take_the_minimum_of_each_rule():
     r = authors_velocity_limit_filter(p)
     _check_result(p, r)
     alone = [authors_velocity_limit_filter(p.replace(obstacles=(o,))) for o in (a, b)]
-    np.testing.assert_array_equal(r.v_limit, np.minimum(alone[0].v_limit, alone[1].v_limit))
+    np.testing.assert_array_equal(r.v_hat, np.minimum(alone[0].v_hat, alone[1].v_hat))
     assert r.events == (alone[0].events[0], alone[1].events[0])
     for one in alone:  # each segment is timed by the slowest rule
         assert (r.t_ref >= one.t_ref - 1e-12).all()
     assert r.events[1].stop_at == pytest.approx(21.0)
     # order does not matter; an obstacle that does not act changes nothing
     swapped = authors_velocity_limit_filter(p.replace(obstacles=(b, a)))
-    np.testing.assert_array_equal(swapped.v_limit, r.v_limit)
+    np.testing.assert_array_equal(swapped.v_hat, r.v_hat)
     np.testing.assert_array_equal(swapped.t_ref, r.t_ref)
     extra = authors_velocity_limit_filter(p.replace(obstacles=(a, Obstacle(100.0, 0.0, 1.0, 1.0))))
-    np.testing.assert_array_equal(extra.v_limit, alone[0].v_limit)
+    np.testing.assert_array_equal(extra.v_hat, alone[0].v_hat)
     np.testing.assert_array_equal(extra.t_ref, alone[0].t_ref)
 
 

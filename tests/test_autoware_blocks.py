@@ -72,7 +72,7 @@ def test_blocks_give_the_hand_written_program_and_numbers(name):
     mine_data, ref_data = extract(t.x, t.p, t.f, t.g, "test"), extract(x, p, f, g, "test")
     assert mine_data.H_sparsity == ref_data.H_sparsity and mine_data.A_sparsity == ref_data.A_sparsity
     obstacle, jerk, _ = prefilter(problem)
-    v_hat, v_f = np.asarray(obstacle.v_limit, dtype=float), np.asarray(jerk.v, dtype=float)
+    v_hat, v_f = np.asarray(obstacle.v_hat, dtype=float), np.asarray(jerk.v_f, dtype=float)
     for weights in ("default", "launch"):
         for a_end in ("zero", "free"):
             options = form.check_options({"weights": weights, "a_end": a_end})
@@ -88,7 +88,7 @@ def _hand_written_objective(result, w):
     p, b, a = result.problem, result.b, result.a
     ds = p.ds
     wjk, wv, wa, wj = w
-    v_hat, v_f = np.asarray(result.v_obstacle, dtype=float), np.asarray(result.v_filtered, dtype=float)
+    v_hat, v_f = np.asarray(result.v_hat, dtype=float), np.asarray(result.v_f, dtype=float)
     w_b = np.concatenate([ds, ds[-1:]]) / np.maximum(v_hat, 0.1) ** 2
     jr = np.diff(a) * 0.5 * (v_f[:-1] + v_f[1:])
     sv, sa = b - np.clip(b, 0.0, v_hat**2), a - np.clip(a, p.a_min, p.a_max)

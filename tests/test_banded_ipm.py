@@ -166,9 +166,9 @@ def test_soft_lp_start_hint_does_not_change_the_answer():
 
     for p in (load_scenario("stop"), _softened_cases()["zero_limit_ahead"]()):
         obstacle, jerk, _ = prefilter(p)
-        v_c = np.minimum(jerk.v, obstacle.v_limit)
+        v_c = np.minimum(jerk.v_f, obstacle.v_hat)
         program, _ = FORMULATIONS["lp_soft"].compiled(p.n, SOLVERS["banded_ipm"], None)
-        pval = np.concatenate([p.ds, jerk.v, objective_weights(p, "sum_b"), [1e5, 1e5, 1e5]])
+        pval = np.concatenate([p.ds, jerk.v_f, objective_weights(p, "sum_b"), [1e5, 1e5, 1e5]])
         tight, loose = (program.solve(pval, *_banded_bounds(p, v_c), loose=flag) for flag in (False, True))
         assert tight.success and loose.success, (tight.message, loose.message)
         assert abs(tight.objective - loose.objective) <= 2e-8 * (1 + abs(tight.objective))

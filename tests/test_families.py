@@ -25,7 +25,7 @@ def test_scaling_families_grid_and_zones(n):
         assert set(p.v_max[p.s >= 2 * third]) == {4.0}
         assert (p.v0, p.a0, p.v_terminal, p.obstacles) == (0.5, 0.0, 0.0, ())
         assert np.all(p.a_min == -1.0) and np.all(p.j_max == 0.8)
-        assert jerk_filter_problem(p, velocity_limit_filter(p).v_limit).feasible
+        assert jerk_filter_problem(p, velocity_limit_filter(p).v_hat).feasible
 
 
 def test_scaling_problem_bad_input_names_the_field():
@@ -47,5 +47,5 @@ def test_perturbed_is_a_small_feasible_change(name):
     assert q.a0 == pytest.approx(min(p.a0 + 0.02, float(p.a_max[0])))
     assert (q.v_terminal is None) == (p.v_terminal is None)
     assert q.obstacles == p.obstacles
-    feasible = lambda x: jerk_filter_problem(x, velocity_limit_filter(x).v_limit).feasible  # noqa: E731
+    feasible = lambda x: jerk_filter_problem(x, velocity_limit_filter(x).v_hat).feasible  # noqa: E731
     assert feasible(q) == feasible(p)

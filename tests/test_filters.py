@@ -81,11 +81,11 @@ def test_forward_pass_caps_acceleration_and_clips_to_the_limit():
 def test_merged_profile_is_below_both_passes_and_the_limit(name, scenarios):
     p = scenarios[name]
     of = velocity_limit_filter(p)
-    r = jerk_filter_problem(p, of.v_limit)
+    r = jerk_filter_problem(p, of.v_hat)
     assert r.feasible, r.diagnosis
-    assert r.v[0] == p.v0
-    assert np.all(r.v <= of.v_limit + 1e-12)
-    assert np.all(r.v <= r.v_forward + 1e-12) and np.all(r.v <= r.v_backward + 1e-12)
+    assert r.v_f[0] == p.v0
+    assert np.all(r.v_f <= of.v_hat + 1e-12)
+    assert np.all(r.v_f <= r.v_forward + 1e-12) and np.all(r.v_f <= r.v_backward + 1e-12)
     assert np.all(r.a_forward <= p.a_max + 1e-12) and np.all(r.a_backward >= p.a_min - 1e-12)
 
 
@@ -109,7 +109,7 @@ def test_stop_too_close_is_reported_infeasible_with_a_diagnosis():
     assert "cannot slow down in time" in r.diagnosis and "s = " in r.diagnosis
     # the verdict is the shared pre-check's proof on the same limit, word for word
     assert braking_check(p, p.v_limit) == (False, r.diagnosis)
-    assert np.all(r.v[1:] <= p.v_limit[1:])  # the ceiling stays below the limit all the same
+    assert np.all(r.v_f[1:] <= p.v_limit[1:])  # the ceiling stays below the limit all the same
 
 
 def test_a0_that_reverses_the_vehicle_on_the_first_segment_is_infeasible():
@@ -130,12 +130,12 @@ def test_braking_start_is_feasible_the_backward_pass_runs_on_the_limit():
     r = jerk_filter_problem(p)
     assert r.feasible, r.diagnosis
     assert r.v_forward.min() < 1.5 and r.v_backward[0] == 3.0
-    assert r.v[0] == p.v0 and np.all(r.v[1:] <= p.v_limit[1:])
+    assert r.v_f[0] == p.v0 and np.all(r.v_f[1:] <= p.v_limit[1:])
     lp, nlp = solve(p, "lp"), solve(p, "nlp")
     assert lp.solved, lp.message
     m = lp.metrics
     assert m.max_v_violation <= 1e-6 and m.max_a_violation <= 1e-6 and m.max_jerk_violation <= 1e-6
-    assert np.all(lp.v <= r.v + 1e-9)  # sqrt(b) <= v_f: the LP's jerk reference bounds its speed
+    assert np.all(lp.v <= r.v_f + 1e-9)  # sqrt(b) <= v_f: the LP's jerk reference bounds its speed
     assert nlp.solved and nlp.objective <= lp.objective + 1e-6 * abs(lp.objective)
 
 
@@ -150,10 +150,10 @@ def test_where_the_lp_cannot_brake_below_the_minimum_the_ceiling_is_the_hardest_
     b_env, _ = braking_envelope(p.ds, p.v0, p.a0, p.a_min, p.j_min)
     plain = np.minimum(r.v_forward, r.v_backward)
     plain[0] = p.v0
-    changed = np.flatnonzero(r.v != plain)
+    changed = np.flatnonzero(r.v_f != plain)
     assert changed.size and np.array_equal(changed, np.arange(1, changed[-1] + 1))  # a prefix
-    np.testing.assert_array_equal(r.v[changed], np.sqrt(b_env[changed]))
-    assert np.all(r.v[1:] <= p.v_limit[1:])
+    np.testing.assert_array_equal(r.v_f[changed], np.sqrt(b_env[changed]))
+    assert np.all(r.v_f[1:] <= p.v_limit[1:])
     lp = solve(p, "lp")
     assert lp.solved, lp.message
     assert lp.metrics.max_jerk_violation <= 1e-6 and lp.metrics.max_v_violation <= 1e-6
@@ -167,17 +167,17 @@ def test_obstacle_filter_follows_the_paper_on_normal(scenarios):
     ev = of.events[0]
     obs = p.obstacles[0]
     assert not ev.ignored
-    assert np.all(of.v_limit <= p.v_limit)
+    assert np.all(of.v_hat <= p.v_limit)
     # v_alpha = (s_out - s_alpha) / (t_out - t_alpha) (Section III.A)
     assert ev.v_alpha == pytest.approx((obs.s_out - ev.s_alpha) / (obs.t_out - ev.t_alpha))
     assert ev.s_alpha < ev.s_beta
     i_alpha = int(np.flatnonzero(p.s == ev.s_alpha)[0])
     i_beta = int(np.flatnonzero(p.s == ev.s_beta)[0])
-    np.testing.assert_allclose(of.v_limit[i_alpha:i_beta], np.minimum(ev.v_alpha, p.v_limit[i_alpha:i_beta]))
+    np.testing.assert_allclose(of.v_hat[i_alpha:i_beta], np.minimum(ev.v_alpha, p.v_limit[i_alpha:i_beta]))
     during = (of.t_ref >= ev.t_beta) & (of.t_ref <= obs.t_out)
-    np.testing.assert_allclose(of.v_limit[during], np.minimum(obs.v, p.v_limit[during]))
+    np.testing.assert_allclose(of.v_hat[during], np.minimum(obs.v, p.v_limit[during]))
     after = of.t_ref > obs.t_out
-    np.testing.assert_array_equal(of.v_limit[after], p.v_limit[after])
+    np.testing.assert_array_equal(of.v_hat[after], p.v_limit[after])
     # the reference trajectory at the lowered limit stays behind the obstacle
     window = (of.t_ref >= obs.t_in) & (of.t_ref <= obs.t_out)
     gap = obs.s_in + obs.v * (of.t_ref[window] - obs.t_in) - p.s[window]
@@ -187,7 +187,7 @@ def test_obstacle_filter_follows_the_paper_on_normal(scenarios):
 def test_reference_times_are_driven_at_the_lowered_limit(scenarios):
     p = scenarios["normal"]
     of = velocity_limit_filter(p)
-    np.testing.assert_allclose(np.diff(of.t_ref)[:-1], (p.ds / of.v_limit[:-1])[:-1])
+    np.testing.assert_allclose(np.diff(of.t_ref)[:-1], (p.ds / of.v_hat[:-1])[:-1])
 
 
 def test_static_obstacle_ends_the_plan_in_a_stop(scenarios):
@@ -196,14 +196,14 @@ def test_static_obstacle_ends_the_plan_in_a_stop(scenarios):
     ev = of.events[0]
     assert ev.stop_at is not None and ev.stop_at < p.obstacles[0].s_in
     k = int(np.flatnonzero(p.s == ev.stop_at)[0])
-    assert np.all(of.v_limit[k:] == 0.0) and np.all(of.v_limit[:k] > 0.0)
+    assert np.all(of.v_hat[k:] == 0.0) and np.all(of.v_hat[:k] > 0.0)
 
 
 def test_obstacle_cutting_in_behind_is_ignored():
     p = straight_road(v_max=5.0, length=60.0, ds=0.1, v0=5.0, obstacles=(Obstacle(s_in=2.0, t_in=5.0, t_out=9.0, v=1.0),))
     of = velocity_limit_filter(p)
     assert of.events[0].ignored
-    np.testing.assert_array_equal(of.v_limit, p.v_limit)
+    np.testing.assert_array_equal(of.v_hat, p.v_limit)
 
 
 def test_every_obstacle_is_handled():
@@ -218,4 +218,4 @@ def test_every_obstacle_is_handled():
     # each obstacle alone lowers the limit less than both together
     for obs in obstacles:
         single = velocity_limit_filter(p.replace(obstacles=(obs,)))
-        assert np.sum(single.v_limit) > np.sum(of.v_limit)
+        assert np.sum(single.v_hat) > np.sum(of.v_hat)

@@ -20,7 +20,7 @@ _pass_reference = jf._pass
 @pytest.mark.parametrize("name", sorted(builtin_scenarios()))
 def test_compiled_jerk_filter_matches_reference(name):
     p = load_scenario(name)
-    v_lim = velocity_limit_filter(p).v_limit
+    v_lim = velocity_limit_filter(p).v_hat
     ds = p.ds
     v_fw, a_fw = _pass_reference(ds, v_lim, p.v0, p.a0, p.a_max, p.j_max)
     # the backward pass runs under the same limit, from its last point at zero acceleration
@@ -35,7 +35,7 @@ def test_compiled_jerk_filter_matches_reference(name):
     assert r.feasible, r.diagnosis
     expect = np.minimum(v_fw, v_bw_r[::-1])
     expect[0] = p.v0
-    np.testing.assert_array_equal(r.v, expect)
+    np.testing.assert_array_equal(r.v_f, expect)
 
 
 def test_compiled_jerk_filter_random_limits():

@@ -19,7 +19,7 @@ jf = importlib.import_module("problems.jerk_filter")
 # skipped only where nothing can build the kernel (with a compiler, a failure fails here)
 NO_KERNEL = pytest.mark.skipif(native.functions("jerk_kernel") is None and native.compiler() is None,
                                reason="no C compiler on this machine")
-FIELDS = ("v", "v_forward", "a_forward", "v_backward", "a_backward")
+FIELDS = ("v_f", "v_forward", "a_forward", "v_backward", "a_backward")
 
 
 def _both_backends(monkeypatch, call):
@@ -64,7 +64,7 @@ def test_the_backend_setting_chooses_the_implementation(monkeypatch):
 @pytest.mark.parametrize("name", sorted(builtin_scenarios()))
 def test_c_kernel_and_reference_give_the_same_bits_on_the_builtins(name, monkeypatch):
     p = load_scenario(name)
-    for v_lim in (p.v_limit, velocity_limit_filter(p).v_limit):
+    for v_lim in (p.v_limit, velocity_limit_filter(p).v_hat):
         out = _both_backends(monkeypatch, lambda: jf.jerk_filter_problem(p, v_lim))
         assert_same_bits(out["c"], out["python"], name)
         monkeypatch.setenv("JERKPLAN_JERK_KERNEL", "c")
@@ -135,7 +135,7 @@ def test_c_kernel_and_reference_give_the_same_bits_behind_obstacles(block, monke
     and v_beta phases), from the problems' own initial states."""
     for seed in range(block * 500, (block + 1) * 500):
         p = random_problem(seed)
-        v_lim = velocity_limit_filter(p).v_limit
+        v_lim = velocity_limit_filter(p).v_hat
         out = _both_backends(monkeypatch, lambda: jf.jerk_filter_problem(p, v_lim))
         assert_same_bits(out["c"], out["python"], f"seed {seed}")
 
@@ -167,7 +167,7 @@ def test_random_limits_hit_every_case(monkeypatch):
         np.minimum(plain[1:], v_lim[1:], out=plain[1:])
         ds = np.diff(s)
         seen["infeasible"] += not r.feasible
-        seen["envelope"] += r.feasible and not np.array_equal(r.v, plain)
+        seen["envelope"] += r.feasible and not np.array_equal(r.v_f, plain)
         seen["stopped"] += bool(np.any((r.v_forward[1:] == 0.0) & (v_lim[1:] > 0.0)))
         seen["clipped"] += bool(np.any((r.v_forward[1:] == v_lim[1:]) & (v_lim[1:] > 0.0)))
         rest = (6 * ds / j_max[:-1]) ** (1 / 3)
@@ -243,7 +243,7 @@ def test_constants_are_kept_per_problem_and_only_for_it(monkeypatch):
     assert jf._grid_of(p) is g
     for q in (p.replace(j_max=0.5), p.replace(j_min=-0.3), p.replace(s=p.s * 1.5)):
         assert jf._grid_of(q) is not g
-        v_lim = velocity_limit_filter(q).v_limit
+        v_lim = velocity_limit_filter(q).v_hat
         for backend in ("c", "python"):
             monkeypatch.setenv("JERKPLAN_JERK_KERNEL", backend)
             assert_same_bits(jf.jerk_filter_problem(q, v_lim),
@@ -276,13 +276,13 @@ def test_calls_from_several_threads_share_no_buffer(monkeypatch):
     monkeypatch.setenv("JERKPLAN_JERK_KERNEL", "c")
     p = load_scenario("normal")
     limits = [p.v_limit * f for f in np.linspace(0.3, 1.0, 8)]
-    expect = [jf.jerk_filter_problem(p, v).v.tobytes() for v in limits]
+    expect = [jf.jerk_filter_problem(p, v).v_f.tobytes() for v in limits]
     bad = []
 
     def work():
         for _ in range(30):
             for v, e in zip(limits, expect):
-                if jf.jerk_filter_problem(p, v).v.tobytes() != e:
+                if jf.jerk_filter_problem(p, v).v_f.tobytes() != e:
                     bad.append(1)
 
     threads = [threading.Thread(target=work) for _ in range(4)]

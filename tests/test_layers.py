@@ -127,8 +127,8 @@ def test_the_problems_layer_works_without_the_layers_above():
         "from problems.families import scaling_problem, perturbed\n"
         "from problems.metrics import measure\n"
         "for p in (load_scenario('onroad_cutin'), generate(0, 3), perturbed(scaling_problem(50, 'fixed_road'))):\n"
-        "    jf = jerk_filter_problem(p, velocity_limit_filter(p).v_limit)\n"
-        "    v = np.asarray(jf.v)\n"
+        "    jf = jerk_filter_problem(p, velocity_limit_filter(p).v_hat)\n"
+        "    v = np.asarray(jf.v_f)\n"
         "    b = v * v\n"
         "    measure(p, b, np.gradient(b, p.s) / 2)\n")
     assert "problems.metrics" in got and "problems.obstacle_filter" in got

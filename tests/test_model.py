@@ -48,7 +48,7 @@ def _hand_written(form: str, n: int):
     if form == "lp_soft":  # [b, a, sv, sa, sj]: dynamics, soft jerk, soft acceleration, soft speed in b
         jr = G.jerk_linearized_rows()
         return (ca.vertcat(G.b, G.a, G.sv, G.sa, G.sj),
-                ca.vertcat(G.ds, G.v_ref, G.w, G.w_slack_v, G.w_slack_a, G.w_slack_j),
+                ca.vertcat(G.ds, G.v_f, G.w, G.w_slack_v, G.w_slack_a, G.w_slack_j),
                 G.progress() + G.w_slack_v * ca.sum1(G.sv) + G.w_slack_a * ca.sum1(G.sa) + G.w_slack_j * ca.sum1(G.sj),
                 ca.vertcat(G.dynamics(), jr - G.sj * G.ds, jr + G.sj * G.ds, G.a - G.sa, G.a + G.sa, G.b - G.sv))
     # nlp, eq. 5 in [v, a]: dynamics from the second segment on, exact jerk times ds
@@ -83,7 +83,7 @@ def test_blocks_transcribe_to_the_hand_written_program(form):
 def test_numbers_of_the_lp_and_the_nlp(scenarios):
     p = scenarios["normal"]
     _, jerk, _ = prefilter(p)
-    v_f = np.asarray(jerk.v)
+    v_f = np.asarray(jerk.v_f)
     pval, lbx, ubx, lbg, ubg = FORMULATIONS["lp"].numbers(p, v_f)
     n = p.n
     assert lbx.shape == (n,) and lbg.shape == (2 * (n - 1),)
@@ -127,7 +127,7 @@ def test_a_dynamics_residual_of_1e8_mps2_that_hides_1e4_mps_is_a_breach():
     a 5 cm segment is the 6.1e-5 m/s the plan really has there; in m/s^2 it passes."""
     p = _stop_problem()
     lp = FORMULATIONS["lp"].model
-    ctx = Numbers(ceiling=p.v_limit, weights=np.ones(p.n), v_ref=p.v_limit)
+    ctx = Numbers(ceiling=p.v_limit, weights=np.ones(p.n), v_f=p.v_limit)
     b = np.array([0.03, 0.02, 0.01, 0.0])
     honest = np.array([-0.1, -0.1, -0.1, 0.0])
     assert lp.breaches(p, profile_from(p, b, honest), ctx) == []

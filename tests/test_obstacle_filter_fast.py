@@ -28,11 +28,11 @@ def assert_identical(problem):
 
 def _assert_same(fast, ref):
     """Byte for byte (signed zeros and NaN included), and the events with their types."""
-    for field in ("v_limit", "t_ref"):
+    for field in ("v_hat", "t_ref"):
         x, y = getattr(fast, field), getattr(ref, field)
         assert x.dtype == y.dtype == np.float64 and x.shape == y.shape, field
         assert x.tobytes() == y.tobytes(), (field, np.flatnonzero(x.view(np.uint64) != y.view(np.uint64))[:5])
-    assert fast.v_limit.flags.writeable == ref.v_limit.flags.writeable
+    assert fast.v_hat.flags.writeable == ref.v_hat.flags.writeable
     assert [dataclasses.astuple(e) for e in fast.events] == [dataclasses.astuple(e) for e in ref.events]
     assert [type(x) for e in fast.events for x in dataclasses.astuple(e)] == \
         [type(x) for e in ref.events for x in dataclasses.astuple(e)]
@@ -213,7 +213,7 @@ def test_without_the_kernel_the_reference_loop_runs(monkeypatch):
         r = velocity_limit_filter(q)
         assert calls[-1] is q
         _assert_same(r, _reference_filter(q))
-    assert velocity_limit_filter(fast_start).v_limit[1] == 0.0
+    assert velocity_limit_filter(fast_start).v_hat[1] == 0.0
 
 
 # ------------------------------------------------------------------ the safe model's kernels
@@ -257,7 +257,7 @@ def _assert_along_same(p, t, ceiling, where):
             ref = of._along_reference(p, t, ceiling)
         _assert_same(fast, ref)
         assert fast.t_ref is ref.t_ref or fast.t_ref.tobytes() == ref.t_ref.tobytes()
-        assert not fast.v_limit.flags.writeable
+        assert not fast.v_hat.flags.writeable
     except AssertionError as exc:
         raise AssertionError(f"{where}: {exc}") from None
 

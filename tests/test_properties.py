@@ -228,7 +228,7 @@ def _soft_objective(problem, r, b=None, a=None):
     wv, wa, wj = r.extras["w_slack"]
     b, a, ds = (r.b, r.a, problem.ds) if b is None else (b, a, problem.ds)
     dist = lambda x, lo, hi: np.maximum(np.maximum(lo - x, x - hi), 0.0)  # noqa: E731
-    jerk = np.diff(a) * r.v_filtered[:-1] / ds
+    jerk = np.diff(a) * r.v_f[:-1] / ds
     return float(-b.sum() + wv * np.maximum(b - r.v_ceiling**2, 0.0).sum()
                  + wa * dist(a, problem.a_min, problem.a_max).sum()
                  + wj * dist(jerk, problem.j_min[:-1], problem.j_max[:-1]).sum())
@@ -317,18 +317,18 @@ def test_nlp_from_lp_is_at_least_as_good(problem):
 @given(problems())
 def test_filters_respect_their_contract(problem):
     obstacle = velocity_limit_filter(problem)
-    limit = obstacle.v_limit
+    limit = obstacle.v_hat
     assert np.all(limit <= problem.v_limit) and np.all(limit >= 0)
     jf = jerk_filter_problem(problem, limit)
-    for arr in (jf.v, jf.v_forward, jf.v_backward):
+    for arr in (jf.v_f, jf.v_forward, jf.v_backward):
         assert np.all(np.isfinite(arr)) and np.all(arr >= 0)
     assert np.all(jf.a_forward <= problem.a_max + 1e-9)
     assert np.all(jf.a_backward >= problem.a_min - 1e-9)
     # index 0 is the initial state v0, which an obstacle at the start may put above the limit
     assert np.all(jf.v_forward[1:] <= limit[1:])
     assert np.all(jf.v_backward <= limit)  # the backward pass runs on the limit itself
-    assert jf.v[0] == problem.v0
-    assert np.all(jf.v[1:] <= limit[1:])  # never above the limit, feasible or not
+    assert jf.v_f[0] == problem.v0
+    assert np.all(jf.v_f[1:] <= limit[1:])  # never above the limit, feasible or not
     # the verdict is the exact model's braking proof on the same limit (braking_check's)
     b_env, _ = braking_envelope(problem.ds, problem.v0, problem.a0, problem.a_min, problem.j_min)
     proof = braking_violation(problem.s, b_env, limit, problem.v0, problem.a0, problem.a_min, problem.j_min)
@@ -339,15 +339,15 @@ def test_filters_respect_their_contract(problem):
     # v_f is min(forward, backward), except on a prefix where it is the hardest braking
     plain = np.minimum(jf.v_forward, jf.v_backward)
     plain[0] = problem.v0
-    changed = np.flatnonzero(jf.v != plain)
+    changed = np.flatnonzero(jf.v_f != plain)
     if changed.size:
         assert changed[0] >= 1
-        np.testing.assert_array_equal(jf.v[changed], np.minimum(np.sqrt(b_env), limit)[changed])
+        np.testing.assert_array_equal(jf.v_f[changed], np.minimum(np.sqrt(b_env), limit)[changed])
     # ... so that the LP's hardest braking, with v_f as its ceiling and jerk reference, stays
     # below v_f: the ceiling never cuts off the motion the initial state forces on the LP
     tol_b = 10 * b_tolerance(problem)
     b, a = problem.v0**2, problem.a0
-    v, ds, a_min, j_min = jf.v.tolist(), problem.ds.tolist(), problem.a_min.tolist(), problem.j_min.tolist()
+    v, ds, a_min, j_min = jf.v_f.tolist(), problem.ds.tolist(), problem.a_min.tolist(), problem.j_min.tolist()
     for i in range(problem.n - 1):
         b_next = max(b + 2.0 * a * ds[i], 0.0)
         a = max(a_min[i + 1], a + j_min[i] * ds[i] / v[i]) if v[i] > 0 else a_min[i + 1]

@@ -267,7 +267,7 @@ def test_crossing_within_round_off_is_closed_not_refused():
 
     p = load_scenario("normal")
     model = FORMULATIONS["lp"].model
-    ctx = Numbers(ceiling=p.v_limit, weights=np.ones(p.n), v_ref=p.v_limit)
+    ctx = Numbers(ceiling=p.v_limit, weights=np.ones(p.n), v_f=p.v_limit)
     lbx, ubx = np.zeros(p.n), np.ones(p.n)
     lbg, ubg = np.zeros(2 * (p.n - 1)), np.zeros(2 * (p.n - 1))
     lbg[p.n + 3], ubg[p.n + 3] = 2.0 + 1e-12, 2.0

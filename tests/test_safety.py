@@ -62,7 +62,7 @@ def test_a_plan_that_passes_before_the_cut_in_is_not_slowed():
     free = solve(p.replace(obstacles=()), "lp")
     assert r.solved and not r.metrics.clearances[0].ahead
     assert r.objective == pytest.approx(free.objective, rel=1e-12)
-    np.testing.assert_array_equal(r.v_obstacle, p.v_limit)
+    np.testing.assert_array_equal(r.v_hat, p.v_limit)
 
 
 def test_an_obstacle_entering_behind_does_not_slow_the_plan():

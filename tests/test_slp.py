@@ -241,11 +241,11 @@ def test_lp0_is_the_filtered_lps_numbers(a_end):
     compared = 0
     for p in problems:
         lp = solve(p, "lp", a_end=a_end)
-        if lp.v_filtered is None or not np.all(np.isfinite(lp.v_filtered)):
+        if lp.v_f is None or not np.all(np.isfinite(lp.v_f)):
             continue
-        v_f = np.asarray(lp.v_filtered, dtype=float)
+        v_f = np.asarray(lp.v_f, dtype=float)
         _, lbx, ubx, lbg, ubg = FORMULATIONS["lp"].numbers(p, v_f, objective="sum_b", a_end=a_end)
-        lb_b, ub_b, lb_a, ub_a = state_bounds(p, lp.v_obstacle)
+        lb_b, ub_b, lb_a, ub_a = state_bounds(p, lp.v_hat)
         got = Linearisation(p, lb_b, ub_b, lb_a, ub_a, a_end, 0.01).filtered_lp(v_f)
         for x, y in zip(got, (lbx, ubx, lbg[p.n - 1:], ubg[p.n - 1:])):
             assert np.array_equal(x, y)

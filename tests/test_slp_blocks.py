@@ -112,7 +112,7 @@ def test_tangent_block_is_the_loops_linearisation(name, a_end):
         _same(MODEL.numbers(problem, at), ref, (name, "numbers"))
     # LP 0: ceiling and reference v_f, weights still the NLP's (v_hat's)
     n = problem.n
-    v_f = np.asarray(result.v_filtered, dtype=float)
+    v_f = np.asarray(result.v_f, dtype=float)
     _, lbx0, ubx0, lbg_lp, ubg_lp = FORMULATIONS["lp"].numbers(problem, v_f, objective=objective, a_end=a_end)
     ref_p, _ = _loop_numbers(problem, result, iterates[0], {**options, "b_floor": options["b_floor"]})
     lb_b, ub_b, lb_a, ub_a = state_bounds(problem, result.v_ceiling)

@@ -31,14 +31,14 @@ def _lp(problem, solver):
     lp = FORMULATIONS["lp"]
     program, _ = lp.compiled(problem.n, lp.spec(solver), None)
     _, jf, _ = prefilter(problem)
-    pval, lbx, ubx, lbg, ubg = FORMULATIONS["lp"].numbers(problem, np.asarray(jf.v))
+    pval, lbx, ubx, lbg, ubg = FORMULATIONS["lp"].numbers(problem, np.asarray(jf.v_f))
     return program, (pval, lbg, ubg, lbx, ubx)
 
 
 def _qp(problem, solver):
     qp = FORMULATIONS["qp"]
     program, _ = qp.compiled(problem.n, qp.spec(solver), None)
-    pval, lbx, ubx, lbg, ubg = FORMULATIONS["qp"].numbers(problem, obstacle_limit(problem).v_limit, objective="sum_b",
+    pval, lbx, ubx, lbg, ubg = FORMULATIONS["qp"].numbers(problem, obstacle_limit(problem).v_hat, objective="sum_b",
                                                             w_smooth=500.0)
     return program, (pval, lbg, ubg, lbx, ubx)
 

@@ -11,11 +11,11 @@ def test_symbolic_expressions_match_the_exact_metrics(scenarios):
     r = solve(scenarios["paper"], "lp")
     p = r.problem
     G = SymbolicGrid(p.n)
-    f = ca.Function("f", [G.b, G.a, G.v, G.ds, G.v_ref],
+    f = ca.Function("f", [G.b, G.a, G.v, G.ds, G.v_f],
                     [G.dynamics(), G.velocity_link(), G.jerk_exact(), G.pseudo_jerk(), G.jerk_linearized(),
                      G.passing_time(), G.accel_of_b()])
     dyn, link, jerk, pseudo, lin, t, a_of_b = (np.asarray(x).ravel()
-                                               for x in f(r.b, r.a, r.v, p.ds, r.v_filtered))
+                                               for x in f(r.b, r.a, r.v, p.ds, r.v_f))
     np.testing.assert_allclose(dyn, 0.0, atol=1e-12, err_msg="dynamics row on the LP solution")
     np.testing.assert_allclose(link, 0.0, atol=1e-12)
     np.testing.assert_allclose(jerk, r.jerk[:-1], rtol=1e-12, atol=1e-12, err_msg="exact jerk vs metrics")

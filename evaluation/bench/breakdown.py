@@ -35,7 +35,7 @@ def time_breakdown(runs: int = 30, scenario: str = "normal") -> list[dict[str, A
         lp = FORMULATIONS["lp"]
         program, _ = lp.compiled(problem.n, lp.spec(sname), None)
         _, jf, _ = prefilter(problem)
-        pval, lbx, ubx, lbg, ubg = lp.numbers(problem, np.asarray(jf.v))
+        pval, lbx, ubx, lbg, ubg = lp.numbers(problem, np.asarray(jf.v_f))
         cold, floor, iters = [], [], []
         for _ in range(runs + 1):
             o = program.solve(pval, lbg, ubg, lbx, ubx)
@@ -54,7 +54,7 @@ def time_breakdown(runs: int = 30, scenario: str = "normal") -> list[dict[str, A
             obst.append(ex["obstacle_filter_time_s"])
             jerk.append(ex["jerk_filter_time_s"])
             t0 = time.perf_counter()
-            FORMULATIONS["lp"].numbers(problem, np.asarray(jf.v))
+            FORMULATIONS["lp"].numbers(problem, np.asarray(jf.v_f))
             asm.append(time.perf_counter() - t0)
         part("lp", "obstacle filter", med(obst))
         part("lp", "jerk filter", med(jerk))

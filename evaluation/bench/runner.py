@@ -136,7 +136,7 @@ def time_filters(s: Session, name: str, problem) -> None:
         t0 = time.perf_counter()
         o = obstacle_limit(problem)
         t1 = time.perf_counter()
-        jerk_filter_problem(problem, o.v_limit)
+        jerk_filter_problem(problem, o.v_hat)
         return ("solved", float("nan"), None, 0.0, time.perf_counter() - t0, t1 - t0)
 
     st, out = time_fn(fn, max(s.cases.runs, 100), s.cases.budget_s, s.cases.caps)
