@@ -47,11 +47,15 @@ class Result:
         Seconds spent compiling the formulation in this call (0 when reused) and solving it
         (data evaluation + solver call); the filters are timed in ``extras``.
     v_ceiling : ndarray, shape (N,)
-        The speed ceiling the formulation imposed (obstacle-filtered or jerk-filtered limit).
+        The speed ceiling the formulation imposed, m/s: ``v_hat``, ``v_f`` (``lp``),
+        ``min(v_f, v_hat)`` (``lp_soft``) or the road limit (``nlp_time``).
     v_hat : ndarray, shape (N,)
-        The obstacle-filtered speed limit.
+        The obstacle-filtered speed limit :math:`\\hat v_{\\max}`, m/s (for ``nlp_time``, which
+        runs no obstacle filter, the road limit ``problem.v_limit``). Old name ``v_obstacle``.
     v_f : ndarray or None
-        The jerk-filtered velocity (LP and soft LP only).
+        The jerk-filtered velocity :math:`v_f`, m/s, of the formulations that run the jerk
+        filter (``lp``, ``lp_soft``, ``slp``, ``autoware_qp``), else ``None``. Old name
+        ``v_filtered``.
     extras : dict
         Formulation-specific information (filter times, initial guess, options, ...).
     """

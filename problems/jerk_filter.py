@@ -101,8 +101,9 @@ class JerkFilterResult:
     Attributes
     ----------
     v_f : ndarray
-        Merged filtered velocity :math:`v_f` (the LP's ceiling and jerk reference): ``v0`` at the
-        first point, never above ``v_limit`` after it.
+        Merged filtered velocity :math:`v_f`, m/s (the LP's ceiling and jerk reference): ``v0`` at
+        the first point, never above ``v_limit`` after it. ``v`` is its old name, which still
+        reads with a :class:`DeprecationWarning`.
     v_forward, a_forward : ndarray
         Forward pass.
     v_backward, a_backward : ndarray

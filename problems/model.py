@@ -96,7 +96,9 @@ class Numbers:
     """A formulation's own numbers for one problem, which the blocks' bounds and checks read.
 
     ``ceiling``: its speed ceiling (N,), m/s; ``weights``: ``w`` of the progress ``-sum w_i b_i``;
-    ``v_f``: the reference speed of a linearised jerk (the LP's :math:`v_f`), or ``None``;
+    ``v_f``: the jerk-filtered speed :math:`v_f` (N,), m/s, the reference speed of a linearised
+    jerk (:meth:`formulations.base.Formulation.context` puts the ceiling there when a formulation
+    has none, which no block of it reads then), or ``None``;
     ``w_smooth``: the weight of a pseudo-jerk penalty; ``a_end``: ``"zero"`` or ``"free"``;
     ``w_slack``: the weights of the soft limits' slacks (speed, acceleration, jerk); ``windows``:
     the arrival-time windows of one branch of ``nlp_time`` (its ``Windows``: ``lb_t``, ``ub_t``,

@@ -70,7 +70,8 @@ class ObstacleFilterResult:
     Attributes
     ----------
     v_hat : ndarray, shape (N,)
-        The lowered speed limit :math:`\\hat v_{\\max}`.
+        The lowered speed limit :math:`\\hat v_{\\max}`, m/s. ``v_limit`` is its old name,
+        which still reads with a :class:`DeprecationWarning`.
     t_ref : ndarray, shape (N,)
         Reference times along it (``inf`` after a stop for good).
     events : tuple of ObstacleEvent

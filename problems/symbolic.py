@@ -16,8 +16,8 @@ CasADi expressions over an N-point arc-length grid. Decision variables:
 Parameters (numbers given at solve time, so that a compiled formulation is reused):
 
 * :math:`\Delta s \in \mathbb{R}^{N-1}`: segment lengths;
-* :math:`v_{f} \in \mathbb{R}^N`: reference velocity of the linearised jerk (the LP's
-  jerk-filtered velocity :math:`v_f`);
+* :math:`v_f \in \mathbb{R}^N`: the jerk-filtered velocity, the reference velocity of the
+  linearised jerk (``SymbolicGrid.v_f``);
 * :math:`w \in \mathbb{R}^N`: weights of the progress objective :math:`-\sum_i w_i b_i`;
 * :math:`w_{smooth}`: weight of the pseudo-jerk penalty.
 
