@@ -640,7 +640,7 @@ class TimeWindowNLP(Formulation):
         base = self.context(problem, problem.v_limit, options)
         ceiling = base.ceiling.copy()
         ceiling[w.zero_v] = 0.0  # speed 0 there: the ceiling block's [0, 0] (v_1's block clips into it)
-        ctx = Numbers(ceiling=ceiling, weights=base.weights, v_f=base.v_ref, a_end=base.a_end, windows=w,
+        ctx = Numbers(ceiling=ceiling, weights=base.weights, v_f=base.v_f, a_end=base.a_end, windows=w,
                       dt_max=float(dt_max))
         return MODEL.numbers(problem, ctx)
 

@@ -329,7 +329,7 @@ def test_safe_model_at_the_cut_out_time_itself():
         r = of.velocity_limit_along(q, t)
         _assert_along_same(q, t, None, f"v_obs {v_obs}")
         assert r.events[0].s_alpha == 10.0 and r.events[0].v_alpha == np.inf
-        assert r.v_limit.tolist() == [3.0] * 30
+        assert r.v_hat.tolist() == [3.0] * 30
 
 
 @NO_KERNEL
