@@ -311,3 +311,142 @@ def acceleration_eliminated(t, a_end: str = "zero") -> tuple[ca.SX, ca.SX, ca.SX
     if a_end == "free":
         a = ca.vertcat(a[:-1], a[-2])
     return G.b, t.p, ca.substitute(t.f, G.a, a), a[:-1]
+
+
+class SoftForm:
+    r"""An L1-soft ``[b, a, slacks]`` model posed in ``b`` alone with soft rows (:func:`slacks_eliminated`).
+
+    ``x, p, f, g, soft`` are :class:`BandedIPMProgram`'s arguments; :meth:`bounds` turns the
+    model's numbers (:meth:`problems.model.Model.numbers`) into this form's.
+    """
+
+    def __init__(self, x, p, f, g, soft, n, hard_a, scale, group, lead, target):
+        self.x, self.p, self.f, self.g, self.soft = x, p, f, g, soft
+        self._n, self._hard_a = n, hard_a
+        self._scale = scale  # p -> the slack's coefficient c_j in each of the model's soft rows
+        # per model soft row: its soft row here, the model row whose |c| that soft row divides by,
+        # its index in the model's g
+        self._group, self._lead, self._target = group, lead, target
+        self._n_soft = int(group.max()) + 1 if group.size else 0
+        # evaluated through CasADi's buffer interface: a plain call converts DMs, ~270 us at N = 300
+        # against ~8 us, as much as a fifth of the soft LP's whole solve
+        self._p_in = np.zeros(scale.nnz_in(0))
+        self._c = np.zeros(scale.nnz_out(0))
+        self._buffer, self._call = scale.buffer()
+        self._buffer.set_arg(0, memoryview(self._p_in))
+        self._buffer.set_res(0, memoryview(self._c))
+        self._plan = None
+
+    def _plan_for(self, c: np.ndarray) -> tuple:
+        """For the slack coefficients ``c`` (checked): the model's soft rows by the side their
+        slack relaxes (``c < 0``: the upper), each as (soft rows, rows in the model's g, ``|c|``,
+        one row per soft row?), after ``c`` itself (kept: a new grid makes a new plan)."""
+        if np.any(c == 0.0) or np.any(np.abs(c) != np.abs(c[self._lead])):
+            raise ValueError("slacks_eliminated needs a nonzero slack coefficient, the same |c| in the rows of one slack")
+        up = c < 0
+        sides = []
+        for rows in (np.flatnonzero(up), np.flatnonzero(~up)):
+            g = self._group[rows]
+            sides.append((g, self._target[rows], np.abs(c[rows]), np.unique(g).size == g.size))
+        return (c.copy(), *sides)
+
+    def bounds(self, p: np.ndarray, lbx: np.ndarray, ubx: np.ndarray, lbg: np.ndarray, ubg: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        r"""``lbg, ubg, lbx, ubx`` of this form from the model's ``p, lbx, ubx, lbg, ubg``.
+
+        ``b`` keeps its bounds; a bounded :math:`a_i` becomes its hard row with those bounds; the
+        rows :math:`r_j + c_j \sigma_k \in [l_j, u_j]` of slack :math:`\sigma_k` become one soft
+        row :math:`r/|c|` with :math:`[\max_{c_j > 0} l_j/c_j,\ \min_{c_j < 0} u_j/|c_j|]`: at
+        :math:`\sigma_k \ge 0` a row with :math:`c_j < 0` relaxes only its upper side, so its lower
+        side must be :math:`-\infty` (and the upper one :math:`+\infty` where :math:`c_j > 0`; checked).
+        """
+        n = self._n
+        lbx, ubx = np.asarray(lbx, dtype=float), np.asarray(ubx, dtype=float)
+        lbg, ubg = np.asarray(lbg, dtype=float), np.asarray(ubg, dtype=float)
+        if np.any(lbx[2 * n:] != 0.0) or np.any(ubx[2 * n:] != np.inf):
+            raise ValueError("slacks_eliminated needs every slack bounded by [0, inf)")
+        a_last = (lbx[2 * n - 1], ubx[2 * n - 1])  # a_{N-1}: no row (0, or a_{N-2} and unbounded)
+        if not (a_last == (-np.inf, np.inf) or a_last[0] <= 0.0 <= a_last[1]):
+            raise ValueError("slacks_eliminated needs a_{N-1} = 0 or unbounded")
+        self._p_in[:] = p
+        self._call()
+        if self._plan is None or not np.array_equal(self._c, self._plan[0]):
+            self._plan = self._plan_for(self._c)
+        _, (gu, tu, scale_u, unique_u), (gl, tl, scale_l, unique_l) = self._plan
+        hi_row, lo_row = ubg[tu], lbg[tl]
+        if np.any(lbg[tu] != -np.inf) or np.any(ubg[tl] != np.inf):
+            raise ValueError("slacks_eliminated needs each slack to relax one side of its rows")
+        lo, hi = np.full(self._n_soft, -np.inf), np.full(self._n_soft, np.inf)
+        for out, reduce, g, value, unique in ((hi, np.minimum, gu, hi_row / scale_u, unique_u),
+                                              (lo, np.maximum, gl, lo_row / scale_l, unique_l)):
+            if unique:  # one row per slack on this side (lp_soft's): no reduction needed
+                out[g] = value
+            else:
+                reduce.at(out, g, value)
+        a_rows = n + self._hard_a
+        return (np.concatenate([lbx[a_rows], lo]), np.concatenate([ubx[a_rows], hi]),
+                lbx[:n].copy(), ubx[:n].copy())
+
+
+def slacks_eliminated(t, a_end: str = "zero") -> SoftForm:
+    r"""An L1-soft model's transcription (unknowns ``[b, a]`` and slacks) posed in ``b`` alone.
+
+    The acceleration is eliminated through the dynamics as in :func:`acceleration_eliminated`
+    (:math:`a_{N-1}` is 0, or :math:`a_{N-2}` with ``a_end="free"``, and never a row); an element
+    :math:`a_i` some block bounds (:math:`a_0`) becomes a hard row. Every other row must be
+    :math:`r_j(b, a) + c_j(p)\,\sigma_k` with one slack element :math:`\sigma_k \ge 0` whose cost
+    :math:`w_k(p)\,\sigma_k` is linear: minimised out, the rows of :math:`\sigma_k` (the same
+    :math:`r` and :math:`|c|`) are the one soft row :math:`r/|c|`, of weight :math:`w_k`, costing
+    :math:`w_k\,\mathrm{dist}(r/|c|, [l, u])` (:meth:`SoftForm.bounds`): the slack at its
+    smallest is that distance. Rows are the hard ones, then one per slack in the order of the
+    slacks' first rows (block order). Returns a :class:`SoftForm`.
+    """
+    G, n = t.grid, t.n
+    names = [name for name, _, _ in t.offsets]
+    if names[:2] != ["b", "a"] or not set(names[2:]) <= {"sv", "sa", "sj"} or len(names) < 3:
+        raise ValueError("slacks_eliminated needs a model with the unknowns [b, a] and slacks")
+    S = t.x[2 * n:]
+    a = G.accel_of_b()
+    if a_end == "free":
+        a = ca.vertcat(a[:-1], a[-2])
+    # the elements of a that some block bounds, a_{N-1} aside: hard rows
+    bounded = set()
+    for _, _, ix, _, _ in t.targets:
+        for j in np.arange(t.nx)[ix]:
+            if n <= j < 2 * n - 1:
+                bounded.add(int(j) - n)
+    hard_a = np.array(sorted(bounded), dtype=np.int64)
+    dyn = t.rows_of("dynamics")
+    rest = np.setdiff1d(np.arange(t.ng), dyn)
+    g = t.g[rest.tolist()] if rest.size else ca.SX(0, 1)
+    J = ca.jacobian(g, S)
+    rows, cols = (np.asarray(v, dtype=np.int64) for v in J.sparsity().get_triplet())
+    if np.bincount(rows, minlength=rest.size).tolist() != [1] * rest.size:
+        raise ValueError("slacks_eliminated needs one slack element in every row but the dynamics")
+    order = np.argsort(rows, kind="stable")
+    rows, cols = rows[order], cols[order]
+    coef = J.nz[order.tolist()]  # J's nonzeros are in the triplets' order
+    if ca.depends_on(coef, t.x):
+        raise ValueError("slacks_eliminated needs rows linear in the slacks")
+    zero = ca.DM.zeros(S.shape[0])
+    r = ca.substitute(g, S, zero)
+    weights = ca.jacobian(t.f, S).T
+    if ca.depends_on(weights, t.x):
+        raise ValueError("slacks_eliminated needs a cost linear in the slacks")
+    slacks, group = np.unique(cols, return_inverse=True)
+    first = np.full(slacks.size, rows.size)  # each slack's first row, whose r and c it keeps
+    np.minimum.at(first, group, np.arange(rows.size))
+    by_first = np.argsort(first, kind="stable")  # the soft rows in the order of their slacks' first rows
+    rank = np.empty(slacks.size, dtype=np.int64)
+    rank[by_first] = np.arange(slacks.size)
+    group, first = rank[group], first[by_first]
+    lead = first[group]
+    others = np.flatnonzero(lead != np.arange(rows.size))
+    if others.size and not ca.is_equal(r[others.tolist()], r[lead[others].tolist()], 20):
+        raise ValueError("slacks_eliminated needs the rows of one slack to be the same expression")
+    soft_rows = r[first.tolist()] / ca.fabs(coef[first.tolist()])
+    g_new = ca.vertcat(*[a[int(i)] for i in hard_a], ca.substitute(soft_rows, G.a, a))
+    f_new = ca.substitute(ca.substitute(t.f, S, zero), G.a, a)
+    soft = ca.vertcat(ca.DM.zeros(hard_a.size), weights[cols[first].tolist()])
+    scale = ca.Function("slack_scale", [t.p], [ca.densify(coef)])
+    return SoftForm(G.b, t.p, f_new, g_new, soft, n, hard_a, scale, group, lead, rest[rows])

@@ -58,7 +58,6 @@ from __future__ import annotations
 import math
 from typing import Any, Mapping
 
-import casadi as ca
 import numpy as np
 
 from problems.errors import ProblemError
@@ -68,11 +67,10 @@ from problems.metrics import profile_from
 from problems.model import (INITIAL_ACCELERATION, NONNEGATIVE_SPEED, SLACK_BOUNDS, SOFT_ACCELERATION, SOFT_JERK,
                             SOFT_SPEED, TERMINAL_ACCELERATION, Model, Numbers, accel_of_b, dynamics,
                             initial_speed)
-from problems.symbolic import SymbolicGrid
 
 from .base import Formulation, b_tolerance, register
 from .conic import ConicProgram
-from .banded_ipm import BandedIPMProgram
+from .banded_ipm import BandedIPMProgram, slacks_eliminated
 from .lp import prefilter
 from .result import INFEASIBLE, SOLVED, Result, make_result
 from .verdict import OBJ_RTOL
@@ -123,21 +121,13 @@ class SoftLP(Formulation):
     @staticmethod
     def _compile_banded(n: int, spec: SolverSpec, solver_options: Mapping[str, Any],
                         a_end: str = "zero") -> BandedIPMProgram:
-        """The b-only form with soft rows (module docstring); rows in the order of :func:`_banded_bounds`."""
-        G = SymbolicGrid(n)
-        wv, wa, wj = ca.SX.sym("wv"), ca.SX.sym("wa"), ca.SX.sym("wj")
-        p = ca.vertcat(G.ds, G.v_ref, G.w, wv, wa, wj)
-        a = G.accel_of_b()  # a_{N-1} = 0: its soft row is a constant
-        if a_end == "free":  # a_{N-1} = a_{N-2}: no jerk over the last segment
-            a = ca.vertcat(a[:-1], a[-2])
-        g = ca.vertcat(
-            a[0],                                            # = a0, hard (fixes b_1)
-            a,                                               # in [a_min, a_max], soft
-            (a[1:] - a[:-1]) * G.v_ref[:-1] / G.ds,          # in [j_min, j_max], soft
-            G.b,                                             # <= v_c^2, soft (b >= 0 is a bound)
-        )
-        soft = ca.vertcat(0, ca.repmat(wa, n, 1), ca.repmat(wj, n - 1, 1), ca.repmat(wv, n, 1))
-        return BandedIPMProgram(G.b, p, G.progress(), g, spec, "lp", solver_options, soft=soft)
+        """The b-only form with soft rows (module docstring), derived from :data:`MODEL`
+        (:func:`formulations.banded_ipm.slacks_eliminated`); ``program.form.bounds`` maps the
+        model's numbers to its rows ``[a_0, jerk, a, b]``."""
+        form = slacks_eliminated(MODEL.transcribe(n), a_end)
+        program = BandedIPMProgram(form.x, form.p, form.f, form.g, spec, "lp", solver_options, soft=form.soft)
+        program.form = form
+        return program
 
     def _solve(self, problem: Problem, spec: SolverSpec, solver_options: Mapping[str, Any] | None,
                options: dict[str, Any], obstacle: ObstacleFilterResult) -> Result:
@@ -171,7 +161,7 @@ class SoftLP(Formulation):
         pval, lbx, ubx, lbg, ubg = MODEL.numbers(problem, ctx)
         if isinstance(program, BandedIPMProgram):
             # where the jerk filter found no feasible profile, slacks will be needed: start them loose
-            out = program.solve(pval, *_banded_bounds(problem, v_c), loose=not jerk.feasible)
+            out = program.solve(pval, *program.form.bounds(pval, lbx, ubx, lbg, ubg), loose=not jerk.feasible)
             b = out.x.copy()
             a = np.full(n, np.nan)
         else:
@@ -200,16 +190,6 @@ class SoftLP(Formulation):
             message += "; " + extras["violation_summary"]
         return make_result(problem, self.name, spec.name, status, message, b, a, objective=out.objective,
                            iterations=out.iterations, build_time=build, solve_time=out.solve_time, **common)
-
-
-def _banded_bounds(problem: Problem, v_c: np.ndarray):
-    """``lbg, ubg, lbx, ubx`` of the b-only form (rows ``[a_0, a, jerk, b]``, see ``_compile_banded``)."""
-    n = problem.n
-    lbx, ubx = np.zeros(n), np.full(n, np.inf)
-    lbx[0] = ubx[0] = problem.v0**2
-    lbg = np.concatenate([[problem.a0], problem.a_min, problem.j_min[:-1], np.full(n, -np.inf)])
-    ubg = np.concatenate([[problem.a0], problem.a_max, problem.j_max[:-1], v_c**2])
-    return lbg, ubg, lbx, ubx
 
 
 def _soft_objective(problem: Problem, b: np.ndarray, a: np.ndarray, ctx: Numbers) -> float:

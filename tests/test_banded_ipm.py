@@ -160,16 +160,17 @@ def test_soft_lp_first_segment_stop_is_infeasible():
 def test_soft_lp_start_hint_does_not_change_the_answer():
     """``loose`` (slacks start at 1, not 1 / weight) only moves the starting point."""
     from formulations import FORMULATIONS
-    from formulations.base import objective_weights
     from formulations.lp import prefilter
-    from formulations.soft_lp import _banded_bounds
+    from formulations.soft_lp import MODEL
 
+    lp_soft = FORMULATIONS["lp_soft"]
     for p in (load_scenario("stop"), _softened_cases()["zero_limit_ahead"]()):
         obstacle, jerk, _ = prefilter(p)
         v_c = np.minimum(jerk.v, obstacle.v_limit)
-        program, _ = FORMULATIONS["lp_soft"].compiled(p.n, SOLVERS["banded_ipm"], None)
-        pval = np.concatenate([p.ds, jerk.v, objective_weights(p, "sum_b"), [1e5, 1e5, 1e5]])
-        tight, loose = (program.solve(pval, *_banded_bounds(p, v_c), loose=flag) for flag in (False, True))
+        program, _ = lp_soft.compiled(p.n, SOLVERS["banded_ipm"], None)
+        pval, lbx, ubx, lbg, ubg = MODEL.numbers(p, lp_soft.context(p, v_c, lp_soft.defaults, jerk.v))
+        bounds = program.form.bounds(pval, lbx, ubx, lbg, ubg)
+        tight, loose = (program.solve(pval, *bounds, loose=flag) for flag in (False, True))
         assert tight.success and loose.success, (tight.message, loose.message)
         assert abs(tight.objective - loose.objective) <= 2e-8 * (1 + abs(tight.objective))
 
