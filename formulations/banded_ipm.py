@@ -323,7 +323,7 @@ class SoftForm:
     def __init__(self, x, p, f, g, soft, n, hard_a, scale, group, lead, target):
         self.x, self.p, self.f, self.g, self.soft = x, p, f, g, soft
         self._n, self._hard_a = n, hard_a
-        self._scale = scale  # p -> the slack's coefficient c_j in each of the model's soft rows
+        self._scale = scale  # p -> the slack's coefficient c_j in each model soft row (the buffer below needs it)
         # per model soft row: its soft row here, the model row whose |c| that soft row divides by,
         # its index in the model's g
         self._group, self._lead, self._target = group, lead, target
@@ -342,7 +342,7 @@ class SoftForm:
         slack relaxes (``c < 0``: the upper), each as (soft rows, rows in the model's g, ``|c|``,
         one row per soft row?), after ``c`` itself (kept: a new grid makes a new plan)."""
         if np.any(c == 0.0) or np.any(np.abs(c) != np.abs(c[self._lead])):
-            raise ValueError("slacks_eliminated needs a nonzero slack coefficient, the same |c| in the rows of one slack")
+            raise ValueError("slacks_eliminated needs a nonzero slack coefficient, the same |c| in the rows of a slack")
         up = c < 0
         sides = []
         for rows in (np.flatnonzero(up), np.flatnonzero(~up)):

@@ -121,8 +121,8 @@ def test_a_model_that_is_not_l1_soft_is_refused():
     with pytest.raises(ValueError, match="same expression"):
         slacks_eliminated(differ.transcribe(5))
     # a_min on the row a - sa too: sa >= 0 loosens only its upper side
-    two_sided = _one_slack_model(lambda G: ca.vertcat(G.a - G.sa, G.a + G.sa),
-                                 lambda p: (np.concatenate([p.a_min, p.a_min]), np.concatenate([p.a_max, np.full(p.n, np.inf)])))
+    lower_too = lambda p: (np.concatenate([p.a_min, p.a_min]), np.concatenate([p.a_max, np.full(p.n, np.inf)]))
+    two_sided = _one_slack_model(lambda G: ca.vertcat(G.a - G.sa, G.a + G.sa), lower_too)
     prob = Problem.uniform(1.0, 5, v_max=5.0, v0=1.0, a_min=-1.0, a_max=1.0, j_min=-1.0, j_max=1.0)
     ctx = Numbers(ceiling=prob.v_limit, weights=np.ones(5), w_slack=(1.0, 1.0, 1.0))
     form = slacks_eliminated(two_sided.transcribe(5))
