@@ -43,10 +43,12 @@ def scaling_figure(rows, path: Path) -> dict[tuple[str, str, str], float]:
     from problems.files import atomic_write
 
     exps: dict[tuple[str, str, str], float] = {}
-    fig, axes = plt.subplots(1, 2, figsize=(11, 5.6), sharey=True)
-    # one colour per formulation x solver in both panels
+    fig, axes = plt.subplots(1, 2, figsize=(12, 6.2), sharey=True)
+    # one colour and marker per formulation x solver, the same in both panels (tab10 alone
+    # repeated its colours past ten series: lp [piqp] and qp_linf [highs] looked alike)
     pairs = list(dict.fromkeys((r["formulation"], r["solver"]) for r in rows if r["scenario"].startswith("scaling_")))
-    colour = {pair: plt.cm.tab10(i % 10) for i, pair in enumerate(pairs)}
+    colour = {pair: plt.cm.tab20(i % 20) for i, pair in enumerate(pairs)}
+    marker = {pair: "osD^vP<X>*"[i % 10] for i, pair in enumerate(pairs)}
     for ax, family in zip(axes, ("fixed_road", "fixed_ds")):
         sc = [r for r in rows if r["scenario"] == f"scaling_{family}"]
         for fname, sname in dict.fromkeys((r["formulation"], r["solver"]) for r in sc):
@@ -56,20 +58,25 @@ def scaling_figure(rows, path: Path) -> dict[tuple[str, str, str], float]:
                 continue
             ns, ts = [r["n"] for r in rs], [r["median_ms"] for r in rs]
             k = fit_exponent(ns, ts)
-            failed = sorted((r["n"], r["status"]) for r in series if r["status"] != "solved")
+            failed: dict[str, list[int]] = {}
+            for r in sorted(series, key=lambda r: r["n"]):
+                if r["status"] != "solved":
+                    failed.setdefault(r["status"], []).append(r["n"])
+            style = dict(color=colour[(fname, sname)], marker=marker[(fname, sname)], markersize=5)
             if failed:
-                ax.loglog(ns, ts, "o--", alpha=0.6, color=colour[(fname, sname)],
-                          label=f"{fname} [{sname}]: " + ", ".join(f"{st} at N = {n}" for n, st in failed))
+                ax.loglog(ns, ts, "--", alpha=0.6, **style, label=f"{fname} [{sname}]: " + "; ".join(
+                    f"{st} at N = {', '.join(map(str, n))}" for st, n in failed.items()))
                 continue
             exps[(family, fname, sname)] = k
-            ax.loglog(ns, ts, "o-", color=colour[(fname, sname)], label=f"{fname} [{sname}]: N^{k:.2f}")
+            ax.loglog(ns, ts, "-", **style, label=f"{fname} [{sname}]: N^{k:.2f}")
         ax.set_title("fixed 30 m road, ds shrinking" if family == "fixed_road" else "fixed ds = 0.1 m, road growing")
         ax.set_xlabel("grid points N")
         ax.grid(True, which="both", alpha=0.3)
-        ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=2, fontsize=8, frameon=False)
+        ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=2, fontsize=7.5, frameon=False)
     axes[0].set_ylabel("filters + solve, median ms")
-    fig.tight_layout()
-    atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=120, format="png"))
+    fig.tight_layout(w_pad=3.0)
+    # bbox "tight": the legends below the panels are part of the image, never cut at its edge
+    atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=120, format="png", bbox_inches="tight"))
     plt.close(fig)
     return exps
 
