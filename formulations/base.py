@@ -366,15 +366,13 @@ class Formulation(ABC):
         acceleration are hard limits (not ``lp_soft`` or ``autoware_qp``)."""
         if not {"ceiling", "a"} <= set(self.hard):
             return ""
-        exact = "j" in self.hard and self.problem_class == "nlp"
-        b, _ = braking_envelope(problem.ds, problem.v0, problem.a0, problem.a_min, problem.j_min, jerk=exact)
-        cap = np.asarray(result.v_ceiling, dtype=float)[1:] ** 2
-        over = b[1:] - cap - 1e-12 * np.maximum(1.0, cap)
+        b, cap = _envelope_and_cap(problem, result.v_ceiling, jerk="j" in self.hard and self.problem_class == "nlp")
+        over = b - cap - 1e-12 * np.maximum(1.0, cap)
         if not np.any(over > 0.0):
             return ""
-        k = int(np.argmax(over)) + 1
+        k = int(np.argmax(over))
         return (f"the braking envelope from v0 = {problem.v0:g} m/s, a0 = {problem.a0:g} m/s^2 reaches "
-                f"b = {b[k]:.6g} m^2/s^2 at s = {problem.s[k]:g} m, above the ceiling's {cap[k - 1]:.6g} "
+                f"b = {b[k]:.6g} m^2/s^2 at s = {problem.s[k + 1]:g} m, above the ceiling's {cap[k]:.6g} "
                 f"(within the pre-check's tolerance, but exact)")
 
     def proven_feasible(self, problem: Problem, result: Result, options: Mapping[str, Any]) -> str:
@@ -389,9 +387,8 @@ class Formulation(ABC):
         refuted nor proven by it; the certificate or the other solvers decide. Otherwise no argument."""
         if not self.precheck_decides:
             return ""
-        b, _ = braking_envelope(problem.ds, problem.v0, problem.a0, problem.a_min, problem.j_min, jerk=False)
-        ceiling = np.asarray(result.v_ceiling, dtype=float)
-        if problem.v0**2 + 2.0 * problem.a0 * problem.ds[0] < 0.0 or np.any(b[1:] > ceiling[1:] ** 2):
+        b, cap = _envelope_and_cap(problem, result.v_ceiling, jerk=False)
+        if problem.v0**2 + 2.0 * problem.a0 * problem.ds[0] < 0.0 or np.any(b > cap):
             return ""
         return ("without a jerk row the braking envelope decides feasibility (a_min down to every ceiling), "
                 "and it stays under the ceiling")
@@ -606,6 +603,14 @@ def exact_relaxation_certificate(problem: Problem, v_ceiling: np.ndarray, a_end:
                                          f"envelope's speed): {cert.text}", cert.gap, cert.margin)
     return Certificate("", "its linear relaxation (jerk rows at the braking envelope's speed) has a point, "
                            "which proves nothing" if cert.verdict == "feasible" else cert.text)
+
+
+def _envelope_and_cap(problem: Problem, v_ceiling: np.ndarray, jerk: bool) -> tuple[np.ndarray, np.ndarray]:
+    """The braking envelope's ``b`` at points ``1 .. N-1`` and the ceiling's ``v^2`` there: what
+    :meth:`Formulation.envelope_proof` and :meth:`Formulation.proven_feasible` compare (point 0
+    is the given state)."""
+    b, _ = braking_envelope(problem.ds, problem.v0, problem.a0, problem.a_min, problem.j_min, jerk=jerk)
+    return b[1:], np.asarray(v_ceiling, dtype=float)[1:] ** 2
 
 
 #: The prefix of a later obstacle pass's message (:meth:`Formulation._solve_safely`): its pre-check
