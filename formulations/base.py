@@ -12,7 +12,6 @@ the class with :func:`register` (README, "Add a formulation").
 from __future__ import annotations
 
 import os
-import re
 import time
 from dataclasses import replace
 from abc import ABC, abstractmethod
@@ -438,6 +437,8 @@ class Formulation(ABC):
             result = self._verified(problem, spec, solver_options, opts, limit)
             passes += 1
             if result.status != SOLVED:  # say that it is this ceiling, not the problem, that failed
+                if _certified(result):  # the proof stays one under the prefix (for this pass's ceiling)
+                    result.extras["certificate"] = result.extras.get("certificate") or result.message
                 c = previous.metrics.first_unsafe
                 result = replace(result, message=(
                     f"obstacle pass {passes}: {result.message} (the ceiling lowered because the plan of pass "
@@ -613,19 +614,14 @@ def _envelope_and_cap(problem: Problem, v_ceiling: np.ndarray, jerk: bool) -> tu
     return b[1:], np.asarray(v_ceiling, dtype=float)[1:] ** 2
 
 
-#: The prefix of a later obstacle pass's message (:meth:`Formulation._solve_safely`): its pre-check
-#: proves the problem under that pass's ceiling, as the first pass's does under the first ceiling.
-_OBSTACLE_PASS = re.compile(r"^obstacle pass \d+: ")
-
-
 def _certified(result: Result) -> bool:
     """Whether an ``infeasible`` carries its own proof (see :meth:`Formulation._confirm_infeasible`):
     the formulation's exact pre-check said it (the message *starts* with ``pre-check:`` or
-    ``jerk filter:``, after an ``obstacle pass N:`` prefix where a later pass's lowered ceiling was
-    proven infeasible, as the lp's jerk filter and the nlp's pre-check say it; a message that
-    quotes one further on, e.g. one branch of ``nlp_time``, is no proof for the whole), ``banded_simplex`` found a Farkas certificate, or one was verified
+    ``jerk filter:``; a message that quotes one further on, e.g. one branch of ``nlp_time``, is no
+    proof for the whole; a later obstacle pass, which prefixes the message, keeps its proof in
+    ``extras["certificate"]``), ``banded_simplex`` found a Farkas certificate, or one was verified
     (``extras["certificate"]``)."""
-    m = _OBSTACLE_PASS.sub("", result.message, count=1)
+    m = result.message
     return (m.startswith(("pre-check:", "jerk filter:")) or (m.startswith("banded_simplex:") and "Farkas certificate" in m)
             or bool(result.extras.get("certificate")))
 
