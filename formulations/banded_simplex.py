@@ -83,8 +83,7 @@ class BandedSimplexProgram:
         rows, cols, first = row_windows(self.data.A_sparsity, "banded_simplex")
         self._start = np.ascontiguousarray(np.minimum(first, max(n - 3, 0)), dtype=_C_LONG)
         self._rows, self._slot = rows, cols - self._start[rows]  # windows start at most at n-3: inside
-        self._p: np.ndarray | None = None
-        self._p_key: bytes | None = None  # self._p's bytes: what a call's p is compared with
+        self._p_key: bytes | None = None  # the bytes of the p last evaluated: what a call's p is compared with
         self._basis: np.ndarray | None = None  # the last optimal basis, for warm starts
         self.spec, self.problem_class = spec, problem_class
         self.build_time = time.perf_counter() - t0
@@ -104,7 +103,7 @@ class BandedSimplexProgram:
               "iwork": np.zeros(lib["banded_dual_simplex_iwork"](n, m), dtype=_C_LONG),
               "basis": np.full(n, -1, dtype=_C_LONG), "side": np.zeros(n + m, dtype=np.int8),
               "flags": np.zeros(2, dtype=_C_LONG), "start": self._start}
-        ws["addr"] = a = {k: v.ctypes.data for k, v in ws.items() if isinstance(v, np.ndarray)}
+        a = {k: v.ctypes.data for k, v in ws.items() if isinstance(v, np.ndarray)}  # (self._ws keeps them alive)
         # the call's arguments as ctypes objects, made once per workspace: converting 20 Python
         # numbers at every call cost ~6 us of a warm re-solve's ~35
         long_, double, ptr = ctypes.c_long, ctypes.c_double, ctypes.c_void_p
@@ -113,8 +112,7 @@ class BandedSimplexProgram:
                       double(self.limits.time_limit or 0.0),
                       *(ptr(a[k]) for k in ("basis", "side", "x", "cert", "work", "iwork", "flags")))
         self._ws = ws
-        self._p = np.array(p, dtype=float)
-        self._p_key = self._p.tobytes()
+        self._p_key = np.asarray(p, dtype=float).tobytes()
 
     def solve(self, p: np.ndarray, lbg: np.ndarray, ubg: np.ndarray, lbx: np.ndarray, ubx: np.ndarray,
               x0: np.ndarray | None = None, warm: bool = False) -> SolverOutput:

@@ -145,10 +145,9 @@ class _TangentSimplex(BandedSimplexProgram):
 
     def _evaluate(self, p: np.ndarray) -> None:
         head, tail = p[:-self._tail], p[-self._tail:]
-        if self._p is not None and head.tobytes() == self._p_key[:head.nbytes]:
+        if self._p_key is not None and head.tobytes() == self._p_key[:head.nbytes]:
             self._ws["coef"].reshape(-1)[self._tflat] = self._base + tail
-            self._p = np.array(p, dtype=float)
-            self._p_key = self._p.tobytes()
+            self._p_key = p.tobytes()  # (p: a float array, from solve())
             return
         super()._evaluate(p)
         self._base = self._ws["coef"].reshape(-1)[self._tflat] - tail
