@@ -558,17 +558,15 @@ def _limits_only(solver_options: Mapping[str, Any] | None) -> dict[str, Any] | N
 
 
 def _extracted(model: Model, n: int):
-    """The model's matrices on ``n`` points (:func:`formulations.program.extract`), cached per model and ``n``."""
+    """The model's matrices on ``n`` points (:func:`formulations.program.extract`), cached beside its
+    transcription in the model's own cache (key ``("extract", n)``; the transcriptions' are ints)."""
     from .program import extract
 
-    key = (id(model), n)
-    if key not in _EXTRACTED:
+    key = ("extract", n)
+    if key not in model._cache:
         t = model.transcribe(n)
-        _EXTRACTED[key] = (model, extract(t.x, t.p, t.f, t.g, "certificate"))  # (the model kept: its id stays)
-    return _EXTRACTED[key][1]
-
-
-_EXTRACTED: dict[tuple[int, int], tuple[Model, Any]] = {}
+        model._cache[key] = extract(t.x, t.p, t.f, t.g, "certificate")
+    return model._cache[key]
 
 
 def exact_relaxation_certificate(problem: Problem, v_ceiling: np.ndarray, a_end: str = "zero"):
@@ -586,7 +584,6 @@ def exact_relaxation_certificate(problem: Problem, v_ceiling: np.ndarray, a_end:
     of it, checked by :func:`formulations.program.certify`, proves the exact problem infeasible;
     a point of it proves nothing (its verdict is then ``""``).
     """
-    from problems.jerk_filter import braking_envelope
 
     from .program import Certificate, certify
 
