@@ -337,10 +337,6 @@ class SequentialLP(Formulation):
     model = MODEL
     hard = MODEL.hard
 
-    def profile_objective(self, result: Result, options: Mapping[str, Any]) -> float:
-        """:math:`-\\sum_i w_i b_i` of the profile, as the NLP's (reference: the obstacle-filtered ceiling)."""
-        return float(-objective_weights(result.problem, options["objective"], result.v_hat) @ result.b)
-
     def _compile(self, n: int, spec: SolverSpec, solver_options: Mapping[str, Any], a_end: str):
         # x = b; rows [a_0 .. a_{N-2}, p + c_up b, p + c_lo b]; p = [ds, w, c_up, c_lo]: the layout
         # the loop writes into by slices and set_layout assumes (a_end is in the bounds only)
