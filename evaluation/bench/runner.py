@@ -81,10 +81,11 @@ def importable(module: str) -> bool:
     return importlib.util.find_spec(module) is not None
 
 
-def measure_x(problem, x: np.ndarray | None) -> dict[str, Any]:
+def measure_x(problem, x: np.ndarray | None, measured: tuple | None = None) -> dict[str, Any]:
     """Travel time and exact violations (speed over the problem's limit, acceleration, jerk,
-    smallest obstacle gap) of a baseline's solution ``x`` (``b``, or ``b`` then ``a``)."""
-    m = _metrics_x(problem, x)[1]
+    smallest obstacle gap) of a baseline's solution ``x`` (``b``, or ``b`` then ``a``);
+    ``measured``: ``_metrics_x(problem, x)`` where the caller has it already."""
+    m = (measured or _metrics_x(problem, x))[1]
     if m is None:
         return {"travel_time_s": None, "max_jerk_violation": None}
     return {"travel_time_s": finite(m.travel_time_s), "max_jerk_violation": finite(m.max_jerk_violation),
@@ -104,7 +105,8 @@ def _metrics_x(problem, x):
     return measure(problem, b, a)
 
 
-def baseline_verdict(problem, formulation: str, x: np.ndarray | None, status: str) -> tuple[str, str]:
+def baseline_verdict(problem, formulation: str, x: np.ndarray | None, status: str,
+                     measured: tuple | None = None) -> tuple[str, str]:
     """A baseline's ``solved`` checked on the exact model as jerkplan's verdict checks its own
     (:func:`formulations.verdict.profile_breaches`: initial state, dynamics, the terminal
     acceleration, :data:`BASELINE_HARD`, each to 1e-6 in its unit times the limit) and against
@@ -114,7 +116,7 @@ def baseline_verdict(problem, formulation: str, x: np.ndarray | None, status: st
 
     if status != "solved":
         return status, ""
-    p, m = _metrics_x(problem, x)
+    p, m = measured or _metrics_x(problem, x)
     if m is None:
         return "failed", "said solved without a finite solution"
     found = profile_breaches(problem, p, problem.v_limit, BASELINE_HARD[formulation], "zero")
@@ -179,8 +181,9 @@ def time_gurobi(s: Session, name: str, problem, formulation: str) -> None:
         status = o[0] if o[0] in ("solved", "infeasible") else "failed"
         note = (f"median_ms = filters + assembly + gurobipy model build + optimize; optimize() alone "
                 f"(Gurobi Runtime, last run) {o[5] * 1e3:.3g} ms") if status == "solved" else f"{o[0]}: {o[6]}"[:120]
-        status, why = baseline_verdict(problem, formulation, o[2], status)
-        return {"objective": finite(o[1]), **measure_x(problem, o[2]), "status": status,
+        measured = _metrics_x(problem, o[2])  # once, for the verdict and the columns
+        status, why = baseline_verdict(problem, formulation, o[2], status, measured)
+        return {"objective": finite(o[1]), **measure_x(problem, o[2], measured), "status": status,
                 "note": f"{why}; Gurobi said optimal" if why else note}
 
     st, o = time_fn(fn, s.cases.runs, s.cases.budget_s, s.cases.caps)
@@ -207,9 +210,10 @@ def time_nlopt(s: Session, name: str, problem) -> None:
     if kind != "ok":
         s.add(name, n, "nlp", "nlopt_slsqp", **error_row(o))
         return
-    status, why = baseline_verdict(problem, "nlp", o.x, o.status)
+    measured = _metrics_x(problem, o.x)  # once, for the verdict and the columns
+    status, why = baseline_verdict(problem, "nlp", o.x, o.status, measured)
     s.add(name, n, "nlp", "nlopt_slsqp", **stats([o.extras["filter_time_s"] + o.solve_time]), call_ms=wall * 1e3,
-          solver_ms=o.solve_time * 1e3, objective=finite(o.objective), **measure_x(problem, o.x), status=status,
+          solver_ms=o.solve_time * 1e3, objective=finite(o.objective), **measure_x(problem, o.x, measured), status=status,
           note="; ".join(x for x in (why, f"one run (no warm-up): nlopt result {o.extras['nlopt_result']}, "
                                           f"{o.extras['evaluations']} evaluations") if x))
 
