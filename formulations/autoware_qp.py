@@ -41,19 +41,18 @@ these blocks replaced, bit for bit (``tests/test_autoware_blocks.py``).
 
 from __future__ import annotations
 
-import math
 from typing import Any, Mapping
 
 import numpy as np
 
-from problems.errors import ProblemError, UnknownNameError
+from problems.errors import UnknownNameError
 from problems.model import (INITIAL_ACCELERATION, MEAN_JERK_COST, QUADRATIC_SOFT_ACCELERATION, QUADRATIC_SOFT_JERK,
                             QUADRATIC_SOFT_SPEED, STOP_POINTS, TERMINAL_ACCELERATION, Model, Numbers, dynamics,
                             initial_speed)
 from problems.obstacle_filter import ObstacleFilterResult
 from problems.problem import Problem
 
-from .base import Formulation, register
+from .base import Formulation, check_weight, register
 from .conic import ConicProgram
 from .lp import prefilter
 from .result import FAILED, INFEASIBLE, Result, make_result
@@ -111,10 +110,7 @@ class AutowareQP(Formulation):
             raise UnknownNameError(f"weights {preset!r} is unknown: choose one of {', '.join(WEIGHTS)}")
         out = []
         for key, base in zip(("w_jerk", "w_over_v", "w_over_a", "w_over_j"), WEIGHTS[preset]):
-            w = base if options[key] is None else options[key]
-            if isinstance(w, bool) or not isinstance(w, (int, float)) or not math.isfinite(w) or w < 0:
-                raise ProblemError(key, f"must be a finite number >= 0, got {w!r}")
-            out.append(float(w))
+            out.append(check_weight(key, base if options[key] is None else options[key]))
         return tuple(out)
 
     def _solve(self, problem: Problem, spec: SolverSpec, solver_options: Mapping[str, Any] | None,

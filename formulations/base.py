@@ -11,6 +11,7 @@ the class with :func:`register` (README, "Add a formulation").
 
 from __future__ import annotations
 
+import math
 import os
 import time
 from dataclasses import replace
@@ -21,7 +22,7 @@ import numpy as np
 
 from problems.jerk_filter import B_TOL as _FILTER_B_TOL, braking_envelope, braking_violation
 from problems.jerk_filter import b_tolerance as _b_tolerance_of_ds
-from problems.errors import JerkplanError, UnknownNameError
+from problems.errors import JerkplanError, ProblemError, UnknownNameError
 from problems.obstacle_filter import (OBSTACLE_MODELS, ObstacleFilterResult, earliest_times, plan_times,
                                       velocity_limit_along, velocity_limit_filter)
 from problems.metrics import profile_from
@@ -601,6 +602,20 @@ def exact_relaxation_certificate(problem: Problem, v_ceiling: np.ndarray, a_end:
                                          f"envelope's speed): {cert.text}", cert.gap, cert.margin)
     return Certificate("", "its linear relaxation (jerk rows at the braking envelope's speed) has a point, "
                            "which proves nothing" if cert.verdict == "feasible" else cert.text)
+
+
+def check_weight(key: str, w: Any, positive: bool = False) -> float:
+    """A penalty weight option as a float: a finite real number ``>= 0`` (``> 0`` if ``positive``),
+    else a :class:`~problems.errors.ProblemError` naming ``key`` (an int too large for a float
+    too, which ``isfinite`` would raise on)."""
+    ok = not isinstance(w, bool) and isinstance(w, (int, float))
+    try:
+        ok = ok and math.isfinite(w) and (w > 0 if positive else w >= 0)
+    except OverflowError:
+        ok = False
+    if not ok:
+        raise ProblemError(key, f"must be a finite number {'>' if positive else '>='} 0, got {w!r}")
+    return float(w)
 
 
 def _envelope_and_cap(problem: Problem, v_ceiling: np.ndarray, jerk: bool) -> tuple[np.ndarray, np.ndarray]:

@@ -14,17 +14,15 @@ Adding such a formulation is one subclass listing its blocks and one ``@register
 
 from __future__ import annotations
 
-import math
 from typing import Any, ClassVar, Mapping
 
 import numpy as np
 
-from problems.errors import ProblemError
 from problems.model import accel_of_b
 from problems.obstacle_filter import ObstacleFilterResult
 from problems.problem import Problem
 
-from .base import Formulation, braking_check, clip_to_bounds
+from .base import Formulation, braking_check, check_weight, clip_to_bounds
 from .conic import ConicProgram
 from .result import INFEASIBLE, Result, make_result
 from .solvers import SolverSpec
@@ -46,10 +44,7 @@ class ModelFormulation(Formulation):
         extras: dict[str, Any] = {"filter_time_s": 0.0, "objective_kind": options["objective"]}
         for key in self.weights:
             if key in options:
-                w = options[key]
-                if isinstance(w, bool) or not isinstance(w, (int, float)) or not math.isfinite(w) or w < 0:
-                    raise ProblemError(key, f"must be a finite number >= 0, got {w!r}")
-                extras[key] = float(w)
+                extras[key] = check_weight(key, options[key])
         n = problem.n
         v_hat = np.asarray(obstacle.v_hat, dtype=float)
         common = dict(v_ceiling=v_hat, v_hat=v_hat, extras=extras)

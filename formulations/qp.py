@@ -24,10 +24,9 @@ from problems.obstacle_filter import ObstacleFilterResult
 from problems.problem import Problem
 from problems.model import (ACCELERATION, INITIAL_ACCELERATION, PSEUDO_JERK_PENALTY, TERMINAL_ACCELERATION, Model,
                             accel_of_b, dynamics, initial_speed, speed_ceiling)
-from problems.errors import ProblemError
 
 from .banded_ipm import BandedIPMProgram, acceleration_eliminated
-from .base import Formulation, braking_check, clip_to_bounds, register
+from .base import Formulation, braking_check, check_weight, clip_to_bounds, register
 from .conic import ConicProgram
 from .proxsuite_direct import ProxsuiteProgram
 from .stagewise import STAGEWISE_PLUGINS, StagewiseProgram
@@ -69,10 +68,7 @@ class PseudoJerkQP(Formulation):
 
     def _solve(self, problem: Problem, spec: SolverSpec, solver_options: Mapping[str, Any] | None,
                options: dict[str, Any], obstacle: ObstacleFilterResult) -> Result:
-        w_smooth = options["w_smooth"]
-        if isinstance(w_smooth, bool) or not isinstance(w_smooth, (int, float)) or not np.isfinite(w_smooth) \
-                or w_smooth < 0:
-            raise ProblemError("w_smooth", f"must be a finite number >= 0, got {w_smooth!r}")
+        w_smooth = check_weight("w_smooth", options["w_smooth"])
         n = problem.n
         # The QP has no jerk row: it is infeasible exactly when the acceleration limits cannot
         # slow the vehicle down in time; the exact problem may be infeasible on its jerk alone.

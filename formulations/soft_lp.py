@@ -55,12 +55,10 @@ message, and measured on the exact constraints in ``Result.metrics``.
 
 from __future__ import annotations
 
-import math
 from typing import Any, Mapping
 
 import numpy as np
 
-from problems.errors import ProblemError
 from problems.obstacle_filter import ObstacleFilterResult
 from problems.problem import Problem
 from problems.metrics import profile_from
@@ -68,7 +66,7 @@ from problems.model import (INITIAL_ACCELERATION, NONNEGATIVE_SPEED, SLACK_BOUND
                             SOFT_SPEED, TERMINAL_ACCELERATION, Model, Numbers, accel_of_b, dynamics,
                             initial_speed)
 
-from .base import Formulation, b_tolerance, register
+from .base import Formulation, b_tolerance, check_weight, register
 from .conic import ConicProgram
 from .banded_ipm import BandedIPMProgram, slacks_eliminated
 from .lp import prefilter
@@ -131,12 +129,7 @@ class SoftLP(Formulation):
 
     def _solve(self, problem: Problem, spec: SolverSpec, solver_options: Mapping[str, Any] | None,
                options: dict[str, Any], obstacle: ObstacleFilterResult) -> Result:
-        weights = []
-        for key in ("w_slack_v", "w_slack_a", "w_slack_j"):
-            w = options[key]
-            if isinstance(w, bool) or not isinstance(w, (int, float)) or not math.isfinite(w) or w <= 0:
-                raise ProblemError(key, f"must be a finite number > 0, got {w!r}")
-            weights.append(float(w))
+        weights = [check_weight(key, options[key], positive=True) for key in ("w_slack_v", "w_slack_a", "w_slack_j")]
         n = problem.n
         obstacle, jerk, extras = prefilter(problem, obstacle)
         v_f = np.asarray(jerk.v_f, dtype=float)

@@ -326,3 +326,12 @@ def test_errors_are_one_hierarchy(tmp_path):
             assert field in str(exc) and "\n" not in str(exc), str(exc)
         else:
             raise AssertionError(f"no {cls.__name__} for a bad {field}")
+
+
+@pytest.mark.parametrize("formulation, key", [("qp", "w_smooth"), ("qp_linf", "w_smooth"), ("autoware_qp", "w_jerk"),
+                                              ("lp_soft", "w_slack_v")])
+def test_a_weight_too_large_for_a_float_is_a_named_error(formulation, key):
+    """10**400 made isfinite raise (TypeError from numpy for qp, OverflowError for the others):
+    a traceback from deep inside instead of the field's name (formulations.base.check_weight)."""
+    with pytest.raises(ProblemError, match=key):
+        solve(load_scenario("normal"), formulation, **{key: 10**400})
