@@ -289,6 +289,13 @@ class BandedIPMProgram:
         return finish(x, objective if ok else float("nan"), ok, text, iterations, t0, self.limits, self.build_time)
 
 
+def _eliminated_a(G, a_end: str) -> ca.SX:
+    """``a`` as the b-only forms substitute it: :meth:`~problems.symbolic.SymbolicGrid.accel_of_b`,
+    with ``a_{N-1} = a_{N-2}`` (no jerk over the last segment) where the end is ``"free"``."""
+    a = G.accel_of_b()
+    return ca.vertcat(a[:-1], a[-2]) if a_end == "free" else a
+
+
 def acceleration_eliminated(t, a_end: str = "zero") -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
     r"""A ``[b, a]`` model's transcription (:meth:`problems.model.Model.transcribe`) posed in ``b`` alone.
 
@@ -307,9 +314,7 @@ def acceleration_eliminated(t, a_end: str = "zero") -> tuple[ca.SX, ca.SX, ca.SX
     others = [name for name in t.names if name != "dynamics" and t.rows_of(name).size]
     if others or t.rows_of("dynamics").size != t.g.shape[0]:
         raise ValueError(f"acceleration_eliminated needs the dynamics as the only rows (also: {', '.join(others)})")
-    a = G.accel_of_b()
-    if a_end == "free":
-        a = ca.vertcat(a[:-1], a[-2])
+    a = _eliminated_a(G, a_end)
     return G.b, t.p, ca.substitute(t.f, G.a, a), a[:-1]
 
 
@@ -406,9 +411,7 @@ def slacks_eliminated(t, a_end: str = "zero") -> SoftForm:
     if names[:2] != ["b", "a"] or not set(names[2:]) <= {"sv", "sa", "sj"} or len(names) < 3:
         raise ValueError("slacks_eliminated needs a model with the unknowns [b, a] and slacks")
     S = t.x[2 * n:]
-    a = G.accel_of_b()
-    if a_end == "free":
-        a = ca.vertcat(a[:-1], a[-2])
+    a = _eliminated_a(G, a_end)
     # the elements of a that some block bounds, a_{N-1} aside: hard rows
     bounded = set()
     for _, _, ix, _, _ in t.targets:
