@@ -543,8 +543,10 @@ def forward_pass_problem(problem: Problem, v_limit: np.ndarray | None = None) ->
     """The forward pass of :func:`jerk_filter_problem` alone (its ``v_forward``, same bits),
     without the merge: for callers that need only the fastest profile (``earliest_times``)."""
     grid = _grid_of(problem)
-    v_fw = _passes(grid, _problem_limit(problem, v_limit), problem.v0, problem.a0, _program(grid.n)[0])[0]
-    return v_fw
+    lim, fns = _problem_limit(problem, v_limit), _program(grid.n)[0]
+    if fns is None:  # the reference's forward pass alone (_reference_passes' first): no backward pass to drop
+        return _pass(grid.ds, lim, float(problem.v0), float(problem.a0), grid.a_max, grid.j_max)[0]
+    return _passes(grid, lim, problem.v0, problem.a0, fns)[0]
 
 
 def jerk_limited_ramp(v0: float, a0: float, j: float, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
