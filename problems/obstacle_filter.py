@@ -454,14 +454,9 @@ def _along_reference(problem: Problem, t_ref: np.ndarray, ceiling: np.ndarray | 
     finite = np.isfinite(t)
     tf, sf = t[finite], s[finite]
     events = []
+    all_finite = bool(finite.all())
     for obs in problem.obstacles:
-        # where the reference is when the obstacle enters: interpolated, or its last finite
-        # point once it rests for good; gone if it left the path before t_in
-        if obs.t_in > tf[-1] and finite.all():
-            events.append(ObstacleEvent(obs, True))
-            continue
-        s_at_tin = float(np.interp(obs.t_in, tf, sf))
-        if s_at_tin > obs.s_in + GAP_TOL:  # the verdict's rule (problems.metrics.clearance)
+        if not _counts(obs, tf, sf, all_finite):  # gone, or the reference is past s_in when it enters
             events.append(ObstacleEvent(obs, True))
             continue
         # Ahead of the reference when it enters, so the vehicle is behind s_in at t_in: before
