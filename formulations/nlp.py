@@ -168,19 +168,21 @@ class ExactNLP(Formulation):
                            solve_time=solve_time, v_ceiling=v_hat, v_hat=v_hat, extras=extras)
 
 
-def _ipopt_call(program, spec: SolverSpec, x0, pval, lbx, ubx, lbg, ubg, n: int) -> SolverOutput:
+def _ipopt_call(program, spec: SolverSpec, x0, pval, lbx, ubx, lbg, ubg, n: int, n_x: int | None = None
+                ) -> SolverOutput:
     """One nlpsol call as a :class:`~formulations.program.SolverOutput`, as every LP/QP adapter
     returns: the status from the one classifier (:func:`formulations.program.finish`: Ipopt's
     ``return_status`` and ``success``, the limits of ``program.limits``), its text as the message,
-    ``x = [v, a]``, the objective, Ipopt's ``iter_count``, the call's wall time and the
-    multipliers (CasADi's convention). A solver exception is a status, never a traceback."""
+    ``x = [v, a]`` (``n_x`` unknowns, ``2n`` unless given: ``nlp_time``'s ``[v, a, t]``), the
+    objective, Ipopt's ``iter_count``, the call's wall time and the multipliers (CasADi's
+    convention). A solver exception is a status, never a traceback."""
     t0 = time.perf_counter()
     try:
         with quiet_output(spec.noisy):
             sol = program.solver(x0=x0, p=pval, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
         stats = program.solver.stats()
     except Exception as exc:  # (MemoryError, a C++ exception): a status, never a traceback
-        return failed(2 * n, f"solver error: {first_line(exc)}", t0, program.limits, 0.0)
+        return failed(2 * n if n_x is None else n_x, f"solver error: {first_line(exc)}", t0, program.limits, 0.0)
     iterations = stats.get("iter_count")
     return finish(np.asarray(sol["x"]).ravel(), float(sol["f"]), bool(stats.get("success", False)),
                   str(stats.get("return_status", "unknown")), None if iterations is None else int(iterations), t0,

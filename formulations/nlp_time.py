@@ -122,7 +122,6 @@ from __future__ import annotations
 
 import itertools
 import math
-import time
 from dataclasses import dataclass, field, replace
 from typing import Any, Mapping
 
@@ -139,9 +138,10 @@ from problems.problem import Obstacle, Problem
 
 from .base import FORMULATIONS, Formulation, braking_check, clip_to_bounds, register
 from .result import FAILED, INFEASIBLE, SOLVED, UNSAFE, Result, make_result
-from .conic import first_line, make_solver
-from .solvers import SolverSpec, limit_keywords, quiet_output, split_limits
-from .status import nlp_status
+from .conic import make_solver
+from .nlp import _ipopt_call
+from .solvers import SolverSpec, limit_keywords, split_limits
+from .status import conic_status
 
 PASS, YIELD = "pass", "yield"
 #: Obstacles up to which every pass/yield combination is solved (option ``max_branching``).
@@ -545,7 +545,7 @@ def wait_profile(problem: Problem, w: Windows, dt_max: float) -> tuple[np.ndarra
     """
     from problems.jerk_filter import jerk_filter_problem
 
-    n, ds = problem.n, problem.ds
+    ds = problem.ds
     limit = np.array(problem.v_limit, dtype=float)
     limit[w.zero_v] = 0.0
     v = np.minimum(jerk_filter_problem(problem, limit).v_f, limit)
@@ -656,27 +656,17 @@ class TimeWindowNLP(Formulation):
             return make_result(problem, self.name, spec.name, INFEASIBLE, f"pre-check: {proof}", nan, nan,
                                objective=float("nan"), iterations=None, build_time=0.0, solve_time=0.0,
                                v_ceiling=problem.v_limit, v_hat=problem.v_limit, extras={})
-        x0 = np.clip(x0, lbx, ubx)
-        t0 = time.perf_counter()
-        try:
-            with quiet_output(spec.noisy):
-                sol = program.solver(x0=x0, p=pval, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
-            stats = program.solver.stats()
-            x = np.asarray(sol["x"]).ravel()
-            objective = float(sol["f"])
-        except Exception as exc:  # (MemoryError, a C++ exception): a status, never a traceback
-            stats = {"return_status": f"solver error: {first_line(exc)}", "success": False}
-            x, objective = np.full(3 * n, np.nan), float("nan")
-        solve_time = time.perf_counter() - t0
+        out = _ipopt_call(program, spec, np.clip(x0, lbx, ubx), pval, lbx, ubx, lbg, ubg, n, n_x=3 * n)
+        status, message = conic_status(spec, out)
+        x, objective, solve_time = out.x, out.objective, out.solve_time
         finite = bool(np.all(np.isfinite(x)))
-        status, message = nlp_status(spec, stats, finite, program.limits, solve_time)
         if finite:
             x = clip_to_bounds(x, lbx, ubx)
         b = x[:n] ** 2  # the profile is rebuilt from b (its times from v, exactly, by the metrics)
         if finite:
             b[0] = problem.v0**2
         return make_result(problem, self.name, spec.name, status, message, b, x[n:2 * n], objective=objective,
-                           iterations=stats.get("iter_count"), build_time=0.0, solve_time=solve_time,
+                           iterations=out.iterations, build_time=0.0, solve_time=solve_time,
                            v_ceiling=problem.v_limit, v_hat=problem.v_limit, extras={})
 
     # ------------------------------------------------------------------ the branch search

@@ -6,10 +6,10 @@ the message so nothing is hidden.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any, Mapping
+from typing import TYPE_CHECKING
 
 from .result import FAILED, INFEASIBLE, SOLVED
-from .solvers import Limits, SolverSpec
+from .solvers import SolverSpec
 
 if TYPE_CHECKING:  # (program.py classifies with this module's classify)
     from .program import SolverOutput
@@ -39,17 +39,3 @@ def conic_status(spec: SolverSpec, out: SolverOutput) -> tuple[str, str]:
     return out.status, f"{spec.name}: {out.message}"
 
 
-def nlp_status(spec: SolverSpec, stats: Mapping[str, Any], finite: bool, limits: Limits | None = None,
-               elapsed: float = 0.0) -> tuple[str, str]:
-    """Status and message of an nlpsol solve (Ipopt's return_status strings); a call that hit
-    one of ``limits`` (Ipopt's Maximum_WallTime_Exceeded, Maximum_Iterations_Exceeded) is
-    ``failed`` with the limit named."""
-    text = str(stats.get("return_status", "unknown"))
-    success = bool(stats.get("success", False))
-    hit = limits.verdict(success, text, elapsed) if limits else ""
-    if hit:
-        return FAILED, f"{spec.name}: {hit} ({text})"
-    status = classify(success, text, finite)
-    if text == "Infeasible_Problem_Detected":
-        status = INFEASIBLE
-    return status, f"{spec.name}: {text}"
