@@ -41,7 +41,7 @@ def test_header_and_statuses(quick_rows):
     assert rows
     allowed = {"solved", "infeasible", "failed", "not installed", "skipped", "timeout"}
     assert {r["status"] for r in rows} <= allowed
-    assert {r["mode"] for r in rows} <= {"cold", "warm"}
+    assert {r["mode"] for r in rows} <= {"cold", "warm", "rounds"}
     names = {(r["formulation"], r["solver"]) for r in rows}
     assert ("filters", "obstacle+jerk") in names
     assert ("lp", "gurobi") in names and ("nlp", "nlopt_slsqp") in names
@@ -145,8 +145,9 @@ def test_plan_measures_the_n300_rows_before_the_scaling_that_reads_them():
     assert labels[1:1 + n_conf] == [f"normal: {f} {s}" for f, form in FORMULATIONS.items() for s in form.solvers]
     assert labels[1 + n_conf:4 + n_conf] == ["normal: lp gurobi", "normal: qp gurobi", "normal: nlp nlopt_slsqp"]
     rest = labels[4 + n_conf:]
-    assert rest[:3] == ["where the time goes", "oracles", "normal: receding horizon"]
-    assert rest[3:] == [f"scaling {fam} {f}" for fam in ("fixed_road", "fixed_ds") for f in FORMULATIONS]
+    assert rest[:4] == ["filters, slp and ipopt in interleaved rounds", "where the time goes", "oracles",
+                        "normal: receding horizon"]
+    assert rest[4:] == [f"scaling {fam} {f}" for fam in ("fixed_road", "fixed_ds") for f in FORMULATIONS]
 
 
 # ------------------------------------------------------------------ timing
@@ -177,6 +178,65 @@ def test_interleaved_timing_gives_every_size_its_runs_and_the_plain_answer():
         assert row["max_jerk_violation"] <= 1e-9
     one = time_solve(problems[30], "lp", "highspy", runs=3, budget_s=60.0)
     assert one["runs"] == 3 and math.isclose(one["objective"], rows[30]["objective"], rel_tol=1e-9)
+
+
+def test_rounds_interleave_and_give_the_plain_answer():
+    """Every configuration gets its runs, one per round, each visit an untimed then a timed call,
+    the rounds starting one configuration later each time; the rows carry the solve's answer."""
+    from evaluation.bench.timing import rounds_row, time_rounds
+    from formulations import solve
+    from problems.families import scaling_problem
+
+    order = []
+
+    def call(key, problem):
+        def go():
+            order.append(key)
+            return solve(problem, "lp", solver="highspy")
+        return go
+
+    problems = {n: scaling_problem(n, "fixed_road") for n in (30, 60, 90)}
+    timed = time_rounds({n: call(n, p) for n, p in problems.items()}, rounds=3, budget_s=60.0)
+    assert list(timed) == [30, 60, 90]
+    tail = order[-18:]  # the rounds: 3 x 3 visits of two calls each, after every warm-up
+    visits = tail[::2]
+    assert tail[1::2] == visits  # the untimed call, then the timed one, of the same configuration
+    assert visits == [30, 60, 90, 60, 90, 30, 90, 30, 60]
+    for n, t in timed.items():
+        row = rounds_row(t)
+        ref = solve(problems[n], "lp", solver="highspy")
+        assert row["runs"] == 3 and row["status"] == "solved"
+        assert 0 < row["min_ms"] <= row["median_ms"] <= row["max_ms"]
+        assert math.isclose(row["objective"], ref.objective, rel_tol=1e-9)
+    cold = time_rounds({30: call(30, problems[30])}, rounds=2, budget_s=60.0, hot=False)
+    assert rounds_row(cold[30])["runs"] == 2
+
+
+def test_head_to_head_rows_are_what_the_targets_read():
+    """The filters, the SLP and Ipopt of the quick run in mode "rounds"; the issue-14 targets read
+    those rows where a run has them, the cold rows otherwise."""
+    from evaluation.bench.cases import cases
+    from evaluation.bench.runner import Session, time_head_to_head
+    from evaluation.bench.targets import slp_vs_ipopt, target_mode, targets
+    from formulations import FORMULATIONS
+
+    s = Session(cases=cases(True, runs=3), has={})
+    time_head_to_head(s)
+    got = {(r["formulation"], r["solver"]): r for r in s.rows}
+    slp = FORMULATIONS["slp"].default_solver
+    assert set(got) == {("filters", "obstacle+jerk"), ("slp", slp), ("nlp", "ipopt")}
+    for r in got.values():
+        assert (r["scenario"], r["n"], r["mode"], r["status"], r["runs"]) == ("normal", 300, "rounds", "solved", 3)
+    assert got["slp", slp]["max_jerk_violation"] <= 1e-9
+    assert abs(got["slp", slp]["objective"] - got["nlp", "ipopt"]["objective"]) <= 1e-3 * abs(got["nlp", "ipopt"]["objective"])
+    assert target_mode(s.rows) == "rounds" and target_mode([_row("slp", slp, 1.0)]) == "cold"
+    # a cold pair beside the rounds' is not what the targets compare
+    rows = s.rows + [_row("slp", slp, 99.0), _row("nlp", "ipopt", 1.0), _row("filters", "obstacle+jerk", 9.0)]
+    (cmp,) = slp_vs_ipopt(rows)
+    assert cmp["slp_ms"] == got["slp", slp]["median_ms"] and cmp["ipopt_ms"] == got["nlp", "ipopt"]["median_ms"]
+    t = {x["target"]: x for x in targets(rows, {})}
+    assert t["filters (obstacle + jerk), worst scenario"]["measured"] == f"{got['filters', 'obstacle+jerk']['median_ms']:.4g} ms"
+    assert "3 interleaved rounds" in t["filters (obstacle + jerk), worst scenario"]["detail"]
 
 
 # ------------------------------------------------------------------ targets

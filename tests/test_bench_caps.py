@@ -248,7 +248,7 @@ def test_slp_median_names_the_scenarios_it_leaves_out():
     got = {t["target"]: t for t in targets(rows, {})}
     med = got["SLP filters + solve, median over the N = 300 built-ins"]
     assert med["measured"] == "1 ms"
-    assert med["detail"] == "normal 1; left out: stop (slp failed), wait (ipopt timeout)"
+    assert med["detail"] == "normal 1 (timed alone, 5 runs); left out: stop (slp failed), wait (ipopt timeout)"
 
 
 def test_growth_target_of_a_formulation_without_a_complete_series_is_a_miss():

@@ -56,6 +56,9 @@ class Cases:
         Scenarios re-planned after :func:`problems.families.perturbed` (all but ``paper``).
     sizes : tuple of int
         Grid sizes of the scaling families.
+    rounds : int
+        Interleaved rounds of the head-to-head timing of issue 14's targets: ``runs`` if given, else
+        41 (quick 11).
     caps : Caps
         The case budget and the hard limit on one call (:class:`~evaluation.bench.timing.Caps`;
         :data:`CASE_BUDGET_S`, :data:`SOLVE_LIMIT_S`).
@@ -68,6 +71,7 @@ class Cases:
     replan_names: tuple[str, ...]
     sizes: tuple[int, ...]
     caps: Caps = Caps(CASE_BUDGET_S, SOLVE_LIMIT_S)
+    rounds: int = 41
 
     @property
     def scaling_caps(self) -> Caps:
@@ -98,7 +102,8 @@ def cases(quick: bool = False, runs: int | None = None, sizes: Sequence[int] | N
                  replan_names=("normal",) if quick else tuple(n for n in names if n != "paper"),
                  sizes=tuple(sizes or (QUICK_SIZES if quick else SIZES)),
                  caps=Caps(None if case_budget_s is None else float(case_budget_s),
-                           None if solve_limit_s is None else float(solve_limit_s)))
+                           None if solve_limit_s is None else float(solve_limit_s)),
+                 rounds=runs or (11 if quick else 41))
 
 
 def oracle_problems(names: Sequence[str], quick: bool = False) -> dict[str, Any]:

@@ -202,12 +202,23 @@ def report_markdown(rows, exponents, has, quick: bool, runs: int, breakdown: Seq
     if breakdown:
         lines += ["## Where the time goes (scenario `normal`, N = 300, medians of this run)", "",
                   markdown_table(list(breakdown), ["formulation", "part", "median_ms", "note"]), ""]
+    rounds = [r for r in rows if r["mode"] == "rounds"]
+    if rounds:
+        lines += ["## Issue 14's configurations side by side (interleaved rounds; the targets read these rows)", "",
+                  "The filters, the SLP and Ipopt on every built-in, timed together: each round runs every "
+                  "configuration once (`timing.time_rounds`), so the machine's noise, which comes in bursts of "
+                  "seconds on this VM, falls on all of them alike, and the SLP and Ipopt on one scenario are timed "
+                  "under the same conditions. The same configurations timed each on its own are in the table of "
+                  "all configurations below (mode `cold`).", "",
+                  markdown_table(rounds, ["scenario", "formulation", "solver", "status", "median_ms", "min_ms",
+                                          "max_ms", "runs", "objective", "max_jerk_violation", "note"]), ""]
     cmp = slp_vs_ipopt(rows)
     if cmp:
         lines += ["## SLP beside Ipopt (issue 14: the exact problem by sequential conservative LPs; same run)", "",
                   markdown_table(cmp, ["scenario", "slp_ms", "ipopt_ms", "speed-up", "iterations", "gap",
                                        "max_jerk_violation"]), "",
-                  "`gap`: (SLP - Ipopt) / |Ipopt| of the objective; `iterations`: LPs after the filtered LP.", ""]
+                  "`gap`: (SLP - Ipopt) / |Ipopt| of the objective; `iterations`: LPs after the filtered LP; "
+                  + ("times from the interleaved rounds above." if rounds else "each timed on its own."), ""]
     ratio_rows = baseline_ratios(rows)
     lines += ["## Ratios to the paper's baselines (same run)", "",
               markdown_table(ratio_rows, ["scenario", "formulation", "solver", "median_ms", "baseline", "baseline_ms",

@@ -28,8 +28,8 @@ from .breakdown import time_breakdown
 from .cases import CASE_BUDGET_S, NATIVE_SOLVERS, NLOPT_LIMIT_S, SOLVE_LIMIT_S, SLOW_IN_QUICK, WARM_SOLVERS, Cases, cases, oracle_problems
 from .report import NOT_INSTALLED, scaling_figure, write_report
 from .targets import best
-from .timing import TIMEOUT, call_limited, error_row, finite, stats, time_fn, time_interleaved, time_solve, \
-    timeout_row
+from .timing import TIMEOUT, call_limited, error_row, finite, rounds_row, stats, time_fn, time_interleaved, \
+    time_rounds, time_solve, timeout_row
 
 COLUMNS = ("scenario", "n", "formulation", "solver", "mode", "median_ms", "min_ms", "max_ms", "runs", "build_ms",
            "objective", "travel_time_s", "max_jerk_violation", "status", "call_ms", "solver_ms", "iterations", "note",
@@ -143,6 +143,70 @@ def time_filters(s: Session, name: str, problem) -> None:
 
     st, out = time_fn(fn, max(s.cases.runs, 100), s.cases.budget_s, s.cases.caps)
     s.add_fn(name, problem.n, "filters", "obstacle+jerk", st, out, lambda o: {"status": "solved", "build_ms": None})
+
+
+@dataclass(frozen=True)
+class FilterRun:
+    """One call of the filters as :func:`~evaluation.bench.timing.time_rounds` reads a result:
+    ``total_time`` obstacle + jerk filter, ``solve_time`` the obstacle filter's part."""
+
+    total_time: float
+    solve_time: float
+    build_time: float = 0.0
+
+
+def _filters_call(problem) -> Callable[[], FilterRun]:
+    from formulations.base import obstacle_limit
+    from problems.jerk_filter import jerk_filter_problem
+
+    def call():
+        t0 = time.perf_counter()
+        o = obstacle_limit(problem)
+        t1 = time.perf_counter()
+        jerk_filter_problem(problem, o.v_hat)
+        return FilterRun(time.perf_counter() - t0, t1 - t0)
+    return call
+
+
+#: The configurations issue 14's targets compare, timed side by side in :func:`time_head_to_head`.
+ROUNDS_CONFIGURATIONS = (("filters", "obstacle+jerk"), ("slp", None), ("nlp", "ipopt"))
+
+
+def time_head_to_head(s: Session) -> None:
+    """Issue 14's targets' configurations on every N = 300 built-in (the filters, the SLP with its
+    default solver, Ipopt on the exact NLP), timed together in interleaved rounds
+    (:func:`~evaluation.bench.timing.time_rounds`): rows of mode ``rounds``, which the targets
+    read. The same configurations' ``cold`` rows, each timed on its own, stay in the tables."""
+    from formulations import FORMULATIONS, SOLVERS, solve
+    from problems.scenario import load_scenario
+
+    calls, keys = {}, []
+    for name in s.cases.names:
+        problem = load_scenario(name)
+        for fname, sname in ROUNDS_CONFIGURATIONS:
+            if fname == "filters":
+                calls[name, fname, sname] = _filters_call(problem)
+                continue
+            if fname not in FORMULATIONS:
+                continue
+            sname = sname or FORMULATIONS[fname].default_solver
+            if not SOLVERS[sname].available():
+                s.add(name, problem.n, fname, sname, "rounds", status=NOT_INSTALLED)
+                continue
+            calls[name, fname, sname] = functools.partial(solve, problem, fname, solver=sname)
+        keys.append((name, problem.n))
+    n_of = dict(keys)
+    # every configuration in every round if the case budget allows (Ipopt: 41 visits of two ~27 ms
+    # calls, 2.2 s, past the 2 s of timed runs a configuration timed alone gets)
+    budget = max(s.cases.budget_s, s.cases.caps.case_s or 0.0)
+    timed = time_rounds(calls, s.cases.rounds, budget, s.cases.caps)
+    for (name, fname, sname), t in timed.items():
+        if fname == "filters" and "row" not in t:
+            s.add(name, n_of[name], fname, sname, "rounds", **stats(t["totals"]), status="solved",
+                  solver_ms=float(np.median(t["solver"]) * 1e3), call_ms=float(np.median(t["calls"]) * 1e3),
+                  note="solver_ms: the obstacle filter's part")
+        else:
+            s.add(name, n_of[name], fname, sname, "rounds", **rounds_row(t, s.cases.caps))
 
 
 def time_configuration(s: Session, name: str, problem, formulation: str, solver: str) -> None:
@@ -351,6 +415,7 @@ def plan(s: Session) -> list[tuple[str, Callable[[], None]]]:
         tasks += [(f"{name}: {fname} gurobi", p(time_gurobi, s, name, problem, fname)) for fname in ("lp", "qp")]
         if name == "normal":
             tasks.append((f"{name}: nlp nlopt_slsqp", p(time_nlopt, s, name, problem)))
+    tasks.append(("filters, slp and ipopt in interleaved rounds", p(time_head_to_head, s)))
     tasks.append(("where the time goes", p(time_parts, s)))
     tasks.append(("oracles", p(time_oracles, s)))
     tasks += [(f"{name}: receding horizon", p(time_replans, s, name, load_scenario(name)))

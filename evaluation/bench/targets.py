@@ -46,20 +46,28 @@ def rel(a, b) -> float | None:
     return abs(a - b) / max(abs(b), 1e-12)
 
 
+def target_mode(rows) -> str:
+    """The mode of the rows issue 14's targets read: ``"rounds"`` (the SLP, Ipopt and the filters
+    timed together in interleaved rounds, :func:`evaluation.bench.runner.time_head_to_head`) where
+    the run has them, else ``"cold"`` (each configuration timed on its own)."""
+    return "rounds" if any(r["mode"] == "rounds" for r in rows) else "cold"
+
+
 def _slp_pairs(rows):
-    """``(slp_row, ipopt_row or None)`` per N = 300 built-in scenario with an SLP row (default solver)."""
+    """``(slp_row, ipopt_row or None)`` per N = 300 built-in scenario with an SLP row (default
+    solver), both of :func:`target_mode`."""
     from formulations import FORMULATIONS
 
     if "slp" not in FORMULATIONS:
         return []
-    sname = FORMULATIONS["slp"].default_solver
+    sname, mode = FORMULATIONS["slp"].default_solver, target_mode(rows)
     out = []
     for r in rows:
-        if r["formulation"] != "slp" or r["solver"] != sname or r["n"] != 300 or r["mode"] != "cold" \
+        if r["formulation"] != "slp" or r["solver"] != sname or r["n"] != 300 or r["mode"] != mode \
                 or _replan(r) or r["scenario"].startswith("scaling"):
             continue
         ip = next((q for q in rows if q["scenario"] == r["scenario"] and q["formulation"] == "nlp"
-                   and q["solver"] == "ipopt" and q["n"] == 300 and q["mode"] == "cold" and not _replan(q)), None)
+                   and q["solver"] == "ipopt" and q["n"] == 300 and q["mode"] == mode and not _replan(q)), None)
         out.append((r, ip))
     return out
 
@@ -89,6 +97,14 @@ def slp_vs_ipopt(rows) -> list[dict[str, Any]]:
                     "gap": (r["objective"] - ip["objective"]) / max(abs(ip["objective"]), 1e-12),
                     "max_jerk_violation": r["max_jerk_violation"] or 0.0})
     return out
+
+
+def _how(mode: str, row) -> str:
+    """How a target's rows were timed, for its detail."""
+    runs = row.get("runs")
+    if mode == "rounds":
+        return f"{runs} interleaved rounds" if runs else "interleaved rounds"
+    return f"timed alone, {runs} runs" if runs else "timed alone"
 
 
 def check(name: str, value: float | None, limit: float, unit: str = "ms", cmp: str = "<=",
@@ -145,6 +161,7 @@ def _slp_targets(rows) -> list[dict[str, Any]]:
         return [check("SLP filters + solve, median over the N = 300 built-ins", None, 2.0,
                       detail="slp or ipopt not solved" + note)]
     med = float(np.median([c["slp_ms"] for c in cmp]))
+    note = f" ({_how(target_mode(rows), _slp_pairs(rows)[0][0])})" + note
     slow = min(cmp, key=lambda c: c["speed-up"])
     far = max(cmp, key=lambda c: c["gap"])
     bad = max(cmp, key=lambda c: c["max_jerk_violation"])
@@ -211,10 +228,12 @@ def targets(rows, exponents: dict[tuple[str, str, str], float]) -> list[dict[str
         rows (:func:`evaluation.bench.report.scaling_figure`).
     """
     out = _speed_targets(rows, TARGET_SCENARIO) + _slp_targets(rows)
-    fl = [r for r in rows if r["formulation"] == "filters" and r["n"] == 300]
+    mode = target_mode(rows)
+    fl = [r for r in rows if r["formulation"] == "filters" and r["n"] == 300 and r["mode"] == mode
+          and r["median_ms"] is not None]
     worst = max(fl, key=lambda r: r["median_ms"]) if fl else None
     out.append(check("filters (obstacle + jerk), worst scenario", worst and worst["median_ms"], 0.1,
-                     detail=worst and f"on {worst['scenario']}" or ""))
+                     detail=worst and f"on {worst['scenario']} ({_how(mode, worst)})" or ""))
     out += _growth_targets(exponents, rows)
     out.append(_warm_target(rows))
     builds = [r for r in rows if r["n"] == 300 and r["build_ms"] is not None and r["status"] == "solved"

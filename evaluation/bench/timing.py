@@ -325,3 +325,86 @@ def time_fn(fn: Callable[[], tuple], runs: int, budget_s: float,
         solver_only.append(out[4])
     note = cap_note(k, len(totals), caps)
     return {**stats(totals), "solver_ms": float(np.median(solver_only) * 1e3), **({"note": note} if note else {})}, out
+
+
+def time_rounds(calls: dict[Any, Callable[[], Any]], rounds: int, budget_s: float,
+                caps: Caps = NO_CAPS, hot: bool = True) -> dict[Any, dict[str, Any]]:
+    """Several short configurations timed side by side, in interleaved rounds.
+
+    ``calls`` maps a key to a call returning a result with ``total_time``, ``solve_time`` and
+    ``build_time`` (a :class:`formulations.Result`, or what a filter call returns). Each call is
+    :func:`probe` d under ``caps`` and warmed up; then every round runs each configuration once,
+    starting one key later than the round before. So a burst of the machine's noise, which
+    lasts seconds on this VM (one full run timed ``stop``'s SLP at 3.4 ms, the same function
+    alone at 1.7 ms), falls on all of them alike instead of on whichever was timed then, and
+    configurations compared with each other (the SLP and Ipopt on one scenario) are measured
+    under the same conditions. A configuration runs in at most ``adaptive_runs(2 first, rounds,
+    budget_s)`` rounds (two calls a visit, below), and stops once its calls' wall time would pass
+    the case budget.
+
+    Each visit makes one untimed call of the configuration before its timed one (``hot``), so
+    that every timed call finds the caches as the configuration's own previous call left them,
+    as in :func:`time_solve`'s consecutive runs: without it the filters, timed right after an
+    Ipopt call, take 0.17 ms instead of 0.07 ms, the cost of Ipopt's cache traffic rather than of
+    the filters (``hot=False`` measures that instead).
+
+    Returns per key either a final row (the probe's: ``timeout``, ``failed``, or one cold run
+    that the budget allows no more of) under ``"row"``, or ``{"totals", "calls", "solver",
+    "build", "last", "k"}``: the timed runs' total and solve times, the calls' wall times, the
+    build time, the last result and the planned number of runs.
+    """
+    out: dict[Any, dict[str, Any]] = {}
+    plan: dict[Any, dict[str, Any]] = {}
+    visit = 2 if hot else 1  # calls per visit
+    for key, call in calls.items():
+        row, spent = probe(call, caps, lambda r, t: _probe_row_any(r, t, caps))
+        if row is not None:
+            out[key] = {"row": row}
+            continue
+        t0 = time.perf_counter()
+        r = call()  # compiles
+        t1 = time.perf_counter()
+        call()
+        first = time.perf_counter() - t1
+        warm_up(call, first)
+        plan[key] = {"k": adaptive_runs(visit * first, rounds, budget_s), "build": r.build_time, "totals": [],
+                     "calls": [], "solver": [], "last": r, "spent": spent + time.perf_counter() - t0}
+    keys = list(plan)
+    for rnd in range(rounds if keys else 0):
+        shift = rnd % len(keys)
+        for key in keys[shift:] + keys[:shift]:
+            p_ = plan[key]
+            if len(p_["totals"]) >= p_["k"] or (caps.case_s is not None and p_["calls"]
+                                                and p_["spent"] + visit * p_["calls"][-1] > caps.case_s):
+                continue
+            if hot:
+                t0 = time.perf_counter()
+                calls[key]()
+                p_["spent"] += time.perf_counter() - t0
+            t0 = time.perf_counter()
+            r = calls[key]()
+            p_["calls"].append(time.perf_counter() - t0)
+            p_["spent"] += p_["calls"][-1]
+            p_["totals"].append(r.total_time)
+            p_["solver"].append(r.solve_time)
+            p_["last"] = r
+    for key, p_ in plan.items():
+        out[key] = {k: p_[k] for k in ("totals", "calls", "solver", "build", "last", "k")}
+    return {key: out[key] for key in calls}
+
+
+def _probe_row_any(r, first_s: float, caps: Caps) -> dict[str, Any]:
+    """:func:`probe_row` of a ``Result``; of another result (a filter call's) its times alone."""
+    if hasattr(r, "metrics"):
+        return probe_row(r, first_s, caps)
+    return {**stats([r.total_time]), "solver_ms": r.solve_time * 1e3, "status": "solved",
+            "note": f"capped: one cold run (the first call took {first_s:.3g} s; three more do not fit the case "
+                    f"budget {caps.case_s:g} s)"}
+
+
+def rounds_row(timed: dict[str, Any], caps: Caps = NO_CAPS) -> dict[str, Any]:
+    """The results row of one configuration of :func:`time_rounds` (a ``Result``'s columns)."""
+    if "row" in timed:
+        return timed["row"]
+    row = timed_row(timed["totals"], timed["calls"], timed["solver"], timed["build"], timed["last"])
+    return {**row, "note": _join(cap_note(timed["k"], len(timed["totals"]), caps), row["note"])}
