@@ -20,7 +20,7 @@ from typing import Any, ClassVar, Mapping
 
 import numpy as np
 
-from problems.jerk_filter import B_TOL as _FILTER_B_TOL, braking_envelope, braking_violation
+from problems.jerk_filter import B_TOL as _FILTER_B_TOL, braking_envelope, braking_envelope_problem, braking_violation
 from problems.jerk_filter import b_tolerance as _b_tolerance_of_ds
 from problems.errors import JerkplanError, ProblemError, UnknownNameError
 from problems.obstacle_filter import (OBSTACLE_MODELS, ObstacleFilterResult, earliest_times, plan_times,
@@ -750,17 +750,18 @@ def braking_check(problem: Problem, v_ceiling: np.ndarray, *, jerk: bool = True)
 
     Returns ``(feasible, diagnosis)``; the diagnosis names the limit and the place.
     """
-    b, a = braking_envelope(problem.ds, problem.v0, problem.a0, problem.a_min, problem.j_min, jerk=jerk)
+    b, a = braking_envelope_problem(problem, jerk=jerk)  # (the C kernel's rollout where it loads)
     diagnosis = braking_violation(problem.s, b, v_ceiling, problem.v0, problem.a0, problem.a_min, problem.j_min,
                                   jerk=jerk)
     if diagnosis:
         return False, diagnosis
     if jerk and problem.v0 > 0:
         # the first exact jerk row has v_0 = v0 fixed, so it bounds a_1 to an exact interval
-        ds0, lo1, hi1 = problem.ds[0], problem.a_min[1], problem.a_max[1]
-        with np.errstate(over="ignore"):  # v0 near 1e-308: the reach is unbounded (+-inf), as it is at rest
-            reach_lo = problem.a0 + problem.j_min[0] * ds0 / problem.v0
-            reach_hi = problem.a0 + problem.j_max[0] * ds0 / problem.v0
+        # (Python floats, the numpy scalars' values: a few us less; they overflow to +-inf without a
+        # warning, v0 near 1e-308 making the reach unbounded, as it is at rest)
+        ds0, lo1, hi1 = float(problem.s[1] - problem.s[0]), float(problem.a_min[1]), float(problem.a_max[1])
+        reach_lo = problem.a0 + float(problem.j_min[0]) * ds0 / problem.v0
+        reach_hi = problem.a0 + float(problem.j_max[0]) * ds0 / problem.v0
         tol = 1e-9 * max(1.0, abs(lo1), abs(hi1))
         if reach_hi < lo1 - tol or reach_lo > hi1 + tol:
             return False, (f"the jerk limits [{problem.j_min[0]:g}, {problem.j_max[0]:g}] m/s^3 take a0 = "

@@ -66,10 +66,11 @@ can have just before a stop, where the LP must ease off its braking to reach
 ``infeasible`` where the exact NLP solves (README, "jerk_filter"). Since :math:`\sqrt{b_i} \le v_{f,i}` is one of the LP's own rows, its exact jerk stays within
 the limits whatever :math:`v_f` is.
 
-The passes and the merge's rollout have two implementations that give the same bits: the
-references :func:`_pass` and :func:`_first_overrun_reference`, plain loops over Python floats,
-and the same loops in C (:mod:`problems.jerk_kernel`: ``jerk_passes``, ``jerk_overrun``), which
-run wherever they could be built (the references run without a C compiler, or with
+The passes, the merge's rollout and the braking envelope have two implementations that give the
+same bits: the references :func:`_pass`, :func:`_first_overrun_reference` and
+:func:`_braking_envelope_reference`, plain loops over Python floats, and the same loops in C
+(:mod:`problems.jerk_kernel`: ``jerk_passes``, ``jerk_overrun``, ``jerk_braking_envelope``),
+which run wherever they could be built (the references run without a C compiler, or with
 ``JERKPLAN_JERK_KERNEL=python``). What depends only on the grid and the limits (``ds``, the cube
 roots, the tolerance on ``b``) is computed once per problem (:class:`_Grid`); each call has its
 own kernel buffer, so calls share no state (threads included).
@@ -206,7 +207,50 @@ def braking_envelope(ds: np.ndarray, v0: float, a0: float, a_min: np.ndarray, j_
     only with ``jerk=True`` and where :math:`b_i > 0`: the exact jerk row vanishes at rest).
     Every feasible trajectory has :math:`b_i \ge \underline b_i` and :math:`a_i \ge \underline a_i`
     (by induction: a lower speed allows a larger change of acceleration), whatever its ceiling.
+
+    Rolled out by the C kernel's ``jerk_braking_envelope`` where it loads (float64 arrays, float
+    ``v0`` and ``a0``: what a :class:`~problems.problem.Problem` holds), else by the reference
+    :func:`_braking_envelope_reference`; the two give the same bits (``tests/test_jerk_kernel_envelope.py``).
     """
+    n = len(ds) + 1
+    fns = _program(n)[0] if _float64s(ds, a_min, j_min) and isinstance(v0, float) and isinstance(a0, float) \
+        else None
+    if fns is None or len(a_min) < n or len(j_min) < n - 1:  # (short limits: the reference's IndexError)
+        return _braking_envelope_reference(ds, v0, a0, a_min, j_min, jerk=jerk)
+    return _envelope_in_c(fns, n, ds.ctypes.data, v0, a0, a_min.ctypes.data, j_min.ctypes.data, jerk)
+
+
+def braking_envelope_problem(problem: Problem, *, jerk: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`braking_envelope` of ``problem`` (its ``ds``, ``v0``, ``a0``, ``a_min``, ``j_min``;
+    the same bits), read by the C kernel from the problem's constants (:class:`_Grid`, kept per
+    problem): what :func:`formulations.base.braking_check` calls before every solve."""
+    grid = _grid_of(problem)
+    fns = _program(grid.n)[0] if isinstance(problem.v0, float) and isinstance(problem.a0, float) else None
+    if fns is None:
+        return _braking_envelope_reference(grid.ds, problem.v0, problem.a0, grid.a_min, grid.j_min, jerk=jerk)
+    const, row = grid.native()[1], 8 * grid.n
+    return _envelope_in_c(fns, grid.n, const, problem.v0, problem.a0, const + row, const + 3 * row, jerk)
+
+
+def _envelope_in_c(fns: dict, n: int, ds: int, v0: float, a0: float, a_min: int, j_min: int, jerk: bool):
+    """``jerk_braking_envelope`` on the arrays at the addresses ``ds``, ``a_min``, ``j_min``:
+    ``(b, a)``, two views of one new buffer. ``b_0 = v0**2`` is computed here, by Python, as the
+    reference does (a ``float``'s ``**`` is the C library's ``pow``, and it raises on overflow)."""
+    out, p = new_buffer(2 * n)
+    fns["jerk_braking_envelope"](n, ds, v0**2, a0, a_min, j_min, 1 if jerk else 0, p, p + 8 * n)
+    return out[:n], out[n:]
+
+
+def _float64s(*arrays) -> bool:
+    """Whether every argument is a contiguous 1-D float64 array (what the C kernel reads as is)."""
+    return all(type(x) is np.ndarray and x.dtype == np.float64 and x.ndim == 1 and x.flags.c_contiguous
+               for x in arrays)
+
+
+def _braking_envelope_reference(ds: np.ndarray, v0: float, a0: float, a_min: np.ndarray, j_min: np.ndarray, *,
+                                jerk: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`braking_envelope` as a plain loop: the specification of the C kernel's
+    ``jerk_braking_envelope`` (the same operations in the same order), and what runs without it."""
     n = len(ds) + 1
     b_out, a_out = np.empty(n), np.empty(n)
     b, a = v0**2, a0

@@ -1,12 +1,13 @@
 /* The jerk filter's two passes in C: exactly problems.jerk_filter._pass, step for step (and,
- * at the end, its merge's rollout, exactly _first_overrun_reference, and the safe obstacle
- * model's earliest arrivals, the forward pass with problems.obstacle_filter.plan_times).
+ * at the end, its merge's rollout, exactly _first_overrun_reference, the braking envelope of
+ * the pre-check, exactly _braking_envelope_reference, and the safe obstacle model's earliest
+ * arrivals, the forward pass with problems.obstacle_filter.plan_times).
  *
  * Same IEEE operations in the same order as the Python reference (compiled without
  * -ffast-math and with -ffp-contract=off, so no fused multiply-add changes a bit), and its
- * min/max (PY_MIN, PY_MAX: Python's choice of operand, so NaN and signed zeros too give the
- * same bits); the cube roots `rest` are computed by the caller with numpy, as the reference
- * does.
+ * min/max (PY_MIN, PY_MAX of jerkplan_native.h: Python's choice of operand, so NaN and signed
+ * zeros too give the same bits); the cube roots `rest` are computed by the caller with numpy,
+ * as the reference does.
  *
  * All arrays have n points, except ds, rest_fw and rest_bw (n - 1 segments):
  *   rest_fw[i] = (6 ds[i] / j_max[i])^(1/3),  rest_bw[i] = (6 ds[i] / -j_min[i+1])^(1/3).
@@ -18,10 +19,6 @@
 #include <math.h>
 
 #include "jerkplan_native.h"
-
-/* Python's min(x, y) is x unless y < x; max(x, y) is x unless y > x */
-#define PY_MIN(x, y) ((y) < (x) ? (y) : (x))
-#define PY_MAX(x, y) ((y) > (x) ? (y) : (x))
 
 #define STEP(v, a, h, jm, al, vc, rest)                    \
     do {                                                   \
@@ -101,19 +98,40 @@ long jerk_overrun(long n, const double *ds, const double *v, const double *a_min
     return -1;
 }
 
+/* The braking envelope: exactly problems.jerk_filter._braking_envelope_reference (Python's max,
+ * math.sqrt), the lower bound (b, a) of every trajectory of the discrete model at the n points:
+ * from b[0] = b0 (the caller's v0 ** 2, as the reference computes it) and a[0] = a0,
+ *   b[i+1] = max(b[i] + 2 a[i] ds[i], 0),
+ *   a[i+1] = max(a_min[i+1], a[i] + j_min[i] ds[i] / sqrt(max(b[i], 0)))
+ * with the jerk term only where jerk != 0 and the speed is > 0 (else a[i+1] = a_min[i+1]). One
+ * chain of dependent square roots and divisions: about 8 ns a point where the reference loop
+ * takes 0.8 us. */
+void jerk_braking_envelope(long n, const double *ds, double b0, double a0, const double *a_min,
+                           const double *j_min, long jerk, double *b_out, double *a_out)
+{
+    if (n < 1) return;
+    double b = b0, a = a0;
+    b_out[0] = b;
+    a_out[0] = a;
+    for (long i = 0; i < n - 1; ++i) {
+        const double h = ds[i];
+        const double b_next = PY_MAX(b + 2.0 * a * h, 0.0);
+        const double v = sqrt(PY_MAX(b, 0.0));
+        double a_next = a_min[i + 1];
+        if (jerk && v > 0.0) a_next = PY_MAX(a_next, a + j_min[i] * h / v);
+        b = b_next;
+        a = a_next;
+        b_out[i + 1] = b;
+        a_out[i + 1] = a;
+    }
+}
+
 /* The safe obstacle model's earliest arrivals: the forward pass of jerk_passes under v_lim,
  * met with v_lim (np.minimum), and the arrival times of problems.obstacle_filter.plan_times
  * along it, in one loop: exactly
  * plan_times(s, np.minimum(forward_pass_problem(problem), v_limit)). (Which zero np.minimum
  * keeps of -0.0 and 0.0 cannot show: a sum of speeds that is zero is not > 0 either way.)
  * t has n points. */
-static double np_minimum(double x, double y)
-{
-    if (isnan(x)) return x;
-    if (isnan(y)) return y;
-    return y < x ? y : x;
-}
-
 void jerk_earliest_times(long n, const double *ds, const double *v_lim, double v0, double a0,
                          const double *a_max, const double *j_max, const double *rest_fw, double *t)
 {

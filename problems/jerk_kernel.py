@@ -4,8 +4,9 @@ The jerk filter has two implementations of its passes and of its merge's rollout
 references, ``jerk_filter._pass`` and ``jerk_filter._first_overrun_reference``, plain Python
 loops (1-2 ms for both passes at N = 300), and this kernel, ``jerk_kernel.c``, the same loops
 written operation for operation in C (``jerk_passes``: about 6 us of C for both passes at
-N = 300; ``jerk_overrun``; and ``jerk_earliest_times``, the forward pass with the arrival times
-of ``obstacle_filter.earliest_times``; tests check that the two agree bit for bit).
+N = 300; ``jerk_overrun``; ``jerk_braking_envelope``, the pre-check's rollout, 2-4 us of C
+where the reference takes 0.25 ms at N = 300; and ``jerk_earliest_times``, the forward pass with
+the arrival times of ``obstacle_filter.earliest_times``; tests check that the two agree bit for bit).
 
 :func:`load` loads it through :mod:`problems.native` (built at install time, or at run time into
 a verified per-user cache) and returns its ``jerk_passes`` function (:func:`load_once`: both
@@ -48,9 +49,9 @@ def load():
 
 
 def load_once() -> tuple[dict | None, bool]:
-    """The kernel's C functions (``jerk_passes``, ``jerk_overrun``, ``jerk_earliest_times``) or
-    ``None``, as :func:`load` decides, and whether this call loaded them (the first for this
-    setting of the variable)."""
+    """The kernel's C functions (``jerk_passes``, ``jerk_overrun``, ``jerk_braking_envelope``,
+    ``jerk_earliest_times``) or ``None``, as :func:`load` decides, and whether this call loaded
+    them (the first for this setting of the variable)."""
     choice = os.environ.get("JERKPLAN_JERK_KERNEL", "auto")
     fns = _loaded.get(choice, _loaded)  # (the dict itself: not loaded yet)
     if fns is not _loaded:  # one answer per setting of the variable

@@ -12,8 +12,10 @@
 #ifndef JERKPLAN_NATIVE_H
 #define JERKPLAN_NATIVE_H
 
+#include <math.h>
+
 /* Bumped whenever a prototype, a status code or a workspace size changes. */
-#define JP_API_VERSION 4
+#define JP_API_VERSION 5
 
 /* Status codes of the solvers: a return value >= 0 is the iteration count of a success. */
 #define JP_ITERATION_LIMIT (-1)  /* both: the iteration limit was reached */
@@ -51,6 +53,20 @@ static inline int jp_rows_valid(long n, long m, const long *start, const double 
             if (coef[3 * k + t] != 0.0 && start[k] + t >= n) return 0;
     }
     return 1;
+}
+
+/* The kernels' min and max, which must give the bits of their Python and numpy references:
+ * Python's min(x, y) is x unless y < x, max(x, y) is x unless y > x (so which operand a NaN or
+ * a signed zero gives follows Python); np.minimum of two numbers propagates a NaN, the first
+ * one if both are. */
+#define PY_MIN(x, y) ((y) < (x) ? (y) : (x))
+#define PY_MAX(x, y) ((y) > (x) ? (y) : (x))
+
+static inline double np_minimum(double x, double y)
+{
+    if (isnan(x)) return x;
+    if (isnan(y)) return y;
+    return y < x ? y : x;
 }
 
 /* ---- banded_simplex.c: a dual simplex for  min c'x  s.t.  lr <= M x <= ur, lx <= x <= ux ---- */
@@ -102,6 +118,9 @@ void jerk_passes(long n, const double *ds, const double *v_lim, double v0, doubl
                  const double *rest_bw, double *v_fw, double *a_fw, double *v_bw, double *a_bw);
 long jerk_overrun(long n, const double *ds, const double *v, const double *a_min, const double *j_min,
                   long start, double b, double a, double tol_b, double *settle);
+/* the braking envelope (b, a) of n points from b[0] = b0, a[0] = a0 (the jerk term where jerk != 0) */
+void jerk_braking_envelope(long n, const double *ds, double b0, double a0, const double *a_min,
+                           const double *j_min, long jerk, double *b, double *a);
 /* and the safe obstacle model's earliest arrival times t (n): the forward pass met with v_lim */
 void jerk_earliest_times(long n, const double *ds, const double *v_lim, double v0, double a0,
                          const double *a_max, const double *j_max, const double *rest_fw, double *t);

@@ -18,7 +18,7 @@ from typing import NamedTuple
 HEADER = Path(__file__).with_name("jerkplan_native.h")
 
 #: ``JP_API_VERSION``: bumped with every change of a prototype, a code or a workspace size.
-API_VERSION = 4
+API_VERSION = 5
 
 # Status codes (a solver's return value >= 0 is its iteration count on success).
 ITERATION_LIMIT = -1
@@ -66,6 +66,7 @@ LIBRARIES: dict[str, Library] = {
     "jerk_kernel": Library("problems/jerk_kernel.c", {
         "jerk_passes": ("void", [_L, _CD, _CD, _D, _D, _CD, _CD, _CD, _CD, _CD, _CD, _PD, _PD, _PD, _PD]),
         "jerk_overrun": (_L, [_L, _CD, _CD, _CD, _CD, _L, _D, _D, _D, _PD]),
+        "jerk_braking_envelope": ("void", [_L, _CD, _D, _D, _CD, _CD, _L, _PD, _PD]),
         "jerk_earliest_times": ("void", [_L, _CD, _CD, _D, _D, _CD, _CD, _CD, _PD]),
     }),
     "obstacle_kernel": Library("problems/obstacle_kernel.c", {

@@ -12,9 +12,6 @@
 
 #include "jerkplan_native.h"
 
-/* Python's max(x, y) (and np.maximum of two numbers that are not NaN): x unless y > x */
-#define PY_MAX(x, y) ((y) > (x) ? (y) : (x))
-
 static double segment_time(double ds, double v_here, double v_next)
 {
     if (v_here > 0) return ds / v_here;
@@ -104,13 +101,6 @@ void plan_times(long n, const double *s, const double *v, double *t)
  * found ahead of the reference when they enter (the others are skipped). Lowers v_hat (n) in
  * place; writes ev (m x 6, as obstacle_filter: s_alpha, t_alpha, v_alpha, s_beta, t_beta,
  * stop_at; NaN where not reached). */
-static double np_minimum(double x, double y)
-{
-    if (isnan(x)) return x;
-    if (isnan(y)) return y;
-    return y < x ? y : x;
-}
-
 static double gap_at(double s_i, double t_i, double s_in, double t_in, double vo)
 {
     const double t_w = PY_MAX(t_i, t_in); /* np.maximum of two finite values */

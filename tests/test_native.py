@@ -173,7 +173,8 @@ def test_verify_names_every_kind_of_damage(tmp_path, foreign_library):
         assert native.verify(path, name, key).startswith("damaged")
     path.write_bytes(foreign_library)
     checksum.write_text(f"{hashlib.sha256(foreign_library).hexdigest()} {key}\n")  # a forged checksum
-    assert native.verify(path, name, key) == "lacks the function(s) jerk_earliest_times, jerk_overrun, jerk_passes"
+    assert native.verify(path, name, key) == ("lacks the function(s) jerk_braking_envelope, jerk_earliest_times, "
+                                              "jerk_overrun, jerk_passes")
     checksum.write_text("garbage")
     assert native.verify(path, name, key) == "a malformed checksum file"
     checksum.unlink()

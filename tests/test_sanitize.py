@@ -34,8 +34,8 @@ ROOT = Path(__file__).resolve().parents[1]
 SANITIZE_FLAGS = "-fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer -g"
 #: The solver tests run sanitized by ``make sanitize``.
 SOLVER_TESTS = ("tests/test_banded_simplex.py", "tests/test_banded_simplex_routines.py", "tests/test_banded_ipm.py",
-                "tests/test_banded_ipm_routines.py", "tests/test_jerk_kernel.py", "tests/test_obstacle_filter_fast.py",
-                "tests/test_native_api.py")
+                "tests/test_banded_ipm_routines.py", "tests/test_jerk_kernel.py", "tests/test_jerk_kernel_envelope.py",
+                "tests/test_obstacle_filter_fast.py", "tests/test_native_api.py")
 
 
 def _under_asan() -> bool:
@@ -110,14 +110,15 @@ def sanitized_fuzz(count: int, seed: int, env: dict, log_dir: Path):
 
 
 def test_native_code_is_clean_under_the_sanitizers(tmp_path):
-    """The C routines' edge-case tests and 30 fuzz problems (and the issue-11 reproducers) with
-    the libraries built under ASan and UBSan: no report, and the verdicts of the unsanitized
-    references."""
+    """The C routines' edge-case tests (the braking envelope's too) and 30 fuzz problems (and the
+    issue-11 reproducers) with the libraries built under ASan and UBSan: no report, and the
+    verdicts of the unsanitized references."""
     env, why = sanitizer_env(tmp_path)
     if env is None:
         pytest.skip(why)
     clean, output = run_sanitized(["-m", "pytest", "-q", "-p", "no:cacheprovider", "-p", "no:xdist",
-                                   "tests/test_banded_simplex_routines.py", "tests/test_banded_ipm_routines.py"],
+                                   "tests/test_banded_simplex_routines.py", "tests/test_banded_ipm_routines.py",
+                                   "tests/test_jerk_kernel_envelope.py"],
                                   env, tmp_path)
     assert clean, output
     assert "passed" in output and " skipped" not in output, output  # really run, not skipped
