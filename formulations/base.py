@@ -426,6 +426,7 @@ class Formulation(ABC):
         result = self._verified(problem, spec, solver_options, opts, limit)
         solve_time, build_time, filter_time, passes = result.solve_time, result.build_time, 0.0, 1
         filter_time += result.extras.get("filter_time_s", 0.0)
+        precheck_time = result.extras.get("precheck_time_s", 0.0)
         while model == "safe" and result.status == SOLVED and not result.metrics.safe \
                 and passes < MAX_OBSTACLE_PASSES:
             t0 = time.perf_counter()
@@ -447,6 +448,7 @@ class Formulation(ABC):
             solve_time += result.solve_time
             build_time += result.build_time
             filter_time += result.extras.get("filter_time_s", 0.0)
+            precheck_time += result.extras.get("precheck_time_s", 0.0)
         extras = result.extras
         extras["obstacle_model"] = model
         extras["obstacle_passes"] = passes
@@ -454,6 +456,7 @@ class Formulation(ABC):
         extras["obstacle_limit"] = limit  # the final ceiling: solve_with_limit() reuses it
         extras["obstacle_filter_time_s"] = obstacle_time
         extras["filter_time_s"] = filter_time + obstacle_time
+        extras["precheck_time_s"] = precheck_time
         result = replace(result, solve_time=solve_time, build_time=build_time)
         return _judge(result, passes if model == "safe" else None)
 
@@ -748,7 +751,8 @@ def braking_check(problem: Problem, v_ceiling: np.ndarray, *, jerk: bool = True)
     ceiling is at least ``v_ceiling`` has a feasible point. The converse does not hold (the
     test is sufficient, not necessary): a solver's own infeasibility verdict covers the rest.
 
-    Returns ``(feasible, diagnosis)``; the diagnosis names the limit and the place.
+    Returns ``(feasible, diagnosis)``; the diagnosis names the limit and the place. The
+    formulations call it through :func:`timed_braking_check`, which times it.
     """
     b, a = braking_envelope_problem(problem, jerk=jerk)  # (the C kernel's rollout where it loads)
     diagnosis = braking_violation(problem.s, b, v_ceiling, problem.v0, problem.a0, problem.a_min, problem.j_min,
@@ -771,3 +775,16 @@ def braking_check(problem: Problem, v_ceiling: np.ndarray, *, jerk: bool = True)
         return False, (f"cannot bring the acceleration from a0 = {problem.a0:g} m/s^2 down to 0 at the last point "
                        f"s = {problem.s[-1]:g} m within the jerk limit j_min = {problem.j_min[0]:g} m/s^3")
     return True, ""
+
+
+def timed_braking_check(problem: Problem, v_ceiling: np.ndarray, *, jerk: bool = True) -> tuple[bool, str, float]:
+    """:func:`braking_check` and the seconds it took: ``(feasible, diagnosis, seconds)``.
+
+    Every formulation's pre-check goes through here and puts the seconds, summed over its calls,
+    into ``extras["precheck_time_s"]`` (summed over the obstacle passes by
+    :meth:`Formulation.solve`), which :attr:`Result.total_time` counts: the user waits for it as
+    for the filters and the solver.
+    """
+    t0 = time.perf_counter()
+    feasible, diagnosis = braking_check(problem, v_ceiling, jerk=jerk)
+    return feasible, diagnosis, time.perf_counter() - t0

@@ -22,7 +22,7 @@ from problems.model import accel_of_b
 from problems.obstacle_filter import ObstacleFilterResult
 from problems.problem import Problem
 
-from .base import Formulation, braking_check, check_weight, clip_to_bounds
+from .base import Formulation, check_weight, clip_to_bounds, timed_braking_check
 from .conic import ConicProgram
 from .result import INFEASIBLE, Result, make_result
 from .solvers import SolverSpec
@@ -48,7 +48,7 @@ class ModelFormulation(Formulation):
         n = problem.n
         v_hat = np.asarray(obstacle.v_hat, dtype=float)
         common = dict(v_ceiling=v_hat, v_hat=v_hat, extras=extras)
-        feasible, diagnosis = braking_check(problem, v_hat, jerk="j" in self.hard)
+        feasible, diagnosis, extras["precheck_time_s"] = timed_braking_check(problem, v_hat, jerk="j" in self.hard)
         if not feasible:
             nan = np.full(n, np.nan)
             return make_result(problem, self.name, spec.name, INFEASIBLE, f"pre-check: {diagnosis}", nan, nan,

@@ -45,7 +45,7 @@ from problems.problem import Problem
 from problems.model import (ACCELERATION, INITIAL_ACCELERATION, LINEARISED_JERK, TERMINAL_ACCELERATION, CrossedBounds,
                             Model, accel_of_b, dynamics, initial_speed, speed_ceiling)
 
-from .base import Formulation, braking_check, clip_to_bounds, obstacle_limit, register
+from .base import Formulation, clip_to_bounds, obstacle_limit, register, timed_braking_check
 from .banded_ipm import BandedIPMProgram
 from .banded_simplex import BandedSimplexProgram
 from .conic import ConicProgram
@@ -149,7 +149,7 @@ class FilteredLP(Formulation):
             out = program.solve(pval, lbg, ubg, lbx, ubx)
         status, message = conic_status(spec, out)
         if status == INFEASIBLE:  # say why when the shared pre-check can tell
-            feasible, diagnosis = braking_check(problem, v_f, jerk=True)
+            feasible, diagnosis, extras["precheck_time_s"] = timed_braking_check(problem, v_f, jerk=True)
             if not feasible:
                 message += f" ({diagnosis})"
         b = clip_to_bounds(out.x, lbx, ubx) if np.all(np.isfinite(out.x)) else out.x

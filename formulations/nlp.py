@@ -40,7 +40,7 @@ from problems.problem import Problem
 from problems.model import (ACCELERATION, EXACT_JERK, FIRST_SPEED, INITIAL_ACCELERATION, TERMINAL_ACCELERATION, Model,
                             dynamics, initial_speed, speed_ceiling)
 
-from .base import FORMULATIONS, Formulation, braking_check, clip_to_bounds, register
+from .base import FORMULATIONS, Formulation, clip_to_bounds, register, timed_braking_check
 from .result import INFEASIBLE, SOLVED, Result, make_result
 from .conic import first_line, make_solver
 from .solvers import SolverSpec, limit_keywords, quiet_output, split_limits
@@ -121,10 +121,10 @@ class ExactNLP(Formulation):
                options: dict[str, Any], obstacle: ObstacleFilterResult) -> Result:
         n = problem.n
         v_hat = np.asarray(obstacle.v_hat)
-        feasible, diagnosis = braking_check(problem, v_hat, jerk=True)
+        feasible, diagnosis, precheck_s = timed_braking_check(problem, v_hat, jerk=True)
         if not feasible:  # proven infeasible: no initial guess, no Ipopt call
             nan = np.full(n, np.nan)
-            extras = {"filter_time_s": 0.0, "objective_kind": options["objective"]}
+            extras = {"filter_time_s": 0.0, "precheck_time_s": precheck_s, "objective_kind": options["objective"]}
             return make_result(problem, self.name, spec.name, INFEASIBLE, f"pre-check: {diagnosis}", nan, nan,
                                objective=float("nan"), iterations=None, build_time=0.0, solve_time=0.0,
                                v_ceiling=v_hat, v_hat=v_hat, extras=extras)
@@ -159,7 +159,8 @@ class ExactNLP(Formulation):
         finite = bool(np.all(np.isfinite(x)))
         if finite:
             x = clip_to_bounds(x, lbx, ubx)
-        extras = {"filter_time_s": 0.0, "objective_kind": options["objective"], **init_info}
+        extras = {"filter_time_s": 0.0, "precheck_time_s": precheck_s, "objective_kind": options["objective"],
+                  **init_info}
         b = x[:n] ** 2  # the profile is rebuilt from b, as for the other formulations
         if finite:
             b[0] = problem.v0**2  # bit-exact (v0**2 can differ from sqrt(v0**2)**2 in the last bit)

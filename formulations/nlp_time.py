@@ -136,7 +136,7 @@ from problems.model import (ACCELERATION, ARRIVAL_WINDOWS, EXACT_JERK, FIRST_SPE
 from problems.obstacle_filter import ObstacleFilterResult
 from problems.problem import Obstacle, Problem
 
-from .base import FORMULATIONS, Formulation, braking_check, clip_to_bounds, register
+from .base import FORMULATIONS, Formulation, clip_to_bounds, register, timed_braking_check
 from .result import FAILED, INFEASIBLE, SOLVED, UNSAFE, Result, make_result
 from .conic import make_solver
 from .nlp import _ipopt_call
@@ -754,7 +754,7 @@ class TimeWindowNLP(Formulation):
                                iterations=None, build_time=build, solve_time=solve_time,
                                v_ceiling=problem.v_limit, v_hat=problem.v_limit, extras=extras)
 
-        feasible, diagnosis = braking_check(problem, problem.v_limit, jerk=True)
+        feasible, diagnosis, extras["precheck_time_s"] = timed_braking_check(problem, problem.v_limit, jerk=True)
         if not feasible:
             extras.update(branches=None, nlps_solved=0, branch_log=[])
             return empty(INFEASIBLE, f"pre-check: {diagnosis}")

@@ -26,7 +26,7 @@ from problems.model import (ACCELERATION, INITIAL_ACCELERATION, PSEUDO_JERK_PENA
                             accel_of_b, dynamics, initial_speed, speed_ceiling)
 
 from .banded_ipm import BandedIPMProgram, acceleration_eliminated
-from .base import Formulation, braking_check, check_weight, clip_to_bounds, register
+from .base import Formulation, check_weight, clip_to_bounds, register, timed_braking_check
 from .conic import ConicProgram
 from .proxsuite_direct import ProxsuiteProgram
 from .stagewise import STAGEWISE_PLUGINS, StagewiseProgram
@@ -72,10 +72,10 @@ class PseudoJerkQP(Formulation):
         n = problem.n
         # The QP has no jerk row: it is infeasible exactly when the acceleration limits cannot
         # slow the vehicle down in time; the exact problem may be infeasible on its jerk alone.
-        feasible, diagnosis = braking_check(problem, obstacle.v_hat, jerk=False)
-        exact_feasible, exact_diagnosis = braking_check(problem, obstacle.v_hat, jerk=True) if feasible \
-            else (False, diagnosis)
-        extras = {"filter_time_s": 0.0, "w_smooth": float(w_smooth),
+        feasible, diagnosis, precheck_s = timed_braking_check(problem, obstacle.v_hat, jerk=False)
+        exact_feasible, exact_diagnosis, exact_s = timed_braking_check(problem, obstacle.v_hat, jerk=True) \
+            if feasible else (False, diagnosis, 0.0)
+        extras = {"filter_time_s": 0.0, "precheck_time_s": precheck_s + exact_s, "w_smooth": float(w_smooth),
                   "obstacle_events": obstacle.events, "objective_kind": options["objective"],
                   "exact_feasible": exact_feasible}
         if not feasible:

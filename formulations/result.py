@@ -45,7 +45,8 @@ class Result:
         Solver iterations when the solver reports them.
     build_time, solve_time : float
         Seconds spent compiling the formulation in this call (0 when reused) and solving it
-        (data evaluation + solver call); the filters are timed in ``extras``.
+        (data evaluation + solver call); the filters and the pre-check are timed in ``extras``
+        (``filter_time_s``, ``precheck_time_s``; :attr:`total_time` adds them).
     v_ceiling : ndarray, shape (N,)
         The speed ceiling the formulation imposed, m/s: ``v_hat``, ``v_f`` (``lp``),
         ``min(v_f, v_hat)`` (``lp_soft``) or the road limit (``nlp_time``).
@@ -90,12 +91,17 @@ class Result:
 
     @property
     def total_time(self) -> float:
-        """Filters + solve, s (the paper's "computational time"; build excluded).
+        """Filters + pre-check + solve, s (the paper's "computational time"; build excluded):
+        ``extras["filter_time_s"] + extras["precheck_time_s"] + solve_time``.
 
-        Includes the solve of an initial guess by another formulation (the NLP's LP start,
+        The pre-check is the braking envelope the formulations roll out before they solve
+        (:func:`formulations.base.braking_check`, timed by
+        :func:`~formulations.base.timed_braking_check`): part of the wait. Also includes the
+        solve of an initial guess by another formulation (the NLP's LP start,
         ``extras["init_time_s"]``): it is part of getting this answer.
         """
-        return self.solve_time + self.extras.get("filter_time_s", 0.0) + self.extras.get("init_time_s", 0.0)
+        x = self.extras
+        return self.solve_time + x.get("filter_time_s", 0.0) + x.get("precheck_time_s", 0.0) + x.get("init_time_s", 0.0)
 
     def summary(self) -> dict[str, Any]:
         """The metrics.json / metrics.csv record: plain values, ``None`` for inf/NaN."""
@@ -111,6 +117,7 @@ class Result:
             "build_time_s": self.build_time,
             "solve_time_s": self.solve_time,
             "filter_time_s": self.extras.get("filter_time_s", 0.0),
+            "precheck_time_s": self.extras.get("precheck_time_s", 0.0),
             "iterations": self.iterations,
         }
         out.update(m)

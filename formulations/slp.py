@@ -118,7 +118,7 @@ from problems.obstacle_filter import ObstacleFilterResult
 from problems.problem import Problem
 
 from .banded_simplex import BandedSimplexProgram
-from .base import Formulation, braking_check, clip_to_bounds, objective_weights, register, state_bounds
+from .base import Formulation, clip_to_bounds, objective_weights, register, state_bounds, timed_braking_check
 from .highs_direct import HighsDirectProgram
 from .lp import prefilter
 from .result import FAILED, INFEASIBLE, SOLVED, Result, make_result
@@ -376,7 +376,8 @@ class SequentialLP(Formulation):
 
         if not jerk.feasible:  # the filter's verdict is braking_check's proof (same envelope)
             return give_up(INFEASIBLE, f"jerk filter: {jerk.diagnosis}")
-        feasible, diagnosis = braking_check(problem, v_hat, jerk=True)  # eq. 5's own proof, as the NLP's
+        # eq. 5's own proof, as the NLP's
+        feasible, diagnosis, extras["precheck_time_s"] = timed_braking_check(problem, v_hat, jerk=True)
         if not feasible:
             return give_up(INFEASIBLE, f"pre-check: {diagnosis}")
         program, build = self.compiled(n, spec, solver_options)
