@@ -358,7 +358,7 @@ def _cmd_solve(args) -> int:
               f"[{m.min_jerk:.4g}, {m.max_jerk:.4g}] m/s^3, violations v {m.max_v_violation:.2g} "
               f"a {m.max_a_violation:.2g} j {m.max_jerk_violation:.2g}")
         print(f"  build {result.build_time * 1e3:.1f} ms, filters {result.extras.get('filter_time_s', 0) * 1e3:.2f} ms, "
-              f"solve {result.solve_time * 1e3:.2f} ms")
+              f"pre-check {result.extras.get('precheck_time_s', 0) * 1e3:.2f} ms, solve {result.solve_time * 1e3:.2f} ms")
         print(f"  {_safety_line(result)}")
     if args.out:
         write_profile(result, args.out)

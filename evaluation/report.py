@@ -58,7 +58,7 @@ METRIC_COLUMNS = (
     "scenario", "formulation", "solver", "status", "safe", "objective", "travel_time_s", "moving_time_s", "max_v_violation",
     "max_a_violation", "max_jerk_violation", "max_dynamics_residual", "max_jerk", "min_jerk", "max_abs_a",
     "min_obstacle_gap_m", "standstill_accel_jumps", "stalled_at_s", "build_time_s", "filter_time_s",
-    "solve_time_s", "iterations", "message",
+    "precheck_time_s", "solve_time_s", "iterations", "message",
 )
 
 
