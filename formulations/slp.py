@@ -55,7 +55,9 @@ b_i^{-1/2}(\tfrac32 - \tfrac12 b^{(k)}_i/\bar b_i)`, whose right side is at leas
 :math:`\bar b^{-3/2}` stay bounded (a vehicle at rest would otherwise give an infinite one).
 Each LP is re-solved warm from the last optimal basis (``banded_simplex``: only the tangent
 coefficients and the bounds change, written in place; the rows stay within three columns, so its
-banded factorisation applies; ``highspy``: the same model, ``changeCoeff``). It stops when an
+banded factorisation applies; ``highspy``: the same model, ``changeCoeff``; ``banded_ipm``: each LP
+a cold interior-point solve, whose ~15-45 iterations barely grow with N where a simplex's pivots
+grow like N on a fixed road, each O(N); its tangent rows are tightened from LP 1 on, see below). It stops when an
 iteration improves the objective by less than ``rtol`` (relative; default 1e-9) or after
 ``max_lps`` (default 30) LPs. Near an optimum at which the active rows fix ``b`` (a vertex, as
 the bang-bang profiles here are), the tangent rows are Newton's linearisation of the active
@@ -79,14 +81,40 @@ Optional trust region (``trust_region``, m^2/s^2, default ``inf``: none): :math:
 globally) and, measured on ``normal``, ``stop`` and ``wait``, it does not help: the same optimum,
 about the same pivots with a radius of 1-5, and 7-20 LPs instead of 4-7 with 0.2.
 
-The returned plan is exact-feasible up to the LP solver's row tolerance (1e-9 on :math:`p_i`,
-i.e. at most :math:`10^{-9}\sqrt{b_i}` m/s^3 on the jerk; at a vertex the rows hold to round-off,
-measured <= 1e-10 m/s^3); each iterate is also checked on the exact rows (the same arithmetic
-as :mod:`problems.metrics`) and one that misses them by more than ``EXACT_TOL`` is not
-accepted: the sequence stops at the previous one. Only LP 0, the filtered LP's own point, is
-taken unchecked: on grids with sub-millimetre segments the round-off of ``b`` alone makes the
-exact jerk of any solver's point (the LP's, Ipopt's) miss by 1e-8 to 1e-4 m/s^3, and the
-sequence then keeps the LP's.
+**Acceptance, and an honest stop.** Each iterate is checked on the exact rows (the arithmetic
+of :mod:`problems.metrics`, :meth:`Linearisation.excess_rows`) and accepted where its exact-jerk
+excess is at most :meth:`Linearisation.accept_tol`, :math:`\max(\epsilon_J,\ 4u\, v_i T_i(b))`,
+``EXACT_TOL`` :math:`= \epsilon_J = 10^{-9}` m/s^3 or the arithmetic's floor: :math:`T_i(b) =
+\sum_k |A_{ik}| b_k \approx 2 b / \Delta s^2` is the size of the pseudo-jerk's terms, so rounding
+``b`` to doubles alone moves an active row's jerk by :math:`u\, v_i T_i` (:math:`u = 2^{-53}`), a
+solver's evaluation of it by :math:`3u\, v_i T_i` more: 1.2e-8 m/s^3 at 5 m/s on 3 mm segments
+(N = 10 000 on the 30 m road), 1e-9 at 1 cm; the verdict's bar is 1e-6. A solver's point lies
+beyond a row it calls held by up to its tolerance (1e-9 on :math:`p_i` for both simplexes) and what
+it does to ``x`` afterwards: ``banded_simplex`` snaps a coordinate within :math:`10^{-12}(1 +
+\max|x|)` of a bound onto it, which where the ceiling steps (a basic ``b_i`` at the ceiling) moves
+the rows by :math:`2 \cdot 10^{-12}(1+\max|x|)/\Delta s^2`: LP 1 on the 30 m road missed by 1.4e-9
+(N = 1000) and 1.5e-7 m/s^3 (N = 3000). So an LP whose point misses is solved again (warm) with
+the rows it missed, and the two neighbours each side (the rows of the same ``b``), tightened by the
+solver's margin :math:`\mu_i` (:func:`solver_margin`), which covers exactly that; tightened rows stay
+so for the later LPs (at most ``MAX_RETRIES`` re-solves per LP). ``banded_ipm``'s point is interior
+but holds active rows only to its tolerance, so all its tangent rows are tightened from LP 1 on
+(measured on the built-ins: 1.5e-9 to 8.9e-9 relative of objective against the simplex's, exact
+jerk violations 0). A row tightened by :math:`\mu_i` that the solver calls held implies the exact
+row in exact arithmetic at the returned ``b``; the iterate :math:`b^{(k)}` may then miss LP k+1's
+tightened rows by :math:`\mu_i`, which the warm simplex repairs, and the objective may rise by that
+much (it is no longer a strict descent, which the gain test reads as convergence).
+
+An LP whose point still misses is **not convergence**: the sequence stops at the last accepted
+iterate, ``extras["converged"]`` is False, ``extras["stopped"]`` is ``"rejected"`` and the
+message says which LP missed the exact jerk, by how much, where, and whose plan is returned. The
+status stays ``solved`` (the plan is an accepted, exact-feasible iterate, which the verdict checks
+again), as after ``max_lps`` (``"max_lps"``) or an LP that the solver fails after LP 0
+(``"lp_failed"``: with tightened rows the last iterate may miss the LP by its margin, so that is
+no longer only a solver's failure). ``stopped`` is ``"gain"`` or ``"newton"`` when converged; the
+bench's rows carry the message of a solved, unconverged plan in their note. Only LP 0, the
+filtered LP's own point, is taken unchecked: on grids with sub-millimetre segments the round-off
+of ``b`` alone makes the exact jerk of any solver's point (the LP's, Ipopt's) miss by 1e-8 to 1e-4
+m/s^3; the verdict judges it when the sequence keeps it.
 
 What it does not do: it is a local method. From the filtered LP it ends at Ipopt's objective
 (started from the same LP) to ~3e-10 on the built-ins, but on 4 of 277 random feasible problems
@@ -99,8 +127,11 @@ last point's acceleration limits allow it).
 
 ``extras``: ``iterations`` (LPs after LP 0), ``objectives`` (LP 0's and each accepted iterate's
 objective, on this formulation's weights), ``lp_objective`` (LP 0's), ``improvement``
-(relative, LP 0 to the end), ``converged``, ``pivots`` (simplex iterations per LP, LP 0 first),
-``iterates_b`` (each accepted iterate's ``b``, LP 0's first), and the filters' times.
+(relative, LP 0 to the end), ``converged``, ``stopped`` (why: ``"gain"``, ``"newton"``,
+``"max_lps"``, ``"rejected"``, ``"lp_failed"``), ``pivots`` (simplex pivots or interior-point
+iterations per LP, re-solves included, LP 0 first), ``retried`` (the LPs solved again with rows
+tightened), ``tightened_rows`` (how many, at the end), ``iterates_b`` (each accepted iterate's
+``b``, LP 0's first), and the filters' times.
 """
 
 from __future__ import annotations
@@ -117,6 +148,7 @@ from problems.model import (ACCELERATION, INITIAL_ACCELERATION, TANGENT_JERK, TE
 from problems.obstacle_filter import ObstacleFilterResult
 from problems.problem import Problem
 
+from .banded_ipm import BandedIPMProgram
 from .banded_simplex import BandedSimplexProgram
 from .base import Formulation, braking_check, clip_to_bounds, objective_weights, register, state_bounds
 from .highs_direct import HighsDirectProgram
@@ -124,10 +156,20 @@ from .lp import prefilter
 from .result import FAILED, INFEASIBLE, SOLVED, Result, make_result
 from .solvers import SolverSpec
 
-#: Largest exact-jerk excess (m/s^3) an accepted iterate may have: the solvers' row tolerance
-#: (1e-9 on the pseudo-jerk, times a speed of a few m/s) rounds the tangent rows' margin away at most
-#: this much; the tests hold the returned plans to it.
+#: Largest exact-jerk excess (m/s^3) an accepted iterate may have where the grid's arithmetic
+#: resolves it (:meth:`Linearisation.accept_tol`: beyond that floor, ``max(EXACT_TOL, floor)``); the
+#: tests hold the returned plans to it.
 EXACT_TOL = 1e-9
+#: The unit round-off of a double, 2^-53: rounding to nearest moves a number x by at most u |x|.
+UNIT_ROUNDOFF = 2.0**-53
+#: ``banded_ipm``'s gap_tol in the sequence (its own default 1e-8): on the 30 m road with N = 7000 and
+#: 10 000 points its dual bound stalls at a relative 5e-8 and 1.2e-7 on the tangent LPs ("no usable Newton
+#: direction left"), though the iterates converge; certified to 1e-6, the sequence's final objective is
+#: the one with 1e-8 to 1e-9 where both are certified (N = 1000, 3000).
+IPM_GAP_TOL = 1e-6
+#: Re-solves of one LP with the rows its point missed tightened by the solver's margin
+#: (:func:`solver_margin`) before the sequence stops there.
+MAX_RETRIES = 2
 
 class _TangentSimplex(BandedSimplexProgram):
     """``banded_simplex`` for the sequence: a new linearisation changes only the tangent
@@ -173,7 +215,81 @@ class _TangentHighs(HighsDirectProgram):
         return super().solve(p, lbg, ubg, lbx, ubx, x0=x0, warm=warm)
 
 
-_PROGRAMS = {"banded_simplex": _TangentSimplex, "highspy": _TangentHighs}
+class _TangentIPM(BandedIPMProgram):
+    """``banded_ipm`` for the sequence: each LP is a cold interior-point solve (an IPM starts inside;
+    its ~20-30 iterations barely grow with N, each O(N)), the tangent coefficients written into
+    the kept coefficient table in place as for ``banded_simplex``. Its point is interior but holds
+    the active rows only to its tolerance, so every tangent row is tightened by :func:`solver_margin`
+    from the first LP on (``boxed = False``: the sides no tangent sets are left infinite, since its
+    tolerance is relative to the largest finite bound and the acceleration bounds' implied
+    ``(a_max - a_min) / ds`` would inflate it 100-fold on fine grids)."""
+
+    boxed = False
+
+    def set_layout(self, n: int) -> None:
+        """Where the tangent coefficients sit in ``_coef`` (n_g, 3): rows ``N-1 + i`` and ``2(N-1) + i``,
+        the slot of column ``i`` in the row's window."""
+        m = n - 1
+        self._trow = np.concatenate([np.arange(m, 2 * m), np.arange(2 * m, 3 * m)])
+        self._tslot = np.concatenate([np.arange(m), np.arange(m)]) - self._first[self._trow]
+        self._tail = 2 * m
+        self._base = None
+
+    def _evaluate(self, p: np.ndarray) -> None:
+        tail = self._tail
+        if self._base is not None and np.array_equal(p[:-tail], self._p[:-tail]):
+            self._coef[self._trow, self._tslot] = self._base + p[-tail:]
+            self._p = np.array(p, dtype=float)
+            self._generation += 1  # the workspace copies the new coefficients
+            return
+        super()._evaluate(p)
+        self._base = self._coef[self._trow, self._tslot] - p[-tail:]
+
+
+_PROGRAMS = {"banded_simplex": _TangentSimplex, "highspy": _TangentHighs, "banded_ipm": _TangentIPM}
+
+
+def solver_margin(program, lin: "Linearisation", c_up: np.ndarray, c_lo: np.ndarray, lbx: np.ndarray,
+                  ubx: np.ndarray, lbg: np.ndarray, ubg: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    r"""How far (in the rows' unit, the pseudo-jerk's 1/s^2) a solver's point may lie
+    beyond a tangent row it reports as held: ``(mu_up, mu_lo)``, shape (N-1,) each.
+
+    With :math:`T_i = \sum_k |A_{ik}|\, \hat b_k` the row's terms at the ceiling :math:`\hat b =
+    \hat v^2` (:meth:`Linearisation.terms`, the tangent coefficient's term :math:`|c_i| \hat b_i`
+    included), a row the solver holds to its tolerance ``tol`` is held in exact arithmetic to
+
+    .. math::
+
+        \mu_i = tol + \delta_x \sum_k |A_{ik}| + 4u\, T_i,
+
+    ``4u T_i`` the rounding of the solver's and the check's evaluation of it (three products and
+    two sums, :math:`\gamma_3 \le 3.01 u`, and one more rounding of the result), :math:`\delta_x`
+    how far the solver moves a coordinate after its solve. ``banded_simplex``: ``tol`` its absolute
+    row tolerance (1e-9), :math:`\delta_x = 10^{-12}(1 + \max_k |x_k|)`, its snap of a coordinate
+    that lies that close to a bound onto it (a basic ``b_i`` where the ceiling steps, 1e-11 of
+    ``b``, moves a row by :math:`2 \delta_x / \Delta s^2`: 5e-7 at 1 cm segments with b <= 25). ``highspy``: its
+    primal feasibility tolerance, 1e-9, :math:`\delta_x = 0`. ``banded_ipm``: its rows hold to
+    ``tol`` (1e-10) times the largest finite bound, beyond the rounding it allows itself, 8 ulps of
+    the row's terms (:math:`16 u T_i`), :math:`\delta_x = 0`. Tightened by :math:`\mu_i`, a tangent
+    row the solver reports as held implies the exact row in exact arithmetic at the point returned.
+    """
+    u = UNIT_ROUNDOFF
+    up = lin.terms + np.abs(c_up) * lin.ub
+    lo = lin.terms + np.abs(c_lo) * lin.ub
+    if isinstance(program, _TangentIPM):
+        bounds = [np.abs(x[np.isfinite(x)]) for x in (lbx, ubx, lbg, ubg)]
+        scale = max(1.0, *(float(x.max()) for x in bounds if x.size))  # as banded_ipm.c's scale_b
+        tol, shift = program.tol * scale, 20.0 * u  # 16 u: its 8 ulps; 4 u: the evaluation's
+    elif isinstance(program, _TangentSimplex):
+        tol, shift = program.tol, 4.0 * u
+        snap = 1e-12 * (1.0 + float(np.max(np.abs(ubx[np.isfinite(ubx)]), initial=0.0)))
+        tol = tol + snap * lin.coef_sum
+    else:
+        tol, shift = 1e-9, 4.0 * u
+    mu_up, mu_lo = tol + shift * up, tol + shift * lo
+    if lin.a_end == "free":  # the last row binds nothing (no jerk over the last segment)
+        mu_up[-1] = mu_lo[-1] = 0.0
+    return mu_up, mu_lo
 
 
 def _onto_bounds(x: np.ndarray, lbx: np.ndarray, ubx: np.ndarray) -> np.ndarray:
@@ -236,6 +352,14 @@ class Linearisation:
             self.lo_up[-1] = self.end_lo = -ub_a[-2] / ds[-1]
             self.hi_lo[-1] = self.end_hi = -lb_a[-2] / ds[-1]
         self._a = np.zeros(problem.n)  # the rows' own a (SymbolicGrid.accel_of_b): a_{N-1} = 0
+        # |A_ik|: the pseudo-jerk row i's coefficients on b_i, b_{i+1}, b_{i+2} (a_{N-1} = 0 in the rows)
+        w0 = 1.0 / (2.0 * ds * ds)
+        w2 = np.zeros(ds.size)
+        w2[:-1] = 1.0 / (2.0 * ds[:-1] * ds[1:])
+        self._w = (w0, w0 + w2, w2)
+        self.coef_sum = 2.0 * (w0 + w2)
+        self.terms = self.row_terms(np.maximum(ub_b, 0.0))
+        self._u4 = 4.0 * UNIT_ROUNDOFF
 
     def filtered_lp(self, v_f: np.ndarray) -> tuple[np.ndarray, ...]:
         r"""The filtered LP's bounds under the jerk-filtered ``v_f`` (LP 0): ``lbx, ubx`` of ``b`` (``0 <=
@@ -262,6 +386,37 @@ class Linearisation:
         """:func:`exact_jerk_excess` with the cached grid (the same arithmetic)."""
         j = (a[1:] - a[:-1]) * np.sqrt(np.maximum(b[:-1], 0.0)) / self.ds
         return max(0.0, float((j - self.jmax).max()), float((self.jmin - j).max()))
+
+    def row_terms(self, b: np.ndarray) -> np.ndarray:
+        r""":math:`T_i(b) = \sum_k |A_{ik}|\, |b_k|`, shape (N-1,): the size of the terms of the pseudo-jerk
+        :math:`p_i = \sum_k A_{ik} b_k`, whose rounding bounds how well any arithmetic resolves it."""
+        w0, w1, w2 = self._w
+        b = np.abs(b)
+        t = w0 * b[:-1] + w1 * b[1:]
+        t[:-1] += w2[:-1] * b[2:]
+        return t
+
+    def excess_rows(self, b: np.ndarray, a: np.ndarray) -> np.ndarray:
+        """Each row's exact-jerk excess (m/s^3; <= 0 within), the arithmetic of :meth:`exact_excess`."""
+        j = (a[1:] - a[:-1]) * np.sqrt(np.maximum(b[:-1], 0.0)) / self.ds
+        return np.maximum(j - self.jmax, self.jmin - j)
+
+    def accept_tol(self, b: np.ndarray) -> np.ndarray:
+        r"""The exact-jerk excess (m/s^3) an iterate ``b`` may have at each row: :math:`\max(\epsilon_J,
+        4u\, v_i\, T_i(b))` with :math:`\epsilon_J` = ``EXACT_TOL``, :math:`v_i = \sqrt{b_i}`,
+        :math:`u = 2^{-53}` and :math:`T_i` :meth:`row_terms`.
+
+        The floor is the arithmetic's: the exact jerk :math:`j_i = v_i \sum_k A_{ik} b_k` of a vector of
+        doubles moves by up to :math:`u\, v_i T_i(b)` when each :math:`b_k` is rounded to its nearest
+        double, so no solver can place an active row's jerk closer to its limit than that; a solver's
+        own evaluation of the row (three products, two sums: :math:`\gamma_3 \le 3.01u`) adds
+        :math:`3u\, T_i`, :mod:`problems.metrics`' evaluation (Sterbenz-exact differences of nearby
+        numbers, four roundings of :math:`|a| \le a_{\max}`) :math:`\le 8u\, v_i (|a_i| + |a_{i+1}|) /
+        \Delta s_i`, which is far below :math:`u\, v_i T_i` (:math:`T_i \sim 2 b / \Delta s^2`). With
+        :math:`T_i \approx 2b/\Delta s^2` the floor is :math:`8u\, b^{3/2} / \Delta s^2`: 1.2e-8 m/s^3 at
+        5 m/s on 3 mm segments (N = 10 000 on a 30 m road), below ``EXACT_TOL`` for segments longer
+        than ~1 cm at that speed; the verdict's bar is 1e-6."""
+        return np.maximum(EXACT_TOL, self._u4 * np.sqrt(np.maximum(b[:-1], 0.0)) * self.row_terms(b))
 
     def tangents(self, b: np.ndarray) -> tuple[np.ndarray, ...]:
         r"""The part of the tangent rows that moves with the iterate ``b``: ``c_up, hi_up, c_lo, lo_lo``
@@ -330,7 +485,7 @@ class SequentialLP(Formulation):
     name = "slp"
     description = "exact NLP (eq. 5) by sequential conservative LPs: tangent rows of 1/sqrt(b), from the filtered LP"
     problem_class = "lp"
-    solvers = ("banded_simplex", "highspy")
+    solvers = ("banded_simplex", "highspy", "banded_ipm")
     defaults = {"objective": "sum_b", "max_lps": 30, "rtol": 1e-9, "b_floor": 0.01, "trust_region": math.inf,
                 "stop": "newton"}
 
@@ -341,6 +496,8 @@ class SequentialLP(Formulation):
         # x = b; rows [a_0 .. a_{N-2}, p + c_up b, p + c_lo b]; p = [ds, w, c_up, c_lo]: the layout
         # the loop writes into by slices and set_layout assumes (a_end is in the bounds only)
         t = MODEL.transcribe(n)
+        if spec.plugin == "banded_ipm":  # its certificate stalls at 5e-8..1.2e-7 on 3-4 mm grids (IPM_GAP_TOL)
+            solver_options = {"gap_tol": IPM_GAP_TOL, **solver_options}
         program = _PROGRAMS[spec.plugin](t.x, t.p, t.f, t.g, spec, "lp", solver_options)
         program.set_layout(n)
         return program
@@ -392,8 +549,9 @@ class SequentialLP(Formulation):
         v_f = np.asarray(jerk.v_f, dtype=float)
         lin = Linearisation(problem, lb_b, ub_b, lb_a, ub_a, a_end, b_floor)
         lbx0, ubx0, lo_pj, hi_pj = lin.filtered_lp(v_f)
-        lbg = np.concatenate([lb_a[:-1], np.minimum(lin.widest_lo, lo_pj), lo_pj])
-        ubg = np.concatenate([ub_a[:-1], hi_pj, np.maximum(lin.widest_hi, hi_pj)])
+        boxed = getattr(program, "boxed", True)  # banded_simplex wants every row finite; banded_ipm not
+        lbg = np.concatenate([lb_a[:-1], np.minimum(lin.widest_lo, lo_pj) if boxed else np.full(n - 1, -np.inf), lo_pj])
+        ubg = np.concatenate([ub_a[:-1], hi_pj, np.maximum(lin.widest_hi, hi_pj) if boxed else np.full(n - 1, np.inf)])
         out = program.solve(np.concatenate([head, zero, zero]), lbg, ubg, lbx0, ubx0, warm=False)
         pivots = [out.iterations]
         if not out.success:
@@ -403,29 +561,64 @@ class SequentialLP(Formulation):
         b = _onto_bounds(out.x, lbx0, ubx0)
         objectives = [float(-w @ b)]
         iterates = [b]
-        converged, message = False, ""
+        converged, message, stopped = False, "", "max_lps"
         # the LPs of the sequence differ only in the tangent rows: the rest of p, lbg and ubg is
         # written once, the tangents into their slices (p = [ds, w, c_up, c_lo]; rows [a, up, lo])
         m = n - 1
         pv = np.concatenate([head, zero, zero])
-        lbg = np.concatenate([lb_a[:-1], lin.lo_up, zero])
-        ubg = np.concatenate([ub_a[:-1], zero, lin.hi_lo])
+        lbg = np.concatenate([lb_a[:-1], lin.lo_up if boxed else np.full(m, -np.inf), zero])
+        ubg = np.concatenate([ub_a[:-1], zero, lin.hi_lo if boxed else np.full(m, np.inf)])
         k_up = head.size
+        # the rows tightened by the solver's margin (solver_margin): banded_ipm's all along (an interior
+        # point holds active rows only to its tolerance); the others' where a point missed the exact
+        # jerk, kept for the later LPs (the rows where the ceiling steps miss again)
+        always = isinstance(program, _TangentIPM)
+        tight = np.full(m, always)
+        retried: list[int] = []
         for _ in range(max_lps):
-            pv[k_up:k_up + m], ubg[m:2 * m], pv[k_up + m:], lbg[2 * m:] = lin.tangents(b)
+            c_up, hi_up, c_lo, lo_lo = lin.tangents(b)
+            pv[k_up:k_up + m], pv[k_up + m:] = c_up, c_lo
             lbx, ubx = lb_b, ub_b
             if math.isfinite(trust):
                 lbx, ubx = np.maximum(lb_b, b - trust), np.minimum(ub_b, b + trust)
-            out = program.solve(pv, lbg, ubg, lbx, ubx, warm=True)
-            pivots.append(out.iterations)
-            if not out.success:  # the last iterate is feasible for it, so this is a solver failure
-                message = f"LP {len(pivots) - 1} of the sequence: {out.message}"
+            k, count, bad = len(pivots), 0, None  # this LP's number, its pivots, its rows that miss
+            for attempt in range(MAX_RETRIES + 1):
+                ubg[m:2 * m], lbg[2 * m:] = hi_up, lo_lo
+                if tight.any():
+                    mu_up, mu_lo = solver_margin(program, lin, c_up, c_lo, lbx, ubx, lbg, ubg)
+                    ubg[m:2 * m][tight] -= mu_up[tight]
+                    lbg[2 * m:][tight] += mu_lo[tight]
+                out = program.solve(pv, lbg, ubg, lbx, ubx, warm=True)
+                count += out.iterations or 0
+                if not out.success:
+                    break
+                nb = _onto_bounds(out.x, lbx, ubx)
+                na = lin.accel(nb)
+                excess = lin.exact_excess(nb, na)
+                bad = None
+                if excess <= EXACT_TOL:
+                    break
+                over = lin.excess_rows(nb, na) - lin.accept_tol(nb)
+                bad = np.flatnonzero(over > 0.0)
+                if bad.size == 0:  # within the arithmetic's floor (accept_tol)
+                    bad = None
+                    break
+                near = (bad[:, None] + np.arange(-2, 3)).ravel()  # the rows of the b's these rows share
+                near = near[(near >= 0) & (near < m)]
+                if attempt == MAX_RETRIES or tight[near].all():
+                    break
+                tight[near] = True
+                retried.append(k)
+            pivots.append(count)
+            if not out.success:  # a solver failure (with a margin the last iterate may miss the tightened rows)
+                stopped, message = "lp_failed", f"LP {k} of the sequence: {out.message}; the plan is LP {k - 1}'s"
                 break
-            nb = _onto_bounds(out.x, lbx, ubx)
-            excess = lin.exact_excess(nb, lin.accel(nb))
-            if excess > EXACT_TOL:  # round-off beyond the solver's tolerance: keep the last iterate
-                message = f"LP {len(pivots) - 1}: its point misses the exact jerk by {excess:.1e} m/s^3, not taken"
-                converged = True
+            if bad is not None:  # beyond the solver's tolerance even so: keep the last iterate
+                i = int(bad[np.argmax(over[bad])])
+                stopped = "rejected"
+                message = (f"LP {k}'s point misses the exact jerk by {excess:.1e} m/s^3 (at s = {problem.s[i]:.6g} m, "
+                           f"allowed {lin.accept_tol(nb)[i]:.1e}){' with its rows tightened by the solver margin' if tight[i] else ''}, "
+                           f"not taken: the plan is LP {k - 1}'s")
                 break
             f_new = float(-w @ nb)
             gain = objectives[-1] - f_new
@@ -434,7 +627,7 @@ class SequentialLP(Formulation):
             iterates.append(b)
             tol = rtol * max(1.0, abs(f_new))
             if gain <= tol:
-                converged = True
+                converged, stopped = True, "gain"
                 break
             if newton and pivots[-1] == pivots[-2] == 0 and len(objectives) >= 3:
                 # the last two LPs kept the basis: Newton's method on its active rows, whose gains
@@ -442,20 +635,21 @@ class SequentialLP(Formulation):
                 # next LP would bring less than a tenth of rtol and the rate is evidently superlinear
                 rate = gain / (objectives[-3] - objectives[-2])
                 if 0.0 < rate <= 0.01 and gain * rate * rate <= 0.1 * tol:
-                    converged, message = True, f"the next LP's gain, extrapolated quadratically, is {gain * rate * rate / max(1.0, abs(f_new)):.0e} (relative)"
+                    converged, stopped = True, "newton"
+                    message = f"the next LP's gain, extrapolated quadratically, is {gain * rate * rate / max(1.0, abs(f_new)):.0e} (relative)"
                     break
         solve_time = time.perf_counter() - t0
-        if message.startswith("LP") and not converged:
-            return give_up(FAILED, message, build, solve_time)
         a = accel_of_b(problem, b, a_end)
         a[0] = problem.a0  # given, not decided
         first = objectives[0]
         n_lp = len(pivots) - 1
         extras.update(iterations=n_lp, objectives=objectives, lp_objective=first, converged=converged,
+                      stopped=stopped, retried=retried, tightened_rows=int(tight.sum()),
                       improvement=(first - objectives[-1]) / max(1.0, abs(first)), pivots=pivots,
                       iterates_b=iterates)
-        text = (f"{'converged' if converged else 'stopped at max_lps'} after {n_lp} LPs beyond the filtered LP, "
-                f"objective {first:.6g} -> {objectives[-1]:.6g}")
+        head_text = {"gain": "converged", "newton": "converged", "max_lps": "stopped at max_lps"}.get(
+            stopped, "stopped early, not converged,")
+        text = f"{head_text} after {n_lp} LPs beyond the filtered LP, objective {first:.6g} -> {objectives[-1]:.6g}"
         if message:
             text += f"; {message}"
         return make_result(problem, self.name, spec.name, SOLVED, text, b, a, objective=objectives[-1],

@@ -171,7 +171,10 @@ def timed_row(totals, calls, solver_only, build_s: float, r) -> dict[str, Any]:
             "travel_time_s": finite(m.travel_time_s), "max_jerk_violation": finite(m.max_jerk_violation),
             "max_v_violation": finite(m.max_v_violation), "max_a_violation": finite(m.max_a_violation),
             "min_gap_m": finite(m.min_gap_m) if m.min_gap_m is not None else None,
-            "status": r.status, "iterations": r.iterations, "note": "" if r.solved else r.message[:120]}
+            "status": r.status, "iterations": r.iterations,
+            # a solved plan whose method stopped short of its own convergence test (slp: an LP whose
+            # point missed the exact jerk, or max_lps) says so; solved and converged rows say nothing
+            "note": "" if r.solved and r.extras.get("converged", True) else r.message[:120]}
 
 
 def probe_row(r, first_s: float, caps: Caps) -> dict[str, Any]:
