@@ -143,8 +143,8 @@ from typing import Any, Mapping
 import numpy as np
 
 from problems.errors import ProblemError
-from problems.model import (ACCELERATION, INITIAL_ACCELERATION, TANGENT_JERK, TERMINAL_ACCELERATION, Model, accel_of_b,
-                            dynamics, initial_speed, pseudo_jerk_bounds, speed_ceiling)
+from problems.model import (ACCELERATION, INITIAL_ACCELERATION, J_TOL, TANGENT_JERK, TERMINAL_ACCELERATION, Model,
+                            accel_of_b, dynamics, initial_speed, pseudo_jerk_bounds, speed_ceiling)
 from problems.obstacle_filter import ObstacleFilterResult
 from problems.problem import Problem
 
@@ -360,6 +360,8 @@ class Linearisation:
         self.coef_sum = 2.0 * (w0 + w2)
         self.terms = self.row_terms(np.maximum(ub_b, 0.0))
         self._u4 = 4.0 * UNIT_ROUNDOFF
+        # half the verdict's exact-jerk tolerance: the floor never accepts what the verdict would fail
+        self.verdict_half = 0.5 * J_TOL * np.maximum(1.0, np.maximum(-self.jmin, self.jmax))
 
     def filtered_lp(self, v_f: np.ndarray) -> tuple[np.ndarray, ...]:
         r"""The filtered LP's bounds under the jerk-filtered ``v_f`` (LP 0): ``lbx, ubx`` of ``b`` (``0 <=
@@ -415,8 +417,12 @@ class Linearisation:
         \Delta s_i`, which is far below :math:`u\, v_i T_i` (:math:`T_i \sim 2 b / \Delta s^2`). With
         :math:`T_i \approx 2b/\Delta s^2` the floor is :math:`8u\, b^{3/2} / \Delta s^2`: 1.2e-8 m/s^3 at
         5 m/s on 3 mm segments (N = 10 000 on a 30 m road), below ``EXACT_TOL`` for segments longer
-        than ~1 cm at that speed; the verdict's bar is 1e-6."""
-        return np.maximum(EXACT_TOL, self._u4 * np.sqrt(np.maximum(b[:-1], 0.0)) * self.row_terms(b))
+        than ~1 cm at that speed. It is capped at half the verdict's tolerance (``J_TOL`` = 1e-6 times
+        :math:`\max(1, |j|)`): on sub-millimetre segments the floor exceeds it (1e-5 m/s^3 and more at
+        0.01 mm), and a point accepted there would make the whole result fail the verdict; rejected,
+        the sequence keeps the last iterate that meets it (or LP 0's, which the verdict judges)."""
+        floor = np.minimum(self._u4 * np.sqrt(np.maximum(b[:-1], 0.0)) * self.row_terms(b), self.verdict_half)
+        return np.maximum(EXACT_TOL, floor)
 
     def tangents(self, b: np.ndarray) -> tuple[np.ndarray, ...]:
         r"""The part of the tangent rows that moves with the iterate ``b``: ``c_up, hi_up, c_lo, lo_lo``
