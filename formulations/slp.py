@@ -620,10 +620,12 @@ class SequentialLP(Formulation):
                 stopped, message = "lp_failed", f"LP {k} of the sequence: {out.message}; the plan is LP {k - 1}'s"
                 break
             if bad is not None:  # beyond the solver's tolerance even so: keep the last iterate
-                i = int(bad[np.argmax(over[bad])])
+                i = int(bad[np.argmax(over[bad])])  # the row furthest beyond what it may miss by
+                allowed = float(lin.accept_tol(nb)[i])
                 stopped = "rejected"
-                message = (f"LP {k}'s point misses the exact jerk by {excess:.1e} m/s^3 (at s = {problem.s[i]:.6g} m, "
-                           f"allowed {lin.accept_tol(nb)[i]:.1e}){' with its rows tightened by the solver margin' if tight[i] else ''}, "
+                message = (f"LP {k}'s point misses the exact jerk by {over[i] + allowed:.1e} m/s^3 at s = "
+                           f"{problem.s[i]:.6g} m (allowed {allowed:.1e}"
+                           f"{', its row tightened by the solver margin' if tight[i] else ''}), "
                            f"not taken: the plan is LP {k - 1}'s")
                 break
             f_new = float(-w @ nb)

@@ -150,3 +150,43 @@ def test_banded_ipm_solves_the_fine_road_to_n_10000():
     assert _iterates_within_floor(big, rb) <= 0.0
     assert abs(rb.objective - (-101787.36974940685)) <= 1e-7 * 101787.4  # highspy's, measured once (7.9 s)
     assert sum(rb.extras["pivots"]) <= 2.5 * sum(rs.extras["pivots"])
+
+
+def test_the_floor_never_accepts_what_the_verdict_fails():
+    """On 0.01 mm segments 4u v T_i would be ~1e-5 m/s^3 at 5 m/s: the floor stops at half the
+    verdict's tolerance (J_TOL max(1, |j|)), so an accepted point always passes the verdict."""
+    from problems.model import J_TOL
+    from problems.problem import Problem
+
+    p = Problem.uniform(1e-5, 50, v_max=5.0, a_min=-1.0, a_max=1.0, j_min=-0.8, j_max=2.5, v0=5.0)
+    lb_b, ub_b, lb_a, ub_a = state_bounds(p, p.v_max)
+    lin = Linearisation(p, lb_b, ub_b, lb_a, ub_a, "zero", 0.01)
+    b = np.full(p.n, 25.0)
+    raw = 4 * UNIT_ROUNDOFF * 5.0 * lin.row_terms(b)
+    assert raw.min() > 1e-6  # the arithmetic's floor alone would exceed the verdict's bar
+    np.testing.assert_allclose(lin.accept_tol(b), 0.5 * J_TOL * 2.5)
+
+
+def test_the_interior_points_coefficients_written_in_place_are_the_models():
+    """_TangentIPM writes a new linearisation's coefficients into its kept table instead of
+    evaluating the CasADi data again: the same table (to the rounding of adding and removing the
+    old coefficient) as a fresh evaluation, and the same sequence as the model's numbers give."""
+    from formulations import FORMULATIONS
+    from formulations.solvers import solver_spec
+
+    slp_form = FORMULATIONS["slp"]
+    n = 60
+    spec = solver_spec("banded_ipm", "lp")
+    fast, fresh = slp_form._compile(n, spec, {}, "zero"), slp_form._compile(n, spec, {}, "zero")
+    rng = np.random.default_rng(1)
+    head = np.concatenate([rng.uniform(0.05, 0.5, n - 1), rng.uniform(0.5, 2.0, n)])
+    for k in range(3):
+        p = np.concatenate([head, rng.uniform(0.0, 50.0, 2 * (n - 1)) * np.repeat([1.0, -1.0], n - 1)])
+        fast._evaluate(p)
+        if k == 0:
+            fast.data = None  # from here on the in-place path only: the data cannot be evaluated
+        fresh._p = None
+        fresh._base = None
+        fresh._evaluate(p)
+        np.testing.assert_allclose(fast._coef, fresh._coef, rtol=1e-14, atol=1e-12)
+        assert fast._p.tobytes() == p.tobytes()
