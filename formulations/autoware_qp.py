@@ -55,7 +55,7 @@ from problems.problem import Problem
 from .base import Formulation, check_weight, register
 from .conic import ConicProgram
 from .lp import prefilter
-from .result import FAILED, INFEASIBLE, Result, make_result
+from .result import FAILED, INFEASIBLE, Result, make_result, no_plan
 from .solvers import SolverSpec
 from .status import conic_status
 
@@ -123,11 +123,8 @@ class AutowareQP(Formulation):
         extras.update({"objective_kind": "autoware", "weights": w})
         common = dict(v_ceiling=v_hat, v_hat=v_hat, v_f=v_f, extras=extras)
         if problem.v0**2 + 2.0 * problem.a0 * ds[0] < 0:  # no slack moves b_1: a0 is held over it
-            nan = np.full(n, np.nan)
-            return make_result(problem, self.name, spec.name, INFEASIBLE,
-                               f"a0 = {problem.a0:g} m/s^2 stops v0 = {problem.v0:g} m/s within the first segment",
-                               nan, nan, objective=float("nan"), iterations=None, build_time=0.0, solve_time=0.0,
-                               **common)
+            return no_plan(problem, self.name, spec.name, INFEASIBLE,
+                           f"a0 = {problem.a0:g} m/s^2 stops v0 = {problem.v0:g} m/s within the first segment", **common)
         program, build = self.compiled(n, spec, solver_options)
         build += extras["filter_build_time_s"]
         pval, lbx, ubx, lbg, ubg = MODEL.numbers(problem, self.context(problem, v_hat, options, v_f))

@@ -24,7 +24,7 @@ from problems.problem import Problem
 
 from .base import Formulation, check_weight, clip_to_bounds, timed_braking_check
 from .conic import ConicProgram
-from .result import INFEASIBLE, Result, make_result
+from .result import INFEASIBLE, Result, make_result, no_plan
 from .solvers import SolverSpec
 from .status import conic_status
 
@@ -50,9 +50,7 @@ class ModelFormulation(Formulation):
         common = dict(v_ceiling=v_hat, v_hat=v_hat, extras=extras)
         feasible, diagnosis, extras["precheck_time_s"] = timed_braking_check(problem, v_hat, jerk="j" in self.hard)
         if not feasible:
-            nan = np.full(n, np.nan)
-            return make_result(problem, self.name, spec.name, INFEASIBLE, f"pre-check: {diagnosis}", nan, nan,
-                               objective=float("nan"), iterations=None, build_time=0.0, solve_time=0.0, **common)
+            return no_plan(problem, self.name, spec.name, INFEASIBLE, f"pre-check: {diagnosis}", **common)
         program, build = self.compiled(n, spec, solver_options)
         pval, lbx, ubx, lbg, ubg = self.numbers(problem, v_hat, **options)
         out = program.solve(pval, lbg, ubg, lbx, ubx)

@@ -52,7 +52,7 @@ from .conic import ConicProgram
 from .highs_direct import HighsDirectProgram
 from .proxsuite_direct import ProxsuiteProgram
 from .stagewise import STAGEWISE_PLUGINS, StagewiseProgram
-from .result import INFEASIBLE, Result, make_result
+from .result import INFEASIBLE, Result, make_result, no_plan
 from .solvers import SolverSpec
 from .status import conic_status
 from problems.metrics import profile_from
@@ -124,10 +124,8 @@ class FilteredLP(Formulation):
         extras["objective_kind"] = options["objective"]
         common = dict(v_hat=obstacle.v_hat, v_f=jerk.v_f, extras=extras)
         if not jerk.feasible:
-            nan = np.full(n, np.nan)
-            return make_result(problem, self.name, spec.name, INFEASIBLE, f"jerk filter: {jerk.diagnosis}", nan, nan,
-                               objective=float("nan"), iterations=None, build_time=0.0, solve_time=0.0,
-                               v_ceiling=jerk.v_f, **common)
+            return no_plan(problem, self.name, spec.name, INFEASIBLE, f"jerk filter: {jerk.diagnosis}",
+                           v_ceiling=jerk.v_f, **common)
 
         program, build = self.compiled(n, spec, solver_options)  # a_end is in the bounds only
         build += extras["filter_build_time_s"]
@@ -136,10 +134,8 @@ class FilteredLP(Formulation):
         try:
             pval, lbx, ubx, lbg, ubg = MODEL.numbers(problem, ctx)
         except CrossedBounds as proof:  # a row no point can meet is a proof; the solvers would refuse it
-            nan = np.full(n, np.nan)
-            return make_result(problem, self.name, spec.name, INFEASIBLE, f"pre-check: {proof}", nan, nan,
-                               objective=float("nan"), iterations=None, build_time=build, solve_time=0.0,
-                               v_ceiling=v_f, **common)
+            return no_plan(problem, self.name, spec.name, INFEASIBLE, f"pre-check: {proof}", build_time=build,
+                           v_ceiling=v_f, **common)
         warm = bool(options.get("warm_start", False))
         if warm and not isinstance(program, _WARM):
             raise UnknownNameError(f"warm_start needs the solver 'banded_simplex' or 'highspy' (got {spec.name!r})")

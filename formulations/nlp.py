@@ -41,7 +41,7 @@ from problems.model import (ACCELERATION, EXACT_JERK, FIRST_SPEED, INITIAL_ACCEL
                             dynamics, initial_speed, speed_ceiling)
 
 from .base import FORMULATIONS, Formulation, clip_to_bounds, register, timed_braking_check
-from .result import INFEASIBLE, SOLVED, Result, make_result
+from .result import INFEASIBLE, SOLVED, Result, make_result, no_plan
 from .conic import first_line, make_solver
 from .solvers import SolverSpec, limit_keywords, quiet_output, split_limits
 from .program import SolverOutput, failed, finish
@@ -123,11 +123,9 @@ class ExactNLP(Formulation):
         v_hat = np.asarray(obstacle.v_hat)
         feasible, diagnosis, precheck_s = timed_braking_check(problem, v_hat, jerk=True)
         if not feasible:  # proven infeasible: no initial guess, no Ipopt call
-            nan = np.full(n, np.nan)
             extras = {"filter_time_s": 0.0, "precheck_time_s": precheck_s, "objective_kind": options["objective"]}
-            return make_result(problem, self.name, spec.name, INFEASIBLE, f"pre-check: {diagnosis}", nan, nan,
-                               objective=float("nan"), iterations=None, build_time=0.0, solve_time=0.0,
-                               v_ceiling=v_hat, v_hat=v_hat, extras=extras)
+            return no_plan(problem, self.name, spec.name, INFEASIBLE, f"pre-check: {diagnosis}", v_ceiling=v_hat,
+                           v_hat=v_hat, extras=extras)
         x0, init_info = self.initial_guess(problem, v_hat, options, obstacle, limit_keywords(solver_options))
         program, build = self.compiled(n, spec, solver_options)  # a_end is in the bounds only
 

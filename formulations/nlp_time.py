@@ -137,7 +137,7 @@ from problems.obstacle_filter import ObstacleFilterResult
 from problems.problem import Obstacle, Problem
 
 from .base import FORMULATIONS, Formulation, clip_to_bounds, register, timed_braking_check
-from .result import FAILED, INFEASIBLE, SOLVED, UNSAFE, Result, make_result
+from .result import FAILED, INFEASIBLE, SOLVED, UNSAFE, Result, make_result, no_plan
 from .conic import make_solver
 from .nlp import _ipopt_call
 from .solvers import SolverSpec, limit_keywords, split_limits
@@ -652,10 +652,8 @@ class TimeWindowNLP(Formulation):
         try:
             pval, lbx, ubx, lbg, ubg = self.branch_numbers(problem, w, options, dt_max)
         except CrossedBounds as proof:  # this branch has no point; the others may
-            nan = np.full(n, np.nan)
-            return make_result(problem, self.name, spec.name, INFEASIBLE, f"pre-check: {proof}", nan, nan,
-                               objective=float("nan"), iterations=None, build_time=0.0, solve_time=0.0,
-                               v_ceiling=problem.v_limit, v_hat=problem.v_limit, extras={})
+            return no_plan(problem, self.name, spec.name, INFEASIBLE, f"pre-check: {proof}",
+                           v_ceiling=problem.v_limit, v_hat=problem.v_limit, extras={})
         out = _ipopt_call(program, spec, np.clip(x0, lbx, ubx), pval, lbx, ubx, lbg, ubg, n, n_x=3 * n)
         status, message = conic_status(spec, out)
         x, objective, solve_time = out.x, out.objective, out.solve_time
@@ -747,12 +745,9 @@ class TimeWindowNLP(Formulation):
         n, k = problem.n, len(problem.obstacles)
         extras: dict[str, Any] = {"filter_time_s": 0.0, "objective_kind": options["objective"], "dt_max": dt_max,
                                   "init": init}
-        nan = np.full(n, np.nan)
-
         def empty(status: str, message: str, solve_time: float = 0.0, build: float = 0.0) -> Result:
-            return make_result(problem, self.name, spec.name, status, message, nan, nan, objective=float("nan"),
-                               iterations=None, build_time=build, solve_time=solve_time,
-                               v_ceiling=problem.v_limit, v_hat=problem.v_limit, extras=extras)
+            return no_plan(problem, self.name, spec.name, status, message, build_time=build, solve_time=solve_time,
+                           v_ceiling=problem.v_limit, v_hat=problem.v_limit, extras=extras)
 
         feasible, diagnosis, extras["precheck_time_s"] = timed_braking_check(problem, problem.v_limit, jerk=True)
         if not feasible:

@@ -30,7 +30,7 @@ from .base import Formulation, check_weight, clip_to_bounds, register, timed_bra
 from .conic import ConicProgram
 from .proxsuite_direct import ProxsuiteProgram
 from .stagewise import STAGEWISE_PLUGINS, StagewiseProgram
-from .result import INFEASIBLE, Result, make_result
+from .result import INFEASIBLE, Result, make_result, no_plan
 from .solvers import SolverSpec
 from .status import conic_status
 
@@ -79,10 +79,8 @@ class PseudoJerkQP(Formulation):
                   "obstacle_events": obstacle.events, "objective_kind": options["objective"],
                   "exact_feasible": exact_feasible}
         if not feasible:
-            nan = np.full(n, np.nan)
-            return make_result(problem, self.name, spec.name, INFEASIBLE, f"pre-check: {diagnosis}", nan, nan,
-                               objective=float("nan"), iterations=None, build_time=0.0, solve_time=0.0,
-                               v_ceiling=obstacle.v_hat, v_hat=obstacle.v_hat, extras=extras)
+            return no_plan(problem, self.name, spec.name, INFEASIBLE, f"pre-check: {diagnosis}",
+                           v_ceiling=obstacle.v_hat, v_hat=obstacle.v_hat, extras=extras)
         a_end = options["a_end"]
         program, build = self.compiled(n, spec, solver_options, a_end if spec.interface == "native" else "zero")
         pval, lbx, ubx, lbg, ubg = self.numbers(problem, obstacle.v_hat, **options)

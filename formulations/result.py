@@ -139,3 +139,13 @@ def make_result(problem: Problem, formulation: str, solver: str, status: str, me
     profile, metrics = measure(problem, b, a)
     return Result(problem=problem, formulation=formulation, solver=solver, status=status, message=message,
                   profile=profile, metrics=metrics, **kwargs)
+
+
+def no_plan(problem: Problem, formulation: str, solver: str, status: str, message: str, *,
+            build_time: float = 0.0, solve_time: float = 0.0, **kwargs: Any) -> Result:
+    """A :class:`Result` without a profile (a proof of infeasibility before any solver ran, a
+    start that could not be made): ``b``, ``a`` and the objective NaN, no iterations; ``kwargs``
+    as :func:`make_result`'s (the ceilings, ``extras``)."""
+    nan = np.full(problem.n, np.nan)
+    return make_result(problem, formulation, solver, status, message, nan, nan, objective=float("nan"),
+                       iterations=None, build_time=build_time, solve_time=solve_time, **kwargs)

@@ -70,7 +70,7 @@ from .base import Formulation, b_tolerance, check_weight, register
 from .conic import ConicProgram
 from .banded_ipm import BandedIPMProgram, slacks_eliminated
 from .lp import prefilter
-from .result import INFEASIBLE, SOLVED, Result, make_result
+from .result import INFEASIBLE, SOLVED, Result, make_result, no_plan
 from .verdict import OBJ_RTOL
 from .solvers import SolverSpec
 from .status import conic_status
@@ -141,11 +141,9 @@ class SoftLP(Formulation):
         common = dict(v_ceiling=v_c, v_hat=obstacle.v_hat, v_f=jerk.v_f, extras=extras)
         ds = problem.ds
         if problem.v0**2 + 2.0 * problem.a0 * ds[0] < -b_tolerance(problem):  # as braking_check
-            nan = np.full(n, np.nan)
-            return make_result(problem, self.name, spec.name, INFEASIBLE,
-                               f"a0 = {problem.a0:g} m/s^2 stops v0 = {problem.v0:g} m/s within the first segment "
-                               f"(a0 is held over it); no slack can change that", nan, nan,
-                               objective=float("nan"), iterations=None, build_time=0.0, solve_time=0.0, **common)
+            return no_plan(problem, self.name, spec.name, INFEASIBLE,
+                           f"a0 = {problem.a0:g} m/s^2 stops v0 = {problem.v0:g} m/s within the first segment "
+                           f"(a0 is held over it); no slack can change that", **common)
 
         a_end = options["a_end"]
         program, build = self.compiled(n, spec, solver_options, a_end if spec.interface == "native" else "zero")
