@@ -25,7 +25,7 @@ from problems.jerk_filter import b_tolerance as _b_tolerance_of_ds
 from problems.errors import JerkplanError, ProblemError, UnknownNameError
 from problems.obstacle_filter import (OBSTACLE_MODELS, ObstacleFilterResult, earliest_times, plan_times,
                                       velocity_limit_along, velocity_limit_filter)
-from problems.metrics import profile_from
+from problems.metrics import profile_from, verdict_times
 from problems.model import CrossedBounds, Model, Numbers, accel_state_bounds
 from problems.problem import Problem
 
@@ -430,7 +430,11 @@ class Formulation(ABC):
         while model == "safe" and result.status == SOLVED and not result.metrics.safe \
                 and passes < MAX_OBSTACLE_PASSES:
             t0 = time.perf_counter()
-            lowered = velocity_limit_along(problem, result.t, ceiling=limit.v_hat)
+            # along the timing the verdict found unsafe: the plan's own, or for a plan that rests and
+            # then drives on its worst wait (a wait the model leaves open; problems.metrics.clearance)
+            c = result.metrics.first_unsafe
+            t_ref = result.t if c is None else verdict_times(problem, result.profile, c)
+            lowered = velocity_limit_along(problem, t_ref, ceiling=limit.v_hat)
             obstacle_time += time.perf_counter() - t0
             if np.array_equal(lowered.v_hat, limit.v_hat):
                 break  # the plan's own times lower nothing more: no safe plan from this model

@@ -34,6 +34,11 @@ from problems.problem import Obstacle, Problem
 
 #: Velocity below which a point counts as "at rest" (m/s).
 V_REST = 1e-6
+#: Segment time from which a segment whose speeds sum to at most ``2 V_REST`` counts as a rest
+#: (its time infinite), s. A segment is at rest by the time it takes, not by its speeds alone:
+#: 1e-6 m covered at 1e-6 m/s takes 1.4 s, part of the trip (with the speed test alone it read as
+#: a rest, and the plan after it as never driven).
+T_REST = 3600.0
 #: Acceleration change at rest that counts as a jump (m/s^2).
 DA_JUMP = 1e-6
 
@@ -62,11 +67,19 @@ def profile_from(problem: Problem, b: np.ndarray, a: np.ndarray) -> Profile:
     jerk[:-1] = da * v[:-1] / ds
     jump = (v[:-1] <= V_REST) & (np.abs(da) > DA_JUMP)
     jerk[:-1][jump] = np.nan
-    vsum = v[:-1] + v[1:]
-    with np.errstate(divide="ignore"):
-        seg = np.where(vsum > 2 * V_REST, 2.0 * ds / np.maximum(vsum, 1e-300), np.inf)
-    t = np.concatenate([[0.0], np.cumsum(seg)])
+    t = np.concatenate([[0.0], np.cumsum(segment_times(ds, v))])
     return Profile(s=s, b=b, v=v, a=a, jerk=jerk, t=t)
+
+
+def segment_times(ds: np.ndarray, v: np.ndarray) -> np.ndarray:
+    r"""The exact time of each segment, :math:`2 \Delta s_i / (v_i + v_{i+1})`, shape (N-1,), and
+    ``inf`` for a segment at rest: speeds summing to at most ``2 V_REST`` and a time of at least
+    :data:`T_REST` (a time, not a speed, decides: a 1e-6 m segment at 1e-6 m/s takes 1.4 s)."""
+    vsum = v[:-1] + v[1:]
+    with np.errstate(divide="ignore", over="ignore"):
+        seg = 2.0 * ds / np.maximum(vsum, 1e-300)
+    seg[(vsum <= 2 * V_REST) & ~(seg < T_REST)] = np.inf
+    return seg
 
 
 @dataclass(frozen=True)
@@ -157,6 +170,9 @@ class Clearance:
         following distance (closer than intended, not a collision).
     safe : bool
         ``min_gap_m >= -GAP_TOL`` (always true for an obstacle that entered behind).
+    wait_s, wait_at_m : float
+        For a plan that rests and then drives on (:func:`clearance`): the wait at the rest at
+        ``wait_at_m`` of the worst case the verdict is of (0: driving on at once); NaN otherwise.
     """
 
     index: int
@@ -166,13 +182,19 @@ class Clearance:
     s_ego_m: float
     margin_to_d_beta_m: float
     safe: bool
+    wait_s: float = math.nan
+    wait_at_m: float = math.nan
 
     def describe(self, obstacle: Obstacle) -> str:
         """One line: which obstacle, when, where and by how much."""
         kind = "static obstacle" if obstacle.v == 0 else f"obstacle moving at {obstacle.v:g} m/s"
-        return (f"runs into obstacle {self.index} ({kind}, on the path from t = {obstacle.t_in:g} s at "
+        text = (f"runs into obstacle {self.index} ({kind}, on the path from t = {obstacle.t_in:g} s at "
                 f"s = {obstacle.s_in:g} m): overlap {-self.min_gap_m:.3g} m at t = {self.t_min_gap_s:.3f} s, "
                 f"s = {self.s_ego_m:.3f} m")
+        if self.wait_s > 0:  # (NaN: no wait to choose)
+            text += (f", after a wait of {self.wait_s:.3g} s at the rest at s = {self.wait_at_m:g} m (the plan drives "
+                     f"on after it; the model leaves the wait open, so every wait must be clear)")
+        return text
 
 
 def ego_position(profile: Profile, t: np.ndarray) -> np.ndarray:
@@ -194,7 +216,8 @@ def ego_position(profile: Profile, t: np.ndarray) -> np.ndarray:
         out[:] = sg[0]
         return out
     dt = tg[i + 1] - tg[i]
-    acc = (vg[i + 1] - vg[i]) / dt
+    with np.errstate(divide="ignore", invalid="ignore"):  # a rest passed without waiting: dt 0, never picked
+        acc = (vg[i + 1] - vg[i]) / dt
     tau = np.clip(t - tg[i], 0.0, dt)
     out = sg[i] + vg[i] * tau + 0.5 * acc * tau**2
     # never past the segment's end by round-off
@@ -205,19 +228,130 @@ def ego_position(profile: Profile, t: np.ndarray) -> np.ndarray:
 
 
 def clearance(problem: Problem, profile: Profile, index: int) -> Clearance:
-    """The exact :class:`Clearance` of ``profile`` against ``problem.obstacles[index]``."""
+    r"""The exact :class:`Clearance` of ``profile`` against ``problem.obstacles[index]``.
+
+    A plan that comes to rest (a segment of infinite time, :func:`segment_times`) and then
+    drives on leaves the wait open: the model says nothing of how long the vehicle stands
+    there (a stop line, a red light). Its verdict must hold for *every* wait. Waiting longer
+    puts the vehicle at or behind where it would otherwise be at every instant, while the
+    obstacle's position :math:`s_{in} + v (t - t_{in})` does not depend on the wait, so a longer
+    wait can only widen the gap to an obstacle that counts; it changes the verdict only by
+    making an obstacle count that entered behind the vehicle without it. So the worst waits are
+    the shortest that make the obstacle enter ahead: none at all, or, at one rest, just long
+    enough that the vehicle is exactly at :math:`s_{in}` at :math:`t_{in}`. Both are checked (every
+    rest before :math:`s_{in}` in turn) and the smallest gap is the verdict; ``wait_s`` says which.
+    A plan that rests for good (never moves again) or never rests has no choice to make.
+    """
     obstacle = problem.obstacles[index]
-    nan, inf = math.nan, math.inf
     t, s, v = profile.t, profile.s, profile.v
     if not (np.all(np.isfinite(s)) and np.all(np.isfinite(v))):
+        nan = math.nan
         return Clearance(index, True, nan, nan, nan, nan, False)
+    seg = _waits_and_stop(segment_times(problem.ds, v))
+    rest = np.flatnonzero(np.isinf(seg[:-1]) & np.isfinite(seg[1:])) if seg.size > 1 else np.array([], int)
+    if rest.size == 0:  # no rest it drives on after, or a rest for good
+        return _clearance_along(problem, obstacle, index, t, s, v)
+    worst = None
+    for wait, at in _worst_waits(seg, rest, s, v, obstacle):
+        tw = waited_times(seg, wait, at)
+        c = _clearance_along(problem, obstacle, index, tw, s, v, wait=wait, wait_at=float(s[at]))
+        if worst is None or (c.ahead and (not worst.ahead or c.min_gap_m < worst.min_gap_m)):
+            worst = c
+    return worst
+
+
+def _waits_and_stop(seg: np.ndarray) -> np.ndarray:
+    """``seg`` (:func:`segment_times`) with every segment from the first run of two or more rest
+    segments on at rest (``inf``): a single rest segment (both its ends at rest, as a stop line's
+    point and the next) is a wait the plan drives on after, but the vehicle cannot cross a
+    stretch of several points at rest, so it stays at the stretch's start for good."""
+    rest = np.isinf(seg)
+    run = np.flatnonzero(rest[:-1] & rest[1:])
+    if run.size:
+        seg = seg.copy()
+        seg[run[0]:] = np.inf
+    return seg
+
+
+def waited_times(seg: np.ndarray, wait: float, at: int) -> np.ndarray:
+    """Arrival times, shape (N,), of segment times ``seg`` (:func:`_waits_and_stop` of
+    :func:`segment_times`) in which the single rest segment ``at`` takes ``wait`` seconds, every
+    other single one none, and a rest for good stays one (``inf`` from there): one timing of a
+    plan that rests and then drives on."""
+    single = np.isinf(seg) & np.concatenate([np.isfinite(seg[1:]), [False]])
+    tw = np.concatenate([[0.0], np.cumsum(np.where(single, 0.0, seg))])
+    if wait > 0.0:
+        tw[at + 1:] += wait
+    return tw
+
+
+def verdict_times(problem: Problem, profile: Profile, clearance: "Clearance") -> np.ndarray:
+    """The arrival times of the timing a :class:`Clearance` judged: the plan's own
+    (``profile.t``), or for a plan that rests and then drives on the waited one of its worst
+    case (:func:`clearance`), which the safe obstacle model's next pass lowers the limit along."""
+    if not math.isfinite(clearance.wait_s):
+        return profile.t
+    seg = _waits_and_stop(segment_times(problem.ds, profile.v))
+    at = int(np.flatnonzero(np.isinf(seg) & (profile.s[:-1] == clearance.wait_at_m))[0])
+    wait = clearance.wait_s
+    if wait > 0:  # the filter places the reference between points linearly: one segment later, so
+        # that it too sees the vehicle at or behind s_in when the obstacle enters
+        k = int(np.clip(np.searchsorted(profile.s, problem.obstacles[clearance.index].s_in) - 1, 0, len(seg) - 1))
+        wait += float(seg[k]) if math.isfinite(seg[k]) else 0.0
+    return waited_times(seg, wait, at)
+
+
+def _worst_waits(seg: np.ndarray, rest: np.ndarray, s: np.ndarray, v: np.ndarray,
+                 obstacle: Obstacle) -> list[tuple[float, int]]:
+    """``(wait, rest segment)`` pairs of :func:`clearance`'s worst cases: no wait (at the first
+    rest), and per rest segment starting at or before ``s_in`` the wait that brings the vehicle
+    to ``s_in`` exactly at ``t_in`` (where it would pass earlier without it)."""
+    t0 = waited_times(seg, 0.0, int(rest[0]))  # arrival times without any wait
+    out = [(0.0, int(rest[0]))]
+    reach = s[np.isfinite(t0)][-1]  # the furthest it gets (the end, or where it rests for good)
+    if not s[0] <= obstacle.s_in <= reach:
+        return out  # it never passes s_in: no wait makes the obstacle count that does not already
+    # when the vehicle passes s_in without waiting: within the segment that contains it
+    prof = Profile(s=s, b=v**2, v=v, a=np.zeros_like(v), jerk=np.zeros_like(v), t=t0)
+    t_pass = _time_at(prof, obstacle.s_in)
+    for i in rest:
+        if s[i] > obstacle.s_in + GAP_TOL or t_pass >= obstacle.t_in:
+            continue
+        out.append((float(obstacle.t_in - t_pass), int(i)))
+    return out
+
+
+def _time_at(profile: Profile, x: float) -> float:
+    """The first time the (finite-time) ``profile`` reaches position ``x`` (exact within the
+    constant-acceleration segment that contains it)."""
+    s, v, t = profile.s, profile.v, profile.t
+    i = int(np.clip(np.searchsorted(s, x, side="left") - 1, 0, len(s) - 2))
+    if x <= s[0]:
+        return float(t[0])
+    d, dt = x - s[i], t[i + 1] - t[i]
+    if dt <= 0.0:
+        return float(t[i + 1])
+    acc = (v[i + 1] - v[i]) / dt
+    if abs(acc) < 1e-12:
+        tau = d / max(v[i], 1e-300)
+    else:  # s_i + v_i tau + acc tau^2 / 2 = x, the root within the segment
+        disc = max(v[i] ** 2 + 2.0 * acc * d, 0.0)
+        tau = 2.0 * d / (v[i] + math.sqrt(disc))
+    return float(t[i] + min(max(tau, 0.0), dt))
+
+
+def _clearance_along(problem: Problem, obstacle: Obstacle, index: int, t: np.ndarray, s: np.ndarray,
+                     v: np.ndarray, wait: float = math.nan, wait_at: float = math.nan) -> Clearance:
+    """The :class:`Clearance` along the arrival times ``t`` (``inf`` after a rest for good)."""
+    nan, inf = math.nan, math.inf
+    profile = Profile(s=s, b=v**2, v=v, a=np.zeros_like(v), jerk=np.zeros_like(v), t=t)
     finite = np.isfinite(t)
     t_end = float(t[finite][-1])
     # On the path until it arrives; for good if it stopped (a stall, or at rest at the end).
     at_rest_for_good = (not finite.all()) or v[-1] <= V_REST
     horizon = math.inf if at_rest_for_good else t_end
     lo, hi = obstacle.t_in, min(obstacle.t_out, horizon)
-    behind = Clearance(index, False, inf, nan, nan, inf, True)
+    behind = Clearance(index, False, inf, nan, nan, inf, True, wait, wait_at)
     if lo > hi:
         return behind
     s_at_tin = float(ego_position(profile, np.array([lo]))[0])
@@ -229,6 +363,7 @@ def clearance(problem: Problem, profile: Profile, index: int) -> Clearance:
     cand = [np.array([lo, hi]), t[inside]]
     k = np.flatnonzero(finite[1:] & finite[:-1])
     dt = t[k + 1] - t[k]
+    k, dt = k[dt > 0], dt[dt > 0]  # (a rest passed without waiting takes no time)
     acc = (v[k + 1] - v[k]) / dt
     dec = acc < 0
     tau = (v[k][dec] - obstacle.v) / (-acc[dec])
@@ -240,13 +375,13 @@ def clearance(problem: Problem, profile: Profile, index: int) -> Clearance:
     gap = obstacle.s_in + obstacle.v * (times - obstacle.t_in) - s_ego
     j = int(np.argmin(gap))
     g = float(gap[j])
-    return Clearance(index, True, g, float(times[j]), float(s_ego[j]), g - problem.d_beta, g >= -GAP_TOL)
+    return Clearance(index, True, g, float(times[j]), float(s_ego[j]), g - problem.d_beta, g >= -GAP_TOL,
+                     wait, wait_at)
 
 
 def _moving_time(problem: Problem, p: Profile) -> float:
-    vsum = p.v[:-1] + p.v[1:]
-    moving = vsum > 2 * V_REST  # the same test as the segment times of profile_from
-    return float(np.sum(2.0 * problem.ds[moving] / vsum[moving]))
+    seg = segment_times(problem.ds, p.v)
+    return float(np.sum(seg[np.isfinite(seg)]))
 
 
 def measure(problem: Problem, b: np.ndarray, a: np.ndarray) -> tuple[Profile, Metrics]:
