@@ -895,3 +895,129 @@ long jp_simplex_farkas(long n, long m, const long *start, const double *coef, co
     solve_t(&ws.F, ws.rho, &rlo, &rhi, 0.0);
     return farkas(&P, ws.W, &ws.F, ws.rho, rlo, rhi, q, (int)s, lx, ux, ws.res, tol);
 }
+
+/* ---- slp's sequence (formulations/slp.py): its tangent jerk rows, written where the simplex
+ * reads them, and each iterate's checks. The Python reference of both is slp.Linearisation
+ * (tangents, accel, exact_excess); tests/test_slp_kernel.py holds them equal to the bit, so
+ * every operation below is numpy's, in numpy's order. ---- */
+
+/* numpy's maximum and minimum: a NaN wins, and of two equal values (0.0 and -0.0) the second. */
+static inline double np_maximum(double a, double b) { return (a != a || a > b) ? a : b; }
+static inline double np_minimum(double a, double b) { return (a != a || a < b) ? a : b; }
+
+/* The grid of a sequence: 9 rows of m = n - 1 doubles, by segment i: ds, j_max, j_min, the
+ * pseudo-jerk the acceleration bounds allow at most and at least (widest_hi, widest_lo), b's
+ * ceiling ub, fixed (1.0: b_i is fixed, its row is the exact linear one), and that row's
+ * bounds fixed_up, fixed_lo. */
+enum { G_DS, G_JMAX, G_JMIN, G_WHI, G_WLO, G_UB, G_FIXED, G_FUP, G_FLO };
+
+/* The tangent rows at the iterate b (n entries): for segment i, with e = max(b_i, 0) raised
+ * where below b_floor to max(e, min(b_floor, (j/p_i)^2)) (p_i the iterate's pseudo-jerk, from
+ * the rows' own a: a_{N-1} = 0), coefficients c = j e^-1.5 / 2 and bounds
+ * min(1.5 j_max e^-1/2, widest_hi + c_up ub), max(1.5 j_min e^-1/2, widest_lo + c_lo ub); a
+ * fixed b_i: c = 0 and the given bounds; free_end: the last row c = 0, bounds end_hi, end_lo.
+ * Written in place: coef[pos[i]] = base[i] + c_up_i, coef[pos[m + i]] = base[m + i] + c_lo_i,
+ * ur_up[i] = hi_up_i - g_up[i], lr_lo[i] = lo_lo_i - g_lo[i] (what the simplex's tables of
+ * coefficients and row bounds hold: the program's constant coefficients and offsets given). */
+void jp_slp_tangents(long n, const double *grid, const double *b, double b_floor, long free_end, double end_hi,
+                     double end_lo, const long *pos, const double *base, double *coef, const double *g_up,
+                     double *ur_up, const double *g_lo, double *lr_lo)
+{
+    const long m = n - 1;
+    const double *ds = grid + G_DS * m, *jmax = grid + G_JMAX * m, *jmin = grid + G_JMIN * m;
+    const double *whi = grid + G_WHI * m, *wlo = grid + G_WLO * m, *ub = grid + G_UB * m;
+    const double *fixed = grid + G_FIXED * m, *fup = grid + G_FUP * m, *flo = grid + G_FLO * m;
+    for (long i = 0; i < m; ++i) {
+        double c_up, c_lo, r_up, r_lo;
+        if (fixed[i] != 0.0) {
+            c_up = c_lo = 0.0;
+            r_up = fup[i];
+            r_lo = flo[i];
+        } else {
+            const double e = np_maximum(b[i], 0.0);
+            double e_up = e, e_lo = e;
+            if (e < b_floor) { /* raised, but not beyond what keeps the iterate feasible */
+                const double a_i = (b[i + 1] - b[i]) / (2.0 * ds[i]);
+                const double a_next = i + 1 < m ? (b[i + 2] - b[i + 1]) / (2.0 * ds[i + 1]) : 0.0;
+                const double p = (a_next - a_i) / ds[i];
+                double cap_up = INFINITY, cap_lo = INFINITY;
+                if (p > 0) {
+                    const double q = jmax[i] / p;
+                    cap_up = q * q;
+                }
+                if (p < 0) {
+                    const double q = jmin[i] / p;
+                    cap_lo = q * q;
+                }
+                e_up = np_maximum(e, np_minimum(b_floor, cap_up));
+                e_lo = np_maximum(e, np_minimum(b_floor, cap_lo));
+            }
+            /* pow, as numpy's ** 3 (a product of three would differ by an ulp): two thirds of
+             * the time here, so once where both sides share the expansion point */
+            const double inv_up = 1.0 / sqrt(e_up), cube_up = pow(inv_up, 3.0);
+            double inv_lo = inv_up, cube_lo = cube_up;
+            if (e_lo != e_up) {
+                inv_lo = 1.0 / sqrt(e_lo);
+                cube_lo = pow(inv_lo, 3.0);
+            }
+            c_up = (0.5 * jmax[i]) * cube_up;
+            c_lo = (0.5 * jmin[i]) * cube_lo;
+            r_up = (1.5 * jmax[i]) * inv_up;
+            r_lo = (1.5 * jmin[i]) * inv_lo;
+        }
+        double hi = np_minimum(r_up, whi[i] + c_up * ub[i]);
+        double lo = np_maximum(r_lo, wlo[i] + c_lo * ub[i]);
+        if (free_end && i == m - 1) {
+            c_up = c_lo = 0.0;
+            hi = end_hi;
+            lo = end_lo;
+        }
+        coef[pos[i]] = base[i] + c_up;
+        coef[pos[m + i]] = base[m + i] + c_lo;
+        ur_up[i] = hi - g_up[i];
+        lr_lo[i] = lo - g_lo[i];
+    }
+}
+
+/* An LP's point x (n) as an iterate: b = x moved onto [lx, ux] where it lies outside by at most
+ * tol (formulations.base.clip_to_bounds), a = its accelerations ((b_{i+1} - b_i) / (2 ds_i), a_0
+ * = a0, a_{N-1} = 0 or, free_end, a_{N-2} clamped to [a_lo_end, a_hi_end]); returns the exact
+ * jerk's largest excess over its limits, max(0, max_i(j_i - j_max,i), max_i(j_min,i - j_i)) with
+ * j_i = (a_{i+1} - a_i) sqrt(max(b_i, 0)) / ds_i (a NaN hides its side, as in Python's max). */
+double jp_slp_iterate(long n, const double *grid, const double *x, const double *lx, const double *ux, double tol,
+                      double a0, long free_end, double a_lo_end, double a_hi_end, double *b, double *a)
+{
+    const long m = n - 1;
+    const double *ds = grid + G_DS * m, *jmax = grid + G_JMAX * m, *jmin = grid + G_JMIN * m;
+    for (long i = 0; i < n; ++i) {
+        const double v = x[i];
+        double w = v;
+        if (v < lx[i] && v >= lx[i] - tol) w = lx[i];
+        if (v > ux[i] && v <= ux[i] + tol) w = ux[i];
+        b[i] = w;
+    }
+    for (long i = 0; i < m; ++i) a[i] = (b[i + 1] - b[i]) / (2.0 * ds[i]);
+    if (free_end) {
+        double v = a[m - 1];
+        if (a_lo_end > v) v = a_lo_end;
+        if (a_hi_end < v) v = a_hi_end;
+        a[m] = v;
+    } else {
+        a[m] = 0.0;
+    }
+    a[0] = a0;
+    double up = -INFINITY, lo = -INFINITY;
+    int up_nan = 0, lo_nan = 0;
+    for (long i = 0; i < m; ++i) {
+        const double j = (a[i + 1] - a[i]) * sqrt(np_maximum(b[i], 0.0)) / ds[i];
+        const double du = j - jmax[i], dl = jmin[i] - j;
+        if (du != du) up_nan = 1;
+        else if (du > up) up = du;
+        if (dl != dl) lo_nan = 1;
+        else if (dl > lo) lo = dl;
+    }
+    double worst = 0.0; /* a side with a NaN is numpy's NaN, which Python's max passes over */
+    if (!up_nan && up > worst) worst = up;
+    if (!lo_nan && lo > worst) worst = lo;
+    return worst;
+}

@@ -142,10 +142,15 @@ class BandedSimplexProgram:
             return self._output(ws["x"].copy(), f"optimal (certified relative gap {gap / size:.1e}, {start} start)",
                                 it, t0, objective)
         self._basis = None
+        return self._output(np.full(self.n_x, np.nan), self._failure(it), None, t0)
+
+    def _failure(self, it: int) -> str:
+        """The message of the C function's status ``it < 0`` (its certificate in the workspace)."""
         text = _FAILURES.get(it, f"error {it}")
         if it == native_api.GAP_NOT_CERTIFIED:
+            gap, size, _ = self._ws["cert"].tolist()
             text += f": relative gap {gap / size:.1e} > gap_tol {self.gap_tol:g}"
-        return self._output(np.full(self.n_x, np.nan), text, None, t0)
+        return text
 
     def _output(self, x, text, iterations, t0, objective=float("nan")) -> SolverOutput:
         ok = text.startswith("optimal")

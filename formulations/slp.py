@@ -105,6 +105,8 @@ objective, on this formulation's weights), ``lp_objective`` (LP 0's), ``improvem
 
 from __future__ import annotations
 
+import ctypes
+import inspect
 import math
 import time
 from typing import Any, Mapping
@@ -117,7 +119,7 @@ from problems.model import (ACCELERATION, INITIAL_ACCELERATION, TANGENT_JERK, TE
 from problems.obstacle_filter import ObstacleFilterResult
 from problems.problem import Problem
 
-from .banded_simplex import BandedSimplexProgram
+from .banded_simplex import BandedSimplexProgram, library
 from .base import Formulation, braking_check, clip_to_bounds, objective_weights, register, state_bounds
 from .highs_direct import HighsDirectProgram
 from .lp import prefilter
@@ -129,28 +131,130 @@ from .solvers import SolverSpec
 #: this much; the tests hold the returned plans to it.
 EXACT_TOL = 1e-9
 
+#: How far outside a bound a solver's point is moved onto it (formulations.base.clip_to_bounds's own default).
+_CLIP_TOL = float(inspect.signature(clip_to_bounds).parameters["tol"].default)
+
+
 class _TangentSimplex(BandedSimplexProgram):
     """``banded_simplex`` for the sequence: a new linearisation changes only the tangent
     coefficients (one nonzero per tangent row, on the column of ``b_i``), which are written into
     the kept coefficient table in place instead of evaluating the CasADi data and allocating the
-    workspace again (0.27 of 0.30 ms per LP at N = 300). The basis is kept either way."""
+    workspace again (0.27 of 0.30 ms per LP at N = 300). The basis is kept either way. The LPs
+    after LP 0 go through :meth:`steps` (the same numbers, written by C)."""
 
     def set_layout(self, n: int) -> None:
         """Where the tangent coefficients sit: rows ``N-1 + i`` and ``2(N-1) + i`` (i < N-1),
         column ``i``; the parameter tail ``[c_up, c_lo]`` holds their values."""
         m = n - 1
         trow = np.concatenate([np.arange(m, 2 * m), np.arange(2 * m, 3 * m)])
-        self._tflat = 3 * trow + np.concatenate([np.arange(m), np.arange(m)]) - self._start[trow]  # in coef (m, 3)
+        tflat = 3 * trow + np.concatenate([np.arange(m), np.arange(m)]) - self._start[trow]  # in coef (m, 3)
+        self._tflat = np.ascontiguousarray(tflat, dtype=self._start.dtype)  # (C longs: jp_slp_tangents reads them)
         self._tail = 2 * m
+        self._head_key: bytes | None = None  # the bytes of [ds, w] the workspace was evaluated for
 
     def _evaluate(self, p: np.ndarray) -> None:
+        # (the base class calls this whenever p's bytes are not the last call's; the steps write the
+        # tail behind its back and reset that key, so the tail is always written again here)
         head, tail = p[:-self._tail], p[-self._tail:]
-        if self._p_key is not None and head.tobytes() == self._p_key[:head.nbytes]:
+        key = head.tobytes()
+        if key == self._head_key:
             self._ws["coef"].reshape(-1)[self._tflat] = self._base + tail
             self._p_key = p.tobytes()  # (p: a float array, from solve())
             return
         super()._evaluate(p)
         self._base = self._ws["coef"].reshape(-1)[self._tflat] - tail
+        self._head_key = key
+
+    def steps(self, lin: "Linearisation", lbg: np.ndarray, ubg: np.ndarray, lbx: np.ndarray,
+              ubx: np.ndarray) -> "_SimplexSteps":
+        """The sequence's LPs after LP 0 (solved last by :meth:`solve`, so the workspace is this
+        problem's): rows ``lbg, ubg`` outside the tangent sides, bounds ``lbx, ubx`` to start with."""
+        return _SimplexSteps(self, lin, lbg, ubg, lbx, ubx)
+
+
+class _SimplexSteps:
+    r"""One solve's LPs after LP 0 on a :class:`_TangentSimplex`: each is three C calls on the kept
+    workspace, ``jp_slp_tangents`` (the tangent rows at the iterate, written into the coefficient
+    and row-bound tables in place), ``banded_dual_simplex`` (warm from the basis left there) and
+    ``jp_slp_iterate`` (the point moved onto its bounds, its accelerations and exact-jerk excess).
+    The numbers are those of the Python path to the bit (:meth:`Linearisation.tangents` into ``p``,
+    :meth:`BandedSimplexProgram.solve`, :func:`_onto_bounds`, :meth:`Linearisation.accel`,
+    :meth:`Linearisation.exact_excess`; ``tests/test_slp_kernel.py``); what goes is the Python
+    around them: ~70 of ~100 us per LP at N = 300 (the byte comparison of ``p``, the copies of
+    bounds and basis, the output object, ~40 numpy calls). Made afresh by every solve (nothing of
+    one problem's is kept for the next but the basis, as :meth:`BandedSimplexProgram.solve` keeps it).
+    """
+
+    _ROWS = 8  # iterates per buffer: their addresses by arithmetic (ndarray.ctypes costs 2 us a call)
+
+    def __init__(self, program: _TangentSimplex, lin: "Linearisation", lbg, ubg, lbx, ubx):
+        lib = library()
+        ws = self._ws = program._ws
+        g0 = np.ascontiguousarray(program._g0, dtype=float)
+        np.subtract(lbg, g0, out=ws["lr"])
+        np.subtract(ubg, g0, out=ws["ur"])
+        ws["lx"][:] = lbx
+        ws["ux"][:] = ubx
+        self._lbx, self._ubx = lbx, ubx  # what ws holds now (kept alive, so identity is meaningful)
+        program._p_key = b""  # the tangent coefficients will no longer be those of any p: the next solve() writes them
+        self._program, self._n = program, program.n_x
+        n = self._n
+        m, d = n - 1, np.dtype(float).itemsize
+        grid = lin.kernel_grid()
+        self._keep = (grid, g0, program._tflat, program._base)  # alive while their addresses are used
+        at = lambda x: x.ctypes.data  # noqa: E731
+        ptr, long_, double = ctypes.c_void_p, ctypes.c_long, ctypes.c_double
+        free = long_(lin.a_end == "free")
+        self._tangents, self._simplex, self._iterate = (lib["jp_slp_tangents"], lib["banded_dual_simplex"],
+                                                          lib["jp_slp_iterate"])
+        self._t_head = (long_(n), ptr(at(grid)))
+        self._t_tail = (double(lin.b_floor), free, double(lin.end_hi), double(lin.end_lo), ptr(at(program._tflat)), ptr(at(program._base)),
+                        ptr(at(ws["coef"])), ptr(at(g0) + m * d), ptr(at(ws["ur"]) + m * d),
+                        ptr(at(g0) + 2 * m * d), ptr(at(ws["lr"]) + 2 * m * d))
+        self._a = np.empty(n)  # the iterate's accelerations (the C call's output; the loop needs its excess only)
+        self._i_head = (long_(n), ptr(at(grid)), ptr(at(ws["x"])), ptr(at(ws["lx"])), ptr(at(ws["ux"])),
+                        double(_CLIP_TOL), double(lin.a0), free, double(lin.a_lo_end), double(lin.a_hi_end))
+        self._a_ptr = at(self._a)
+        self._buffer, self._row = None, self._ROWS
+        self._b, self._b_ptr = None, 0
+
+    def solve(self, b: np.ndarray, lbx: np.ndarray, ubx: np.ndarray
+              ) -> tuple[bool, int | None, str, np.ndarray | None, float]:
+        """The LP linearised at the iterate ``b`` with bounds ``lbx, ubx`` on ``b``: ``(success,
+        pivots, message, point, excess)``; where the simplex failed, ``pivots`` is ``None`` and
+        ``message`` says how; else ``point`` is its solution moved onto the bounds and ``excess``
+        its exact jerk's excess, m/s^3."""
+        if b is self._b:
+            ptr = self._b_ptr
+        else:
+            b = np.ascontiguousarray(b, dtype=float)
+            ptr = b.ctypes.data
+        self._tangents(*self._t_head, ptr, *self._t_tail)
+        ws, program = self._ws, self._program
+        if lbx is not self._lbx:
+            ws["lx"][:] = self._lbx = lbx
+        if ubx is not self._ubx:
+            ws["ux"][:] = self._ubx = ubx
+        if program._basis is None:
+            ws["basis"][0] = -1  # cold, as BandedSimplexProgram.solve without a basis
+        elif program._basis is not ws["basis"]:
+            ws["basis"][:] = program._basis
+            ws["side"][:] = program._side
+        it = self._simplex(*program._args)
+        if it < 0:
+            program._basis = None
+            return False, None, program._failure(it), None, math.nan
+        # the optimal basis stays where the next call starts from (BandedSimplexProgram.solve copies it in)
+        program._basis, program._side = ws["basis"], ws["side"]
+        if self._row == self._ROWS:
+            self._buffer, self._row = np.empty((self._ROWS, self._n)), 0
+            self._buffer_ptr = self._buffer.ctypes.data
+        point = self._buffer[self._row]
+        self._b_ptr = self._buffer_ptr + self._row * self._n * self._buffer.itemsize
+        self._row += 1
+        self._b = point
+        excess = self._iterate(*self._i_head, self._b_ptr, self._a_ptr)
+        return True, it, "", point, excess
 
 
 class _TangentHighs(HighsDirectProgram):
@@ -232,10 +336,22 @@ class Linearisation:
         # the bounds no tangent sets: those the acceleration bounds imply anyway, and with a free end
         # the last row as the filtered LP's (it binds nothing; a_{N-1} is chosen afterwards)
         self.lo_up, self.hi_lo = self.widest_lo.copy(), self.widest_hi.copy()
+        self.end_lo = self.end_hi = math.nan  # (a_end="zero": no such bounds)
         if a_end == "free":
             self.lo_up[-1] = self.end_lo = -ub_a[-2] / ds[-1]
             self.hi_lo[-1] = self.end_hi = -lb_a[-2] / ds[-1]
         self._a = np.zeros(problem.n)  # the rows' own a (SymbolicGrid.accel_of_b): a_{N-1} = 0
+
+    def kernel_grid(self) -> np.ndarray:
+        """The numbers of the grid as ``jp_slp_tangents`` and ``jp_slp_iterate`` read them (banded_simplex.c):
+        rows ``ds, j_max, j_min, widest_hi, widest_lo, ub, fixed (1.0 where b_i is), fixed_up, fixed_lo``
+        over the N-1 segments, contiguous."""
+        grid = np.zeros((9, self.ds.size))
+        grid[0], grid[1], grid[2], grid[3], grid[4], grid[5] = (self.ds, self.jmax, self.jmin, self.widest_hi,
+                                                                self.widest_lo, self.ub)
+        grid[6, self.fixed] = 1.0
+        grid[7, self.fixed], grid[8, self.fixed] = self.fixed_up, self.fixed_lo
+        return grid
 
     def filtered_lp(self, v_f: np.ndarray) -> tuple[np.ndarray, ...]:
         r"""The filtered LP's bounds under the jerk-filtered ``v_f`` (LP 0): ``lbx, ubx`` of ``b`` (``0 <=
@@ -411,18 +527,26 @@ class SequentialLP(Formulation):
         lbg = np.concatenate([lb_a[:-1], lin.lo_up, zero])
         ubg = np.concatenate([ub_a[:-1], zero, lin.hi_lo])
         k_up = head.size
+        # banded_simplex: each LP's rows, re-solve and checks in C on the kept workspace (the numbers
+        # of the lines below, to the bit); other solvers: the Python path
+        steps = program.steps(lin, lbg, ubg, lb_b, ub_b) if isinstance(program, _TangentSimplex) else None
         for _ in range(max_lps):
-            pv[k_up:k_up + m], ubg[m:2 * m], pv[k_up + m:], lbg[2 * m:] = lin.tangents(b)
             lbx, ubx = lb_b, ub_b
             if math.isfinite(trust):
                 lbx, ubx = np.maximum(lb_b, b - trust), np.minimum(ub_b, b + trust)
-            out = program.solve(pv, lbg, ubg, lbx, ubx, warm=True)
-            pivots.append(out.iterations)
-            if not out.success:  # the last iterate is feasible for it, so this is a solver failure
-                message = f"LP {len(pivots) - 1} of the sequence: {out.message}"
+            if steps is not None:
+                success, iterations, why, nb, excess = steps.solve(b, lbx, ubx)
+            else:
+                pv[k_up:k_up + m], ubg[m:2 * m], pv[k_up + m:], lbg[2 * m:] = lin.tangents(b)
+                out = program.solve(pv, lbg, ubg, lbx, ubx, warm=True)
+                success, iterations, why = out.success, out.iterations, out.message
+                if success:
+                    nb = _onto_bounds(out.x, lbx, ubx)
+                    excess = lin.exact_excess(nb, lin.accel(nb))
+            pivots.append(iterations)
+            if not success:  # the last iterate is feasible for it, so this is a solver failure
+                message = f"LP {len(pivots) - 1} of the sequence: {why}"
                 break
-            nb = _onto_bounds(out.x, lbx, ubx)
-            excess = lin.exact_excess(nb, lin.accel(nb))
             if excess > EXACT_TOL:  # round-off beyond the solver's tolerance: keep the last iterate
                 message = f"LP {len(pivots) - 1}: its point misses the exact jerk by {excess:.1e} m/s^3, not taken"
                 converged = True

@@ -13,7 +13,7 @@
 #define JERKPLAN_NATIVE_H
 
 /* Bumped whenever a prototype, a status code or a workspace size changes. */
-#define JP_API_VERSION 4
+#define JP_API_VERSION 5
 
 /* Status codes of the solvers: a return value >= 0 is the iteration count of a success. */
 #define JP_ITERATION_LIMIT (-1)  /* both: the iteration limit was reached */
@@ -74,6 +74,16 @@ long jp_simplex_factor_solve(long n, long m, const long *start, const double *co
 long jp_simplex_farkas(long n, long m, const long *start, const double *coef, const double *lr, const double *ur,
                        const double *lx, const double *ux, const long *W, long q, long s, double tol,
                        double *work, long *iwork);
+
+/* For slp's sequence of LPs (formulations/slp.py): its tangent jerk rows at the iterate b,
+ * written into the simplex's coefficient and row-bound tables in place, and an LP's point x
+ * moved onto its bounds (b), its accelerations (a) and its exact jerk's excess (returned); grid:
+ * 9 rows of n - 1 doubles, see banded_simplex.c. */
+void jp_slp_tangents(long n, const double *grid, const double *b, double b_floor, long free_end, double end_hi,
+                     double end_lo, const long *pos, const double *base, double *coef, const double *g_up,
+                     double *ur_up, const double *g_lo, double *lr_lo);
+double jp_slp_iterate(long n, const double *grid, const double *x, const double *lx, const double *ux, double tol,
+                      double a0, long free_end, double a_lo_end, double a_hi_end, double *b, double *a);
 
 /* ---- banded_ipm.c: an interior point for LPs and convex QPs of the same structure ---- */
 

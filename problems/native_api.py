@@ -18,7 +18,7 @@ from typing import NamedTuple
 HEADER = Path(__file__).with_name("jerkplan_native.h")
 
 #: ``JP_API_VERSION``: bumped with every change of a prototype, a code or a workspace size.
-API_VERSION = 4
+API_VERSION = 5
 
 # Status codes (a solver's return value >= 0 is its iteration count on success).
 ITERATION_LIMIT = -1
@@ -81,6 +81,8 @@ LIBRARIES: dict[str, Library] = {
         "jp_simplex_ratio_test": (_L, [_L, _L, _CL, "const signed char *", _CD, _CD, _L, _D, _PD]),
         "jp_simplex_factor_solve": (_L, [_L, _L, _CL, _CD, _CL, _CL, _PD, _L, _L, _PD, _L, _L, _PD, _PL]),
         "jp_simplex_farkas": (_L, [_L, _L, _CL, _CD, _CD, _CD, _CD, _CD, _CL, _L, _L, _D, _PD, _PL]),
+        "jp_slp_tangents": ("void", [_L, _CD, _CD, _D, _L, _D, _D, _CL, _CD, _PD, _CD, _PD, _CD, _PD]),
+        "jp_slp_iterate": (_D, [_L, _CD, _CD, _CD, _CD, _D, _D, _L, _D, _D, _PD, _PD]),
     }),
     "banded_ipm": Library("formulations/banded_ipm.c", {
         "banded_lp_ipm_work": (_L, [_L, _L]),
