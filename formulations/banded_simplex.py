@@ -111,7 +111,7 @@ class BandedSimplexProgram:
                       long_(self.max_iter), double(self.tol), double(self.gap_tol),
                       double(self.limits.time_limit or 0.0),
                       *(ptr(a[k]) for k in ("basis", "side", "x", "cert", "work", "iwork", "flags")))
-        self._ws = ws
+        self._ws, self._ptr = ws, a  # (the addresses too: ndarray.ctypes costs ~2 us an array)
         self._p_key = np.asarray(p, dtype=float).tobytes()
 
     def solve(self, p: np.ndarray, lbg: np.ndarray, ubg: np.ndarray, lbx: np.ndarray, ubx: np.ndarray,

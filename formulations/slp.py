@@ -135,12 +135,18 @@ EXACT_TOL = 1e-9
 _CLIP_TOL = float(inspect.signature(clip_to_bounds).parameters["tol"].default)
 
 
+def _address(x: np.ndarray) -> int:
+    """The address of a writable contiguous array's data (a third of ``x.ctypes.data``'s 2 us)."""
+    return ctypes.addressof(ctypes.c_char.from_buffer(x))
+
+
 class _TangentSimplex(BandedSimplexProgram):
     """``banded_simplex`` for the sequence: a new linearisation changes only the tangent
     coefficients (one nonzero per tangent row, on the column of ``b_i``), which are written into
     the kept coefficient table in place instead of evaluating the CasADi data and allocating the
-    workspace again (0.27 of 0.30 ms per LP at N = 300). The basis is kept either way. The LPs
-    after LP 0 go through :meth:`steps` (the same numbers, written by C)."""
+    workspace again (0.27 of 0.30 ms per LP at N = 300). The basis is kept either way. The loop
+    solves through :meth:`steps` (the same numbers, written by C); :meth:`solve` stays the
+    general entry point."""
 
     def set_layout(self, n: int) -> None:
         """Where the tangent coefficients sit: rows ``N-1 + i`` and ``2(N-1) + i`` (i < N-1),
@@ -151,10 +157,12 @@ class _TangentSimplex(BandedSimplexProgram):
         self._tflat = np.ascontiguousarray(tflat, dtype=self._start.dtype)  # (C longs: jp_slp_tangents reads them)
         self._tail = 2 * m
         self._head_key: bytes | None = None  # the bytes of [ds, w] the workspace was evaluated for
+        self._accel = np.empty(n)  # jp_slp_iterate's a (the loop needs the excess only)
+        self._fixed_ptr = {"tflat": _address(self._tflat), "accel": _address(self._accel)}
 
     def _evaluate(self, p: np.ndarray) -> None:
         # (the base class calls this whenever p's bytes are not the last call's; the steps write the
-        # tail behind its back and reset that key, so the tail is always written again here)
+        # tail behind its back and reset that key, so that the tail is written again here)
         head, tail = p[:-self._tail], p[-self._tail:]
         key = head.tobytes()
         if key == self._head_key:
@@ -163,64 +171,76 @@ class _TangentSimplex(BandedSimplexProgram):
             return
         super()._evaluate(p)
         self._base = self._ws["coef"].reshape(-1)[self._tflat] - tail
+        self._g0 = np.ascontiguousarray(self._g0, dtype=float)
+        self._ptr.update(base=_address(self._base), g0=_address(self._g0), **self._fixed_ptr)
         self._head_key = key
 
-    def steps(self, lin: "Linearisation", lbg: np.ndarray, ubg: np.ndarray, lbx: np.ndarray,
-              ubx: np.ndarray) -> "_SimplexSteps":
-        """The sequence's LPs after LP 0 (solved last by :meth:`solve`, so the workspace is this
-        problem's): rows ``lbg, ubg`` outside the tangent sides, bounds ``lbx, ubx`` to start with."""
-        return _SimplexSteps(self, lin, lbg, ubg, lbx, ubx)
+    def steps(self, lin: "Linearisation", head: np.ndarray) -> "_SimplexSteps":
+        """One solve's LPs on this program: ``head = [ds, w]`` of its problem, ``lin`` its rows."""
+        return _SimplexSteps(self, lin, head)
 
 
 class _SimplexSteps:
-    r"""One solve's LPs after LP 0 on a :class:`_TangentSimplex`: each is three C calls on the kept
-    workspace, ``jp_slp_tangents`` (the tangent rows at the iterate, written into the coefficient
-    and row-bound tables in place), ``banded_dual_simplex`` (warm from the basis left there) and
-    ``jp_slp_iterate`` (the point moved onto its bounds, its accelerations and exact-jerk excess).
-    The numbers are those of the Python path to the bit (:meth:`Linearisation.tangents` into ``p``,
-    :meth:`BandedSimplexProgram.solve`, :func:`_onto_bounds`, :meth:`Linearisation.accel`,
-    :meth:`Linearisation.exact_excess`; ``tests/test_slp_kernel.py``); what goes is the Python
-    around them: ~70 of ~100 us per LP at N = 300 (the byte comparison of ``p``, the copies of
-    bounds and basis, the output object, ~40 numpy calls). Made afresh by every solve (nothing of
-    one problem's is kept for the next but the basis, as :meth:`BandedSimplexProgram.solve` keeps it).
+    r"""One solve's LPs on a :class:`_TangentSimplex`, each a few C calls on the kept workspace.
+
+    LP 0 (:meth:`first`) as :meth:`BandedSimplexProgram.solve` with ``warm=False`` would solve it;
+    each later LP (:meth:`solve`) is ``jp_slp_tangents`` (the tangent rows at the iterate, written
+    into the coefficient and row-bound tables in place), ``banded_dual_simplex`` (warm from the basis
+    left there) and ``jp_slp_iterate`` (the point moved onto its bounds, its accelerations and
+    exact-jerk excess). The numbers are those of the Python path to the bit
+    (:meth:`Linearisation.tangents` into ``p``, :meth:`BandedSimplexProgram.solve`,
+    :func:`_onto_bounds`, :meth:`Linearisation.accel`, :meth:`Linearisation.exact_excess`;
+    ``tests/test_slp_kernel.py``); what goes is the Python around them, ~70 of ~100 us per LP at
+    N = 300 (the byte comparison of ``p``, copies of bounds and basis, the output object, ~40
+    numpy calls). Made afresh by every solve: of one problem nothing is kept for the next but the
+    basis, as :meth:`BandedSimplexProgram.solve` keeps it.
     """
 
-    _ROWS = 8  # iterates per buffer: their addresses by arithmetic (ndarray.ctypes costs 2 us a call)
+    _ROWS = 8  # iterates per buffer: their addresses by arithmetic
 
-    def __init__(self, program: _TangentSimplex, lin: "Linearisation", lbg, ubg, lbx, ubx):
-        lib = library()
-        ws = self._ws = program._ws
-        g0 = np.ascontiguousarray(program._g0, dtype=float)
-        np.subtract(lbg, g0, out=ws["lr"])
-        np.subtract(ubg, g0, out=ws["ur"])
-        ws["lx"][:] = lbx
-        ws["ux"][:] = ubx
-        self._lbx, self._ubx = lbx, ubx  # what ws holds now (kept alive, so identity is meaningful)
-        program._p_key = b""  # the tangent coefficients will no longer be those of any p: the next solve() writes them
-        self._program, self._n = program, program.n_x
-        n = self._n
-        m, d = n - 1, np.dtype(float).itemsize
-        grid = lin.kernel_grid()
-        self._keep = (grid, g0, program._tflat, program._base)  # alive while their addresses are used
-        at = lambda x: x.ctypes.data  # noqa: E731
+    def __init__(self, program: _TangentSimplex, lin: "Linearisation", head: np.ndarray):
+        if program._head_key is None or head.tobytes() != program._head_key:
+            program._evaluate(np.concatenate([head, np.zeros(program._tail)]))  # (a new grid or weights)
+        self._program, self._lin, self._n = program, lin, program.n_x
+        self._tail_zero = program._base + 0.0  # LP 0's coefficients, as solve() writes p's tail of zeros
+        n, m, d = self._n, self._n - 1, 8
+        self._grid = grid = lin.kernel_grid()
+        lib, at = library(), program._ptr
         ptr, long_, double = ctypes.c_void_p, ctypes.c_long, ctypes.c_double
         free = long_(lin.a_end == "free")
         self._tangents, self._simplex, self._iterate = (lib["jp_slp_tangents"], lib["banded_dual_simplex"],
                                                           lib["jp_slp_iterate"])
-        self._t_head = (long_(n), ptr(at(grid)))
-        self._t_tail = (double(lin.b_floor), free, double(lin.end_hi), double(lin.end_lo), ptr(at(program._tflat)), ptr(at(program._base)),
-                        ptr(at(ws["coef"])), ptr(at(g0) + m * d), ptr(at(ws["ur"]) + m * d),
-                        ptr(at(g0) + 2 * m * d), ptr(at(ws["lr"]) + 2 * m * d))
-        self._a = np.empty(n)  # the iterate's accelerations (the C call's output; the loop needs its excess only)
-        self._i_head = (long_(n), ptr(at(grid)), ptr(at(ws["x"])), ptr(at(ws["lx"])), ptr(at(ws["ux"])),
-                        double(_CLIP_TOL), double(lin.a0), free, double(lin.a_lo_end), double(lin.a_hi_end))
-        self._a_ptr = at(self._a)
+        g = _address(grid)
+        self._t_head = (long_(n), ptr(g))
+        self._t_tail = (double(lin.b_floor), free, double(lin.end_hi), double(lin.end_lo), ptr(at["tflat"]),
+                        ptr(at["base"]), ptr(at["coef"]), ptr(at["g0"] + m * d), ptr(at["ur"] + m * d),
+                        ptr(at["g0"] + 2 * m * d), ptr(at["lr"] + 2 * m * d))
+        self._i_head = (long_(n), ptr(g), ptr(at["x"]), ptr(at["lx"]), ptr(at["ux"]), double(_CLIP_TOL),
+                        double(lin.a0), free, double(lin.a_lo_end), double(lin.a_hi_end))
+        self._a_ptr = at["accel"]
         self._buffer, self._row = None, self._ROWS
         self._b, self._b_ptr = None, 0
+        self._lbx = self._ubx = None
+
+    def first(self, lbg: np.ndarray, ubg: np.ndarray, lbx: np.ndarray, ubx: np.ndarray):
+        """LP 0: tangent coefficients 0, rows ``lbg, ubg``, bounds ``lbx, ubx``, a cold start; returns
+        what :meth:`solve` does (its point moved onto the bounds as :func:`_onto_bounds` moves it)."""
+        program, ws = self._program, self._program._ws
+        ws["coef"].reshape(-1)[program._tflat] = self._tail_zero
+        program._p_key = b""  # the tail will not stay p's: the next solve() writes it again
+        self.rows(lbg, ubg)
+        ws["basis"][0] = -1
+        return self._run(lbx, ubx)
+
+    def rows(self, lbg: np.ndarray, ubg: np.ndarray) -> None:
+        """The row bounds of the LPs to come (the tangent sides are written by each :meth:`solve`)."""
+        g0, ws = self._program._g0, self._program._ws
+        np.subtract(lbg, g0, out=ws["lr"])
+        np.subtract(ubg, g0, out=ws["ur"])
 
     def solve(self, b: np.ndarray, lbx: np.ndarray, ubx: np.ndarray
               ) -> tuple[bool, int | None, str, np.ndarray | None, float]:
-        """The LP linearised at the iterate ``b`` with bounds ``lbx, ubx`` on ``b``: ``(success,
+        """The LP linearised at the iterate ``b`` with bounds ``lbx, ubx`` on ``b``, warm: ``(success,
         pivots, message, point, excess)``; where the simplex failed, ``pivots`` is ``None`` and
         ``message`` says how; else ``point`` is its solution moved onto the bounds and ``excess``
         its exact jerk's excess, m/s^3."""
@@ -230,16 +250,20 @@ class _SimplexSteps:
             b = np.ascontiguousarray(b, dtype=float)
             ptr = b.ctypes.data
         self._tangents(*self._t_head, ptr, *self._t_tail)
-        ws, program = self._ws, self._program
-        if lbx is not self._lbx:
-            ws["lx"][:] = self._lbx = lbx
-        if ubx is not self._ubx:
-            ws["ux"][:] = self._ubx = ubx
+        program, ws = self._program, self._program._ws
         if program._basis is None:
             ws["basis"][0] = -1  # cold, as BandedSimplexProgram.solve without a basis
         elif program._basis is not ws["basis"]:
             ws["basis"][:] = program._basis
             ws["side"][:] = program._side
+        return self._run(lbx, ubx)
+
+    def _run(self, lbx, ubx):
+        program, ws = self._program, self._program._ws
+        if lbx is not self._lbx:  # (kept alive here, so the same object is the same numbers)
+            ws["lx"][:] = self._lbx = lbx
+        if ubx is not self._ubx:
+            ws["ux"][:] = self._ubx = ubx
         it = self._simplex(*program._args)
         if it < 0:
             program._basis = None
@@ -248,11 +272,10 @@ class _SimplexSteps:
         program._basis, program._side = ws["basis"], ws["side"]
         if self._row == self._ROWS:
             self._buffer, self._row = np.empty((self._ROWS, self._n)), 0
-            self._buffer_ptr = self._buffer.ctypes.data
+            self._buffer_ptr = _address(self._buffer)
         point = self._buffer[self._row]
-        self._b_ptr = self._buffer_ptr + self._row * self._n * self._buffer.itemsize
+        self._b, self._b_ptr = point, self._buffer_ptr + self._row * self._n * 8
         self._row += 1
-        self._b = point
         excess = self._iterate(*self._i_head, self._b_ptr, self._a_ptr)
         return True, it, "", point, excess
 
@@ -510,14 +533,23 @@ class SequentialLP(Formulation):
         lbx0, ubx0, lo_pj, hi_pj = lin.filtered_lp(v_f)
         lbg = np.concatenate([lb_a[:-1], np.minimum(lin.widest_lo, lo_pj), lo_pj])
         ubg = np.concatenate([ub_a[:-1], hi_pj, np.maximum(lin.widest_hi, hi_pj)])
-        out = program.solve(np.concatenate([head, zero, zero]), lbg, ubg, lbx0, ubx0, warm=False)
-        pivots = [out.iterations]
-        if not out.success:
+        # banded_simplex: every LP's rows, solve and checks in C on the kept workspace (the numbers
+        # of the Python path beside it, to the bit); other solvers: the Python path
+        steps = program.steps(lin, head) if isinstance(program, _TangentSimplex) else None
+        if steps is not None:
+            success, iterations, why, b, _ = steps.first(lbg, ubg, lbx0, ubx0)
+        else:
+            out = program.solve(np.concatenate([head, zero, zero]), lbg, ubg, lbx0, ubx0, warm=False)
+            success, iterations, why = out.success, out.iterations, out.message
+            if success:
+                b = _onto_bounds(out.x, lbx0, ubx0)
+        pivots = [iterations]
+        if not success:
             # the filtered LP is more conservative than eq. 5: its infeasibility proves nothing here
-            return give_up(FAILED, f"no exact-feasible start: the filtered LP (LP 0) is {out.message}",
+            return give_up(FAILED, f"no exact-feasible start: the filtered LP (LP 0) is {why}",
                            build, time.perf_counter() - t0)
-        b = _onto_bounds(out.x, lbx0, ubx0)
-        objectives = [float(-w @ b)]
+        neg_w = -w  # (-w @ b, the product of -w and b, as before)
+        objectives = [float(neg_w @ b)]
         iterates = [b]
         converged, message = False, ""
         # the LPs of the sequence differ only in the tangent rows: the rest of p, lbg and ubg is
@@ -527,9 +559,8 @@ class SequentialLP(Formulation):
         lbg = np.concatenate([lb_a[:-1], lin.lo_up, zero])
         ubg = np.concatenate([ub_a[:-1], zero, lin.hi_lo])
         k_up = head.size
-        # banded_simplex: each LP's rows, re-solve and checks in C on the kept workspace (the numbers
-        # of the lines below, to the bit); other solvers: the Python path
-        steps = program.steps(lin, lbg, ubg, lb_b, ub_b) if isinstance(program, _TangentSimplex) else None
+        if steps is not None:
+            steps.rows(lbg, ubg)
         for _ in range(max_lps):
             lbx, ubx = lb_b, ub_b
             if math.isfinite(trust):
@@ -551,7 +582,7 @@ class SequentialLP(Formulation):
                 message = f"LP {len(pivots) - 1}: its point misses the exact jerk by {excess:.1e} m/s^3, not taken"
                 converged = True
                 break
-            f_new = float(-w @ nb)
+            f_new = float(neg_w @ nb)
             gain = objectives[-1] - f_new
             b = nb
             objectives.append(f_new)

@@ -239,7 +239,8 @@ def test_a_failing_lp_of_the_sequence_is_the_python_paths_failure():
     zero = np.zeros(m)
     lbg = np.concatenate([lin.lb_a[:-1], lin.lo_up, zero])
     ubg = np.concatenate([lin.ub_a[:-1], zero, lin.hi_lo])
-    steps = program.steps(lin, lbg, ubg, lb_b, ub_b)
+    steps = program.steps(lin, np.concatenate([p.ds, np.ones(p.n)]))
+    steps.rows(lbg, ubg)
     ok, pivots, why, point, excess = steps.solve(ref.b, lb_b, ub_b)
     # at the optimum the basis stays and the point moves by the (skipped) confirming LP's step
     assert ok and pivots == 0 and excess <= slp.EXACT_TOL and np.max(np.abs(point - ref.b)) < 1e-6
