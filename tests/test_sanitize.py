@@ -33,7 +33,8 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 SANITIZE_FLAGS = "-fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer -g"
 #: The solver tests run sanitized by ``make sanitize``.
-SOLVER_TESTS = ("tests/test_banded_simplex.py", "tests/test_banded_simplex_routines.py", "tests/test_banded_ipm.py",
+SOLVER_TESTS = ("tests/test_banded_simplex.py", "tests/test_banded_simplex_routines.py", "tests/test_slp_kernel.py",
+                "tests/test_banded_ipm.py",
                 "tests/test_banded_ipm_routines.py", "tests/test_jerk_kernel.py", "tests/test_obstacle_filter_fast.py",
                 "tests/test_native_api.py")
 
