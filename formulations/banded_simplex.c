@@ -911,6 +911,69 @@ static inline double np_minimum(double a, double b) { return (a != a || a < b) ?
  * bounds fixed_up, fixed_lo. */
 enum { G_DS, G_JMAX, G_JMIN, G_WHI, G_WLO, G_UB, G_FIXED, G_FUP, G_FLO };
 
+/* One problem's numbers of the sequence (slp.Linearisation, its filtered_lp and the loop's row
+ * bounds), from the grid s, the jerk limits, the bounds of a and b (formulations.base.state_bounds
+ * under the NLP's ceiling) and the jerk-filtered speed v_f (n entries each): the grid (9 x m, as
+ * above); ubx0, LP 0's upper bounds on b (v_f^2, b_0 fixed as in lb_b); lbg0, ubg0 (3m): LP 0's
+ * row bounds (the a rows, then the pseudo-jerk row's two copies: the filtered LP's bounds
+ * max(j_min / v_f, widest_lo) and min(j_max / v_f, widest_hi) on one side each, the other side
+ * what the acceleration bounds allow, widened to them); lbg, ubg (3m): the later LPs' (the a rows,
+ * then widest_lo and widest_hi on the sides no tangent sets; 0 on the tangent sides). free_end: the
+ * last segment's pseudo-jerk row is (0 - a_{N-2}) / ds, bounded by a_{N-2}'s bounds alone. */
+void jp_slp_setup(long n, const double *s, const double *j_max, const double *j_min, const double *lb_a,
+                  const double *ub_a, const double *lb_b, const double *ub_b, const double *v_f, long free_end,
+                  double *grid, double *ubx0, double *lbg0, double *ubg0, double *lbg, double *ubg)
+{
+    const long m = n - 1;
+    double *ds = grid + G_DS * m, *jmax = grid + G_JMAX * m, *jmin = grid + G_JMIN * m;
+    double *whi = grid + G_WHI * m, *wlo = grid + G_WLO * m, *ub = grid + G_UB * m;
+    double *fixed = grid + G_FIXED * m, *fup = grid + G_FUP * m, *flo = grid + G_FLO * m;
+    for (long i = 0; i < m; ++i) {
+        ds[i] = s[i + 1] - s[i];
+        jmax[i] = j_max[i];
+        jmin[i] = j_min[i];
+        whi[i] = (ub_a[i + 1] - lb_a[i]) / ds[i];
+        wlo[i] = (lb_a[i + 1] - ub_a[i]) / ds[i];
+        ub[i] = ub_b[i];
+        fixed[i] = fup[i] = flo[i] = 0.0;
+        if (lb_b[i] == ub_b[i]) { /* b_i = beta: the exact row j / sqrt(beta), none where beta = 0 */
+            const double beta = np_maximum(lb_b[i], 0.0);
+            const int pos = beta > 0;
+            const double root = sqrt(pos ? beta : 1.0);
+            fixed[i] = 1.0;
+            fup[i] = pos ? jmax[i] / root : INFINITY;
+            flo[i] = pos ? jmin[i] / root : -INFINITY;
+        }
+    }
+    double end_lo = 0.0, end_hi = 0.0;
+    if (free_end) {
+        end_lo = -ub_a[m - 1] / ds[m - 1];
+        end_hi = -lb_a[m - 1] / ds[m - 1];
+    }
+    for (long i = 0; i < n; ++i) ubx0[i] = v_f[i] * v_f[i];
+    ubx0[0] = lb_b[0];
+    for (long i = 0; i < m; ++i) {
+        const double v = v_f[i];
+        double lo = np_maximum(v > 0 ? jmin[i] / v : -INFINITY, wlo[i]);
+        double hi = np_minimum(v > 0 ? jmax[i] / v : INFINITY, whi[i]);
+        double lo_up = wlo[i], hi_lo = whi[i];
+        if (free_end && i == m - 1) {
+            lo = lo_up = end_lo;
+            hi = hi_lo = end_hi;
+        }
+        lbg0[i] = lbg[i] = lb_a[i];
+        ubg0[i] = ubg[i] = ub_a[i];
+        lbg0[m + i] = np_minimum(wlo[i], lo);
+        ubg0[m + i] = hi;
+        lbg0[2 * m + i] = lo;
+        ubg0[2 * m + i] = np_maximum(whi[i], hi);
+        lbg[m + i] = lo_up;
+        ubg[m + i] = 0.0;
+        lbg[2 * m + i] = 0.0;
+        ubg[2 * m + i] = hi_lo;
+    }
+}
+
 /* The tangent rows at the iterate b (n entries): for segment i, with e = max(b_i, 0) raised
  * where below b_floor to max(e, min(b_floor, (j/p_i)^2)) (p_i the iterate's pseudo-jerk, from
  * the rows' own a: a_{N-1} = 0), coefficients c = j e^-1.5 / 2 and bounds

@@ -175,68 +175,99 @@ class _TangentSimplex(BandedSimplexProgram):
         self._ptr.update(base=_address(self._base), g0=_address(self._g0), **self._fixed_ptr)
         self._head_key = key
 
-    def steps(self, lin: "Linearisation", head: np.ndarray) -> "_SimplexSteps":
-        """One solve's LPs on this program: ``head = [ds, w]`` of its problem, ``lin`` its rows."""
-        return _SimplexSteps(self, lin, head)
+    def steps(self, problem: Problem, bounds: tuple[np.ndarray, ...], v_f: np.ndarray, w: np.ndarray,
+              a_end: str, b_floor: float) -> "_SimplexSteps":
+        """One solve's LPs on this program (see :class:`_SimplexSteps`)."""
+        return _SimplexSteps(self, problem, bounds, v_f, w, a_end, b_floor)
 
 
 class _SimplexSteps:
     r"""One solve's LPs on a :class:`_TangentSimplex`, each a few C calls on the kept workspace.
 
-    LP 0 (:meth:`first`) as :meth:`BandedSimplexProgram.solve` with ``warm=False`` would solve it;
-    each later LP (:meth:`solve`) is ``jp_slp_tangents`` (the tangent rows at the iterate, written
-    into the coefficient and row-bound tables in place), ``banded_dual_simplex`` (warm from the basis
-    left there) and ``jp_slp_iterate`` (the point moved onto its bounds, its accelerations and
-    exact-jerk excess). The numbers are those of the Python path to the bit
-    (:meth:`Linearisation.tangents` into ``p``, :meth:`BandedSimplexProgram.solve`,
-    :func:`_onto_bounds`, :meth:`Linearisation.accel`, :meth:`Linearisation.exact_excess`;
-    ``tests/test_slp_kernel.py``); what goes is the Python around them, ~70 of ~100 us per LP at
-    N = 300 (the byte comparison of ``p``, copies of bounds and basis, the output object, ~40
-    numpy calls). Made afresh by every solve: of one problem nothing is kept for the next but the
-    basis, as :meth:`BandedSimplexProgram.solve` keeps it.
+    Made by ``jp_slp_setup`` (the grid and the row bounds: :class:`Linearisation`, its
+    :meth:`~Linearisation.filtered_lp` and the loop's concatenations); LP 0 (:meth:`first`) as
+    :meth:`BandedSimplexProgram.solve` with ``warm=False`` would solve it; each later LP
+    (:meth:`solve`) is ``jp_slp_tangents`` (the tangent rows at the iterate, written into the
+    coefficient and row-bound tables in place), ``banded_dual_simplex`` (warm from the basis left
+    there) and ``jp_slp_iterate`` (the point moved onto its bounds, its accelerations and exact-jerk
+    excess). The numbers are those of the Python path to the bit (:meth:`Linearisation.tangents`
+    into ``p``, :meth:`BandedSimplexProgram.solve`, :func:`_onto_bounds`,
+    :meth:`Linearisation.accel`, :meth:`Linearisation.exact_excess`; ``tests/test_slp_kernel.py``);
+    what goes is the Python around them (at N = 300 ~70 of ~100 us per LP: the byte comparison of
+    ``p``, copies of bounds and basis, the output object, ~40 numpy calls; ~70 us of set-up). Made
+    afresh by every solve: of one problem nothing is kept for the next but the basis, as
+    :meth:`BandedSimplexProgram.solve` keeps it.
+
+    Parameters
+    ----------
+    program : _TangentSimplex
+    problem : Problem
+    bounds : tuple of ndarray
+        ``lb_b, ub_b, lb_a, ub_a`` (:func:`formulations.base.state_bounds` under the NLP's ceiling).
+    v_f : ndarray
+        The jerk-filtered speed (LP 0's ceiling and reference).
+    w : ndarray
+        The objective's weights.
+    a_end : {"zero", "free"}
+    b_floor : float
     """
 
     _ROWS = 8  # iterates per buffer: their addresses by arithmetic
 
-    def __init__(self, program: _TangentSimplex, lin: "Linearisation", head: np.ndarray):
+    def __init__(self, program: _TangentSimplex, problem: Problem, bounds: tuple[np.ndarray, ...],
+                 v_f: np.ndarray, w: np.ndarray, a_end: str, b_floor: float):
+        lib = library()
+        self._program, self._n = program, program.n_x
+        n, m, d = self._n, self._n - 1, 8
+        lb_b, ub_b, lb_a, ub_a = bounds
+        free = int(a_end == "free")
+        # the inputs in one array (the problem's are read-only: one copy, one address) and the outputs
+        given = np.concatenate([problem.s, problem.j_max, problem.j_min, lb_a, ub_a, lb_b, ub_b, v_f])
+        self._grid = grid = np.empty((9, m))
+        out = np.empty(n + 4 * 3 * m)
+        self.ubx0, (self.lbg0, self.ubg0, self.lbg, self.ubg) = out[:n], out[n:].reshape(4, 3 * m)
+        self.lbx0 = lb_b  # (state_bounds under v_f: the same zeros and b_0)
+        g, o = _address(given), _address(out)
+        lib["jp_slp_setup"](n, *(g + k * n * d for k in range(8)), free, _address(grid), o,
+                            *(o + (n + k * 3 * m) * d for k in range(4)))
+        head = np.concatenate([grid[0], w])  # p's [ds, w]: ds as problem.ds, from the same differences
         if program._head_key is None or head.tobytes() != program._head_key:
             program._evaluate(np.concatenate([head, np.zeros(program._tail)]))  # (a new grid or weights)
-        self._program, self._lin, self._n = program, lin, program.n_x
         self._tail_zero = program._base + 0.0  # LP 0's coefficients, as solve() writes p's tail of zeros
-        n, m, d = self._n, self._n - 1, 8
-        self._grid = grid = lin.kernel_grid()
-        lib, at = library(), program._ptr
+        at = program._ptr
         ptr, long_, double = ctypes.c_void_p, ctypes.c_long, ctypes.c_double
-        free = long_(lin.a_end == "free")
         self._tangents, self._simplex, self._iterate = (lib["jp_slp_tangents"], lib["banded_dual_simplex"],
                                                           lib["jp_slp_iterate"])
         g = _address(grid)
+        # with a free end, the last sequence rows' bounds are those of a_{N-2} (jp_slp_setup put them there)
+        end_lo, end_hi = (float(self.lbg[2 * m - 1]), float(self.ubg[3 * m - 1])) if free else (math.nan, math.nan)
         self._t_head = (long_(n), ptr(g))
-        self._t_tail = (double(lin.b_floor), free, double(lin.end_hi), double(lin.end_lo), ptr(at["tflat"]),
+        self._t_tail = (double(b_floor), long_(free), double(end_hi), double(end_lo), ptr(at["tflat"]),
                         ptr(at["base"]), ptr(at["coef"]), ptr(at["g0"] + m * d), ptr(at["ur"] + m * d),
                         ptr(at["g0"] + 2 * m * d), ptr(at["lr"] + 2 * m * d))
         self._i_head = (long_(n), ptr(g), ptr(at["x"]), ptr(at["lx"]), ptr(at["ux"]), double(_CLIP_TOL),
-                        double(lin.a0), free, double(lin.a_lo_end), double(lin.a_hi_end))
+                        double(problem.a0), long_(free), double(problem.a_min[-1]), double(problem.a_max[-1]))
         self._a_ptr = at["accel"]
         self._buffer, self._row = None, self._ROWS
         self._b, self._b_ptr = None, 0
         self._lbx = self._ubx = None
 
-    def first(self, lbg: np.ndarray, ubg: np.ndarray, lbx: np.ndarray, ubx: np.ndarray):
-        """LP 0: tangent coefficients 0, rows ``lbg, ubg``, bounds ``lbx, ubx``, a cold start; returns
+    def first(self):
+        """LP 0, the filtered LP: tangent coefficients 0, its rows and bounds, a cold start; returns
         what :meth:`solve` does (its point moved onto the bounds as :func:`_onto_bounds` moves it)."""
         program, ws = self._program, self._program._ws
         ws["coef"].reshape(-1)[program._tflat] = self._tail_zero
         program._p_key = b""  # the tail will not stay p's: the next solve() writes it again
-        self.rows(lbg, ubg)
+        self.rows(self.lbg0, self.ubg0)
         ws["basis"][0] = -1
-        return self._run(lbx, ubx)
+        return self._run(self.lbx0, self.ubx0)
 
-    def rows(self, lbg: np.ndarray, ubg: np.ndarray) -> None:
-        """The row bounds of the LPs to come (the tangent sides are written by each :meth:`solve`)."""
+    def rows(self, lbg: np.ndarray | None = None, ubg: np.ndarray | None = None) -> None:
+        """The row bounds of the LPs to come, the sequence's unless given (the tangent sides are written by
+        each :meth:`solve`)."""
         g0, ws = self._program._g0, self._program._ws
-        np.subtract(lbg, g0, out=ws["lr"])
-        np.subtract(ubg, g0, out=ws["ur"])
+        np.subtract(self.lbg if lbg is None else lbg, g0, out=ws["lr"])
+        np.subtract(self.ubg if ubg is None else ubg, g0, out=ws["ur"])
 
     def solve(self, b: np.ndarray, lbx: np.ndarray, ubx: np.ndarray
               ) -> tuple[bool, int | None, str, np.ndarray | None, float]:
@@ -523,22 +554,25 @@ class SequentialLP(Formulation):
         t0 = time.perf_counter()
         lb_b, ub_b, lb_a, ub_a = state_bounds(problem, v_hat)
         w = objective_weights(problem, options["objective"], v_hat)
-        head = np.concatenate([problem.ds, w])
-        zero = np.zeros(n - 1)
         # LP 0: the filtered LP itself (tangent coefficients 0, v_f as ceiling and reference; the
         # pseudo-jerk row written twice, each copy bounded on one side), solved by this program so
         # that its basis starts the sequence
         v_f = np.asarray(jerk.v_f, dtype=float)
-        lin = Linearisation(problem, lb_b, ub_b, lb_a, ub_a, a_end, b_floor)
-        lbx0, ubx0, lo_pj, hi_pj = lin.filtered_lp(v_f)
-        lbg = np.concatenate([lb_a[:-1], np.minimum(lin.widest_lo, lo_pj), lo_pj])
-        ubg = np.concatenate([ub_a[:-1], hi_pj, np.maximum(lin.widest_hi, hi_pj)])
-        # banded_simplex: every LP's rows, solve and checks in C on the kept workspace (the numbers
-        # of the Python path beside it, to the bit); other solvers: the Python path
-        steps = program.steps(lin, head) if isinstance(program, _TangentSimplex) else None
-        if steps is not None:
-            success, iterations, why, b, _ = steps.first(lbg, ubg, lbx0, ubx0)
+        m = n - 1
+        if isinstance(program, _TangentSimplex):
+            # banded_simplex: every LP's rows, solve and checks in C on the kept workspace (the
+            # numbers of the Python path below, to the bit)
+            lin = None
+            steps = program.steps(problem, (lb_b, ub_b, lb_a, ub_a), v_f, w, a_end, b_floor)
+            success, iterations, why, b, _ = steps.first()
         else:
+            steps = None
+            lin = Linearisation(problem, lb_b, ub_b, lb_a, ub_a, a_end, b_floor)
+            head = np.concatenate([problem.ds, w])
+            zero = np.zeros(m)
+            lbx0, ubx0, lo_pj, hi_pj = lin.filtered_lp(v_f)
+            lbg = np.concatenate([lb_a[:-1], np.minimum(lin.widest_lo, lo_pj), lo_pj])
+            ubg = np.concatenate([ub_a[:-1], hi_pj, np.maximum(lin.widest_hi, hi_pj)])
             out = program.solve(np.concatenate([head, zero, zero]), lbg, ubg, lbx0, ubx0, warm=False)
             success, iterations, why = out.success, out.iterations, out.message
             if success:
@@ -554,13 +588,13 @@ class SequentialLP(Formulation):
         converged, message = False, ""
         # the LPs of the sequence differ only in the tangent rows: the rest of p, lbg and ubg is
         # written once, the tangents into their slices (p = [ds, w, c_up, c_lo]; rows [a, up, lo])
-        m = n - 1
-        pv = np.concatenate([head, zero, zero])
-        lbg = np.concatenate([lb_a[:-1], lin.lo_up, zero])
-        ubg = np.concatenate([ub_a[:-1], zero, lin.hi_lo])
-        k_up = head.size
         if steps is not None:
-            steps.rows(lbg, ubg)
+            steps.rows()
+        else:
+            pv = np.concatenate([head, zero, zero])
+            lbg = np.concatenate([lb_a[:-1], lin.lo_up, zero])
+            ubg = np.concatenate([ub_a[:-1], zero, lin.hi_lo])
+            k_up = head.size
         for _ in range(max_lps):
             lbx, ubx = lb_b, ub_b
             if math.isfinite(trust):

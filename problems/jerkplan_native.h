@@ -75,10 +75,13 @@ long jp_simplex_farkas(long n, long m, const long *start, const double *coef, co
                        const double *lx, const double *ux, const long *W, long q, long s, double tol,
                        double *work, long *iwork);
 
-/* For slp's sequence of LPs (formulations/slp.py): its tangent jerk rows at the iterate b,
- * written into the simplex's coefficient and row-bound tables in place, and an LP's point x
- * moved onto its bounds (b), its accelerations (a) and its exact jerk's excess (returned); grid:
- * 9 rows of n - 1 doubles, see banded_simplex.c. */
+/* For slp's sequence of LPs (formulations/slp.py): one problem's grid (9 rows of n - 1 doubles)
+ * and row bounds, its tangent jerk rows at the iterate b, written into the simplex's coefficient
+ * and row-bound tables in place, and an LP's point x moved onto its bounds (b), its
+ * accelerations (a) and its exact jerk's excess (returned); see banded_simplex.c. */
+void jp_slp_setup(long n, const double *s, const double *j_max, const double *j_min, const double *lb_a,
+                  const double *ub_a, const double *lb_b, const double *ub_b, const double *v_f, long free_end,
+                  double *grid, double *ubx0, double *lbg0, double *ubg0, double *lbg, double *ubg);
 void jp_slp_tangents(long n, const double *grid, const double *b, double b_floor, long free_end, double end_hi,
                      double end_lo, const long *pos, const double *base, double *coef, const double *g_up,
                      double *ur_up, const double *g_lo, double *lr_lo);

@@ -81,6 +81,7 @@ LIBRARIES: dict[str, Library] = {
         "jp_simplex_ratio_test": (_L, [_L, _L, _CL, "const signed char *", _CD, _CD, _L, _D, _PD]),
         "jp_simplex_factor_solve": (_L, [_L, _L, _CL, _CD, _CL, _CL, _PD, _L, _L, _PD, _L, _L, _PD, _PL]),
         "jp_simplex_farkas": (_L, [_L, _L, _CL, _CD, _CD, _CD, _CD, _CD, _CL, _L, _L, _D, _PD, _PL]),
+        "jp_slp_setup": ("void", [_L, _CD, _CD, _CD, _CD, _CD, _CD, _CD, _CD, _L, _PD, _PD, _PD, _PD, _PD, _PD]),
         "jp_slp_tangents": ("void", [_L, _CD, _CD, _D, _L, _D, _D, _CL, _CD, _PD, _CD, _PD, _CD, _PD]),
         "jp_slp_iterate": (_D, [_L, _CD, _CD, _CD, _CD, _D, _D, _L, _D, _D, _PD, _PD]),
     }),

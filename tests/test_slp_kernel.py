@@ -1,7 +1,8 @@
 """slp's C routines against their Python references, bit for bit, routine by routine.
 
-``jp_slp_tangents`` (banded_simplex.c) is :meth:`formulations.slp.Linearisation.tangents` written
-into the simplex's tables; ``jp_slp_iterate`` is :func:`formulations.slp._onto_bounds`,
+``jp_slp_setup`` (banded_simplex.c) is :class:`formulations.slp.Linearisation`'s grid, its
+``filtered_lp`` and the loop's row bounds; ``jp_slp_tangents`` is
+:meth:`~formulations.slp.Linearisation.tangents` written into the simplex's tables; ``jp_slp_iterate`` is :func:`formulations.slp._onto_bounds`,
 :meth:`~formulations.slp.Linearisation.accel` and :meth:`~formulations.slp.Linearisation.exact_excess`.
 Both must give the same bits (signed zeros and infinities included), so that the sequence through
 them (``_SimplexSteps``) makes the same iterates, objectives and pivots as the sequence in Python,
@@ -139,6 +140,61 @@ def test_tangents_with_fixed_points_and_a_short_grid():
             _same(*_c_tangents(lin, b, rng), (a_end, "n = 3"))
 
 
+def _c_setup(problem, bounds, v_f, a_end):
+    n, m = problem.n, problem.n - 1
+    lb_b, ub_b, lb_a, ub_a = (np.ascontiguousarray(x, dtype=float) for x in bounds)
+    s, jmax, jmin, v_f = (np.array(x, dtype=float) for x in (problem.s, problem.j_max, problem.j_min, v_f))
+    grid, ubx0 = np.full((9, m), np.nan), np.full(n, np.nan)
+    rows = [np.full(3 * m, np.nan) for _ in range(4)]
+    at = lambda v: v.ctypes.data  # noqa: E731
+    LIB["jp_slp_setup"](n, at(s), at(jmax), at(jmin), at(lb_a), at(ub_a), at(lb_b), at(ub_b), at(v_f),
+                        int(a_end == "free"), at(grid), at(ubx0), *(at(r) for r in rows))
+    return grid, ubx0, rows
+
+
+def _python_setup(problem, bounds, v_f, a_end):
+    """What the loop's Python path makes of one problem: the Linearisation's grid, LP 0's bounds on
+    b and rows, and the later LPs' rows (zero on the tangent sides)."""
+    lb_b, ub_b, lb_a, ub_a = bounds
+    lin = slp.Linearisation(problem, lb_b, ub_b, lb_a, ub_a, a_end, 0.01)
+    lbx0, ubx0, lo_pj, hi_pj = lin.filtered_lp(v_f)
+    assert np.array_equal(_bits(lbx0), _bits(lb_b))  # (what the C path takes for it)
+    zero = np.zeros(problem.n - 1)
+    rows = [np.concatenate([lb_a[:-1], np.minimum(lin.widest_lo, lo_pj), lo_pj]),
+            np.concatenate([ub_a[:-1], hi_pj, np.maximum(lin.widest_hi, hi_pj)]),
+            np.concatenate([lb_a[:-1], lin.lo_up, zero]), np.concatenate([ub_a[:-1], zero, lin.hi_lo])]
+    return lin.kernel_grid(), ubx0, rows
+
+
+@pytest.mark.parametrize("a_end", ["zero", "free"])
+def test_setup_is_the_linearisation_and_the_loops_rows_bit_for_bit(a_end):
+    """On the built-ins and random problems, with their own ceilings and v_f, with stretches of zero
+    ceiling (fixed b_i = 0), and with a v_f that is zero, subnormal or above the ceiling in places."""
+    rng = np.random.default_rng(4)
+    checked = 0
+    for name, problem in _problems():
+        r = solve(problem, "slp", a_end=a_end)
+        if r.v_f is None or not np.all(np.isfinite(r.v_f)):
+            continue
+        ceiling, v_f = np.array(r.v_ceiling, dtype=float), np.array(r.v_f, dtype=float)
+        odd_ceiling = ceiling.copy()
+        k = int(rng.integers(1, problem.n - 3))
+        odd_ceiling[k:k + 3] = 0.0
+        odd_v = v_f.copy()
+        pick = rng.random(problem.n)
+        odd_v[pick < 0.1] = 0.0
+        odd_v[(pick >= 0.1) & (pick < 0.15)] = 1e-309
+        odd_v[(pick >= 0.15) & (pick < 0.2)] *= 1.5
+        for c, v in ((ceiling, v_f), (odd_ceiling, v_f), (ceiling, odd_v)):
+            bounds = state_bounds(problem, c)
+            mine, ref = _c_setup(problem, bounds, v, a_end), _python_setup(problem, bounds, v, a_end)
+            _same(mine[0], ref[0], (name, "grid"))
+            _same([mine[1]], [ref[1]], (name, "ubx0"))
+            _same(mine[2], ref[2], (name, "rows"))
+            checked += 1
+    assert checked >= 45
+
+
 def _c_iterate(lin, x, lbx, ubx):
     n = x.size
     x, lbx, ubx = (np.ascontiguousarray(v, dtype=float) for v in (x, lbx, ubx))
@@ -239,8 +295,9 @@ def test_a_failing_lp_of_the_sequence_is_the_python_paths_failure():
     zero = np.zeros(m)
     lbg = np.concatenate([lin.lb_a[:-1], lin.lo_up, zero])
     ubg = np.concatenate([lin.ub_a[:-1], zero, lin.hi_lo])
-    steps = program.steps(lin, np.concatenate([p.ds, np.ones(p.n)]))
-    steps.rows(lbg, ubg)
+    steps = program.steps(p, state_bounds(p, ref.v_ceiling), np.asarray(ref.v_f, dtype=float), np.ones(p.n), "zero",
+                          0.01)
+    steps.rows()
     ok, pivots, why, point, excess = steps.solve(ref.b, lb_b, ub_b)
     # at the optimum the basis stays and the point moves by the (skipped) confirming LP's step
     assert ok and pivots == 0 and excess <= slp.EXACT_TOL and np.max(np.abs(point - ref.b)) < 1e-6
