@@ -55,7 +55,11 @@ b_i^{-1/2}(\tfrac32 - \tfrac12 b^{(k)}_i/\bar b_i)`, whose right side is at leas
 :math:`\bar b^{-3/2}` stay bounded (a vehicle at rest would otherwise give an infinite one).
 Each LP is re-solved warm from the last optimal basis (``banded_simplex``: only the tangent
 coefficients and the bounds change, written in place; the rows stay within three columns, so its
-banded factorisation applies; ``highspy``: the same model, ``changeCoeff``). It stops when an
+banded factorisation applies; ``highspy``: the same model, ``changeCoeff``). With
+``banded_simplex`` the loop's own arithmetic (the rows of LP 0, each re-linearisation and each
+iterate's check) runs in C as well (``jp_slp_setup``, ``jp_slp_tangents``, ``jp_slp_iterate`` in
+``banded_simplex.c``, through :class:`_SimplexSteps`): the numbers of :class:`Linearisation`, the
+Python path (``highspy``'s) and their reference, to the bit. It stops when an
 iteration improves the objective by less than ``rtol`` (relative; default 1e-9) or after
 ``max_lps`` (default 30) LPs. Near an optimum at which the active rows fix ``b`` (a vertex, as
 the bang-bang profiles here are), the tangent rows are Newton's linearisation of the active
@@ -193,10 +197,11 @@ class _SimplexSteps:
     excess). The numbers are those of the Python path to the bit (:meth:`Linearisation.tangents`
     into ``p``, :meth:`BandedSimplexProgram.solve`, :func:`_onto_bounds`,
     :meth:`Linearisation.accel`, :meth:`Linearisation.exact_excess`; ``tests/test_slp_kernel.py``);
-    what goes is the Python around them (at N = 300 ~70 of ~100 us per LP: the byte comparison of
-    ``p``, copies of bounds and basis, the output object, ~40 numpy calls; ~70 us of set-up). Made
-    afresh by every solve: of one problem nothing is kept for the next but the basis, as
-    :meth:`BandedSimplexProgram.solve` keeps it.
+    what goes is the Python around them: the byte comparison of ``p``, copies of bounds and basis,
+    the output object and ~40 numpy calls per LP, ~50 at the set-up (measured on ``normal``, N = 300,
+    in one process: around a warm re-solve 11x less time than the Python path, the two kernels
+    included; the set-up 3x less). Made afresh by every solve: of one problem nothing is kept for
+    the next but the basis, as :meth:`BandedSimplexProgram.solve` keeps it.
 
     Parameters
     ----------
@@ -356,6 +361,10 @@ class Linearisation:
     Everything that does not depend on the iterate is computed once here, so that a
     re-linearisation (:meth:`tangents`) costs only the few array operations of its formulas: the
     sequence makes one per LP, and at N = 300 each LP's warm re-solve takes tens of microseconds.
+    With ``banded_simplex`` the loop runs the same arithmetic in C (:class:`_SimplexSteps`); this
+    class is then its reference (``tests/test_slp_kernel.py``: :meth:`kernel_grid`,
+    :meth:`filtered_lp`, :meth:`tangents`, :meth:`accel`, :meth:`exact_excess` against the C
+    routines, bit for bit).
 
     Parameters
     ----------
