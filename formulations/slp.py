@@ -161,8 +161,12 @@ class _TangentSimplex(BandedSimplexProgram):
         self._tflat = np.ascontiguousarray(tflat, dtype=self._start.dtype)  # (C longs: jp_slp_tangents reads them)
         self._tail = 2 * m
         self._head_key: bytes | None = None  # the bytes of [ds, w] the workspace was evaluated for
-        self._accel = np.empty(n)  # jp_slp_iterate's a (the loop needs the excess only)
-        self._fixed_ptr = {"tflat": _address(self._tflat), "accel": _address(self._accel)}
+        # the steps' scratch, rewritten whole by every solve (nothing in it outlives one): jp_slp_setup's
+        # inputs in one array (the problem's are read-only: one copy, one address), its grid and
+        # outputs (ubx0, then lbg0, ubg0, lbg, ubg), jp_slp_iterate's a (the loop needs the excess only)
+        self._scratch = {"given": np.empty(8 * n), "grid": np.empty((9, m)), "out": np.empty(n + 12 * m),
+                         "accel": np.empty(n)}
+        self._fixed_ptr = {"tflat": _address(self._tflat), **{k: _address(v) for k, v in self._scratch.items()}}
 
     def _evaluate(self, p: np.ndarray) -> None:
         # (the base class calls this whenever p's bytes are not the last call's; the steps write the
@@ -175,6 +179,7 @@ class _TangentSimplex(BandedSimplexProgram):
             return
         super()._evaluate(p)
         self._base = self._ws["coef"].reshape(-1)[self._tflat] - tail
+        self._base_zero = self._base + 0.0  # LP 0's coefficients, as solve() writes p's tail of zeros
         self._g0 = np.ascontiguousarray(self._g0, dtype=float)
         self._ptr.update(base=_address(self._base), g0=_address(self._g0), **self._fixed_ptr)
         self._head_key = key
@@ -221,37 +226,32 @@ class _SimplexSteps:
 
     def __init__(self, program: _TangentSimplex, problem: Problem, bounds: tuple[np.ndarray, ...],
                  v_f: np.ndarray, w: np.ndarray, a_end: str, b_floor: float):
-        lib = library()
+        lib, at, scratch = library(), program._fixed_ptr, program._scratch
         self._program, self._n = program, program.n_x
         n, m, d = self._n, self._n - 1, 8
         lb_b, ub_b, lb_a, ub_a = bounds
         free = int(a_end == "free")
-        # the inputs in one array (the problem's are read-only: one copy, one address) and the outputs
-        given = np.concatenate([problem.s, problem.j_max, problem.j_min, lb_a, ub_a, lb_b, ub_b, v_f])
-        self._grid = grid = np.empty((9, m))
-        out = np.empty(n + 4 * 3 * m)
+        np.concatenate([problem.s, problem.j_max, problem.j_min, lb_a, ub_a, lb_b, ub_b, v_f], out=scratch["given"])
+        grid, out = scratch["grid"], scratch["out"]
         self.ubx0, (self.lbg0, self.ubg0, self.lbg, self.ubg) = out[:n], out[n:].reshape(4, 3 * m)
         self.lbx0 = lb_b  # (state_bounds under v_f: the same zeros and b_0)
-        g, o = _address(given), _address(out)
-        lib["jp_slp_setup"](n, *(g + k * n * d for k in range(8)), free, _address(grid), o,
+        g, o = at["given"], at["out"]
+        lib["jp_slp_setup"](n, *(g + k * n * d for k in range(8)), free, at["grid"], o,
                             *(o + (n + k * 3 * m) * d for k in range(4)))
         head = np.concatenate([grid[0], w])  # p's [ds, w]: ds as problem.ds, from the same differences
         if program._head_key is None or head.tobytes() != program._head_key:
             program._evaluate(np.concatenate([head, np.zeros(program._tail)]))  # (a new grid or weights)
-        self._tail_zero = program._base + 0.0  # LP 0's coefficients, as solve() writes p's tail of zeros
-        at = program._ptr
-        ptr, long_, double = ctypes.c_void_p, ctypes.c_long, ctypes.c_double
+        at = program._ptr  # (the workspace's and the scratch's addresses)
         self._tangents, self._simplex, self._iterate = (lib["jp_slp_tangents"], lib["banded_dual_simplex"],
                                                           lib["jp_slp_iterate"])
-        g = _address(grid)
         # with a free end, the last sequence rows' bounds are those of a_{N-2} (jp_slp_setup put them there)
         end_lo, end_hi = (float(self.lbg[2 * m - 1]), float(self.ubg[3 * m - 1])) if free else (math.nan, math.nan)
-        self._t_head = (long_(n), ptr(g))
-        self._t_tail = (double(b_floor), long_(free), double(end_hi), double(end_lo), ptr(at["tflat"]),
-                        ptr(at["base"]), ptr(at["coef"]), ptr(at["g0"] + m * d), ptr(at["ur"] + m * d),
-                        ptr(at["g0"] + 2 * m * d), ptr(at["lr"] + 2 * m * d))
-        self._i_head = (long_(n), ptr(g), ptr(at["x"]), ptr(at["lx"]), ptr(at["ux"]), double(_CLIP_TOL),
-                        double(problem.a0), long_(free), double(problem.a_min[-1]), double(problem.a_max[-1]))
+        # (plain numbers: the functions' argtypes convert them, cheaper than making ctypes objects)
+        self._t_head = (n, at["grid"])
+        self._t_tail = (b_floor, free, end_hi, end_lo, at["tflat"], at["base"], at["coef"], at["g0"] + m * d,
+                        at["ur"] + m * d, at["g0"] + 2 * m * d, at["lr"] + 2 * m * d)
+        self._i_head = (n, at["grid"], at["x"], at["lx"], at["ux"], _CLIP_TOL, float(problem.a0), free,
+                        float(problem.a_min[-1]), float(problem.a_max[-1]))
         self._a_ptr = at["accel"]
         self._buffer, self._row = None, self._ROWS
         self._b, self._b_ptr = None, 0
@@ -261,7 +261,7 @@ class _SimplexSteps:
         """LP 0, the filtered LP: tangent coefficients 0, its rows and bounds, a cold start; returns
         what :meth:`solve` does (its point moved onto the bounds as :func:`_onto_bounds` moves it)."""
         program, ws = self._program, self._program._ws
-        ws["coef"].reshape(-1)[program._tflat] = self._tail_zero
+        ws["coef"].reshape(-1)[program._tflat] = program._base_zero
         program._p_key = b""  # the tail will not stay p's: the next solve() writes it again
         self.rows(self.lbg0, self.ubg0)
         ws["basis"][0] = -1
