@@ -2,9 +2,10 @@
 
 ``jp_slp_setup`` (banded_simplex.c) is :class:`formulations.slp.Linearisation`'s grid, its
 ``filtered_lp`` and the loop's row bounds; ``jp_slp_tangents`` is
-:meth:`~formulations.slp.Linearisation.tangents` written into the simplex's tables; ``jp_slp_iterate`` is :func:`formulations.slp._onto_bounds`,
+:meth:`~formulations.slp.Linearisation.tangents` written into the simplex's tables;
+``jp_slp_iterate`` is :func:`formulations.slp._onto_bounds`, then
 :meth:`~formulations.slp.Linearisation.accel` and :meth:`~formulations.slp.Linearisation.exact_excess`.
-Both must give the same bits (signed zeros and infinities included), so that the sequence through
+All must give the same bits (signed zeros and infinities included), so that the sequence through
 them (``_SimplexSteps``) makes the same iterates, objectives and pivots as the sequence in Python,
 which the last tests check end to end. No CasADi solver plugin is used: ``make sanitize`` runs this
 file under AddressSanitizer and UBSan (``tests/test_sanitize.py``).
