@@ -901,9 +901,11 @@ long jp_simplex_farkas(long n, long m, const long *start, const double *coef, co
  * (tangents, accel, exact_excess); tests/test_slp_kernel.py holds them equal to the bit, so
  * every operation below is numpy's, in numpy's order. ---- */
 
-/* numpy's maximum and minimum: a NaN wins, and of two equal values (0.0 and -0.0) the second. */
-static inline double np_maximum(double a, double b) { return (a != a || a > b) ? a : b; }
-static inline double np_minimum(double a, double b) { return (a != a || a < b) ? a : b; }
+/* np.maximum and np.minimum over float64 arrays as numpy 2 computes them (its SIMD loops, measured):
+ * a NaN wins, and of two equal values (0.0 and -0.0) the second; jerkplan_native.h's np_minimum
+ * gives the first, which its kernels' references (two numbers, Python's order) need. */
+static inline double slp_maximum(double a, double b) { return (a != a || a > b) ? a : b; }
+static inline double slp_minimum(double a, double b) { return (a != a || a < b) ? a : b; }
 
 /* The grid of a sequence: 9 rows of m = n - 1 doubles, by segment i: ds, j_max, j_min, the
  * pseudo-jerk the acceleration bounds allow at most and at least (widest_hi, widest_lo), b's
@@ -937,7 +939,7 @@ void jp_slp_setup(long n, const double *s, const double *j_max, const double *j_
         ub[i] = ub_b[i];
         fixed[i] = fup[i] = flo[i] = 0.0;
         if (lb_b[i] == ub_b[i]) { /* b_i = beta: the exact row j / sqrt(beta), none where beta = 0 */
-            const double beta = np_maximum(lb_b[i], 0.0);
+            const double beta = slp_maximum(lb_b[i], 0.0);
             const int pos = beta > 0;
             const double root = sqrt(pos ? beta : 1.0);
             fixed[i] = 1.0;
@@ -954,8 +956,8 @@ void jp_slp_setup(long n, const double *s, const double *j_max, const double *j_
     ubx0[0] = lb_b[0];
     for (long i = 0; i < m; ++i) {
         const double v = v_f[i];
-        double lo = np_maximum(v > 0 ? jmin[i] / v : -INFINITY, wlo[i]);
-        double hi = np_minimum(v > 0 ? jmax[i] / v : INFINITY, whi[i]);
+        double lo = slp_maximum(v > 0 ? jmin[i] / v : -INFINITY, wlo[i]);
+        double hi = slp_minimum(v > 0 ? jmax[i] / v : INFINITY, whi[i]);
         double lo_up = wlo[i], hi_lo = whi[i];
         if (free_end && i == m - 1) {
             lo = lo_up = end_lo;
@@ -963,10 +965,10 @@ void jp_slp_setup(long n, const double *s, const double *j_max, const double *j_
         }
         lbg0[i] = lbg[i] = lb_a[i];
         ubg0[i] = ubg[i] = ub_a[i];
-        lbg0[m + i] = np_minimum(wlo[i], lo);
+        lbg0[m + i] = slp_minimum(wlo[i], lo);
         ubg0[m + i] = hi;
         lbg0[2 * m + i] = lo;
-        ubg0[2 * m + i] = np_maximum(whi[i], hi);
+        ubg0[2 * m + i] = slp_maximum(whi[i], hi);
         lbg[m + i] = lo_up;
         ubg[m + i] = 0.0;
         lbg[2 * m + i] = 0.0;
@@ -997,7 +999,7 @@ void jp_slp_tangents(long n, const double *grid, const double *b, double b_floor
             r_up = fup[i];
             r_lo = flo[i];
         } else {
-            const double e = np_maximum(b[i], 0.0);
+            const double e = slp_maximum(b[i], 0.0);
             double e_up = e, e_lo = e;
             if (e < b_floor) { /* raised, but not beyond what keeps the iterate feasible */
                 const double a_i = (b[i + 1] - b[i]) / (2.0 * ds[i]);
@@ -1012,8 +1014,8 @@ void jp_slp_tangents(long n, const double *grid, const double *b, double b_floor
                     const double q = jmin[i] / p;
                     cap_lo = q * q;
                 }
-                e_up = np_maximum(e, np_minimum(b_floor, cap_up));
-                e_lo = np_maximum(e, np_minimum(b_floor, cap_lo));
+                e_up = slp_maximum(e, slp_minimum(b_floor, cap_up));
+                e_lo = slp_maximum(e, slp_minimum(b_floor, cap_lo));
             }
             /* pow, as numpy's ** 3 (a product of three would differ by an ulp): two thirds of
              * the time here, so once where both sides share the expansion point */
@@ -1028,8 +1030,8 @@ void jp_slp_tangents(long n, const double *grid, const double *b, double b_floor
             r_up = (1.5 * jmax[i]) * inv_up;
             r_lo = (1.5 * jmin[i]) * inv_lo;
         }
-        double hi = np_minimum(r_up, whi[i] + c_up * ub[i]);
-        double lo = np_maximum(r_lo, wlo[i] + c_lo * ub[i]);
+        double hi = slp_minimum(r_up, whi[i] + c_up * ub[i]);
+        double lo = slp_maximum(r_lo, wlo[i] + c_lo * ub[i]);
         if (free_end && i == m - 1) {
             c_up = c_lo = 0.0;
             hi = end_hi;
@@ -1072,7 +1074,7 @@ double jp_slp_iterate(long n, const double *grid, const double *x, const double 
     double up = -INFINITY, lo = -INFINITY;
     int up_nan = 0, lo_nan = 0;
     for (long i = 0; i < m; ++i) {
-        const double j = (a[i + 1] - a[i]) * sqrt(np_maximum(b[i], 0.0)) / ds[i];
+        const double j = (a[i + 1] - a[i]) * sqrt(slp_maximum(b[i], 0.0)) / ds[i];
         const double du = j - jmax[i], dl = jmin[i] - j;
         if (du != du) up_nan = 1;
         else if (du > up) up = du;

@@ -20,7 +20,7 @@ from typing import Any, ClassVar, Mapping
 
 import numpy as np
 
-from problems.jerk_filter import B_TOL as _FILTER_B_TOL, braking_envelope, braking_violation
+from problems.jerk_filter import B_TOL as _FILTER_B_TOL, braking_envelope, braking_envelope_problem, braking_violation
 from problems.jerk_filter import b_tolerance as _b_tolerance_of_ds
 from problems.errors import JerkplanError, ProblemError, UnknownNameError
 from problems.obstacle_filter import (OBSTACLE_MODELS, ObstacleFilterResult, earliest_times, plan_times,
@@ -426,6 +426,7 @@ class Formulation(ABC):
         result = self._verified(problem, spec, solver_options, opts, limit)
         solve_time, build_time, filter_time, passes = result.solve_time, result.build_time, 0.0, 1
         filter_time += result.extras.get("filter_time_s", 0.0)
+        precheck_time = result.extras.get("precheck_time_s", 0.0)
         while model == "safe" and result.status == SOLVED and not result.metrics.safe \
                 and passes < MAX_OBSTACLE_PASSES:
             t0 = time.perf_counter()
@@ -447,6 +448,7 @@ class Formulation(ABC):
             solve_time += result.solve_time
             build_time += result.build_time
             filter_time += result.extras.get("filter_time_s", 0.0)
+            precheck_time += result.extras.get("precheck_time_s", 0.0)
         extras = result.extras
         extras["obstacle_model"] = model
         extras["obstacle_passes"] = passes
@@ -454,6 +456,7 @@ class Formulation(ABC):
         extras["obstacle_limit"] = limit  # the final ceiling: solve_with_limit() reuses it
         extras["obstacle_filter_time_s"] = obstacle_time
         extras["filter_time_s"] = filter_time + obstacle_time
+        extras["precheck_time_s"] = precheck_time
         result = replace(result, solve_time=solve_time, build_time=build_time)
         return _judge(result, passes if model == "safe" else None)
 
@@ -748,19 +751,21 @@ def braking_check(problem: Problem, v_ceiling: np.ndarray, *, jerk: bool = True)
     ceiling is at least ``v_ceiling`` has a feasible point. The converse does not hold (the
     test is sufficient, not necessary): a solver's own infeasibility verdict covers the rest.
 
-    Returns ``(feasible, diagnosis)``; the diagnosis names the limit and the place.
+    Returns ``(feasible, diagnosis)``; the diagnosis names the limit and the place. The
+    formulations call it through :func:`timed_braking_check`, which times it.
     """
-    b, a = braking_envelope(problem.ds, problem.v0, problem.a0, problem.a_min, problem.j_min, jerk=jerk)
+    b, a = braking_envelope_problem(problem, jerk=jerk)  # (the C kernel's rollout where it loads)
     diagnosis = braking_violation(problem.s, b, v_ceiling, problem.v0, problem.a0, problem.a_min, problem.j_min,
                                   jerk=jerk)
     if diagnosis:
         return False, diagnosis
     if jerk and problem.v0 > 0:
         # the first exact jerk row has v_0 = v0 fixed, so it bounds a_1 to an exact interval
-        ds0, lo1, hi1 = problem.ds[0], problem.a_min[1], problem.a_max[1]
-        with np.errstate(over="ignore"):  # v0 near 1e-308: the reach is unbounded (+-inf), as it is at rest
-            reach_lo = problem.a0 + problem.j_min[0] * ds0 / problem.v0
-            reach_hi = problem.a0 + problem.j_max[0] * ds0 / problem.v0
+        # (Python floats, the numpy scalars' values: a few us less; they overflow to +-inf without a
+        # warning, v0 near 1e-308 making the reach unbounded, as it is at rest)
+        ds0, lo1, hi1 = float(problem.s[1] - problem.s[0]), float(problem.a_min[1]), float(problem.a_max[1])
+        reach_lo = problem.a0 + float(problem.j_min[0]) * ds0 / problem.v0
+        reach_hi = problem.a0 + float(problem.j_max[0]) * ds0 / problem.v0
         tol = 1e-9 * max(1.0, abs(lo1), abs(hi1))
         if reach_hi < lo1 - tol or reach_lo > hi1 + tol:
             return False, (f"the jerk limits [{problem.j_min[0]:g}, {problem.j_max[0]:g}] m/s^3 take a0 = "
@@ -770,3 +775,16 @@ def braking_check(problem: Problem, v_ceiling: np.ndarray, *, jerk: bool = True)
         return False, (f"cannot bring the acceleration from a0 = {problem.a0:g} m/s^2 down to 0 at the last point "
                        f"s = {problem.s[-1]:g} m within the jerk limit j_min = {problem.j_min[0]:g} m/s^3")
     return True, ""
+
+
+def timed_braking_check(problem: Problem, v_ceiling: np.ndarray, *, jerk: bool = True) -> tuple[bool, str, float]:
+    """:func:`braking_check` and the seconds it took: ``(feasible, diagnosis, seconds)``.
+
+    Every formulation's pre-check goes through here and puts the seconds, summed over its calls,
+    into ``extras["precheck_time_s"]`` (summed over the obstacle passes by
+    :meth:`Formulation.solve`), which :attr:`Result.total_time` counts: the user waits for it as
+    for the filters and the solver.
+    """
+    t0 = time.perf_counter()
+    feasible, diagnosis = braking_check(problem, v_ceiling, jerk=jerk)
+    return feasible, diagnosis, time.perf_counter() - t0

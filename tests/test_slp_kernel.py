@@ -250,12 +250,11 @@ def test_iterate_checks_are_pythons_bit_for_bit(a_end):
 def _runs(problem, **options):
     """The sequence through the C routines and through Python (the same code with the Python path)."""
     fast = solve(problem, "slp", **options)
-    real = slp._TangentSimplex
-    slp._TangentSimplex = type("NotTheSimplex", (), {})  # the loop's isinstance test: the Python path
+    slp.C_STEPS = False
     try:
         python = solve(problem, "slp", **options)
     finally:
-        slp._TangentSimplex = real
+        slp.C_STEPS = True
     return fast, python
 
 
@@ -283,6 +282,25 @@ def test_the_sequence_through_c_is_the_sequence_in_python(a_end):
             _identical(fast, python, (name, options))
             solved += fast.status == "solved"
     assert solved >= 60
+
+
+@pytest.mark.parametrize("n, retries", [(1000, None), (3000, None), (3000, 0)])
+def test_where_a_point_misses_the_c_path_hands_over_to_python(n, retries, monkeypatch):
+    """On the 30 m road with 1-3 cm segments LP 1's point misses the exact jerk where the ceiling
+    steps: the C path's attempt is judged, re-solved with tightened rows and continued by the Python
+    path, and the result is the Python path's throughout (the same retries, tightened rows, iterates,
+    objectives, pivots and message), also where no re-solve is allowed and the LP is rejected."""
+    from problems.families import scaling_problem
+
+    if retries is not None:
+        monkeypatch.setattr(slp, "MAX_RETRIES", retries)
+    p = scaling_problem(n, "fixed_road")
+    fast, python = _runs(p)
+    _identical(fast, python, (n, retries))
+    for key in ("retried", "tightened_rows", "stopped"):
+        assert fast.extras[key] == python.extras[key], key
+    if n == 3000:  # (measured: the miss is there; at N = 1000 it is within the floor, or tightened)
+        assert fast.extras["retried"] or fast.extras["stopped"] == "rejected"
 
 
 def test_a_failing_lp_of_the_sequence_is_the_python_paths_failure():
