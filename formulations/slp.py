@@ -252,8 +252,10 @@ class _SimplexSteps:
     what goes is the Python around them: the byte comparison of ``p``, copies of bounds and basis,
     the output object and ~40 numpy calls per LP, ~50 at the set-up (measured on ``normal``, N = 300,
     in one process: around a warm re-solve 11x less time than the Python path, the two kernels
-    included; the set-up 3x less). Made afresh by every solve: of one problem nothing is kept for
-    the next but the basis, as :meth:`BandedSimplexProgram.solve` keeps it.
+    included; the set-up 3x less). The loop uses it for each LP's first attempt while no row is
+    tightened; after a point that misses the exact jerk, :meth:`BandedSimplexProgram.solve` goes on
+    from the workspace and basis left here. Made afresh by every solve: of one problem nothing is
+    kept for the next but the basis, as :meth:`BandedSimplexProgram.solve` keeps it.
 
     Parameters
     ----------
