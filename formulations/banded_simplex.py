@@ -111,7 +111,7 @@ class BandedSimplexProgram:
                       long_(self.max_iter), double(self.tol), double(self.gap_tol),
                       double(self.limits.time_limit or 0.0),
                       *(ptr(a[k]) for k in ("basis", "side", "x", "cert", "work", "iwork", "flags")))
-        self._ws = ws
+        self._ws, self._ptr = ws, a  # (the addresses too: ndarray.ctypes costs ~2 us an array)
         self._p_key = np.asarray(p, dtype=float).tobytes()
 
     def solve(self, p: np.ndarray, lbg: np.ndarray, ubg: np.ndarray, lbx: np.ndarray, ubx: np.ndarray,
@@ -142,10 +142,15 @@ class BandedSimplexProgram:
             return self._output(ws["x"].copy(), f"optimal (certified relative gap {gap / size:.1e}, {start} start)",
                                 it, t0, objective)
         self._basis = None
+        return self._output(np.full(self.n_x, np.nan), self._failure(it), None, t0)
+
+    def _failure(self, it: int) -> str:
+        """The message of the C function's status ``it < 0`` (its certificate in the workspace)."""
         text = _FAILURES.get(it, f"error {it}")
         if it == native_api.GAP_NOT_CERTIFIED:
+            gap, size, _ = self._ws["cert"].tolist()
             text += f": relative gap {gap / size:.1e} > gap_tol {self.gap_tol:g}"
-        return self._output(np.full(self.n_x, np.nan), text, None, t0)
+        return text
 
     def _output(self, x, text, iterations, t0, objective=float("nan")) -> SolverOutput:
         ok = text.startswith("optimal")

@@ -57,7 +57,12 @@ Each LP is re-solved warm from the last optimal basis (``banded_simplex``: only 
 coefficients and the bounds change, written in place; the rows stay within three columns, so its
 banded factorisation applies; ``highspy``: the same model, ``changeCoeff``; ``banded_ipm``: each LP
 a cold interior-point solve, whose ~15-45 iterations barely grow with N where a simplex's pivots
-grow like N on a fixed road, each O(N); its tangent rows are tightened from LP 1 on, see below). It stops when an
+grow like N on a fixed road, each O(N); its tangent rows are tightened from LP 1 on, see below). With
+``banded_simplex`` the loop's own arithmetic (the rows of LP 0, each re-linearisation and each
+iterate's check) runs in C as well (``jp_slp_setup``, ``jp_slp_tangents``, ``jp_slp_iterate`` in
+``banded_simplex.c``, through :class:`_SimplexSteps`) while no row is tightened: the numbers of
+:class:`Linearisation`, the Python path (the other solvers', and the rest of that solve's once a
+point misses the exact jerk) and their reference, to the bit. It stops when an
 iteration improves the objective by less than ``rtol`` (relative; default 1e-9) or after
 ``max_lps`` (default 30) LPs. Near an optimum at which the active rows fix ``b`` (a vertex, as
 the bang-bang profiles here are), the tangent rows are Newton's linearisation of the active
@@ -136,6 +141,8 @@ tightened), ``tightened_rows`` (how many, at the end), ``iterates_b`` (each acce
 
 from __future__ import annotations
 
+import ctypes
+import inspect
 import math
 import time
 from typing import Any, Mapping
@@ -149,7 +156,7 @@ from problems.obstacle_filter import ObstacleFilterResult
 from problems.problem import Problem
 
 from .banded_ipm import BandedIPMProgram
-from .banded_simplex import BandedSimplexProgram
+from .banded_simplex import BandedSimplexProgram, library
 from .base import Formulation, clip_to_bounds, objective_weights, register, state_bounds, timed_braking_check
 from .highs_direct import HighsDirectProgram
 from .lp import prefilter
@@ -171,28 +178,191 @@ IPM_GAP_TOL = 1e-6
 #: (:func:`solver_margin`) before the sequence stops there.
 MAX_RETRIES = 2
 
+#: Whether ``banded_simplex`` runs the sequence through C (:class:`_SimplexSteps`); False: the Python
+#: path, whose numbers it has to the bit (``tests/test_slp_kernel.py`` compares the two).
+C_STEPS = True
+
+#: How far outside a bound a solver's point is moved onto it (formulations.base.clip_to_bounds's own default).
+_CLIP_TOL = float(inspect.signature(clip_to_bounds).parameters["tol"].default)
+
+
+def _address(x: np.ndarray) -> int:
+    """The address of a writable contiguous array's data (a third of ``x.ctypes.data``'s 2 us)."""
+    return ctypes.addressof(ctypes.c_char.from_buffer(x))
+
+
 class _TangentSimplex(BandedSimplexProgram):
     """``banded_simplex`` for the sequence: a new linearisation changes only the tangent
     coefficients (one nonzero per tangent row, on the column of ``b_i``), which are written into
     the kept coefficient table in place instead of evaluating the CasADi data and allocating the
-    workspace again (0.27 of 0.30 ms per LP at N = 300). The basis is kept either way."""
+    workspace again (0.27 of 0.30 ms per LP at N = 300). The basis is kept either way. The loop
+    solves through :meth:`steps` (the same numbers, written by C); :meth:`solve` stays the
+    general entry point."""
 
     def set_layout(self, n: int) -> None:
         """Where the tangent coefficients sit: rows ``N-1 + i`` and ``2(N-1) + i`` (i < N-1),
         column ``i``; the parameter tail ``[c_up, c_lo]`` holds their values."""
         m = n - 1
         trow = np.concatenate([np.arange(m, 2 * m), np.arange(2 * m, 3 * m)])
-        self._tflat = 3 * trow + np.concatenate([np.arange(m), np.arange(m)]) - self._start[trow]  # in coef (m, 3)
+        tflat = 3 * trow + np.concatenate([np.arange(m), np.arange(m)]) - self._start[trow]  # in coef (m, 3)
+        self._tflat = np.ascontiguousarray(tflat, dtype=self._start.dtype)  # (C longs: jp_slp_tangents reads them)
         self._tail = 2 * m
+        self._head_key: bytes | None = None  # the bytes of [ds, w] the workspace was evaluated for
+        # the steps' scratch, rewritten whole by every solve (nothing in it outlives one): jp_slp_setup's
+        # inputs in one array (the problem's are read-only: one copy, one address), its grid and
+        # outputs (ubx0, then lbg0, ubg0, lbg, ubg), jp_slp_iterate's a (the loop needs the excess only)
+        self._scratch = {"given": np.empty(8 * n), "grid": np.empty((9, m)), "out": np.empty(n + 12 * m),
+                         "accel": np.empty(n)}
+        self._fixed_ptr = {"tflat": _address(self._tflat), **{k: _address(v) for k, v in self._scratch.items()}}
 
     def _evaluate(self, p: np.ndarray) -> None:
+        # (the base class calls this whenever p's bytes are not the last call's; the steps write the
+        # tail behind its back and reset that key, so that the tail is written again here)
         head, tail = p[:-self._tail], p[-self._tail:]
-        if self._p_key is not None and head.tobytes() == self._p_key[:head.nbytes]:
+        key = head.tobytes()
+        if key == self._head_key:
             self._ws["coef"].reshape(-1)[self._tflat] = self._base + tail
             self._p_key = p.tobytes()  # (p: a float array, from solve())
             return
         super()._evaluate(p)
         self._base = self._ws["coef"].reshape(-1)[self._tflat] - tail
+        self._base_zero = self._base + 0.0  # LP 0's coefficients, as solve() writes p's tail of zeros
+        self._g0 = np.ascontiguousarray(self._g0, dtype=float)
+        self._ptr.update(base=_address(self._base), g0=_address(self._g0), **self._fixed_ptr)
+        self._head_key = key
+
+    def steps(self, problem: Problem, bounds: tuple[np.ndarray, ...], v_f: np.ndarray, w: np.ndarray,
+              a_end: str, b_floor: float) -> "_SimplexSteps":
+        """One solve's LPs on this program (see :class:`_SimplexSteps`)."""
+        return _SimplexSteps(self, problem, bounds, v_f, w, a_end, b_floor)
+
+
+class _SimplexSteps:
+    r"""One solve's LPs on a :class:`_TangentSimplex`, each a few C calls on the kept workspace.
+
+    Made by ``jp_slp_setup`` (the grid and the row bounds: :class:`Linearisation`, its
+    :meth:`~Linearisation.filtered_lp` and the loop's concatenations); LP 0 (:meth:`first`) as
+    :meth:`BandedSimplexProgram.solve` with ``warm=False`` would solve it; each later LP
+    (:meth:`solve`) is ``jp_slp_tangents`` (the tangent rows at the iterate, written into the
+    coefficient and row-bound tables in place), ``banded_dual_simplex`` (warm from the basis left
+    there) and ``jp_slp_iterate`` (the point moved onto its bounds, its accelerations and exact-jerk
+    excess). The numbers are those of the Python path to the bit (:meth:`Linearisation.tangents`
+    into ``p``, :meth:`BandedSimplexProgram.solve`, :func:`_onto_bounds`,
+    :meth:`Linearisation.accel`, :meth:`Linearisation.exact_excess`; ``tests/test_slp_kernel.py``);
+    what goes is the Python around them: the byte comparison of ``p``, copies of bounds and basis,
+    the output object and ~40 numpy calls per LP, ~50 at the set-up (measured on ``normal``, N = 300,
+    in one process: around a warm re-solve 11x less time than the Python path, the two kernels
+    included; the set-up 3x less). The loop uses it for each LP's first attempt while no row is
+    tightened; after a point that misses the exact jerk, :meth:`BandedSimplexProgram.solve` goes on
+    from the workspace and basis left here. Made afresh by every solve: of one problem nothing is
+    kept for the next but the basis, as :meth:`BandedSimplexProgram.solve` keeps it.
+
+    Parameters
+    ----------
+    program : _TangentSimplex
+    problem : Problem
+    bounds : tuple of ndarray
+        ``lb_b, ub_b, lb_a, ub_a`` (:func:`formulations.base.state_bounds` under the NLP's ceiling).
+    v_f : ndarray
+        The jerk-filtered speed (LP 0's ceiling and reference).
+    w : ndarray
+        The objective's weights.
+    a_end : {"zero", "free"}
+    b_floor : float
+    """
+
+    _ROWS = 8  # iterates per buffer: their addresses by arithmetic
+
+    def __init__(self, program: _TangentSimplex, problem: Problem, bounds: tuple[np.ndarray, ...],
+                 v_f: np.ndarray, w: np.ndarray, a_end: str, b_floor: float):
+        lib, at, scratch = library(), program._fixed_ptr, program._scratch
+        self._program, self._n = program, program.n_x
+        n, m, d = self._n, self._n - 1, 8
+        lb_b, ub_b, lb_a, ub_a = bounds
+        free = int(a_end == "free")
+        np.concatenate([problem.s, problem.j_max, problem.j_min, lb_a, ub_a, lb_b, ub_b, v_f], out=scratch["given"])
+        grid, out = scratch["grid"], scratch["out"]
+        self.ubx0, (self.lbg0, self.ubg0, self.lbg, self.ubg) = out[:n], out[n:].reshape(4, 3 * m)
+        self.lbx0 = lb_b  # (state_bounds under v_f: the same zeros and b_0)
+        g, o = at["given"], at["out"]
+        lib["jp_slp_setup"](n, *(g + k * n * d for k in range(8)), free, at["grid"], o,
+                            *(o + (n + k * 3 * m) * d for k in range(4)))
+        head = np.concatenate([grid[0], w])  # p's [ds, w]: ds as problem.ds, from the same differences
+        if program._head_key is None or head.tobytes() != program._head_key:
+            program._evaluate(np.concatenate([head, np.zeros(program._tail)]))  # (a new grid or weights)
+        at = program._ptr  # (the workspace's and the scratch's addresses)
+        self._tangents, self._simplex, self._iterate = (lib["jp_slp_tangents"], lib["banded_dual_simplex"],
+                                                          lib["jp_slp_iterate"])
+        # with a free end, the last sequence rows' bounds are those of a_{N-2} (jp_slp_setup put them there)
+        end_lo, end_hi = (float(self.lbg[2 * m - 1]), float(self.ubg[3 * m - 1])) if free else (math.nan, math.nan)
+        # (plain numbers: the functions' argtypes convert them, cheaper than making ctypes objects)
+        self._t_head = (n, at["grid"])
+        self._t_tail = (b_floor, free, end_hi, end_lo, at["tflat"], at["base"], at["coef"], at["g0"] + m * d,
+                        at["ur"] + m * d, at["g0"] + 2 * m * d, at["lr"] + 2 * m * d)
+        self._i_head = (n, at["grid"], at["x"], at["lx"], at["ux"], _CLIP_TOL, float(problem.a0), free,
+                        float(problem.a_min[-1]), float(problem.a_max[-1]))
+        self._a_ptr = at["accel"]
+        self._buffer, self._row = None, self._ROWS
+        self._b, self._b_ptr = None, 0
+        self._lbx = self._ubx = None
+
+    def first(self):
+        """LP 0, the filtered LP: tangent coefficients 0, its rows and bounds, a cold start; returns
+        what :meth:`solve` does (its point moved onto the bounds as :func:`_onto_bounds` moves it)."""
+        program, ws = self._program, self._program._ws
+        ws["coef"].reshape(-1)[program._tflat] = program._base_zero
+        program._p_key = b""  # the tail will not stay p's: the next solve() writes it again
+        self.rows(self.lbg0, self.ubg0)
+        ws["basis"][0] = -1
+        return self._run(self.lbx0, self.ubx0)
+
+    def rows(self, lbg: np.ndarray | None = None, ubg: np.ndarray | None = None) -> None:
+        """The row bounds of the LPs to come, the sequence's unless given (the tangent sides are written by
+        each :meth:`solve`)."""
+        g0, ws = self._program._g0, self._program._ws
+        np.subtract(self.lbg if lbg is None else lbg, g0, out=ws["lr"])
+        np.subtract(self.ubg if ubg is None else ubg, g0, out=ws["ur"])
+
+    def solve(self, b: np.ndarray, lbx: np.ndarray, ubx: np.ndarray
+              ) -> tuple[bool, int | None, str, np.ndarray | None, float]:
+        """The LP linearised at the iterate ``b`` with bounds ``lbx, ubx`` on ``b``, warm: ``(success,
+        pivots, message, point, excess)``; where the simplex failed, ``pivots`` is ``None`` and
+        ``message`` says how; else ``point`` is its solution moved onto the bounds and ``excess``
+        its exact jerk's excess, m/s^3."""
+        if b is self._b:
+            ptr = self._b_ptr
+        else:
+            b = np.ascontiguousarray(b, dtype=float)
+            ptr = b.ctypes.data
+        self._tangents(*self._t_head, ptr, *self._t_tail)
+        program, ws = self._program, self._program._ws
+        if program._basis is None:
+            ws["basis"][0] = -1  # cold, as BandedSimplexProgram.solve without a basis
+        elif program._basis is not ws["basis"]:
+            ws["basis"][:] = program._basis
+            ws["side"][:] = program._side
+        return self._run(lbx, ubx)
+
+    def _run(self, lbx, ubx):
+        program, ws = self._program, self._program._ws
+        if lbx is not self._lbx:  # (kept alive here, so the same object is the same numbers)
+            ws["lx"][:] = self._lbx = lbx
+        if ubx is not self._ubx:
+            ws["ux"][:] = self._ubx = ubx
+        it = self._simplex(*program._args)
+        if it < 0:
+            program._basis = None
+            return False, None, program._failure(it), None, math.nan
+        # the optimal basis stays where the next call starts from (BandedSimplexProgram.solve copies it in)
+        program._basis, program._side = ws["basis"], ws["side"]
+        if self._row == self._ROWS:
+            self._buffer, self._row = np.empty((self._ROWS, self._n)), 0
+            self._buffer_ptr = _address(self._buffer)
+        point = self._buffer[self._row]
+        self._b, self._b_ptr = point, self._buffer_ptr + self._row * self._n * 8
+        self._row += 1
+        excess = self._iterate(*self._i_head, self._b_ptr, self._a_ptr)
+        return True, it, "", point, excess
 
 
 class _TangentHighs(HighsDirectProgram):
@@ -314,6 +484,10 @@ class Linearisation:
     Everything that does not depend on the iterate is computed once here, so that a
     re-linearisation (:meth:`tangents`) costs only the few array operations of its formulas: the
     sequence makes one per LP, and at N = 300 each LP's warm re-solve takes tens of microseconds.
+    With ``banded_simplex`` the loop runs the same arithmetic in C (:class:`_SimplexSteps`); this
+    class is then its reference (``tests/test_slp_kernel.py``: :meth:`kernel_grid`,
+    :meth:`filtered_lp`, :meth:`tangents`, :meth:`accel`, :meth:`exact_excess` against the C
+    routines, bit for bit).
 
     Parameters
     ----------
@@ -348,6 +522,7 @@ class Linearisation:
         # the bounds no tangent sets: those the acceleration bounds imply anyway, and with a free end
         # the last row as the filtered LP's (it binds nothing; a_{N-1} is chosen afterwards)
         self.lo_up, self.hi_lo = self.widest_lo.copy(), self.widest_hi.copy()
+        self.end_lo = self.end_hi = math.nan  # (a_end="zero": no such bounds)
         if a_end == "free":
             self.lo_up[-1] = self.end_lo = -ub_a[-2] / ds[-1]
             self.hi_lo[-1] = self.end_hi = -lb_a[-2] / ds[-1]
@@ -362,6 +537,17 @@ class Linearisation:
         self._u4 = 4.0 * UNIT_ROUNDOFF
         # half the verdict's exact-jerk tolerance: the floor never accepts what the verdict would fail
         self.verdict_half = 0.5 * J_TOL * np.maximum(1.0, np.maximum(-self.jmin, self.jmax))
+
+    def kernel_grid(self) -> np.ndarray:
+        """The numbers of the grid as ``jp_slp_tangents`` and ``jp_slp_iterate`` read them (banded_simplex.c):
+        rows ``ds, j_max, j_min, widest_hi, widest_lo, ub, fixed (1.0 where b_i is), fixed_up, fixed_lo``
+        over the N-1 segments, contiguous."""
+        grid = np.zeros((9, self.ds.size))
+        grid[0], grid[1], grid[2], grid[3], grid[4], grid[5] = (self.ds, self.jmax, self.jmin, self.widest_hi,
+                                                                self.widest_lo, self.ub)
+        grid[6, self.fixed] = 1.0
+        grid[7, self.fixed], grid[8, self.fixed] = self.fixed_up, self.fixed_lo
+        return grid
 
     def filtered_lp(self, v_f: np.ndarray) -> tuple[np.ndarray, ...]:
         r"""The filtered LP's bounds under the jerk-filtered ``v_f`` (LP 0): ``lbx, ubx`` of ``b`` (``0 <=
@@ -548,34 +734,56 @@ class SequentialLP(Formulation):
         t0 = time.perf_counter()
         lb_b, ub_b, lb_a, ub_a = state_bounds(problem, v_hat)
         w = objective_weights(problem, options["objective"], v_hat)
-        head = np.concatenate([problem.ds, w])
-        zero = np.zeros(n - 1)
         # LP 0: the filtered LP itself (tangent coefficients 0, v_f as ceiling and reference; the
         # pseudo-jerk row written twice, each copy bounded on one side), solved by this program so
         # that its basis starts the sequence
         v_f = np.asarray(jerk.v_f, dtype=float)
-        lin = Linearisation(problem, lb_b, ub_b, lb_a, ub_a, a_end, b_floor)
-        lbx0, ubx0, lo_pj, hi_pj = lin.filtered_lp(v_f)
+        m = n - 1
         boxed = getattr(program, "boxed", True)  # banded_simplex wants every row finite; banded_ipm not
-        lbg = np.concatenate([lb_a[:-1], np.minimum(lin.widest_lo, lo_pj) if boxed else np.full(n - 1, -np.inf), lo_pj])
-        ubg = np.concatenate([ub_a[:-1], hi_pj, np.maximum(lin.widest_hi, hi_pj) if boxed else np.full(n - 1, np.inf)])
-        out = program.solve(np.concatenate([head, zero, zero]), lbg, ubg, lbx0, ubx0, warm=False)
-        pivots = [out.iterations]
-        if not out.success:
+        lin = pv = None  # the Python path's Linearisation and p (with banded_simplex: made where first needed)
+        if C_STEPS and isinstance(program, _TangentSimplex):
+            # banded_simplex: every LP's rows, solve and checks in C on the kept workspace while no row is
+            # tightened (the numbers of the Python path below, to the bit)
+            steps = program.steps(problem, (lb_b, ub_b, lb_a, ub_a), v_f, w, a_end, b_floor)
+            success, iterations, why, b, _ = steps.first()
+        else:
+            steps = None
+            lin = Linearisation(problem, lb_b, ub_b, lb_a, ub_a, a_end, b_floor)
+            head, zero = np.concatenate([problem.ds, w]), np.zeros(m)
+            lbx0, ubx0, lo_pj, hi_pj = lin.filtered_lp(v_f)
+            lbg = np.concatenate([lb_a[:-1], np.minimum(lin.widest_lo, lo_pj) if boxed else np.full(m, -np.inf),
+                                  lo_pj])
+            ubg = np.concatenate([ub_a[:-1], hi_pj, np.maximum(lin.widest_hi, hi_pj) if boxed else np.full(m, np.inf)])
+            out = program.solve(np.concatenate([head, zero, zero]), lbg, ubg, lbx0, ubx0, warm=False)
+            success, iterations, why = out.success, out.iterations, out.message
+            if success:
+                b = _onto_bounds(out.x, lbx0, ubx0)
+        pivots = [iterations]
+        if not success:
             # the filtered LP is more conservative than eq. 5: its infeasibility proves nothing here
-            return give_up(FAILED, f"no exact-feasible start: the filtered LP (LP 0) is {out.message}",
+            return give_up(FAILED, f"no exact-feasible start: the filtered LP (LP 0) is {why}",
                            build, time.perf_counter() - t0)
-        b = _onto_bounds(out.x, lbx0, ubx0)
-        objectives = [float(-w @ b)]
+        neg_w = -w  # (-w @ b, the product of -w and b, as before)
+        objectives = [float(neg_w @ b)]
         iterates = [b]
         converged, message, stopped = False, "", "max_lps"
         # the LPs of the sequence differ only in the tangent rows: the rest of p, lbg and ubg is
         # written once, the tangents into their slices (p = [ds, w, c_up, c_lo]; rows [a, up, lo])
-        m = n - 1
-        pv = np.concatenate([head, zero, zero])
-        lbg = np.concatenate([lb_a[:-1], lin.lo_up if boxed else np.full(m, -np.inf), zero])
-        ubg = np.concatenate([ub_a[:-1], zero, lin.hi_lo if boxed else np.full(m, np.inf)])
-        k_up = head.size
+        k_up = n + m  # p = [ds (m), w (n), c_up, c_lo]
+
+        def python_path():
+            """The Linearisation and the sequence's p, lbg, ubg of the Python path (the tangent slices
+            are written per LP)."""
+            line = lin or Linearisation(problem, lb_b, ub_b, lb_a, ub_a, a_end, b_floor)
+            zeros = np.zeros(m)
+            return (line, np.concatenate([problem.ds, w, zeros, zeros]),
+                    np.concatenate([lb_a[:-1], line.lo_up if boxed else np.full(m, -np.inf), zeros]),
+                    np.concatenate([ub_a[:-1], zeros, line.hi_lo if boxed else np.full(m, np.inf)]))
+
+        if steps is None:
+            lin, pv, lbg, ubg = python_path()
+        else:
+            steps.rows()
         # the rows tightened by the solver's margin (solver_margin): banded_ipm's all along (an interior
         # point holds active rows only to its tolerance); the others' where a point missed the exact
         # jerk, kept for the later LPs (the rows where the ceiling steps miss again)
@@ -583,28 +791,42 @@ class SequentialLP(Formulation):
         tight = np.full(m, always)
         retried: list[int] = []
         for _ in range(max_lps):
-            c_up, hi_up, c_lo, lo_lo = lin.tangents(b)
-            pv[k_up:k_up + m], pv[k_up + m:] = c_up, c_lo
             lbx, ubx = lb_b, ub_b
             if math.isfinite(trust):
                 lbx, ubx = np.maximum(lb_b, b - trust), np.minimum(ub_b, b + trust)
             k, count, bad = len(pivots), 0, None  # this LP's number, its pivots, its rows that miss
+            rows = None  # this LP's tangents on the Python path: c_up, hi_up, c_lo, lo_lo
             for attempt in range(MAX_RETRIES + 1):
-                ubg[m:2 * m], lbg[2 * m:] = hi_up, lo_lo
-                if tight.any():
-                    mu_up, mu_lo = solver_margin(program, lin, c_up, c_lo, lbx, ubx, lbg, ubg)
-                    ubg[m:2 * m][tight] -= mu_up[tight]
-                    lbg[2 * m:][tight] += mu_lo[tight]
-                out = program.solve(pv, lbg, ubg, lbx, ubx, warm=True)
-                count += out.iterations or 0
-                if not out.success:
+                na = None
+                if steps is not None and attempt == 0 and not tight.any():
+                    success, iterations, why, nb, excess = steps.solve(b, lbx, ubx)
+                else:  # the Python path (with banded_simplex: a retry, warm from the basis the C path left)
+                    if pv is None:
+                        lin, pv, lbg, ubg = python_path()
+                    if rows is None:
+                        rows = c_up, hi_up, c_lo, lo_lo = lin.tangents(b)
+                        pv[k_up:k_up + m], pv[k_up + m:] = c_up, c_lo
+                    ubg[m:2 * m], lbg[2 * m:] = hi_up, lo_lo
+                    if tight.any():
+                        mu_up, mu_lo = solver_margin(program, lin, c_up, c_lo, lbx, ubx, lbg, ubg)
+                        ubg[m:2 * m][tight] -= mu_up[tight]
+                        lbg[2 * m:][tight] += mu_lo[tight]
+                    out = program.solve(pv, lbg, ubg, lbx, ubx, warm=True)
+                    success, iterations, why = out.success, out.iterations, out.message
+                    if success:
+                        nb = _onto_bounds(out.x, lbx, ubx)
+                        na = lin.accel(nb)
+                        excess = lin.exact_excess(nb, na)
+                count += iterations or 0
+                if not success:
                     break
-                nb = _onto_bounds(out.x, lbx, ubx)
-                na = lin.accel(nb)
-                excess = lin.exact_excess(nb, na)
                 bad = None
                 if excess <= EXACT_TOL:
                     break
+                if na is None:  # (from the C path: the same numbers, now needed by the rows)
+                    if lin is None:
+                        lin = Linearisation(problem, lb_b, ub_b, lb_a, ub_a, a_end, b_floor)
+                    na = lin.accel(nb)
                 over = lin.excess_rows(nb, na) - lin.accept_tol(nb)
                 bad = np.flatnonzero(over > 0.0)
                 if bad.size == 0:  # within the arithmetic's floor (accept_tol)
@@ -617,8 +839,8 @@ class SequentialLP(Formulation):
                 tight[near] = True
                 retried.append(k)
             pivots.append(count)
-            if not out.success:  # a solver failure (with a margin the last iterate may miss the tightened rows)
-                stopped, message = "lp_failed", f"LP {k} of the sequence: {out.message}; the plan is LP {k - 1}'s"
+            if not success:  # a solver failure (with a margin the last iterate may miss the tightened rows)
+                stopped, message = "lp_failed", f"LP {k} of the sequence: {why}; the plan is LP {k - 1}'s"
                 break
             if bad is not None:  # beyond the solver's tolerance even so: keep the last iterate
                 i = int(bad[np.argmax(over[bad])])  # the row furthest beyond what it may miss by
@@ -629,7 +851,7 @@ class SequentialLP(Formulation):
                            f"{', its row tightened by the solver margin' if tight[i] else ''}), "
                            f"not taken: the plan is LP {k - 1}'s")
                 break
-            f_new = float(-w @ nb)
+            f_new = float(neg_w @ nb)
             gain = objectives[-1] - f_new
             b = nb
             objectives.append(f_new)
