@@ -20,6 +20,12 @@
  * bounds are given as +-HUGE_VAL; columns with lx == ux are fixed (no barrier, dx = 0); rows
  * with lr == ur are not supported (the caller eliminates them).
  *
+ * border (may be NULL): one more coefficient per row, border[k], on the last column n - 1,
+ * every row's other columns then within 0 .. n - 2. qp_linf's bound psi >= |pseudo-jerk_i| is
+ * such a column: it couples every row, so the normal equations are an arrowhead (pentadiagonal
+ * plus a dense last row and column), factored with the border last: still O(n) per iteration
+ * (see BANDED_CHOLESKY).
+ *
  * Converged means: the hard rows and bounds hold to tol (relative to the size of the bounds)
  * and a dual bound certifies the objective (with the soft rows' penalty at x itself, free
  * below the rounding of a row's value: 8 ulps of its terms) within
@@ -76,10 +82,14 @@ typedef double real;
 #define SQRT sqrt
 #endif
 
+/* Rows of at most three consecutive columns and, where border != NULL, one more coefficient
+ * each on the last column n - 1, the border column (qp_linf's bound psi, in every row); the
+ * band then lies in the columns 0 .. n - 2. */
 typedef struct {
     long n, m;
     const long *start;
     const double *coef;
+    const double *border;
 } Rows;
 
 /* out = M v, for vectors in the precision T: double (mul) and the solve's (mul_r) */
@@ -92,6 +102,7 @@ typedef struct {
             T acc = c[0] * v[j];                               \
             if (c[1] != 0.0) acc += c[1] * v[j + 1];           \
             if (c[2] != 0.0) acc += c[2] * v[j + 2];           \
+            if (R->border != NULL) acc += R->border[k] * v[R->n - 1]; \
             out[k] = acc;                                      \
         }                                                      \
     }
@@ -108,21 +119,36 @@ static void mul_t(const Rows *R, const double *v, double *out)
         out[j] += c[0] * v[k];
         if (c[1] != 0.0) out[j + 1] += c[1] * v[k];
         if (c[2] != 0.0) out[j + 2] += c[2] * v[k];
+        if (R->border != NULL) out[R->n - 1] += R->border[k] * v[k];
     }
 }
 
 /* Banded Cholesky of N = H + diag(sx) + M' diag(ss) M, stored as d (diagonal), e1 (j, j-1), e2 (j, j-2),
  * overwritten by the factor L (d: its diagonal). Fixed columns become identity rows. And the solve
- * L L' x = r. Both in the precision T: extended near the optimum, double far from it (one body). */
+ * L L' x = r. Both in the precision T: extended near the optimum, double far from it (one body).
+ *
+ * With a border column (R->border, column n - 1 in every row) N is an arrowhead,
+ *     N = [B u; u' delta],  B pentadiagonal (the band, columns 0 .. n - 2),
+ * and so is its Cholesky factor, ordered with the border last:
+ *     L = [L_B 0; l' lambda],  L_B L_B' = B,  L_B l = u,  lambda^2 = delta - l'l,
+ * one forward solve more per factorisation and a dot product and an axpy more per solve, O(n)
+ * like the band itself (l is used only then; NULL otherwise). H may couple the border column
+ * with its two neighbours (h1[n-1], h2[n-1]): they are entries of u. */
 #define BANDED_CHOLESKY(FACTOR, BACK, T, SQRT_T)                                                   \
 static void FACTOR(const Rows *R, const double *sx, const double *ss, const unsigned char *fixed,  \
-                   const double *h0, const double *h1, const double *h2, T *d, T *e1, T *e2)       \
+                   const double *h0, const double *h1, const double *h2, T *d, T *e1, T *e2, T *l) \
 {                                                                                                  \
-    const long n = R->n;                                                                           \
+    const long n = R->n, nb = R->border != NULL ? n - 1 : n; /* nb: the band's columns */          \
     for (long j = 0; j < n; ++j) { /* H + Sx, then + M' Ss M */                                    \
         d[j] = sx[j] + h0[j];                                                                      \
         e1[j] = h1[j];                                                                             \
         e2[j] = h2[j];                                                                             \
+    }                                                                                              \
+    if (nb < n) { /* u in l: H's coupling of the border column, then the rows' */                  \
+        for (long j = 0; j < n; ++j) l[j] = 0.0;                                                   \
+        if (nb >= 1) l[nb - 1] = e1[nb];                                                           \
+        if (nb >= 2) l[nb - 2] = e2[nb];                                                           \
+        e1[nb] = e2[nb] = 0.0;                                                                     \
     }                                                                                              \
     for (long k = 0; k < R->m; ++k) {                                                              \
         const long j = R->start[k];                                                                \
@@ -138,21 +164,32 @@ static void FACTOR(const Rows *R, const double *sx, const double *ss, const unsi
             e1[j + 2] += w * c[2] * c[1];                                                          \
             e2[j + 2] += w * c[2] * c[0];                                                          \
         }                                                                                          \
+        if (nb < n && R->border[k] != 0.0) {                                                       \
+            const T wb = w * R->border[k];                                                         \
+            d[nb] += wb * R->border[k];                                                            \
+            l[j] += wb * c[0];                                                                     \
+            if (c[1] != 0.0) l[j + 1] += wb * c[1];                                                \
+            if (c[2] != 0.0) l[j + 2] += wb * c[2];                                                \
+        }                                                                                          \
     }                                                                                              \
     for (long j = 0; j < n; ++j)                                                                   \
         if (fixed[j]) {                                                                            \
             d[j] = 1.0;                                                                            \
             e1[j] = 0.0;                                                                           \
             e2[j] = 0.0;                                                                           \
-            if (j + 1 < n) e1[j + 1] = 0.0;                                                        \
-            if (j + 2 < n) e2[j + 2] = 0.0;                                                        \
+            if (j + 1 < nb) e1[j + 1] = 0.0;                                                       \
+            if (j + 2 < nb) e2[j + 2] = 0.0;                                                       \
+            if (nb < n) {                                                                          \
+                if (j < nb) l[j] = 0.0;                                                            \
+                else for (long i = 0; i < n; ++i) l[i] = 0.0;                                      \
+            }                                                                                      \
         }                                                                                          \
     T dmax = 0.0;                                                                                  \
     for (long j = 0; j < n; ++j)                                                                   \
         if (d[j] > dmax) dmax = d[j];                                                              \
     const T tiny = 1e-30 * (dmax > 1.0 ? dmax : 1.0);                                              \
     /* d becomes the inverse of L's diagonal: one division per column, the rest multiplies */      \
-    for (long j = 0; j < n; ++j) {                                                                 \
+    for (long j = 0; j < nb; ++j) {                                                                \
         T l2 = 0.0, l1 = 0.0;                                                                      \
         if (j >= 2) l2 = e2[j] * d[j - 2];                                                         \
         if (j >= 1) l1 = (e1[j] - (j >= 2 ? l2 * e1[j - 1] : 0.0)) * d[j - 1];                     \
@@ -162,22 +199,41 @@ static void FACTOR(const Rows *R, const double *sx, const double *ss, const unsi
         d[j] = piv > tiny ? 1.0 / SQRT_T(piv) : 1e-64;                                             \
         e1[j] = l1;                                                                                \
         e2[j] = l2;                                                                                \
+        if (nb < n) { /* L_B l = u, one entry per column as soon as its row of L_B is known */     \
+            T v = l[j];                                                                            \
+            if (j >= 1) v -= l1 * l[j - 1];                                                        \
+            if (j >= 2) v -= l2 * l[j - 2];                                                        \
+            l[j] = v * d[j];                                                                       \
+        }                                                                                          \
+    }                                                                                              \
+    if (nb < n) {                                                                                  \
+        T piv = d[nb];                                                                             \
+        for (long j = 0; j < nb; ++j) piv -= l[j] * l[j];                                          \
+        d[nb] = piv > tiny ? 1.0 / SQRT_T(piv) : 1e-64;                                            \
     }                                                                                              \
 }                                                                                                  \
                                                                                                    \
-/* Solve L L' x = r in place (d holds the inverse of L's diagonal). */                             \
-static void BACK(long n, const T *d, const T *e1, const T *e2, T *r)                               \
+/* Solve L L' x = r in place (d holds the inverse of L's diagonal; nb < n: the border's l). */    \
+static void BACK(long n, long nb, const T *d, const T *e1, const T *e2, const T *l, T *r)          \
 {                                                                                                  \
-    for (long j = 0; j < n; ++j) {                                                                 \
+    for (long j = 0; j < nb; ++j) {                                                                \
         T v = r[j];                                                                                \
         if (j >= 1) v -= e1[j] * r[j - 1];                                                         \
         if (j >= 2) v -= e2[j] * r[j - 2];                                                         \
         r[j] = v * d[j];                                                                           \
     }                                                                                              \
-    for (long j = n - 1; j >= 0; --j) {                                                            \
+    T xb = 0.0; /* the border's entry of x */                                                      \
+    if (nb < n) {                                                                                  \
+        T v = r[nb];                                                                               \
+        for (long j = 0; j < nb; ++j) v -= l[j] * r[j];                                            \
+        xb = v * d[nb] * d[nb];                                                                    \
+        r[nb] = xb;                                                                                \
+    }                                                                                              \
+    for (long j = nb - 1; j >= 0; --j) {                                                           \
         T v = r[j];                                                                                \
-        if (j + 1 < n) v -= e1[j + 1] * r[j + 1];                                                  \
-        if (j + 2 < n) v -= e2[j + 2] * r[j + 2];                                                  \
+        if (j + 1 < nb) v -= e1[j + 1] * r[j + 1];                                                 \
+        if (j + 2 < nb) v -= e2[j + 2] * r[j + 2];                                                 \
+        if (nb < n) v -= l[j] * xb;                                                                \
         r[j] = v * d[j];                                                                           \
     }                                                                                              \
 }                                                                                                 
@@ -237,6 +293,13 @@ static double soft_column_min(double u, double lx, double ux, double a, double l
     return best;
 }
 
+/* jp_rows_valid, and with a border column a band that ends before it (n >= 2, rows within
+ * the columns 0 .. n - 2): the factor's band and its border row must not overlap. */
+static int rows_valid(long n, long m, const long *start, const double *coef, const double *border)
+{
+    return border != NULL ? n >= 2 && jp_rows_valid(n - 1, m, start, coef) : jp_rows_valid(n, m, start, coef);
+}
+
 /* The problem as the caller gave it (read only). */
 typedef struct {
     Rows R;
@@ -257,14 +320,15 @@ typedef struct {
     double *p, *q, *zp, *zq, *dp, *dq, *dzp, *dzq, *dpa, *dqa, *dzpa, *dzqa;
     double *rdp, *rdq, *rhop, *rhoq, *rhoe;
     double *absorb;                              /* absorb[j]: the soft row kept on column j, or -1 */
-    double *fd, *fe1, *fe2;                      /* the factor in double */
+    double *fd, *fe1, *fe2, *fl;                 /* the factor in double (fl: its border row) */
     double *ip, *iq, *cpz, *cqz;                 /* 1/p, 1/q, p/zp, q/zq */
     unsigned char *hxl, *hxu, *fixed, *hsl, *hsu, *hp, *hq, *kept; /* which bounds exist, ... */
     /* the extended-precision solve's arrays: L (d, e1, e2), the right-hand side and M dx
      * (allocated when it is switched on) */
-    real *rbuf, *d, *e1, *e2, *rr, *axr;
+    real *rbuf, *d, *e1, *e2, *l, *rr, *axr;
     int ext;                                     /* the normal equations in extended precision */
     long npairs, nsoft;                          /* complementarity pairs; soft rows */
+    long nb;                                     /* the band's columns: n, or n - 1 with a border */
     double scale_b;                              /* the size of the bounds */
 } Ipm;
 
@@ -286,13 +350,14 @@ static void layout(const jp_dims *dims, double *work, unsigned char *flags, Ipm 
     TAKE_D(p, m), TAKE_D(q, m), TAKE_D(zp, m), TAKE_D(zq, m), TAKE_D(dp, m), TAKE_D(dq, m);
     TAKE_D(dzp, m), TAKE_D(dzq, m), TAKE_D(dpa, m), TAKE_D(dqa, m), TAKE_D(dzpa, m), TAKE_D(dzqa, m);
     TAKE_D(rdp, m), TAKE_D(rdq, m), TAKE_D(rhop, m), TAKE_D(rhoq, m), TAKE_D(rhoe, m);
-    TAKE_D(absorb, n), TAKE_D(fd, n), TAKE_D(fe1, n), TAKE_D(fe2, n);
+    TAKE_D(absorb, n), TAKE_D(fd, n), TAKE_D(fe1, n), TAKE_D(fe2, n), TAKE_D(fl, n);
     TAKE_D(ip, m), TAKE_D(iq, m), TAKE_D(cpz, m), TAKE_D(cqz, m);
     TAKE_F(hxl, n), TAKE_F(hxu, n), TAKE_F(fixed, n), TAKE_F(hsl, m), TAKE_F(hsu, m);
     TAKE_F(hp, m), TAKE_F(hq, m), TAKE_F(kept, m);
 #undef TAKE_D
 #undef TAKE_F
-    w->rbuf = w->d = w->e1 = w->e2 = w->rr = w->axr = NULL;
+    w->rbuf = w->d = w->e1 = w->e2 = w->l = w->rr = w->axr = NULL;
+    w->nb = n;
     w->ext = 0;
     w->npairs = w->nsoft = 0;
     w->scale_b = 1.0;
@@ -335,9 +400,10 @@ static void classify(const Qp *P, Ipm *w)
          * reduced cost >= 0 exactly, since the column has no upper bound of its own */
         kept[k] = 0;
         const double *ck = coef + 3 * k;
-        const int nnz = (ck[0] != 0.0) + (ck[1] != 0.0) + (ck[2] != 0.0);
+        const int on_border = P->R.border != NULL && P->R.border[k] != 0.0;
+        const int nnz = (ck[0] != 0.0) + (ck[1] != 0.0) + (ck[2] != 0.0) + on_border;
         if (soft && nnz == 1) {
-            const long j = start[k] + (ck[0] != 0.0 ? 0 : (ck[1] != 0.0 ? 1 : 2));
+            const long j = on_border ? n - 1 : start[k] + (ck[0] != 0.0 ? 0 : (ck[1] != 0.0 ? 1 : 2));
             if (absorb[j] < 0.0) {
                 absorb[j] = (double)k; /* exact: k < 2^53 */
                 kept[k] = 1;
@@ -410,6 +476,7 @@ static double row_rounding(const Rows *R, const double *x, long k)
     double terms = fabs(ck[0] * x[j]);
     if (ck[1] != 0.0) terms += fabs(ck[1] * x[j + 1]);
     if (ck[2] != 0.0) terms += fabs(ck[2] * x[j + 2]);
+    if (R->border != NULL) terms += fabs(R->border[k] * x[R->n - 1]);
     return 8.0 * DBL_EPSILON * terms;
 }
 
@@ -529,7 +596,8 @@ static double lagrangian_bound(const Qp *P, Ipm *w, const double *y, double pobj
             if (absorb[j] >= 0.0) {
                 const long k = (long)absorb[j];
                 const double *ck = coef + 3 * k;
-                const double a = ck[j - start[k]];
+                /* (with a border the band ends before it: column n - 1 is the border's) */
+                const double a = P->R.border != NULL && j == n - 1 ? P->R.border[k] : ck[j - start[k]];
                 dv += soft_column_min(u, lx[j], ux[j], a, lr[k], ur[k], wsoft[k]);
             } else if (fixed[j]) dv += u * lx[j];
             else if (u > 0.0) dv += hxl[j] ? u * lx[j] : -HUGE_VAL;
@@ -543,10 +611,10 @@ static double lagrangian_bound(const Qp *P, Ipm *w, const double *y, double pobj
 /* From here on the normal equations in extended precision, if the memory is there. */
 static void switch_to_extended(Ipm *w, long n, long m)
 {
-    w->rbuf = malloc(sizeof(real) * (size_t)(4 * n + m + 1));
+    w->rbuf = malloc(sizeof(real) * (size_t)(5 * n + m + 1));
     if (w->rbuf != NULL) {
         w->ext = 1;
-        w->d = w->rbuf, w->e1 = w->d + n, w->e2 = w->e1 + n, w->rr = w->e2 + n, w->axr = w->rr + n;
+        w->d = w->rbuf, w->e1 = w->d + n, w->e2 = w->e1 + n, w->l = w->e2 + n, w->rr = w->l + n, w->axr = w->rr + n;
     }
 }
 
@@ -579,8 +647,8 @@ static void weights_and_factor(const Qp *P, Ipm *w)
             ss[k] = 1.0 / (iss[k] + cpz[k] + cqz[k]);
         } else ss[k] = ssr;
     }
-    if (w->ext) factor(&P->R, sx, ss, w->fixed, P->h0, P->h1, P->h2, w->d, w->e1, w->e2);
-    else factor_d(&P->R, sx, ss, w->fixed, P->h0, P->h1, P->h2, w->fd, w->fe1, w->fe2);
+    if (w->ext) factor(&P->R, sx, ss, w->fixed, P->h0, P->h1, P->h2, w->d, w->e1, w->e2, w->l);
+    else factor_d(&P->R, sx, ss, w->fixed, P->h0, P->h1, P->h2, w->fd, w->fe1, w->fe2, w->fl);
 }
 
 /* The Newton direction of the predictor (pass 0) or of the corrector (pass 1: centred by
@@ -648,12 +716,12 @@ static void direction(const Qp *P, Ipm *w, int pass, double sigma_mu)
     if (w->ext) {
         real *rr = w->rr, *axr = w->axr;
         for (long j = 0; j < n; ++j) rr[j] = rhs[j];
-        back(n, w->d, w->e1, w->e2, rr);
+        back(n, w->nb, w->d, w->e1, w->e2, w->l, rr);
         for (long j = 0; j < n; ++j) dx[j] = (double)rr[j];
         mul_r(&P->R, rr, axr); /* M dx before dx is rounded to double */
         for (long k = 0; k < m; ++k) dy[k] = (double)((real)ss[k] * (-rp[k] - axr[k]) - rho_row[k]);
     } else {
-        back_d(n, w->fd, w->fe1, w->fe2, rhs);
+        back_d(n, w->nb, w->fd, w->fe1, w->fe2, w->fl, rhs);
         memcpy(dx, rhs, sizeof(double) * (size_t)n);
         mul(&P->R, dx, w->axd);
         for (long k = 0; k < m; ++k) dy[k] = ss[k] * (-rp[k] - w->axd[k]) - rho_row[k];
@@ -787,7 +855,7 @@ static void take_step(Ipm *w, long n, long m, double *x, double *y, double ap, d
     }
 }
 
-long banded_lp_ipm(long n, long m, const long *start, const double *coef, const double *c,
+long banded_lp_ipm(long n, long m, const long *start, const double *coef, const double *border, const double *c,
                    const double *h0, const double *h1, const double *h2, const double *wsoft, long loose,
                    const double *lr, const double *ur, const double *lx, const double *ux,
                    long max_iter, double tol, double gap_tol, double time_limit, double *x, double *y, double *cert_out,
@@ -796,12 +864,13 @@ long banded_lp_ipm(long n, long m, const long *start, const double *coef, const 
     /* time_limit > 0: give up with JP_TIME_LIMIT once that many wall-clock seconds have passed */
     const double deadline = time_limit > 0.0 ? jp_wall_seconds() + time_limit : HUGE_VAL;
     cert_out[0] = cert_out[1] = cert_out[2] = NAN;
-    if (!jp_rows_valid(n, m, start, coef)) return JP_INVALID_INPUT;
+    if (!rows_valid(n, m, start, coef, border)) return JP_INVALID_INPUT;
     const jp_dims dims = {n, m};
-    const Qp P = {{n, m, start, coef}, c, h0, h1, h2, wsoft, lr, ur, lx, ux};
+    const Qp P = {{n, m, start, coef, border}, c, h0, h1, h2, wsoft, lr, ur, lx, ux};
     Ipm w;
     long nd, nf;
     layout(&dims, work, flags, &w, &nd, &nf);
+    w.nb = border != NULL ? n - 1 : n;
     classify(&P, &w);
     start_point(&P, &w, x, y, loose);
 
@@ -907,27 +976,28 @@ long banded_lp_ipm_flags(long n, long m)
 }
 
 /* ---- test entry point (jerkplan_native.h): the banded Cholesky alone ---- */
-long jp_ipm_normal_solve(long n, long m, const long *start, const double *coef, const double *sx,
-                         const double *ss, const unsigned char *fixed, const double *h0, const double *h1,
-                         const double *h2, double *r, long extended)
+long jp_ipm_normal_solve(long n, long m, const long *start, const double *coef, const double *border,
+                         const double *sx, const double *ss, const unsigned char *fixed, const double *h0,
+                         const double *h1, const double *h2, double *r, long extended)
 {
-    if (!jp_rows_valid(n, m, start, coef)) return JP_INVALID_INPUT;
-    const Rows R = {n, m, start, coef};
+    if (!rows_valid(n, m, start, coef, border)) return JP_INVALID_INPUT;
+    const Rows R = {n, m, start, coef, border};
+    const long nb = border != NULL ? n - 1 : n;
     if (extended) {
-        real *buf = malloc(sizeof(real) * 4 * (size_t)n);
+        real *buf = malloc(sizeof(real) * 5 * (size_t)n);
         if (buf == NULL) return JP_NO_DIRECTION;
-        real *d = buf, *e1 = d + n, *e2 = e1 + n, *rr = e2 + n;
-        factor(&R, sx, ss, fixed, h0, h1, h2, d, e1, e2);
+        real *d = buf, *e1 = d + n, *e2 = e1 + n, *l = e2 + n, *rr = l + n;
+        factor(&R, sx, ss, fixed, h0, h1, h2, d, e1, e2, l);
         for (long j = 0; j < n; ++j) rr[j] = r[j];
-        back(n, d, e1, e2, rr);
+        back(n, nb, d, e1, e2, l, rr);
         for (long j = 0; j < n; ++j) r[j] = (double)rr[j];
         free(buf);
     } else {
-        double *buf = malloc(sizeof(double) * 3 * (size_t)n);
+        double *buf = malloc(sizeof(double) * 4 * (size_t)n);
         if (buf == NULL) return JP_NO_DIRECTION;
-        double *d = buf, *e1 = d + n, *e2 = e1 + n;
-        factor_d(&R, sx, ss, fixed, h0, h1, h2, d, e1, e2);
-        back_d(n, d, e1, e2, r);
+        double *d = buf, *e1 = d + n, *e2 = e1 + n, *l = e2 + n;
+        factor_d(&R, sx, ss, fixed, h0, h1, h2, d, e1, e2, l);
+        back_d(n, nb, d, e1, e2, l, r);
         free(buf);
     }
     return 0;

@@ -112,6 +112,11 @@ class BandedIPMProgram:
     (the relative optimality gap a dual bound must certify; default 1e-8, as MOSEK's and
     Gurobi's barrier defaults) and ``max_iter`` (default 200).
 
+    ``border=True``: the last column of ``x`` is a *border column*, allowed in every row besides
+    its three consecutive columns among the others (``qp_linf``'s :math:`\\psi`, see
+    :func:`linf_eliminated`); the normal equations are then an arrowhead, factored with the
+    border last, still O(N) per iteration (``banded_ipm.c``).
+
     ``soft`` (optional, an expression in ``p`` with one entry per row of ``g``) makes rows
     soft: row k with :math:`w_k > 0` adds :math:`w_k\\,\\mathrm{dist}(g_k, [lbg_k, ubg_k])` to the
     objective instead of constraining ``x`` (an L1 penalty; ``w_k = 0``: a hard row). Soft rows
@@ -124,13 +129,15 @@ class BandedIPMProgram:
     warm_start = False
 
     def __init__(self, x: ca.SX, p: ca.SX, f: ca.SX, g: ca.SX, spec: SolverSpec, problem_class: str,
-                 options: Mapping[str, Any] | None = None, soft: ca.SX | None = None):
+                 options: Mapping[str, Any] | None = None, soft: ca.SX | None = None, border: bool = False):
         t0 = time.perf_counter()
         self.tol, self.gap_tol, self.max_iter, self.limits = solver_options("banded_ipm", 1e-10, 200, options)
         self.data = extract(x, p, f, g, "banded_ipm")
         hr, hc = (np.asarray(v, dtype=np.int64) for v in self.data.H_sparsity.get_triplet())
         if np.any(np.abs(hr - hc) > 2):
             raise ValueError("banded_ipm needs a Hessian within two diagonals of the main one")
+        if border and self.data.n_x < 2:
+            raise ValueError("banded_ipm's border column needs at least one other column")
         self._h_rows, self._h_cols = hr, hc
         if soft is None:
             soft = ca.DM.zeros(g.shape[0])
@@ -138,7 +145,21 @@ class BandedIPMProgram:
             raise ValueError("banded_ipm's soft row weights are one per row and may depend on the parameters only")
         self._soft_weights = ca.Function("soft_weights", [p], [soft])  # this solver's own input
         self.n_x, self.n_g = self.data.n_x, self.data.n_g
-        rows, cols, first = row_windows(self.data.A_sparsity, "banded_ipm")
+        pattern = self.data.A_sparsity
+        self._border = bool(border)
+        if border:  # the band: the rows without the last column, whose nonzeros go to their own array
+            n_band = self.n_x - 1
+            band = pattern.sub(list(range(self.n_g)), list(range(n_band)), False)[0]
+            rows, cols, first = row_windows(band, "banded_ipm")
+            all_rows, all_cols = (np.asarray(v, dtype=np.int64) for v in pattern.get_triplet())
+            self._on_border = all_cols == n_band  # in CasADi's triplet order, as the values come
+            in_band = ~self._on_border
+            rows, cols = all_rows[in_band], all_cols[in_band]
+            self._border_rows = all_rows[self._on_border]
+        else:
+            rows, cols, first = row_windows(pattern, "banded_ipm")
+            self._on_border = np.zeros(rows.size, dtype=bool)
+            self._border_rows = np.zeros(0, dtype=np.int64)
         self._nz_rows, self._first = rows, first
         self._offset = cols - first[rows]  # 0, 1 or 2: the slot of each nonzero in its row
         self._p: np.ndarray | None = None
@@ -158,8 +179,12 @@ class BandedIPMProgram:
         self._hess = h
         self._g0 = mats.g0
         coef = np.zeros((self.n_g, 3))
-        coef[self._nz_rows, self._offset] = mats.a_values
+        vals = np.asarray(mats.a_values, dtype=float)
+        coef[self._nz_rows, self._offset] = vals[~self._on_border]
         self._coef = coef
+        bc = np.zeros(self.n_g)
+        bc[self._border_rows] = vals[self._on_border]
+        self._border_coef = bc  # each row's coefficient on the border column (all 0 without one)
         self._p = np.array(p, dtype=float)
         self._generation += 1  # (not id(self._coef): a freed array's id comes back)
 
@@ -195,7 +220,8 @@ class BandedIPMProgram:
         ws["lx"][:] = lbx
         ws["ux"][:] = ubx
         a = ws["addr"]
-        it = lib["banded_lp_ipm"](n, m, a["start"], a["coef"], a["cost"], a["h0"], a["h1"], a["h2"], a["soft"],
+        it = lib["banded_lp_ipm"](n, m, a["start"], a["coef"], a["border"] if self._border else None, a["cost"],
+                               a["h0"], a["h1"], a["h2"], a["soft"],
                                int(bool(loose)), a["lr"], a["ur"], a["lx"], a["ux"], self.max_iter, self.tol,
                                self.gap_tol, self.limits.time_limit or 0.0, a["x"], a["y"], a["cert"], a["work"], a["flags"])
         x = ws["x"].copy()
@@ -222,6 +248,7 @@ class BandedIPMProgram:
         if ws is not None and ws["key"] == key:
             if ws["generation"] != self._generation:
                 ws["coef"][:] = self._coef[keep]
+                ws["border"][:] = self._border_coef[keep]
                 ws["cost"][:] = self._cost
                 ws["h0"][:], ws["h1"][:], ws["h2"][:] = self._hess
                 ws["generation"] = self._generation
@@ -229,7 +256,8 @@ class BandedIPMProgram:
         lib = library()
         n, m = self.n_x, int(keep.size)
         ws = {"key": key, "start": np.ascontiguousarray(self._first[keep], dtype=_C_LONG),
-              "coef": np.ascontiguousarray(self._coef[keep]), "cost": np.ascontiguousarray(self._cost),
+              "coef": np.ascontiguousarray(self._coef[keep]), "border": np.ascontiguousarray(self._border_coef[keep]),
+              "cost": np.ascontiguousarray(self._cost),
               "h0": self._hess[0].copy(), "h1": self._hess[1].copy(), "h2": self._hess[2].copy(),
               "soft": np.zeros(m), "lr": np.zeros(m), "ur": np.zeros(m), "lx": np.zeros(n), "ux": np.zeros(n),
               "x": np.zeros(n), "y": np.zeros(m), "cert": np.zeros(3), "work": np.zeros(lib["banded_lp_ipm_work"](n, m)),
@@ -246,20 +274,24 @@ class BandedIPMProgram:
         keep = np.ones(self.n_g, dtype=bool)
         if np.any(self._soft[eq] > 0):
             return keep, "soft equality rows are not supported"
+        last = self.n_x - 1
         for k in eq:  # few: the LP has one (a_0)
             j0 = self._first[k]
-            cols = [j0 + o for o in range(3) if self._coef[k, o] != 0.0]
+            coef = {j0 + o: self._coef[k, o] for o in range(3) if self._coef[k, o] != 0.0}
+            if self._border_coef[k] != 0.0:
+                coef[last] = self._border_coef[k]
+            cols = list(coef)
             free = [j for j in cols if lbx[j] != ubx[j]]
             if len(free) > 1:
                 return keep, "equality rows with several free columns are not supported"
-            fixed_part = sum(self._coef[k, j - j0] * lbx[j] for j in cols if j not in free)
+            fixed_part = sum(coef[j] * lbx[j] for j in cols if j not in free)
             keep[k] = False
             if not free:
                 if abs(fixed_part - lr[k]) > 1e-9 * (1.0 + abs(lr[k])):
                     return keep, "infeasible: an equality row on fixed columns does not hold"
                 continue
             j = free[0]
-            value = (lr[k] - fixed_part) / self._coef[k, j - j0]
+            value = (lr[k] - fixed_part) / coef[j]
             if not lbx[j] - 1e-9 * (1 + abs(lbx[j])) <= value <= ubx[j] + 1e-9 * (1 + abs(ubx[j])):
                 return keep, "infeasible: the initial state puts the next point outside its bounds"
             lbx[j] = ubx[j] = min(max(value, lbx[j]), ubx[j])
@@ -273,12 +305,15 @@ class BandedIPMProgram:
             return keep, 0.0
         cols = np.minimum(self._first[soft, None] + np.arange(3), self.n_x - 1)  # (slots past the end: coef 0)
         free = (self._coef[soft] != 0.0) & (lbx[cols] != ubx[cols])
-        const = soft[~free.any(axis=1)]
+        last = self.n_x - 1
+        on_border = self._border_coef[soft] != 0.0
+        const = soft[~free.any(axis=1) & ~(on_border & (lbx[last] != ubx[last]))]
         if const.size == 0:
             return keep, 0.0
         c = self._coef[const]
         at = lbx[np.minimum(self._first[const, None] + np.arange(3), self.n_x - 1)]
         value = (c * np.where(c != 0.0, at, 0.0)).sum(axis=1)  # fixed columns: lbx = ubx
+        value += np.where(self._border_coef[const] != 0.0, self._border_coef[const] * lbx[last], 0.0)
         with np.errstate(invalid="ignore"):  # -inf/+inf bounds: no violation on that side
             dist = np.maximum(np.maximum(lr[const] - value, value - ur[const]), 0.0)
         offset = float(np.dot(self._soft[const], dist))
@@ -453,3 +488,62 @@ def slacks_eliminated(t, a_end: str = "zero") -> SoftForm:
     soft = ca.vertcat(ca.DM.zeros(hard_a.size), weights[cols[first].tolist()])
     scale = ca.Function("slack_scale", [t.p], [ca.densify(coef)])
     return SoftForm(G.b, t.p, f_new, g_new, soft, n, hard_a, scale, group, lead, rest[rows])
+
+
+class BorderedForm:
+    r"""A ``[b, a, psi]`` model posed in ``[b, a_{N-1}, psi]`` with ``psi`` a border column
+    (:func:`linf_eliminated`); ``x, p, f, g`` are :class:`BandedIPMProgram`'s arguments (with
+    ``border=True``), :meth:`bounds` and :meth:`model_x` translate to and from the model's layout.
+    """
+
+    def __init__(self, x, p, f, g, n: int, rows: np.ndarray, ds: ca.Function):
+        self.x, self.p, self.f, self.g = x, p, f, g
+        self._n, self._rows, self._ds = n, rows, ds
+
+    def bounds(self, lbx, ubx, lbg, ubg) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``lbg, ubg, lbx, ubx`` of this form from the model's: the bounds of
+        :math:`a_0 .. a_{N-2}` become those of their rows, then the model's other rows'; ``b``,
+        :math:`a_{N-1}` and ``psi`` keep theirs."""
+        n = self._n
+        lbx, ubx = np.asarray(lbx, dtype=float), np.asarray(ubx, dtype=float)
+        lbg, ubg = np.asarray(lbg, dtype=float), np.asarray(ubg, dtype=float)
+        return (np.concatenate([lbx[n:2 * n - 1], lbg[self._rows]]), np.concatenate([ubx[n:2 * n - 1], ubg[self._rows]]),
+                np.concatenate([lbx[:n], lbx[2 * n - 1:]]), np.concatenate([ubx[:n], ubx[2 * n - 1:]]))
+
+    def model_x(self, x: np.ndarray, p: np.ndarray) -> np.ndarray:
+        r"""The model's ``[b, a, psi]`` from this form's ``[b, a_{N-1}, psi]``: :math:`a_i =
+        (b_{i+1} - b_i) / (2 \Delta s_i)` for :math:`i < N-1` (the dynamics, exactly)."""
+        n = self._n
+        b = x[:n]
+        ds = np.asarray(self._ds(p), dtype=float).ravel()
+        return np.concatenate([b, np.diff(b) / (2.0 * ds), x[n:]])
+
+
+def linf_eliminated(t) -> BorderedForm:
+    r"""A ``[b, a, psi]`` model's transcription posed for :class:`BandedIPMProgram` with a border.
+
+    The dynamics :math:`b_{i+1} - b_i = 2 a_i \Delta s_i` are solved for
+    :math:`a_0 .. a_{N-2}` (:meth:`~problems.symbolic.SymbolicGrid.accel_of_b`) and substituted
+    everywhere; :math:`a_{N-1}`, which no dynamics row defines, stays an unknown, next to
+    :math:`b_{N-1}`, so both ``a_end`` are the model's own bounds on it, not a compiled choice
+    (exact: the same optimum as the model). Unknowns ``[b_0 .. b_{N-1}, a_{N-1}, psi]``; rows
+    the former bounds on :math:`a_0 .. a_{N-2}`, then the model's other rows in its order. The
+    pseudo-jerk :math:`(a_{i+1} - a_i)/\Delta s_i` is then within ``b_i, b_{i+1}, b_{i+2}``
+    (:math:`b_{N-2}, b_{N-1}, a_{N-1}` for the last), three consecutive columns, plus ``psi``
+    in every such row: the border column. Returns a :class:`BorderedForm`.
+    """
+    G, n = t.grid, t.n
+    names = [name for name, _, _ in t.offsets]
+    if names != ["b", "a", "psi"] or t.x.shape[0] != 2 * n + 1:
+        raise ValueError("linf_eliminated needs a model with the unknowns [b, a, psi]")
+    dyn = t.rows_of("dynamics")
+    if dyn.size != n - 1:
+        raise ValueError("linf_eliminated needs the model's dynamics rows")
+    rest = np.setdiff1d(np.arange(t.ng), dyn)
+    a = ca.vertcat((G.b[1:] - G.b[:-1]) / (2 * G.ds), G.a[-1])
+    psi = t.x[2 * n:]
+    g_rest = ca.substitute(t.g[rest.tolist()], G.a, a) if rest.size else ca.SX(0, 1)
+    x = ca.vertcat(G.b, G.a[-1], psi)
+    f = ca.substitute(t.f, G.a, a)
+    ds = ca.Function("ds", [t.p], [G.ds])
+    return BorderedForm(x, t.p, f, ca.vertcat(a[:-1], g_rest), n, rest, ds)

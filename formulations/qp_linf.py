@@ -18,15 +18,30 @@ is within :math:`[-\psi \sqrt{b}, \psi \sqrt{b}]` and so within its limits only 
 Autoware's 200 (its ``pseudo_jerk_weight`` for this smoother); Autoware's version also
 softens v and a with slacks (``over_v`` 1e5, ``over_a`` 5000), which ``lp_soft`` and
 ``autoware_qp`` show for the other forms, so this one keeps them hard, as ``qp`` does.
+
+With ``solver="banded_ipm"`` the same LP is solved in ``[b, a_{N-1}, psi]``
+(:func:`formulations.banded_ipm.linf_eliminated`: ``a_0 .. a_{N-2}`` from the dynamics): every
+row is within three consecutive ``b`` plus :math:`\psi`, which couples all of them, so the
+normal equations are a pentadiagonal matrix bordered by one dense row and column (an
+arrowhead), factored in O(N) with :math:`\psi` last. PIQP, the default before it, needs ~N^0.4
+interior-point iterations (16 at N = 100, 100 at N = 10 000 on a 30 m road; ~0.08 and 5.4 ms
+each, linear in N) and HiGHS's simplex ~N pivots of growing cost.
 """
 
 from __future__ import annotations
 
+from typing import Any, Mapping
+
+import numpy as np
+
 from problems.model import (ACCELERATION, INITIAL_ACCELERATION, LINF_BOUND, LINF_PSEUDO_JERK, TERMINAL_ACCELERATION,
                             Model, dynamics, initial_speed, speed_ceiling)
 
+from .banded_ipm import BandedIPMProgram, linf_eliminated
 from .base import register
 from .generic import ModelFormulation
+from .program import SolverOutput
+from .solvers import SolverSpec
 
 #: The L-infinity pseudo-jerk LP as blocks: unknowns [b, a, psi]; rows: the dynamics (= 0), then
 #: pj - psi (<= 0) and pj + psi (>= 0); the rest are bounds.
@@ -35,13 +50,42 @@ MODEL = Model(unknowns=("b", "a", "psi"), params=("ds", "w", "w_smooth"), blocks
     TERMINAL_ACCELERATION, LINF_PSEUDO_JERK, LINF_BOUND))
 
 
+class BorderedProgram:
+    """``banded_ipm`` on :func:`~formulations.banded_ipm.linf_eliminated`'s form, called with
+    and answering in the model's layout ``[b, a, psi]`` (bounds and rows of
+    :meth:`problems.model.Model.numbers`), as every other solver of this formulation is."""
+
+    warm_start = False
+
+    def __init__(self, n: int, spec: SolverSpec, solver_options: Mapping[str, Any] | None):
+        t = MODEL.transcribe(n)
+        self.form = linf_eliminated(t)
+        self.program = BandedIPMProgram(self.form.x, self.form.p, self.form.f, self.form.g, spec, "lp",
+                                        solver_options, border=True)
+        self.spec, self.problem_class, self.limits = spec, "lp", self.program.limits
+        self.build_time = self.program.build_time
+        self.n_x, self.n_g = t.nx, t.ng
+
+    def solve(self, p: np.ndarray, lbg: np.ndarray, ubg: np.ndarray, lbx: np.ndarray, ubx: np.ndarray,
+              x0: np.ndarray | None = None, warm: bool = False) -> SolverOutput:
+        """Solve with the model's bounds (``x0``, ``warm``: ignored, as by :class:`BandedIPMProgram`)."""
+        out = self.program.solve(p, *self.form.bounds(lbx, ubx, lbg, ubg))
+        out.x = self.form.model_x(out.x, p) if np.all(np.isfinite(out.x)) else np.full(self.n_x, np.nan)
+        return out
+
+
 @register
 class LinfPseudoJerk(ModelFormulation):
     name = "qp_linf"
     description = "L-infinity pseudo-jerk (Autoware's LinfPseudoJerkSmoother): one bound psi on |da/ds|, weighted"
     problem_class = "lp"
-    solvers = ("highs", "piqp", "clp", "qpoases")
+    solvers = ("highs", "piqp", "clp", "qpoases", "banded_ipm")
     defaults = {"objective": "sum_b", "w_smooth": 200.0}
     precheck_decides = True  # no jerk row: the braking pre-check (jerk=False) is exact
     model = MODEL
     hard = MODEL.hard  # no jerk row, as the QP
+
+    def _compile(self, n: int, spec: SolverSpec, solver_options: Mapping[str, Any], a_end: str):
+        if spec.interface == "native":  # banded_ipm, psi its border column
+            return BorderedProgram(n, spec, solver_options)
+        return super()._compile(n, spec, solver_options, a_end)

@@ -13,7 +13,7 @@
 #define JERKPLAN_NATIVE_H
 
 /* Bumped whenever a prototype, a status code or a workspace size changes. */
-#define JP_API_VERSION 4
+#define JP_API_VERSION 5
 
 /* Status codes of the solvers: a return value >= 0 is the iteration count of a success. */
 #define JP_ITERATION_LIMIT (-1)  /* both: the iteration limit was reached */
@@ -82,7 +82,7 @@ long banded_lp_ipm_work(long n, long m);
 long banded_lp_ipm_flags(long n, long m);
 
 /* Returns the iterations (>= 0) on convergence, else a JP_* code; see banded_ipm.c. */
-long banded_lp_ipm(long n, long m, const long *start, const double *coef, const double *c,
+long banded_lp_ipm(long n, long m, const long *start, const double *coef, const double *border, const double *c,
                    const double *h0, const double *h1, const double *h2, const double *wsoft, long loose,
                    const double *lr, const double *ur, const double *lx, const double *ux,
                    long max_iter, double tol, double gap_tol, double time_limit, double *x, double *y, double *cert_out,
@@ -90,10 +90,11 @@ long banded_lp_ipm(long n, long m, const long *start, const double *coef, const 
 
 /* Test entry point of its banded Cholesky: solves (H + diag(sx) + M' diag(ss) M) x = r in place
  * (fixed columns: identity rows), in double or (extended != 0) the solver's extended precision;
- * 0, or JP_INVALID_INPUT / JP_NO_DIRECTION (out of memory). */
-long jp_ipm_normal_solve(long n, long m, const long *start, const double *coef, const double *sx,
-                         const double *ss, const unsigned char *fixed, const double *h0, const double *h1,
-                         const double *h2, double *r, long extended);
+ * 0, or JP_INVALID_INPUT / JP_NO_DIRECTION (out of memory). border (may be NULL): each row's
+ * coefficient on the last column, the band then within the columns 0 .. n - 2 (banded_ipm.c). */
+long jp_ipm_normal_solve(long n, long m, const long *start, const double *coef, const double *border,
+                         const double *sx, const double *ss, const unsigned char *fixed, const double *h0,
+                         const double *h1, const double *h2, double *r, long extended);
 
 /* ---- problems/jerk_kernel.c: the jerk filter's forward and backward passes, and its merge's
  * rollout (the first point after start where it ends above v, or -1; settle: n of workspace) ---- */

@@ -18,7 +18,7 @@ from typing import NamedTuple
 HEADER = Path(__file__).with_name("jerkplan_native.h")
 
 #: ``JP_API_VERSION``: bumped with every change of a prototype, a code or a workspace size.
-API_VERSION = 4
+API_VERSION = 5
 
 # Status codes (a solver's return value >= 0 is its iteration count on success).
 ITERATION_LIMIT = -1
@@ -85,9 +85,9 @@ LIBRARIES: dict[str, Library] = {
     "banded_ipm": Library("formulations/banded_ipm.c", {
         "banded_lp_ipm_work": (_L, [_L, _L]),
         "banded_lp_ipm_flags": (_L, [_L, _L]),
-        "banded_lp_ipm": (_L, [_L, _L, _CL, _CD, _CD, _CD, _CD, _CD, _CD, _L, _CD, _CD, _CD, _CD, _L, _D, _D, _D,
+        "banded_lp_ipm": (_L, [_L, _L, _CL, _CD, _CD, _CD, _CD, _CD, _CD, _CD, _L, _CD, _CD, _CD, _CD, _L, _D, _D, _D,
                                _PD, _PD, _PD, _PD, "unsigned char *"]),
-        "jp_ipm_normal_solve": (_L, [_L, _L, _CL, _CD, _CD, _CD, "const unsigned char *", _CD, _CD, _CD, _PD, _L]),
+        "jp_ipm_normal_solve": (_L, [_L, _L, _CL, _CD, _CD, _CD, _CD, "const unsigned char *", _CD, _CD, _CD, _PD, _L]),
     }),
 }
 

@@ -59,7 +59,7 @@ def normal_solve(n, start, coef, sx, ss, H, fixed, r, extended):
     h0, h1, h2 = np.diag(H).copy(), np.zeros(n), np.zeros(n)
     h1[1:], h2[2:] = np.diag(H, -1), np.diag(H, -2)
     out = np.ascontiguousarray(r, float).copy()
-    status = LIB["jp_ipm_normal_solve"](n, len(start), _ptr(start), _ptr(coef), _ptr(sx), _ptr(ss),
+    status = LIB["jp_ipm_normal_solve"](n, len(start), _ptr(start), _ptr(coef), None, _ptr(sx), _ptr(ss),
                                         _ptr(np.ascontiguousarray(fixed, np.uint8)), _ptr(h0), _ptr(h1), _ptr(h2),
                                         _ptr(out), int(extended))
     return status, out
@@ -134,17 +134,17 @@ def test_rows_outside_the_columns_are_invalid_input():
     flags = np.zeros(LIB["banded_lp_ipm_flags"](n, 2), np.uint8)
     x, y, cert = np.zeros(n), np.zeros(2), np.zeros(3)
     z, inf = np.zeros(n), np.full(2, np.inf)
-    status = LIB["banded_lp_ipm"](n, 2, _ptr(start), _ptr(coef), _ptr(ones), _ptr(z), _ptr(z), _ptr(z), None, 0,
+    status = LIB["banded_lp_ipm"](n, 2, _ptr(start), _ptr(coef), None, _ptr(ones), _ptr(z), _ptr(z), _ptr(z), None, 0,
                                   _ptr(-inf), _ptr(inf), _ptr(z), _ptr(ones), 50, 1e-10, 1e-8, 0.0, _ptr(x), _ptr(y),
                                   _ptr(cert), _ptr(work), _ptr(flags))
     assert status == native_api.INVALID_INPUT and np.all(np.isnan(cert))
 
 
 def test_workspace_sizes_are_those_of_the_layout():
-    """The size queries count with the solver's own layout: 20 n + 41 m doubles and 3 n + 5 m
-    flag bytes (unchanged by the layout's move into one function)."""
+    """The size queries count with the solver's own layout: 21 n + 41 m doubles (the border's
+    row of the factor is the 21st n) and 3 n + 5 m flag bytes."""
     for n, m in ((1, 0), (3, 4), (300, 598)):
-        assert LIB["banded_lp_ipm_work"](n, m) == 20 * n + 41 * m
+        assert LIB["banded_lp_ipm_work"](n, m) == 21 * n + 41 * m
         assert LIB["banded_lp_ipm_flags"](n, m) == 3 * n + 5 * m
 
 
@@ -164,7 +164,7 @@ def test_a_row_is_held_to_its_rounding_not_below_it(scale):
     work = np.zeros(LIB["banded_lp_ipm_work"](n, m))
     flags = np.zeros(LIB["banded_lp_ipm_flags"](n, m), np.uint8)
     x, y, cert = np.zeros(n), np.zeros(m), np.zeros(3)
-    status = LIB["banded_lp_ipm"](n, m, _ptr(start), _ptr(coef), _ptr(c), _ptr(z), _ptr(z), _ptr(z), None, 0,
+    status = LIB["banded_lp_ipm"](n, m, _ptr(start), _ptr(coef), None, _ptr(c), _ptr(z), _ptr(z), _ptr(z), None, 0,
                                   _ptr(lr), _ptr(ur), _ptr(lx), _ptr(ux), 200, 1e-10, 1e-8, 0.0, _ptr(x), _ptr(y),
                                   _ptr(cert), _ptr(work), _ptr(flags))
     assert status >= 0, status

@@ -51,7 +51,7 @@ def test_the_parser_reads_what_it_should():
     assert _c_type("long n") == "long" and _c_type("long") == "long"
     protos = _header_prototypes()
     assert "jp_rows_valid" not in protos  # a static inline helper, not part of the ABI
-    assert protos["jerk_passes"][0] == "void" and len(protos["banded_lp_ipm"][1]) == 23
+    assert protos["jerk_passes"][0] == "void" and len(protos["banded_lp_ipm"][1]) == 24
 
 
 def test_constants_match_the_header():
