@@ -498,7 +498,8 @@ class BorderedForm:
 
     def __init__(self, x, p, f, g, n: int, rows: np.ndarray, ds: ca.Function):
         self.x, self.p, self.f, self.g = x, p, f, g
-        self._n, self._rows, self._ds = n, rows, ds
+        self.n = self._n = n
+        self._rows, self._ds = rows, ds
 
     def bounds(self, lbx, ubx, lbg, ubg) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """``lbg, ubg, lbx, ubx`` of this form from the model's: the bounds of

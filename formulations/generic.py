@@ -57,7 +57,9 @@ class ModelFormulation(Formulation):
         pval, lbx, ubx, lbg, ubg = self.numbers(problem, v_hat, **options)
         out = program.solve(pval, lbg, ubg, lbx, ubx)
         status, message = conic_status(spec, out)
-        x = clip_to_bounds(out.x, lbx, ubx) if np.all(np.isfinite(out.x)) else out.x
+        # (a program that derives some unknowns from others projects its own point: qp_linf's banded_ipm)
+        clip = getattr(program, "clip", clip_to_bounds)
+        x = clip(out.x, lbx, ubx) if np.all(np.isfinite(out.x)) else out.x
         parts = self.model.unpack(x, n)
         b = parts["b"] if "b" in parts else parts["v"] ** 2
         if "a" in parts:

@@ -38,7 +38,7 @@ from problems.model import (ACCELERATION, INITIAL_ACCELERATION, LINF_BOUND, LINF
                             Model, dynamics, initial_speed, speed_ceiling)
 
 from .banded_ipm import BandedIPMProgram, linf_eliminated
-from .base import register
+from .base import clip_to_bounds, register
 from .generic import ModelFormulation
 from .program import SolverOutput
 from .solvers import SolverSpec
@@ -70,8 +70,21 @@ class BorderedProgram:
               x0: np.ndarray | None = None, warm: bool = False) -> SolverOutput:
         """Solve with the model's bounds (``x0``, ``warm``: ignored, as by :class:`BandedIPMProgram`)."""
         out = self.program.solve(p, *self.form.bounds(lbx, ubx, lbg, ubg))
+        self._p = np.asarray(p, dtype=float)
         out.x = self.form.model_x(out.x, p) if np.all(np.isfinite(out.x)) else np.full(self.n_x, np.nan)
         return out
+
+    def clip(self, x: np.ndarray, lbx: np.ndarray, ubx: np.ndarray) -> np.ndarray:
+        """The last point's round-off projected onto the model's bounds as this form has it: ``b``,
+        :math:`a_{N-1}` and ``psi`` clipped, :math:`a_0 .. a_{N-2}` again from the clipped ``b``
+        (their bounds were rows here, met to the solver's tolerance: clipped apart from ``b`` they
+        would break the dynamics, by ~sqrt(1e-9) m/s next to a standstill). :math:`a_0` is the
+        given one (its row fixed :math:`b_1`)."""
+        n = self.form.n
+        x = clip_to_bounds(x, lbx, ubx)
+        own = self.form.model_x(np.concatenate([x[:n], x[2 * n - 1:]]), self._p)
+        own[n] = x[n]
+        return own
 
 
 @register

@@ -43,11 +43,13 @@ def random_system(rng, n, with_hessian=True):
     return start, coef, sx, ss, H
 
 
-def dense_normal_matrix(n, start, coef, sx, ss, H, fixed):
+def dense_normal_matrix(n, start, coef, sx, ss, H, fixed, border=None):
     M = np.zeros((len(start), n))
     for k, j in enumerate(start):
         width = min(3, n - j)
         M[k, j:j + width] = coef[k, :width]
+    if border is not None:
+        M[:, n - 1] += border
     N = H + np.diag(sx) + M.T @ np.diag(ss) @ M
     for j in np.flatnonzero(fixed):  # identity rows: a fixed column does not move
         N[j, :] = N[:, j] = 0.0
@@ -55,11 +57,13 @@ def dense_normal_matrix(n, start, coef, sx, ss, H, fixed):
     return N
 
 
-def normal_solve(n, start, coef, sx, ss, H, fixed, r, extended):
+def normal_solve(n, start, coef, sx, ss, H, fixed, r, extended, border=None):
     h0, h1, h2 = np.diag(H).copy(), np.zeros(n), np.zeros(n)
     h1[1:], h2[2:] = np.diag(H, -1), np.diag(H, -2)
     out = np.ascontiguousarray(r, float).copy()
-    status = LIB["jp_ipm_normal_solve"](n, len(start), _ptr(start), _ptr(coef), None, _ptr(sx), _ptr(ss),
+    border = None if border is None else np.ascontiguousarray(border, float)
+    status = LIB["jp_ipm_normal_solve"](n, len(start), _ptr(start), _ptr(coef),
+                                        None if border is None else _ptr(border), _ptr(sx), _ptr(ss),
                                         _ptr(np.ascontiguousarray(fixed, np.uint8)), _ptr(h0), _ptr(h1), _ptr(h2),
                                         _ptr(out), int(extended))
     return status, out
@@ -82,6 +86,50 @@ def test_banded_cholesky_solves_the_normal_equations(extended):
         assert np.max(np.abs(N @ x - r)) <= 1e-10 * np.abs(N).max() * max(1.0, np.abs(x).max()), trial
         assert np.all(x[fixed] == 0.0)
         np.testing.assert_allclose(x, ref, rtol=1e-6, atol=1e-13 * np.linalg.cond(N) * np.abs(ref).max())
+
+
+@pytest.mark.parametrize("extended", [False, True])
+def test_bordered_cholesky_solves_the_arrowhead_system(extended):
+    """A border column (qp_linf's psi: a coefficient in every row on the last column, the band in
+    the columns before it): the normal equations are pentadiagonal plus a dense last row and
+    column, with H coupling the border to its two neighbours too; solved like the dense matrix,
+    with fixed columns (the border among them in some trials) as identity rows."""
+    rng = np.random.default_rng(21 + extended)
+    for trial in range(60):
+        n = int(rng.integers(4, 60))
+        start, coef, sx, ss, H = random_system(rng, n - 1, with_hessian=trial % 2 == 0)
+        sx = np.append(sx, 10.0 ** rng.uniform(-6, 6))
+        Hb = np.zeros((n, n))
+        Hb[:n - 1, :n - 1] = H
+        if trial % 3 == 0:  # H's coupling of the border with columns n-3, n-2 (a PSD rank one term)
+            d = np.zeros(n)
+            d[n - 3:] = rng.uniform(-2, 2, 3)
+            Hb += rng.uniform(0, 10) * np.outer(d, d)
+        border = rng.choice([-1.0, 1.0], len(start)) * (rng.random(len(start)) < 0.8)
+        fixed = rng.random(n) < 0.1
+        fixed[-1] = trial % 5 == 0
+        N = dense_normal_matrix(n, start, coef, sx, ss, Hb, fixed, border)
+        r = rng.normal(size=n)
+        r[fixed] = 0.0
+        status, x = normal_solve(n, start, coef, sx, ss, Hb, fixed, r, extended, border)
+        assert status == 0
+        assert np.max(np.abs(N @ x - r)) <= 1e-10 * np.abs(N).max() * max(1.0, np.abs(x).max()), trial
+        assert np.all(x[fixed] == 0.0)
+        ref = np.linalg.solve(N, r)
+        np.testing.assert_allclose(x, ref, rtol=1e-6, atol=1e-13 * np.linalg.cond(N) * np.abs(ref).max())
+
+
+def test_a_band_reaching_the_border_column_is_invalid_input():
+    """With a border the band must end before column n - 1 (the factor keeps them apart)."""
+    n = 4
+    start = np.array([0, 1], dtype=C_LONG)
+    coef = np.array([[1.0, -1.0, 0.0], [1.0, 1.0, 1.0]])  # row 1 reaches column 3, the border
+    ones = np.ones(n)
+    status, _ = normal_solve(n, start, coef, ones, np.ones(2), np.zeros((n, n)), np.zeros(n, bool), ones, False,
+                             border=np.ones(2))
+    assert status == native_api.INVALID_INPUT
+    status, _ = normal_solve(n, start, coef, ones, np.ones(2), np.zeros((n, n)), np.zeros(n, bool), ones, False)
+    assert status == 0  # the same rows without a border are valid
 
 
 def test_extended_precision_is_at_least_as_accurate_on_ill_conditioned_systems():
