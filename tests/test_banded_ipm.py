@@ -255,3 +255,28 @@ def test_the_qps_b_only_form_from_its_model_is_bit_identical(a_end):
         assert o1.status == o2.status == "solved", (o1.message, o2.message)
         np.testing.assert_array_equal(o1.x, o2.x)
         assert o1.objective == o2.objective and o1.iterations == o2.iterations and o1.message == o2.message
+
+
+def test_qp_linf_border_column_cruise_is_the_analytic_optimum():
+    """qp_linf with psi as the border column: at the limit with a = 0 under a constant limit the
+    optimum is b = v_max^2, psi = 0 (objective -sum b), certified. Also run under the sanitizers
+    (no CasADi plugin needed), as the next one."""
+    s = np.linspace(0.0, 20.0, 81)
+    p = Problem(s=s, v_max=4.0, a_min=-1.0, a_max=1.0, j_min=-1.0, j_max=1.0, v0=4.0, a0=0.0)
+    r = solve(p, "qp_linf", solver="banded_ipm")
+    assert r.solved and "certified relative gap" in r.message, r.message
+    np.testing.assert_allclose(r.b, 16.0, atol=1e-8)
+    assert 0.0 <= r.extras["psi"] <= 1e-8
+    np.testing.assert_allclose(r.objective, -16.0 * 81, rtol=1e-8)  # the certified gap_tol
+
+
+@pytest.mark.parametrize("name", ["normal", "stop", "wait"])
+def test_qp_linf_border_column_psi_is_the_largest_pseudo_jerk(name):
+    """psi, one column in every pseudo-jerk row, sits on the plan's largest |da/ds| (any larger
+    one costs w_smooth more), with the gap certified and the limits met to the verdict's 1e-9."""
+    p = load_scenario(name)
+    r = solve(p, "qp_linf", solver="banded_ipm")
+    assert r.solved and "certified relative gap" in r.message, r.message
+    pj = np.abs(np.diff(r.a) / p.ds)
+    assert r.extras["psi"] == pytest.approx(pj.max(), rel=1e-6, abs=1e-9)
+    assert r.metrics.max_v_violation <= 1e-9 and r.metrics.max_a_violation <= 1e-9
