@@ -45,14 +45,14 @@ from problems.problem import Problem
 from problems.model import (ACCELERATION, INITIAL_ACCELERATION, LINEARISED_JERK, TERMINAL_ACCELERATION, CrossedBounds,
                             Model, accel_of_b, dynamics, initial_speed, speed_ceiling)
 
-from .base import Formulation, braking_check, clip_to_bounds, obstacle_limit, register
+from .base import Formulation, clip_to_bounds, obstacle_limit, register, timed_braking_check
 from .banded_ipm import BandedIPMProgram
 from .banded_simplex import BandedSimplexProgram
 from .conic import ConicProgram
 from .highs_direct import HighsDirectProgram
 from .proxsuite_direct import ProxsuiteProgram
 from .stagewise import STAGEWISE_PLUGINS, StagewiseProgram
-from .result import INFEASIBLE, Result, make_result
+from .result import INFEASIBLE, Result, make_result, no_plan
 from .solvers import SolverSpec
 from .status import conic_status
 from problems.metrics import profile_from
@@ -124,10 +124,8 @@ class FilteredLP(Formulation):
         extras["objective_kind"] = options["objective"]
         common = dict(v_hat=obstacle.v_hat, v_f=jerk.v_f, extras=extras)
         if not jerk.feasible:
-            nan = np.full(n, np.nan)
-            return make_result(problem, self.name, spec.name, INFEASIBLE, f"jerk filter: {jerk.diagnosis}", nan, nan,
-                               objective=float("nan"), iterations=None, build_time=0.0, solve_time=0.0,
-                               v_ceiling=jerk.v_f, **common)
+            return no_plan(problem, self.name, spec.name, INFEASIBLE, f"jerk filter: {jerk.diagnosis}",
+                           v_ceiling=jerk.v_f, **common)
 
         program, build = self.compiled(n, spec, solver_options)  # a_end is in the bounds only
         build += extras["filter_build_time_s"]
@@ -136,10 +134,8 @@ class FilteredLP(Formulation):
         try:
             pval, lbx, ubx, lbg, ubg = MODEL.numbers(problem, ctx)
         except CrossedBounds as proof:  # a row no point can meet is a proof; the solvers would refuse it
-            nan = np.full(n, np.nan)
-            return make_result(problem, self.name, spec.name, INFEASIBLE, f"pre-check: {proof}", nan, nan,
-                               objective=float("nan"), iterations=None, build_time=build, solve_time=0.0,
-                               v_ceiling=v_f, **common)
+            return no_plan(problem, self.name, spec.name, INFEASIBLE, f"pre-check: {proof}", build_time=build,
+                           v_ceiling=v_f, **common)
         warm = bool(options.get("warm_start", False))
         if warm and not isinstance(program, _WARM):
             raise UnknownNameError(f"warm_start needs the solver 'banded_simplex' or 'highspy' (got {spec.name!r})")
@@ -149,7 +145,7 @@ class FilteredLP(Formulation):
             out = program.solve(pval, lbg, ubg, lbx, ubx)
         status, message = conic_status(spec, out)
         if status == INFEASIBLE:  # say why when the shared pre-check can tell
-            feasible, diagnosis = braking_check(problem, v_f, jerk=True)
+            feasible, diagnosis, extras["precheck_time_s"] = timed_braking_check(problem, v_f, jerk=True)
             if not feasible:
                 message += f" ({diagnosis})"
         b = clip_to_bounds(out.x, lbx, ubx) if np.all(np.isfinite(out.x)) else out.x

@@ -26,11 +26,11 @@ from problems.model import (ACCELERATION, INITIAL_ACCELERATION, PSEUDO_JERK_PENA
                             accel_of_b, dynamics, initial_speed, speed_ceiling)
 
 from .banded_ipm import BandedIPMProgram, acceleration_eliminated
-from .base import Formulation, braking_check, check_weight, clip_to_bounds, register
+from .base import Formulation, check_weight, clip_to_bounds, register, timed_braking_check
 from .conic import ConicProgram
 from .proxsuite_direct import ProxsuiteProgram
 from .stagewise import STAGEWISE_PLUGINS, StagewiseProgram
-from .result import INFEASIBLE, Result, make_result
+from .result import INFEASIBLE, Result, make_result, no_plan
 from .solvers import SolverSpec
 from .status import conic_status
 
@@ -72,17 +72,15 @@ class PseudoJerkQP(Formulation):
         n = problem.n
         # The QP has no jerk row: it is infeasible exactly when the acceleration limits cannot
         # slow the vehicle down in time; the exact problem may be infeasible on its jerk alone.
-        feasible, diagnosis = braking_check(problem, obstacle.v_hat, jerk=False)
-        exact_feasible, exact_diagnosis = braking_check(problem, obstacle.v_hat, jerk=True) if feasible \
-            else (False, diagnosis)
-        extras = {"filter_time_s": 0.0, "w_smooth": float(w_smooth),
+        feasible, diagnosis, precheck_s = timed_braking_check(problem, obstacle.v_hat, jerk=False)
+        exact_feasible, exact_diagnosis, exact_s = timed_braking_check(problem, obstacle.v_hat, jerk=True) \
+            if feasible else (False, diagnosis, 0.0)
+        extras = {"filter_time_s": 0.0, "precheck_time_s": precheck_s + exact_s, "w_smooth": float(w_smooth),
                   "obstacle_events": obstacle.events, "objective_kind": options["objective"],
                   "exact_feasible": exact_feasible}
         if not feasible:
-            nan = np.full(n, np.nan)
-            return make_result(problem, self.name, spec.name, INFEASIBLE, f"pre-check: {diagnosis}", nan, nan,
-                               objective=float("nan"), iterations=None, build_time=0.0, solve_time=0.0,
-                               v_ceiling=obstacle.v_hat, v_hat=obstacle.v_hat, extras=extras)
+            return no_plan(problem, self.name, spec.name, INFEASIBLE, f"pre-check: {diagnosis}",
+                           v_ceiling=obstacle.v_hat, v_hat=obstacle.v_hat, extras=extras)
         a_end = options["a_end"]
         program, build = self.compiled(n, spec, solver_options, a_end if spec.interface == "native" else "zero")
         pval, lbx, ubx, lbg, ubg = self.numbers(problem, obstacle.v_hat, **options)
