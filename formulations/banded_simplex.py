@@ -135,14 +135,22 @@ class BandedSimplexProgram:
         else:
             ws["basis"][0] = -1
         it = library()["banded_dual_simplex"](*self._args)
+        before = ""
+        if it < 0 and ws["flags"][0] and it not in (native_api.INFEASIBLE, native_api.TIME_LIMIT):
+            # a warm start that ends uncertified (its flipped sides can leave the multipliers dual
+            # infeasible: 3 of 545 random re-solves) is no answer; a cold start from the bounds may
+            # be one. An infeasibility it proved stays a proof, and a time limit stays reached.
+            before = f"; the warm start failed first ({self._failure(it)}), so it was re-solved cold"
+            ws["basis"][0] = -1
+            it = library()["banded_dual_simplex"](*self._args)
         gap, size, objective = ws["cert"].tolist()
         if it >= 0:
             self._basis, self._side = ws["basis"].copy(), ws["side"].copy()
             start = "warm" if ws["flags"][0] else "cold"
-            return self._output(ws["x"].copy(), f"optimal (certified relative gap {gap / size:.1e}, {start} start)",
-                                it, t0, objective)
+            return self._output(ws["x"].copy(), f"optimal (certified relative gap {gap / size:.1e}, {start} start"
+                                f"{before})", it, t0, objective)
         self._basis = None
-        return self._output(np.full(self.n_x, np.nan), self._failure(it), None, t0)
+        return self._output(np.full(self.n_x, np.nan), self._failure(it) + before, None, t0)
 
     def _failure(self, it: int) -> str:
         """The message of the C function's status ``it < 0`` (its certificate in the workspace)."""

@@ -197,3 +197,32 @@ def test_every_failure_message_classifies_as_its_code_means():
         assert classify(False, text, True) == want, (code, text)
         said = SimpleNamespace(message=f"banded_simplex: {text}", extras={})  # what _certified reads
         assert _certified(said) == (code == native_api.INFEASIBLE), (code, text)
+
+
+def test_a_warm_start_that_ends_uncertified_is_re_solved_cold():
+    """Red-team finding 5: two random 40-point problems solved in sequence with warm_start; the
+    second's warm start ended with a dual bound 4.1e-5 short of certifying (its flipped sides
+    left the multipliers dual infeasible) and the call said failed, where a cold solve is
+    certified optimal. Now the warm failure is re-solved cold, and says so."""
+    import json
+    from pathlib import Path
+
+    from formulations import solve
+    from problems import Obstacle, Problem
+
+    data = json.loads((Path(__file__).parent / "data" / "warm_uncertified.json").read_text())
+
+    def problem(d):
+        d = dict(d)
+        d["obstacles"] = tuple(Obstacle(**o) for o in d["obstacles"])
+        return Problem(**{k: (np.asarray(v) if isinstance(v, list) else v) for k, v in d.items()})
+
+    first, second = problem(data["first"]), problem(data["second"])
+    assert solve(first, "lp", "banded_simplex", warm_start=True).solved
+    warm = solve(second, "lp", "banded_simplex", warm_start=True)
+    cold = solve(second, "lp", "banded_simplex")
+    ref = solve(second, "lp", "highspy")
+    assert warm.solved and cold.solved and ref.solved
+    assert "the warm start failed first" in warm.message and "re-solved cold" in warm.message
+    np.testing.assert_allclose(warm.objective, ref.objective, rtol=1e-9, err_msg="warm, re-solved cold vs HiGHS")
+    np.testing.assert_allclose(warm.b, cold.b, rtol=0, atol=1e-12)
