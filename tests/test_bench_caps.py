@@ -219,6 +219,23 @@ def test_render_redraws_the_report_of_a_finished_run(tmp_path):
     assert "| fixed_road | lp | banded_simplex | 1 |" in text  # the exponent, fitted again from the rows
     with pytest.raises(JerkplanError, match="--render: no finished run in"):
         render(tmp_path / "empty")
+    # a damaged run.json: one line naming the file and the field (red-team finding 3), never a KeyError
+    good = json.loads((tmp_path / RUN_FILE).read_text())
+    damaged = {'"rows" is missing': {k: v for k, v in good.items() if k != "rows"},
+               'rows\\[0\\]\\["scenario"\\] is missing': {**good, "rows": [{k: v for k, v in rows[0].items()
+                                                                    if k != "scenario"}]},
+               'rows\\[0\\]\\["median_ms"\\] must be a finite number or null, got \'fast\'':
+                   {**good, "rows": [{**rows[0], "median_ms": "fast"}]},
+               "the file must hold a JSON object, got list": [1, 2],
+               '"rows" must be a JSON list, got str': {**good, "rows": "x"},
+               '"quick" must be a JSON bool, got str': {**good, "quick": "yes"},
+               'rows\\[0\\]\\["n"\\] must be a grid size >= 2, got -1': {**good, "rows": [{**rows[0], "n": -1}]}}
+    for k, (why, obj) in enumerate(damaged.items()):
+        folder = tmp_path / f"damaged{k}"
+        folder.mkdir()
+        (folder / RUN_FILE).write_text(json.dumps(obj))
+        with pytest.raises(JerkplanError, match=f"--render: .*run.json: {why}"):
+            render(folder, figure=folder / "f.png")
 
 
 # ------------------------------------------------------------------ a hostile reading of the targets

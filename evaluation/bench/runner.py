@@ -496,6 +496,44 @@ def _json_default(x):
     raise TypeError(f"not JSON: {type(x).__name__}")
 
 
+def _check_run(d: Any, path: Path) -> None:
+    """What :func:`render` reads of a ``run.json``, checked: a one-line
+    :class:`~problems.errors.JerkplanError` naming the file and the first field that is missing
+    or of the wrong kind (a damaged or hand-edited file is bad input, not a traceback). A row's
+    columns other than those that name it may be absent: they are set empty, in place."""
+    def bad(field: str, why: str):
+        raise JerkplanError(f"--render: {path}: {field} {why}")
+
+    if not isinstance(d, dict):
+        bad("the file", f"must hold a JSON object, got {type(d).__name__}")
+    kinds = {"rows": list, "breakdown": list, "oracle_rows": list, "excess_rows": list, "has": dict,
+             "quick": bool, "runs": int, "run_info": dict}
+    for key, kind in kinds.items():
+        if key not in d:
+            bad(f'"{key}"', "is missing")
+        if not isinstance(d[key], kind) or (kind is int and isinstance(d[key], bool)):
+            bad(f'"{key}"', f"must be a JSON {kind.__name__}, got {type(d[key]).__name__}")
+    numeric = ("n", "median_ms", "min_ms", "max_ms", "runs", "build_ms", "objective", "travel_time_s",
+               "max_jerk_violation", "call_ms", "solver_ms", "max_v_violation", "max_a_violation", "min_gap_m")
+    for i, r in enumerate(d["rows"]):
+        if not isinstance(r, dict):
+            bad(f"rows[{i}]", f"must be a JSON object, got {type(r).__name__}")
+        for col in ("scenario", "n", "formulation", "solver", "mode", "status"):  # what names a row
+            if col not in r:
+                bad(f'rows[{i}]["{col}"]', "is missing")
+        for col in COLUMNS:  # the others may be left out, as Session.add leaves them empty
+            r.setdefault(col, None)
+        for col in ("scenario", "formulation", "solver", "mode", "status"):
+            if not isinstance(r[col], str):
+                bad(f'rows[{i}]["{col}"]', f"must be a string, got {type(r[col]).__name__}")
+        for col in numeric:
+            x = r[col]
+            if x is not None and (isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x)):
+                bad(f'rows[{i}]["{col}"]', f"must be a finite number or null, got {x!r}")
+        if r["n"] is None or r["n"] < 2:
+            bad(f'rows[{i}]["n"]', f"must be a grid size >= 2, got {r['n']!r}")
+
+
 def render(out: str | Path = "bench", figure: str | Path | None = None) -> list[Path]:
     """Draw ``report.md`` and the scaling figure from a finished run's ``<out>/run.json`` (what
     :func:`run` does last; ``jerkplan bench --render`` re-draws them after a change of the
@@ -505,6 +543,7 @@ def render(out: str | Path = "bench", figure: str | Path | None = None) -> list[
         d = json.loads((out / RUN_FILE).read_text())
     except (OSError, ValueError) as e:
         raise JerkplanError(f"--render: no finished run in {out} ({RUN_FILE}: {e})") from None
+    _check_run(d, out / RUN_FILE)
     quick = d["quick"]
     fig_path = Path(figure) if figure else (out / "bench_scaling.png" if quick else Path("figures/bench_scaling.png"))
     exponents = scaling_figure(d["rows"], fig_path)
