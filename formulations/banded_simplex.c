@@ -813,8 +813,21 @@ long banded_dual_simplex(long n, long m, const long *start, const double *coef, 
             if (fabs(x[j]) > xmax) xmax = fabs(x[j]);
         const double snap = 1e-12 * (1.0 + xmax);
         for (long j = 0; j < n; ++j) {
+            const double old = x[j];
             if (fabs(x[j] - lx[j]) <= snap) x[j] = lx[j];
             else if (fabs(x[j] - ux[j]) <= snap) x[j] = ux[j];
+            if (x[j] == old) continue;
+            /* kept only where every row over column j still holds to tol: a row's coefficients
+             * grow like 1/ds^2 (5.5e4 at ds = 3 mm), so a snap of 1.7e-11 moved a pseudo-jerk row
+             * by 1e-6 and the exact jerk by 4.9e-5 m/s^3 on the 30 m road at N = 10 000 */
+            for (long i = fptr[j > 2 ? j - 2 : 0]; i < fptr[j + 1]; ++i) {
+                const long q = byf[i];
+                const double r = activity(&P, q, x);
+                if (r < lo_t[q] || r > ws.hi_t[q]) {
+                    x[j] = old;
+                    break;
+                }
+            }
         }
     }
 

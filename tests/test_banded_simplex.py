@@ -226,3 +226,19 @@ def test_a_warm_start_that_ends_uncertified_is_re_solved_cold():
     assert "the warm start failed first" in warm.message and "re-solved cold" in warm.message
     np.testing.assert_allclose(warm.objective, ref.objective, rtol=1e-9, err_msg="warm, re-solved cold vs HiGHS")
     np.testing.assert_allclose(warm.b, cold.b, rtol=0, atol=1e-12)
+
+
+def test_snapping_onto_a_bound_never_breaks_a_row():
+    """At ds = 3 mm (the 30 m road, N = 10 000) a pseudo-jerk row's coefficients are ~5.5e4: the
+    vertex snap of a b_i within 1.7e-11 of its bound moved a row by 1e-6 and the exact jerk by
+    4.9e-5 m/s^3, so the LP's plan failed the verdict. A snap is now kept only where every row over
+    that column still holds to tol."""
+    from formulations import solve
+    from problems.families import scaling_problem
+
+    p = scaling_problem(10000, "fixed_road")
+    r = solve(p, "lp", solver="banded_simplex")
+    assert r.solved, r.message
+    assert r.metrics.max_jerk_violation <= 1e-8
+    ref = solve(p, "lp", solver="highspy")
+    np.testing.assert_allclose(r.objective, ref.objective, rtol=1e-8, err_msg="banded_simplex vs HiGHS at N = 10 000")

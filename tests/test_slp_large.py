@@ -34,7 +34,8 @@ def _iterates_within_floor(problem, result):
 
 def test_a_rejected_lp_is_no_convergence(monkeypatch):
     """The 30 m road with N = 3000 (1 cm segments): without re-solves LP 1's point misses the exact
-    jerk by ~1.5e-7 m/s^3 where the ceiling steps (banded_simplex snaps a basic b_i onto it). The
+    jerk by ~1.8e-9 m/s^3, over its floor (1.1e-9; 1.5e-7 before banded_simplex kept only snaps
+    onto a bound that leave every row within its tolerance). The
     result keeps LP 0's plan, solved, but says it did not converge, which LP missed by how much,
     and the bench's row carries that."""
     from evaluation.bench.timing import timed_row
@@ -50,7 +51,7 @@ def test_a_rejected_lp_is_no_convergence(monkeypatch):
     assert "not converged" in r.message and "converged after" not in r.message
     assert "LP 1's point misses the exact jerk by" in r.message and "the plan is LP 0's" in r.message
     miss = float(r.message.split("misses the exact jerk by ")[1].split(" ")[0])
-    assert 1e-8 < miss < 1e-6  # far above the floor (1.1e-9 here), far below the verdict's 1e-6
+    assert 1.1e-9 < miss < 1e-6  # above the floor (1.1e-9 here), far below the verdict's 1e-6
     row = timed_row([r.total_time], [r.total_time], [r.solve_time], 0.0, r)
     assert row["status"] == "solved" and row["note"].startswith("stopped early, not converged")
 
