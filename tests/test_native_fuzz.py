@@ -36,6 +36,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pytest
 
+from problems.model import CrossedBounds
 from problems.problem import Problem, piecewise
 
 # Objective tolerances, relative. Two certified LP vertices agree to rounding; the IPM is
@@ -152,7 +153,11 @@ def native_results(problem: Problem) -> dict[str, dict]:
 
     out = {}
     for solver, warm in (("banded_simplex", False), ("banded_simplex", True), ("banded_ipm", False)):
-        program, numbers = lp_program(problem, solver)
+        try:
+            program, numbers = lp_program(problem, solver)
+        except CrossedBounds as proof:  # the model's numbers prove it before any solver runs
+            out[f"lp adapter {solver}{' warm' if warm else ''}"] = _record("infeasible", math.nan, f"pre-check: {proof}")
+            continue
         o = program.solve(*numbers, warm=warm)
         out[f"lp adapter {solver}{' warm' if warm else ''}"] = _record(_adapter_status(o), o.objective,
                                                                        o.message)
@@ -179,9 +184,13 @@ def reference_results(problem: Problem) -> dict[str, dict]:
     from formulations import solve
     from tests.conftest import lp_program
 
-    program, numbers = lp_program(problem, "highspy")
-    o = program.solve(*numbers)
-    out = {"lp adapter highspy": _record(_adapter_status(o), o.objective, o.message)}
+    try:
+        program, numbers = lp_program(problem, "highspy")
+    except CrossedBounds as proof:  # as native_results: proven before any solver runs
+        out = {"lp adapter highspy": _record("infeasible", math.nan, f"pre-check: {proof}")}
+    else:
+        o = program.solve(*numbers)
+        out = {"lp adapter highspy": _record(_adapter_status(o), o.objective, o.message)}
     for formulation, solver in (("lp", "highspy"), ("qp", "piqp"), ("lp_soft", "highs")):
         r = solve(problem, formulation, solver=solver)
         out[f"{formulation} {solver}"] = _record(r.status, r.objective, r.message)
