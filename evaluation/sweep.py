@@ -315,6 +315,8 @@ def sweep(out: str | Path, scenarios: int = 1000, seed: int = 0,
     -------
     SweepResult
     """
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 0):
+        raise SweepError(f"--workers: must be an integer >= 0 (0: in this process), got {workers!r}")
     tasks = plan_tasks(scenarios, seed, formulations, solvers, options)
     folder = Path(out)
     if folder.exists() and not folder.is_dir():
@@ -582,7 +584,7 @@ def summarize(rows: Sequence[Mapping[str, str]], formulations: Sequence[str] | N
                                          r["solver"])):
         groups.setdefault((r["formulation"], r["solver"]), []).append(r)
     scenarios = len({(r["seed"], r["index"]) for r in rows})
-    lines = [f"# Sweep summary", "",
+    lines = ["# Sweep summary", "",
              f"{scenarios} generated scenarios (problems.generator v{GENERATOR_VERSION}), {len(rows)} solves. "
              "Solve time: filters + solve (+ the NLP's LP start), compilation excluded, on the machine that ran it.",
              ""]

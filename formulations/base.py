@@ -760,7 +760,7 @@ def braking_check(problem: Problem, v_ceiling: np.ndarray, *, jerk: bool = True)
     """
     b, a = braking_envelope_problem(problem, jerk=jerk)  # (the C kernel's rollout where it loads)
     diagnosis = braking_violation(problem.s, b, v_ceiling, problem.v0, problem.a0, problem.a_min, problem.j_min,
-                                  jerk=jerk)
+                                  jerk=jerk, road=problem.v_limit)
     if diagnosis:
         return False, diagnosis
     if jerk and problem.v0 > 0:

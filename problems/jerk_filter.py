@@ -312,12 +312,15 @@ def _first_overrun_reference(grid: "_Grid", v: np.ndarray, start: int, b: float,
 
 
 def braking_violation(s: np.ndarray, b: np.ndarray, ceiling: np.ndarray, v0: float, a0: float,
-                      a_min: np.ndarray, j_min: np.ndarray, *, jerk: bool = True) -> str:
+                      a_min: np.ndarray, j_min: np.ndarray, *, jerk: bool = True, road: np.ndarray | None = None
+                      ) -> str:
     """Where the braking envelope ``b`` (of :func:`braking_envelope`, possibly cut short) breaks
     ``ceiling`` beyond the solvers' tolerance: a one-line diagnosis, or ``""`` if nowhere.
 
     Either ``a0`` reverses the vehicle on the first segment (``v0^2 + 2 a0 ds_0 < 0``; ``a0`` is
-    held over it), or the hardest braking is still above the ceiling somewhere.
+    held over it), or the hardest braking is still above the ceiling somewhere. ``road``: the
+    road's own limit; where the ceiling is below it there, the diagnosis says that the limit
+    broken is the obstacle filter's (a proof about that ceiling, not about the obstacle).
     """
     ds = np.diff(s)
     tol_b = b_tolerance(ds)
@@ -333,9 +336,13 @@ def braking_violation(s: np.ndarray, b: np.ndarray, ceiling: np.ndarray, v0: flo
     i = int(over[0]) + 1
     lo_a, lo_j = float(np.min(a_min[: i + 1])), float(np.min(j_min[:i]))
     limits = f"a_min = {lo_a:g} m/s^2" + (f", j_min = {lo_j:g} m/s^3" if jerk else "")
+    where = f"the limit is {c[i - 1]:g} m/s"
+    if road is not None and c[i - 1] < float(road[i]):
+        where = (f"the obstacle filter's limit is {c[i - 1]:g} m/s (the road's is {float(road[i]):g} m/s: this "
+                 f"proves that no plan stays under the filtered ceiling, not that none avoids the obstacle; "
+                 f"nlp_time poses the obstacle itself)")
     return (f"cannot slow down in time: from v0 = {v0:g} m/s, a0 = {a0:g} m/s^2 the hardest braking the "
-            f"limits allow ({limits}) is still at {math.sqrt(b[i]):.4g} m/s at s = {s[i]:g} m where the limit "
-            f"is {c[i - 1]:g} m/s")
+            f"limits allow ({limits}) is still at {math.sqrt(b[i]):.4g} m/s at s = {s[i]:g} m where {where}")
 
 
 class _Grid:
@@ -458,6 +465,11 @@ def _grid_of_arrays(s, a_min, a_max, j_min, j_max, v_limit) -> tuple[_Grid, np.n
     s = np.ascontiguousarray(s, dtype=float)
     if s.ndim != 1 or s.size < 2:
         raise ProblemError("s", f"must be a 1-D grid of at least 2 points, got shape {s.shape}")
+    if not np.all(np.isfinite(s)) or np.any(np.diff(s) <= 0):
+        bad = int(np.flatnonzero(~np.isfinite(s))[0]) if not np.all(np.isfinite(s)) else \
+            int(np.flatnonzero(np.diff(s) <= 0)[0]) + 1
+        raise ProblemError("s", f"must be finite and strictly increasing, got s[{bad}] = {s[bad]:g} "
+                                f"after s[{max(bad - 1, 0)}] = {s[max(bad - 1, 0)]:g}")
     arrays = {}
     for name, x in (("v_limit", v_limit), ("a_min", a_min), ("a_max", a_max), ("j_min", j_min), ("j_max", j_max)):
         arrays[name] = x = np.ascontiguousarray(x, dtype=float)

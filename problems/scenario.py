@@ -161,8 +161,8 @@ def problem_from_dict(data: Mapping[str, Any], *, source: str = "scenario") -> P
         else:
             if "ds" not in path or "points" not in path:
                 raise ScenarioError("path: needs ds and points (or an explicit s)")
-            if path["ds"] <= 0:
-                raise ScenarioError(f"path.ds: must be > 0, got {path['ds']}")
+            if not math.isfinite(path["ds"]) or path["ds"] <= 0:
+                raise ScenarioError(f"path.ds: must be a finite number > 0, got {path['ds']}")
             if path["points"] < 3:
                 raise ScenarioError(f"path.points: must be >= 3, got {path['points']}")
             check_points("path.points", path["points"])  # before np.arange allocates it
