@@ -341,21 +341,21 @@ def test_red_team_messages(tmp_path, capsys):
     """Red-team finding 6: each of these named the wrong field, or none."""
     from evaluation.sweep import SweepError, sweep
     from problems.jerk_filter import jerk_filter
-    from problems.scenario import dump_scenario
 
     one = np.ones(3)
     with pytest.raises(ProblemError, match=r"^s: must be finite and strictly increasing, got s\[2\] = 1 after s\[1\] = 2"):
         jerk_filter(np.array([0.0, 2.0, 1.0]), one, 0.5, 0.0, -one, one, -one, one)
     with pytest.raises(SweepError, match=r"--workers: must be an integer >= 0"):
         sweep(tmp_path / "sw", scenarios=2, workers=-3, progress=False)
+    from problems.scenario import builtin_scenarios
+
     path = tmp_path / "dsinf.toml"
-    dump_scenario(load_scenario("normal"), path)
-    text = path.read_text()
-    if "ds = " in text:  # a uniform grid is dumped as ds + points
-        path.write_text("\n".join("ds = inf" if line.startswith("ds = ") else line for line in text.splitlines()))
-        assert main(["solve", str(path)]) == 2
-        err = capsys.readouterr().err.strip().splitlines()
-        assert len(err) == 1 and "path.ds: must be a finite number > 0, got inf" in err[0]
+    text = builtin_scenarios()["normal"].read_text()  # a uniform grid: ds + points
+    assert "\nds = " in text
+    path.write_text("\n".join("ds = inf" if line.startswith("ds = ") else line for line in text.splitlines()))
+    assert main(["solve", str(path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "path.ds: must be a finite number > 0, got inf" in err[0], err
     # a proof about the obstacle-filtered ceiling says so, and which limit the road has
     p = load_scenario("normal").replace(obstacles=(Obstacle(s_in=1.0, t_in=0.0, t_out=20.0, v=0.3),))
     r = solve(p, "nlp")
