@@ -134,10 +134,13 @@ def _speed_targets(rows, sc: str) -> list[dict[str, Any]]:
                          detail=f"Gurobi: {g['status'] if g else 'no row'} {g and g.get('note') or ''}"))
     qp = best(rows, sc, "qp")
     out.append(check("QP filters + solve (best solver)", qp and qp["median_ms"], 1.5, detail=qp and qp["solver"] or ""))
-    ip = find(rows, scenario=sc, formulation="nlp", solver="ipopt", mode="cold")
+    # Ipopt as issue 14's targets time it (interleaved rounds, where the run has them: the same
+    # configuration, timed with the SLP it is compared with)
+    ip = find(rows, scenario=sc, formulation="nlp", solver="ipopt", mode=target_mode(rows))
     ok_ip = bool(ip and ip["status"] == "solved")
     # Ipopt not solved: "not measured", a MISS (never a PASS at a measured 0 ms)
-    out.append(check("NLP Ipopt", ip["median_ms"] if ok_ip else None, 30.0))
+    out.append(check("NLP Ipopt", ip["median_ms"] if ok_ip else None, 30.0,
+                     detail=_how(target_mode(rows), ip) if ok_ip else ""))
     sl = find(rows, scenario=sc, formulation="nlp", solver="nlopt_slsqp")
     # a ratio only of two solved runs: a failed or killed SLSQP run's time is not SLSQP's time to solve
     if ok_ip and sl and sl["status"] == "solved" and sl["median_ms"] is not None:
