@@ -11,6 +11,19 @@ ONROAD = sorted(n for n in builtin_scenarios() if n.startswith("onroad_"))
 BUILTINS = sorted(n for n in builtin_scenarios() if n not in ONROAD)
 
 
+def bits(x) -> np.ndarray:
+    """The IEEE bits of ``x`` as float64 (what "bit for bit" compares: signed zeros, NaNs, infinities)."""
+    return np.ascontiguousarray(np.asarray(x, dtype=float)).view(np.uint64)
+
+
+def assert_same_bits(mine, ref, what):
+    """Each array of ``mine`` equal to the one of ``ref`` at its place, bit for bit and of the same shape."""
+    for k, (m, r) in enumerate(zip(mine, ref)):
+        m, r = np.asarray(m, dtype=float), np.asarray(r, dtype=float)
+        assert m.shape == r.shape, (what, k)
+        assert np.array_equal(bits(m), bits(r)), (what, k, np.flatnonzero(bits(m) != bits(r))[:5])
+
+
 @pytest.fixture(scope="session")
 def scenarios():
     return {name: load_scenario(name) for name in BUILTINS + ONROAD}

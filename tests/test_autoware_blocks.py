@@ -10,6 +10,7 @@ from formulations.lp import prefilter
 from formulations.program import extract
 from problems.scenario import builtin_scenarios, load_scenario
 from problems.symbolic import SymbolicGrid
+from tests.conftest import assert_same_bits
 
 STOP_V = 1e-3
 
@@ -52,14 +53,6 @@ def _hand_written_numbers(problem, v_hat, v_f, w, a_end):
     return pval, lbx, ubx, lbg, ubg
 
 
-def _same(mine, ref, what):
-    for k, (m, r) in enumerate(zip(mine, ref)):
-        m, r = np.asarray(m, dtype=float), np.asarray(r, dtype=float)
-        assert m.shape == r.shape, (what, k)
-        # bit for bit, signed zeros and infinities included
-        assert np.array_equal(m.view(np.uint64), r.view(np.uint64)), (what, k, np.flatnonzero(m != r)[:5])
-
-
 @pytest.mark.parametrize("name", sorted(builtin_scenarios()))
 def test_blocks_give_the_hand_written_program_and_numbers(name):
     problem = load_scenario(name)
@@ -78,9 +71,9 @@ def test_blocks_give_the_hand_written_program_and_numbers(name):
             options = form.check_options({"weights": weights, "a_end": a_end})
             mine = form.model.numbers(problem, form.context(problem, v_hat, options, v_f))
             ref = _hand_written_numbers(problem, v_hat, v_f, form.weights(options), a_end)
-            _same(mine, ref, (weights, a_end, "numbers"))
+            assert_same_bits(mine, ref, (weights, a_end, "numbers"))
             m, r = mine_data(mine[0]), ref_data(ref[0])
-            _same((m.h_values, m.h, m.a_values, m.g0), (r.h_values, r.h, r.a_values, r.g0), (weights, a_end, "matrices"))
+            assert_same_bits((m.h_values, m.h, m.a_values, m.g0), (r.h_values, r.h, r.a_values, r.g0), (weights, a_end, "matrices"))
 
 
 def _hand_written_objective(result, w):

@@ -19,6 +19,7 @@ from problems.metrics import profile_from
 from problems.model import TANGENT_JERK, accel_of_b, tangent_jerk_rows
 from problems.scenario import builtin_scenarios, load_scenario
 from problems.symbolic import SymbolicGrid
+from tests.conftest import assert_same_bits
 
 BUILTINS = sorted(builtin_scenarios())
 SLP = FORMULATIONS["slp"]
@@ -32,18 +33,6 @@ def _hand_written_program(n: int):
     pj = (a[1:] - a[:-1]) / G.ds
     b = G.b[:-1]
     return G.b, ca.vertcat(G.ds, G.w, c_up, c_lo), G.progress(), ca.vertcat(a[:-1], pj + c_up * b, pj + c_lo * b)
-
-
-def _bits(x) -> np.ndarray:
-    return np.ascontiguousarray(np.asarray(x, dtype=float)).view(np.uint64)
-
-
-def _same(mine, ref, what):
-    for k, (m, r) in enumerate(zip(mine, ref)):
-        m, r = np.asarray(m, dtype=float), np.asarray(r, dtype=float)
-        assert m.shape == r.shape, (what, k)
-        # bit for bit, signed zeros and infinities included
-        assert np.array_equal(_bits(m), _bits(r)), (what, k, np.flatnonzero(m != r)[:5])
 
 
 @pytest.mark.parametrize("n", [3, 4, 50, 300])
@@ -67,8 +56,8 @@ def test_blocks_transcribe_to_the_hand_written_program(n):
                              rng.normal(size=2 * (n - 1)) * 10.0 ** rng.uniform(-3, 3, 2 * (n - 1))])
         xv = rng.uniform(0.0, 400.0, n)
         m, r = mine_data(pv), ref_data(pv)
-        _same((m.a_values, m.h, m.g0, m.h_values), (r.a_values, r.h, r.g0, r.h_values), "matrices")
-        _same([ca.DM(v).full() for v in mine_fn(xv, pv)], [ca.DM(v).full() for v in ref_fn(xv, pv)], "f, g")
+        assert_same_bits((m.a_values, m.h, m.g0, m.h_values), (r.a_values, r.h, r.g0, r.h_values), "matrices")
+        assert_same_bits([ca.DM(v).full() for v in mine_fn(xv, pv)], [ca.DM(v).full() for v in ref_fn(xv, pv)], "f, g")
 
 
 def _solved(name, **options):
@@ -105,11 +94,11 @@ def test_tangent_block_is_the_loops_linearisation(name, a_end):
     for b, floor in ((iterates[0], options["b_floor"]), (iterates[-1], options["b_floor"]), (iterates[0], 4.0)):
         at = replace(ctx, expansion=b, b_floor=floor)
         ref, lin = _loop_numbers(problem, result, b, {**options, "b_floor": floor})
-        _same(tangent_jerk_rows(problem, at), lin.rows(b), (name, "rows"))
+        assert_same_bits(tangent_jerk_rows(problem, at), lin.rows(b), (name, "rows"))
         lo, hi = TANGENT_JERK.bounds(problem, at)
         m = problem.n - 1
-        _same((lo, hi), (ref[3][m:], ref[4][m:]), (name, "block bounds"))
-        _same(MODEL.numbers(problem, at), ref, (name, "numbers"))
+        assert_same_bits((lo, hi), (ref[3][m:], ref[4][m:]), (name, "block bounds"))
+        assert_same_bits(MODEL.numbers(problem, at), ref, (name, "numbers"))
     # LP 0: ceiling and reference v_f, weights still the NLP's (v_hat's)
     n = problem.n
     v_f = np.asarray(result.v_f, dtype=float)
@@ -122,7 +111,7 @@ def test_tangent_block_is_the_loops_linearisation(name, a_end):
     lp0 = (np.concatenate([ref_p[0][:2 * n - 1], zero, zero]), lbx0, ubx0,
            np.concatenate([lb_a[:-1], np.minimum(widest_lo, lo_pj), lo_pj]),
            np.concatenate([ub_a[:-1], hi_pj, np.maximum(widest_hi, hi_pj)]))
-    _same(MODEL.numbers(problem, replace(ctx, ceiling=v_f)), lp0, (name, "LP 0"))
+    assert_same_bits(MODEL.numbers(problem, replace(ctx, ceiling=v_f)), lp0, (name, "LP 0"))
 
 
 def test_the_block_raises_the_expansion_point_near_rest():

@@ -23,23 +23,13 @@ from formulations.banded_simplex import library
 from formulations.base import state_bounds
 from formulations.solvers import solver_spec
 from problems.scenario import builtin_scenarios, load_scenario
+from tests.conftest import assert_same_bits, bits
 from tests.test_slp import _random_problem
 
 LIB = library()
 pytestmark = pytest.mark.skipif(LIB is None, reason="no C compiler here: banded_simplex is not built")
 BUILTINS = sorted(builtin_scenarios())
 _LONG = np.dtype(f"i{ctypes.sizeof(ctypes.c_long)}")
-
-
-def _bits(x) -> np.ndarray:
-    return np.ascontiguousarray(np.asarray(x, dtype=float)).view(np.uint64)
-
-
-def _same(mine, ref, what):
-    for k, (m, r) in enumerate(zip(mine, ref)):
-        m, r = np.asarray(m, dtype=float), np.asarray(r, dtype=float)
-        assert m.shape == r.shape, (what, k)
-        assert np.array_equal(_bits(m), _bits(r)), (what, k, np.flatnonzero(_bits(m) != _bits(r))[:5])
 
 
 def _linearisation(problem, v_ceiling, a_end, b_floor=0.01):
@@ -102,19 +92,24 @@ def _problems():
         yield f"random {k}", _random_problem(rng)
 
 
+def _solved(a_end):
+    """``(name, problem, slp's result)`` of the :func:`_problems` it solves."""
+    for name, problem in _problems():
+        r = solve(problem, "slp", a_end=a_end)
+        if r.status == "solved":
+            yield name, problem, r
+
+
 @pytest.mark.parametrize("a_end", ["zero", "free"])
 def test_tangents_are_the_linearisations_bit_for_bit(a_end):
     rng = np.random.default_rng(1)
     checked = 0
-    for name, problem in _problems():
-        r = solve(problem, "slp", a_end=a_end)
-        if r.status != "solved":
-            continue
+    for name, problem, r in _solved(a_end):
         for floor in (0.01, 4.0, 1e-12):  # the default; one that raises every slow point; the smallest allowed
             lin, _, ub_b = _linearisation(problem, r.v_ceiling, a_end, floor)
             for b in _points(problem, lin, ub_b, r.extras["iterates_b"], rng):
                 mine, ref = _c_tangents(lin, b, rng)
-                _same(mine, ref, (name, a_end, floor))
+                assert_same_bits(mine, ref, (name, a_end, floor))
                 checked += 1
     assert checked >= 200
 
@@ -131,14 +126,14 @@ def test_tangents_with_fixed_points_and_a_short_grid():
         assert lin.fixed.size >= 6
         for b in (np.zeros(p.n), rng.random(p.n) * ub_b, np.where(rng.random(p.n) < 0.5, 0.0, ub_b)):
             b[0] = p.v0**2
-            _same(*_c_tangents(lin, b, rng), (a_end, "fixed"))
+            assert_same_bits(*_c_tangents(lin, b, rng), (a_end, "fixed"))
     from problems.problem import Problem
 
     short = Problem.uniform(0.5, 3, v_max=[3.0, 3.0, 3.0], a_min=-1.0, a_max=1.0, j_min=-0.5, j_max=0.5, v0=1.0)
     for a_end in ("zero", "free"):
         lin, _, ub_b = _linearisation(short, short.v_limit, a_end)
         for b in (np.array([1.0, 0.0, 0.0]), np.array([1.0, 0.004, 9.0]), np.array([1.0, 2.0, 0.001])):
-            _same(*_c_tangents(lin, b, rng), (a_end, "n = 3"))
+            assert_same_bits(*_c_tangents(lin, b, rng), (a_end, "n = 3"))
 
 
 def _c_setup(problem, bounds, v_f, a_end):
@@ -159,7 +154,7 @@ def _python_setup(problem, bounds, v_f, a_end):
     lb_b, ub_b, lb_a, ub_a = bounds
     lin = slp.Linearisation(problem, lb_b, ub_b, lb_a, ub_a, a_end, 0.01)
     lbx0, ubx0, lo_pj, hi_pj = lin.filtered_lp(v_f)
-    assert np.array_equal(_bits(lbx0), _bits(lb_b))  # (what the C path takes for it)
+    assert np.array_equal(bits(lbx0), bits(lb_b))  # (what the C path takes for it)
     zero = np.zeros(problem.n - 1)
     rows = [np.concatenate([lb_a[:-1], np.minimum(lin.widest_lo, lo_pj), lo_pj]),
             np.concatenate([ub_a[:-1], hi_pj, np.maximum(lin.widest_hi, hi_pj)]),
@@ -189,9 +184,9 @@ def test_setup_is_the_linearisation_and_the_loops_rows_bit_for_bit(a_end):
         for c, v in ((ceiling, v_f), (odd_ceiling, v_f), (ceiling, odd_v)):
             bounds = state_bounds(problem, c)
             mine, ref = _c_setup(problem, bounds, v, a_end), _python_setup(problem, bounds, v, a_end)
-            _same(mine[0], ref[0], (name, "grid"))
-            _same([mine[1]], [ref[1]], (name, "ubx0"))
-            _same(mine[2], ref[2], (name, "rows"))
+            assert_same_bits(mine[0], ref[0], (name, "grid"))
+            assert_same_bits([mine[1]], [ref[1]], (name, "ubx0"))
+            assert_same_bits(mine[2], ref[2], (name, "rows"))
             checked += 1
     assert checked >= 45
 
@@ -219,10 +214,7 @@ def test_iterate_checks_are_pythons_bit_for_bit(a_end):
     excess of either sign, and NaNs (Python's max passes over the NaN of a side's numpy max)."""
     rng = np.random.default_rng(3)
     checked = 0
-    for name, problem in _problems():
-        r = solve(problem, "slp", a_end=a_end)
-        if r.status != "solved":
-            continue
+    for name, problem, r in _solved(a_end):
         lin, lb_b, ub_b = _linearisation(problem, r.v_ceiling, a_end)
         n = problem.n
         for b in r.extras["iterates_b"] + [rng.random(n) * ub_b for _ in range(3)]:
@@ -241,8 +233,8 @@ def test_iterate_checks_are_pythons_bit_for_bit(a_end):
                 if kind == 4:
                     x[(pick > 0.6) & (pick < 0.7)] = -0.0
                 mine, ref = _c_iterate(lin, x, lb_b, ub_b), _python_iterate(lin, x, lb_b, ub_b)
-                _same(mine[:2], ref[:2], (name, kind))
-                assert _bits(mine[2]) == _bits(ref[2]), (name, kind, mine[2], ref[2])
+                assert_same_bits(mine[:2], ref[:2], (name, kind))
+                assert bits(mine[2]) == bits(ref[2]), (name, kind, mine[2], ref[2])
                 checked += 1
     assert checked >= 300
 
@@ -265,9 +257,9 @@ def _identical(fast, python, what):
     for key in ("objectives", "pivots", "iterations", "converged"):
         assert fast.extras[key] == python.extras[key], (what, key)
     assert len(fast.extras["iterates_b"]) == len(python.extras["iterates_b"])
-    _same(fast.extras["iterates_b"], python.extras["iterates_b"], (what, "iterates"))
-    _same((fast.b, fast.a), (python.b, python.a), (what, "plan"))
-    assert _bits(fast.objective) == _bits(python.objective)
+    assert_same_bits(fast.extras["iterates_b"], python.extras["iterates_b"], (what, "iterates"))
+    assert_same_bits((fast.b, fast.a), (python.b, python.a), (what, "plan"))
+    assert bits(fast.objective) == bits(python.objective)
 
 
 @pytest.mark.parametrize("a_end", ["zero", "free"])
