@@ -23,7 +23,7 @@ The last point has no following segment: its jerk is ``NaN``.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -243,18 +243,18 @@ def clearance(problem: Problem, profile: Profile, index: int) -> Clearance:
     A plan that rests for good (never moves again) or never rests has no choice to make.
     """
     obstacle = problem.obstacles[index]
-    t, s, v = profile.t, profile.s, profile.v
+    s, v = profile.s, profile.v
     if not (np.all(np.isfinite(s)) and np.all(np.isfinite(v))):
         nan = math.nan
         return Clearance(index, True, nan, nan, nan, nan, False)
     seg = _waits_and_stop(segment_times(problem.ds, v))
     rest = np.flatnonzero(np.isinf(seg[:-1]) & np.isfinite(seg[1:])) if seg.size > 1 else np.array([], int)
     if rest.size == 0:  # no rest it drives on after, or a rest for good
-        return _clearance_along(problem, obstacle, index, t, s, v)
+        return _clearance_along(problem, obstacle, index, profile)
     worst = None
-    for wait, at in _worst_waits(seg, rest, s, v, obstacle):
-        tw = waited_times(seg, wait, at)
-        c = _clearance_along(problem, obstacle, index, tw, s, v, wait=wait, wait_at=float(s[at]))
+    for wait, at in _worst_waits(profile, seg, rest, obstacle):
+        timed = replace(profile, t=waited_times(seg, wait, at))
+        c = _clearance_along(problem, obstacle, index, timed, wait=wait, wait_at=float(s[at]))
         if worst is None or (c.ahead and (not worst.ahead or c.min_gap_m < worst.min_gap_m)):
             worst = c
     return worst
@@ -301,19 +301,19 @@ def verdict_times(problem: Problem, profile: Profile, clearance: "Clearance") ->
     return waited_times(seg, wait, at)
 
 
-def _worst_waits(seg: np.ndarray, rest: np.ndarray, s: np.ndarray, v: np.ndarray,
-                 obstacle: Obstacle) -> list[tuple[float, int]]:
+def _worst_waits(profile: Profile, seg: np.ndarray, rest: np.ndarray, obstacle: Obstacle
+                 ) -> list[tuple[float, int]]:
     """``(wait, rest segment)`` pairs of :func:`clearance`'s worst cases: no wait (at the first
     rest), and per rest segment starting at or before ``s_in`` the wait that brings the vehicle
     to ``s_in`` exactly at ``t_in`` (where it would pass earlier without it)."""
+    s = profile.s
     t0 = waited_times(seg, 0.0, int(rest[0]))  # arrival times without any wait
     out = [(0.0, int(rest[0]))]
     reach = s[np.isfinite(t0)][-1]  # the furthest it gets (the end, or where it rests for good)
     if not s[0] <= obstacle.s_in <= reach:
         return out  # it never passes s_in: no wait makes the obstacle count that does not already
     # when the vehicle passes s_in without waiting: within the segment that contains it
-    prof = Profile(s=s, b=v**2, v=v, a=np.zeros_like(v), jerk=np.zeros_like(v), t=t0)
-    t_pass = _time_at(prof, obstacle.s_in)
+    t_pass = _time_at(replace(profile, t=t0), obstacle.s_in)
     for i in rest:
         if s[i] > obstacle.s_in + GAP_TOL or t_pass >= obstacle.t_in:
             continue
@@ -340,11 +340,11 @@ def _time_at(profile: Profile, x: float) -> float:
     return float(t[i] + min(max(tau, 0.0), dt))
 
 
-def _clearance_along(problem: Problem, obstacle: Obstacle, index: int, t: np.ndarray, s: np.ndarray,
-                     v: np.ndarray, wait: float = math.nan, wait_at: float = math.nan) -> Clearance:
-    """The :class:`Clearance` along the arrival times ``t`` (``inf`` after a rest for good)."""
+def _clearance_along(problem: Problem, obstacle: Obstacle, index: int, profile: Profile,
+                     wait: float = math.nan, wait_at: float = math.nan) -> Clearance:
+    """The :class:`Clearance` along the profile's arrival times (``inf`` after a rest for good)."""
     nan, inf = math.nan, math.inf
-    profile = Profile(s=s, b=v**2, v=v, a=np.zeros_like(v), jerk=np.zeros_like(v), t=t)
+    t, v = profile.t, profile.v
     finite = np.isfinite(t)
     t_end = float(t[finite][-1])
     # On the path until it arrives; for good if it stopped (a stall, or at rest at the end).
