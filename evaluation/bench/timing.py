@@ -247,6 +247,36 @@ def time_solve(problem, formulation: str, solver: str | None, runs: int, budget_
     return {**row, "note": _join(cap_note(k, len(totals), caps), row["note"])}
 
 
+def _prepared(call: Callable[[], Any], caps: Caps, runs: int, budget_s: float, row_of: Callable[[Any, float], dict],
+              solver: str | None = None, per_run: int = 1) -> tuple[dict[str, Any] | None, dict[str, Any] | None]:
+    """A configuration of the interleaved timings made ready: ``(final row, None)`` when its
+    :func:`probe` decides it, else ``(None, plan)`` after the compiling call, one more and the
+    warm-up: ``plan`` holds its planned runs ``k`` (``adaptive_runs`` of ``per_run`` calls a
+    run), the build time, the last result and the lists :func:`_timed_run` fills."""
+    row, spent = probe(call, caps, row_of, solver)
+    if row is not None:
+        return row, None
+    t0 = time.perf_counter()
+    r = call()  # compiles
+    t1 = time.perf_counter()
+    call()
+    first = time.perf_counter() - t1
+    warm_up(call, first)
+    return None, {"k": adaptive_runs(per_run * first, runs, budget_s), "build": r.build_time, "totals": [],
+                  "calls": [], "solver": [], "last": r, "spent": spent + time.perf_counter() - t0}
+
+
+def _timed_run(plan: dict[str, Any], call: Callable[[], Any]) -> None:
+    """One timed call of a :func:`_prepared` configuration, recorded in its plan."""
+    t0 = time.perf_counter()
+    r = call()
+    plan["calls"].append(time.perf_counter() - t0)
+    plan["spent"] += plan["calls"][-1]
+    plan["totals"].append(r.total_time)
+    plan["solver"].append(r.solve_time)
+    plan["last"] = r
+
+
 def time_interleaved(problems: dict[int, Any], formulation: str, solver: str, runs: int, budget_s: float,
                      rounds: int = 5, caps: Caps = NO_CAPS) -> dict[int, dict[str, Any]]:
     """:func:`time_solve` for one formulation x solver over several grid sizes, interleaved.
@@ -260,39 +290,22 @@ def time_interleaved(problems: dict[int, Any], formulation: str, solver: str, ru
     """
     from formulations import solve
 
-    plan, last, done = {}, {}, {}
+    plan, calls, done = {}, {}, {}
     for n, problem in problems.items():  # warm-up (compiles), then the runs each size can afford
-        call = lambda problem=problem: solve(problem, formulation, solver=solver)  # noqa: E731
-        row, spent = probe(call, caps, lambda r, t: probe_row(r, t, caps), solver)
-        if row is not None:
-            done[n] = row
-            continue
-        t0 = time.perf_counter()
-        r = call()
-        build = r.build_time
-        t1 = time.perf_counter()
-        call()
-        first = time.perf_counter() - t1
-        warm_up(call, first)
-        plan[n] = {"k": adaptive_runs(first, runs, budget_s), "build": build, "totals": [], "calls": [], "solver": [],
-                   "spent": spent + time.perf_counter() - t0}
+        calls[n] = lambda problem=problem: solve(problem, formulation, solver=solver)  # noqa: E731
+        done[n], p_ = _prepared(calls[n], caps, runs, budget_s, lambda r, t: probe_row(r, t, caps), solver)
+        if p_ is not None:
+            plan[n] = p_
     for rnd in range(rounds):
         for n, p_ in plan.items():
             todo = p_["k"] * (rnd + 1) // rounds - len(p_["totals"])  # this round's share of the runs
             for _ in range(max(todo, 0)):  # k >= 1: the last round brings every size to its k
                 if p_["calls"] and caps.case_s is not None and p_["spent"] + p_["calls"][-1] > caps.case_s:
                     break
-                t0 = time.perf_counter()
-                r = solve(problems[n], formulation, solver=solver)
-                p_["calls"].append(time.perf_counter() - t0)
-                p_["spent"] += p_["calls"][-1]
-                p_["totals"].append(r.total_time)
-                p_["solver"].append(r.solve_time)
-                last[n] = r
+                _timed_run(p_, calls[n])
     for n, p_ in plan.items():
-        row = timed_row(p_["totals"], p_["calls"], p_["solver"], p_["build"], last[n])
-        done[n] = {**row, "note": _join(cap_note(p_["k"], len(p_["totals"]), caps), row["note"])}
-    return {n: done[n] for n in problems}
+        done[n] = rounds_row(p_, caps)
+    return done
 
 
 def time_fn(fn: Callable[[], tuple], runs: int, budget_s: float,
@@ -352,26 +365,20 @@ def time_rounds(calls: dict[Any, Callable[[], Any]], rounds: int, budget_s: floa
     the filters (``hot=False`` measures that instead).
 
     Returns per key either a final row (the probe's: ``timeout``, ``failed``, or one cold run
-    that the budget allows no more of) under ``"row"``, or ``{"totals", "calls", "solver",
-    "build", "last", "k"}``: the timed runs' total and solve times, the calls' wall times, the
-    build time, the last result and the planned number of runs.
+    that the budget allows no more of) under ``"row"``, or its :func:`_prepared` plan
+    (``totals``, ``calls``, ``solver``, ``build``, ``last``, ``k``, ``spent``): the timed runs'
+    total and solve times, the calls' wall times, the build time, the last result, the planned
+    number of runs and the wall time spent on it.
     """
     out: dict[Any, dict[str, Any]] = {}
     plan: dict[Any, dict[str, Any]] = {}
     visit = 2 if hot else 1  # calls per visit
     for key, call in calls.items():
-        row, spent = probe(call, caps, lambda r, t: _probe_row_any(r, t, caps))
-        if row is not None:
+        row, p_ = _prepared(call, caps, rounds, budget_s, lambda r, t: _probe_row_any(r, t, caps), per_run=visit)
+        if p_ is None:
             out[key] = {"row": row}
-            continue
-        t0 = time.perf_counter()
-        r = call()  # compiles
-        t1 = time.perf_counter()
-        call()
-        first = time.perf_counter() - t1
-        warm_up(call, first)
-        plan[key] = {"k": adaptive_runs(visit * first, rounds, budget_s), "build": r.build_time, "totals": [],
-                     "calls": [], "solver": [], "last": r, "spent": spent + time.perf_counter() - t0}
+        else:
+            plan[key] = p_
     keys = list(plan)
     for rnd in range(rounds if keys else 0):
         shift = rnd % len(keys)
@@ -384,15 +391,8 @@ def time_rounds(calls: dict[Any, Callable[[], Any]], rounds: int, budget_s: floa
                 t0 = time.perf_counter()
                 calls[key]()
                 p_["spent"] += time.perf_counter() - t0
-            t0 = time.perf_counter()
-            r = calls[key]()
-            p_["calls"].append(time.perf_counter() - t0)
-            p_["spent"] += p_["calls"][-1]
-            p_["totals"].append(r.total_time)
-            p_["solver"].append(r.solve_time)
-            p_["last"] = r
-    for key, p_ in plan.items():
-        out[key] = {k: p_[k] for k in ("totals", "calls", "solver", "build", "last", "k")}
+            _timed_run(p_, calls[key])
+    out.update(plan)
     return {key: out[key] for key in calls}
 
 
