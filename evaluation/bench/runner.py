@@ -129,22 +129,6 @@ def baseline_verdict(problem, formulation: str, x: np.ndarray | None, status: st
 
 
 # ----------------------------------------------------------------------------- the tasks
-def time_filters(s: Session, name: str, problem) -> None:
-    """The obstacle filter's first pass (the default, safe model) and the jerk filter."""
-    from formulations.base import obstacle_limit
-    from problems.jerk_filter import jerk_filter_problem
-
-    def fn():
-        t0 = time.perf_counter()
-        o = obstacle_limit(problem)
-        t1 = time.perf_counter()
-        jerk_filter_problem(problem, o.v_hat)
-        return ("solved", float("nan"), None, 0.0, time.perf_counter() - t0, t1 - t0)
-
-    st, out = time_fn(fn, max(s.cases.runs, 100), s.cases.budget_s, s.cases.caps)
-    s.add_fn(name, problem.n, "filters", "obstacle+jerk", st, out, lambda o: {"status": "solved", "build_ms": None})
-
-
 @dataclass(frozen=True)
 class FilterRun:
     """One call of the filters as :func:`~evaluation.bench.timing.time_rounds` reads a result:
@@ -156,6 +140,8 @@ class FilterRun:
 
 
 def _filters_call(problem) -> Callable[[], FilterRun]:
+    """One timed call of the filters on ``problem``: the obstacle filter's first pass (the default,
+    safe model), then the jerk filter under its limit."""
     from formulations.base import obstacle_limit
     from problems.jerk_filter import jerk_filter_problem
 
@@ -166,6 +152,18 @@ def _filters_call(problem) -> Callable[[], FilterRun]:
         jerk_filter_problem(problem, o.v_hat)
         return FilterRun(time.perf_counter() - t0, t1 - t0)
     return call
+
+
+def time_filters(s: Session, name: str, problem) -> None:
+    """The obstacle filter's first pass (the default, safe model) and the jerk filter."""
+    call = _filters_call(problem)
+
+    def fn():  # as time_fn reads it: the whole as the "solve", the obstacle filter's part apart
+        run = call()
+        return ("solved", float("nan"), None, 0.0, run.total_time, run.solve_time)
+
+    st, out = time_fn(fn, max(s.cases.runs, 100), s.cases.budget_s, s.cases.caps)
+    s.add_fn(name, problem.n, "filters", "obstacle+jerk", st, out, lambda o: {"status": "solved", "build_ms": None})
 
 
 #: The configurations issue 14's targets compare, timed side by side in :func:`time_head_to_head`.
@@ -180,7 +178,7 @@ def time_head_to_head(s: Session) -> None:
     from formulations import FORMULATIONS, SOLVERS, solve
     from problems.scenario import load_scenario
 
-    calls, keys = {}, []
+    calls, n_of = {}, {}
     for name in s.cases.names:
         problem = load_scenario(name)
         for fname, sname in ROUNDS_CONFIGURATIONS:
@@ -194,8 +192,7 @@ def time_head_to_head(s: Session) -> None:
                 s.add(name, problem.n, fname, sname, "rounds", status=NOT_INSTALLED)
                 continue
             calls[name, fname, sname] = functools.partial(solve, problem, fname, solver=sname)
-        keys.append((name, problem.n))
-    n_of = dict(keys)
+        n_of[name] = problem.n
     # every configuration in every round if the case budget allows (Ipopt: 41 visits of two ~27 ms
     # calls, 2.2 s, past the 2 s of timed runs a configuration timed alone gets)
     budget = max(s.cases.budget_s, s.cases.caps.case_s or 0.0)
